@@ -1,0 +1,67 @@
+"""steadyaim: steady aiming of a two-axis UAV gimbal.
+
+Implements and corrects "Development of Steady Aiming System Based on Kalman
+Filter and Coordinate Transformation" (IEEE Access). Conventions are declared in
+:mod:`steadyaim.conventions` and ``docs/conventions.md``.
+
+The core (rotations and aiming) is imported eagerly; the heavier subsystems are
+imported on first use of one of their names.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from .aiming import Aimer, AimResult, aim, los_vector, target_direction_geodetic, turntable_angles
+from .rotations import (
+    Lx,
+    Ly,
+    Lz,
+    attitude_matrix,
+    euler_from_matrix,
+    matrix_to_quaternion,
+    mount_matrix,
+    mounting_matrix,
+    quaternion_to_matrix,
+)
+
+__version__ = "0.1.0"
+
+# name -> module, imported lazily (PEP 562)
+_LAZY: dict[str, str] = {
+    "load_mount_file": "steadyaim.mountfile",
+    "write_mount_file": "steadyaim.mountfile",
+    "MountSpec": "steadyaim.mountfile",
+}
+
+__all__ = [
+    "aim",
+    "AimResult",
+    "Aimer",
+    "los_vector",
+    "turntable_angles",
+    "target_direction_geodetic",
+    "attitude_matrix",
+    "euler_from_matrix",
+    "mount_matrix",
+    "mounting_matrix",
+    "matrix_to_quaternion",
+    "quaternion_to_matrix",
+    "Lx",
+    "Ly",
+    "Lz",
+    *_LAZY,
+]
+
+
+def __getattr__(name: str):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'steadyaim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

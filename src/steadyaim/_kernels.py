@@ -1,0 +1,119 @@
+"""Compiled kernels (numba) for the aiming chain, eqs. 14-19.
+
+One scalar kernel, :func:`aim_one`, does the arithmetic; the batch kernels loop
+over it (serial and multi-threaded), so the real-time stepper and the batch
+path compute the same numbers bit for bit. Compiled code is cached on disk
+(``cache=True``) so a CLI start does not recompile.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+#: Below this hypot(x2, y2) the line of sight is at the turntable's zenith or
+#: nadir and its azimuth is undefined.
+SINGULAR_EPS = 1e-12
+
+
+@njit(cache=True, inline="always")
+def body_los(yaw, pitch, roll, az0, el0, code):
+    """``I1 = L1 @ I0`` (eqs. 15-16) applied as three plane rotations.
+
+    ``Lz(yaw) @ I0 = (cos el0 sin(az0 - yaw), cos el0 cos(az0 - yaw), sin el0)``,
+    which needs one sin/cos pair fewer than building L1.
+    """
+    ce0 = math.cos(el0)
+    se0 = math.sin(el0)
+    cb = math.cos(pitch)
+    sb = math.sin(pitch)
+    cg = math.cos(roll)
+    sg = math.sin(roll)
+    if code == 0:  # Ly(g) Lx(b) Lz(a) I0
+        d = az0 - yaw
+        x = ce0 * math.sin(d)
+        y = ce0 * math.cos(d)
+        z = se0
+        y, z = cb * y + sb * z, -sb * y + cb * z
+        x, z = cg * x - sg * z, sg * x + cg * z
+        return x, y, z
+    # paper: Lz(a) Lx(b) Ly(g) I0
+    ca0 = math.cos(az0)
+    sa0 = math.sin(az0)
+    x = ce0 * sa0
+    y = ce0 * ca0
+    z = se0
+    x, z = cg * x - sg * z, sg * x + cg * z
+    y, z = cb * y + sb * z, -sb * y + cb * z
+    ca = math.cos(yaw)
+    sa = math.sin(yaw)
+    x, y = ca * x - sa * y, sa * x + ca * y
+    return x, y, z
+
+
+@njit(cache=True, inline="always")
+def angles_of(x, y, z):
+    """Eq. 19 with the quadrant fixed: ``atan2(x, y)``, ``asin(z)``; azimuth in (-π, π]."""
+    h = math.hypot(x, y)
+    el = math.atan2(z, h)  # = asin(z) for a unit vector, and exact near ±90°
+    if h < SINGULAR_EPS:
+        return 0.0, el, True
+    az = math.atan2(x, y)
+    if az == -math.pi:
+        az = math.pi
+    return az, el, False
+
+
+@njit(cache=True)
+def aim_one(yaw, pitch, roll, az0, el0, L3, code):
+    """One sample of the aiming chain: turntable (azimuth, pitch, singular)."""
+    x1, y1, z1 = body_los(yaw, pitch, roll, az0, el0, code)
+    x2 = L3[0, 0] * x1 + L3[0, 1] * y1 + L3[0, 2] * z1
+    y2 = L3[1, 0] * x1 + L3[1, 1] * y1 + L3[1, 2] * z1
+    z2 = L3[2, 0] * x1 + L3[2, 1] * y1 + L3[2, 2] * z1
+    return angles_of(x2, y2, z2)
+
+
+@njit(cache=True)
+def aim_batch_serial(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    for i in range(yaw.shape[0]):
+        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code)
+
+
+@njit(cache=True, parallel=True)
+def aim_batch_parallel(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    for i in prange(yaw.shape[0]):
+        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code)
+
+
+@njit(cache=True)
+def aim_batch_serial_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    for i in range(yaw.shape[0]):
+        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code)
+
+
+@njit(cache=True, parallel=True)
+def aim_batch_parallel_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    for i in prange(yaw.shape[0]):
+        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code)
+
+
+#: Batches at least this long run on all cores.
+PARALLEL_MIN = 20_000
+
+
+def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
+    """Run the batch kernel on 1-D float64 arrays; ``L3`` is (3, 3) or (N, 3, 3)."""
+    n = yaw.shape[0]
+    out_az = np.empty(n)
+    out_el = np.empty(n)
+    out_sing = np.empty(n, dtype=np.bool_)
+    par = n >= PARALLEL_MIN
+    if L3.ndim == 2:
+        fn = aim_batch_parallel_1mount if par else aim_batch_serial_1mount
+    else:
+        fn = aim_batch_parallel if par else aim_batch_serial
+    fn(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing)
+    return out_az, out_el, out_sing

@@ -1,0 +1,349 @@
+"""Aiming: target line of sight (eq. 15) to turntable azimuth and pitch (eqs. 16-19).
+
+The chain is ``I2 = L3 @ L1 @ I0`` (eq. 18) followed by eq. 19 with the quadrant
+fixed: ``azimuth = atan2(x2, y2)``, ``pitch = asin(z2)``. The paper prints
+``arctan(x2 / y2)``, which is wrong by 180° whenever ``y2 < 0`` (the two rear
+quadrants) and divides by zero at ``y2 = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _kernels
+from ._validate import as_float_array, as_vectors, check_rotation_matrix
+from .conventions import sequence_code
+from .rotations import attitude_matrix, mount_matrix
+
+__all__ = [
+    "los_vector",
+    "turntable_angles",
+    "TurntableAngles",
+    "aim",
+    "AimResult",
+    "Aimer",
+    "target_direction_geodetic",
+    "SINGULAR_AZIMUTH",
+]
+
+#: Azimuth returned by the batch functions where it is undefined (line of sight
+#: at the turntable's zenith or nadir); those samples are flagged ``singular``.
+SINGULAR_AZIMUTH = 0.0
+
+
+def los_vector(azimuth, pitch, *, degrees: bool = False) -> np.ndarray:
+    r"""Eq. 15: unit line-of-sight vector ``I0`` in ENU.
+
+    .. math:: I_0 = [\sin\alpha_0\cos\beta_0,\ \cos\alpha_0\cos\beta_0,\ \sin\beta_0]^T
+
+    Parameters
+    ----------
+    azimuth : array_like
+        Clockwise from North.
+    pitch : array_like
+        Elevation above the horizontal, positive up.
+    degrees : bool
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    a = as_float_array("azimuth", azimuth)
+    b = as_float_array("pitch", pitch)
+    if degrees:
+        a, b = np.deg2rad(a), np.deg2rad(b)
+    cb = np.cos(b)
+    return np.stack(np.broadcast_arrays(np.sin(a) * cb, np.cos(a) * cb, np.sin(b)), axis=-1)
+
+
+class TurntableAngles(NamedTuple):
+    """Azimuth and pitch of a direction, plus where the azimuth is undefined."""
+
+    azimuth: np.ndarray
+    pitch: np.ndarray
+    singular: np.ndarray
+
+
+def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
+    """Eq. 19 with ``atan2``: azimuth (clockwise from +y) and pitch of vectors ``v``.
+
+    Parameters
+    ----------
+    v : array_like, shape (..., 3)
+        Direction in the turntable frame (``I2``); need not be unit length.
+
+    Returns
+    -------
+    TurntableAngles
+        ``azimuth`` in ``(-π, π]``, ``pitch`` in ``[-π/2, π/2]`` and a boolean
+        ``singular`` where the direction is along ±z: there ``azimuth`` is
+        :data:`SINGULAR_AZIMUTH` (never NaN).
+    """
+    v = as_vectors("v", v)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    h = np.hypot(x, y)
+    singular = h < _kernels.SINGULAR_EPS * np.maximum(np.linalg.norm(v, axis=-1), 1e-300)
+    if np.any(np.linalg.norm(v, axis=-1) == 0):
+        raise ValueError("v has a zero-length vector")
+    az = np.where(singular, SINGULAR_AZIMUTH, np.arctan2(x, y))
+    az = np.where(az == -np.pi, np.pi, az)
+    el = np.arctan2(z, h)
+    if degrees:
+        az, el = np.rad2deg(az), np.rad2deg(el)
+    return TurntableAngles(az, el, singular)
+
+
+class AimResult(tuple):
+    """``(azimuth, pitch)`` of :func:`aim`, with the ``singular`` flags as an attribute."""
+
+    singular: np.ndarray | bool
+
+    def __new__(cls, azimuth, pitch, singular):
+        self = super().__new__(cls, (azimuth, pitch))
+        self.singular = singular
+        return self
+
+    @property
+    def azimuth(self):
+        return self[0]
+
+    @property
+    def pitch(self):
+        return self[1]
+
+
+@lru_cache(maxsize=64)
+def _cached_mount(mount: tuple, sequence: str, degrees: bool) -> np.ndarray:
+    L3 = np.ascontiguousarray(mount_matrix(mount, sequence=sequence, degrees=degrees))
+    L3.setflags(write=False)
+    return L3
+
+
+def _resolve_mount(mount, sequence: str, degrees: bool, orthonormalize: bool) -> np.ndarray:
+    if isinstance(mount, tuple) and len(mount) == 3 and all(isinstance(m, (int, float)) for m in mount):
+        if not all(math.isfinite(m) for m in mount):
+            raise ValueError("mount must be finite (no NaN or inf)")
+        return _cached_mount(mount, sequence, degrees)
+    arr = as_float_array("mount", mount)
+    if arr.ndim >= 2 and arr.shape[-2:] == (3, 3):
+        return np.ascontiguousarray(check_rotation_matrix("mount", arr, orthonormalize=orthonormalize))
+    return np.ascontiguousarray(mount_matrix(arr, sequence=sequence, degrees=degrees))
+
+
+_SCALAR = (int, float)
+
+
+def aim(
+    yaw,
+    pitch,
+    roll,
+    target_azimuth,
+    target_pitch,
+    *,
+    mount=(0.0, 0.0, 0.0),
+    sequence: str = "zxy",
+    degrees: bool = False,
+    orthonormalize: bool = False,
+) -> AimResult:
+    """Turntable azimuth and pitch that point at a target (eqs. 14-19).
+
+    Computes ``I2 = L3 @ L1(yaw, pitch, roll) @ I0(target_azimuth, target_pitch)``
+    and its angles with ``atan2``.
+
+    Parameters
+    ----------
+    yaw, pitch, roll : array_like, broadcastable
+        Body attitude from the INS (heading clockwise from North, nose up,
+        right wing down).
+    target_azimuth, target_pitch : array_like, broadcastable
+        Target direction in ENU (azimuth clockwise from North, pitch up).
+    mount : array_like, shape (3,), (..., 3) or (..., 3, 3)
+        Installation error ``L3 = C_turntable_from_body``: (yaw, pitch, roll) of
+        the turntable relative to the body in ``sequence``, or a matrix.
+    sequence : {"zxy", "ned-zyx", "paper"}
+        Euler sequence of the attitude and of angle-form ``mount``.
+    degrees : bool
+        Angles in (and out) in degrees.
+    orthonormalize : bool
+        Project a matrix ``mount`` onto SO(3) instead of rejecting it.
+
+    Returns
+    -------
+    AimResult
+        ``(azimuth, pitch)`` (arrays, or floats when every input is a scalar),
+        azimuth in ``(-π, π]``. ``result.singular`` flags samples where the line
+        of sight is along the turntable's z axis; their azimuth is
+        :data:`SINGULAR_AZIMUTH`.
+    """
+    code = sequence_code(sequence)
+    L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
+    args = (yaw, pitch, roll, target_azimuth, target_pitch)
+    if L3.ndim == 2 and all(isinstance(a, _SCALAR) for a in args):
+        if not all(math.isfinite(a) for a in args):
+            names = ("yaw", "pitch", "roll", "target_azimuth", "target_pitch")
+            bad = next(n for n, a in zip(names, args) if not math.isfinite(a))
+            raise ValueError(f"{bad} must be finite (no NaN or inf)")
+        if degrees:
+            args = tuple(math.radians(a) for a in args)
+        az, el, sing = _kernels.aim_one(*args, L3, code)
+        if degrees:
+            return AimResult(math.degrees(az), math.degrees(el), sing)
+        return AimResult(az, el, sing)
+
+    arrs = [
+        as_float_array(n, a)
+        for n, a in zip(("yaw", "pitch", "roll", "target_azimuth", "target_pitch"), args)
+    ]
+    mshape = L3.shape[:-2]
+    shape = np.broadcast_shapes(*(a.shape for a in arrs), mshape)
+    flat = [np.ascontiguousarray(np.broadcast_to(a, shape), dtype=np.float64).reshape(-1) for a in arrs]
+    if degrees:
+        flat = [np.deg2rad(a) for a in flat]
+    if L3.ndim > 2:
+        L3 = np.ascontiguousarray(np.broadcast_to(L3, shape + (3, 3))).reshape(-1, 3, 3)
+    az, el, sing = _kernels.aim_batch(*flat, L3, code)
+    if degrees:
+        az, el = np.rad2deg(az), np.rad2deg(el)
+    return AimResult(az.reshape(shape), el.reshape(shape), sing.reshape(shape))
+
+
+class Aimer:
+    """Real-time, one-sample aiming stepper holding the mount and the last azimuth.
+
+    It runs the same compiled kernel as :func:`aim`. Where the line of sight is
+    at the turntable's zenith or nadir the previous azimuth is held instead of
+    the batch functions' :data:`SINGULAR_AZIMUTH`. No I/O.
+
+    Parameters
+    ----------
+    mount : array_like
+        As in :func:`aim` (radians unless ``degrees``).
+    sequence : str
+    degrees : bool
+        Units of ``mount`` and of every :meth:`step` argument and result.
+    """
+
+    def __init__(self, mount=(0.0, 0.0, 0.0), *, sequence: str = "zxy", degrees: bool = False):
+        self._code = sequence_code(sequence)
+        L3 = _resolve_mount(mount, sequence, degrees, False)
+        if L3.ndim != 2:
+            raise ValueError("mount must be a single mount for a stepper")
+        self.C_turntable_from_body = np.ascontiguousarray(L3)
+        self.degrees = degrees
+        self.sequence = sequence
+        self.last_azimuth = 0.0
+
+    def step(self, yaw: float, pitch: float, roll: float, target_azimuth: float, target_pitch: float):
+        """Return ``(azimuth, pitch, singular)`` for one sample."""
+        args = (float(yaw), float(pitch), float(roll), float(target_azimuth), float(target_pitch))
+        if not all(math.isfinite(a) for a in args):
+            raise ValueError("step() arguments must be finite")
+        if self.degrees:
+            args = tuple(math.radians(a) for a in args)
+        az, el, sing = _kernels.aim_one(*args, self.C_turntable_from_body, self._code)
+        if sing:
+            az = self.last_azimuth
+        else:
+            self.last_azimuth = az
+        if self.degrees:
+            return math.degrees(az), math.degrees(el), sing
+        return az, el, sing
+
+    def step_vector(self, C_body_from_geo: np.ndarray, I0: np.ndarray):
+        """Like :meth:`step` for a body attitude matrix and an ENU line of sight (radians out)."""
+        v = self.C_turntable_from_body @ (np.asarray(C_body_from_geo) @ np.asarray(I0))
+        az, el, sing = _kernels.angles_of(float(v[0]), float(v[1]), float(v[2]))
+        if sing:
+            az = self.last_azimuth
+        else:
+            self.last_azimuth = az
+        return az, el, sing
+
+    def reset(self, last_azimuth: float = 0.0) -> None:
+        self.last_azimuth = last_azimuth
+
+
+class TargetDirection(NamedTuple):
+    azimuth: np.ndarray
+    pitch: np.ndarray
+    range: np.ndarray
+    los_enu: np.ndarray
+
+
+def target_direction_geodetic(
+    lat,
+    lon,
+    alt,
+    target_lat,
+    target_lon,
+    target_alt,
+    *,
+    lever_arm_body=None,
+    C_body_from_geo=None,
+    degrees: bool = False,
+) -> TargetDirection:
+    """Line of sight from a platform to a target given by geodetic coordinates (WGS-84).
+
+    Parameters
+    ----------
+    lat, lon : array_like
+        Platform geodetic latitude and longitude (radians, or degrees with ``degrees``).
+    alt : array_like
+        Platform height in metres (ellipsoidal or MSL; use the same datum as ``target_alt``).
+    target_lat, target_lon, target_alt : array_like
+        Target, same units.
+    lever_arm_body : array_like, shape (3,), optional
+        Camera position relative to the platform reference point, in body
+        coordinates (x right, y forward, z up), metres. Needs ``C_body_from_geo``.
+    C_body_from_geo : array_like, shape (..., 3, 3), optional
+        Body attitude, to rotate the lever arm into ENU.
+
+    Returns
+    -------
+    TargetDirection
+        ``azimuth`` (clockwise from North), ``pitch`` (up), ``range`` in metres and
+        the ENU line of sight ``los_enu`` (metres), all broadcast.
+    """
+    import pymap3d
+
+    vals = [
+        as_float_array(n, v)
+        for n, v in zip(
+            ("lat", "lon", "alt", "target_lat", "target_lon", "target_alt"),
+            (lat, lon, alt, target_lat, target_lon, target_alt),
+        )
+    ]
+    la, lo, h, tla, tlo, th = vals
+    for name, x in (("lat", la), ("target_lat", tla)):
+        lim = 90.0 if degrees else np.pi / 2
+        if np.any(np.abs(x) > lim):
+            raise ValueError(f"{name} must be within ±90°")
+    e, n, u = pymap3d.geodetic2enu(tla, tlo, th, la, lo, h, deg=degrees)
+    los = np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(np.float64)
+    if lever_arm_body is not None:
+        if C_body_from_geo is None:
+            raise ValueError("lever_arm_body needs C_body_from_geo to rotate it into ENU")
+        arm = as_vectors("lever_arm_body", lever_arm_body)
+        C = check_rotation_matrix("C_body_from_geo", C_body_from_geo)
+        arm_enu = np.einsum("...ji,...j->...i", C, arm)  # C^T @ arm
+        los = los - arm_enu
+    rng = np.linalg.norm(los, axis=-1)
+    if np.any(rng == 0):
+        raise ValueError("target coincides with the camera position")
+    az = np.arctan2(los[..., 0], los[..., 1])
+    el = np.arctan2(los[..., 2], np.hypot(los[..., 0], los[..., 1]))
+    if degrees:
+        az, el = np.rad2deg(az), np.rad2deg(el)
+    return TargetDirection(az, el, rng, los)
+
+
+def attitude_and_mount(yaw, pitch, roll, mount, *, sequence="zxy", degrees=False):
+    """``(C_body_from_geo, C_turntable_from_body)`` for callers that need the matrices."""
+    return (
+        attitude_matrix(yaw, pitch, roll, sequence=sequence, degrees=degrees),
+        _resolve_mount(mount, sequence, degrees, False),
+    )

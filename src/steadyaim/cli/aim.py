@@ -1,0 +1,73 @@
+"""``steadyaim aim``: turntable angles for one attitude and one target."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..aiming import aim, target_direction_geodetic
+from ..conventions import SEQUENCES
+from ._common import CLIError, add_mount_args, floats, print_json, resolve_mount_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "aim",
+        help="turntable azimuth/pitch that point at a target (eqs. 14-19)",
+        description="Turntable azimuth and pitch (degrees) that point the gimbal at a target.",
+    )
+    p.add_argument("--attitude", required=True, metavar="YAW,PITCH,ROLL", help="body attitude, degrees")
+    tg = p.add_mutually_exclusive_group(required=True)
+    tg.add_argument("--target", metavar="AZ,EL", help="target azimuth (from North, clockwise) and pitch")
+    tg.add_argument("--target-geodetic", metavar="LAT,LON,ALT", help="target position (deg, deg, m)")
+    p.add_argument("--position", metavar="LAT,LON,ALT", help="platform position, with --target-geodetic")
+    p.add_argument("--lever-arm", metavar="X,Y,Z", help="camera offset in body axes (right, forward, up), m")
+    add_mount_args(p)
+    p.add_argument("--sequence", choices=SEQUENCES, default="zxy", help="Euler sequence (default zxy)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    yaw, pitch, roll = floats(args.attitude, 3, "--attitude")
+    mount, mseq = resolve_mount_args(args, args.sequence)
+    out: dict = {}
+    if args.target_geodetic:
+        if not args.position:
+            raise CLIError("--target-geodetic needs --position LAT,LON,ALT")
+        lat, lon, alt = floats(args.position, 3, "--position")
+        tlat, tlon, talt = floats(args.target_geodetic, 3, "--target-geodetic")
+        kw = {}
+        if args.lever_arm:
+            from ..rotations import attitude_matrix
+
+            kw = dict(
+                lever_arm_body=np.array(floats(args.lever_arm, 3, "--lever-arm")),
+                C_body_from_geo=attitude_matrix(yaw, pitch, roll, sequence=args.sequence, degrees=True),
+            )
+        td = target_direction_geodetic(lat, lon, alt, tlat, tlon, talt, degrees=True, **kw)
+        taz, tel = float(td.azimuth), float(td.pitch)
+        out.update(target_azimuth_deg=taz, target_pitch_deg=tel, range_m=float(td.range))
+    else:
+        if args.position or args.lever_arm:
+            raise CLIError("--position and --lever-arm go with --target-geodetic")
+        taz, tel = floats(args.target, 2, "--target")
+        if abs(tel) > 90:
+            raise CLIError(f"--target pitch must be within ±90°; got {tel}")
+    # mount: degree angles in the attitude's sequence, or a matrix from a mount
+    # file written in another sequence (a matrix has no units)
+    res = aim(yaw, pitch, roll, taz, tel, mount=mount, sequence=args.sequence, degrees=True)
+    az, el = float(res[0]), float(res[1])
+    out = {"azimuth_deg": az, "pitch_deg": el, "singular": bool(res.singular), **out}
+    out["sequence"] = args.sequence
+    if args.json:
+        print_json(out)
+    else:
+        line = f"azimuth {az:.4f} deg  pitch {el:.4f} deg"
+        if res.singular:
+            line += "  (line of sight along the turntable axis: azimuth undefined)"
+        print(line)
+        if "range_m" in out:
+            print(f"target: azimuth {taz:.4f} deg  pitch {tel:.4f} deg  range {out['range_m']:.1f} m")
+    return 0 if math.isfinite(az) else 1
