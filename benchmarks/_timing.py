@@ -7,7 +7,9 @@ import time
 from collections.abc import Callable
 
 
-def median_time(fn: Callable[[], object], *, repeat: int = 7, number: int = 1, warmup: int = 1) -> float:
+def median_time(
+    fn: Callable[[], object], *, repeat: int = 7, number: int = 1, warmup: int = 1
+) -> float:
     """Median wall time in seconds of ``number`` calls of ``fn``, divided by ``number``."""
     for _ in range(warmup):
         fn()

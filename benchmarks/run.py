@@ -34,8 +34,10 @@ def main(argv=None) -> int:
     unknown = set(chosen) - set(SECTIONS)
     if unknown:
         ap.error(f"unknown section(s): {', '.join(sorted(unknown))}")
-    print(f"steadyaim benchmarks on {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        f"steadyaim benchmarks on {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}"
+    )
     results = {}
     for name in chosen:
         print(f"\n== {name} ==")

@@ -79,25 +79,33 @@ def aim_one(yaw, pitch, roll, az0, el0, L3, code):
 @njit(cache=True)
 def aim_batch_serial(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     for i in range(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code)
+        out_az[i], out_el[i], out_sing[i] = aim_one(
+            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code
+        )
 
 
 @njit(cache=True, parallel=True)
 def aim_batch_parallel(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     for i in prange(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code)
+        out_az[i], out_el[i], out_sing[i] = aim_one(
+            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code
+        )
 
 
 @njit(cache=True)
 def aim_batch_serial_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     for i in range(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code)
+        out_az[i], out_el[i], out_sing[i] = aim_one(
+            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code
+        )
 
 
 @njit(cache=True, parallel=True)
 def aim_batch_parallel_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     for i in prange(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code)
+        out_az[i], out_el[i], out_sing[i] = aim_one(
+            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code
+        )
 
 
 #: Batches at least this long run on all cores.

@@ -6,7 +6,7 @@ import numpy as np
 
 
 def as_float_array(name: str, value, *, finite: bool = True) -> np.ndarray:
-    """``value`` as a float64 array; ``ValueError`` naming ``name`` if it is not numeric or finite."""
+    """``value`` as float64; ``ValueError`` naming ``name`` if it is not numeric or finite."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

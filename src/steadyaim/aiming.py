@@ -103,7 +103,7 @@ class AimResult(tuple):
     singular: np.ndarray | bool
 
     def __new__(cls, azimuth, pitch, singular):
-        self = super().__new__(cls, (azimuth, pitch))
+        self = tuple.__new__(cls, (azimuth, pitch))
         self.singular = singular
         return self
 
@@ -118,23 +118,41 @@ class AimResult(tuple):
 
 @lru_cache(maxsize=64)
 def _cached_mount(mount: tuple, sequence: str, degrees: bool) -> np.ndarray:
+    """C_turntable_from_body of a hashable angle tuple (raises ValueError for bad angles)."""
     L3 = np.ascontiguousarray(mount_matrix(mount, sequence=sequence, degrees=degrees))
+    if L3.ndim != 2:
+        raise ValueError(f"mount must be (yaw, pitch, roll); got {mount!r}")
     L3.setflags(write=False)
     return L3
 
 
 def _resolve_mount(mount, sequence: str, degrees: bool, orthonormalize: bool) -> np.ndarray:
-    if isinstance(mount, tuple) and len(mount) == 3 and all(isinstance(m, (int, float)) for m in mount):
+    if (
+        isinstance(mount, tuple)
+        and len(mount) == 3
+        and all(isinstance(m, (int, float)) for m in mount)
+    ):
         if not all(math.isfinite(m) for m in mount):
             raise ValueError("mount must be finite (no NaN or inf)")
         return _cached_mount(mount, sequence, degrees)
     arr = as_float_array("mount", mount)
     if arr.ndim >= 2 and arr.shape[-2:] == (3, 3):
-        return np.ascontiguousarray(check_rotation_matrix("mount", arr, orthonormalize=orthonormalize))
+        return np.ascontiguousarray(
+            check_rotation_matrix("mount", arr, orthonormalize=orthonormalize)
+        )
     return np.ascontiguousarray(mount_matrix(arr, sequence=sequence, degrees=degrees))
 
 
-_SCALAR = (int, float)
+_SCALAR = frozenset((int, float, np.float64))
+_D2R = math.pi / 180.0
+_R2D = 180.0 / math.pi
+_ARG_NAMES = ("yaw", "pitch", "roll", "target_azimuth", "target_pitch")
+
+
+def _check_finite_scalars(args) -> None:
+    for name, a in zip(_ARG_NAMES, args):
+        if not math.isfinite(a):
+            raise ValueError(f"{name} must be finite (no NaN or inf)")
 
 
 def aim(
@@ -180,18 +198,37 @@ def aim(
         :data:`SINGULAR_AZIMUTH`.
     """
     code = sequence_code(sequence)
-    L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
+    if type(mount) is tuple:  # the common case: angles, cached matrix
+        try:
+            L3 = _cached_mount(mount, sequence, degrees)
+        except (TypeError, ValueError):
+            L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
+    else:
+        L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
     args = (yaw, pitch, roll, target_azimuth, target_pitch)
-    if L3.ndim == 2 and all(isinstance(a, _SCALAR) for a in args):
-        if not all(math.isfinite(a) for a in args):
-            names = ("yaw", "pitch", "roll", "target_azimuth", "target_pitch")
-            bad = next(n for n, a in zip(names, args) if not math.isfinite(a))
-            raise ValueError(f"{bad} must be finite (no NaN or inf)")
+    if (
+        L3.ndim == 2
+        and type(yaw) in _SCALAR
+        and type(pitch) in _SCALAR
+        and type(roll) in _SCALAR
+        and type(target_azimuth) in _SCALAR
+        and type(target_pitch) in _SCALAR
+    ):
+        # one-sample fast path (no arrays); a sum of finite numbers is finite
+        if not math.isfinite(yaw + pitch + roll + target_azimuth + target_pitch):
+            _check_finite_scalars(args)
         if degrees:
-            args = tuple(math.radians(a) for a in args)
-        az, el, sing = _kernels.aim_one(*args, L3, code)
-        if degrees:
-            return AimResult(math.degrees(az), math.degrees(el), sing)
+            az, el, sing = _kernels.aim_one(
+                yaw * _D2R,
+                pitch * _D2R,
+                roll * _D2R,
+                target_azimuth * _D2R,
+                target_pitch * _D2R,
+                L3,
+                code,
+            )
+            return AimResult(az * _R2D, el * _R2D, sing)
+        az, el, sing = _kernels.aim_one(yaw, pitch, roll, target_azimuth, target_pitch, L3, code)
         return AimResult(az, el, sing)
 
     arrs = [
@@ -200,7 +237,9 @@ def aim(
     ]
     mshape = L3.shape[:-2]
     shape = np.broadcast_shapes(*(a.shape for a in arrs), mshape)
-    flat = [np.ascontiguousarray(np.broadcast_to(a, shape), dtype=np.float64).reshape(-1) for a in arrs]
+    flat = [
+        np.ascontiguousarray(np.broadcast_to(a, shape), dtype=np.float64).reshape(-1) for a in arrs
+    ]
     if degrees:
         flat = [np.deg2rad(a) for a in flat]
     if L3.ndim > 2:
@@ -237,7 +276,9 @@ class Aimer:
         self.sequence = sequence
         self.last_azimuth = 0.0
 
-    def step(self, yaw: float, pitch: float, roll: float, target_azimuth: float, target_pitch: float):
+    def step(
+        self, yaw: float, pitch: float, roll: float, target_azimuth: float, target_pitch: float
+    ):
         """Return ``(azimuth, pitch, singular)`` for one sample."""
         args = (float(yaw), float(pitch), float(roll), float(target_azimuth), float(target_pitch))
         if not all(math.isfinite(a) for a in args):

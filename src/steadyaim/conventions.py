@@ -73,9 +73,7 @@ TURNTABLE_AXES: Final[str] = BODY_AXES
 
 #: Passive permutation between ENU and NED coordinates (it is its own inverse):
 #: ``v_enu = C_ENU_FROM_NED @ v_ned``.
-C_ENU_FROM_NED: Final[np.ndarray] = np.array(
-    [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
-)
+C_ENU_FROM_NED: Final[np.ndarray] = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 #: Passive permutation between body FRD and body RFU: ``v_rfu = C_RFU_FROM_FRD @ v_frd``.
 C_RFU_FROM_FRD: Final[np.ndarray] = C_ENU_FROM_NED.copy()
 

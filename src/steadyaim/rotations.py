@@ -59,7 +59,9 @@ def Lz(alpha, *, degrees: bool = False) -> np.ndarray:
     a = _angle("alpha", alpha, degrees)
     c, s = np.cos(a), np.sin(a)
     o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )
 
 
 def Lx(beta, *, degrees: bool = False) -> np.ndarray:
@@ -71,7 +73,9 @@ def Lx(beta, *, degrees: bool = False) -> np.ndarray:
     b = _angle("beta", beta, degrees)
     c, s = np.cos(b), np.sin(b)
     o, z = np.ones_like(b), np.zeros_like(b)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, s], -1), np.stack([z, -s, c], -1)], -2)
+    return np.stack(
+        [np.stack([o, z, z], -1), np.stack([z, c, s], -1), np.stack([z, -s, c], -1)], -2
+    )
 
 
 def Ly(gamma, *, degrees: bool = False) -> np.ndarray:
@@ -83,10 +87,14 @@ def Ly(gamma, *, degrees: bool = False) -> np.ndarray:
     g = _angle("gamma", gamma, degrees)
     c, s = np.cos(g), np.sin(g)
     o, z = np.ones_like(g), np.zeros_like(g)
-    return np.stack([np.stack([c, z, -s], -1), np.stack([z, o, z], -1), np.stack([s, z, c], -1)], -2)
+    return np.stack(
+        [np.stack([c, z, -s], -1), np.stack([z, o, z], -1), np.stack([s, z, c], -1)], -2
+    )
 
 
-def attitude_matrix(yaw, pitch, roll, *, sequence: str = "zxy", degrees: bool = False) -> np.ndarray:
+def attitude_matrix(
+    yaw, pitch, roll, *, sequence: str = "zxy", degrees: bool = False
+) -> np.ndarray:
     """Attitude matrix ``C_body_from_geo`` (the paper's L1) from yaw, pitch and roll.
 
     Parameters
@@ -165,10 +173,14 @@ def mount_matrix(mount, *, sequence: str = "zxy", degrees: bool = False) -> np.n
         return check_rotation_matrix("mount", arr)
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise ValueError(f"mount must be (yaw, pitch, roll) or a 3x3 matrix; got shape {arr.shape}")
-    return attitude_matrix(arr[..., 0], arr[..., 1], arr[..., 2], sequence=sequence, degrees=degrees)
+    return attitude_matrix(
+        arr[..., 0], arr[..., 1], arr[..., 2], sequence=sequence, degrees=degrees
+    )
 
 
-def mounting_matrix(C_body_from_geo, C_turntable_from_geo, *, orthonormalize: bool = False) -> np.ndarray:
+def mounting_matrix(
+    C_body_from_geo, C_turntable_from_geo, *, orthonormalize: bool = False
+) -> np.ndarray:
     """Eq. 10: ``L3 = L2 @ L1^-1 = C_turntable_from_geo @ C_body_from_geo.T``.
 
     Parameters
@@ -185,7 +197,9 @@ def mounting_matrix(C_body_from_geo, C_turntable_from_geo, *, orthonormalize: bo
     C_turntable_from_body : ndarray, shape (..., 3, 3)
     """
     L1 = check_rotation_matrix("C_body_from_geo", C_body_from_geo, orthonormalize=orthonormalize)
-    L2 = check_rotation_matrix("C_turntable_from_geo", C_turntable_from_geo, orthonormalize=orthonormalize)
+    L2 = check_rotation_matrix(
+        "C_turntable_from_geo", C_turntable_from_geo, orthonormalize=orthonormalize
+    )
     return L2 @ np.swapaxes(L1, -1, -2)
 
 
@@ -240,7 +254,7 @@ def c_body_from_geo_from_q_ned_from_frd(q_ned_from_frd, *, order: str = "wxyz") 
 
 
 def c_body_from_geo_from_ned_euler(roll, pitch, yaw, *, degrees: bool = False) -> np.ndarray:
-    """``C_body_from_geo`` from aerospace ZYX Euler angles (NED/FRD), argument order as logs give it.
+    """``C_body_from_geo`` from aerospace ZYX Euler angles (NED/FRD), in log argument order.
 
     This equals ``attitude_matrix(yaw, pitch, roll, sequence="zxy")``.
     """
@@ -248,7 +262,7 @@ def c_body_from_geo_from_ned_euler(roll, pitch, yaw, *, degrees: bool = False) -
 
 
 def angle_between(u, v) -> np.ndarray:
-    """Angle in radians between vectors ``u`` and ``v`` of shape ``(..., 3)`` (robust near 0 and π)."""
+    """Angle in radians between ``u`` and ``v``, shape ``(..., 3)`` (robust near 0 and π)."""
     u = as_vectors("u", u)
     v = as_vectors("v", v)
     cross = np.linalg.norm(np.cross(u, v), axis=-1)

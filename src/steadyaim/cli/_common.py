@@ -46,7 +46,9 @@ def add_mount_args(parser, *, mount_angles: bool = True) -> None:
     g = parser.add_mutually_exclusive_group()
     if mount_angles:
         g.add_argument("--mount", metavar="Y,P,R", help="turntable relative to body, degrees")
-    g.add_argument("--mount-file", metavar="MOUNT.toml", help="mount written by `steadyaim calibrate`")
+    g.add_argument(
+        "--mount-file", metavar="MOUNT.toml", help="mount written by `steadyaim calibrate`"
+    )
 
 
 def resolve_mount_args(args, sequence: str | None = None):
@@ -60,7 +62,11 @@ def resolve_mount_args(args, sequence: str | None = None):
 
     if getattr(args, "mount_file", None):
         spec = load_mount_file(args.mount_file)
-        if sequence is None or spec.sequence == sequence or {spec.sequence, sequence} <= {"zxy", "ned-zyx"}:
+        if (
+            sequence is None
+            or spec.sequence == sequence
+            or {spec.sequence, sequence} <= {"zxy", "ned-zyx"}
+        ):
             return tuple(math.degrees(a) for a in spec.angles), spec.sequence
         from ..rotations import mount_matrix
 

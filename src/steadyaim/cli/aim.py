@@ -17,14 +17,26 @@ def register(sub) -> None:
         help="turntable azimuth/pitch that point at a target (eqs. 14-19)",
         description="Turntable azimuth and pitch (degrees) that point the gimbal at a target.",
     )
-    p.add_argument("--attitude", required=True, metavar="YAW,PITCH,ROLL", help="body attitude, degrees")
+    p.add_argument(
+        "--attitude", required=True, metavar="YAW,PITCH,ROLL", help="body attitude, degrees"
+    )
     tg = p.add_mutually_exclusive_group(required=True)
-    tg.add_argument("--target", metavar="AZ,EL", help="target azimuth (from North, clockwise) and pitch")
-    tg.add_argument("--target-geodetic", metavar="LAT,LON,ALT", help="target position (deg, deg, m)")
-    p.add_argument("--position", metavar="LAT,LON,ALT", help="platform position, with --target-geodetic")
-    p.add_argument("--lever-arm", metavar="X,Y,Z", help="camera offset in body axes (right, forward, up), m")
+    tg.add_argument(
+        "--target", metavar="AZ,EL", help="target azimuth (from North, clockwise) and pitch"
+    )
+    tg.add_argument(
+        "--target-geodetic", metavar="LAT,LON,ALT", help="target position (deg, deg, m)"
+    )
+    p.add_argument(
+        "--position", metavar="LAT,LON,ALT", help="platform position, with --target-geodetic"
+    )
+    p.add_argument(
+        "--lever-arm", metavar="X,Y,Z", help="camera offset in body axes (right, forward, up), m"
+    )
     add_mount_args(p)
-    p.add_argument("--sequence", choices=SEQUENCES, default="zxy", help="Euler sequence (default zxy)")
+    p.add_argument(
+        "--sequence", choices=SEQUENCES, default="zxy", help="Euler sequence (default zxy)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -44,7 +56,9 @@ def run(args) -> int:
 
             kw = dict(
                 lever_arm_body=np.array(floats(args.lever_arm, 3, "--lever-arm")),
-                C_body_from_geo=attitude_matrix(yaw, pitch, roll, sequence=args.sequence, degrees=True),
+                C_body_from_geo=attitude_matrix(
+                    yaw, pitch, roll, sequence=args.sequence, degrees=True
+                ),
             )
         td = target_direction_geodetic(lat, lon, alt, tlat, tlon, talt, degrees=True, **kw)
         taz, tel = float(td.azimuth), float(td.pitch)
@@ -69,5 +83,7 @@ def run(args) -> int:
             line += "  (line of sight along the turntable axis: azimuth undefined)"
         print(line)
         if "range_m" in out:
-            print(f"target: azimuth {taz:.4f} deg  pitch {tel:.4f} deg  range {out['range_m']:.1f} m")
+            print(
+                f"target: azimuth {taz:.4f} deg  pitch {tel:.4f} deg  range {out['range_m']:.1f} m"
+            )
     return 0 if math.isfinite(az) else 1

@@ -1,0 +1,234 @@
+"""Aiming chain (eqs. 15-19): quadrants, wrap, singular cases, mounts, geodetic targets."""
+
+import math
+
+import numpy as np
+import pymap3d
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+import steadyaim as sa
+from steadyaim.aiming import SINGULAR_AZIMUTH, target_direction_geodetic
+
+ang = st.floats(-math.pi, math.pi)
+el_s = st.floats(-1.5, 1.5)
+small = st.floats(-0.06, 0.06)
+
+
+def test_los_vector_eq15():
+    a, b = np.deg2rad([30.0, 20.0])
+    np.testing.assert_allclose(
+        sa.los_vector(a, b), [np.sin(a) * np.cos(b), np.cos(a) * np.cos(b), np.sin(b)], atol=1e-16
+    )
+    np.testing.assert_allclose(sa.los_vector(0.0, 0.0), [0, 1, 0])  # North
+    np.testing.assert_allclose(
+        sa.los_vector(90.0, 0.0, degrees=True), [1, 0, 0], atol=1e-16
+    )  # East
+
+
+@given(ang, el_s)
+def test_level_attitude_identity_mount_returns_target(az, el):
+    r_az, r_el = sa.aim(0.0, 0.0, 0.0, az, el)
+    assert r_el == pytest.approx(el, abs=1e-12)
+    assert math.remainder(r_az - az, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "x, y, expected_deg",
+    [(1, 1, 45.0), (1, -1, 135.0), (-1, -1, -135.0), (-1, 1, -45.0)],
+)
+def test_all_four_quadrants_of_eq19(x, y, expected_deg):
+    v = np.array([x, y, 0.5]) / np.linalg.norm([x, y, 0.5])
+    az, el, sing = sa.turntable_angles(v, degrees=True)
+    assert az == pytest.approx(expected_deg)
+    assert el == pytest.approx(np.degrees(np.arcsin(v[2])))
+    assert not sing
+    paper = np.degrees(np.arctan(x / y))  # eq. 19 as printed
+    assert (paper == pytest.approx(expected_deg)) == (y > 0)  # wrong in the two rear quadrants
+
+
+@given(ang, el_s, ang, st.floats(-1.3, 1.3), ang, st.sampled_from(["zxy", "paper"]))
+def test_aim_matches_scipy_rotation(yaw, pitch, roll, taz, tel, seq):
+    C = sa.attitude_matrix(yaw, pitch, roll, sequence=seq)
+    if seq == "zxy":  # independent construction with scipy's intrinsic ZXY
+        C = Rotation.from_euler("ZXY", [-yaw, pitch, roll]).as_matrix().T
+    v = C @ sa.los_vector(taz, tel)
+    az, el = sa.aim(yaw, pitch, roll, taz, tel, sequence=seq)
+    assert el == pytest.approx(np.arcsin(v[2]), abs=1e-9)
+    if np.hypot(v[0], v[1]) > 1e-6:
+        assert math.remainder(az - np.arctan2(v[0], v[1]), 2 * math.pi) == pytest.approx(
+            0, abs=1e-9
+        )
+
+
+@given(small, small, small, ang, st.floats(-1.2, 1.2), ang, st.floats(-1.2, 1.2))
+def test_known_mount_recovers(my, mp, mr, yaw, pitch, taz, tel):
+    """With L2 = L3 L1 known, aiming through the mount equals aiming in the turntable frame."""
+    L3 = sa.mount_matrix([my, mp, mr])
+    L1 = sa.attitude_matrix(yaw, pitch, 0.3)
+    L2 = L3 @ L1
+    expected = sa.turntable_angles(L2 @ sa.los_vector(taz, tel))
+    az, el = sa.aim(yaw, pitch, 0.3, taz, tel, mount=(my, mp, mr))
+    az_m, el_m = sa.aim(yaw, pitch, 0.3, taz, tel, mount=L3)
+    assert el == pytest.approx(float(expected.pitch), abs=1e-12)
+    assert math.remainder(az - float(expected.azimuth), 2 * math.pi) == pytest.approx(0, abs=1e-9)
+    assert (az, el) == pytest.approx((az_m, el_m), abs=1e-15)
+
+
+def test_mount_boresight_points_at_turntable_zero():
+    """Target along the misaligned turntable's +y axis -> turntable angles (0, 0)."""
+    mount = np.deg2rad([2.0, -1.0, 3.0])
+    L3 = sa.mount_matrix(mount)
+    boresight_geo = L3.T @ [0.0, 1.0, 0.0]  # level body: geo == body
+    taz = np.arctan2(boresight_geo[0], boresight_geo[1])
+    tel = np.arcsin(boresight_geo[2])
+    az, el = sa.aim(0.0, 0.0, 0.0, taz, tel, mount=tuple(mount))
+    assert az == pytest.approx(0.0, abs=1e-14)
+    assert el == pytest.approx(0.0, abs=1e-14)
+
+
+def test_batch_equals_loop_of_single_calls(rng):
+    n = 300
+    args = [
+        rng.uniform(-3.2, 3.2, n),
+        rng.uniform(-1.5, 1.5, n),
+        rng.uniform(-3.2, 3.2, n),
+        rng.uniform(-7, 7, n),
+        rng.uniform(-1.5, 1.5, n),
+    ]
+    mount = (0.01, -0.02, 0.03)
+    for seq in ("zxy", "paper"):
+        az, el = sa.aim(*args, mount=mount, sequence=seq)
+        for i in range(n):
+            a1, e1 = sa.aim(*(float(a[i]) for a in args), mount=mount, sequence=seq)
+            assert (a1, e1) == (az[i], el[i])  # same kernel, bit for bit
+    # also through the multi-threaded path and per-sample mounts
+    big = [np.resize(a, 50_000) for a in args]
+    az, el = sa.aim(*big, mount=mount)
+    np.testing.assert_array_equal(az[:n], sa.aim(*args, mount=mount)[0])
+    mounts = sa.mount_matrix(np.stack([rng.uniform(-0.05, 0.05, n)] * 3, -1))
+    az_m, el_m = sa.aim(*args, mount=mounts)
+    for i in range(0, n, 37):
+        a1, e1 = sa.aim(*(float(a[i]) for a in args), mount=mounts[i])
+        assert (a1, e1) == pytest.approx((az_m[i], el_m[i]), abs=0)
+
+
+def test_broadcasting_shapes():
+    yaw = np.linspace(-1, 1, 4)[:, None]
+    taz = np.linspace(-3, 3, 5)[None, :]
+    az, el = sa.aim(yaw, 0.1, 0.2, taz, 0.3)
+    assert az.shape == el.shape == (4, 5)
+    assert sa.aim(yaw, 0.1, 0.2, taz, 0.3).singular.shape == (4, 5)
+
+
+def test_azimuth_wrap_at_180():
+    for taz in (180.0, -180.0, 540.0):
+        az, el = sa.aim(0.0, 0.0, 0.0, taz, 10.0, degrees=True)
+        assert az == pytest.approx(180.0)  # (-180, 180]: never -180
+        assert el == pytest.approx(10.0)
+    # just either side of the seam
+    a1, _ = sa.aim(0.0, 0.0, 0.0, 179.999, 0.0, degrees=True)
+    a2, _ = sa.aim(0.0, 0.0, 0.0, -179.999, 0.0, degrees=True)
+    assert a1 == pytest.approx(179.999) and a2 == pytest.approx(-179.999)
+    # 0-360 input equals -180..180 input
+    az360 = sa.aim(0.0, 0.0, 0.0, np.array([10.0, 190.0, 350.0]), 0.0, degrees=True)[0]
+    np.testing.assert_allclose(az360, [10.0, -170.0, -10.0], atol=1e-12)
+    # heading across north
+    a3, _ = sa.aim(359.0, 0.0, 0.0, 1.0, 0.0, degrees=True)
+    assert a3 == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("tel", [90.0, -90.0])
+def test_zenith_and_nadir_never_nan(tel):
+    res = sa.aim(np.array([0.0, 30.0]), 0.0, 0.0, np.array([10.0, 50.0]), tel, degrees=True)
+    az, el = res
+    assert np.all(np.isfinite(az)) and np.all(np.isfinite(el))
+    np.testing.assert_allclose(el, tel)
+    assert res.singular.all()
+    np.testing.assert_array_equal(az, SINGULAR_AZIMUTH)
+    single = sa.aim(5.0, 0.0, 0.0, 10.0, tel, degrees=True)
+    assert single.singular and math.isfinite(single[0])
+
+
+def test_stepper_holds_azimuth_through_nadir():
+    aimer = sa.Aimer(degrees=True)
+    azs = []
+    for tel in (-80.0, -89.0, -90.0, -89.0):
+        az, el, sing = aimer.step(0.0, 0.0, 0.0, 45.0, tel)
+        azs.append(az)
+    assert azs[2] == pytest.approx(45.0)  # held, not 0 and not NaN
+    assert all(a == pytest.approx(45.0) for a in azs)
+
+
+def test_stepper_matches_batch(rng):
+    aimer = sa.Aimer(mount=(0.01, 0.02, -0.01), sequence="paper")
+    args = [rng.uniform(-1, 1, 50) for _ in range(5)]
+    az, el = sa.aim(*args, mount=(0.01, 0.02, -0.01), sequence="paper")
+    for i in range(50):
+        a, e, _ = aimer.step(*(a[i] for a in args))
+        assert (a, e) == (az[i], el[i])
+
+
+def test_pitch_90_body_attitude_no_nan():
+    """Airframe at pitch ±90° (gimbal lock of the attitude) still aims."""
+    for p in (90.0, -90.0):
+        az, el = sa.aim(np.array([0.0, 45.0]), p, 10.0, 30.0, 5.0, degrees=True)
+        assert np.all(np.isfinite(az)) and np.all(np.isfinite(el))
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="target_pitch"):
+        sa.aim(0.0, 0.0, 0.0, 0.0, float("inf"))
+    with pytest.raises(ValueError, match="yaw"):
+        sa.aim(np.array([0.0, np.nan]), 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="mount"):
+        sa.aim(0.0, 0.0, 0.0, 0.0, 0.0, mount=(0.0, np.nan, 0.0))
+    with pytest.raises(ValueError, match="mount"):
+        sa.aim(0.0, 0.0, 0.0, 0.0, 0.0, mount=np.eye(3) * 1.1)
+    with pytest.raises(ValueError, match="sequence"):
+        sa.aim(0.0, 0.0, 0.0, 0.0, 0.0, sequence="zyx")
+    with pytest.raises(ValueError):
+        sa.aim(np.zeros(3), 0.0, 0.0, np.zeros(4), 0.0)  # shapes do not broadcast
+    with pytest.raises(ValueError, match="v"):
+        sa.turntable_angles([1.0, 2.0])
+    # orthonormalize rescues a slightly-off matrix
+    az, _ = sa.aim(0.0, 0.0, 0.0, 0.2, 0.0, mount=np.eye(3) * 1.001, orthonormalize=True)
+    assert az == pytest.approx(0.2)
+
+
+def test_geodetic_target_matches_pymap3d():
+    lat, lon, alt = 47.39, 8.54, 500.0
+    tlat, tlon, talt = 47.40, 8.55, 420.0
+    td = target_direction_geodetic(lat, lon, alt, tlat, tlon, talt, degrees=True)
+    az, el, rng = pymap3d.geodetic2aer(tlat, tlon, talt, lat, lon, alt, deg=True)
+    assert float(td.azimuth) % 360 == pytest.approx(az, abs=1e-9)
+    assert float(td.pitch) == pytest.approx(el, abs=1e-9)
+    assert float(td.range) == pytest.approx(rng, rel=1e-9)
+
+
+def test_geodetic_lever_arm_shifts_origin():
+    # camera 1 m forward of the reference point on a North-facing level body; target 10 m North
+    lat, lon, alt = 10.0, 20.0, 100.0
+    e, n, u = 0.0, 10.0, 0.0
+    tlat, tlon, talt = pymap3d.enu2geodetic(e, n, u, lat, lon, alt, deg=True)
+    C = sa.attitude_matrix(0.0, 0.0, 0.0)
+    td = target_direction_geodetic(
+        lat,
+        lon,
+        alt,
+        tlat,
+        tlon,
+        talt,
+        degrees=True,
+        lever_arm_body=[0.0, 1.0, 0.0],
+        C_body_from_geo=C,
+    )
+    assert float(td.range) == pytest.approx(9.0, abs=1e-6)
+    with pytest.raises(ValueError, match="C_body_from_geo"):
+        target_direction_geodetic(
+            lat, lon, alt, tlat, tlon, talt, degrees=True, lever_arm_body=[0, 1, 0]
+        )
+    with pytest.raises(ValueError, match="lat"):
+        target_direction_geodetic(95.0, lon, alt, tlat, tlon, talt, degrees=True)
