@@ -1,0 +1,391 @@
+r"""Identification of a one-axis gimbal plant from a real bench recording.
+
+The recording (``tests/data/gimbal_bench``, mmorub/gimbal2022 @faf7948) is a
+GB2208 gimbal motor driven in field-angle mode: the command ``u`` is the
+mechanical angle, in degrees, at which the driver puts the stator field, so the
+rotor is pulled towards ``u`` by a magnetic "spring". A second-order model with a
+dead time describes it:
+
+.. math::
+    \ddot\varphi + 2\zeta\omega_n\dot\varphi + \omega_n^2\varphi
+    = K\,\omega_n^2\,\bigl(u(t - \tau) - u_0\bigr)
+
+where the measured angle is the integrated gyro, ``y = phi + b t``, with a
+gyro bias ``b`` (deg/s) fitted as a nuisance parameter (it is a property of
+that sensor, not of the plant, and is not part of the preset);
+with static gain ``K`` (deg/deg, < 1 because gravity and the cable load the
+spring), natural frequency ``omega_n`` (rad/s), damping ``zeta``, dead time
+``tau`` (s) and the command offset ``u0`` (deg; the driver's electrical zero is
+not at the gyro's zero). The input is held constant over each 5 ms sample
+(zero-order hold, as on the hardware) and the model is discretised exactly
+(matrix exponential); a fractional dead time interpolates the held input
+linearly between samples, so the residual is smooth in ``tau``.
+
+The fit is output-error least squares on the angle (simulate the whole run from
+the measured command and compare), :func:`scipy.optimize.least_squares`;
+parameter standard errors come from the Jacobian at the optimum,
+``cov = s^2 (J^T J)^{-1}`` with ``s^2`` the residual variance. Note the
+recording is closed loop, so the command is correlated with the output noise;
+with a 0.01° gyro-integrated angle the bias this causes is small compared with
+the standard errors, but the uncertainties are those of the output-error model,
+not a guarantee.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import least_squares
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "BenchRecording",
+    "BenchPlantModel",
+    "IdentificationResult",
+    "load_bench_recording",
+    "simulate_bench_plant",
+    "identify_bench_plant",
+    "bench_plant_preset",
+    "write_bench_preset",
+    "plot_identification",
+    "PARAM_NAMES",
+    "NUISANCE_NAMES",
+]
+
+#: Plant parameters, in the order of the Jacobian's first columns.
+PARAM_NAMES = ("gain", "omega_n", "zeta", "delay_s", "command_offset_deg")
+#: The nuisance parameter fitted with them (last Jacobian column).
+NUISANCE_NAMES = ("gyro_drift_dps",)
+
+
+@dataclass(frozen=True)
+class BenchRecording:
+    """A bench step-response recording.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time in seconds.
+    angle_deg, rate_dps, integrator, command_deg : ndarray, shape (N,)
+        Payload angle (deg, integrated gyro), rate (deg/s, gyro), the controller's
+        integrator state and the motor command (deg of field angle).
+    """
+
+    t: np.ndarray
+    angle_deg: np.ndarray
+    rate_dps: np.ndarray
+    integrator: np.ndarray
+    command_deg: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        """Median sample interval in seconds."""
+        return float(np.median(np.diff(self.t)))
+
+
+def load_bench_recording(path) -> BenchRecording:
+    """Read the text dump ``time_us, angle, rate, integrator, command`` (one sample a line).
+
+    Raises
+    ------
+    ValueError
+        If a line does not have five numeric fields or time does not increase.
+    """
+    path = Path(path)
+    rows = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line:
+            continue
+        parts = line.split(",")
+        if len(parts) != 5:
+            raise ValueError(
+                f"{path}:{lineno}: expected 5 comma-separated fields, got {len(parts)}")
+        try:
+            rows.append([float(p) for p in parts])
+        except ValueError:
+            raise ValueError(f"{path}:{lineno}: non-numeric field in {line!r}") from None
+    if len(rows) < 10:
+        raise ValueError(f"{path}: too few samples ({len(rows)})")
+    d = np.asarray(rows)
+    t = d[:, 0] * 1e-6
+    if np.any(np.diff(t) <= 0):
+        raise ValueError(f"{path}: time does not increase")
+    return BenchRecording(t - t[0], d[:, 1], d[:, 2], d[:, 3], d[:, 4])
+
+
+@dataclass(frozen=True)
+class BenchPlantModel:
+    """Second-order-plus-dead-time model of the bench gimbal axis (see module docstring).
+
+    Attributes
+    ----------
+    gain : float
+        Static gain K, degrees of angle per degree of command.
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    delay_s : float
+        Dead time, s.
+    command_offset_deg : float
+        Command at which the angle is zero, deg.
+    dt : float
+        Sample interval the model was identified at, s (the input is held over it).
+    """
+
+    gain: float
+    omega_n: float
+    zeta: float
+    delay_s: float
+    command_offset_deg: float
+    dt: float = 0.005
+
+    def __post_init__(self):
+        for name in ("gain", "omega_n", "dt"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0; got {v}")
+        if not (math.isfinite(self.zeta) and self.zeta >= 0):
+            raise ValueError(f"zeta must be finite and >= 0; got {self.zeta}")
+        if not (math.isfinite(self.delay_s) and self.delay_s >= 0):
+            raise ValueError(f"delay_s must be finite and >= 0; got {self.delay_s}")
+        if not math.isfinite(self.command_offset_deg):
+            raise ValueError("command_offset_deg must be finite")
+
+    def discrete(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ZOH discretisation ``x[k+1] = Ad x[k] + Bd (u - u0)``, x = (angle, rate)."""
+        return _discretise(self.gain, self.omega_n, self.zeta, self.dt)
+
+
+def _discretise(gain, wn, zeta, dt):
+    A = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2 * zeta * wn, gain * wn * wn], [0.0, 0.0, 0.0]])
+    E = expm(A * dt)
+    return E[:2, :2], E[:2, 2]
+
+
+def _delayed_input(u: np.ndarray, delay_samples: float, u_before: float) -> np.ndarray:
+    """``u`` held per sample, delayed by a fractional number of samples (linear interpolation)."""
+    d = int(math.floor(delay_samples))
+    f = delay_samples - d
+    pad = np.concatenate([np.full(d + 1, u_before), u])
+    n = u.shape[0]
+    a = pad[1 : n + 1]  # u[k - d]
+    b = pad[0:n]  # u[k - d - 1]
+    return (1.0 - f) * a + f * b
+
+
+def _simulate(gain, wn, zeta, delay_s, u0, dt, u, x0):
+    Ad, Bd = _discretise(gain, wn, zeta, dt)
+    ud = _delayed_input(u - u0, delay_s / dt, x0[0] / gain)
+    n = u.shape[0]
+    out = np.empty(n)
+    x = np.array(x0, dtype=float)
+    for k in range(n):
+        out[k] = x[0]
+        x = Ad @ x + Bd * ud[k]
+    return out
+
+
+def simulate_bench_plant(model: BenchPlantModel, command_deg, *, angle0_deg=0.0, rate0_dps=0.0):
+    """Simulate the angle (deg) from a command sequence sampled at ``model.dt``.
+
+    Before the first sample the command is taken as the one that holds
+    ``angle0_deg`` (the plant at rest).
+
+    Parameters
+    ----------
+    model : BenchPlantModel
+    command_deg : array_like, shape (N,)
+    angle0_deg, rate0_dps : float
+        Initial angle (deg) and rate (deg/s).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Angle in degrees at each sample instant.
+    """
+    u = np.asarray(command_deg, dtype=float)
+    if u.ndim != 1 or not np.all(np.isfinite(u)):
+        raise ValueError("command_deg must be a finite 1-D array")
+    m = model
+    return _simulate(m.gain, m.omega_n, m.zeta, m.delay_s, m.command_offset_deg, m.dt, u,
+                     (float(angle0_deg), float(rate0_dps)))
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Outcome of :func:`identify_bench_plant`.
+
+    Attributes
+    ----------
+    model : BenchPlantModel
+    stderr : dict
+        One standard error per name in :data:`PARAM_NAMES` and
+        :data:`NUISANCE_NAMES` (same units).
+    gyro_drift_dps : float
+        Fitted drift of the recorded (gyro-integrated) angle, deg/s.
+    rms_error_deg, max_error_deg : float
+        Of measured minus simulated angle over the whole run.
+    simulated_deg : ndarray, shape (N,)
+    correlation : ndarray, shape (6, 6)
+        Parameter correlation matrix.
+    n_samples : int
+    """
+
+    model: BenchPlantModel
+    stderr: dict
+    gyro_drift_dps: float
+    rms_error_deg: float
+    max_error_deg: float
+    simulated_deg: np.ndarray
+    correlation: np.ndarray
+    n_samples: int
+
+    def summary(self) -> dict:
+        """JSON-ready summary: parameters with standard errors and the fit error."""
+        p = asdict(self.model)
+        return {
+            "parameters": {k: p[k] for k in PARAM_NAMES},
+            "gyro_drift_dps": self.gyro_drift_dps,
+            "stderr": dict(self.stderr),
+            "dt": self.model.dt,
+            "rms_error_deg": self.rms_error_deg,
+            "max_error_deg": self.max_error_deg,
+            "n_samples": self.n_samples,
+        }
+
+
+def identify_bench_plant(rec: BenchRecording, *, x0=None) -> IdentificationResult:
+    """Fit :class:`BenchPlantModel` to a recording by output-error least squares.
+
+    Parameters
+    ----------
+    rec : BenchRecording
+    x0 : sequence of 6 floats, optional
+        Starting guess in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES`; by
+        default a guess from the steady states of the recording.
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    dt = rec.dt
+    jitter = np.max(np.abs(np.diff(rec.t) - dt))
+    if jitter > 0.05 * dt:
+        raise ValueError(f"rec.t is not evenly sampled (jitter {jitter:.2e} s)")
+    y = rec.angle_deg
+    u = rec.command_deg
+    xinit = (float(y[0]), float(rec.rate_dps[0]))
+    if x0 is None:
+        # static map from the quiet samples: angle = K (u - u0)
+        quiet = np.abs(rec.rate_dps) < 2.0
+        K, c = np.polyfit(u[quiet], y[quiet], 1)
+        x0 = (K, 60.0, 0.5, dt, -c / K, 0.0)
+    lo = np.array([1e-3, 1.0, 0.0, 0.0, -np.inf, -np.inf])
+    hi = np.array([10.0, 2000.0, 5.0, 10 * dt, np.inf, np.inf])
+    tt = rec.t - rec.t[0]
+
+    def resid(p):
+        return _simulate(p[0], p[1], p[2], p[3], p[4], dt, u, xinit) + p[5] * tt - y
+
+    sol = least_squares(resid, np.asarray(x0, float), bounds=(lo, hi), x_scale="jac",
+                        diff_step=1e-6, method="trf")
+    r = sol.fun
+    n, k = r.size, sol.x.size
+    s2 = float(r @ r) / (n - k)
+    J = sol.jac
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    se = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(se, se)
+    model = BenchPlantModel(*map(float, sol.x[:5]), dt=dt)
+    sim = resid(sol.x) + y
+    return IdentificationResult(
+        model=model,
+        stderr={name: float(s) for name, s in zip(PARAM_NAMES + NUISANCE_NAMES, se)},
+        gyro_drift_dps=float(sol.x[5]),
+        rms_error_deg=float(np.sqrt(np.mean(r * r))),
+        max_error_deg=float(np.max(np.abs(r))),
+        simulated_deg=sim,
+        correlation=corr,
+        n_samples=n,
+    )
+
+
+def bench_plant_preset() -> tuple[BenchPlantModel, dict]:
+    """The identified bench model shipped in ``steadyaim/data/bench_plant.toml``.
+
+    Returns
+    -------
+    (BenchPlantModel, dict)
+        The model and the file's ``[fit]`` table (RMS error, standard errors, source).
+    """
+    text = resources.files("steadyaim").joinpath("data/bench_plant.toml").read_text()
+    doc = tomllib.loads(text)
+    p = doc["model"]
+    return BenchPlantModel(**{k: float(p[k]) for k in (*PARAM_NAMES, "dt")}), doc.get("fit", {})
+
+
+def write_bench_preset(result: IdentificationResult, path, *, source: str) -> None:
+    """Write an identification result in the preset's TOML format."""
+    import tomli_w
+
+    s = result.summary()
+    doc = {
+        "model": {**s["parameters"], "dt": s["dt"]},
+        "fit": {
+            "source": source,
+            "method": "output-error least squares (scipy.optimize.least_squares), "
+                      "stderr from the Jacobian",
+            "gyro_drift_dps": s["gyro_drift_dps"],
+            "rms_error_deg": s["rms_error_deg"],
+            "max_error_deg": s["max_error_deg"],
+            "n_samples": s["n_samples"],
+            "stderr": s["stderr"],
+        },
+    }
+    header = (
+        "# One-axis bench gimbal plant identified by steadyaim.servo.identify\n"
+        "# angle'' + 2 zeta omega_n angle' + omega_n^2 angle = gain omega_n^2 (u(t - delay) - u0)\n"
+        "# units: gain deg/deg, omega_n rad/s, delay_s s, command_offset_deg deg, dt s\n"
+    )
+    Path(path).write_text(header + tomli_w.dumps(doc))
+
+
+def plot_identification(rec: BenchRecording, result: IdentificationResult, path) -> None:
+    """PNG: measured vs simulated angle, the residual, and the command."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 1.3, 1.3]})
+    ax[0].plot(rec.t, rec.angle_deg, ".", ms=2.5, label="measured (gyro-integrated)")
+    ax[0].plot(rec.t, result.simulated_deg, "-", lw=1.0,
+               label="identified model, simulated from the measured command")
+    ax[0].set_ylabel("angle [deg]")
+    m = result.model
+    ax[0].set_title(
+        f"bench gimbal: K={m.gain:.3f}, ωn={m.omega_n:.1f} rad/s, ζ={m.zeta:.3f}, "
+        f"τ={m.delay_s * 1e3:.2f} ms; RMS error {result.rms_error_deg:.3f}°", fontsize=9)
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(rec.t, rec.angle_deg - result.simulated_deg, lw=0.8)
+    ax[1].set_ylabel("error [deg]")
+    ax[2].plot(rec.t, rec.command_deg, lw=0.8)
+    ax[2].set_ylabel("command u [deg]")
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
