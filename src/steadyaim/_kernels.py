@@ -56,8 +56,8 @@ def body_los(yaw, pitch, roll, az0, el0, code):
 @njit(cache=True, inline="always")
 def angles_of(x, y, z):
     """Eq. 19 with the quadrant fixed: ``atan2(x, y)``, ``asin(z)``; azimuth in (-π, π]."""
-    h = math.hypot(x, y)
-    el = math.atan2(z, h)  # = asin(z) for a unit vector, and exact near ±90°
+    h = math.sqrt(x * x + y * y)  # |I2| = 1: no overflow, and cheaper than hypot
+    el = math.atan2(z, h)  # = asin(z) for a unit vector, and accurate near ±90°
     if h < SINGULAR_EPS:
         return 0.0, el, True
     az = math.atan2(x, y)
@@ -78,34 +78,26 @@ def aim_one(yaw, pitch, roll, az0, el0, L3, code):
 
 @njit(cache=True)
 def aim_batch_serial(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    """Loop :func:`aim_one` over 1-D inputs; ``L3`` is (N, 3, 3), possibly a stride-0 view."""
+    bad = 0
     for i in range(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(
-            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code
-        )
+        y, p, r, a, e = yaw[i], pitch[i], roll[i], az0[i], el0[i]
+        out_az[i], out_el[i], out_sing[i] = aim_one(y, p, r, a, e, L3[i], code)
+        if not math.isfinite(y + p + r + a + e):
+            bad += 1
+    return bad
 
 
 @njit(cache=True, parallel=True)
 def aim_batch_parallel(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
+    """:func:`aim_batch_serial` on all cores."""
+    bad = 0
     for i in prange(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(
-            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3[i], code
-        )
-
-
-@njit(cache=True)
-def aim_batch_serial_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
-    for i in range(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(
-            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code
-        )
-
-
-@njit(cache=True, parallel=True)
-def aim_batch_parallel_1mount(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
-    for i in prange(yaw.shape[0]):
-        out_az[i], out_el[i], out_sing[i] = aim_one(
-            yaw[i], pitch[i], roll[i], az0[i], el0[i], L3, code
-        )
+        y, p, r, a, e = yaw[i], pitch[i], roll[i], az0[i], el0[i]
+        out_az[i], out_el[i], out_sing[i] = aim_one(y, p, r, a, e, L3[i], code)
+        if not math.isfinite(y + p + r + a + e):
+            bad += 1
+    return bad
 
 
 #: Batches at least this long run on all cores.
@@ -113,15 +105,18 @@ PARALLEL_MIN = 20_000
 
 
 def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
-    """Run the batch kernel on 1-D float64 arrays; ``L3`` is (3, 3) or (N, 3, 3)."""
+    """Run the batch kernel on 1-D float64 arrays; ``L3`` is (3, 3) or (N, 3, 3).
+
+    Returns ``(azimuth, pitch, singular, n_bad)``; ``n_bad`` counts samples with a
+    non-finite input (their outputs are meaningless), so callers need not scan
+    the inputs a second time.
+    """
     n = yaw.shape[0]
     out_az = np.empty(n)
     out_el = np.empty(n)
     out_sing = np.empty(n, dtype=np.bool_)
-    par = n >= PARALLEL_MIN
-    if L3.ndim == 2:
-        fn = aim_batch_parallel_1mount if par else aim_batch_serial_1mount
-    else:
-        fn = aim_batch_parallel if par else aim_batch_serial
-    fn(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing)
-    return out_az, out_el, out_sing
+    if L3.ndim == 2:  # one mount for every sample: a stride-0 view, no copy
+        L3 = np.broadcast_to(L3, (n, 3, 3))
+    fn = aim_batch_parallel if n >= PARALLEL_MIN else aim_batch_serial
+    n_bad = fn(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing)
+    return out_az, out_el, out_sing, n_bad

@@ -149,6 +149,13 @@ _R2D = 180.0 / math.pi
 _ARG_NAMES = ("yaw", "pitch", "roll", "target_azimuth", "target_pitch")
 
 
+def _flat(a: np.ndarray, shape: tuple) -> np.ndarray:
+    """``a`` broadcast to ``shape`` as a contiguous 1-D array (no copy when already so)."""
+    if a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    return np.ascontiguousarray(a).reshape(-1)
+
+
 def _check_finite_scalars(args) -> None:
     for name, a in zip(_ARG_NAMES, args):
         if not math.isfinite(a):
@@ -231,20 +238,23 @@ def aim(
         az, el, sing = _kernels.aim_one(yaw, pitch, roll, target_azimuth, target_pitch, L3, code)
         return AimResult(az, el, sing)
 
-    arrs = [
-        as_float_array(n, a)
-        for n, a in zip(("yaw", "pitch", "roll", "target_azimuth", "target_pitch"), args)
-    ]
+    arrs = [as_float_array(n, a, finite=False) for n, a in zip(_ARG_NAMES, args)]
     mshape = L3.shape[:-2]
-    shape = np.broadcast_shapes(*(a.shape for a in arrs), mshape)
-    flat = [
-        np.ascontiguousarray(np.broadcast_to(a, shape), dtype=np.float64).reshape(-1) for a in arrs
-    ]
+    try:
+        shape = np.broadcast_shapes(*(a.shape for a in arrs), mshape)
+    except ValueError:
+        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(_ARG_NAMES, arrs))
+        raise ValueError(f"shapes do not broadcast: {shapes}, mount {mshape}") from None
+    flat = [_flat(a, shape) for a in arrs]
     if degrees:
         flat = [np.deg2rad(a) for a in flat]
     if L3.ndim > 2:
         L3 = np.ascontiguousarray(np.broadcast_to(L3, shape + (3, 3))).reshape(-1, 3, 3)
-    az, el, sing = _kernels.aim_batch(*flat, L3, code)
+    az, el, sing, n_bad = _kernels.aim_batch(*flat, L3, code)
+    if n_bad:  # the kernel counted non-finite inputs; name the first offending argument
+        for name, a in zip(_ARG_NAMES, arrs):
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite (no NaN or inf)")
     if degrees:
         az, el = np.rad2deg(az), np.rad2deg(el)
     return AimResult(az.reshape(shape), el.reshape(shape), sing.reshape(shape))
