@@ -1,0 +1,462 @@
+"""Compiled kernels (numba) for the linear Kalman filter, eqs. 24-30.
+
+The filter state is held *block-packed*: the model is split into ``nb``
+independent blocks of ``b`` states and ``c`` measurement components (exactly,
+when Φ, ΓQΓᵀ, H, R and P have no coupling between blocks; a model with no such
+structure is one block with ``b = n``, ``c = k``). Arrays:
+
+=========  =================  ================================================
+``Phi``    (nb, b, b)         state transition Φ per block (eq. 24)
+``Qd``     (nb, b, b)         process noise ΓQΓᵀ per block (eq. 27)
+``H``      (nb, c, b)         measurement matrix (eq. 25)
+``R``      (nb, c, c)         measurement noise covariance
+``wrap``   (nb, c) bool       innovation wrapped into (-π, π] (angle states)
+``sidx``   (nb, b) int64      full-state index of each block state
+``midx``   (nb, c) int64      full-measurement index of each block component
+``x``      (nb, b)            state estimate, updated in place
+``P``      (nb, b, b)         covariance, updated in place
+=========  =================  ================================================
+
+Every entry point (``run_blocks`` for a batch, the same kernel with N = 1 for
+``step``, ``predict_blocks`` and ``update_blocks``) goes through the same two
+inline helpers, :func:`_predict` and :func:`_update`, so batch and step-by-step
+results are identical bit for bit. ``run_scalar`` is the special case b = c = 1
+without gating or adaptation (the paper's Φ = H = I model decouples into scalar
+filters), written with the same operation order.
+
+Adaptation codes: 0 none, 1 scale Q, 2 scale R (see ``steadyaim.kalman``).
+Kernels return 0 on success, or -1 when an innovation covariance is not
+positive definite (the caller raises).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, inline="always")
+def wrap_pi(a):
+    """``a`` wrapped into (-π, π]."""
+    w = a - TWO_PI * math.floor((a + math.pi) / TWO_PI)  # [-π, π)
+    if w == -math.pi:
+        w = math.pi
+    return w
+
+
+@njit(cache=True, inline="always")
+def _predict(Phi, Qd, x, P, tb, tbb):
+    """Eqs. 26-27 for every block: x ← Φx, P ← ΦPΦᵀ + ΓQΓᵀ."""
+    nb, b = x.shape
+    for q in range(nb):
+        for i in range(b):
+            s = 0.0
+            for j in range(b):
+                s += Phi[q, i, j] * x[q, j]
+            tb[i] = s
+        for i in range(b):
+            x[q, i] = tb[i]
+        # tbb = Φ P
+        for i in range(b):
+            for j in range(b):
+                s = 0.0
+                for m in range(b):
+                    s += Phi[q, i, m] * P[q, m, j]
+                tbb[i, j] = s
+        # P = tbb Φᵀ + Qd, symmetric by construction (upper computed, mirrored)
+        for i in range(b):
+            for j in range(i, b):
+                s = 0.0
+                for m in range(b):
+                    s += tbb[i, m] * Phi[q, j, m]
+                v = s + Qd[q, i, j]
+                P[q, i, j] = v
+                P[q, j, i] = v
+
+
+@njit(cache=True, inline="always")
+def _chol(S, L, m):
+    """Lower Cholesky factor of the leading m×m of S into L; False if not SPD."""
+    for i in range(m):
+        for j in range(i + 1):
+            s = S[i, j]
+            for t in range(j):
+                s -= L[i, t] * L[j, t]
+            if i == j:
+                if not (s > 0.0):
+                    return False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    return True
+
+
+@njit(cache=True, inline="always")
+def _chol_solve(L, m, v):
+    """v ← S⁻¹ v in place, S = L Lᵀ (leading m×m)."""
+    for i in range(m):
+        s = v[i]
+        for t in range(i):
+            s -= L[i, t] * v[t]
+        v[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = v[i]
+        for t in range(i + 1, m):
+            s -= L[t, i] * v[t]
+        v[i] = s / L[i, i]
+
+
+@njit(cache=True, inline="always")
+def _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max,
+            window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2):
+    """Eqs. 28-30 (Joseph form) for all blocks, with dropouts, gating and adaptation.
+
+    Returns ``(status, nis, scale)``: status 0 ok / -1 not SPD; ``nis`` the
+    normalised innovation squared over the available components (NaN if none);
+    ``scale`` the adaptive factor applied (1.0 without adaptation).
+    """
+    nb, c = midx.shape
+    b = x.shape[1]
+    for i in range(z.shape[0]):
+        rej[i] = False
+    mtot = 0
+    for q in range(nb):
+        m = 0
+        for a in range(c):
+            if math.isfinite(z[midx[q, a]]):
+                av[q, m] = a
+                m += 1
+        av[q, c] = m  # count in the last slot
+        mtot += m
+    if mtot == 0:
+        return 0, math.nan, 1.0
+
+    # innovations y = z - Hx (eq. 29), HP = H P, S0 = H P Hᵀ + R (eq. 28)
+    for q in range(nb):
+        m = av[q, c]
+        for a in range(m):
+            ia = av[q, a]
+            s = 0.0
+            for j in range(b):
+                s += H[q, ia, j] * x[q, j]
+            d = z[midx[q, ia]] - s
+            if wrap[q, ia]:
+                d = wrap_pi(d)
+            y[q, a] = d
+            for j in range(b):
+                s = 0.0
+                for t in range(b):
+                    s += H[q, ia, t] * P[q, t, j]
+                HP[q, a, j] = s
+        for a in range(m):
+            ia = av[q, a]
+            for a2 in range(a + 1):
+                ib = av[q, a2]
+                s = 0.0
+                for j in range(b):
+                    s += HP[q, a, j] * H[q, ib, j]
+                v = s + R[q, ia, ib]
+                S[q, a, a2] = v
+                S[q, a2, a] = v
+
+    scale = 1.0
+    if adapt != 0:
+        # nominal NIS (with S0) into the window; trigger on the window chi-square test
+        nis0 = 0.0
+        trS = 0.0
+        trX = 0.0
+        for q in range(nb):
+            m = av[q, c]
+            if m == 0:
+                continue
+            if not _chol(S[q], L[q], m):
+                return -1, math.nan, 1.0
+            for a in range(m):
+                w[q, a] = y[q, a]
+            _chol_solve(L[q], m, w[q])
+            for a in range(m):
+                nis0 += y[q, a] * w[q, a]
+                ia = av[q, a]
+                trS += S[q, a, a]
+                if adapt == 1:  # tr(H ΓQΓᵀ Hᵀ)
+                    s = 0.0
+                    for j in range(b):
+                        for t in range(b):
+                            s += H[q, ia, j] * Qd[q, j, t] * H[q, ia, t]
+                    trX += s
+                else:
+                    trX += R[q, ia, ia]
+        M = window.shape[0]
+        for r in range(M - 1):
+            window[r, 0] = window[r + 1, 0]
+            window[r, 1] = window[r + 1, 1]
+        window[M - 1, 0] = nis0
+        window[M - 1, 1] = mtot
+        e = 0.0
+        D = 0
+        for r in range(M):
+            if window[r, 1] > 0:
+                e += window[r, 0]
+                D += int(window[r, 1])
+        e /= D
+        if e > adapt_thr[D] and trX > 0.0:
+            # covariance matching: inflate Q (or R) so that tr S grows by the factor e
+            scale = 1.0 + (e - 1.0) * trS / trX
+            if scale > adapt_max:
+                scale = adapt_max
+            ex = scale - 1.0
+            for q in range(nb):
+                m = av[q, c]
+                if adapt == 1:
+                    for i in range(b):
+                        for j in range(b):
+                            P[q, i, j] += ex * Qd[q, i, j]
+                    for a in range(m):
+                        ia = av[q, a]
+                        for j in range(b):
+                            s = 0.0
+                            for t in range(b):
+                                s += H[q, ia, t] * P[q, t, j]
+                            HP[q, a, j] = s
+                for a in range(m):
+                    ia = av[q, a]
+                    for a2 in range(m):
+                        ib = av[q, a2]
+                        if adapt == 1:
+                            s = 0.0
+                            for j in range(b):
+                                for t in range(b):
+                                    s += H[q, ia, j] * Qd[q, j, t] * H[q, ib, t]
+                            S[q, a, a2] += ex * s
+                        else:
+                            S[q, a, a2] += ex * R[q, ia, ib]
+
+    # factor S, w = S⁻¹ y, NIS = yᵀ S⁻¹ y
+    nis = 0.0
+    for q in range(nb):
+        m = av[q, c]
+        if m == 0:
+            continue
+        if not _chol(S[q], L[q], m):
+            return -1, math.nan, scale
+        for a in range(m):
+            w[q, a] = y[q, a]
+        _chol_solve(L[q], m, w[q])
+        for a in range(m):
+            nis += y[q, a] * w[q, a]
+
+    if nis > gate_thr[mtot]:
+        for q in range(nb):
+            for a in range(av[q, c]):
+                rej[midx[q, av[q, a]]] = True
+        return 0, nis, scale
+
+    rs = scale if adapt == 2 else 1.0
+    for q in range(nb):
+        m = av[q, c]
+        if m == 0:
+            continue
+        # Kᵀ = S⁻¹ H P  (eq. 28), column by column
+        for j in range(b):
+            for a in range(m):
+                tb[a] = HP[q, a, j]
+            _chol_solve(L[q], m, tb)
+            for a in range(m):
+                K[q, j, a] = tb[a]
+        # x ← x + K y = x + (HP)ᵀ S⁻¹ y  (eq. 29)
+        for j in range(b):
+            s = 0.0
+            for a in range(m):
+                s += HP[q, a, j] * w[q, a]
+            x[q, j] += s
+        # Joseph form: P ← (I-KH) P (I-KH)ᵀ + K R Kᵀ  (eq. 30, stabilised)
+        for i in range(b):
+            for j in range(b):
+                s = 1.0 if i == j else 0.0
+                for a in range(m):
+                    s -= K[q, i, a] * H[q, av[q, a], j]
+                tbb[i, j] = s
+        for i in range(b):
+            for j in range(b):
+                s = 0.0
+                for t in range(b):
+                    s += tbb[i, t] * P[q, t, j]
+                tbb2[i, j] = s
+        for i in range(b):
+            for j in range(i, b):
+                s = 0.0
+                for t in range(b):
+                    s += tbb2[i, t] * tbb[j, t]
+                s2 = 0.0
+                for a in range(m):
+                    ia = av[q, a]
+                    s3 = 0.0
+                    for a2 in range(m):
+                        s3 += R[q, ia, av[q, a2]] * K[q, j, a2]
+                    s2 += K[q, i, a] * (rs * s3)
+                v = s + s2
+                P[q, i, j] = v
+                P[q, j, i] = v
+    return 0, nis, scale
+
+
+@njit(cache=True)
+def _scratch(nb, b, c, k):
+    av = np.zeros((nb, c + 1), dtype=np.int64)
+    y = np.zeros((nb, c))
+    HP = np.zeros((nb, c, b))
+    S = np.zeros((nb, c, c))
+    L = np.zeros((nb, c, c))
+    K = np.zeros((nb, b, c))
+    w = np.zeros((nb, c))
+    t = max(b, c)
+    tb = np.zeros(t)
+    tbb = np.zeros((b, b))
+    tbb2 = np.zeros((b, b))
+    tbp = np.zeros((b, b))
+    rej = np.zeros(k, dtype=np.bool_)
+    return av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, rej
+
+
+@njit(cache=True)
+def run_blocks(Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt, adapt_thr, adapt_max,
+               x, P, window, Z, X_out, P_out, rej_out, nis_out, scale_out):
+    """Predict + update over every row of ``Z`` (N, k); histories into the outputs.
+
+    ``X_out`` (N, n) full state, ``P_out`` (N, nb, b, b) packed covariance,
+    ``rej_out`` (N, k), ``nis_out`` (N,), ``scale_out`` (N,). ``x``, ``P`` and
+    ``window`` are advanced in place. Returns (status, rows done).
+    """
+    nb, b = x.shape
+    c = midx.shape[1]
+    k = Z.shape[1]
+    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, rej = _scratch(nb, b, c, k)
+    for t in range(Z.shape[0]):
+        _predict(Phi, Qd, x, P, tb, tbb)
+        st, nis, sc = _update(H, R, Qd, wrap, midx, x, P, Z[t], gate_thr, adapt, adapt_thr,
+                              adapt_max, window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+        if st != 0:
+            return st, t
+        for q in range(nb):
+            for i in range(b):
+                X_out[t, sidx[q, i]] = x[q, i]
+                for j in range(b):
+                    P_out[t, q, i, j] = P[q, i, j]
+        for i in range(k):
+            rej_out[t, i] = rej[i]
+        nis_out[t] = nis
+        scale_out[t] = sc
+    return 0, Z.shape[0]
+
+
+@njit(cache=True)
+def step_blocks(Phi, Qd, H, R, wrap, midx, gate_thr, adapt, adapt_thr, adapt_max,
+                x, P, window, z, rej):
+    """One predict + update in place (no history); returns (status, nis, scale)."""
+    nb, b = x.shape
+    c = midx.shape[1]
+    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, _r = _scratch(nb, b, c, z.shape[0])
+    _predict(Phi, Qd, x, P, tb, tbb)
+    return _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max,
+                   window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+
+
+@njit(cache=True)
+def predict_blocks(Phi, Qd, x, P):
+    """Eqs. 26-27 in place."""
+    nb, b = x.shape
+    tb = np.zeros(b)
+    tbb = np.zeros((b, b))
+    _predict(Phi, Qd, x, P, tb, tbb)
+
+
+@njit(cache=True)
+def update_blocks(H, R, Qd, wrap, midx, gate_thr, adapt, adapt_thr, adapt_max,
+                  x, P, window, z, rej):
+    """Eqs. 28-30 in place; returns (status, nis, scale)."""
+    nb, b = x.shape
+    c = midx.shape[1]
+    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, _r = _scratch(nb, b, c, z.shape[0])
+    return _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max,
+                   window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+
+
+# --------------------------------------------------------------------------------------
+# b = c = 1 without gating or adaptation: independent scalar filters (exact special case)
+
+
+@njit(cache=True, inline="always")
+def _scalar_step(phi, qd, h, r, wrap, midx, x, p, z):
+    nis = 0.0
+    m = 0
+    for q in range(x.shape[0]):
+        xq = phi[q] * x[q]
+        pq = phi[q] * p[q] * phi[q] + qd[q]  # same operation order as _predict
+        zq = z[midx[q]]
+        if math.isfinite(zq):
+            d = zq - h[q] * xq
+            if wrap[q]:
+                d = wrap_pi(d)
+            hp = h[q] * pq
+            s = hp * h[q] + r[q]
+            kq = hp / s
+            xq += hp * (d / s)
+            a = 1.0 - kq * h[q]
+            pq = (a * pq) * a + kq * (r[q] * kq)
+            nis += d * (d / s)
+            m += 1
+        x[q] = xq
+        p[q] = pq
+    return nis if m > 0 else math.nan
+
+
+@njit(cache=True)
+def run_scalar(phi, qd, h, r, wrap, sidx, midx, x, p, Z, X_out, p_out, nis_out):
+    """Batch of independent scalar filters; ``p_out`` (N, nb) variances."""
+    for t in range(Z.shape[0]):
+        nis_out[t] = _scalar_step(phi, qd, h, r, wrap, midx, x, p, Z[t])
+        for q in range(x.shape[0]):
+            X_out[t, sidx[q]] = x[q]
+            p_out[t, q] = p[q]
+    return 0, Z.shape[0]
+
+
+@njit(cache=True)
+def step_scalar(phi, qd, h, r, wrap, midx, x, p, z):
+    """One step of the scalar filters in place; returns the NIS."""
+    return _scalar_step(phi, qd, h, r, wrap, midx, x, p, z)
+
+
+# --------------------------------------------------------------------------------------
+# Rauch-Tung-Striebel smoother (full matrices)
+
+
+@njit(cache=True)
+def rts_backward(Phi, Qd, X, P, qscale, Xs, Ps):
+    """RTS backward pass over filtered ``X`` (N, n), ``P`` (N, n, n).
+
+    Prior k+1: ``Φ P_k Φᵀ + s_{k+1} ΓQΓᵀ`` with ``s = qscale``. Results into
+    ``Xs``, ``Ps``. Returns 0, or -1 when a prior covariance is singular.
+    """
+    N, n = X.shape
+    Xs[N - 1] = X[N - 1]
+    Ps[N - 1] = P[N - 1]
+    for t in range(N - 2, -1, -1):
+        xp = Phi @ X[t]
+        PPt = Phi @ P[t]
+        Pp = PPt @ Phi.T + qscale[t + 1] * Qd
+        Pp = 0.5 * (Pp + Pp.T)
+        # C = P_t Φᵀ Pp⁻¹  ->  Cᵀ = Pp⁻¹ Φ P_t (Pp symmetric)
+        try:
+            Ct = np.linalg.solve(Pp, PPt)
+        except Exception:  # noqa: BLE001 - numba raises a generic error
+            return -1
+        C = Ct.T
+        Xs[t] = X[t] + C @ (Xs[t + 1] - xp)
+        Pt = P[t] + C @ (Ps[t + 1] - Pp) @ Ct
+        Ps[t] = 0.5 * (Pt + Pt.T)
+    return 0
