@@ -32,6 +32,18 @@ _LAZY: dict[str, str] = {
     "load_mount_file": "steadyaim.mountfile",
     "write_mount_file": "steadyaim.mountfile",
     "MountSpec": "steadyaim.mountfile",
+    "KalmanParams": "steadyaim.kalman",
+    "KalmanState": "steadyaim.kalman",
+    "KalmanFilter": "steadyaim.kalman",
+    "KalmanResult": "steadyaim.kalman",
+    "SteadyState": "steadyaim.kalman",
+    "filter_angles": "steadyaim.kalman",
+    "paper_params": "steadyaim.kalman",
+    "paper_state": "steadyaim.kalman",
+    "cv_params": "steadyaim.kalman",
+    "adaptive_params": "steadyaim.kalman",
+    "rts_smooth": "steadyaim.kalman",
+    "steady_state": "steadyaim.kalman",
 }
 
 __all__ = [
