@@ -44,6 +44,8 @@ _LAZY: dict[str, str] = {
     "adaptive_params": "steadyaim.kalman",
     "rts_smooth": "steadyaim.kalman",
     "steady_state": "steadyaim.kalman",
+    "calibrate_mount": "steadyaim.calibration",
+    "MountCalibration": "steadyaim.calibration",
 }
 
 __all__ = [

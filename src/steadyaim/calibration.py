@@ -1,0 +1,944 @@
+r"""Measure the installation error ``L3 = C_turntable_from_body`` from data.
+
+The paper measures L3 "using a micrometer installation" (Sec. II). This module
+estimates it from flight or bench data instead, with an honest 1σ per angle.
+
+Two estimators, both returning a :class:`MountCalibration`:
+
+**Paired attitudes** (:func:`calibrate_paired`)
+    Each row holds the body attitude ``L1_i`` from the INS and an independently
+    measured turntable-base attitude ``L2_i`` (a second IMU, a survey). Every row
+    gives one sample of eq. 10, ``A_i = L2_i L1_i^T``. The estimate is
+
+    1. the chordal mean on SO(3): the rotation nearest (Frobenius) to
+       :math:`\sum_i A_i`, by SVD;
+    2. a robust refinement ``L3 = L3_0 Exp(δ)`` with
+       :func:`scipy.optimize.least_squares` and a ``soft_l1`` loss on the body-frame
+       rotation-vector residuals :math:`r_i = \mathrm{Log}(L_3^T A_i)`;
+    3. outlier rejection by the Mahalanobis distance of :math:`r_i` under a
+       robustly estimated 3x3 residual covariance :math:`\hat\Sigma` (χ²₃, 99.9 %);
+    4. a final whitened least-squares fit on the inliers. The covariance is
+       :math:`s^2 (J_w^T J_w)^{-1}` with the Jacobian ``J_w`` of the whitened
+       residuals and the residual variance
+       :math:`s^2 = \sum |w_i|^2 / (3 n - 3)`.
+
+**Landmark sightings** (:func:`calibrate_landmarks`)
+    Each row holds the platform attitude ``L1_i``, the ENU line of sight ``I0_i``
+    to a surveyed landmark (from positions, :func:`~steadyaim.aiming.target_direction_geodetic`)
+    and the gimbal joint angles at the moment the camera was centred on it. The
+    measurement model is eqs. 15-19: the predicted turntable direction is
+    ``I2 = L3 L1 I0`` (eq. 18) and the joints read its azimuth and pitch (eq. 19)
+    plus, optionally, a constant zero offset of the pitch encoder. The residual
+    of a row is the angular error between the predicted direction and the
+    measured one, split along the measured azimuth and pitch directions (radians;
+    ``Δazimuth·cos(pitch)`` and ``Δpitch`` for small errors). Start by Kabsch/SVD,
+    then the same robust -> reject -> final least-squares steps, with
+    :math:`s^2 = \mathrm{RSS} / (2 n - p)`.
+
+    The **azimuth** encoder zero is not estimated separately: a constant offset
+    of the azimuth joint is exactly a rotation of the turntable frame about its
+    own z axis, i.e. it *is* part of L3. The estimated mount absorbs it, and
+    aiming with that mount commands the joint correctly (see ``docs/calibration.md``).
+
+Covariance, honestly
+--------------------
+* The 1σ is scaled by the measured residual variance, so it is right for the
+  noise actually present, not for a nominal one.
+* The angles come from the covariance of ``δ`` through the Jacobian of
+  :func:`~steadyaim.rotations.euler_from_matrix` (central differences). Near
+  ``mount pitch = ±90°`` (gimbal lock of the sequence) yaw and roll are not
+  separable; their σ grows accordingly and a warning says so.
+* Rows of a time series are rarely independent. If the lag-1 autocorrelation
+  ``ρ`` of the (time-ordered) whitened residuals is significant
+  (``ρ > 3/√n``), the covariance is multiplied by ``(1+ρ)/(1-ρ)`` (AR(1)
+  effective sample size) and ``n_effective`` reports it.
+
+Observability
+-------------
+For the landmark estimator the Jacobian with respect to the reported angles is
+analysed: column-normalised singular values (condition number) and the
+correlation matrix of the parameters. A numerically singular Jacobian raises a
+``ValueError`` naming the unobservable angle; a weakly observable one
+(condition number > 30 or |correlation| > 0.95) adds a
+:class:`CalibrationWarning` naming it.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from ._validate import as_float_array, as_vectors, check_rotation_matrix, project_to_rotation
+from .conventions import sequence_code
+from .rotations import attitude_matrix, euler_from_matrix
+
+__all__ = [
+    "MountCalibration",
+    "CalibrationWarning",
+    "calibrate_mount",
+    "calibrate_paired",
+    "calibrate_landmarks",
+    "read_calibration_csv",
+    "steady_mask",
+    "PAIRED_COLUMNS",
+    "LANDMARK_COLUMNS",
+    "KINDS",
+]
+
+KINDS = ("paired", "landmarks")
+
+#: Columns of the paired-attitude CSV (angles in degrees).
+PAIRED_COLUMNS = (
+    "time",
+    "body_yaw",
+    "body_pitch",
+    "body_roll",
+    "turntable_yaw",
+    "turntable_pitch",
+    "turntable_roll",
+)
+#: Columns of the landmark-sighting CSV (degrees; altitudes in metres above MSL).
+LANDMARK_COLUMNS = (
+    "time",
+    "lat",
+    "lon",
+    "alt",
+    "body_yaw",
+    "body_pitch",
+    "body_roll",
+    "joint_azimuth",
+    "joint_pitch",
+    "landmark_lat",
+    "landmark_lon",
+    "landmark_alt",
+)
+_COLUMNS = {"paired": PAIRED_COLUMNS, "landmarks": LANDMARK_COLUMNS}
+
+#: Outlier gate: probability that an inlier row is rejected.
+OUTLIER_ALPHA = 1e-3
+_MEDIAN_CHI2 = {2: chi2.median(2), 3: chi2.median(3)}
+_ANGLE_NAMES = ("mount yaw", "mount pitch", "mount roll")
+_OFFSET_NAME = "joint pitch offset"
+#: Warning thresholds of the observability analysis (normalised Jacobian).
+WEAK_CONDITION = 30.0
+WEAK_CORRELATION = 0.95
+_SINGULAR_RATIO = 1e-7
+
+
+class CalibrationWarning(UserWarning):
+    """The data determine an angle poorly (observability, gimbal lock, few rows)."""
+
+
+@dataclass(frozen=True)
+class MountCalibration:
+    """Result of a mount calibration. Angles in **radians**.
+
+    Attributes
+    ----------
+    kind : {"paired", "landmarks"}
+    sequence : str
+        Euler sequence of ``mount`` (as :func:`~steadyaim.rotations.attitude_matrix`).
+    mount : tuple of 3 float
+        (yaw, pitch, roll) of the turntable relative to the body, radians.
+    std : tuple of 3 float
+        1σ of each angle, radians.
+    covariance : ndarray, shape (p, p)
+        Covariance of ``(yaw, pitch, roll[, joint_pitch_offset])``, rad².
+    C_turntable_from_body : ndarray, shape (3, 3)
+        The estimated L3.
+    residual_rms : float
+        RMS over the inliers of the per-row angular residual, radians (rotation
+        angle of ``L3^T A_i`` for ``paired``; line-of-sight angle for ``landmarks``).
+    n_rows, n_used, n_outliers, n_nan : int
+        Rows given, rows used in the final fit, rows rejected as outliers, rows
+        skipped because a value was NaN/inf.
+    outlier_rows, nan_rows : tuple of int
+        0-based indices (into the rows given) of the rejected and skipped rows.
+    residuals : ndarray, shape (n_rows,)
+        Per-row angular residual at the final estimate, radians (NaN for skipped rows).
+    joint_pitch_offset, joint_pitch_offset_std : float or None
+        Estimated zero offset of the pitch encoder (measured = true + offset) and
+        its 1σ, radians; ``None`` unless requested (landmarks only).
+    n_effective : float
+        Effective number of independent rows after the autocorrelation correction.
+    autocorrelation : float
+        Lag-1 autocorrelation of the whitened residuals (largest component).
+    condition_number : float
+        Condition number of the column-normalised Jacobian of the reported angles.
+    warnings : tuple of str
+    """
+
+    kind: str
+    sequence: str
+    mount: tuple[float, float, float]
+    std: tuple[float, float, float]
+    covariance: np.ndarray
+    C_turntable_from_body: np.ndarray
+    residual_rms: float
+    n_rows: int
+    n_used: int
+    n_outliers: int
+    n_nan: int
+    outlier_rows: tuple[int, ...]
+    nan_rows: tuple[int, ...]
+    residuals: np.ndarray
+    joint_pitch_offset: float | None = None
+    joint_pitch_offset_std: float | None = None
+    n_effective: float = float("nan")
+    autocorrelation: float = 0.0
+    condition_number: float = float("nan")
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def yaw(self) -> float:
+        return self.mount[0]
+
+    @property
+    def pitch(self) -> float:
+        return self.mount[1]
+
+    @property
+    def roll(self) -> float:
+        return self.mount[2]
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary in **degrees** (the keys of ``steadyaim calibrate --json``)."""
+        d = {
+            "kind": self.kind,
+            "sequence": self.sequence,
+            "mount_yaw_deg": math.degrees(self.mount[0]),
+            "mount_pitch_deg": math.degrees(self.mount[1]),
+            "mount_roll_deg": math.degrees(self.mount[2]),
+            "mount_yaw_std_deg": math.degrees(self.std[0]),
+            "mount_pitch_std_deg": math.degrees(self.std[1]),
+            "mount_roll_std_deg": math.degrees(self.std[2]),
+            "residual_rms_deg": math.degrees(self.residual_rms),
+            "n_rows": self.n_rows,
+            "n_used": self.n_used,
+            "n_outliers": self.n_outliers,
+            "n_nan_skipped": self.n_nan,
+            "outlier_rows": list(self.outlier_rows),
+            "n_effective": self.n_effective,
+            "autocorrelation": self.autocorrelation,
+            "condition_number": self.condition_number,
+            "covariance_deg2": np.rad2deg(np.rad2deg(self.covariance)).tolist(),
+            "C_turntable_from_body": self.C_turntable_from_body.tolist(),
+            "warnings": list(self.warnings),
+        }
+        if self.joint_pitch_offset is not None:
+            d["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
+            d["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
+        return d
+
+    def to_mount_spec(self, meta: dict | None = None):
+        """This result as a :class:`~steadyaim.mountfile.MountSpec` (for ``write_mount_file``).
+
+        ``meta`` entries are added to the file's ``[mount.meta]`` table.
+        """
+        from .mountfile import MountSpec
+
+        m = {
+            "kind": self.kind,
+            "residual_rms_deg": math.degrees(self.residual_rms),
+            "n_used": self.n_used,
+            "n_outliers": self.n_outliers,
+            "n_nan_skipped": self.n_nan,
+        }
+        if self.joint_pitch_offset is not None:
+            m["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
+            m["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
+            m["joint_pitch_offset_note"] = "add to the commanded joint pitch; aim does not apply it"
+        if meta:
+            m.update(meta)
+        return MountSpec(*self.mount, sequence=self.sequence, std=tuple(self.std), meta=m)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _log(C: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis·angle) of rotation matrices ``(n, 3, 3)`` -> ``(n, 3)``."""
+    return Rotation.from_matrix(C).as_rotvec()
+
+
+def _exp(v: np.ndarray) -> np.ndarray:
+    return Rotation.from_rotvec(v).as_matrix()
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _euler(C: np.ndarray, sequence: str) -> np.ndarray:
+    return np.array(euler_from_matrix(C, sequence=sequence), dtype=float)
+
+
+def _euler_jacobian(L3_0: np.ndarray, delta: np.ndarray, sequence: str, h: float = 1e-6):
+    """Angles at ``L3_0 Exp(δ)`` and ``d(yaw, pitch, roll)/dδ`` by central differences."""
+    ang = _euler(L3_0 @ _exp(delta), sequence)
+    G = np.empty((3, 3))
+    for k in range(3):
+        dp = delta.copy()
+        dm = delta.copy()
+        dp[k] += h
+        dm[k] -= h
+        G[:, k] = _wrap(_euler(L3_0 @ _exp(dp), sequence) - _euler(L3_0 @ _exp(dm), sequence)) / (
+            2 * h
+        )
+    return ang, G
+
+
+def _ar1_factor(w: np.ndarray, order: np.ndarray | None) -> tuple[float, float]:
+    """Variance inflation ``(1+ρ)/(1-ρ)`` for a significant lag-1 autocorrelation.
+
+    ``w`` is (n, k) whitened residuals; ``order`` sorts the rows in time.
+    Returns ``(factor, rho)``; factor 1 when ρ is not significant (``ρ <= 3/√n``).
+    """
+    n = w.shape[0]
+    if n < 8:
+        return 1.0, 0.0
+    if order is not None:
+        w = w[order]
+    wc = w - w.mean(axis=0)
+    den = np.sum(wc * wc, axis=0)
+    den = np.where(den > 0, den, np.inf)
+    rho_k = np.sum(wc[1:] * wc[:-1], axis=0) / den
+    rho = float(np.clip(np.max(rho_k), 0.0, 0.99))
+    if rho <= 3.0 / math.sqrt(n):
+        return 1.0, rho
+    return (1 + rho) / (1 - rho), rho
+
+
+def _time_order(time, n: int) -> np.ndarray | None:
+    if time is None:
+        return None
+    t = as_float_array("time", time, finite=False)
+    if t.shape != (n,):
+        raise ValueError(f"time must have shape ({n},); got {t.shape}")
+    return np.argsort(t, kind="stable")
+
+
+def _finish_angles(L3_0, delta, cov_delta, sequence, warn):
+    """Euler angles, their covariance and gimbal-lock warning."""
+    ang, G = _euler_jacobian(L3_0, delta, sequence)
+    cov = G @ cov_delta @ G.T
+    lock = abs(abs(ang[1]) - math.pi / 2)
+    if lock < math.radians(10):
+        warn.append(
+            f"mount pitch is {math.degrees(ang[1]):.2f} deg, within {math.degrees(lock):.2f} deg "
+            f"of the gimbal lock of sequence {sequence!r}: mount yaw and mount roll are not "
+            "separable there (their 1 sigma is large); the matrix C_turntable_from_body is "
+            "well determined"
+        )
+    return ang, G, cov
+
+
+# --------------------------------------------------------------------------- paired
+
+
+def calibrate_paired(
+    C_body_from_geo,
+    C_turntable_from_geo,
+    *,
+    sequence: str = "zxy",
+    time=None,
+    reject_outliers: bool = True,
+    time_correlation: bool = True,
+    orthonormalize: bool = False,
+) -> MountCalibration:
+    r"""Mount from paired attitudes: robust mean of eq. 10 on SO(3).
+
+    Parameters
+    ----------
+    C_body_from_geo : array_like, shape (n, 3, 3)
+        Body attitudes ``L1_i`` from the INS.
+    C_turntable_from_geo : array_like, shape (n, 3, 3)
+        Independently measured turntable-base attitudes ``L2_i``.
+    sequence : {"zxy", "ned-zyx", "paper"}
+        Euler sequence of the returned mount angles.
+    time : array_like, shape (n,), optional
+        Row times (any unit), used only to order the rows for the
+        autocorrelation correction (row order otherwise).
+    reject_outliers : bool
+        Reject rows whose Mahalanobis distance exceeds the χ²₃ 99.9 % gate.
+    time_correlation : bool
+        Inflate the covariance for significant lag-1 autocorrelation.
+    orthonormalize : bool
+        Project non-orthonormal input matrices onto SO(3) instead of rejecting them.
+
+    Returns
+    -------
+    MountCalibration
+        ``C_turntable_from_body`` with ``A_i ≈ C_turntable_from_body`` for every inlier.
+
+    Notes
+    -----
+    The residual of row ``i`` is the body-frame rotation vector
+    :math:`r_i = \mathrm{Log}(L_3^T L_{2,i} L_{1,i}^T)` (3 components, radians).
+    The residual covariance :math:`\hat\Sigma` (3x3) is estimated from the
+    inliers, so anisotropic noise (e.g. heading noisier than tilt) is handled.
+    """
+    sequence_code(sequence)
+    L1 = check_rotation_matrix("C_body_from_geo", C_body_from_geo, orthonormalize=orthonormalize)
+    L2 = check_rotation_matrix(
+        "C_turntable_from_geo", C_turntable_from_geo, orthonormalize=orthonormalize
+    )
+    if L1.ndim != 3 or L2.shape != L1.shape:
+        raise ValueError(
+            "C_body_from_geo and C_turntable_from_geo must both have shape (n, 3, 3); "
+            f"got {L1.shape} and {L2.shape}"
+        )
+    n = L1.shape[0]
+    if n < 2:
+        raise ValueError(f"paired calibration needs at least 2 rows (3 unknowns); got {n}")
+    order = _time_order(time, n)
+    A = L2 @ np.swapaxes(L1, -1, -2)  # eq. 10 per row
+
+    # 1. chordal mean
+    L3_0 = project_to_rotation(A.sum(axis=0))
+    B = np.swapaxes(L3_0, -1, -2)[None] @ A  # L3_0^T A_i
+
+    def resid(delta):
+        return _log(_exp(-delta)[None] @ B)  # Log(Exp(δ)^T L3_0^T A_i), (n, 3)
+
+    r0 = resid(np.zeros(3))
+    scale0 = math.sqrt(max(np.median(np.sum(r0 * r0, axis=1)) / _MEDIAN_CHI2[3], 1e-30))
+
+    # 2. robust refinement
+    delta = np.zeros(3)
+    if reject_outliers:
+        sol = least_squares(
+            lambda d: resid(d).ravel(), delta, loss="soft_l1", f_scale=2.0 * scale0, x_scale=1.0
+        )
+        delta = sol.x
+
+    # 3./4. gate, whitened final fit, repeat until the inlier set is stable
+    inl = np.ones(n, bool)
+    gate = chi2.ppf(1 - OUTLIER_ALPHA, 3)
+    W = np.eye(3) / scale0
+    for _ in range(6):
+        r = resid(delta)
+        if reject_outliers:
+            new = _gate_mahalanobis(r, gate, inl)
+            if new.sum() < 2:
+                raise ValueError(
+                    "paired calibration: fewer than 2 rows agree with each other; the data "
+                    "look inconsistent (check that body and turntable use the same sequence)"
+                )
+        else:
+            new = inl
+        Sigma = _floor_cov(r[new].T @ r[new] / new.sum())
+        W = np.linalg.inv(np.linalg.cholesky(Sigma))  # w = W r
+        Bi = B[new]
+
+        def wres(d, Bi=Bi, W=W):
+            return (_log(_exp(-d)[None] @ Bi) @ W.T).ravel()
+
+        sol = least_squares(wres, delta, method="lm" if Bi.shape[0] * 3 > 3 else "trf")
+        changed = not np.array_equal(new, inl) or not np.allclose(sol.x, delta, atol=1e-12)
+        inl, delta = new, sol.x
+        if not changed:
+            break
+
+    n_in = int(inl.sum())
+    J = sol.jac
+    w = sol.fun.reshape(n_in, 3)
+    dof = 3 * n_in - 3
+    s2 = float(np.sum(w * w) / dof)
+    cov_delta = s2 * np.linalg.inv(J.T @ J)
+    factor, rho = (1.0, 0.0)
+    if time_correlation:
+        sub_order = None if order is None else np.argsort(np.argsort(order)[inl], kind="stable")
+        factor, rho = _ar1_factor(w, sub_order)
+    cov_delta = cov_delta * factor
+    warn: list[str] = []
+    ang, G, cov = _finish_angles(L3_0, delta, cov_delta, sequence, warn)
+    r_all = resid(delta)
+    res_angle = np.linalg.norm(r_all, axis=1)
+    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
+    if n_in < 6:
+        warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
+    cn = float(np.linalg.cond(G))
+    return _make_result(
+        "paired", sequence, ang, cov, L3_0 @ _exp(delta), rms, n, inl, res_angle,
+        n_effective=n_in / factor, rho=rho, cond=cn, warn=warn,
+    )
+
+
+def _floor_cov(S: np.ndarray) -> np.ndarray:
+    """Symmetric positive-definite version of ``S`` (eigenvalue floor)."""
+    S = 0.5 * (S + S.T)
+    ev, V = np.linalg.eigh(S)
+    floor = max(float(ev.max()) * 1e-8, 1e-24)
+    return (V * np.maximum(ev, floor)) @ V.T
+
+
+def _gate_mahalanobis(r: np.ndarray, gate: float, prev: np.ndarray) -> np.ndarray:
+    """Inliers of (n, k) residuals: robust start, then iterated Mahalanobis gate."""
+    k = r.shape[1]
+    d2 = np.sum(r * r, axis=1)
+    s2 = max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
+    inl = d2 / s2 <= gate
+    for _ in range(10):
+        if inl.sum() < k + 1:
+            return inl
+        S = _floor_cov(r[inl].T @ r[inl] / inl.sum())
+        m = np.einsum("ni,ij,nj->n", r, np.linalg.inv(S), r)
+        new = m <= gate
+        if np.array_equal(new, inl):
+            break
+        inl = new
+    return inl
+
+
+def _make_result(kind, sequence, ang, cov, L3, rms, n, inl, res_angle, *, n_effective, rho, cond,
+                 warn, offset=None, offset_std=None, n_rows=None, index=None, nan_rows=()):
+    std = tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3))
+    idx = np.arange(n) if index is None else np.asarray(index)
+    total = n if n_rows is None else n_rows
+    residuals = np.full(total, np.nan)
+    residuals[idx] = res_angle
+    for msg in warn:
+        warnings.warn(msg, CalibrationWarning, stacklevel=3)
+    return MountCalibration(
+        kind=kind,
+        sequence=sequence,
+        mount=tuple(float(a) for a in ang),
+        std=std,
+        covariance=cov,
+        C_turntable_from_body=L3,
+        residual_rms=rms,
+        n_rows=total,
+        n_used=int(inl.sum()),
+        n_outliers=int((~inl).sum()),
+        n_nan=len(nan_rows),
+        outlier_rows=tuple(int(i) for i in idx[~inl]),
+        nan_rows=tuple(int(i) for i in nan_rows),
+        residuals=residuals,
+        joint_pitch_offset=offset,
+        joint_pitch_offset_std=offset_std,
+        n_effective=float(n_effective),
+        autocorrelation=float(rho),
+        condition_number=float(cond),
+        warnings=tuple(warn),
+    )
+
+
+# --------------------------------------------------------------------------- landmarks
+
+
+def _tangent_basis(az: np.ndarray, el: np.ndarray):
+    """Measured unit direction (eq. 15 form) and its azimuth/pitch tangent vectors."""
+    sa, ca, se, ce = np.sin(az), np.cos(az), np.sin(el), np.cos(el)
+    u = np.stack([sa * ce, ca * ce, se], -1)
+    e = np.stack([ca, -sa, np.zeros_like(sa)], -1)
+    nn = np.stack([-sa * se, -ca * se, ce], -1)
+    return u, e, nn
+
+
+def calibrate_landmarks(
+    C_body_from_geo,
+    los_enu,
+    joint_azimuth,
+    joint_pitch,
+    *,
+    sequence: str = "zxy",
+    joint_pitch_offset: bool = False,
+    time=None,
+    reject_outliers: bool = True,
+    time_correlation: bool = True,
+    orthonormalize: bool = False,
+) -> MountCalibration:
+    r"""Mount (and optionally the pitch-encoder zero) from landmark sightings.
+
+    Parameters
+    ----------
+    C_body_from_geo : array_like, shape (n, 3, 3)
+        Platform attitude ``L1_i`` at each sighting.
+    los_enu : array_like, shape (n, 3)
+        Line of sight from the camera to the landmark in ENU (any length), e.g.
+        ``target_direction_geodetic(...).los_enu``; this is ``I0`` of eq. 15.
+    joint_azimuth, joint_pitch : array_like, shape (n,)
+        Gimbal joint angles (radians) read when the camera was centred on the
+        landmark (eq. 19 quantities, azimuth clockwise from the turntable's +y).
+    sequence : {"zxy", "ned-zyx", "paper"}
+        Euler sequence of the returned mount angles.
+    joint_pitch_offset : bool
+        Also estimate a constant pitch-encoder zero offset ``b``
+        (``joint_pitch = true pitch + b``). The azimuth encoder zero is part of
+        the mount (a rotation about the turntable z axis) and is absorbed by it.
+    time, reject_outliers, time_correlation, orthonormalize
+        As in :func:`calibrate_paired` (χ²₂ gate for the outliers).
+
+    Returns
+    -------
+    MountCalibration
+
+    Raises
+    ------
+    ValueError
+        Too few rows, or degenerate geometry (a numerically singular Jacobian:
+        the message names the angle the sightings cannot observe).
+    """
+    sequence_code(sequence)
+    L1 = check_rotation_matrix("C_body_from_geo", C_body_from_geo, orthonormalize=orthonormalize)
+    los = as_vectors("los_enu", los_enu)
+    az = as_float_array("joint_azimuth", joint_azimuth)
+    el = as_float_array("joint_pitch", joint_pitch)
+    if L1.ndim != 3:
+        raise ValueError(f"C_body_from_geo must have shape (n, 3, 3); got {L1.shape}")
+    n = L1.shape[0]
+    for name, arr, shp in (("los_enu", los, (n, 3)), ("joint_azimuth", az, (n,)),
+                           ("joint_pitch", el, (n,))):
+        if arr.shape != shp:
+            raise ValueError(f"{name} must have shape {shp}; got {arr.shape}")
+    p = 4 if joint_pitch_offset else 3
+    if 2 * n <= p:
+        raise ValueError(
+            f"landmark calibration with {p} unknowns needs at least {p // 2 + 1} sightings "
+            f"(2 residuals each); got {n}"
+        )
+    norm = np.linalg.norm(los, axis=-1)
+    if np.any(norm == 0):
+        raise ValueError("los_enu has a zero-length line of sight")
+    v = np.einsum("nij,nj->ni", L1, los / norm[:, None])  # L1 I0: body frame (eq. 16)
+    order = _time_order(time, n)
+
+    # Kabsch start: L3 v_i ≈ u_i
+    u0, _, _ = _tangent_basis(az, el)
+    L3_0 = project_to_rotation(np.einsum("ni,nj->ij", u0, v))
+
+    def resid(x, idx=slice(None)):
+        b = x[3] if p == 4 else 0.0
+        u, e, nn = _tangent_basis(az[idx], el[idx] - b)
+        pred = v[idx] @ (L3_0 @ _exp(x[:3])).T  # I2 = L3 L1 I0 (eq. 18)
+        c = np.sum(pred * u, -1)
+        return np.stack([np.arctan2(np.sum(pred * e, -1), c), np.arctan2(np.sum(pred * nn, -1), c)],
+                        -1)
+
+    x = np.zeros(p)
+    r0 = resid(x)
+    scale0 = math.sqrt(max(np.median(np.sum(r0 * r0, 1)) / _MEDIAN_CHI2[2], 1e-30))
+    if reject_outliers:
+        x = least_squares(lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0).x
+
+    inl = np.ones(n, bool)
+    gate = chi2.ppf(1 - OUTLIER_ALPHA, 2)
+    for _ in range(6):
+        r = resid(x)
+        if reject_outliers:
+            d2 = np.sum(r * r, 1)
+            s2 = max(np.median(d2) / _MEDIAN_CHI2[2], 1e-30)
+            new = d2 / s2 <= gate
+            for _ in range(10):
+                if 2 * new.sum() <= p:
+                    break
+                s2 = max(np.sum(d2[new]) / (2 * new.sum() - p), 1e-30)
+                nxt = d2 / s2 <= gate
+                if np.array_equal(nxt, new):
+                    break
+                new = nxt
+            if 2 * new.sum() <= p:
+                raise ValueError("landmark calibration: too few sightings agree with each other")
+        else:
+            new = inl
+        idx = np.flatnonzero(new)
+        sol = least_squares(lambda y, idx=idx: resid(y, idx).ravel(), x,
+                            method="lm" if 2 * idx.size > p else "trf")
+        changed = not np.array_equal(new, inl) or not np.allclose(sol.x, x, atol=1e-12)
+        inl, x = new, sol.x
+        if not changed:
+            break
+
+    n_in = int(inl.sum())
+    J = sol.jac
+    w = sol.fun.reshape(n_in, 2)
+    dof = 2 * n_in - p
+    s2 = float(np.sum(w * w) / dof)
+    warn: list[str] = []
+    ang, G = _euler_jacobian(L3_0, x[:3], sequence)
+    # Jacobian with respect to the reported parameters (angles [, offset])
+    T = np.eye(p)
+    T[:3, :3] = G
+    try:
+        J_phi = J @ np.linalg.inv(T)
+    except np.linalg.LinAlgError:
+        J_phi = J
+    names = list(_ANGLE_NAMES) + ([_OFFSET_NAME] if p == 4 else [])
+    cn = _observability(J_phi, names, v[inl], warn)
+    cov_x = s2 * np.linalg.inv(J.T @ J)
+    factor, rho = (1.0, 0.0)
+    if time_correlation:
+        sub_order = None if order is None else np.argsort(np.argsort(order)[inl], kind="stable")
+        factor, rho = _ar1_factor(w / math.sqrt(max(s2, 1e-300)), sub_order)
+    cov_x = cov_x * factor
+    _, _, cov3 = _finish_angles(L3_0, x[:3], cov_x[:3, :3], sequence, warn)
+    cov = T @ cov_x @ T.T
+    cov[:3, :3] = cov3
+    r_all = resid(x)
+    res_angle = np.hypot(r_all[:, 0], r_all[:, 1])
+    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
+    off = off_std = None
+    if p == 4:
+        off, off_std = float(x[3]), float(math.sqrt(cov[3, 3]))
+    return _make_result(
+        "landmarks", sequence, ang, cov, L3_0 @ _exp(x[:3]), rms, n, inl, res_angle,
+        n_effective=n_in / factor, rho=rho, cond=cn, warn=warn, offset=off, offset_std=off_std,
+    )
+
+
+def _observability(J_phi: np.ndarray, names: list[str], v: np.ndarray, warn: list[str]) -> float:
+    """Condition number of the column-normalised Jacobian; raise or warn on poor observability."""
+    cn_ = np.linalg.norm(J_phi, axis=0)
+    if np.any(cn_ == 0):
+        k = int(np.argmin(cn_))
+        raise ValueError(f"degenerate geometry: the sightings do not depend on {names[k]}")
+    Jn = J_phi / cn_
+    _, s, Vt = np.linalg.svd(Jn, full_matrices=False)
+    ratio = s[-1] / s[0]
+    null = Vt[-1]
+    order = np.argsort(-np.abs(null))
+    involved = [names[k] for k in order if abs(null[k]) > 0.3]
+    if ratio < _SINGULAR_RATIO:
+        raise ValueError(
+            f"degenerate geometry: the sightings cannot observe {_join(involved)} "
+            f"(normalised Jacobian singular, condition {1 / max(ratio, 1e-300):.1e}); add "
+            "sightings at other headings or attitudes, or of landmarks in other directions"
+        )
+    cond = 1.0 / ratio
+    C = np.linalg.inv(Jn.T @ Jn)
+    d = np.sqrt(np.diag(C))
+    R = C / np.outer(d, d)
+    np.fill_diagonal(R, 0.0)
+    i, j = np.unravel_index(np.argmax(np.abs(R)), R.shape)
+    if cond > WEAK_CONDITION or abs(R[i, j]) > WEAK_CORRELATION:
+        warn.append(
+            f"weakly observable: {_join(involved)} (condition number {cond:.0f}; "
+            f"correlation of {names[i]} and {names[j]} {R[i, j]:+.3f}); vary the heading, "
+            "attitude or landmark direction between sightings"
+        )
+    return float(cond)
+
+
+def _join(names: list[str]) -> str:
+    if not names:
+        return "a combination of the angles"
+    if len(names) == 1:
+        return names[0]
+    return ", ".join(names[:-1]) + " and " + names[-1]
+
+
+# --------------------------------------------------------------------------- tables and files
+
+
+def read_calibration_csv(path, kind: str) -> dict[str, np.ndarray]:
+    """Read a calibration CSV into ``{column: float array}`` (values as in the file: degrees).
+
+    Empty cells and ``nan`` become NaN (those rows are skipped and counted by
+    :func:`calibrate_mount`); other non-numeric text raises ``ValueError``
+    naming the line and column. Extra columns are ignored.
+
+    Parameters
+    ----------
+    path : str or Path
+    kind : {"paired", "landmarks"}
+        Selects the required columns (:data:`PAIRED_COLUMNS`, :data:`LANDMARK_COLUMNS`).
+    """
+    cols = _columns(kind)
+    p = Path(path)
+    with p.open(newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise ValueError(f"{p}: empty file (no header line)") from None
+        missing = [c for c in cols if c not in header]
+        if missing:
+            raise ValueError(
+                f"{p}: missing column(s) {', '.join(missing)} for --kind {kind} "
+                f"(needs: {', '.join(cols)})"
+            )
+        pos = [header.index(c) for c in cols]
+        data: list[list[float]] = []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            vals = []
+            for c, k in zip(cols, pos):
+                cell = row[k].strip() if k < len(row) else ""
+                if cell == "":
+                    vals.append(math.nan)
+                    continue
+                try:
+                    vals.append(float(cell))
+                except ValueError:
+                    raise ValueError(
+                        f"{p} line {lineno}: column {c} is not a number: {cell!r}"
+                    ) from None
+            data.append(vals)
+    arr = np.array(data, dtype=float).reshape(-1, len(cols))
+    return {c: arr[:, k] for k, c in enumerate(cols)}
+
+
+def _columns(kind: str) -> tuple[str, ...]:
+    try:
+        return _COLUMNS[kind]
+    except (KeyError, TypeError):
+        raise ValueError(f"kind must be 'paired' or 'landmarks'; got {kind!r}") from None
+
+
+def calibrate_mount(
+    table,
+    *,
+    kind: str,
+    sequence: str = "zxy",
+    degrees: bool = False,
+    joint_pitch_offset: bool = False,
+    reject_outliers: bool = True,
+    time_correlation: bool = True,
+) -> MountCalibration:
+    """Estimate the mount ``C_turntable_from_body`` from a table of rows.
+
+    Parameters
+    ----------
+    table : mapping of str to array_like
+        Columns named as the CSV formats (:data:`PAIRED_COLUMNS` or
+        :data:`LANDMARK_COLUMNS`), e.g. from :func:`read_calibration_csv`.
+        Rows with a NaN/inf in a needed column are skipped and counted.
+    kind : {"paired", "landmarks"}
+    sequence : {"zxy", "ned-zyx", "paper"}
+        Euler sequence of the body and turntable attitudes in the table and of
+        the returned mount.
+    degrees : bool
+        Angles (and latitudes/longitudes) in the table are degrees. The
+        result is always in radians (:meth:`MountCalibration.to_dict` gives degrees).
+    joint_pitch_offset : bool
+        Landmarks only: also estimate the pitch-encoder zero offset.
+    reject_outliers, time_correlation : bool
+        See :func:`calibrate_paired`.
+
+    Returns
+    -------
+    MountCalibration
+        Row indices (``outlier_rows``, ``nan_rows``, ``residuals``) refer to the
+        rows of ``table``.
+    """
+    cols = _columns(kind)
+    sequence_code(sequence)
+    if joint_pitch_offset and kind != "landmarks":
+        raise ValueError("joint_pitch_offset applies to kind='landmarks' only")
+    try:
+        missing = [c for c in cols if c not in table]
+    except TypeError:
+        raise ValueError("table must be a mapping of column name to array") from None
+    if missing:
+        raise ValueError(f"table: missing column(s) {', '.join(missing)} for kind {kind!r}")
+    arrs = {c: np.asarray(as_float_array(c, table[c], finite=False)).reshape(-1) for c in cols}
+    n_rows = arrs[cols[0]].size
+    for c, a in arrs.items():
+        if a.size != n_rows:
+            raise ValueError(f"column {c} has {a.size} rows; column {cols[0]} has {n_rows}")
+    ok = np.ones(n_rows, bool)
+    for c in cols[1:]:  # a missing time does not spoil a row
+        ok &= np.isfinite(arrs[c])
+    nan_rows = np.flatnonzero(~ok)
+    idx = np.flatnonzero(ok)
+    need = 2 if kind == "paired" else (3 if joint_pitch_offset else 2)
+    if idx.size < need:
+        raise ValueError(
+            f"{kind} calibration needs at least {need} complete rows; got {idx.size} of "
+            f"{n_rows} ({nan_rows.size} with NaN skipped)"
+        )
+    g = {c: a[idx] for c, a in arrs.items()}
+    if kind == "paired":
+        L1 = attitude_matrix(g["body_yaw"], g["body_pitch"], g["body_roll"],
+                             sequence=sequence, degrees=degrees)
+        L2 = attitude_matrix(g["turntable_yaw"], g["turntable_pitch"], g["turntable_roll"],
+                             sequence=sequence, degrees=degrees)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CalibrationWarning)
+            res = calibrate_paired(L1, L2, sequence=sequence, time=g["time"],
+                                   reject_outliers=reject_outliers,
+                                   time_correlation=time_correlation)
+    else:
+        from .aiming import target_direction_geodetic
+
+        L1 = attitude_matrix(g["body_yaw"], g["body_pitch"], g["body_roll"],
+                             sequence=sequence, degrees=degrees)
+        td = target_direction_geodetic(g["lat"], g["lon"], g["alt"], g["landmark_lat"],
+                                       g["landmark_lon"], g["landmark_alt"], degrees=degrees)
+        az, el = g["joint_azimuth"], g["joint_pitch"]
+        if degrees:
+            az, el = np.deg2rad(az), np.deg2rad(el)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CalibrationWarning)
+            res = calibrate_landmarks(L1, td.los_enu, az, el, sequence=sequence,
+                                      joint_pitch_offset=joint_pitch_offset, time=g["time"],
+                                      reject_outliers=reject_outliers,
+                                      time_correlation=time_correlation)
+    residuals = np.full(n_rows, np.nan)
+    residuals[idx] = res.residuals
+    out = MountCalibration(
+        **{
+            **res.__dict__,
+            "n_rows": n_rows,
+            "n_nan": int(nan_rows.size),
+            "nan_rows": tuple(int(i) for i in nan_rows),
+            "outlier_rows": tuple(int(idx[i]) for i in res.outlier_rows),
+            "residuals": residuals,
+            "warnings": res.warnings,
+        }
+    )
+    for w in caught:
+        if not issubclass(w.category, CalibrationWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for msg in out.warnings:
+        warnings.warn(msg, CalibrationWarning, stacklevel=2)
+    return out
+
+
+def steady_mask(*series, window: int = 20, tol=0.5) -> np.ndarray:
+    """Rows where every series stays within ``tol`` of its value over a centred window.
+
+    A row ``i`` is steady when, for every series ``s``, ``max|s[j] - s[i]| <= tol``
+    for all ``j`` in ``[i - window//2, i + window//2]`` and none is NaN. Use it
+    to pick steady-state rows of a log (e.g. a gimbal holding its set-point).
+
+    Parameters
+    ----------
+    *series : array_like, shape (n,)
+    window : int
+        Window length in rows.
+    tol : float or sequence of float
+        Tolerance per series (same units as the series).
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    if not series:
+        raise ValueError("steady_mask needs at least one series")
+    if int(window) < 1:
+        raise ValueError(f"window must be >= 1; got {window}")
+    tols = np.broadcast_to(np.asarray(tol, float), (len(series),))
+    arrs = [as_float_array(f"series[{k}]", s, finite=False).reshape(-1) for k, s in
+            enumerate(series)]
+    n = arrs[0].size
+    h = int(window) // 2
+    mask = np.ones(n, bool)
+    for a, t in zip(arrs, tols):
+        if a.size != n:
+            raise ValueError("steady_mask: all series must have the same length")
+        pad = np.concatenate([np.full(h, np.nan), a, np.full(h, np.nan)])
+        win = np.lib.stride_tricks.sliding_window_view(pad, 2 * h + 1)
+        dev = np.abs(win - a[:, None])
+        mask &= np.all(dev <= t, axis=1)  # NaN (also the padded edges) -> not steady
+    return mask
