@@ -1,0 +1,28 @@
+"""Simulation of a UAV gimbal in wind, and the reproduction of the paper's Section IV.
+
+* :mod:`~steadyaim.sim.wind` — Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797) and
+  "1 − cosine" discrete gusts;
+* :mod:`~steadyaim.sim.uav` — rigid-body rotation with a PD attitude-hold autopilot;
+* :mod:`~steadyaim.sim.ins` — INS attitude and gyro measurements (Table 1 errors);
+* :mod:`~steadyaim.sim.scenario` — TOML scenario files (:func:`load_scenario`,
+  :func:`preset_scenario`);
+* :mod:`~steadyaim.sim.flight` — :func:`simulate_flight` -> :class:`Flight`;
+* :mod:`~steadyaim.sim.reproduce` — Table 2 and Figs. 2-17 (``steadyaim reproduce``).
+
+See ``docs/simulation.md`` and ``docs/reproduction.md``.
+"""
+
+from __future__ import annotations
+
+from .flight import Flight, simulate_flight
+from .scenario import PRESETS, Scenario, load_scenario, parse_scenario, preset_scenario
+
+__all__ = [
+    "Flight",
+    "simulate_flight",
+    "Scenario",
+    "load_scenario",
+    "parse_scenario",
+    "preset_scenario",
+    "PRESETS",
+]

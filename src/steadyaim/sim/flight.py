@@ -1,0 +1,157 @@
+"""One simulated flight: wind -> UAV rotation -> INS measurements (:func:`simulate_flight`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..rotations import euler_from_matrix, mount_matrix
+from .ins import gyro_rates, ins_attitude
+from .scenario import Scenario
+from .uav import simulate_attitude
+from .wind import dryden_low_altitude, dryden_turbulence, one_minus_cosine_gust
+
+__all__ = ["Flight", "simulate_flight", "flight_wind"]
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """Time series of one simulated flight (SI units, radians; N samples at ``dt``).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time from the flight start, s (``t[k] = k dt``).
+    attitude_true : ndarray, shape (N, 3)
+        True (yaw, pitch, roll), rad, sequence ``"zxy"`` (= aerospace angles);
+        yaw is unwrapped (continuous).
+    rates_body_true : ndarray, shape (N, 3)
+        True body rates, rad/s, body axes (x right, y forward, z up).
+    attitude_ins : ndarray, shape (N, 3)
+        INS-measured (yaw, pitch, roll), rad: true + attitude-angle error + white noise.
+    ins_error : ndarray, shape (N, 3)
+        The INS's slow attitude-angle error alone (truth, for diagnostics), rad.
+    C_body_from_geo_true : ndarray, shape (N, 3, 3)
+        True attitude matrix (the paper's L1).
+    C_turntable_from_body : ndarray, shape (3, 3)
+        The scenario's installation error L3.
+    target_azimuth, target_pitch : float
+        Line of sight to hold, geographic frame, rad.
+    gyro_body : ndarray, shape (N, 3)
+        Measured body rates (true + noise), rad/s.
+    wind : ndarray, shape (N, 3)
+        Gust velocity (turbulence + discrete gust) in body axes, m/s.
+    dt : float
+        Sample interval, s.
+    window_start : int
+        Index of the first sample of the aiming window (``t >= scenario.lead_in``).
+    seed : int
+    scenario : Scenario
+    """
+
+    t: np.ndarray
+    attitude_true: np.ndarray
+    rates_body_true: np.ndarray
+    attitude_ins: np.ndarray
+    ins_error: np.ndarray
+    C_body_from_geo_true: np.ndarray
+    C_turntable_from_body: np.ndarray
+    target_azimuth: float
+    target_pitch: float
+    gyro_body: np.ndarray
+    wind: np.ndarray
+    dt: float
+    window_start: int
+    seed: int
+    scenario: Scenario
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def window(self) -> slice:
+        """Slice of the aiming window (Table 1's 60 s)."""
+        return slice(self.window_start, None)
+
+
+def _streams(seed: int):
+    ss = np.random.SeedSequence(int(seed))
+    return [np.random.Generator(np.random.PCG64(s)) for s in ss.spawn(3)]
+
+
+def flight_wind(scenario: Scenario, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Gust velocity (N, 3) in body axes, m/s: Dryden turbulence + the discrete gust."""
+    dt = scenario.dt
+    t = np.arange(n) * dt
+    V = scenario.airframe.airspeed
+    w = one_minus_cosine_gust(
+        t, onset=scenario.gust_onset, length=scenario.gust_length, airspeed=V,
+        amplitude=scenario.gust_amplitude,
+    )
+    turb = dryden_turbulence(dryden_low_altitude(scenario.altitude, V, scenario.w20), n, dt, rng)
+    if scenario.turbulence:
+        w = w + turb
+    return w
+
+
+def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = None) -> Flight:
+    """Simulate one flight of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int
+        Seeds independent streams for the turbulence, the INS and the gyros
+        (``numpy.random.SeedSequence(seed).spawn``): same seed, identical output.
+    duration : float, optional
+        Length of the aiming window in seconds, replacing ``scenario.duration``;
+        the flight is ``scenario.lead_in + duration`` long.
+
+    Returns
+    -------
+    Flight
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario; got {type(scenario).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
+    win = scenario.duration if duration is None else float(duration)
+    if not win > 0 or not np.isfinite(win):
+        raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+    dt = scenario.dt
+    n = int(round((scenario.lead_in + win) / dt))
+    window_start = int(round(scenario.lead_in / dt))
+    rng_wind, rng_ins, rng_gyro = _streams(seed)
+    wind = flight_wind(scenario, n, rng_wind)
+    C, rates = simulate_attitude(
+        scenario.attitude, wind, dt, airframe=scenario.airframe, autopilot=scenario.autopilot,
+        substeps=scenario.substeps,
+    )
+    yaw, pitch, roll = euler_from_matrix(C)
+    yaw = np.unwrap(yaw)
+    yaw = yaw + 2 * np.pi * np.round((scenario.attitude[0] - yaw[0]) / (2 * np.pi))
+    att = np.stack([yaw, pitch, roll], axis=-1)
+    att_ins, err = ins_attitude(
+        att, dt, noise_std=scenario.ins_noise_std, error_std=scenario.ins_error_std,
+        error_tau=scenario.ins_error_tau, rng=rng_ins,
+    )
+    gyro = gyro_rates(rates, noise_std=scenario.gyro_noise_std, rng=rng_gyro)
+    L3 = mount_matrix(np.asarray(scenario.mount), sequence=scenario.mount_sequence)
+    return Flight(
+        t=np.arange(n) * dt,
+        attitude_true=att,
+        rates_body_true=rates,
+        attitude_ins=att_ins,
+        ins_error=err,
+        C_body_from_geo_true=C,
+        C_turntable_from_body=L3,
+        target_azimuth=scenario.target_azimuth,
+        target_pitch=scenario.target_pitch,
+        gyro_body=gyro,
+        wind=wind,
+        dt=dt,
+        window_start=window_start,
+        seed=int(seed),
+        scenario=scenario,
+    )

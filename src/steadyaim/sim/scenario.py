@@ -1,0 +1,317 @@
+"""Scenario files: every parameter of a simulated flight (and of Table 1) in one TOML file.
+
+Angles are in **degrees in the file** and radians in :class:`Scenario`; all other
+quantities are SI and carry their unit in the key name. Every key is required
+(the shipped ``weak.toml`` and ``strong.toml`` in ``steadyaim/scenarios`` are the
+templates); :func:`load_scenario` raises ``ValueError`` naming the first missing,
+mistyped or out-of-range field, e.g. ``scenario file weak.toml: ins.noise_std_deg
+must be >= 0; got -1``. See ``docs/simulation.md`` for the meaning of each key.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from ..conventions import SEQUENCES
+from .uav import Airframe, Autopilot
+
+__all__ = ["Scenario", "load_scenario", "preset_scenario", "parse_scenario", "PRESETS"]
+
+#: Names of the scenarios shipped in ``steadyaim/scenarios``.
+PRESETS: tuple[str, ...] = ("weak", "strong")
+
+_D = math.radians
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulated flight and the paper's Table 1 settings (SI units, radians).
+
+    Attributes
+    ----------
+    name, description : str
+    duration : float
+        Length of the aiming window (Table 1: 60 s), s.
+    lead_in : float
+        Time simulated before the window, s; the flight is ``lead_in + duration``
+        long and the window is ``t >= lead_in``.
+    rate : float
+        INS / simulation output rate, Hz.
+    substeps : int
+        RK4 steps per output sample.
+    attitude : tuple of 3 float
+        Undisturbed UAV attitude (yaw, pitch, roll), rad, sequence ``"zxy"``; also
+        the autopilot's set point (Table 1 "true value of the turntable coordinates").
+    airframe : Airframe
+    autopilot : Autopilot
+    altitude : float
+        Height above ground, m (sets the Dryden intensities and scale lengths).
+    w20 : float
+        Wind speed at 20 ft, m/s (Dryden intensity).
+    turbulence : bool
+        Dryden turbulence on.
+    gust_onset, gust_length : float
+        Discrete-gust onset time (s, from the flight start) and length ``d_m`` (m).
+    gust_amplitude : tuple of 3 float
+        Discrete-gust amplitude ``V_m`` along body x, y, z, m/s.
+    ins_noise_std : tuple of 3 float
+        White attitude noise (Table 1 "standard deviation of attitude angle"), rad.
+    ins_error_std : float
+        Attitude-angle error (Table 1: 0.3°), rad, a first-order Gauss-Markov
+        process per axis with correlation time ``ins_error_tau`` (``inf``: a
+        constant per flight).
+    ins_error_tau : float
+        s, > 0 or ``inf``.
+    gyro_noise_std : float
+        White gyro noise per sample, rad/s.
+    mount : tuple of 3 float
+        Installation error L3 = ``C_turntable_from_body`` as (yaw, pitch, roll), rad.
+    mount_sequence : str
+    target_azimuth, target_pitch : float
+        The line of sight to hold, geographic frame (azimuth clockwise from North,
+        pitch up), rad.
+    initial_estimate : tuple of 3 float
+        Table 1 initial estimate of the turntable coordinates, rad.
+    kalman_P0, kalman_Q, kalman_R : float
+        Table 1 filter settings, **deg²** as the paper gives them.
+    """
+
+    name: str
+    description: str
+    duration: float
+    lead_in: float
+    rate: float
+    substeps: int
+    attitude: tuple[float, float, float]
+    airframe: Airframe
+    autopilot: Autopilot
+    altitude: float
+    w20: float
+    turbulence: bool
+    gust_onset: float
+    gust_length: float
+    gust_amplitude: tuple[float, float, float]
+    ins_noise_std: tuple[float, float, float]
+    ins_error_std: float
+    ins_error_tau: float
+    gyro_noise_std: float
+    mount: tuple[float, float, float]
+    mount_sequence: str
+    target_azimuth: float
+    target_pitch: float
+    initial_estimate: tuple[float, float, float]
+    kalman_P0: float
+    kalman_Q: float
+    kalman_R: float
+    source: str = field(default="", compare=False)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval, s."""
+        return 1.0 / self.rate
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed (``dataclasses.replace``)."""
+        return replace(self, **changes)
+
+
+class _Reader:
+    def __init__(self, data: dict, where: str):
+        self.data = data
+        self.where = where
+
+    def _get(self, key: str):
+        node = self.data
+        parts = key.split(".")
+        for i, p in enumerate(parts):
+            if not isinstance(node, dict) or p not in node:
+                raise ValueError(f"{self.where}: missing field {key!r}")
+            node = node[p]
+            if i < len(parts) - 1 and not isinstance(node, dict):
+                raise ValueError(f"{self.where}: {'.'.join(parts[: i + 1])} must be a table")
+        return node
+
+    def _err(self, key, msg, v):
+        return ValueError(f"{self.where}: {key} {msg}; got {v!r}")
+
+    def num(self, key, *, lo=None, hi=None, lo_open=False, allow_inf=False) -> float:
+        v = self._get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self._err(key, "must be a number", v)
+        v = float(v)
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            raise self._err(key, "must be finite", v)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self._err(key, f"must be {'>' if lo_open else '>='} {lo:g}", v)
+        if hi is not None and v > hi:
+            raise self._err(key, f"must be <= {hi:g}", v)
+        return v
+
+    def vec(self, key, n=3, *, lo=None, hi=None, lo_open=False) -> tuple[float, ...]:
+        v = self._get(key)
+        if not isinstance(v, list) or len(v) != n:
+            raise self._err(key, f"must be a list of {n} numbers", v)
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise self._err(f"{key}[{i}]", "must be a finite number", x)
+            if lo is not None and (x < lo or (lo_open and x == lo)):
+                raise self._err(f"{key}[{i}]", f"must be {'>' if lo_open else '>='} {lo:g}", x)
+            if hi is not None and x > hi:
+                raise self._err(f"{key}[{i}]", f"must be <= {hi:g}", x)
+            out.append(float(x))
+        return tuple(out)
+
+    def text(self, key, choices=None) -> str:
+        v = self._get(key)
+        if not isinstance(v, str):
+            raise self._err(key, "must be a string", v)
+        if choices is not None and v not in choices:
+            raise self._err(key, f"must be one of {', '.join(map(repr, choices))}", v)
+        return v
+
+    def flag(self, key) -> bool:
+        v = self._get(key)
+        if not isinstance(v, bool):
+            raise self._err(key, "must be true or false", v)
+        return v
+
+    def integer(self, key, *, lo=1, hi=1000) -> int:
+        v = self._get(key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self._err(key, "must be an integer", v)
+        if not lo <= v <= hi:
+            raise self._err(key, f"must be within {lo}..{hi}", v)
+        return v
+
+
+def _rad3(v) -> tuple[float, float, float]:
+    return tuple(math.radians(x) for x in v)  # type: ignore[return-value]
+
+
+def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
+    """Build a :class:`Scenario` from the parsed TOML ``data`` (degrees in, radians out).
+
+    ``where`` prefixes every error message (the file name).
+    """
+    r = _Reader(data, where)
+    att = r.vec("uav.attitude_deg", lo=-360, hi=360)
+    if abs(att[1]) >= 89.0:
+        raise ValueError(f"{where}: uav.attitude_deg[1] (pitch) must be within ±89; got {att[1]!r}")
+    airframe = Airframe(
+        inertia=r.vec("uav.inertia_kgm2", lo=0, lo_open=True),
+        airspeed=r.num("uav.airspeed_mps", lo=1.0, hi=150.0),
+        air_density=r.num("uav.air_density_kgm3", lo=0.3, hi=1.5),
+        wing_area=r.num("uav.wing_area_m2", lo=0, lo_open=True, hi=100.0),
+        span=r.num("uav.span_m", lo=0, lo_open=True, hi=100.0),
+        chord=r.num("uav.chord_m", lo=0, lo_open=True, hi=20.0),
+        cm_alpha=r.num("uav.cm_alpha_per_rad", lo=-10.0, hi=10.0),
+        cl_beta=r.num("uav.cl_beta_per_rad", lo=-10.0, hi=10.0),
+        cn_beta=r.num("uav.cn_beta_per_rad", lo=-10.0, hi=10.0),
+        damping=r.vec("uav.damping_per_rad", lo=0.0),
+    )
+    autopilot = Autopilot(
+        natural_frequency=r.vec("autopilot.natural_frequency_radps", lo=0, lo_open=True, hi=100.0),
+        damping_ratio=r.vec("autopilot.damping_ratio", lo=0, lo_open=True, hi=5.0),
+    )
+    rate = r.num("simulation.rate_hz", lo=1.0, hi=2000.0)
+    duration = r.num("simulation.duration_s", lo=0, lo_open=True, hi=3600.0)
+    lead_in = r.num("simulation.lead_in_s", lo=0.0, hi=3600.0)
+    substeps = r.integer("simulation.substeps", lo=1, hi=100)
+    altitude = r.num("wind.altitude_m", lo=10 * 0.3048, hi=1000 * 0.3048)
+    w20 = r.num("wind.w20_mps", lo=0.0, hi=50.0)
+    turbulence = r.flag("wind.turbulence")
+    onset = r.num("wind.gust.onset_s", lo=0.0, hi=3600.0)
+    length = r.num("wind.gust.length_m", lo=0, lo_open=True, hi=10000.0)
+    amp = r.vec("wind.gust.amplitude_mps", lo=-50.0, hi=50.0)
+    noise = r.vec("ins.noise_std_deg", lo=0.0, hi=10.0)
+    err = r.num("ins.attitude_error_std_deg", lo=0.0, hi=10.0)
+    tau = r.num("ins.attitude_error_tau_s", lo=0, lo_open=True, allow_inf=True)
+    gyro = r.num("ins.gyro_noise_std_dps", lo=0.0, hi=100.0)
+    mount = r.vec("mount.angles_deg", lo=-180.0, hi=180.0)
+    mseq = r.text("mount.sequence", SEQUENCES)
+    taz = r.num("target.azimuth_deg", lo=-360.0, hi=360.0)
+    tel = r.num("target.pitch_deg", lo=-90.0, hi=90.0)
+    x0 = r.vec("kalman.initial_estimate_deg", lo=-360.0, hi=360.0)
+    P0 = r.num("kalman.P0_deg2", lo=0, lo_open=True)
+    Q = r.num("kalman.Q_deg2", lo=0.0)
+    R = r.num("kalman.R_deg2", lo=0, lo_open=True)
+    name = r.text("scenario.name")
+    desc = r.text("scenario.description")
+    return Scenario(
+        name=name,
+        description=desc,
+        duration=duration,
+        lead_in=lead_in,
+        rate=rate,
+        substeps=substeps,
+        attitude=_rad3(att),
+        airframe=airframe,
+        autopilot=autopilot,
+        altitude=altitude,
+        w20=w20,
+        turbulence=turbulence,
+        gust_onset=onset,
+        gust_length=length,
+        gust_amplitude=amp,  # type: ignore[arg-type]
+        ins_noise_std=_rad3(noise),
+        ins_error_std=_D(err),
+        ins_error_tau=tau,
+        gyro_noise_std=_D(gyro),
+        mount=_rad3(mount),
+        mount_sequence=mseq,
+        target_azimuth=_D(taz),
+        target_pitch=_D(tel),
+        initial_estimate=_rad3(x0),
+        kalman_P0=P0,
+        kalman_Q=Q,
+        kalman_R=R,
+        source=where,
+    )
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario TOML file.
+
+    Raises
+    ------
+    ValueError
+        The file is missing or not TOML, or a field is missing, mistyped or out
+        of range (the message names the field, e.g. ``wind.gust.onset_s``).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ValueError(f"scenario file not found: {p}") from None
+    except IsADirectoryError:
+        raise ValueError(f"scenario path is a directory: {p}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"scenario file {p} is not valid TOML: {e}") from None
+    return parse_scenario(data, where=f"scenario file {p.name}")
+
+
+def preset_scenario(name: str) -> Scenario:
+    """One of the shipped scenarios (:data:`PRESETS`): ``"weak"`` or ``"strong"`` wind."""
+    if name not in PRESETS:
+        raise ValueError(f"name must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
+    text = resources.files("steadyaim").joinpath("scenarios").joinpath(f"{name}.toml").read_text()
+    return parse_scenario(tomllib.loads(text), where=f"scenario {name}.toml")
+
+
+def preset_path(name: str) -> Path:
+    """Filesystem path of a shipped scenario file (for copying and editing)."""
+    if name not in PRESETS:
+        raise ValueError(f"name must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
+    return Path(str(resources.files("steadyaim").joinpath("scenarios").joinpath(f"{name}.toml")))

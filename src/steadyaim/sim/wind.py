@@ -1,0 +1,300 @@
+"""Wind: Dryden continuous turbulence (MIL-F-8785C / MIL-HDBK-1797) and "1 − cosine" gusts.
+
+Axes are the body axes of :mod:`steadyaim.conventions` (x right, y forward, z
+up); the turbulence components are taken along them (the flight path is the
+body y axis). Velocities are in m/s, the gust velocity is the velocity of the
+air relative to the ground.
+
+Low-altitude (h < 1000 ft) forms, MIL-HDBK-1797 / MIL-F-8785C (h in feet)::
+
+    sigma_w = 0.1 W20
+    sigma_u / sigma_w = sigma_v / sigma_w = 1 / (0.177 + 0.000823 h) ** 0.4
+    L_w = h,   L_u = L_v = h / (0.177 + 0.000823 h) ** 1.2
+
+with ``W20`` the wind speed at 20 ft (light turbulence 15 kt, moderate 30 kt,
+severe 45 kt). The one-sided power spectral densities (per rad/s, ``Ω = ω``
+temporal frequency, Taylor's frozen turbulence at airspeed ``V``) are
+
+.. math::
+
+    \\Phi_u(\\omega) = \\sigma_u^2 \\frac{2 L_u}{\\pi V}\\frac{1}{1 + (L_u\\omega/V)^2},\\qquad
+    \\Phi_{v,w}(\\omega) = \\sigma^2 \\frac{L}{\\pi V}
+        \\frac{1 + 3 (L\\omega/V)^2}{(1 + (L\\omega/V)^2)^2}
+
+(:func:`dryden_psd`), so that :math:`\\int_0^\\infty \\Phi\\,d\\omega = \\sigma^2`.
+They are produced by the shaping filters
+
+.. math::
+
+    H_u(s) = \\sigma_u\\sqrt{\\frac{2L_u}{\\pi V}}\\frac{1}{1 + \\frac{L_u}{V}s},\\qquad
+    H_{v,w}(s) = \\sigma\\sqrt{\\frac{L}{\\pi V}}
+        \\frac{1 + \\frac{\\sqrt3 L}{V}s}{(1 + \\frac{L}{V}s)^2}
+
+driven by white noise of intensity ``π`` (two-sided spectral density ``1/2``
+per rad/s, so that ``|H(jω)|² = Φ(ω)``). Each filter is discretised exactly:
+the state transition ``exp(A dt)`` and the process-noise covariance by Van
+Loan's method, and the state starts from its stationary distribution, so the
+sampled sequence has exactly the continuous process's autocovariance at the
+sample instants (no transient, no Euler-discretisation error).
+
+Discrete gust (MIL-F-8785C §3.7.4, "1 − cosine" form)::
+
+    v(x) = 0                               x < 0
+    v(x) = V_m / 2 (1 − cos(π x / d_m))     0 ≤ x ≤ d_m
+    v(x) = V_m                             x > d_m
+
+with ``x = V (t − t_onset)`` the distance flown into the gust. The gust rises to
+``V_m`` over ``d_m`` and stays there: the sudden, lasting change of the UAV's
+state that the paper describes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.signal import tf2ss
+
+__all__ = [
+    "FT",
+    "KNOT",
+    "W20_LIGHT",
+    "W20_MODERATE",
+    "W20_SEVERE",
+    "DrydenParams",
+    "dryden_low_altitude",
+    "dryden_psd",
+    "dryden_transfer_functions",
+    "dryden_turbulence",
+    "one_minus_cosine_gust",
+]
+
+FT = 0.3048  #: metres per foot
+KNOT = 1852.0 / 3600.0  #: m/s per knot
+#: W20 (wind speed at 20 ft) of MIL-HDBK-1797's light / moderate / severe turbulence, m/s.
+W20_LIGHT = 15.0 * KNOT
+W20_MODERATE = 30.0 * KNOT
+W20_SEVERE = 45.0 * KNOT
+
+#: Intensity of the driving white noise (autocovariance ``π δ(τ)``) so that ``|H|² = Φ``.
+_NOISE_INTENSITY = math.pi
+
+
+@dataclass(frozen=True)
+class DrydenParams:
+    """Dryden turbulence intensities and scale lengths (SI).
+
+    Attributes
+    ----------
+    sigma : tuple of 3 float
+        RMS gust velocity along body (x right, y forward, z up), m/s:
+        ``(sigma_v, sigma_u, sigma_w)``.
+    length : tuple of 3 float
+        Scale lengths along the same axes, m: ``(L_v, L_u, L_w)``.
+    airspeed : float
+        True airspeed ``V``, m/s.
+    """
+
+    sigma: tuple[float, float, float]
+    length: tuple[float, float, float]
+    airspeed: float
+
+
+def dryden_low_altitude(altitude: float, airspeed: float, w20: float) -> DrydenParams:
+    """MIL-HDBK-1797 low-altitude Dryden intensities and scale lengths.
+
+    Parameters
+    ----------
+    altitude : float
+        Height above ground, m; the formulas hold for 10 ft < h < 1000 ft (3 m –
+        305 m) and ``altitude`` outside that range raises ``ValueError``.
+    airspeed : float
+        True airspeed, m/s (> 0).
+    w20 : float
+        Wind speed at 20 ft, m/s (>= 0); see :data:`W20_LIGHT` and friends.
+
+    Returns
+    -------
+    DrydenParams
+        ``sigma = (sigma_v, sigma_u, sigma_w)`` and ``length = (L_v, L_u, L_w)``
+        along body x (lateral), y (longitudinal), z (vertical).
+    """
+    h_ft = altitude / FT
+    if not (10.0 <= h_ft <= 1000.0):
+        raise ValueError(f"altitude must be within 3.05 .. 304.8 m (10-1000 ft); got {altitude} m")
+    if not airspeed > 0:
+        raise ValueError(f"airspeed must be > 0; got {airspeed}")
+    if not w20 >= 0:
+        raise ValueError(f"w20 must be >= 0; got {w20}")
+    k = 0.177 + 0.000823 * h_ft
+    sigma_w = 0.1 * w20
+    sigma_uv = sigma_w / k**0.4
+    L_w = h_ft * FT
+    L_uv = h_ft / k**1.2 * FT
+    return DrydenParams((sigma_uv, sigma_uv, sigma_w), (L_uv, L_uv, L_w), float(airspeed))
+
+
+def dryden_psd(omega, sigma: float, length: float, airspeed: float, *, kind: str) -> np.ndarray:
+    """One-sided Dryden PSD ``Φ(ω)`` in (m/s)² per rad/s (see the module docstring).
+
+    Parameters
+    ----------
+    omega : array_like
+        Temporal angular frequency, rad/s (>= 0).
+    kind : {"u", "v", "w"}
+        ``"u"`` longitudinal (first-order form); ``"v"`` / ``"w"`` lateral and
+        vertical (second-order form).
+    """
+    w = np.asarray(omega, dtype=float)
+    a = (length * w / airspeed) ** 2
+    if kind == "u":
+        return sigma**2 * 2 * length / (math.pi * airspeed) / (1 + a)
+    if kind in ("v", "w"):
+        return sigma**2 * length / (math.pi * airspeed) * (1 + 3 * a) / (1 + a) ** 2
+    raise ValueError(f"kind must be 'u', 'v' or 'w'; got {kind!r}")
+
+
+def dryden_transfer_functions(params: DrydenParams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Numerator/denominator (descending powers of ``s``) of the shaping filters along x, y, z."""
+    V = params.airspeed
+    out = []
+    for axis, (sigma, L) in enumerate(zip(params.sigma, params.length)):
+        T = L / V
+        if axis == 1:  # longitudinal u: first order
+            num = np.array([sigma * math.sqrt(2 * L / (math.pi * V))])
+            den = np.array([T, 1.0])
+        else:  # lateral v (x) and vertical w (z): second order
+            g = sigma * math.sqrt(L / (math.pi * V))
+            num = g * np.array([math.sqrt(3) * T, 1.0])
+            den = np.array([T * T, 2 * T, 1.0])
+        out.append((num, den))
+    return out
+
+
+@dataclass(frozen=True)
+class _Discrete:
+    Phi: np.ndarray  # (n, n) state transition exp(A dt)
+    chol_Qd: np.ndarray  # (n, n) Cholesky factor of the process-noise covariance
+    chol_P: np.ndarray  # (n, n) Cholesky factor of the stationary state covariance
+    C: np.ndarray  # (n,) output row
+
+
+def _discretise(num, den, dt: float) -> _Discrete:
+    """Exact zero-mean-noise discretisation (Van Loan) of a strictly proper SISO filter."""
+    A, B, C, D = tf2ss(num, den)
+    if np.any(np.abs(D) > 0):  # pragma: no cover - the Dryden filters are strictly proper
+        raise ValueError("shaping filter must be strictly proper")
+    n = A.shape[0]
+    BQB = (B @ B.T) * _NOISE_INTENSITY
+    # Van Loan: expm([[-A, BQB], [0, A^T]] dt) = [[., Phi^-1 Qd], [0, Phi^T]]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = BQB
+    M[n:, n:] = A.T
+    E = expm(M * dt)
+    Phi = E[n:, n:].T
+    Qd = Phi @ E[:n, n:]
+    Qd = 0.5 * (Qd + Qd.T)
+    P = solve_continuous_lyapunov(A, -BQB)
+    P = 0.5 * (P + P.T)
+    jitter = 1e-15 * max(1.0, float(np.trace(P)))
+    return _Discrete(
+        Phi,
+        np.linalg.cholesky(Qd + jitter * np.eye(n)),
+        np.linalg.cholesky(P + jitter * np.eye(n)),
+        C.reshape(-1).astype(float),
+    )
+
+
+@njit(cache=True)
+def _run_filter(Phi, L_Qd, C, x0, xi):  # pragma: no cover - compiled
+    n = Phi.shape[0]
+    N = xi.shape[0]
+    out = np.empty(N)
+    x = x0.copy()
+    tmp = np.empty(n)
+    for k in range(N):
+        acc = 0.0
+        for i in range(n):
+            acc += C[i] * x[i]
+        out[k] = acc
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += Phi[i, j] * x[j] + L_Qd[i, j] * xi[k, j]
+            tmp[i] = s
+        for i in range(n):
+            x[i] = tmp[i]
+    return out
+
+
+def dryden_turbulence(
+    params: DrydenParams, n: int, dt: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Sampled Dryden turbulence along body x, y, z.
+
+    Parameters
+    ----------
+    params : DrydenParams
+    n : int
+        Number of samples.
+    dt : float
+        Sample interval, s.
+    rng : numpy.random.Generator
+        Source of the white noise (the only randomness; same state, same output).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Gust velocity, m/s, stationary from the first sample.
+    """
+    if n < 0:
+        raise ValueError(f"n must be >= 0; got {n}")
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0; got {dt}")
+    out = np.zeros((n, 3))
+    for axis, (num, den) in enumerate(dryden_transfer_functions(params)):
+        k = len(den) - 1
+        if params.sigma[axis] == 0.0:
+            rng.standard_normal((n + 1, k))  # keep the stream aligned
+            continue
+        d = _discretise(num, den, dt)
+        z = rng.standard_normal((n + 1, k))
+        x0 = d.chol_P @ z[0]
+        out[:, axis] = _run_filter(d.Phi, d.chol_Qd, d.C, x0, np.ascontiguousarray(z[1:]))
+    return out
+
+
+def one_minus_cosine_gust(
+    t, *, onset: float, length: float, airspeed: float, amplitude
+) -> np.ndarray:
+    """MIL-F-8785C discrete gust: "1 − cosine" rise over ``length`` metres, then held.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Time, s.
+    onset : float
+        Time the UAV enters the gust, s.
+    length : float
+        Gust length ``d_m`` (distance over which it builds up), m (> 0).
+    airspeed : float
+        m/s (> 0); the rise time is ``length / airspeed``.
+    amplitude : array_like, shape (3,)
+        ``V_m`` along body x, y, z, m/s.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+    """
+    if not length > 0:
+        raise ValueError(f"length must be > 0; got {length}")
+    if not airspeed > 0:
+        raise ValueError(f"airspeed must be > 0; got {airspeed}")
+    t = np.asarray(t, dtype=float)
+    x = np.clip(airspeed * (t - onset), 0.0, length)
+    shape = 0.5 * (1.0 - np.cos(np.pi * x / length))
+    return shape[:, None] * np.asarray(amplitude, dtype=float)[None, :]
