@@ -51,6 +51,13 @@ _LAZY: dict[str, str] = {
     "steady_state": "steadyaim.kalman",
     "calibrate_mount": "steadyaim.calibration",
     "MountCalibration": "steadyaim.calibration",
+    "load_log": "steadyaim.logs",
+    "FlightLog": "steadyaim.logs",
+    "LogFormatError": "steadyaim.logs",
+    "detect_format": "steadyaim.logs",
+    "replay": "steadyaim.replay",
+    "ReplayResult": "steadyaim.replay",
+    "gimbal_look_points": "steadyaim.replay",
 }
 
 __all__ = [

@@ -1,0 +1,102 @@
+"""``steadyaim info LOG``: what a flight log holds (format, rates, gaps, GPS, gimbal)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ._common import print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "info",
+        help="describe a flight log: format, stream rates, gaps, dropouts, GPS fixes, gimbal data",
+        description="Describe a PX4 ULog, ArduPilot DataFlash .bin, MAVLink .tlog or DJI CSV "
+        "flight log (format detected from the content).",
+    )
+    p.add_argument("log", metavar="LOG", help="flight log file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def progress_bar(enabled: bool, desc: str):
+    """A ``progress(fraction)`` callback drawing a tqdm bar on stderr, or None.
+
+    Drawn only when ``enabled`` and stderr is a terminal.
+    """
+    if not enabled or not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=100, desc=desc, unit="%", leave=False, file=sys.stderr)
+
+    def cb(frac: float) -> None:
+        n = int(round(100 * min(max(frac, 0.0), 1.0)))
+        if n > bar.n:
+            bar.update(n - bar.n)
+
+    return cb, bar.close
+
+
+def load_with_progress(path: str, quiet: bool):
+    from ..logs import load_log
+
+    cb, close = progress_bar(not quiet, "parsing")
+    t0 = time.perf_counter()
+    try:
+        log = load_log(path, progress=cb)
+    finally:
+        close()
+    return log, time.perf_counter() - t0
+
+
+def run(args) -> int:
+    from ..replay import describe_log
+
+    log, parse_s = load_with_progress(args.log, args.json)
+    d = describe_log(log)
+    d["parse_time_s"] = parse_s
+    if args.json:
+        print_json(d)
+        return 0
+    print(f"{d['path']}: {d['format']}, {d['duration_s']:.1f} s, parsed in {parse_s:.2f} s")
+    print(f"attitude: {d['attitude_samples']} samples from {d['attitude_source']}")
+    for name, s in d["streams"].items():
+        rate = f"{s['rate_hz']:.1f} Hz" if s["rate_hz"] else "-"
+        line = (
+            f"  {name:<9s} {s['source']:<34.34s} {s['count']:>7d} samples  {rate:>9s}  "
+            f"{s['gaps']} gap(s)"
+        )
+        if s["gaps"]:
+            line += f" (max {s['max_gap_s']:.3f} s)"
+        if s["dropped_backwards"] or s["dropped_spikes"]:
+            line += f", {s['dropped_backwards'] + s['dropped_spikes']} bad time stamp(s) dropped"
+        print(line)
+    dr = d["dropouts"]
+    if dr["count"]:
+        print(
+            f"logger dropouts: {dr['count']}, total {dr['total_s']:.3f} s, max {dr['max_s']:.3f} s"
+        )
+    g = d["gps"]
+    if g is None:
+        print("GPS: none")
+    else:
+        fl = ", ".join(f"{k} {v}" for k, v in g["flags"].items() if v)
+        sats = g.get("satellites")
+        st = f"; satellites {sats['min']}-{sats['max']} (median {sats['median']:g})" if sats else ""
+        print(f"GPS: {g['fixes']} fixes from {g['source']}, {g['usable']} usable ({fl}){st}")
+    print(f"position on attitude samples: {d['position_valid_rows']} of {d['attitude_samples']}")
+    gb = d["gimbal"]
+    if gb is None:
+        print("gimbal: none")
+    else:
+        print(
+            f"gimbal: {gb['samples']} samples from {gb['source']}, frame {gb['frame']}, "
+            f"pitch {gb['pitch_deg']['min']:.1f}..{gb['pitch_deg']['max']:.1f} deg"
+        )
+    if d["gyro"]:
+        print(f"gyro: {d['gyro']['samples']} samples from {d['gyro']['source']}")
+    for w in d["warnings"]:
+        print(f"warning: {w}")
+    return 0

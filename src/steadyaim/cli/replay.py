@@ -1,0 +1,137 @@
+"""``steadyaim replay LOG --target LAT,LON,ALT``: turntable angles over a real flight."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from ._common import CLIError, add_mount_args, floats, print_json, resolve_mount_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="turntable azimuth/pitch that keep a ground point in view over a flight log",
+        description="Replay a flight log (PX4 ULog, ArduPilot .bin/.tlog, DJI CSV): the turntable "
+        "azimuth and pitch (degrees) that point at the target at every attitude sample, raw "
+        "and Kalman-filtered.",
+    )
+    p.add_argument("log", metavar="LOG", help="flight log file")
+    p.add_argument(
+        "--target",
+        required=True,
+        metavar="LAT,LON,ALT",
+        help="target (deg, deg, m in the log's altitude datum: MSL), or 'gimbal' to use "
+        "the ground points the logged gimbal looked at (DJI)",
+    )
+    p.add_argument(
+        "--position",
+        metavar="LAT,LON,ALT",
+        help="fixed platform position for a log without GPS (bench logs)",
+    )
+    add_mount_args(p)
+    p.add_argument(
+        "--filter",
+        choices=("none", "paper", "cv", "adaptive"),
+        default="none",
+        help="Kalman model for the filtered columns (default none)",
+    )
+    p.add_argument(
+        "--ground-alt",
+        type=float,
+        metavar="M",
+        help="ground altitude for --target gimbal (default: the takeoff altitude)",
+    )
+    p.add_argument("--out", metavar="OUT.csv", help="write every sample as CSV")
+    p.add_argument("--plot", metavar="OUT.png", help="plot angles over time and the track")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..replay import gimbal_look_points, replay
+    from ..rotations import mount_matrix
+    from .info import load_with_progress
+
+    position = floats(args.position, 3, "--position") if args.position else None
+    if position and abs(position[0]) > 90:
+        raise CLIError(f"--position latitude must be within ±90°; got {position[0]}")
+    if args.target.strip().lower() != "gimbal":
+        target = floats(args.target, 3, "--target")
+        if abs(target[0]) > 90:
+            raise CLIError(f"--target latitude must be within ±90°; got {target[0]}")
+    else:
+        target = None
+    mount, mseq = resolve_mount_args(args, "zxy")
+    if isinstance(mount, np.ndarray):
+        mount_arg = mount
+    else:
+        mount_arg = mount_matrix(np.deg2rad(mount), sequence=mseq or "zxy")
+
+    log, parse_s = load_with_progress(args.log, args.json)
+    if target is None:
+        if log.gimbal is None or log.gimbal.frame != "earth":
+            raise CLIError(
+                f"--target gimbal needs an earth-frame gimbal record (DJI GIMBAL.*); "
+                f"{args.log} has {'none' if log.gimbal is None else log.gimbal.frame}"
+            )
+        la, lo, al, ok = gimbal_look_points(log, ground_alt_m=args.ground_alt)
+        target = (la, lo, al)
+    t0 = time.perf_counter()
+    res = replay(log, target, mount=mount_arg, filter=args.filter, position=position)
+    compute_s = time.perf_counter() - t0
+    if args.out:
+        res.write_csv(args.out)
+    if args.plot:
+        res.plot(args.plot, title=f"{log.path.rsplit('/', 1)[-1]} ({log.format})")
+    s = res.summary()
+    s.update(
+        log=log.path,
+        format=log.format,
+        attitude_source=log.attitude_source,
+        parse_time_s=parse_s,
+        compute_time_s=compute_s,
+        warnings=[w for w in log.warnings if not (position and w.startswith("no usable position"))]
+        + res.warnings,
+    )
+    if args.out:
+        s["csv"] = args.out
+    if args.plot:
+        s["plot"] = args.plot
+    if args.json:
+        print_json(_finite(s))
+    else:
+        print(
+            f"{log.path}: {log.format}, {s['rows']} rows, {s['valid_rows']} valid, "
+            f"{s.get('time_span_s', 0.0):.1f} s "
+            f"(parse {parse_s:.2f} s, aim+filter {compute_s:.3f} s)"
+        )
+        if s["valid_rows"]:
+            a, p = s["azimuth_deg"], s["pitch_deg"]
+            print(
+                f"azimuth {a['min']:.2f}..{a['max']:.2f} deg, "
+                f"pitch {p['min']:.2f}..{p['max']:.2f} deg"
+                f", range {s['range_m']['min']:.1f}..{s['range_m']['max']:.1f} m"
+            )
+        if "gimbal_error_deg" in s and s["gimbal_error_deg"].get("samples"):
+            ge = s["gimbal_error_deg"]
+            print(
+                f"vs measured gimbal direction: median {ge['median']:.3g} deg, "
+                f"max {ge['max']:.3g} deg"
+            )
+        for w in s["warnings"]:
+            print(f"warning: {w}", file=sys.stderr)
+    return 0 if s["valid_rows"] else 1
+
+
+def _finite(o):
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, list):
+        return [_finite(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o

@@ -1,0 +1,117 @@
+"""Flight-log loaders: PX4 ULog, ArduPilot DataFlash, MAVLink tlog, DJI CSV -> :class:`FlightLog`.
+
+Every loader returns the same :class:`FlightLog`: attitude times on the log's
+own clock, ``C_body_from_geo`` and zxy yaw/pitch/roll (radians), usable GPS
+positions interpolated onto the attitude times, gyro rates and gimbal angles
+where the log has them, per-stream time-stamp statistics and warnings. The
+format is detected from the file's content (:func:`detect_format`). See
+``docs/replay.md`` for what each format's fields mean.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ._series import (
+    GPS_FLAG_NAMES,
+    GPS_JUMP,
+    GPS_NO_FIX,
+    GPS_OK,
+    GPS_ZERO,
+    FlightLog,
+    GimbalSeries,
+    GpsFixes,
+    LogFormatError,
+    RateSeries,
+    StreamStats,
+    clean_times,
+    flag_gps,
+    interpolate_positions,
+)
+from .detect import FORMATS, detect_format
+
+__all__ = [
+    "load_log",
+    "load_ulog",
+    "load_dataflash",
+    "load_tlog",
+    "load_dji_csv",
+    "detect_format",
+    "FORMATS",
+    "FlightLog",
+    "GpsFixes",
+    "RateSeries",
+    "GimbalSeries",
+    "StreamStats",
+    "LogFormatError",
+    "clean_times",
+    "flag_gps",
+    "interpolate_positions",
+    "GPS_OK",
+    "GPS_NO_FIX",
+    "GPS_ZERO",
+    "GPS_JUMP",
+    "GPS_FLAG_NAMES",
+]
+
+
+def load_ulog(path, *, progress=None) -> FlightLog:
+    """PX4 ULog -> :class:`FlightLog` (see :mod:`steadyaim.logs.ulog`)."""
+    from .ulog import load_ulog as f
+
+    return f(path, progress=progress)
+
+
+def load_dataflash(path, *, progress=None) -> FlightLog:
+    """ArduPilot DataFlash ``.bin`` -> :class:`FlightLog` (see :mod:`steadyaim.logs.dataflash`)."""
+    from .dataflash import load_dataflash as f
+
+    return f(path, progress=progress)
+
+
+def load_tlog(path, *, progress=None) -> FlightLog:
+    """MAVLink ``.tlog`` -> :class:`FlightLog` (see :mod:`steadyaim.logs.tlog`)."""
+    from .tlog import load_tlog as f
+
+    return f(path, progress=progress)
+
+
+def load_dji_csv(path, *, progress=None) -> FlightLog:
+    """DJI flight-record CSV -> :class:`FlightLog` (see :mod:`steadyaim.logs.dji`)."""
+    from .dji import load_dji_csv as f
+
+    return f(path, progress=progress)
+
+
+_LOADERS = {
+    "ulog": load_ulog,
+    "dataflash": load_dataflash,
+    "tlog": load_tlog,
+    "dji-csv": load_dji_csv,
+}
+
+
+def load_log(path, *, progress=None) -> FlightLog:
+    """Load any supported flight log, detecting its format from the content.
+
+    Parameters
+    ----------
+    path : str or path-like
+    progress : callable(float) or None
+        Called with the fraction done (0..1) while parsing.
+
+    Returns
+    -------
+    FlightLog
+
+    Raises
+    ------
+    LogFormatError
+        (a ``ValueError``) for an empty, unsupported or attitude-less file.
+    FileNotFoundError
+    """
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise FileNotFoundError(f"no such file: {p}")
+    fmt = detect_format(p)
+    return _LOADERS[fmt](p, progress=progress)

@@ -1,0 +1,587 @@
+"""The common time series every loader returns, and the clean-up shared by all loaders.
+
+A loader reads one log format and hands raw arrays to :func:`build_flight_log`,
+which cleans the time stamps of each stream, flags unusable GPS fixes,
+interpolates the usable positions onto the attitude times and records what it
+did (``FlightLog.streams``, ``FlightLog.warnings``). Nothing is dropped silently.
+
+Frames follow :mod:`steadyaim.conventions`: body attitude as
+``C_body_from_geo`` (geo = ENU, body = x right / y forward / z up) and as
+yaw/pitch/roll in the ``"zxy"`` sequence (the same numbers as aerospace
+yaw/pitch/roll, in radians). Geodetic positions are the one exception to
+"radians inside": latitude and longitude are in **degrees** (``lat_deg``,
+``lon_deg``), as every log stores them, and altitude ``alt_m`` is metres above
+mean sea level where the log provides it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..rotations import euler_from_matrix
+
+__all__ = [
+    "FlightLog",
+    "GpsFixes",
+    "RateSeries",
+    "GimbalSeries",
+    "StreamStats",
+    "LogFormatError",
+    "clean_times",
+    "flag_gps",
+    "interpolate_positions",
+    "GPS_OK",
+    "GPS_NO_FIX",
+    "GPS_ZERO",
+    "GPS_JUMP",
+]
+
+#: GPS fix flags (``GpsFixes.flag``): usable, no 3-D fix, lat = lon = 0, implausible jump.
+GPS_OK, GPS_NO_FIX, GPS_ZERO, GPS_JUMP = 0, 1, 2, 3
+GPS_FLAG_NAMES = {
+    GPS_OK: "ok",
+    GPS_NO_FIX: "no_3d_fix",
+    GPS_ZERO: "zero_position",
+    GPS_JUMP: "jump",
+}
+
+
+class LogFormatError(ValueError):
+    """The file is empty, not a supported log, or holds no attitude data."""
+
+
+@dataclass(frozen=True)
+class StreamStats:
+    """What the time-stamp clean-up found in one stream.
+
+    Attributes
+    ----------
+    name : str
+        Log message / topic the stream came from (``"vehicle_attitude"``, ``"ATT"``...).
+    count : int
+        Samples kept.
+    raw_count : int
+        Samples in the log.
+    start, end : float
+        First and last kept time, s.
+    rate_hz : float
+        Median sample rate of the kept samples (``1 / median(dt)``), NaN if < 2 samples.
+    n_backwards : int
+        Samples dropped because their time was not later than an earlier sample
+        (time going backwards, or repeated).
+    n_spikes : int
+        Single samples dropped because their time jumped forward and came back.
+    gaps : list of (float, float)
+        ``(time, length)`` of every interval longer than ``gap_factor`` times the
+        median interval, s.
+    """
+
+    name: str
+    count: int
+    raw_count: int
+    start: float
+    end: float
+    rate_hz: float
+    n_backwards: int = 0
+    n_spikes: int = 0
+    gaps: tuple = ()
+
+    def as_dict(self) -> dict:
+        return {
+            "source": self.name,
+            "count": self.count,
+            "raw_count": self.raw_count,
+            "start_s": self.start,
+            "end_s": self.end,
+            "duration_s": self.end - self.start if self.count else 0.0,
+            "rate_hz": None if not np.isfinite(self.rate_hz) else self.rate_hz,
+            "dropped_backwards": self.n_backwards,
+            "dropped_spikes": self.n_spikes,
+            "gaps": len(self.gaps),
+            "max_gap_s": max((g[1] for g in self.gaps), default=0.0),
+            "gap_times_s": [round(g[0], 6) for g in self.gaps[:20]],
+        }
+
+
+@dataclass(frozen=True)
+class GpsFixes:
+    """GPS fixes as logged, with the flag that says whether each one is used.
+
+    Attributes
+    ----------
+    time : ndarray, shape (M,)
+        s, on the log's clock.
+    lat_deg, lon_deg : ndarray, shape (M,)
+        Degrees (WGS-84).
+    alt_m : ndarray, shape (M,)
+        Metres above mean sea level (see the loader for each format's datum).
+    fix_type : ndarray, shape (M,), int
+        MAVLink ``GPS_FIX_TYPE`` convention (0-1 no fix, 2 2-D, 3 3-D, 4+ DGPS/RTK);
+        -1 where the log does not say.
+    n_sats : ndarray, shape (M,), int
+        Satellites used (-1 unknown).
+    flag : ndarray, shape (M,), int
+        :data:`GPS_OK` or the reason the fix is not used.
+    """
+
+    time: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    fix_type: np.ndarray
+    n_sats: np.ndarray
+    flag: np.ndarray
+    source: str = ""
+
+    @property
+    def usable(self) -> np.ndarray:
+        return self.flag == GPS_OK
+
+
+@dataclass(frozen=True)
+class RateSeries:
+    """Body angular rates (gyro), rad/s, in body axes x right / y forward / z up."""
+
+    time: np.ndarray
+    rates_body: np.ndarray
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class GimbalSeries:
+    """Gimbal angles as the log reports them, radians.
+
+    ``frame`` says what they are relative to: ``"earth"`` (yaw clockwise from
+    North, pitch above the horizon, as DJI ``GIMBAL.*``), ``"body"`` or
+    ``"unknown"`` (MAVLink ``MOUNT_STATUS`` does not say).
+    """
+
+    time: np.ndarray
+    yaw: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    frame: str
+    source: str = ""
+
+
+@dataclass
+class FlightLog:
+    """One flight log in the package's frames: attitude, positions on attitude times, extras.
+
+    Attributes
+    ----------
+    path : str
+    format : str
+        ``"ulog"``, ``"dataflash"``, ``"tlog"`` or ``"dji-csv"``.
+    time : ndarray, shape (N,)
+        Attitude sample times, s, strictly increasing, on the log's own clock.
+    C_body_from_geo : ndarray, shape (N, 3, 3)
+        Body attitude (the paper's L1).
+    yaw, pitch, roll : ndarray, shape (N,)
+        The same attitude in the ``"zxy"`` sequence, rad (yaw clockwise from North
+        in ``(-π, π]``, pitch nose up, roll right wing down).
+    attitude_source : str
+        Which message gave the attitude and how it was converted.
+    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
+        Usable GPS positions linearly interpolated onto ``time``; NaN where
+        ``position_valid`` is false.
+    position_valid : ndarray, shape (N,), bool
+        A usable fix before and after the sample, at most ``max_position_gap``
+        apart (or the position came in the same record, as in DJI logs).
+    gps : GpsFixes or None
+    gyro : RateSeries or None
+    gimbal : GimbalSeries or None
+    streams : dict of str -> StreamStats
+        ``"attitude"``, ``"gps"``, ``"gyro"``, ``"gimbal"`` (those present).
+    dropouts : list of (float, float)
+        Logger dropouts recorded in the file (ULog): ``(time, duration)``, s.
+    warnings : list of str
+        Everything the loader noticed (truncation, dropped samples, rejected fixes).
+    meta : dict
+        Format-specific facts (vehicle, firmware, takeoff altitude, ...).
+    """
+
+    path: str
+    format: str
+    time: np.ndarray
+    C_body_from_geo: np.ndarray
+    yaw: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    attitude_source: str
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    position_valid: np.ndarray
+    gps: GpsFixes | None = None
+    gyro: RateSeries | None = None
+    gimbal: GimbalSeries | None = None
+    streams: dict = field(default_factory=dict)
+    dropouts: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.time[-1] - self.time[0]) if len(self) else 0.0
+
+
+# ---------------------------------------------------------------------------
+# time stamps
+
+
+def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
+    """Keep a strictly increasing subsequence of time stamps and report what was removed.
+
+    1. Single-sample *spikes* — a stamp more than ``spike_s`` after its predecessor
+       whose successor is earlier again — are dropped (a glitch, not a gap).
+    2. Every stamp not later than the latest stamp kept so far is dropped
+       (time going backwards or repeating). After a clock reset the log's
+       earlier part is kept and the rest dropped — reported, not hidden.
+    3. Intervals longer than ``gap_factor`` times the median interval are
+       reported as gaps (and kept).
+
+    Parameters
+    ----------
+    name : str
+        Stream name, for the report.
+    t : array_like, shape (M,)
+        Time stamps, s (NaN stamps are dropped and counted as backwards).
+
+    Returns
+    -------
+    keep : ndarray, shape (M,), bool
+    stats : StreamStats
+    """
+    t = np.asarray(t, dtype=np.float64)
+    m = t.shape[0]
+    ok = np.isfinite(t)
+    spikes = np.zeros(m, dtype=bool)
+    if m >= 3:
+        d_prev = np.empty(m)
+        d_prev[0] = 0.0
+        d_prev[1:] = t[1:] - t[:-1]
+        d_next = np.empty(m)
+        d_next[-1] = 0.0
+        d_next[:-1] = t[1:] - t[:-1]
+        spikes[1:-1] = (d_prev[1:-1] > spike_s) & (d_next[1:-1] < 0) & (t[2:] > t[:-2])
+    cand = ok & ~spikes
+    tc = np.where(cand, t, -np.inf)
+    prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], tc[:-1])))
+    keep = cand & (t > prev_max)
+    tk = t[keep]
+    n_back = int(m - keep.sum() - spikes.sum())
+    if tk.shape[0] >= 2:
+        dt = np.diff(tk)
+        med = float(np.median(dt))
+        rate = 1.0 / med if med > 0 else float("nan")
+        big = np.flatnonzero(dt > gap_factor * med)
+        gaps = tuple((float(tk[i]), float(dt[i])) for i in big)
+    else:
+        rate, gaps = float("nan"), ()
+    stats = StreamStats(
+        name=name,
+        count=int(tk.shape[0]),
+        raw_count=int(m),
+        start=float(tk[0]) if tk.shape[0] else float("nan"),
+        end=float(tk[-1]) if tk.shape[0] else float("nan"),
+        rate_hz=rate,
+        n_backwards=n_back,
+        n_spikes=int(spikes.sum()),
+        gaps=gaps,
+    )
+    return keep, stats
+
+
+def _time_warning(label: str, s: StreamStats) -> list[str]:
+    out = []
+    if s.n_backwards:
+        out.append(
+            f"{label} ({s.name}): {s.n_backwards} sample(s) dropped whose time stamp went "
+            "backwards or repeated"
+        )
+    if s.n_spikes:
+        out.append(
+            f"{label} ({s.name}): {s.n_spikes} sample(s) dropped whose time stamp spiked forward"
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------
+# GPS
+
+
+def _enu_step(lat0, lon0, alt0, lat1, lon1, alt1):
+    """Small-distance horizontal and vertical step between two fixes, m (spherical Earth)."""
+    r = 6_371_000.0
+    dn = np.deg2rad(lat1 - lat0) * r
+    de = (
+        np.deg2rad(((lon1 - lon0 + 180.0) % 360.0) - 180.0)
+        * r
+        * np.cos(np.deg2rad(0.5 * (lat0 + lat1)))
+    )
+    return np.hypot(de, dn), np.abs(alt1 - alt0)
+
+
+def flag_gps(
+    time,
+    lat_deg,
+    lon_deg,
+    alt_m,
+    fix_type,
+    *,
+    max_speed: float = 150.0,
+    max_climb: float = 60.0,
+    recover_after: int = 5,
+) -> np.ndarray:
+    """Flag each GPS fix: usable, no 3-D fix, zero position, or an implausible jump.
+
+    A fix is compared with the last *accepted* fix: a horizontal speed above
+    ``max_speed`` (m/s) or a vertical one above ``max_climb`` (m/s) between them
+    is a jump. If ``recover_after`` consecutive jumping fixes agree with each
+    other, the track is taken to have moved (the earlier anchor was the bad one)
+    and they are accepted from then on.
+
+    Parameters
+    ----------
+    time, lat_deg, lon_deg, alt_m : array_like, shape (M,)
+    fix_type : array_like, shape (M,), int
+        -1 (unknown) is treated as a 3-D fix.
+
+    Returns
+    -------
+    flag : ndarray, shape (M,), int
+        :data:`GPS_OK`, :data:`GPS_NO_FIX`, :data:`GPS_ZERO` or :data:`GPS_JUMP`.
+    """
+    t = np.asarray(time, dtype=np.float64)
+    la = np.asarray(lat_deg, dtype=np.float64)
+    lo = np.asarray(lon_deg, dtype=np.float64)
+    al = np.asarray(alt_m, dtype=np.float64)
+    ft = np.asarray(fix_type)
+    flag = np.full(t.shape, GPS_OK, dtype=np.int8)
+    flag[(ft >= 0) & (ft < 3)] = GPS_NO_FIX
+    bad = ~(np.isfinite(la) & np.isfinite(lo) & np.isfinite(al)) | (np.abs(la) > 90)
+    flag[(flag == GPS_OK) & (bad | ((la == 0) & (lo == 0)))] = GPS_ZERO
+    anchor = -1
+    pending: list[int] = []
+    for i in np.flatnonzero(flag == GPS_OK):
+        if anchor < 0:
+            anchor = i
+            continue
+        dt = max(t[i] - t[anchor], 1e-3)
+        h, v = _enu_step(la[anchor], lo[anchor], al[anchor], la[i], lo[i], al[i])
+        if h / dt <= max_speed and v / dt <= max_climb:
+            anchor = i
+            pending = []
+            continue
+        flag[i] = GPS_JUMP
+        if pending:
+            j = pending[-1]
+            dtp = max(t[i] - t[j], 1e-3)
+            hp, vp = _enu_step(la[j], lo[j], al[j], la[i], lo[i], al[i])
+            if not (hp / dtp <= max_speed and vp / dtp <= max_climb):
+                pending = []
+        pending.append(i)
+        if len(pending) >= recover_after:
+            flag[pending] = GPS_OK
+            anchor = i
+            pending = []
+    return flag
+
+
+def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
+    """Usable GPS fixes linearly interpolated onto ``t_query``.
+
+    A query time gets a position only if usable fixes bracket it no more than
+    ``max_gap`` seconds apart (a query at a fix's own time always does). No
+    extrapolation.
+
+    Returns
+    -------
+    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
+        NaN where not valid.
+    valid : ndarray, shape (N,), bool
+    """
+    tq = np.asarray(t_query, dtype=np.float64)
+    u = gps.usable
+    tg = gps.time[u]
+    n = tq.shape[0]
+    nan = np.full(n, np.nan)
+    if tg.shape[0] == 0:
+        return nan, nan.copy(), nan.copy(), np.zeros(n, dtype=bool)
+    lon_unwrapped = np.rad2deg(np.unwrap(np.deg2rad(gps.lon_deg[u])))
+    j = np.searchsorted(tg, tq, side="left")  # tg[j-1] < tq <= tg[j]
+    jr = np.clip(j, 0, tg.shape[0] - 1)
+    jl = np.clip(j - 1, 0, tg.shape[0] - 1)
+    exact = tg[jr] == tq
+    inside = (j > 0) & (j < tg.shape[0]) & ((tg[jr] - tg[jl]) <= max_gap)
+    valid = exact | inside
+    lat = np.where(valid, np.interp(tq, tg, gps.lat_deg[u]), np.nan)
+    lon = np.interp(tq, tg, lon_unwrapped)
+    lon = np.where(valid, ((lon + 180.0) % 360.0) - 180.0, np.nan)
+    alt = np.where(valid, np.interp(tq, tg, gps.alt_m[u]), np.nan)
+    return lat, lon, alt, valid
+
+
+# ---------------------------------------------------------------------------
+# assembly
+
+
+def build_flight_log(
+    *,
+    path: str,
+    fmt: str,
+    att_time,
+    C_body_from_geo,
+    attitude_source: str,
+    att_name: str,
+    gps_raw: dict | None = None,
+    position_same_record: bool = False,
+    gyro_raw: dict | None = None,
+    gimbal_raw: dict | None = None,
+    dropouts=(),
+    warnings=(),
+    meta: dict | None = None,
+    max_position_gap: float | None = None,
+) -> FlightLog:
+    """Clean the raw arrays of one log and assemble its :class:`FlightLog`.
+
+    ``gps_raw`` holds ``time, lat_deg, lon_deg, alt_m, fix_type, n_sats, source``
+    (arrays of one length). ``position_same_record`` says the fixes were logged in
+    the attitude records themselves (DJI): positions then need no interpolation.
+    ``gyro_raw`` holds ``time, rates_body, source``; ``gimbal_raw`` holds
+    ``time, yaw, pitch, roll, frame, source``.
+    """
+    warns = list(warnings)
+    t = np.asarray(att_time, dtype=np.float64)
+    C = np.asarray(C_body_from_geo, dtype=np.float64)
+    if t.shape[0] == 0:
+        raise LogFormatError(f"{path}: no attitude samples ({att_name})")
+    keep, st_att = clean_times(att_name, t)
+    warns += _time_warning("attitude", st_att)
+    streams = {"attitude": st_att}
+    t = t[keep]
+    C = C[keep]
+    yaw, pitch, roll = euler_from_matrix(C, sequence="zxy")
+
+    gps = None
+    n = t.shape[0]
+    lat = lon = alt = np.full(n, np.nan)
+    valid = np.zeros(n, dtype=bool)
+    if gps_raw is not None and len(gps_raw["time"]):
+        gt = np.asarray(gps_raw["time"], dtype=np.float64)
+        if position_same_record:
+            gkeep = keep
+            st_gps = StreamStats(
+                gps_raw.get("source", "gps"),
+                int(keep.sum()),
+                int(gt.shape[0]),
+                st_att.start,
+                st_att.end,
+                st_att.rate_hz,
+                st_att.n_backwards,
+                st_att.n_spikes,
+                st_att.gaps,
+            )
+        else:
+            gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
+            warns += _time_warning("GPS", st_gps)
+        streams["gps"] = st_gps
+        arr = {k: np.asarray(gps_raw[k])[gkeep] for k in ("time", "lat_deg", "lon_deg", "alt_m")}
+        ft = np.asarray(gps_raw["fix_type"]).astype(np.int64)[gkeep]
+        ns = np.asarray(gps_raw["n_sats"]).astype(np.int64)[gkeep]
+        arr = {k: v.astype(np.float64) for k, v in arr.items()}
+        flag = flag_gps(arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft)
+        gps = GpsFixes(
+            arr["time"],
+            arr["lat_deg"],
+            arr["lon_deg"],
+            arr["alt_m"],
+            ft,
+            ns,
+            flag,
+            gps_raw.get("source", "gps"),
+        )
+        nf = {k: int((flag == v).sum()) for v, k in GPS_FLAG_NAMES.items() if v != GPS_OK}
+        if any(nf.values()):
+            warns.append(
+                "GPS: not used: "
+                + ", ".join(f"{c} fix(es) {k.replace('_', ' ')}" for k, c in nf.items() if c)
+                + f" (of {flag.shape[0]})"
+            )
+        if position_same_record:
+            u = gps.usable
+            lat = np.where(u, gps.lat_deg, np.nan)
+            lon = np.where(u, gps.lon_deg, np.nan)
+            alt = np.where(u, gps.alt_m, np.nan)
+            valid = u.copy()
+        else:
+            if max_position_gap is None:
+                med = np.median(np.diff(gps.time)) if gps.time.shape[0] > 1 else 1.0
+                max_position_gap = max(2.0, 5.0 * float(med))
+            lat, lon, alt, valid = interpolate_positions(t, gps, max_gap=max_position_gap)
+    if not valid.any():
+        warns.append(
+            "no usable position: every replay row will be invalid (give --position for a bench log)"
+        )
+
+    gyro = None
+    if gyro_raw is not None and len(gyro_raw["time"]):
+        k2, st = clean_times(gyro_raw.get("source", "gyro"), gyro_raw["time"])
+        warns += _time_warning("gyro", st)
+        streams["gyro"] = st
+        gyro = RateSeries(
+            np.asarray(gyro_raw["time"], float)[k2],
+            np.asarray(gyro_raw["rates_body"], float)[k2],
+            gyro_raw.get("source", ""),
+        )
+    gimbal = None
+    if gimbal_raw is not None and len(gimbal_raw["time"]):
+        if gimbal_raw.get("same_record"):
+            k3 = keep
+            streams["gimbal"] = StreamStats(
+                gimbal_raw.get("source", "gimbal"),
+                int(keep.sum()),
+                int(keep.shape[0]),
+                st_att.start,
+                st_att.end,
+                st_att.rate_hz,
+                st_att.n_backwards,
+                st_att.n_spikes,
+                st_att.gaps,
+            )
+        else:
+            k3, st = clean_times(gimbal_raw.get("source", "gimbal"), gimbal_raw["time"])
+            warns += _time_warning("gimbal", st)
+            streams["gimbal"] = st
+        gimbal = GimbalSeries(
+            *(np.asarray(gimbal_raw[k], float)[k3] for k in ("time", "yaw", "pitch", "roll")),
+            frame=gimbal_raw.get("frame", "unknown"),
+            source=gimbal_raw.get("source", ""),
+        )
+    return FlightLog(
+        path=str(path),
+        format=fmt,
+        time=t,
+        C_body_from_geo=C,
+        yaw=yaw,
+        pitch=pitch,
+        roll=roll,
+        attitude_source=attitude_source,
+        lat_deg=lat,
+        lon_deg=lon,
+        alt_m=alt,
+        position_valid=valid,
+        gps=gps,
+        gyro=gyro,
+        gimbal=gimbal,
+        streams=streams,
+        dropouts=list(dropouts),
+        warnings=warns,
+        meta=dict(meta or {}),
+    )

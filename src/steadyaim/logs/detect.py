@@ -1,0 +1,89 @@
+"""Log format detection by content (never by file name).
+
+The shared ``fs-batt.tlog`` came named ``.log``; pymavlink's
+``mavlink_connection`` picks its reader from the file name (and treats a path
+containing ``/bin/`` as a program to execute), so the loaders here detect the
+format from the first bytes and open pymavlink's reader classes directly.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+
+from ._series import LogFormatError
+
+__all__ = ["detect_format", "FORMATS"]
+
+#: Formats :func:`detect_format` can return, with what they are.
+FORMATS: dict[str, str] = {
+    "ulog": "PX4 ULog",
+    "dataflash": "ArduPilot DataFlash binary log (.bin)",
+    "tlog": "MAVLink telemetry log (.tlog: 8-byte time stamp + MAVLink packet)",
+    "dji-csv": "DJI flight record exported as CSV (OSD.* / GIMBAL.* columns)",
+}
+
+_ULOG_MAGIC = b"ULog\x01\x12\x35"
+_DF_HEAD = b"\xa3\x95"
+_DJI_COLUMNS = ("OSD.latitude", "OSD.longitude", "OSD.yaw", "OSD.pitch", "OSD.roll")
+
+
+def _looks_like_tlog(head: bytes) -> bool:
+    """At least two consecutive MAVLink v1/v2 packets, each after a plausible µs time stamp."""
+    off, seen, last_t = 0, 0, None
+    while off + 10 <= len(head) and seen < 3:
+        t = struct.unpack(">Q", head[off : off + 8])[0]
+        magic = head[off + 8]
+        if magic == 0xFE:
+            size = 6 + head[off + 9] + 2
+        elif magic == 0xFD:
+            if off + 11 > len(head):
+                break
+            size = 10 + head[off + 9] + 2 + (13 if head[off + 10] & 0x01 else 0)
+        else:
+            return False
+        # 2001..2100 in µs since the epoch (or a small boot-relative clock)
+        if not (0 < t < 4.2e15):
+            return False
+        if last_t is not None and abs(t - last_t) > 3.6e9:  # packets an hour apart: not a tlog
+            return False
+        last_t = t
+        off += 8 + size
+        seen += 1
+    return seen >= 2 or (seen == 1 and off >= len(head))
+
+
+def detect_format(path) -> str:
+    """Name of the log format of ``path``: one of :data:`FORMATS`.
+
+    Raises
+    ------
+    LogFormatError
+        Empty file or unrecognised content (one line saying which).
+    FileNotFoundError, IsADirectoryError
+    """
+    p = os.fspath(path)
+    if os.path.isdir(p):
+        raise IsADirectoryError(f"{p} is a directory, not a log file")
+    size = os.path.getsize(p)
+    if size == 0:
+        raise LogFormatError(f"{p}: empty file")
+    with open(p, "rb") as f:
+        head = f.read(65536)
+    if head.startswith(_ULOG_MAGIC):
+        return "ulog"
+    if head.startswith(_DF_HEAD) and len(head) > 2 and head[2] == 0x80:  # FMT of FMT
+        return "dataflash"
+    if _looks_like_tlog(head):
+        return "tlog"
+    text = head.lstrip(b"\xef\xbb\xbf")
+    first_line = text.split(b"\n", 1)[0].decode("utf-8", "replace")
+    if all(c in first_line for c in _DJI_COLUMNS):
+        return "dji-csv"
+    if first_line.startswith("FMT,"):
+        raise LogFormatError(
+            f"{p}: ArduPilot DataFlash *text* log is not supported; use the .bin log"
+        )
+    raise LogFormatError(
+        f"{p}: unsupported log format (not ULog, DataFlash .bin, MAVLink tlog or DJI CSV)"
+    )

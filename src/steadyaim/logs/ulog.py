@@ -1,0 +1,163 @@
+"""PX4 ULog loader (pyulog).
+
+* time: ``timestamp`` / 1e6 (s, since boot).
+* attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
+  ``wxyz`` order, converted with
+  :func:`steadyaim.rotations.c_body_from_geo_from_q_ned_from_frd`.
+* position: ``vehicle_gps_position`` (else ``sensor_gps``, else
+  ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
+  mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
+  ``fix_type`` as MAVLink ``GPS_FIX_TYPE``.
+* gyro: ``vehicle_angular_velocity.xyz`` (else ``sensor_combined.gyro_rad``), FRD
+  rad/s, rotated to body x right / y forward / z up.
+* dropouts: the logger's own dropout records.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+
+import numpy as np
+
+from ..conventions import C_RFU_FROM_FRD
+from ..rotations import c_body_from_geo_from_q_ned_from_frd
+from ._series import FlightLog, LogFormatError, build_flight_log
+
+__all__ = ["load_ulog"]
+
+_TOPICS = [
+    "vehicle_attitude",
+    "vehicle_gps_position",
+    "sensor_gps",
+    "vehicle_global_position",
+    "vehicle_angular_velocity",
+    "sensor_combined",
+]
+
+
+def _dataset(ulog, name):
+    for d in ulog.data_list:
+        if d.name == name and d.multi_id == 0:
+            return d.data
+    for d in ulog.data_list:
+        if d.name == name:
+            return d.data
+    return None
+
+
+def _truncation(path: str) -> str | None:
+    """Walk the ULog message headers; a message running past the end means truncation."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        data = f.read()
+    off = 16
+    n = len(data)
+    while off + 3 <= n:
+        msg_size = struct.unpack_from("<H", data, off)[0]
+        off += 3 + msg_size
+    if off != n:
+        return (
+            f"ULog ends mid-message after {size} bytes (truncated file); "
+            "the partial message is ignored"
+        )
+    return None
+
+
+def load_ulog(path, *, progress=None) -> FlightLog:
+    """Load a PX4 ULog file into a :class:`~steadyaim.logs.FlightLog`.
+
+    Parameters
+    ----------
+    path : str or path-like
+    progress : callable(float) or None
+        Called with the fraction done (0..1).
+    """
+    from pyulog import ULog
+
+    p = os.fspath(path)
+    warns: list[str] = []
+    try:
+        u = ULog(p, message_name_filter_list=_TOPICS, disable_str_exceptions=True)
+    except Exception as e:  # pyulog raises bare Exceptions on corrupt headers
+        raise LogFormatError(f"{p}: cannot parse ULog: {e}") from None
+    if progress:
+        progress(0.7)
+    tw = _truncation(p)
+    if tw:
+        warns.append(tw)
+    att = _dataset(u, "vehicle_attitude")
+    if att is None or len(att["timestamp"]) == 0:
+        raise LogFormatError(f"{p}: ULog has no vehicle_attitude messages")
+    t = att["timestamp"].astype(np.float64) / 1e6
+    q = np.stack([att[f"q[{i}]"] for i in range(4)], axis=-1).astype(np.float64)
+    norm = np.linalg.norm(q, axis=-1)
+    good = np.isfinite(norm) & (norm > 0.5)
+    if not good.all():
+        warns.append(f"attitude: {int((~good).sum())} invalid quaternion(s) dropped")
+        t, q = t[good], q[good]
+    C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+
+    gps_raw = None
+    for name in ("vehicle_gps_position", "sensor_gps", "vehicle_global_position"):
+        g = _dataset(u, name)
+        if g is None or len(g["timestamp"]) == 0:
+            continue
+        if "latitude_deg" in g:
+            lat, lon = g["latitude_deg"].astype(float), g["longitude_deg"].astype(float)
+        elif name == "vehicle_global_position":
+            lat, lon = g["lat"].astype(float), g["lon"].astype(float)
+        else:
+            lat, lon = g["lat"] * 1e-7, g["lon"] * 1e-7
+        if "altitude_msl_m" in g:
+            alt = g["altitude_msl_m"].astype(float)
+        elif name == "vehicle_global_position":
+            alt = g["alt"].astype(float)
+        else:
+            alt = g["alt"] * 1e-3
+        m = lat.shape[0]
+        fix = g["fix_type"].astype(int) if "fix_type" in g else np.full(m, -1)
+        sats = g["satellites_used"].astype(int) if "satellites_used" in g else np.full(m, -1)
+        gps_raw = dict(
+            time=g["timestamp"] / 1e6,
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_m=alt,
+            fix_type=fix,
+            n_sats=sats,
+            source=name,
+        )
+        break
+
+    gyro_raw = None
+    for name, key in (("vehicle_angular_velocity", "xyz"), ("sensor_combined", "gyro_rad")):
+        g = _dataset(u, name)
+        if g is None or f"{key}[0]" not in g or len(g["timestamp"]) == 0:
+            continue
+        w_frd = np.stack([g[f"{key}[{i}]"] for i in range(3)], axis=-1).astype(np.float64)
+        gyro_raw = dict(
+            time=g["timestamp"] / 1e6, rates_body=w_frd @ C_RFU_FROM_FRD.T, source=f"{name}.{key}"
+        )
+        break
+
+    dropouts = [(d.timestamp / 1e6, d.duration / 1e3) for d in u.dropouts]
+    if dropouts:
+        warns.append(f"logger dropouts: {len(dropouts)}, total {sum(d for _, d in dropouts):.3f} s")
+    info = u.msg_info_dict
+    meta = {k: info[k] for k in ("sys_name", "ver_hw", "ver_sw", "sys_os_name") if k in info}
+    meta["start_time_s"] = u.start_timestamp / 1e6
+    if progress:
+        progress(1.0)
+    return build_flight_log(
+        path=p,
+        fmt="ulog",
+        att_time=t,
+        C_body_from_geo=C,
+        attitude_source="vehicle_attitude.q (q_ned_from_frd, wxyz)",
+        att_name="vehicle_attitude",
+        gps_raw=gps_raw,
+        gyro_raw=gyro_raw,
+        dropouts=dropouts,
+        warnings=warns,
+        meta=meta,
+    )

@@ -1,0 +1,729 @@
+"""Replay a flight log: the turntable angles that would have kept a ground point in view.
+
+For every attitude sample of a :class:`~steadyaim.logs.FlightLog` with a usable
+position, the line of sight to the target is formed in the local ENU frame at
+the aircraft (WGS-84), turned into azimuth/pitch (eq. 15) and carried through
+the body attitude and the mount into turntable azimuth and pitch
+(eqs. 16-19, :func:`steadyaim.aiming.aim`). Optionally the angles are then
+smoothed with :func:`steadyaim.kalman.filter_angles` (eqs. 20-30).
+
+For logs with a measured earth-frame gimbal attitude (DJI ``GIMBAL.*``),
+:func:`gimbal_look_points` intersects the measured line of sight with the ground
+plane, and :func:`gimbal_error` compares any replay with the measured gimbal
+direction: replaying with the look points as targets reproduces it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, prange
+
+from .aiming import aim, los_vector
+from .logs import FlightLog
+
+__all__ = [
+    "FILTERS",
+    "ReplayResult",
+    "replay",
+    "replay_angles",
+    "geodetic_los",
+    "gimbal_look_points",
+    "gimbal_error",
+    "describe_log",
+]
+
+#: ``filter=`` choices of :func:`replay` (``"none"`` or a :mod:`steadyaim.kalman` model).
+FILTERS = ("none", "paper", "cv", "adaptive")
+
+_A = 6378137.0
+_F = 1.0 / 298.257223563
+_E2 = _F * (2.0 - _F)
+
+
+@njit(cache=True, inline="always")
+def _ecef(lat, lon, h):
+    sl, cl = math.sin(lat), math.cos(lat)
+    n = _A / math.sqrt(1.0 - _E2 * sl * sl)
+    return (
+        (n + h) * cl * math.cos(lon),
+        (n + h) * cl * math.sin(lon),
+        (n * (1.0 - _E2) + h) * sl,
+        sl,
+        cl,
+    )
+
+
+@njit(cache=True, parallel=True)
+def _los_kernel(lat, lon, h, tlat, tlon, th, out_az, out_el, out_rng):
+    for i in prange(lat.shape[0]):
+        x0, y0, z0, sp, cp = _ecef(lat[i], lon[i], h[i])
+        x1, y1, z1, _, _ = _ecef(tlat[i], tlon[i], th[i])
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+        slo, clo = math.sin(lon[i]), math.cos(lon[i])
+        e = -slo * dx + clo * dy
+        t = clo * dx + slo * dy
+        nn = -sp * t + cp * dz
+        u = cp * t + sp * dz
+        hz = math.hypot(e, nn)
+        out_az[i] = math.atan2(e, nn)
+        out_el[i] = math.atan2(u, hz)
+        out_rng[i] = math.sqrt(hz * hz + u * u)
+
+
+def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m):
+    """Azimuth, pitch (rad) and range (m) from platform positions to targets (WGS-84, ENU).
+
+    The same quantity as :func:`steadyaim.aiming.target_direction_geodetic`
+    (pymap3d) in one compiled pass, about 10x faster on long logs; the tests
+    check the two agree.
+
+    Parameters
+    ----------
+    lat_deg, lon_deg, alt_m : array_like, shape (N,)
+        Platform, degrees and metres (same altitude datum as the target).
+    target_lat_deg, target_lon_deg, target_alt_m : array_like, broadcastable to (N,)
+
+    Returns
+    -------
+    azimuth, pitch, range : ndarray, shape (N,)
+        Azimuth clockwise from North in ``(-π, π]``, pitch above the local
+        horizontal, slant range in metres.
+    """
+    arrs = np.broadcast_arrays(
+        *(
+            np.asarray(a, dtype=np.float64)
+            for a in (lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m)
+        )
+    )
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in arrs]
+    for k in (0, 1, 3, 4):
+        flat[k] = np.deg2rad(flat[k])
+    n = flat[0].shape[0]
+    az, el, rng = np.empty(n), np.empty(n), np.empty(n)
+    if n:
+        _los_kernel(*flat, az, el, rng)
+    shape = arrs[0].shape
+    return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
+
+
+def _unwrap_nan(a: np.ndarray) -> np.ndarray:
+    out = a.copy()
+    ok = np.isfinite(a)
+    out[ok] = np.unwrap(a[ok])
+    return out
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def replay_angles(
+    yaw,
+    pitch,
+    roll,
+    target_azimuth,
+    target_pitch,
+    *,
+    mount=(0.0, 0.0, 0.0),
+    filter: str = "none",
+    dt: float | None = None,
+    filter_params: dict | None = None,
+):
+    """Turntable angles for a batch of attitudes and target directions, raw and filtered.
+
+    The work of :func:`replay` after parsing (what the benchmark times).
+
+    Parameters
+    ----------
+    yaw, pitch, roll : ndarray, shape (N,)
+        Body attitude, ``"zxy"`` sequence, rad.
+    target_azimuth, target_pitch : ndarray, shape (N,)
+        ENU line of sight to the target, rad. NaN rows are not aimed (invalid).
+    mount : (3,) angles (rad, zxy) or (3, 3) ``C_turntable_from_body``
+    filter : {"none", "paper", "cv", "adaptive"}
+    dt : float, optional
+        Sample time for the ``"cv"`` model, s.
+
+    Returns
+    -------
+    azimuth, pitch_tt, azimuth_filtered, pitch_filtered : ndarray, shape (N,)
+        rad; NaN on invalid rows. Azimuth in ``(-π, π]``.
+    singular : ndarray, shape (N,), bool
+        Line of sight along the turntable z axis (azimuth undefined, reported 0).
+    """
+    if filter not in FILTERS:
+        raise ValueError(f"filter must be one of {', '.join(FILTERS)}; got {filter!r}")
+    ta = np.asarray(target_azimuth, dtype=np.float64)
+    n = ta.shape[0]
+    valid = np.isfinite(ta) & np.isfinite(target_pitch)
+    az = np.full(n, np.nan)
+    el = np.full(n, np.nan)
+    sing = np.zeros(n, dtype=bool)
+    if valid.all():
+        res = aim(yaw, pitch, roll, ta, target_pitch, mount=mount, sequence="zxy")
+        az[:], el[:] = res[0], res[1]
+        sing[:] = res.singular
+    elif valid.any():
+        res = aim(
+            yaw[valid],
+            pitch[valid],
+            roll[valid],
+            ta[valid],
+            np.asarray(target_pitch)[valid],
+            mount=mount,
+            sequence="zxy",
+        )
+        az[valid], el[valid], sing[valid] = res[0], res[1], res.singular
+    if filter == "none" or not valid.any():
+        return az, el, az.copy(), el.copy(), sing
+    from .kalman import filter_angles
+
+    z = np.empty((n, 2))
+    z[:, 0] = _unwrap_nan(np.where(sing, np.nan, az))
+    z[:, 1] = el
+    if not np.isfinite(z[:, 0]).any():
+        z[:, 0] = 0.0
+    est = filter_angles(z, model=filter, dt=dt, degrees=False, **(filter_params or {}))
+    azf = np.where(valid, _wrap(est[:, 0]), np.nan)
+    elf = np.where(valid, est[:, 1], np.nan)
+    return az, el, azf, elf, sing
+
+
+@dataclass
+class ReplayResult:
+    """Turntable angles over a replayed log (all angles rad, NaN where ``valid`` is false).
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+        s, the log's clock.
+    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
+        Platform position used.
+    valid : ndarray, shape (N,), bool
+        A usable position (and target) existed; the angle columns are finite.
+    azimuth, pitch : ndarray, shape (N,)
+        Turntable azimuth (clockwise from the turntable's forward axis) and pitch.
+    azimuth_filtered, pitch_filtered : ndarray, shape (N,)
+    singular : ndarray, shape (N,), bool
+    target_azimuth, target_pitch, range_m : ndarray, shape (N,)
+        Line of sight to the target in ENU.
+    target_lat_deg, target_lon_deg, target_alt_m : ndarray, shape (N,)
+    filter : str
+    gimbal_error : ndarray, shape (N,) or None
+        Angle between the replayed line of sight and the log's measured
+        earth-frame gimbal direction, rad.
+    """
+
+    time: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    valid: np.ndarray
+    azimuth: np.ndarray
+    pitch: np.ndarray
+    azimuth_filtered: np.ndarray
+    pitch_filtered: np.ndarray
+    singular: np.ndarray
+    target_azimuth: np.ndarray
+    target_pitch: np.ndarray
+    range_m: np.ndarray
+    target_lat_deg: np.ndarray
+    target_lon_deg: np.ndarray
+    target_alt_m: np.ndarray
+    body_yaw: np.ndarray
+    body_pitch: np.ndarray
+    body_roll: np.ndarray
+    filter: str = "none"
+    gimbal_error: np.ndarray | None = None
+    warnings: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+    def summary(self) -> dict:
+        """Rows, valid rows, time span, angle ranges (deg) and rates (Hz, deg/s)."""
+        v = self.valid
+        out: dict = {
+            "rows": len(self),
+            "valid_rows": int(v.sum()),
+            "singular_rows": int((self.singular & v).sum()),
+            "filter": self.filter,
+        }
+        if len(self):
+            out["time_start_s"] = float(self.time[0])
+            out["time_end_s"] = float(self.time[-1])
+            out["time_span_s"] = float(self.time[-1] - self.time[0])
+        if len(self) > 1:
+            out["sample_rate_hz"] = float(1.0 / np.median(np.diff(self.time)))
+        if v.any():
+            deg = np.rad2deg
+            for name, a in (
+                ("azimuth_deg", self.azimuth),
+                ("pitch_deg", self.pitch),
+                ("azimuth_filtered_deg", self.azimuth_filtered),
+                ("pitch_filtered_deg", self.pitch_filtered),
+            ):
+                out[name] = {"min": float(deg(np.min(a[v]))), "max": float(deg(np.max(a[v])))}
+            out["range_m"] = {
+                "min": float(np.min(self.range_m[v])),
+                "max": float(np.max(self.range_m[v])),
+            }
+            rates = {}
+            for name, a in (
+                ("azimuth", self.azimuth),
+                ("pitch", self.pitch),
+                ("azimuth_filtered", self.azimuth_filtered),
+                ("pitch_filtered", self.pitch_filtered),
+            ):
+                r = _angle_rates(self.time, a, v, wrap=name.startswith("azimuth"))
+                if r.size:
+                    rates[name] = {
+                        "rms_deg_s": float(np.sqrt(np.mean(np.rad2deg(r) ** 2))),
+                        "max_abs_deg_s": float(np.max(np.abs(np.rad2deg(r)))),
+                    }
+            out["angle_rates"] = rates
+            if self.filter != "none":
+                d_az = np.rad2deg(_wrap(self.azimuth_filtered[v] - self.azimuth[v]))
+                d_el = np.rad2deg(self.pitch_filtered[v] - self.pitch[v])
+                ok = ~self.singular[v]
+                out["filter_minus_raw_rms_deg"] = {
+                    "azimuth": float(np.sqrt(np.mean(d_az[ok] ** 2))) if ok.any() else None,
+                    "pitch": float(np.sqrt(np.mean(d_el**2))),
+                }
+        if self.gimbal_error is not None:
+            g = np.rad2deg(self.gimbal_error[np.isfinite(self.gimbal_error)])
+            out["gimbal_error_deg"] = (
+                {"samples": int(g.size), "median": float(np.median(g)), "max": float(np.max(g))}
+                if g.size
+                else {"samples": 0}
+            )
+        return out
+
+    def write_csv(self, path) -> None:
+        """Write the replay as CSV (angles in degrees; angle fields empty on invalid rows).
+
+        Columns: ``time, lat, lon, alt, azimuth_deg, pitch_deg, azimuth_filtered_deg,
+        pitch_filtered_deg, valid, singular, target_azimuth_deg, target_pitch_deg,
+        range_m, body_yaw_deg, body_pitch_deg, body_roll_deg`` (+ ``gimbal_error_deg``).
+        """
+        cols = [
+            "time",
+            "lat",
+            "lon",
+            "alt",
+            "azimuth_deg",
+            "pitch_deg",
+            "azimuth_filtered_deg",
+            "pitch_filtered_deg",
+            "valid",
+            "singular",
+            "target_azimuth_deg",
+            "target_pitch_deg",
+            "range_m",
+            "body_yaw_deg",
+            "body_pitch_deg",
+            "body_roll_deg",
+        ]
+        d = np.rad2deg
+        data = [
+            self.time,
+            self.lat_deg,
+            self.lon_deg,
+            self.alt_m,
+            d(self.azimuth),
+            d(self.pitch),
+            d(self.azimuth_filtered),
+            d(self.pitch_filtered),
+            None,
+            None,
+            d(self.target_azimuth),
+            d(self.target_pitch),
+            self.range_m,
+            d(self.body_yaw),
+            d(self.body_pitch),
+            d(self.body_roll),
+        ]
+        fmts = (
+            ["%.6f", "%.8f", "%.8f", "%.3f"]
+            + ["%.6f"] * 4
+            + [None, None]
+            + ["%.6f"] * 3
+            + ["%.4f"] * 3
+        )
+        if self.gimbal_error is not None:
+            cols.append("gimbal_error_deg")
+            data.append(d(self.gimbal_error))
+            fmts.append("%.6f")
+
+        def fmt_col(a, f):
+            return ["" if not np.isfinite(x) else f % x for x in a.tolist()]
+
+        columns = []
+        for name, a, f in zip(cols, data, fmts):
+            if name == "valid":
+                columns.append(["true" if x else "false" for x in self.valid.tolist()])
+            elif name == "singular":
+                columns.append(
+                    ["true" if x else "false" for x in (self.singular & self.valid).tolist()]
+                )
+            else:
+                columns.append(fmt_col(np.asarray(a, dtype=np.float64), f))
+        with open(path, "w", newline="") as fh:
+            fh.write(",".join(cols) + "\n")
+            fh.writelines(",".join(row) + "\n" for row in zip(*columns))
+
+    def plot(self, path, *, title: str = "") -> None:
+        """PNG: turntable angles over time (deg) and the flight track around the target (m)."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        has_g = self.gimbal_error is not None and np.isfinite(self.gimbal_error).any()
+        nrow = 3 if has_g else 2
+        fig, axes = plt.subplots(
+            nrow,
+            1,
+            figsize=(9, 3.2 * nrow + 1.5),
+            gridspec_kw={"height_ratios": [1, 1.6] + ([0.8] if has_g else [])},
+        )
+        ax = axes[0]
+        d = np.rad2deg
+
+        def broken(a):  # no vertical line where the azimuth wraps through ±180°
+            a = d(a).copy()
+            a[1:][np.abs(np.diff(a)) > 180.0] = np.nan
+            return a
+
+        ax.plot(self.time, broken(self.azimuth), lw=0.6, color="C0", alpha=0.5, label="azimuth")
+        ax.plot(self.time, d(self.pitch), lw=0.6, color="C1", alpha=0.5, label="pitch")
+        if self.filter != "none":
+            ax.plot(
+                self.time,
+                broken(self.azimuth_filtered),
+                lw=1.2,
+                color="C0",
+                label=f"azimuth, {self.filter} filter",
+            )
+            ax.plot(
+                self.time,
+                d(self.pitch_filtered),
+                lw=1.2,
+                color="C1",
+                label=f"pitch, {self.filter} filter",
+            )
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("turntable angle (deg)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+        ax.set_title(title or "steadyaim replay")
+        ax = axes[1]
+        v = self.valid
+        if v.any():
+            import pymap3d
+
+            ref = (
+                float(np.median(self.target_lat_deg[v])),
+                float(np.median(self.target_lon_deg[v])),
+                float(np.median(self.target_alt_m[v])),
+            )
+            e, n, _ = pymap3d.geodetic2enu(self.lat_deg[v], self.lon_deg[v], self.alt_m[v], *ref)
+            sc = ax.scatter(e, n, c=self.time[v], s=4, cmap="viridis", label="track")
+            fig.colorbar(sc, ax=ax, label="time (s)")
+            te, tn, _ = pymap3d.geodetic2enu(
+                self.target_lat_deg[v], self.target_lon_deg[v], self.target_alt_m[v], *ref
+            )
+            if np.ptp(te) + np.ptp(tn) > 0.01:
+                ax.scatter(te, tn, s=3, color="C3", alpha=0.4, label="target (per sample)")
+            else:
+                ax.plot([te[0]], [tn[0]], marker="*", ms=14, color="C3", ls="", label="target")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.legend(fontsize=8, loc="best")
+        else:
+            ax.text(
+                0.5, 0.5, "no usable position", ha="center", va="center", transform=ax.transAxes
+            )
+        ax.set_xlabel("east of target (m)")
+        ax.set_ylabel("north of target (m)")
+        ax.grid(True, alpha=0.3)
+        if has_g:
+            ax = axes[2]
+            ax.plot(self.time, d(self.gimbal_error), lw=0.8, color="C2")
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("vs measured gimbal (deg)")
+            ax.grid(True, alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+
+
+def _angle_rates(t, a, valid, *, wrap: bool) -> np.ndarray:
+    idx = np.flatnonzero(valid)
+    if idx.size < 2:
+        return np.empty(0)
+    da = np.diff(a[idx])
+    if wrap:
+        da = _wrap(da)
+    dt = np.diff(t[idx])
+    contiguous = np.diff(idx) == 1
+    ok = contiguous & (dt > 0)
+    return da[ok] / dt[ok]
+
+
+def replay(
+    log: FlightLog,
+    target,
+    *,
+    mount=(0.0, 0.0, 0.0),
+    filter: str = "none",
+    filter_params: dict | None = None,
+    position=None,
+) -> ReplayResult:
+    """Turntable azimuth and pitch that keep ``target`` in view at every attitude sample.
+
+    Parameters
+    ----------
+    log : FlightLog
+    target : (lat_deg, lon_deg, alt_m)
+        Target position; each element a scalar or an array of ``len(log)``
+        (a moving target, or the look points of :func:`gimbal_look_points`).
+        Altitude in the log's datum (MSL, see ``log.meta``).
+    mount : (3,) or (3, 3)
+        ``C_turntable_from_body`` as zxy angles (rad) or a matrix.
+    filter : {"none", "paper", "cv", "adaptive"}
+        :func:`steadyaim.kalman.filter_angles` model for the filtered columns.
+    position : (lat_deg, lon_deg, alt_m), optional
+        A fixed platform position instead of the log's (bench logs without GPS).
+
+    Returns
+    -------
+    ReplayResult
+    """
+    n = len(log)
+    if position is not None:
+        la, lo, al = (np.full(n, float(x)) for x in position)
+        pv = np.ones(n, dtype=bool)
+    else:
+        la, lo, al, pv = log.lat_deg, log.lon_deg, log.alt_m, log.position_valid
+    if len(target) != 3:
+        raise ValueError(f"target must be (lat_deg, lon_deg, alt_m); got {target!r}")
+    tla, tlo, tal = (np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)) for x in target)
+    if np.any(np.abs(tla[np.isfinite(tla)]) > 90):
+        raise ValueError("target latitude must be within ±90°")
+    valid = pv & np.isfinite(tla) & np.isfinite(tlo) & np.isfinite(tal)
+    taz = np.full(n, np.nan)
+    tel = np.full(n, np.nan)
+    rng = np.full(n, np.nan)
+    if valid.any():
+        a, e, r = geodetic_los(la[valid], lo[valid], al[valid], tla[valid], tlo[valid], tal[valid])
+        taz[valid], tel[valid], rng[valid] = a, e, r
+    zero = valid & (rng < 1e-6)
+    warns = []
+    if zero.any():
+        warns.append(
+            f"{int(zero.sum())} row(s) with the target at the platform position marked invalid"
+        )
+        valid &= ~zero
+        taz[zero] = tel[zero] = np.nan
+    dt = float(np.median(np.diff(log.time))) if n > 1 else None
+    az, el, azf, elf, sing = replay_angles(
+        log.yaw,
+        log.pitch,
+        log.roll,
+        taz,
+        tel,
+        mount=mount,
+        filter=filter,
+        dt=dt,
+        filter_params=filter_params,
+    )
+    res = ReplayResult(
+        time=log.time,
+        lat_deg=np.where(valid, la, np.nan),
+        lon_deg=np.where(valid, lo, np.nan),
+        alt_m=np.where(valid, al, np.nan),
+        valid=valid,
+        azimuth=az,
+        pitch=el,
+        azimuth_filtered=azf,
+        pitch_filtered=elf,
+        singular=sing,
+        target_azimuth=taz,
+        target_pitch=tel,
+        range_m=rng,
+        target_lat_deg=np.array(tla),
+        target_lon_deg=np.array(tlo),
+        target_alt_m=np.array(tal),
+        body_yaw=log.yaw,
+        body_pitch=log.pitch,
+        body_roll=log.roll,
+        filter=filter,
+        warnings=warns,
+    )
+    if log.gimbal is not None and log.gimbal.frame == "earth":
+        res.gimbal_error = gimbal_error(log, res, mount=mount)
+    return res
+
+
+def _gimbal_on_attitude_times(log: FlightLog):
+    g = log.gimbal
+    if g is None:
+        return None
+    if g.time.shape == log.time.shape and np.array_equal(g.time, log.time):
+        return g.yaw, g.pitch
+    yaw = np.interp(log.time, g.time, np.unwrap(g.yaw), left=np.nan, right=np.nan)
+    pitch = np.interp(log.time, g.time, g.pitch, left=np.nan, right=np.nan)
+    return _wrap(yaw), pitch
+
+
+def gimbal_look_points(
+    log: FlightLog,
+    *,
+    ground_alt_m: float | None = None,
+    min_depression_deg: float = 1.0,
+    max_range_m: float = 5000.0,
+):
+    """Where the measured gimbal line of sight meets the ground (earth-frame gimbal logs).
+
+    The ground is taken as the horizontal plane (tangent to the WGS-84 ellipsoid
+    at the aircraft) at ``ground_alt_m`` — by default the takeoff altitude
+    (``log.meta["takeoff_alt_m"]``): flat terrain at the height of the takeoff
+    point. A line of sight less than ``min_depression_deg`` below the horizon, or
+    meeting the plane further than ``max_range_m``, has no look point.
+
+    Returns
+    -------
+    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
+        NaN where there is no look point.
+    valid : ndarray, shape (N,), bool
+    """
+    import pymap3d
+
+    if log.gimbal is None or log.gimbal.frame != "earth":
+        raise ValueError("log has no earth-frame gimbal attitude (DJI GIMBAL.* columns)")
+    if ground_alt_m is None:
+        ground_alt_m = log.meta.get("takeoff_alt_m")
+        if ground_alt_m is None:
+            raise ValueError("ground_alt_m is needed: the log has no takeoff altitude")
+    gy, gp = _gimbal_on_attitude_times(log)
+    n = len(log)
+    height = log.alt_m - float(ground_alt_m)
+    ok = (
+        log.position_valid & np.isfinite(gp) & (gp < -np.deg2rad(min_depression_deg)) & (height > 0)
+    )
+    s = np.full(n, np.nan)
+    s[ok] = height[ok] / -np.sin(gp[ok])
+    ok &= s <= max_range_m
+    los = los_vector(np.where(ok, gy, 0.0), np.where(ok, gp, 0.0))
+    e, nn, u = (np.where(ok, s * los[:, k], np.nan) for k in range(3))
+    lat, lon, alt = pymap3d.enu2geodetic(e, nn, u, log.lat_deg, log.lon_deg, log.alt_m, deg=True)
+    nanv = np.where(ok, 1.0, np.nan)
+    return np.asarray(lat) * nanv, np.asarray(lon) * nanv, np.asarray(alt) * nanv, ok
+
+
+def gimbal_error(log: FlightLog, result: ReplayResult, *, mount=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Angle between each replayed line of sight and the log's measured gimbal direction.
+
+    The replayed turntable (azimuth, pitch) is turned back into ENU through the
+    mount and the body attitude, ``I0 = L1ᵀ L3ᵀ I2`` (eq. 18 inverted), and
+    compared with the measured earth-frame gimbal (yaw, pitch) direction.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        rad; NaN where the replay is invalid or there is no gimbal sample.
+    """
+    from .aiming import _resolve_mount
+    from .rotations import angle_between
+
+    got = _gimbal_on_attitude_times(log)
+    if got is None or log.gimbal.frame != "earth":
+        raise ValueError("log has no earth-frame gimbal attitude")
+    gy, gp = got
+    L3 = _resolve_mount(mount if not isinstance(mount, list) else tuple(mount), "zxy", False, False)
+    ok = result.valid & np.isfinite(gy) & np.isfinite(gp)
+    out = np.full(len(log), np.nan)
+    if not ok.any():
+        return out
+    I2 = los_vector(result.azimuth[ok], result.pitch[ok])
+    I1 = np.einsum("...ji,...j->...i", np.broadcast_to(L3, I2.shape[:-1] + (3, 3)), I2)
+    I0 = np.einsum("nji,nj->ni", log.C_body_from_geo[ok], I1)
+    out[ok] = angle_between(I0, los_vector(gy[ok], gp[ok]))
+    return out
+
+
+def describe_log(log: FlightLog) -> dict:
+    """Everything ``steadyaim info`` prints: format, duration, streams, gaps, GPS, gimbal."""
+    from .logs import GPS_FLAG_NAMES
+
+    out: dict = {
+        "path": log.path,
+        "format": log.format,
+        "duration_s": log.duration,
+        "attitude_samples": len(log),
+        "attitude_source": log.attitude_source,
+        "streams": {k: s.as_dict() for k, s in log.streams.items()},
+        "dropouts": {
+            "count": len(log.dropouts),
+            "total_s": float(sum(d for _, d in log.dropouts)),
+            "max_s": float(max((d for _, d in log.dropouts), default=0.0)),
+        },
+        "position_valid_rows": int(log.position_valid.sum()),
+    }
+    g = log.gps
+    if g is not None:
+        flags = {name: int((g.flag == v).sum()) for v, name in GPS_FLAG_NAMES.items()}
+        ft = {str(int(k)): int(c) for k, c in zip(*np.unique(g.fix_type, return_counts=True))}
+        sats = g.n_sats[g.n_sats >= 0]
+        gd: dict = {
+            "source": g.source,
+            "fixes": int(g.time.shape[0]),
+            "usable": int(g.usable.sum()),
+            "flags": flags,
+            "fix_type_counts": ft,
+        }
+        if sats.size:
+            gd["satellites"] = {
+                "min": int(sats.min()),
+                "median": float(np.median(sats)),
+                "max": int(sats.max()),
+            }
+        if g.usable.any():
+            u = g.usable
+            gd["first_usable_s"] = float(g.time[u][0])
+            gd["alt_m"] = {"min": float(np.min(g.alt_m[u])), "max": float(np.max(g.alt_m[u]))}
+            gd["lat_deg"] = {"min": float(np.min(g.lat_deg[u])), "max": float(np.max(g.lat_deg[u]))}
+            gd["lon_deg"] = {"min": float(np.min(g.lon_deg[u])), "max": float(np.max(g.lon_deg[u]))}
+        out["gps"] = gd
+    else:
+        out["gps"] = None
+    if log.gimbal is not None:
+        gb = log.gimbal
+        out["gimbal"] = {
+            "source": gb.source,
+            "frame": gb.frame,
+            "samples": int(gb.time.shape[0]),
+            "pitch_deg": {
+                "min": float(np.rad2deg(gb.pitch.min())),
+                "max": float(np.rad2deg(gb.pitch.max())),
+            },
+            "yaw_deg": {
+                "min": float(np.rad2deg(gb.yaw.min())),
+                "max": float(np.rad2deg(gb.yaw.max())),
+            },
+        }
+    else:
+        out["gimbal"] = None
+    out["gyro"] = (
+        None
+        if log.gyro is None
+        else {"source": log.gyro.source, "samples": int(log.gyro.time.shape[0])}
+    )
+    meta = {k: v for k, v in log.meta.items() if isinstance(v, (str, int, float, bool, dict))}
+    out["meta"] = meta
+    out["warnings"] = list(log.warnings)
+    return out
