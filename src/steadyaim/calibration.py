@@ -56,8 +56,9 @@ Covariance, honestly
 Observability
 -------------
 For the landmark estimator the Jacobian with respect to the reported angles is
-analysed: column-normalised singular values (condition number) and the
-correlation matrix of the parameters. A numerically singular Jacobian raises a
+analysed (all parameters are angles in radians, so the singular values
+compare directly): the condition number and the correlation matrix of the
+parameters. A numerically singular Jacobian raises a
 ``ValueError`` naming the unobservable angle; a weakly observable one
 (condition number > 30 or |correlation| > 0.95) adds a
 :class:`CalibrationWarning` naming it.
@@ -127,7 +128,7 @@ OUTLIER_ALPHA = 1e-3
 _MEDIAN_CHI2 = {2: chi2.median(2), 3: chi2.median(3)}
 _ANGLE_NAMES = ("mount yaw", "mount pitch", "mount roll")
 _OFFSET_NAME = "joint pitch offset"
-#: Warning thresholds of the observability analysis (normalised Jacobian).
+#: Warning thresholds of the observability analysis (landmark Jacobian).
 WEAK_CONDITION = 30.0
 WEAK_CORRELATION = 0.95
 _SINGULAR_RATIO = 1e-7
@@ -172,7 +173,8 @@ class MountCalibration:
     autocorrelation : float
         Lag-1 autocorrelation of the whitened residuals (largest component).
     condition_number : float
-        Condition number of the column-normalised Jacobian of the reported angles.
+        Condition number of the Jacobian of the residuals with respect to the
+        reported angles (landmarks), or of the Euler-angle map (paired).
     warnings : tuple of str
     """
 
@@ -468,8 +470,19 @@ def calibrate_paired(
         warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
     cn = float(np.linalg.cond(G))
     return _make_result(
-        "paired", sequence, ang, cov, L3_0 @ _exp(delta), rms, n, inl, res_angle,
-        n_effective=n_in / factor, rho=rho, cond=cn, warn=warn,
+        "paired",
+        sequence,
+        ang,
+        cov,
+        L3_0 @ _exp(delta),
+        rms,
+        n,
+        inl,
+        res_angle,
+        n_effective=n_in / factor,
+        rho=rho,
+        cond=cn,
+        warn=warn,
     )
 
 
@@ -499,8 +512,27 @@ def _gate_mahalanobis(r: np.ndarray, gate: float, prev: np.ndarray) -> np.ndarra
     return inl
 
 
-def _make_result(kind, sequence, ang, cov, L3, rms, n, inl, res_angle, *, n_effective, rho, cond,
-                 warn, offset=None, offset_std=None, n_rows=None, index=None, nan_rows=()):
+def _make_result(
+    kind,
+    sequence,
+    ang,
+    cov,
+    L3,
+    rms,
+    n,
+    inl,
+    res_angle,
+    *,
+    n_effective,
+    rho,
+    cond,
+    warn,
+    offset=None,
+    offset_std=None,
+    n_rows=None,
+    index=None,
+    nan_rows=(),
+):
     std = tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3))
     idx = np.arange(n) if index is None else np.asarray(index)
     total = n if n_rows is None else n_rows
@@ -596,8 +628,11 @@ def calibrate_landmarks(
     if L1.ndim != 3:
         raise ValueError(f"C_body_from_geo must have shape (n, 3, 3); got {L1.shape}")
     n = L1.shape[0]
-    for name, arr, shp in (("los_enu", los, (n, 3)), ("joint_azimuth", az, (n,)),
-                           ("joint_pitch", el, (n,))):
+    for name, arr, shp in (
+        ("los_enu", los, (n, 3)),
+        ("joint_azimuth", az, (n,)),
+        ("joint_pitch", el, (n,)),
+    ):
         if arr.shape != shp:
             raise ValueError(f"{name} must have shape {shp}; got {arr.shape}")
     p = 4 if joint_pitch_offset else 3
@@ -621,8 +656,9 @@ def calibrate_landmarks(
         u, e, nn = _tangent_basis(az[idx], el[idx] - b)
         pred = v[idx] @ (L3_0 @ _exp(x[:3])).T  # I2 = L3 L1 I0 (eq. 18)
         c = np.sum(pred * u, -1)
-        return np.stack([np.arctan2(np.sum(pred * e, -1), c), np.arctan2(np.sum(pred * nn, -1), c)],
-                        -1)
+        return np.stack(
+            [np.arctan2(np.sum(pred * e, -1), c), np.arctan2(np.sum(pred * nn, -1), c)], -1
+        )
 
     x = np.zeros(p)
     r0 = resid(x)
@@ -651,8 +687,9 @@ def calibrate_landmarks(
         else:
             new = inl
         idx = np.flatnonzero(new)
-        sol = least_squares(lambda y, idx=idx: resid(y, idx).ravel(), x,
-                            method="lm" if 2 * idx.size > p else "trf")
+        sol = least_squares(
+            lambda y, idx=idx: resid(y, idx).ravel(), x, method="lm" if 2 * idx.size > p else "trf"
+        )
         changed = not np.array_equal(new, inl) or not np.allclose(sol.x, x, atol=1e-12)
         inl, x = new, sol.x
         if not changed:
@@ -690,27 +727,41 @@ def calibrate_landmarks(
     if p == 4:
         off, off_std = float(x[3]), float(math.sqrt(cov[3, 3]))
     return _make_result(
-        "landmarks", sequence, ang, cov, L3_0 @ _exp(x[:3]), rms, n, inl, res_angle,
-        n_effective=n_in / factor, rho=rho, cond=cn, warn=warn, offset=off, offset_std=off_std,
+        "landmarks",
+        sequence,
+        ang,
+        cov,
+        L3_0 @ _exp(x[:3]),
+        rms,
+        n,
+        inl,
+        res_angle,
+        n_effective=n_in / factor,
+        rho=rho,
+        cond=cn,
+        warn=warn,
+        offset=off,
+        offset_std=off_std,
     )
 
 
 def _observability(J_phi: np.ndarray, names: list[str], v: np.ndarray, warn: list[str]) -> float:
-    """Condition number of the column-normalised Jacobian; raise or warn on poor observability."""
+    """Condition number of the Jacobian (rad/rad); raise or warn on poor observability."""
     cn_ = np.linalg.norm(J_phi, axis=0)
     if np.any(cn_ == 0):
         k = int(np.argmin(cn_))
         raise ValueError(f"degenerate geometry: the sightings do not depend on {names[k]}")
-    Jn = J_phi / cn_
+    # every parameter is an angle in radians: the singular vectors are comparable as they are
+    Jn = J_phi
     _, s, Vt = np.linalg.svd(Jn, full_matrices=False)
     ratio = s[-1] / s[0]
     null = Vt[-1]
     order = np.argsort(-np.abs(null))
-    involved = [names[k] for k in order if abs(null[k]) > 0.3]
+    involved = [names[k] for k in order if abs(null[k]) >= 0.5 * np.max(np.abs(null))]
     if ratio < _SINGULAR_RATIO:
         raise ValueError(
             f"degenerate geometry: the sightings cannot observe {_join(involved)} "
-            f"(normalised Jacobian singular, condition {1 / max(ratio, 1e-300):.1e}); add "
+            f"(Jacobian singular, condition {1 / max(ratio, 1e-300):.1e}); add "
             "sightings at other headings or attitudes, or of landmarks in other directions"
         )
     cond = 1.0 / ratio
@@ -859,31 +910,57 @@ def calibrate_mount(
         )
     g = {c: a[idx] for c, a in arrs.items()}
     if kind == "paired":
-        L1 = attitude_matrix(g["body_yaw"], g["body_pitch"], g["body_roll"],
-                             sequence=sequence, degrees=degrees)
-        L2 = attitude_matrix(g["turntable_yaw"], g["turntable_pitch"], g["turntable_roll"],
-                             sequence=sequence, degrees=degrees)
+        L1 = attitude_matrix(
+            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
+        )
+        L2 = attitude_matrix(
+            g["turntable_yaw"],
+            g["turntable_pitch"],
+            g["turntable_roll"],
+            sequence=sequence,
+            degrees=degrees,
+        )
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_paired(L1, L2, sequence=sequence, time=g["time"],
-                                   reject_outliers=reject_outliers,
-                                   time_correlation=time_correlation)
+            res = calibrate_paired(
+                L1,
+                L2,
+                sequence=sequence,
+                time=g["time"],
+                reject_outliers=reject_outliers,
+                time_correlation=time_correlation,
+            )
     else:
         from .aiming import target_direction_geodetic
 
-        L1 = attitude_matrix(g["body_yaw"], g["body_pitch"], g["body_roll"],
-                             sequence=sequence, degrees=degrees)
-        td = target_direction_geodetic(g["lat"], g["lon"], g["alt"], g["landmark_lat"],
-                                       g["landmark_lon"], g["landmark_alt"], degrees=degrees)
+        L1 = attitude_matrix(
+            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
+        )
+        td = target_direction_geodetic(
+            g["lat"],
+            g["lon"],
+            g["alt"],
+            g["landmark_lat"],
+            g["landmark_lon"],
+            g["landmark_alt"],
+            degrees=degrees,
+        )
         az, el = g["joint_azimuth"], g["joint_pitch"]
         if degrees:
             az, el = np.deg2rad(az), np.deg2rad(el)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_landmarks(L1, td.los_enu, az, el, sequence=sequence,
-                                      joint_pitch_offset=joint_pitch_offset, time=g["time"],
-                                      reject_outliers=reject_outliers,
-                                      time_correlation=time_correlation)
+            res = calibrate_landmarks(
+                L1,
+                td.los_enu,
+                az,
+                el,
+                sequence=sequence,
+                joint_pitch_offset=joint_pitch_offset,
+                time=g["time"],
+                reject_outliers=reject_outliers,
+                time_correlation=time_correlation,
+            )
     residuals = np.full(n_rows, np.nan)
     residuals[idx] = res.residuals
     out = MountCalibration(
@@ -929,8 +1006,9 @@ def steady_mask(*series, window: int = 20, tol=0.5) -> np.ndarray:
     if int(window) < 1:
         raise ValueError(f"window must be >= 1; got {window}")
     tols = np.broadcast_to(np.asarray(tol, float), (len(series),))
-    arrs = [as_float_array(f"series[{k}]", s, finite=False).reshape(-1) for k, s in
-            enumerate(series)]
+    arrs = [
+        as_float_array(f"series[{k}]", s, finite=False).reshape(-1) for k, s in enumerate(series)
+    ]
     n = arrs[0].size
     h = int(window) // 2
     mask = np.ones(n, bool)

@@ -26,17 +26,18 @@ def register(sub) -> None:
     p.add_argument("file", metavar="FILE.csv", help="calibration rows")
     p.add_argument("--kind", required=True, choices=("paired", "landmarks"))
     p.add_argument(
-        "--sequence", choices=SEQUENCES, default="zxy",
+        "--sequence",
+        choices=SEQUENCES,
+        default="zxy",
         help="Euler sequence of the attitudes in the file and of the mount (default zxy)",
     )
     p.add_argument("--out", metavar="MOUNT.toml", help="write the mount for --mount-file")
     p.add_argument(
-        "--joint-pitch-offset", action="store_true",
+        "--joint-pitch-offset",
+        action="store_true",
         help="landmarks: also estimate the pitch-encoder zero offset",
     )
-    p.add_argument(
-        "--no-outlier-rejection", action="store_true", help="use every complete row"
-    )
+    p.add_argument("--no-outlier-rejection", action="store_true", help="use every complete row")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
