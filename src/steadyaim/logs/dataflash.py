@@ -4,9 +4,9 @@
 * attitude: the EKF quaternion of the **active estimator's primary core** —
   ``XKQ`` (EKF3; field ``C`` = core, older logs ``XKQ1..3``) or ``NKQ`` (EKF2),
   fields ``Q1..Q4`` = ``q_ned_from_frd`` in ``wxyz`` — with the autopilot's board
-  trim ``AHRS_TRIM_X/Y`` applied, because ArduPilot's reported vehicle attitude
-  (``ATT``) is the EKF attitude rotated by that trim:
-  ``C_ned_from_vehicle = C_ned_from_board · R_zyx(0, trim_y, trim_x)ᵀ``. The
+  trim applied as ArduPilot applies it to its reported vehicle attitude (``ATT``):
+  roll −= ``AHRS_TRIM_X``, pitch −= ``AHRS_TRIM_Y`` on the EKF's Euler angles, yaw
+  unchanged (this reproduces ``ATT`` to its 0.01° rounding on the uob flight). The
   primary core is ``XKF4.PI`` (else the ``EK3_PRIMARY`` parameter, else 0).
   Exactly-identity quaternions (EKF not yet initialised) are dropped.
   If ``ATT.AEKF`` says the active estimator was DCM (0) or there is no EKF
@@ -27,10 +27,9 @@ from collections import Counter, defaultdict
 from contextlib import redirect_stdout
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..conventions import C_RFU_FROM_FRD
-from ..rotations import attitude_matrix, c_body_from_geo_from_q_ned_from_frd
+from ..rotations import attitude_matrix, c_body_from_geo_from_q_ned_from_frd, euler_from_matrix
 from ._series import FlightLog, LogFormatError, build_flight_log
 
 __all__ = ["load_dataflash"]
@@ -193,14 +192,12 @@ def load_dataflash(path, *, progress=None) -> FlightLog:
         if a.shape[0]:
             q = a[:, 1:5]
             tx, ty = params.get("AHRS_TRIM_X", 0.0), params.get("AHRS_TRIM_Y", 0.0)
-            if tx or ty:
-                r = (
-                    Rotation.from_quat(q[:, [1, 2, 3, 0]])
-                    * Rotation.from_euler("ZYX", [0.0, ty, tx]).inv()
-                )
-                q = r.as_quat()[:, [3, 0, 1, 2]]
             t = a[:, 0]
             C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+            if tx or ty:
+                # ArduPilot reports ATT = EKF Euler angles minus the trim (roll, pitch)
+                y, pt, r = euler_from_matrix(C, sequence="zxy")
+                C = attitude_matrix(y, pt - ty, r - tx, sequence="ned-zyx")
             source = f"{fam} core {core} (q_ned_from_frd, wxyz)" + (
                 f" with AHRS_TRIM_X={tx:.5f}, AHRS_TRIM_Y={ty:.5f} rad" if tx or ty else ""
             )
