@@ -79,35 +79,35 @@ def _predict(Phi, Qd, x, P, tb, tbb):
 
 
 @njit(cache=True, inline="always")
-def _chol(S, L, m):
-    """Lower Cholesky factor of the leading m×m of S into L; False if not SPD."""
+def _chol(S, L, q, m):
+    """Lower Cholesky factor of the leading m×m of S[q] into L[q]; False if not SPD."""
     for i in range(m):
         for j in range(i + 1):
-            s = S[i, j]
+            s = S[q, i, j]
             for t in range(j):
-                s -= L[i, t] * L[j, t]
+                s -= L[q, i, t] * L[q, j, t]
             if i == j:
                 if not (s > 0.0):
                     return False
-                L[i, i] = math.sqrt(s)
+                L[q, i, i] = math.sqrt(s)
             else:
-                L[i, j] = s / L[j, j]
+                L[q, i, j] = s / L[q, j, j]
     return True
 
 
 @njit(cache=True, inline="always")
-def _chol_solve(L, m, v):
-    """v ← S⁻¹ v in place, S = L Lᵀ (leading m×m)."""
+def _chol_solve(L, q, m, v, qv):
+    """v[qv] ← S[q]⁻¹ v[qv] in place, S[q] = L[q] L[q]ᵀ (leading m×m); v is 2-D."""
     for i in range(m):
-        s = v[i]
+        s = v[qv, i]
         for t in range(i):
-            s -= L[i, t] * v[t]
-        v[i] = s / L[i, i]
+            s -= L[q, i, t] * v[qv, t]
+        v[qv, i] = s / L[q, i, i]
     for i in range(m - 1, -1, -1):
-        s = v[i]
+        s = v[qv, i]
         for t in range(i + 1, m):
-            s -= L[t, i] * v[t]
-        v[i] = s / L[i, i]
+            s -= L[q, t, i] * v[qv, t]
+        v[qv, i] = s / L[q, i, i]
 
 
 @njit(cache=True, inline="always")
@@ -173,11 +173,11 @@ def _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max
             m = av[q, c]
             if m == 0:
                 continue
-            if not _chol(S[q], L[q], m):
+            if not _chol(S, L, q, m):
                 return -1, math.nan, 1.0
             for a in range(m):
                 w[q, a] = y[q, a]
-            _chol_solve(L[q], m, w[q])
+            _chol_solve(L, q, m, w, q)
             for a in range(m):
                 nis0 += y[q, a] * w[q, a]
                 ia = av[q, a]
@@ -241,11 +241,11 @@ def _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max
         m = av[q, c]
         if m == 0:
             continue
-        if not _chol(S[q], L[q], m):
+        if not _chol(S, L, q, m):
             return -1, math.nan, scale
         for a in range(m):
             w[q, a] = y[q, a]
-        _chol_solve(L[q], m, w[q])
+        _chol_solve(L, q, m, w, q)
         for a in range(m):
             nis += y[q, a] * w[q, a]
 
@@ -263,10 +263,10 @@ def _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max
         # Kᵀ = S⁻¹ H P  (eq. 28), column by column
         for j in range(b):
             for a in range(m):
-                tb[a] = HP[q, a, j]
-            _chol_solve(L[q], m, tb)
+                tb[0, a] = HP[q, a, j]
+            _chol_solve(L, q, m, tb, 0)
             for a in range(m):
-                K[q, j, a] = tb[a]
+                K[q, j, a] = tb[0, a]
         # x ← x + K y = x + (HP)ᵀ S⁻¹ y  (eq. 29)
         for j in range(b):
             s = 0.0
@@ -304,41 +304,58 @@ def _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max
     return 0, nis, scale
 
 
-@njit(cache=True)
-def _scratch(nb, b, c, k):
-    av = np.zeros((nb, c + 1), dtype=np.int64)
-    y = np.zeros((nb, c))
-    HP = np.zeros((nb, c, b))
-    S = np.zeros((nb, c, c))
-    L = np.zeros((nb, c, c))
-    K = np.zeros((nb, b, c))
-    w = np.zeros((nb, c))
+def work_sizes(nb, b, c):
+    """Sizes of the float and int scratch buffers of the general kernel."""
     t = max(b, c)
-    tb = np.zeros(t)
-    tbb = np.zeros((b, b))
-    tbb2 = np.zeros((b, b))
-    tbp = np.zeros((b, b))
-    rej = np.zeros(k, dtype=np.bool_)
-    return av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, rej
+    nf = 2 * nb * c + nb * c * b + 2 * nb * c * c + nb * b * c + t + 2 * b * b
+    return nf, nb * (c + 1)
+
+
+@njit(cache=True, inline="always")
+def _views(wf, wi, nb, b, c):
+    """Scratch arrays as views of the flat buffers ``wf`` (float) and ``wi`` (int)."""
+    o = 0
+    y = wf[o:o + nb * c].reshape((nb, c))
+    o += nb * c
+    w = wf[o:o + nb * c].reshape((nb, c))
+    o += nb * c
+    HP = wf[o:o + nb * c * b].reshape((nb, c, b))
+    o += nb * c * b
+    S = wf[o:o + nb * c * c].reshape((nb, c, c))
+    o += nb * c * c
+    L = wf[o:o + nb * c * c].reshape((nb, c, c))
+    o += nb * c * c
+    K = wf[o:o + nb * b * c].reshape((nb, b, c))
+    o += nb * b * c
+    t = max(b, c)
+    tb = wf[o:o + t].reshape((1, t))
+    o += t
+    tbb = wf[o:o + b * b].reshape((b, b))
+    o += b * b
+    tbb2 = wf[o:o + b * b].reshape((b, b))
+    av = wi.reshape((nb, c + 1))
+    return av, y, HP, S, L, K, w, tb, tbb, tbb2
 
 
 @njit(cache=True)
 def run_blocks(Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt, adapt_thr, adapt_max,
-               x, P, window, Z, X_out, P_out, rej_out, nis_out, scale_out):
+               x, P, window, Z, X_out, P_out, rej_out, nis_out, scale_out, wf, wi, rej):
     """Predict + update over every row of ``Z`` (N, k); histories into the outputs.
 
     ``X_out`` (N, n) full state, ``P_out`` (N, nb, b, b) packed covariance,
     ``rej_out`` (N, k), ``nis_out`` (N,), ``scale_out`` (N,). ``x``, ``P`` and
-    ``window`` are advanced in place. Returns (status, rows done).
+    ``window`` are advanced in place; ``wf``, ``wi`` scratch (:func:`work_sizes`),
+    ``rej`` (k,) bool scratch. Returns (status, rows done).
     """
     nb, b = x.shape
     c = midx.shape[1]
     k = Z.shape[1]
-    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, rej = _scratch(nb, b, c, k)
+    av, y, HP, S, L, K, w, tbp, tbb, tbb2 = _views(wf, wi, nb, b, c)
+    tb = np.zeros(b)
     for t in range(Z.shape[0]):
         _predict(Phi, Qd, x, P, tb, tbb)
         st, nis, sc = _update(H, R, Qd, wrap, midx, x, P, Z[t], gate_thr, adapt, adapt_thr,
-                              adapt_max, window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+                              adapt_max, window, rej, av, y, HP, S, L, K, w, tbp, tbb, tbb2)
         if st != 0:
             return st, t
         for q in range(nb):
@@ -355,34 +372,38 @@ def run_blocks(Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt, adapt_thr, adap
 
 @njit(cache=True)
 def step_blocks(Phi, Qd, H, R, wrap, midx, gate_thr, adapt, adapt_thr, adapt_max,
-                x, P, window, z, rej):
-    """One predict + update in place (no history); returns (status, nis, scale)."""
+                x, P, window, z, rej, wf, wi):
+    """One predict + update in place (no history, no allocation); (status, nis, scale)."""
     nb, b = x.shape
     c = midx.shape[1]
-    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, _r = _scratch(nb, b, c, z.shape[0])
-    _predict(Phi, Qd, x, P, tb, tbb)
+    av, y, HP, S, L, K, w, tbp, tbb, tbb2 = _views(wf, wi, nb, b, c)
+    _predict(Phi, Qd, x, P, tbp[0], tbb)
     return _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max,
-                   window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+                   window, rej, av, y, HP, S, L, K, w, tbp, tbb, tbb2)
+
+
+@njit(cache=True, inline="always")
+def av_c(wi, nb):
+    return wi.shape[0] // nb - 1
 
 
 @njit(cache=True)
-def predict_blocks(Phi, Qd, x, P):
+def predict_blocks(Phi, Qd, x, P, wf, wi):
     """Eqs. 26-27 in place."""
     nb, b = x.shape
-    tb = np.zeros(b)
-    tbb = np.zeros((b, b))
-    _predict(Phi, Qd, x, P, tb, tbb)
+    av, y, HP, S, L, K, w, tbp, tbb, tbb2 = _views(wf, wi, nb, b, av_c(wi, nb))
+    _predict(Phi, Qd, x, P, tbp[0], tbb)
 
 
 @njit(cache=True)
 def update_blocks(H, R, Qd, wrap, midx, gate_thr, adapt, adapt_thr, adapt_max,
-                  x, P, window, z, rej):
+                  x, P, window, z, rej, wf, wi):
     """Eqs. 28-30 in place; returns (status, nis, scale)."""
     nb, b = x.shape
     c = midx.shape[1]
-    av, y, HP, S, L, K, w, tb, tbb, tbb2, tbp, _r = _scratch(nb, b, c, z.shape[0])
+    av, y, HP, S, L, K, w, tbp, tbb, tbb2 = _views(wf, wi, nb, b, c)
     return _update(H, R, Qd, wrap, midx, x, P, z, gate_thr, adapt, adapt_thr, adapt_max,
-                   window, rej, av, y, HP, S, L, K, w, tb, tbb, tbb2)
+                   window, rej, av, y, HP, S, L, K, w, tbp, tbb, tbb2)
 
 
 # --------------------------------------------------------------------------------------
@@ -399,7 +420,7 @@ def _scalar_step(phi, qd, h, r, wrap, midx, x, p, z):
         zq = z[midx[q]]
         if math.isfinite(zq):
             d = zq - h[q] * xq
-            if wrap[q]:
+            if wrap[q] and (d > math.pi or d <= -math.pi):
                 d = wrap_pi(d)
             hp = h[q] * pq
             s = hp * h[q] + r[q]
@@ -429,6 +450,94 @@ def run_scalar(phi, qd, h, r, wrap, sidx, midx, x, p, Z, X_out, p_out, nis_out):
 def step_scalar(phi, qd, h, r, wrap, midx, x, p, z):
     """One step of the scalar filters in place; returns the NIS."""
     return _scalar_step(phi, qd, h, r, wrap, midx, x, p, z)
+
+
+# --------------------------------------------------------------------------------------
+# b = 2, c = 1 without gating or adaptation (per-axis angle + rate observed by the
+# angle): the same arithmetic as _predict/_update, with the 2×2 algebra unrolled
+
+
+@njit(cache=True, inline="always")
+def _two_step(Phi, Qd, H, R, wrap, midx, x, P, z):
+    nis = 0.0
+    m = 0
+    for q in range(x.shape[0]):
+        f00 = Phi[q, 0, 0]
+        f01 = Phi[q, 0, 1]
+        f10 = Phi[q, 1, 0]
+        f11 = Phi[q, 1, 1]
+        x0 = x[q, 0]
+        x1 = x[q, 1]
+        p00 = P[q, 0, 0]
+        p01 = P[q, 0, 1]
+        p11 = P[q, 1, 1]
+        # eqs. 26-27
+        x0, x1 = f00 * x0 + f01 * x1, f10 * x0 + f11 * x1
+        t00 = f00 * p00 + f01 * p01
+        t01 = f00 * p01 + f01 * p11
+        t10 = f10 * p00 + f11 * p01
+        t11 = f10 * p01 + f11 * p11
+        p00 = (t00 * f00 + t01 * f01) + Qd[q, 0, 0]
+        p01 = (t00 * f10 + t01 * f11) + Qd[q, 0, 1]
+        p11 = (t10 * f10 + t11 * f11) + Qd[q, 1, 1]
+        zq = z[midx[q, 0]]
+        if math.isfinite(zq):
+            h0 = H[q, 0, 0]
+            h1 = H[q, 0, 1]
+            r = R[q, 0, 0]
+            d = zq - (h0 * x0 + h1 * x1)
+            if wrap[q, 0] and (d > math.pi or d <= -math.pi):
+                d = wrap_pi(d)
+            hp0 = h0 * p00 + h1 * p01
+            hp1 = h0 * p01 + h1 * p11
+            inv = 1.0 / ((hp0 * h0 + hp1 * h1) + r)  # eq. 28
+            dn = d * inv
+            x0 += hp0 * dn  # eq. 29
+            x1 += hp1 * dn
+            k0 = hp0 * inv
+            k1 = hp1 * inv
+            nis += d * dn
+            m += 1
+            # Joseph form (eq. 30): A = I - K H
+            a00 = 1.0 - k0 * h0
+            a01 = -(k0 * h1)
+            a10 = -(k1 * h0)
+            a11 = 1.0 - k1 * h1
+            u00 = a00 * p00 + a01 * p01
+            u01 = a00 * p01 + a01 * p11
+            u10 = a10 * p00 + a11 * p01
+            u11 = a10 * p01 + a11 * p11
+            p00 = (u00 * a00 + u01 * a01) + k0 * (r * k0)
+            p01 = (u00 * a10 + u01 * a11) + k0 * (r * k1)
+            p11 = (u10 * a10 + u11 * a11) + k1 * (r * k1)
+        x[q, 0] = x0
+        x[q, 1] = x1
+        P[q, 0, 0] = p00
+        P[q, 0, 1] = p01
+        P[q, 1, 0] = p01
+        P[q, 1, 1] = p11
+    return nis if m > 0 else math.nan
+
+
+@njit(cache=True)
+def run_two(Phi, Qd, H, R, wrap, sidx, midx, x, P, Z, X_out, P_out, nis_out):
+    """Batch for b = 2, c = 1 blocks (no gating/adaptation); returns (status, rows)."""
+    for t in range(Z.shape[0]):
+        nis_out[t] = _two_step(Phi, Qd, H, R, wrap, midx, x, P, Z[t])
+        for q in range(x.shape[0]):
+            X_out[t, sidx[q, 0]] = x[q, 0]
+            X_out[t, sidx[q, 1]] = x[q, 1]
+            P_out[t, q, 0, 0] = P[q, 0, 0]
+            P_out[t, q, 0, 1] = P[q, 0, 1]
+            P_out[t, q, 1, 0] = P[q, 1, 0]
+            P_out[t, q, 1, 1] = P[q, 1, 1]
+    return 0, Z.shape[0]
+
+
+@njit(cache=True)
+def step_two(Phi, Qd, H, R, wrap, midx, x, P, z):
+    """One step of b = 2, c = 1 blocks in place; returns the NIS."""
+    return _two_step(Phi, Qd, H, R, wrap, midx, x, P, z)
 
 
 # --------------------------------------------------------------------------------------

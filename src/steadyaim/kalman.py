@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _kalman_kernels as kk
 from ._validate import as_float_array
 
 __all__ = [
@@ -405,9 +406,12 @@ class _Packed:
         self.R = np.ascontiguousarray(params.R[M[:, :, None], M[:, None, :]])
         self.wrap = np.ascontiguousarray(params.meas_wrap[M])
         self.nb, self.b = S.shape
+        self.identity = bool(np.array_equal(S.reshape(-1), np.arange(params.n)))
         self.c = M.shape[1]
-        self.scalar = (self.b == 1 and self.c == 1 and params.gate is None
-                       and params.adapt is None)
+        plain = params.gate is None and params.adapt is None and self.c == 1
+        self.scalar = plain and self.b == 1
+        #: kernel used by run/step: "scalar" (b = c = 1), "two" (b = 2, c = 1), "general"
+        self.mode = "scalar" if self.scalar else ("two" if plain and self.b == 2 else "general")
         if self.scalar:
             self.phi1 = np.ascontiguousarray(self.Phi[:, 0, 0])
             self.qd1 = np.ascontiguousarray(self.Qd[:, 0, 0])
@@ -423,6 +427,8 @@ class _Packed:
                 np.ascontiguousarray(P[S[:, :, None], S[:, None, :]]))
 
     def unpack_x(self, xb: np.ndarray, n: int) -> np.ndarray:
+        if self.identity:
+            return xb.reshape(n).copy()
         x = np.empty(n)
         x[self.sidx] = xb
         return x
@@ -563,7 +569,9 @@ class KalmanFilter:
             if state.window.shape != (M, 2):
                 raise ValueError(f"state.window must have shape ({M}, 2); got {state.window.shape}")
             self._window = np.array(state.window)
-        self._Zb1 = np.empty((1, p.k))
+        nf, ni = kk.work_sizes(self._pk.nb, self._pk.b, self._pk.c)
+        self._wf = np.zeros(nf)
+        self._wi = np.zeros(ni, dtype=np.int64)
 
     @property
     def x(self) -> np.ndarray:
@@ -594,14 +602,12 @@ class KalmanFilter:
 
     def predict(self) -> None:
         """One-step prediction, eqs. 26-27 (nominal Q)."""
-        from . import _kalman_kernels as kk
-
         pk = self._pk
         if pk.scalar:
             self._xb *= pk.phi1
             self._pb[:] = pk.phi1 * self._pb * pk.phi1 + pk.qd1
         else:
-            kk.predict_blocks(pk.Phi, pk.Qd, self._xb, self._Pb)
+            kk.predict_blocks(pk.Phi, pk.Qd, self._xb, self._Pb, self._wf, self._wi)
 
     def update(self, z) -> None:
         """Measurement update, eqs. 28-30 (Joseph form); NaN components are skipped.
@@ -612,8 +618,6 @@ class KalmanFilter:
             Measurement; NaN marks a missing component. Rejection by the gate is
             reported in :attr:`last_rejected`, the NIS in :attr:`last_nis`.
         """
-        from . import _kalman_kernels as kk
-
         z = self._z(z)
         pk, p = self._pk, self._params
         if pk.scalar:
@@ -623,25 +627,30 @@ class KalmanFilter:
             xb, Pb = self._xb, self._Pb
         st, nis, sc = kk.update_blocks(pk.H, pk.R, pk.Qd, pk.wrap, pk.midx, p.gate_thresholds,
                                        _ADAPT[p.adapt], p.adapt_thresholds, p.adapt_max,
-                                       xb, Pb, self._window, z, self._rej)
+                                       xb, Pb, self._window, z, self._rej, self._wf, self._wi)
         self._check(st)
         self.last_nis, self.last_scale = nis, sc
 
     def step(self, z) -> np.ndarray:
         """Predict + update with one measurement ``z`` (k,); returns a copy of x (n,)."""
-        from . import _kalman_kernels as kk
-
         z = self._z(z)
         pk, p = self._pk, self._params
         if pk.scalar:
             self.last_nis = kk.step_scalar(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1, pk.midx1,
                                            self._xb, self._pb, z)
+            if pk.identity:
+                return self._xb.copy()
             x = np.empty(p.n)
             x[pk.sidx1] = self._xb
             return x
+        if pk.mode == "two":
+            self.last_nis = kk.step_two(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.midx,
+                                        self._xb, self._Pb, z)
+            return pk.unpack_x(self._xb, p.n)
         st, nis, sc = kk.step_blocks(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.midx,
                                      p.gate_thresholds, _ADAPT[p.adapt], p.adapt_thresholds,
-                                     p.adapt_max, self._xb, self._Pb, self._window, z, self._rej)
+                                     p.adapt_max, self._xb, self._Pb, self._window, z, self._rej,
+                                     self._wf, self._wi)
         self._check(st)
         self.last_nis, self.last_scale = nis, sc
         return pk.unpack_x(self._xb, p.n)
@@ -665,8 +674,6 @@ class KalmanFilter:
             ``.x`` (N, n), ``.P`` (N, n, n), ``.rejected`` (N, k), ``.nis`` (N,),
             ``.scale`` (N,). Identical to N calls of :meth:`step`.
         """
-        from . import _kalman_kernels as kk
-
         p, pk = self._params, self._pk
         Z = as_float_array("Z", Z, finite=False)
         if Z.ndim == 1 and p.k == 1:
@@ -685,6 +692,12 @@ class KalmanFilter:
                           self._xb, self._pb, Z, X, Pb, nis)
             rej = np.zeros((N, p.k), dtype=bool)
             scale = np.ones(N)
+        elif pk.mode == "two":
+            Pb = np.empty((N, pk.nb, 2, 2))
+            kk.run_two(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.sidx, pk.midx,
+                       self._xb, self._Pb, Z, X, Pb, nis)
+            rej = np.zeros((N, p.k), dtype=bool)
+            scale = np.ones(N)
         else:
             Pb = np.empty((N, pk.nb, pk.b, pk.b))
             rej = np.empty((N, p.k), dtype=bool)
@@ -692,7 +705,7 @@ class KalmanFilter:
             st, done = kk.run_blocks(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.sidx, pk.midx,
                                      p.gate_thresholds, _ADAPT[p.adapt], p.adapt_thresholds,
                                      p.adapt_max, self._xb, self._Pb, self._window, Z, X, Pb,
-                                     rej, nis, scale)
+                                     rej, nis, scale, self._wf, self._wi, self._rej)
             self._check(st, done)
         if N:
             self.last_nis = float(nis[-1])
@@ -957,8 +970,6 @@ def rts_smooth(params: KalmanParams, result: KalmanResult) -> tuple[np.ndarray, 
     Ps : (N, n, n) array
         Smoothed covariances.
     """
-    from . import _kalman_kernels as kk
-
     if not isinstance(result, KalmanResult):
         raise ValueError(f"result must be a KalmanResult; got {type(result).__name__}")
     X = np.ascontiguousarray(result.x)
