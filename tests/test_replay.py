@@ -1,0 +1,273 @@
+"""Replay: geodetic LOS, aiming over real logs, filters, DJI look-point round trip, CLI."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from steadyaim.aiming import Aimer, los_vector, target_direction_geodetic
+from steadyaim.cli import main
+from steadyaim.kalman import filter_angles
+from steadyaim.logs import load_log
+from steadyaim.replay import (
+    geodetic_los,
+    gimbal_error,
+    gimbal_look_points,
+    replay,
+    replay_angles,
+)
+from steadyaim.rotations import angle_between, attitude_matrix, mount_matrix
+
+DJI = "dji/phantom4pro_flight_part1.csv"
+PILOT = "ardupilot/pilot_0004.bin"
+ULOG = "px4/sample_log_small.ulg"
+#: a point on the ground ~30 m east of the DJI flight, at the takeoff altitude (MSL)
+DJI_TARGET = (55.5073, 10.7178, 21.17)
+
+
+@pytest.fixture(scope="module")
+def dji():
+    from conftest import DATA
+
+    return load_log(DATA / DJI)
+
+
+def test_geodetic_los_matches_pymap3d(rng):
+    n = 2000
+    lat = rng.uniform(-89.9, 89.9, n)
+    lon = rng.uniform(-180, 180, n)
+    alt = rng.uniform(-100, 3000, n)
+    tlat = np.clip(lat + rng.normal(0, 0.05, n), -89.99, 89.99)
+    tlon = lon + rng.normal(0, 0.05, n)
+    talt = rng.uniform(-100, 3000, n)
+    az, el, rg = geodetic_los(lat, lon, alt, tlat, tlon, talt)
+    ref = target_direction_geodetic(lat, lon, alt, tlat, tlon, talt, degrees=True)
+    d_az = (np.rad2deg(az) - ref.azimuth + 180) % 360 - 180
+    assert np.abs(d_az).max() < 1e-7
+    assert np.abs(np.rad2deg(el) - ref.pitch).max() < 1e-7
+    np.testing.assert_allclose(rg, ref.range, rtol=1e-10, atol=1e-6)
+
+
+def test_replay_equals_stepwise_aimer_and_the_matrix_chain(dji):
+    mount = (np.deg2rad(1.5), np.deg2rad(-2.0), np.deg2rad(0.7))
+    res = replay(dji, DJI_TARGET, mount=mount)
+    assert res.valid.all()
+    aimer = Aimer(mount)
+    for i in range(0, len(dji), 7):
+        a, e, s = aimer.step(
+            dji.yaw[i], dji.pitch[i], dji.roll[i], res.target_azimuth[i], res.target_pitch[i]
+        )
+        assert (a, e) == pytest.approx((res.azimuth[i], res.pitch[i]), abs=1e-12)
+    # eqs. 15-19 by plain matrices: I2 = L3 L1 I0, then atan2
+    L3 = mount_matrix(mount)
+    I0 = los_vector(res.target_azimuth, res.target_pitch)
+    I2 = np.einsum("ij,njk,nk->ni", L3, dji.C_body_from_geo, I0)
+    np.testing.assert_allclose(np.arctan2(I2[:, 0], I2[:, 1]), res.azimuth, atol=1e-12)
+    np.testing.assert_allclose(np.arcsin(I2[:, 2]), res.pitch, atol=1e-12)
+
+
+def test_dji_look_points_fed_back_reproduce_the_measured_gimbal(dji):
+    lat, lon, alt, ok = gimbal_look_points(dji)
+    assert ok.sum() > 1400  # the gimbal looks above the horizon only briefly
+    assert np.nanmax(np.abs(alt - 21.17)) < 0.05  # flat ground at the takeoff altitude
+    res = replay(dji, (lat, lon, alt))
+    np.testing.assert_array_equal(res.valid, ok)
+    err = np.rad2deg(res.gimbal_error[ok])
+    assert err.max() < 1e-6
+    # the same through the public function, and an independent check of the direction:
+    np.testing.assert_allclose(gimbal_error(dji, res), res.gimbal_error, equal_nan=True)
+    g = los_vector(dji.gimbal.yaw[ok], dji.gimbal.pitch[ok])
+    to_point = los_vector(res.target_azimuth[ok], res.target_pitch[ok])
+    assert np.rad2deg(angle_between(g, to_point)).max() < 1e-6
+    # with a mount error the replay compensates: the measured direction is still reproduced
+    mount = np.deg2rad([2.0, -1.0, 0.5])
+    res_m = replay(dji, (lat, lon, alt), mount=tuple(mount))
+    assert np.rad2deg(np.nanmax(res_m.gimbal_error)) < 1e-6
+    assert np.nanmax(np.abs(res_m.pitch - res.pitch)) > np.deg2rad(0.3)
+
+
+def test_fixed_target_replay_points_at_the_target_through_scipy(dji):
+    from scipy.spatial.transform import Rotation
+
+    res = replay(dji, DJI_TARGET)
+    # back to ENU with an independent attitude: scipy from the CSV's aerospace angles
+    yaw, pitch, roll = np.rad2deg(dji.yaw), np.rad2deg(dji.pitch), np.rad2deg(dji.roll)
+    r_ned_from_frd = Rotation.from_euler("ZYX", np.c_[yaw, pitch, roll], degrees=True)
+    I2 = los_vector(res.azimuth, res.pitch)  # turntable = body (no mount), x right y fwd z up
+    v_frd = I2[:, [1, 0, 2]] * [1, 1, -1]
+    v_ned = r_ned_from_frd.apply(v_frd)
+    v_enu = v_ned[:, [1, 0, 2]] * [1, 1, -1]
+    ref = target_direction_geodetic(dji.lat_deg, dji.lon_deg, dji.alt_m, *DJI_TARGET, degrees=True)
+    assert np.rad2deg(angle_between(v_enu, ref.los_enu)).max() < 1e-7
+    assert res.range_m.min() > 20 and res.range_m.max() < 80
+
+
+def test_filtered_columns_are_filter_angles_of_the_unwrapped_azimuth(dji):
+    lat, lon, alt, ok = gimbal_look_points(dji)  # this replay's azimuth crosses ±180°
+    res = replay(dji, (lat, lon, alt), filter="paper")
+    v = res.valid
+    assert np.isfinite(res.azimuth_filtered[v]).all() and np.isfinite(res.pitch_filtered[v]).all()
+    assert np.isnan(res.azimuth_filtered[~v]).all()
+    crossings = np.abs(np.diff(res.azimuth[v])) > np.pi
+    assert crossings.any()
+    z = np.c_[np.where(v, res.azimuth, np.nan), np.where(v, res.pitch, np.nan)]
+    z[v, 0] = np.unwrap(z[v, 0])
+    est = filter_angles(z, model="paper")
+    d = res.azimuth_filtered[v] - est[v, 0]
+    np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0, atol=1e-12)
+    np.testing.assert_allclose(res.pitch_filtered[v], est[v, 1], atol=1e-12)
+    assert np.all(res.azimuth_filtered[v] > -np.pi) and np.all(res.azimuth_filtered[v] <= np.pi)
+
+
+def test_filters_trade_smoothness_for_lag_on_the_real_flight(dji):
+    def jerk(a):  # rms second difference, deg per sample^2
+        return float(np.sqrt(np.mean(np.diff(np.rad2deg(a), 2) ** 2)))
+
+    raw = replay(dji, DJI_TARGET)
+    cv = replay(dji, DJI_TARGET, filter="cv")
+    paper = replay(dji, DJI_TARGET, filter="paper")
+    # cv follows closely and removes some roughness; Table 1's random walk smooths hard, lags
+    assert jerk(cv.pitch_filtered) < jerk(raw.pitch)
+    assert jerk(paper.pitch_filtered) < 0.1 * jerk(raw.pitch)
+    lag_cv = cv.summary()["filter_minus_raw_rms_deg"]["pitch"]
+    lag_paper = paper.summary()["filter_minus_raw_rms_deg"]["pitch"]
+    assert lag_cv < 0.5 < 3.0 < lag_paper
+
+
+def test_replay_angles_rejects_unknown_filter():
+    with pytest.raises(ValueError, match="filter must be one of"):
+        replay_angles(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), filter="ukf")
+
+
+def test_invalid_rows_where_gps_unusable_csv_and_json(data_dir, tmp_path, capsys):
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    rc = main(
+        [
+            "replay",
+            str(data_dir / PILOT),
+            "--target",
+            "51.6418,-2.5253,13",
+            "--filter",
+            "cv",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+            "--json",
+        ]
+    )
+    assert rc == 0
+    s = json.loads(capsys.readouterr().out)
+    log = load_log(data_dir / PILOT)
+    assert s["rows"] == len(log) and s["valid_rows"] == int(log.position_valid.sum())
+    assert s["format"] == "dataflash" and s["filter"] == "cv"
+    for key in ("time_span_s", "azimuth_deg", "pitch_deg", "sample_rate_hz", "angle_rates"):
+        assert key in s
+    with open(out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(log)
+    need = [
+        "time",
+        "lat",
+        "lon",
+        "alt",
+        "azimuth_deg",
+        "pitch_deg",
+        "azimuth_filtered_deg",
+        "pitch_filtered_deg",
+        "valid",
+    ]
+    assert list(rows[0])[: len(need)] == need
+    valid = [r for r in rows if r["valid"] == "true"]
+    assert len(valid) == s["valid_rows"]
+    for r in valid:
+        for k in need[4:8]:
+            assert np.isfinite(float(r[k]))
+    assert all(r["azimuth_deg"] == "" for r in rows if r["valid"] == "false")
+    assert rows[0]["valid"] == "false"  # before the first 3-D fix
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_cli_target_gimbal_reports_reproduction(data_dir, capsys):
+    assert main(["replay", str(data_dir / DJI), "--target", "gimbal", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["gimbal_error_deg"]["samples"] > 1400 and s["gimbal_error_deg"]["max"] < 1e-6
+
+
+def test_cli_errors_are_one_line_exit_2(data_dir, capsys):
+    cases = [
+        (["replay", str(data_dir / ULOG), "--target", "gimbal"], "earth-frame gimbal"),
+        (["replay", str(data_dir / DJI), "--target", "55.5,10.7"], "--target needs 3"),
+        (["replay", str(data_dir / DJI), "--target", "95,10.7,0"], "latitude"),
+        (
+            [
+                "replay",
+                str(data_dir / DJI),
+                "--target",
+                "55,10,0",
+                "--mount-file",
+                "/nonexistent.toml",
+            ],
+            "mount file",
+        ),
+    ]
+    for argv, msg in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1
+
+
+def test_bench_log_without_gps_needs_a_position(data_dir, tmp_path, capsys):
+    # the bench telemetry log has no GPS fix: no valid row (exit 1) unless a position is given
+    p = str(data_dir / "ardupilot/fs-batt.tlog")
+    assert main(["replay", p, "--target", "47.0,8.0,400", "--json"]) == 1
+    s = json.loads(capsys.readouterr().out)
+    assert s["valid_rows"] == 0 and any("no usable position" in w for w in s["warnings"])
+    assert (
+        main(["replay", p, "--target", "47.0,8.0,400", "--position", "47.0005,8.0,450", "--json"])
+        == 0
+    )
+    s = json.loads(capsys.readouterr().out)
+    assert s["valid_rows"] == s["rows"] == 26
+    assert -90 < s["pitch_deg"]["min"] < -30  # target 50 m below and ~56 m away
+
+
+def test_info_json_lists_streams_gps_and_gimbal(data_dir, capsys):
+    assert main(["info", str(data_dir / DJI), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["format"] == "dji-csv" and d["gimbal"]["frame"] == "earth"
+    assert d["streams"]["attitude"]["rate_hz"] == pytest.approx(10.0, abs=0.01)
+    assert d["gps"]["usable"] == 1585 and d["parse_time_s"] > 0
+    assert main(["info", str(data_dir / PILOT), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["gps"]["flags"]["no_3d_fix"] == 376 and d["gimbal"] is None
+    assert main(["info", str(data_dir / ULOG)]) == 0
+    out = capsys.readouterr().out
+    assert "logger dropouts: 1" in out and "vehicle_gps_position" in out
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch):
+    import io
+    import sys
+
+    from steadyaim.cli.info import progress_bar
+
+    cb, close = progress_bar(True, "parsing")
+    assert cb is None  # pytest's stderr is not a TTY
+    fake = io.StringIO()
+    fake.isatty = lambda: True
+    monkeypatch.setattr(sys, "stderr", fake)
+    cb, close = progress_bar(False, "parsing")  # --json
+    assert cb is None
+    cb, close = progress_bar(True, "parsing")
+    cb(0.5)
+    cb(1.0)
+    close()
+    assert "parsing" in fake.getvalue() and "100" in fake.getvalue()
+
+
+def test_attitude_matrix_of_dji_is_the_log_matrix(dji):
+    # replay uses yaw/pitch/roll; they rebuild the log's C_body_from_geo exactly
+    C = attitude_matrix(dji.yaw, dji.pitch, dji.roll, sequence="zxy")
+    np.testing.assert_allclose(C, dji.C_body_from_geo, atol=1e-12)
