@@ -15,7 +15,7 @@ import sys
 from ._common import CLIError
 
 #: Command modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("aim", "calibrate", "replay", "info")
+COMMANDS: tuple[str, ...] = ("aim", "calibrate", "replay", "info", "stabilize")
 
 
 def build_parser() -> argparse.ArgumentParser:

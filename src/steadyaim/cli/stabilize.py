@@ -1,0 +1,90 @@
+"""``steadyaim stabilize``: closed-loop stabilisation on a simulated flight, pipelines compared."""
+
+from __future__ import annotations
+
+import sys
+
+from ._common import CLIError, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "stabilize",
+        help="closed-loop gimbal stabilisation in the paper's wind cases, pipelines compared",
+        description=(
+            "Simulate a flight (--wind preset or --scenario file), then hold the line of sight "
+            "with three pipelines: no_stabilization (turntable fixed to the body), "
+            "paper_open_loop (the paper's filtered angles to an ideal servo) and closed_loop "
+            "(gimbal plant + cascaded controller + gyro feed-forward + Kalman filter). Prints "
+            "the line-of-sight error (mrad) of each over the aiming window and the sensor "
+            "floors."
+        ),
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--wind", choices=("weak", "strong"), help="the paper's wind case (preset)")
+    src.add_argument("--scenario", metavar="FILE.toml", help="any scenario file")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="aiming window, s (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--control-rate", type=float, default=1000.0, metavar="HZ",
+                   help="control loop rate, Hz (default 1000)")
+    p.add_argument("--mode", choices=("lock", "follow"), default="lock",
+                   help="lock: hold the line of sight in the geographic frame (default); "
+                        "follow: turn with the body's heading")
+    p.add_argument("--out", metavar="DIR", help="write los_error.png and joint_angles.png")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..servo.controller import ControllerParams
+    from ..servo.stabilize import compare_pipelines, plot_pipelines
+    from ..sim import load_scenario, preset_scenario, simulate_flight
+
+    if args.seed < 0:
+        raise CLIError(f"--seed must be >= 0; got {args.seed}")
+    if args.duration is not None and not (args.duration > 0 and args.duration < 1e6):
+        raise CLIError(f"--duration must be a positive number of seconds; got {args.duration}")
+    if not (args.control_rate > 0 and args.control_rate <= 1e5):
+        raise CLIError(f"--control-rate must be in (0, 1e5] Hz; got {args.control_rate}")
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = preset_scenario(args.wind or "strong")
+    flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
+    progress = not args.json and sys.stderr.isatty()
+    cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
+                            controller=ControllerParams(mode=args.mode))
+    metrics = cmp["metrics"]
+    out = {
+        "scenario": scenario.name,
+        "seed": args.seed,
+        "duration_s": float(flight.t[-1] - flight.t[flight.window_start] + flight.dt),
+        "ins_rate_hz": 1.0 / flight.dt,
+        "mode": args.mode,
+        "pipelines": metrics,
+        "sensor_floor": cmp["floors"]["sensor_floor"],
+        "white_noise_floor": cmp["floors"]["white_noise_floor"],
+    }
+    if args.out:
+        paths = plot_pipelines(cmp["results"], args.out,
+                               title=f"({scenario.name}, seed {args.seed})")
+        out["plots"] = [str(p) for p in paths]
+    if args.json:
+        print_json(out)
+        return 0
+    print(f"scenario {scenario.name}, seed {args.seed}, {out['duration_s']:.1f} s window, "
+          f"INS {out['ins_rate_hz']:.0f} Hz, control "
+          f"{metrics['closed_loop']['control_rate_hz']:.0f} Hz, mode {args.mode}")
+    print(f"  {'pipeline':<20s} {'RMS':>9s} {'p95':>9s} {'max':>9s}  [mrad]")
+    rows = list(metrics.items()) + [("(sensor floor)", out["sensor_floor"]),
+                                    ("(white-noise floor)", out["white_noise_floor"])]
+    for name, m in rows:
+        line = (f"  {name:<20s} {m['los_error_rms_mrad']:9.3f} {m['los_error_p95_mrad']:9.3f} "
+                f"{m['los_error_max_mrad']:9.3f}")
+        if "torque_saturation_fraction" in m:
+            line += f"   torque saturated {100 * m['torque_saturation_fraction']:.2f} % of periods"
+        print(line)
+    for p in out.get("plots", []):
+        print(f"wrote {p}")
+    return 0

@@ -1,0 +1,296 @@
+r"""Cascaded angle -> rate servo controller for the two-joint gimbal, with base-rate feed-forward.
+
+Per joint, at the control rate ``1/dt``:
+
+1. **Reference** from the aiming solution (eqs. 14-19: azimuth ``a``, pitch ``e``
+   in ``(-π, π]`` × ``[-π/2, π/2]``). The same line of sight is also reached by
+   the *flipped* joint pair ``(a + π, ±π - e)`` (pitch past the nadir or the
+   zenith). Of the two, and of the azimuth's 2π turns, the controller takes the
+   one nearest the previous reference that fits the joint limits. Passing
+   through the nadir therefore moves the pitch joint through -90° instead of
+   slewing the azimuth by 180°; where the line of sight is exactly at the
+   turntable's nadir or zenith (azimuth undefined) the previous azimuth is held.
+   The reference is then clipped into the joint limits.
+2. **Feed-forward** joint rates that hold the line of sight fixed in the
+   geographic frame for a base rate ``omega_T`` (turntable axes, from the gyro):
+   with ``u = Lz(q_az) omega_T``,
+
+   .. math:: \dot q_{az}^{ff} = u_z - \tan(q_{el})\,u_y, \qquad
+             \dot q_{el}^{ff} = -u_x
+
+   (the boresight's inertial angular rate about the two axes normal to it is
+   then zero; ``tan`` is bounded at 88.9° and the result limited by the rate
+   limit, so the gimbal-lock neighbourhood saturates instead of exploding).
+3. **Angle loop** (PI): ``r = ff + kp_a e + ki_a ∫e``, clipped to
+   ``±rate_limit`` and, near a joint stop, to the rate that brings the joint to
+   rest at the stop (``kp_a × distance``) — the limits saturate gracefully.
+4. **Rate loop** (PI on the rate error, times the nominal inertia) plus the
+   nominal friction as torque feed-forward, clipped to ``±torque_max``. The rate
+   is the encoder difference through a first-order low-pass.
+5. **Anti-windup** by conditional integration: an integrator is frozen while
+   its loop output is saturated in the direction the error pushes (the angle
+   integrator also while the torque saturates).
+
+Gains come from bandwidths (:class:`ControllerParams`): for the rate loop
+``kp_v = 2 ζ ω_v``, ``ki_v = ω_v²`` (closed-loop poles at ``ω_v`` with damping
+``ζ`` on the nominal inertia), for the angle loop ``kp_a = ω_a``,
+``ki_a = ω_a² / 4`` (critically damped over an ideal rate loop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .plant import GimbalParams
+
+__all__ = ["ControllerParams", "MODES", "mode_code", "N_CTRL_STATE", "N_CTRL_OUT"]
+
+#: Controller modes: "lock" holds the line of sight in the geographic frame;
+#: "follow" holds pitch and roll in the geographic frame but turns with the body's
+#: heading (the target azimuth is then relative to the body heading).
+MODES = ("lock", "follow")
+
+# per-joint coefficient columns
+(_KPA, _KIA, _KPV, _KIV, _JN, _CN, _FN, _TMAX, _RLIM, _ALPHA, _QMIN, _QMAX, _FFF, _VEPS) = range(14)
+N_CTRL_COEF = 14
+# state: per joint [I_angle, I_rate, v_est, q_prev, ref] at 5*j + ..., then initialised flag
+N_CTRL_STATE = 11
+# outputs: ref_az, ref_el, rate_az, rate_el, tau_az, tau_el, ff_az, ff_el, sat_tau, sat_rate
+N_CTRL_OUT = 10
+TAN_EL_MAX = math.tan(math.radians(88.9))
+
+
+def mode_code(mode: str) -> int:
+    """0 for "lock", 1 for "follow"; ValueError naming ``mode`` otherwise."""
+    try:
+        return MODES.index(mode)
+    except ValueError:
+        raise ValueError(f"mode must be one of {MODES}; got {mode!r}") from None
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Tuning of the cascaded controller (see the module docstring).
+
+    Attributes
+    ----------
+    rate_bandwidth_hz : float
+        Rate-loop closed-loop bandwidth ω_v / 2π, Hz.
+    rate_damping : float
+        ζ of the rate loop.
+    angle_bandwidth_hz : float
+        Angle-loop bandwidth ω_a / 2π, Hz (keep it 4-6× below the rate loop).
+    rate_limit : float
+        Largest commanded joint rate, rad/s.
+    rate_filter_hz : float
+        Cut-off of the encoder-rate low-pass, Hz.
+    friction_feedforward : float
+        Fraction (0..1) of the nominal friction added as torque feed-forward.
+    rate_feedforward : bool
+        Use the base-rate (gyro) feed-forward.
+    mode : {"lock", "follow"}
+    """
+
+    rate_bandwidth_hz: float = 25.0
+    rate_damping: float = 0.8
+    angle_bandwidth_hz: float = 5.0
+    rate_limit: float = 6.0
+    rate_filter_hz: float = 150.0
+    friction_feedforward: float = 1.0
+    rate_feedforward: bool = True
+    mode: str = "lock"
+
+    def __post_init__(self):
+        for name in ("rate_bandwidth_hz", "rate_damping", "angle_bandwidth_hz", "rate_limit",
+                     "rate_filter_hz"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0; got {v}")
+        if not (0.0 <= self.friction_feedforward <= 1.0):
+            raise ValueError(
+                f"friction_feedforward must be in [0, 1]; got {self.friction_feedforward}")
+        mode_code(self.mode)
+
+    def coefficients(self, gimbal: GimbalParams, dt: float) -> np.ndarray:
+        """Kernel coefficients (2, 14) for the nominal plant ``gimbal`` at period ``dt`` (s)."""
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0; got {dt}")
+        wv = 2 * math.pi * self.rate_bandwidth_hz
+        wa = 2 * math.pi * self.angle_bandwidth_hz
+        if wv * dt > 0.6:
+            raise ValueError(
+                f"rate_bandwidth_hz={self.rate_bandwidth_hz} is too high for a control period "
+                f"of {dt * 1e3:.3g} ms (need 2π f dt <= 0.6); lower it or run the loop faster")
+        alpha = 1.0 - math.exp(-2 * math.pi * self.rate_filter_hz * dt)
+        rows = []
+        for jp in (gimbal.azimuth, gimbal.pitch):
+            rows.append([wa, wa * wa / 4.0, 2 * self.rate_damping * wv, wv * wv,
+                         jp.inertia, jp.viscous, jp.coulomb, jp.torque_max,
+                         min(self.rate_limit, jp.rate_max), alpha, jp.angle_min, jp.angle_max,
+                         self.friction_feedforward, 1e-3])
+        return np.ascontiguousarray(np.array(rows, dtype=np.float64))
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True, inline="always")
+def _fit_azimuth(a, ref, lo, hi):
+    """``a`` moved by whole turns to the one nearest ``ref`` inside [lo, hi]; (a, ok)."""
+    a = ref + _wrap(a - ref)
+    if a > hi:
+        a -= 2.0 * math.pi
+    elif a < lo:
+        a += 2.0 * math.pi
+    return a, (lo <= a <= hi)
+
+
+@njit(cache=True, inline="always")
+def select_reference(coef, a, e, singular, ref_a, ref_e):
+    """Joint reference (az, el) for the aim solution ``(a, e)`` nearest ``(ref_a, ref_e)``."""
+    alo = coef[0, _QMIN]
+    ahi = coef[0, _QMAX]
+    elo = coef[1, _QMIN]
+    ehi = coef[1, _QMAX]
+    if singular:
+        a = ref_a
+    # branch 0: (a, e); branch 1: flipped through the nadir/zenith
+    a0, ok0 = _fit_azimuth(a, ref_a, alo, ahi)
+    e0 = e
+    ok0 = ok0 and (elo <= e0 <= ehi)
+    a1, ok1 = _fit_azimuth(a + math.pi, ref_a, alo, ahi)
+    e1 = (-math.pi - e) if e < 0.0 else (math.pi - e)
+    ok1 = ok1 and (elo <= e1 <= ehi)
+    c0 = abs(a0 - ref_a) + abs(e0 - ref_e) + (0.0 if ok0 else 1e3)
+    c1 = abs(a1 - ref_a) + abs(e1 - ref_e) + 1e-6 + (0.0 if ok1 else 1e3)
+    if c1 < c0:
+        ra, re = a1, e1
+    else:
+        ra, re = a0, e0
+    # clip into the limits (an unreachable line of sight: go to the nearest stop)
+    if ra > ahi:
+        ra = ahi
+    elif ra < alo:
+        ra = alo
+    if re > ehi:
+        re = ehi
+    elif re < elo:
+        re = elo
+    return ra, re
+
+
+@njit(cache=True, inline="always")
+def feedforward_rates(q_az, q_el, wx, wy, wz):
+    """Joint rates (az, el) that hold the boresight still in inertial space (see module)."""
+    c = math.cos(q_az)
+    s = math.sin(q_az)
+    ux = c * wx - s * wy
+    uy = s * wx + c * wy
+    t = math.tan(q_el)
+    if t > TAN_EL_MAX:
+        t = TAN_EL_MAX
+    elif t < -TAN_EL_MAX:
+        t = -TAN_EL_MAX
+    return wz - t * uy, -ux
+
+
+@njit(cache=True, inline="always")
+def _joint_control(coef, st, j, ref, q, ff, dt, out):
+    """Angle PI -> rate PI for joint ``j``; writes rate and torque into ``out``.
+
+    Returns a bitmask: 1 torque saturated, 2 rate command saturated.
+    """
+    o = 5 * j
+    # encoder rate through the low-pass
+    v_raw = (q - st[o + 3]) / dt
+    v = st[o + 2] + coef[j, _ALPHA] * (v_raw - st[o + 2])
+    st[o + 2] = v
+    st[o + 3] = q
+    # angle loop
+    e = ref - q
+    kpa = coef[j, _KPA]
+    r_un = ff + kpa * e + coef[j, _KIA] * st[o + 0]
+    rlim = coef[j, _RLIM]
+    rhi = rlim
+    rlo = -rlim
+    qhi = coef[j, _QMAX]
+    qlo = coef[j, _QMIN]
+    if math.isfinite(qhi):
+        m = kpa * (qhi - q)
+        if m < rhi:
+            rhi = m if m > 0.0 else 0.0
+    if math.isfinite(qlo):
+        m = kpa * (qlo - q)
+        if m > rlo:
+            rlo = m if m < 0.0 else 0.0
+    r = r_un
+    if r > rhi:
+        r = rhi
+    elif r < rlo:
+        r = rlo
+    # rate loop
+    ev = r - v
+    Jn = coef[j, _JN]
+    fr = coef[j, _FFF] * (coef[j, _CN] * r + coef[j, _FN] * math.tanh(r / coef[j, _VEPS]))
+    t_un = Jn * (coef[j, _KPV] * ev + coef[j, _KIV] * st[o + 1]) + fr
+    tmax = coef[j, _TMAX]
+    tau = t_un
+    if tau > tmax:
+        tau = tmax
+    elif tau < -tmax:
+        tau = -tmax
+    sat_t = tau != t_un
+    sat_r = r != r_un
+    # conditional integration (anti-windup)
+    if not (sat_t and ev * t_un > 0.0):
+        st[o + 1] += ev * dt
+    push = (sat_r and (r_un - r) * e > 0.0) or (sat_t and t_un * e > 0.0)
+    if not push:
+        st[o + 0] += e * dt
+    out[2 + j] = r
+    out[4 + j] = tau
+    out[6 + j] = ff
+    return (1 if sat_t else 0) | (2 if sat_r else 0)
+
+
+@njit(cache=True)
+def control_step(coef, st, a, e, singular, q_az, q_el, wx, wy, wz, use_ff, dt, out):
+    """One control period for both joints.
+
+    Parameters
+    ----------
+    coef : (2, 14) from :meth:`ControllerParams.coefficients`
+    st : (11,) controller state, updated in place
+    a, e, singular : aim solution (rad) and its singular flag
+    q_az, q_el : encoder angles, rad
+    wx, wy, wz : base rate for the feed-forward, turntable axes, rad/s
+    use_ff : bool
+    dt : control period, s
+    out : (10,) ref_az, ref_el, rate_az, rate_el, tau_az, tau_el, ff_az, ff_el, sat_tau, sat_rate
+    """
+    if st[10] == 0.0:
+        st[3] = q_az
+        st[8] = q_el
+        st[4] = q_az
+        st[9] = q_el
+        st[10] = 1.0
+    ra, re = select_reference(coef, a, e, singular, st[4], st[9])
+    st[4] = ra
+    st[9] = re
+    out[0] = ra
+    out[1] = re
+    if use_ff:
+        fa, fe = feedforward_rates(q_az, q_el, wx, wy, wz)
+    else:
+        fa = 0.0
+        fe = 0.0
+    m0 = _joint_control(coef, st, 0, ra, q_az, fa, dt, out)
+    m1 = _joint_control(coef, st, 1, re, q_el, fe, dt, out)
+    out[8] = 1.0 if ((m0 | m1) & 1) else 0.0
+    out[9] = 1.0 if ((m0 | m1) & 2) else 0.0

@@ -1,0 +1,445 @@
+r"""Closed-loop stabilisation on a simulated flight, and the pipelines it is compared with.
+
+Pipelines (all use the scenario's mount L3 as known, i.e. after the paper's
+coordinate transformation; the line-of-sight error is measured against the
+*true* attitude):
+
+``no_stabilization``
+    The turntable is fixed to the body: the joints are set once to the eq. 14-19
+    angles for the undisturbed attitude and held.
+``paper_open_loop``
+    The paper's filter (Φ = H = I, Table 1 Q, R, P0 and initial estimate) on the
+    INS angles, eqs. 14-19, sent straight to an ideal servo (the joints are at
+    the commanded angles at every sample).
+``closed_loop``
+    :class:`~steadyaim.servo.stepper.StabilizationStepper` (constant-velocity
+    Kalman filter fusing the INS angles and the gyro, aiming, cascaded
+    controller with gyro feed-forward) driving :class:`~steadyaim.servo.plant.GimbalPlant`
+    at ``control_rate_hz``; the plant sees the true base motion (body rates
+    interpolated linearly between the flight's samples), the stepper sees the
+    INS attitude at the flight's rate and the gyro held between its samples.
+``sensor_floor`` (reference, not a pipeline)
+    The raw INS angles through eqs. 14-19 to an ideal servo: what any pipeline
+    that trusts this INS gets at best without filtering, dominated by the INS
+    attitude-angle error (Table 1: 0.3°). ``white_noise_floor`` is the same with
+    only the INS white noise (Table 1: 0.01°) on the true attitude.
+
+The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
+(:func:`steadyaim.servo.plant.boresight_turntable`) and the target line of
+sight (eq. 15), over the aiming window of the flight.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..aiming import aim, los_vector
+from ..rotations import angle_between
+from .controller import ControllerParams
+from .plant import GimbalParams, GimbalPlant, boresight_turntable
+from .stepper import StabilizationStepper
+
+__all__ = [
+    "PipelineResult",
+    "los_error",
+    "no_stabilization",
+    "paper_open_loop",
+    "sensor_floor",
+    "default_kalman",
+    "simulate_closed_loop",
+    "compare_pipelines",
+    "plot_pipelines",
+    "BaseMotion",
+    "base_motion",
+    "body_rates_zxy",
+    "PIPELINES",
+]
+
+PIPELINES = ("no_stabilization", "paper_open_loop", "closed_loop")
+
+
+@dataclass
+class PipelineResult:
+    """Joint angles and line-of-sight error of one pipeline over a flight.
+
+    Attributes
+    ----------
+    name : str
+    t : ndarray, shape (N,)
+        Flight sample times, s.
+    azimuth, pitch : ndarray, shape (N,)
+        Joint angles at the sample times, rad.
+    los_error : ndarray, shape (N,)
+        Angle between boresight and target line of sight, rad.
+    window : slice
+        Samples the metrics are computed over.
+    torque : ndarray, shape (M, 2), optional
+        Applied joint torques at every control period (closed loop), N m.
+    torque_saturated : ndarray, shape (M,), optional
+        Controller torque saturation flag per control period.
+    control_window : slice, optional
+        Control periods inside the metric window.
+    """
+
+    name: str
+    t: np.ndarray
+    azimuth: np.ndarray
+    pitch: np.ndarray
+    los_error: np.ndarray
+    window: slice
+    torque: np.ndarray | None = None
+    torque_saturated: np.ndarray | None = None
+    control_window: slice | None = None
+    extra: dict = field(default_factory=dict)
+
+    def metrics(self) -> dict:
+        """``los_error_rms_mrad``, ``_p95_mrad``, ``_max_mrad`` (+ saturation for closed loop)."""
+        e = self.los_error[self.window] * 1e3
+        out = {
+            "los_error_rms_mrad": float(np.sqrt(np.mean(e * e))),
+            "los_error_p95_mrad": float(np.percentile(e, 95)),
+            "los_error_max_mrad": float(np.max(e)),
+        }
+        if self.torque_saturated is not None:
+            out["torque_saturation_fraction"] = float(
+                np.mean(self.torque_saturated[self.control_window]))
+        out.update(self.extra)
+        return out
+
+
+def body_rates_zxy(attitude, attitude_rates) -> np.ndarray:
+    r"""Body rates (rad/s, x right, y forward, z up) from ``"zxy"`` Euler angles and their rates.
+
+    The inverse of :func:`steadyaim.servo.stepper.euler_rates_zxy`:
+    ``ω_x = sin γ cos β α̇ + cos γ β̇``, ``ω_y = −sin β α̇ + γ̇``,
+    ``ω_z = −cos γ cos β α̇ + sin γ β̇``.
+
+    Parameters
+    ----------
+    attitude, attitude_rates : array_like, shape (..., 3)
+        (yaw, pitch, roll) in rad and their time derivatives in rad/s.
+    """
+    a = np.asarray(attitude, dtype=float)
+    d = np.asarray(attitude_rates, dtype=float)
+    sg, cg = np.sin(a[..., 2]), np.cos(a[..., 2])
+    sb, cb = np.sin(a[..., 1]), np.cos(a[..., 1])
+    ad, bd, gd = d[..., 0], d[..., 1], d[..., 2]
+    return np.stack([sg * cb * ad + cg * bd, -sb * ad + gd, -cg * cb * ad + sg * bd], axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class BaseMotion:
+    """A base-motion history with the attributes of :class:`steadyaim.sim.Flight` that the
+    closed loop needs (build it with :func:`base_motion`; for synthetic tests and replays)."""
+
+    t: np.ndarray
+    dt: float
+    attitude_true: np.ndarray
+    rates_body_true: np.ndarray
+    attitude_ins: np.ndarray
+    gyro_body: np.ndarray
+    C_body_from_geo_true: np.ndarray
+    C_turntable_from_body: np.ndarray
+    target_azimuth: float
+    target_pitch: float
+    window_start: int = 0
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def window(self) -> slice:
+        return slice(self.window_start, None)
+
+
+def base_motion(t, attitude, *, target, mount=(0.0, 0.0, 0.0), attitude_rates=None,
+                ins_noise_std: float = 0.0, gyro_noise_std: float = 0.0, seed: int = 0,
+                window_start: int = 0) -> BaseMotion:
+    """A :class:`BaseMotion` from a true attitude history (``"zxy"``, rad) on a uniform grid.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Uniform times, s.
+    attitude : array_like, shape (N, 3)
+        True (yaw, pitch, roll), rad.
+    target : (float, float)
+        Geographic target azimuth and pitch, rad.
+    mount : array_like
+        ``C_turntable_from_body`` as angles (rad) or a matrix.
+    attitude_rates : array_like, shape (N, 3), optional
+        Exact Euler-angle rates; default ``numpy.gradient`` of ``attitude``.
+    ins_noise_std, gyro_noise_std : float
+        White noise added to the INS angles (rad) and the gyro (rad/s).
+    seed : int
+    window_start : int
+        First sample of the metric window.
+    """
+    from ..rotations import attitude_matrix, mount_matrix
+
+    t = np.asarray(t, dtype=float)
+    att = np.asarray(attitude, dtype=float)
+    if t.ndim != 1 or t.shape[0] < 2:
+        raise ValueError("t must be a 1-D array of at least 2 times")
+    if att.shape != (t.shape[0], 3):
+        raise ValueError(f"attitude must have shape ({t.shape[0]}, 3); got {att.shape}")
+    dt = float(t[1] - t[0])
+    if not dt > 0 or np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, abs(t[-1])):
+        raise ValueError("t must be uniformly spaced and increasing")
+    rates = np.gradient(att, dt, axis=0) if attitude_rates is None else np.asarray(
+        attitude_rates, dtype=float)
+    w = body_rates_zxy(att, rates)
+    m = np.asarray(mount, dtype=float)
+    L3 = m if m.shape == (3, 3) else mount_matrix(m)
+    rng = np.random.default_rng(seed)
+    return BaseMotion(
+        t=t, dt=dt, attitude_true=att, rates_body_true=w,
+        attitude_ins=att + ins_noise_std * rng.standard_normal(att.shape),
+        gyro_body=w + gyro_noise_std * rng.standard_normal(w.shape),
+        C_body_from_geo_true=attitude_matrix(att[:, 0], att[:, 1], att[:, 2]),
+        C_turntable_from_body=np.asarray(L3, dtype=float),
+        target_azimuth=float(target[0]), target_pitch=float(target[1]),
+        window_start=int(window_start))
+
+
+def _target_los(flight) -> np.ndarray:
+    return los_vector(flight.target_azimuth, flight.target_pitch)
+
+
+def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
+    """Line-of-sight error (rad, (N,)) of joint angles (N,) over ``flight``'s true attitude.
+
+    With ``follow`` the target azimuth is relative to the true heading.
+    """
+    b_T = boresight_turntable(azimuth, pitch)
+    L3 = flight.C_turntable_from_body
+    b_body = b_T @ L3  # L3^T b_T, row vectors
+    b_geo = np.einsum("nji,nj->ni", flight.C_body_from_geo_true, b_body)
+    if follow:
+        los = los_vector(flight.target_azimuth + flight.attitude_true[:, 0], flight.target_pitch)
+    else:
+        los = _target_los(flight)
+    return angle_between(b_geo, los)
+
+
+def _aim_series(flight, attitude) -> tuple[np.ndarray, np.ndarray]:
+    res = aim(attitude[:, 0], attitude[:, 1], attitude[:, 2], flight.target_azimuth,
+              flight.target_pitch, mount=flight.C_turntable_from_body, sequence="zxy")
+    return np.asarray(res[0]), np.asarray(res[1])
+
+
+def _ideal(name, flight, attitude) -> PipelineResult:
+    az, el = _aim_series(flight, attitude)
+    return PipelineResult(name, flight.t, az, el, los_error(flight, az, el), flight.window)
+
+
+def no_stabilization(flight) -> PipelineResult:
+    """Joints set for the undisturbed attitude and held (turntable fixed to the body)."""
+    nominal = np.broadcast_to(np.asarray(flight.scenario.attitude, dtype=float), (len(flight), 3))
+    az, el = _aim_series(flight, nominal[:1])
+    az = np.full(len(flight), az[0])
+    el = np.full(len(flight), el[0])
+    return PipelineResult("no_stabilization", flight.t, az, el, los_error(flight, az, el),
+                          flight.window)
+
+
+def paper_open_loop(flight) -> PipelineResult:
+    """The paper's filter on the INS angles, eqs. 14-19, an ideal servo."""
+    from ..kalman import KalmanFilter, paper_params, paper_state
+
+    sc = flight.scenario
+    deg2 = (math.pi / 180.0) ** 2
+    p = paper_params(3).replace(Q=sc.kalman_Q * deg2 * np.eye(3), R=sc.kalman_R * deg2 * np.eye(3))
+    st = paper_state(np.asarray(sc.initial_estimate))
+    st = type(st)(st.x, sc.kalman_P0 * deg2 * np.eye(3))
+    x = KalmanFilter(p, st).run(flight.attitude_ins).x
+    return _ideal("paper_open_loop", flight, x)
+
+
+def sensor_floor(flight) -> dict:
+    """LOS error of an ideal servo on the raw INS angles, and on truth + white INS noise only."""
+    raw = _ideal("sensor_floor", flight, flight.attitude_ins).metrics()
+    white = flight.attitude_ins - flight.ins_error
+    wn = _ideal("white_noise_floor", flight, white).metrics()
+    return {"sensor_floor": raw, "white_noise_floor": wn}
+
+
+def default_kalman(flight, *, accel_psd: float = 1e-3):
+    """Constant-velocity filter on (yaw, pitch, roll) fusing the gyro's Euler rates.
+
+    ``r`` is the scenario's INS angle variance (white noise plus attitude-angle
+    error: a slow error is not white, but counting it makes the filter lean on
+    the gyro, which is what a slow error calls for), ``gyro_r`` the gyro-noise
+    variance; ``accel_psd`` (rad²/s³) sets how fast it follows attitude changes.
+    """
+    from ..kalman import cv_params
+
+    sc = getattr(flight, "scenario", None)
+    if sc is None:
+        raise ValueError("flight has no scenario to take the noise levels from; pass kalman=")
+    r = np.asarray(sc.ins_noise_std, dtype=float) ** 2 + sc.ins_error_std**2
+    r = np.maximum(r, 1e-12)
+    gr = max(sc.gyro_noise_std**2, 1e-12)
+    return cv_params(flight.dt, accel_psd=accel_psd, r=r, gyro_r=gr, k=3)
+
+
+def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
+                         plant: GimbalParams | None = None,
+                         controller: ControllerParams | None = None, kalman="default",
+                         control_rate_hz: float = 1000.0, use_gyro: bool = True,
+                         progress: bool = False) -> PipelineResult:
+    """Run the stepper and the plant in closed loop over ``flight``.
+
+    Parameters
+    ----------
+    flight : steadyaim.sim.Flight
+    gimbal : GimbalParams, optional
+        Nominal plant the controller is tuned on (default :class:`GimbalParams`).
+    plant : GimbalParams, optional
+        True plant (default: the nominal one) — pass another to test robustness.
+    controller : ControllerParams, optional
+    kalman : "default", None or KalmanParams
+        Attitude filter: "default" is :func:`default_kalman`; None uses raw INS.
+    control_rate_hz : float
+        Control (and plant output) rate; rounded to a whole multiple of the
+        flight's rate.
+    use_gyro : bool
+        Give the gyro to the stepper (feed-forward and propagation).
+    progress : bool
+        tqdm progress bar over the flight samples.
+
+    Returns
+    -------
+    PipelineResult
+        named ``closed_loop``, with the applied torques and the saturation flags.
+    """
+    gimbal = gimbal or GimbalParams()
+    plant_params = plant or gimbal
+    controller = controller or ControllerParams()
+    if not (math.isfinite(control_rate_hz) and control_rate_hz > 0):
+        raise ValueError(f"control_rate_hz must be positive; got {control_rate_hz}")
+    m = max(1, int(round(control_rate_hz * flight.dt)))
+    h = flight.dt / m
+    if isinstance(kalman, str):
+        if kalman != "default":
+            raise ValueError(f"kalman must be 'default', None or a KalmanParams; got {kalman!r}")
+        kalman = default_kalman(flight)
+    L3 = flight.C_turntable_from_body
+    stepper = StabilizationStepper(L3, controller=controller, gimbal=gimbal, dt=h,
+                                   kalman=kalman)
+    wT = flight.rates_body_true @ L3.T  # (N, 3) true base rate, turntable axes
+    follow = controller.mode == "follow"
+    res0 = aim(*flight.attitude_true[0], flight.target_azimuth
+               + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
+               mount=L3, sequence="zxy")
+    az0, el0 = [res0[0]], [res0[1]]
+    pl = GimbalPlant(plant_params, q0=(float(az0[0]), float(el0[0])))
+    pl.set_base_rate(wT[0])
+    n = len(flight)
+    q_log = np.empty((n, 2))
+    tau_log = np.empty((n * m, 2))
+    sat_log = np.empty(n * m, dtype=bool)
+    target = (flight.target_azimuth, flight.target_pitch)
+    att = flight.attitude_ins
+    gyro = flight.gyro_body
+    w_end = np.empty(3)
+    it = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="closed loop", unit="sample", leave=False)
+    j = 0
+    for k in it:
+        q_log[k] = pl.q
+        g = gyro[k] if use_gyro else None
+        w0 = wT[k]
+        w1 = wT[k + 1] if k + 1 < n else wT[k]
+        for i in range(m):
+            t = flight.t[k] + i * h
+            enc = pl.encoders()
+            if i == 0:
+                out = stepper.step(t, att[k, 0], att[k, 1], att[k, 2], gyro=g, target=target,
+                                   encoders=enc)
+            else:
+                out = stepper.step(t, gyro=g, target=target, encoders=enc)
+            s = (i + 1.0) / m
+            w_end[:] = w0 + s * (w1 - w0)
+            tau_log[j] = pl.advance(out[4:6], w_end, h)
+            sat_log[j] = out[8] != 0.0
+            j += 1
+    az, el = q_log[:, 0], q_log[:, 1]
+    res = PipelineResult("closed_loop", flight.t, az, el, los_error(flight, az, el, follow=follow),
+                         flight.window, torque=tau_log, torque_saturated=sat_log,
+                         control_window=slice(flight.window_start * m, None))
+    res.extra["control_rate_hz"] = 1.0 / h
+    return res
+
+
+def compare_pipelines(flight, *, progress: bool = False, **closed_loop_kw) -> dict:
+    """Every pipeline of :data:`PIPELINES` on ``flight`` plus the sensor floors.
+
+    Returns
+    -------
+    dict
+        ``{"results": {name: PipelineResult}, "metrics": {name: dict}, "floors": dict}``.
+    """
+    results = {
+        "no_stabilization": no_stabilization(flight),
+        "paper_open_loop": paper_open_loop(flight),
+        "closed_loop": simulate_closed_loop(flight, progress=progress, **closed_loop_kw),
+    }
+    return {
+        "results": results,
+        "metrics": {k: v.metrics() for k, v in results.items()},
+        "floors": sensor_floor(flight),
+    }
+
+
+def plot_pipelines(results: dict, out_dir, *, title: str = "") -> list:
+    """PNG plots: LOS error over time, and joint angles over time. Returns the paths."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(10, 5))
+    for name, r in results.items():
+        w = r.window
+        ax.semilogy(r.t[w], np.maximum(r.los_error[w] * 1e3, 1e-4), lw=0.8, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("line-of-sight error [mrad]")
+    ax.set_title(f"line-of-sight error {title}".strip())
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    p = out_dir / "los_error.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for name, r in results.items():
+        w = r.window
+        ax[0].plot(r.t[w], np.degrees(r.azimuth[w]), lw=0.8, label=name)
+        ax[1].plot(r.t[w], np.degrees(r.pitch[w]), lw=0.8, label=name)
+    ax[0].set_ylabel("azimuth joint [deg]")
+    ax[1].set_ylabel("pitch joint [deg]")
+    ax[1].set_xlabel("time [s]")
+    ax[0].set_title(f"joint angles {title}".strip())
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].legend()
+    fig.tight_layout()
+    p = out_dir / "joint_angles.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths

@@ -1,0 +1,427 @@
+r"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint commands out.
+
+One call of :meth:`StabilizationStepper.step` is one control period:
+
+1. **Filter** (when an INS attitude sample arrives): a
+   :class:`steadyaim.kalman.KalmanFilter` on (yaw, pitch, roll) — any model
+   whose measurement is the three angles (``k = 3``, e.g. the paper's
+   :func:`~steadyaim.kalman.paper_params` or :func:`~steadyaim.kalman.cv_params`)
+   or the three angles and their rates (``k = 6``, ``cv_params(..., gyro_r=...)``;
+   the stepper turns the body-axis gyro into Euler-angle rates for it).
+   Between INS samples the filtered attitude is propagated with the gyro
+   (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
+2. **Aim**: the compiled eq. 14-19 kernel :func:`steadyaim._kernels.aim_one`
+   with the held mount matrix ``C_turntable_from_body`` (L3).
+3. **Control**: the cascaded controller of :mod:`steadyaim.servo.controller`
+   with the gyro rate, rotated into turntable axes, as feed-forward.
+
+Steps 2-3 run in one compiled call; the stepper allocates nothing per call
+except inside the Kalman step. It does no I/O and is deterministic: the same
+inputs from the same state give the same outputs bit for bit; :attr:`state` /
+:meth:`restore` snapshot and resume it. The batch simulation
+(:func:`steadyaim.servo.stabilize.simulate_closed_loop`) calls this class, so
+batch and real time share the code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .. import _kernels
+from ..aiming import _resolve_mount
+from ..conventions import sequence_code
+from .controller import N_CTRL_OUT, N_CTRL_STATE, ControllerParams, control_step, mode_code
+from .plant import GimbalParams
+
+__all__ = ["StabilizationStepper", "StepperState", "JointCommand", "euler_rates_zxy",
+           "OUT_FIELDS"]
+
+#: Names of the entries of the array :meth:`StabilizationStepper.step` returns.
+OUT_FIELDS = ("azimuth_ref", "pitch_ref", "azimuth_rate_cmd", "pitch_rate_cmd",
+              "azimuth_torque", "pitch_torque", "azimuth_rate_ff", "pitch_rate_ff",
+              "torque_saturated", "rate_saturated")
+
+_COS_MIN = 1e-6
+
+
+class JointCommand(NamedTuple):
+    """Joint commands of one control period (radians, rad/s, N m)."""
+
+    azimuth_ref: float
+    pitch_ref: float
+    azimuth_rate_cmd: float
+    pitch_rate_cmd: float
+    azimuth_torque: float
+    pitch_torque: float
+    azimuth_rate_ff: float
+    pitch_rate_ff: float
+    torque_saturated: bool
+    rate_saturated: bool
+
+
+@njit(cache=True, inline="always")
+def _euler_rates(pitch, roll, wx, wy, wz):
+    """zxy Euler-angle rates (yaw, pitch, roll) from body rates (x right, y fwd, z up)."""
+    sg = math.sin(roll)
+    cg = math.cos(roll)
+    sb = math.sin(pitch)
+    cb = math.cos(pitch)
+    if abs(cb) < _COS_MIN:
+        cb = _COS_MIN if cb >= 0.0 else -_COS_MIN
+    ad = (sg * wx - cg * wz) / cb
+    return ad, cg * wx + sg * wz, wy + sb * ad
+
+
+def euler_rates_zxy(attitude, rates_body) -> np.ndarray:
+    r"""Yaw, pitch and roll rates of the ``"zxy"`` sequence from body rates.
+
+    With ``C_body_from_geo = Ly(γ) Lx(β) Lz(α)`` and ``dC/dt = -[ω×] C``:
+
+    .. math:: \dot\alpha = (\sin\gamma\,\omega_x - \cos\gamma\,\omega_z)/\cos\beta,\quad
+              \dot\beta = \cos\gamma\,\omega_x + \sin\gamma\,\omega_z,\quad
+              \dot\gamma = \omega_y + \sin\beta\,\dot\alpha
+
+    Parameters
+    ----------
+    attitude : array_like, shape (..., 3)
+        (yaw, pitch, roll), rad.
+    rates_body : array_like, shape (..., 3)
+        Body rates, rad/s (x right, y forward, z up).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        rad/s; singular at pitch ±90° (``cos β`` is bounded at 1e-6).
+    """
+    a = np.asarray(attitude, dtype=float)
+    w = np.asarray(rates_body, dtype=float)
+    sg, cg = np.sin(a[..., 2]), np.cos(a[..., 2])
+    sb, cb = np.sin(a[..., 1]), np.cos(a[..., 1])
+    cb = np.where(np.abs(cb) < _COS_MIN, np.where(cb >= 0, _COS_MIN, -_COS_MIN), cb)
+    ad = (sg * w[..., 0] - cg * w[..., 2]) / cb
+    return np.stack([ad, cg * w[..., 0] + sg * w[..., 2], w[..., 1] + sb * ad], axis=-1)
+
+
+@njit(cache=True)
+def _propagate(att, gyro, dt):
+    """Advance (yaw, pitch, roll) in place by the gyro over ``dt`` (zxy kinematics)."""
+    ad, bd, gd = _euler_rates(att[1], att[2], gyro[0], gyro[1], gyro[2])
+    att[0] += ad * dt
+    att[1] += bd * dt
+    att[2] += gd * dt
+
+
+@njit(cache=True)
+def _fill_z(z, att_meas, gyro, has_gyro):
+    z[0] = att_meas[0]
+    z[1] = att_meas[1]
+    z[2] = att_meas[2]
+    if z.shape[0] == 6:
+        if has_gyro:
+            ad, bd, gd = _euler_rates(att_meas[1], att_meas[2], gyro[0], gyro[1], gyro[2])
+            z[3] = ad
+            z[4] = bd
+            z[5] = gd
+        else:
+            z[3] = math.nan
+            z[4] = math.nan
+            z[5] = math.nan
+
+
+@njit(cache=True)
+def stepper_tick(coef, cst, att, gyro, has_gyro, L3, code, taz, tel, mode, use_ff,
+                 q_az, q_el, dt, out):
+    """Aim (eqs. 14-19) + feed-forward + control for one period; results in ``out``."""
+    yaw = att[0]
+    pitch = att[1]
+    roll = att[2]
+    if mode == 1:  # follow: target azimuth relative to the heading
+        taz = taz + yaw
+    a, e, sing = _kernels.aim_one(yaw, pitch, roll, taz, tel, L3, code)
+    wx = 0.0
+    wy = 0.0
+    wz = 0.0
+    if has_gyro:
+        wx = gyro[0]
+        wy = gyro[1]
+        wz = gyro[2]
+        if mode == 1:
+            # follow the heading: drop the base rate about the geographic vertical
+            cb = math.cos(pitch)
+            sb = math.sin(pitch)
+            cg = math.cos(roll)
+            sg = math.sin(roll)
+            if code == 0:  # L1 e_z for Ly Lx Lz
+                ux, uy, uz = -sg * cb, sb, cg * cb
+            else:  # Lz Lx Ly
+                ca = math.cos(yaw)
+                sa = math.sin(yaw)
+                x0, y0, z0 = -sg, sb * cg, cb * cg
+                ux, uy, uz = ca * x0 - sa * y0, sa * x0 + ca * y0, z0
+            d = ux * wx + uy * wy + uz * wz
+            wx -= d * ux
+            wy -= d * uy
+            wz -= d * uz
+    tx = L3[0, 0] * wx + L3[0, 1] * wy + L3[0, 2] * wz
+    ty = L3[1, 0] * wx + L3[1, 1] * wy + L3[1, 2] * wz
+    tz = L3[2, 0] * wx + L3[2, 1] * wy + L3[2, 2] * wz
+    control_step(coef, cst, a, e, sing, q_az, q_el, tx, ty, tz, use_ff and has_gyro, dt, out)
+
+
+@dataclass(frozen=True)
+class StepperState:
+    """Everything of a :class:`StabilizationStepper` that evolves (restorable).
+
+    Attributes
+    ----------
+    kalman : steadyaim.kalman.KalmanState or None
+    attitude : ndarray, shape (3,)
+        Current attitude estimate (yaw, pitch, roll), rad.
+    controller : ndarray, shape (11,)
+        Integrators, rate estimates, last encoder readings and references.
+    t_last : float
+        Time of the last call (NaN before the first).
+    started : bool
+        An attitude sample has been received.
+    """
+
+    kalman: object
+    attitude: np.ndarray
+    controller: np.ndarray
+    t_last: float
+    started: bool
+
+
+class StabilizationStepper:
+    """I/O-free real-time stabiliser: one call per control period.
+
+    Parameters
+    ----------
+    mount : array_like
+        The installation ``C_turntable_from_body`` (L3) as (yaw, pitch, roll) in
+        ``sequence`` or a (3, 3) matrix, as in :func:`steadyaim.aim`.
+    controller : ControllerParams
+    gimbal : GimbalParams
+        The *nominal* plant the gains and the friction feed-forward are based on.
+    dt : float
+        Nominal control period, s (gains are derived for it; the actual period of
+        each call is the difference of successive ``t``).
+    kalman : steadyaim.kalman.KalmanParams, optional
+        Attitude filter with ``k = 3`` or ``k = 6`` measurement components (see
+        the module docstring). ``None``: the INS angles are used as they come.
+    kalman_state : steadyaim.kalman.KalmanState, optional
+        Initial filter state; by default it is initialised from the first sample
+        (angles and, with ``k = 6``, Euler rates from the gyro, with their
+        measurement variances; unobserved states 1 rad² or (rad/s)²).
+    sequence : {"zxy", "ned-zyx", "paper"}
+        Euler sequence of the attitude.
+    degrees : bool
+        Angles (and gyro rates) in and reference angles out in degrees; rates
+        out in deg/s, torques always N m.
+    """
+
+    def __init__(self, mount=(0.0, 0.0, 0.0), *, controller: ControllerParams | None = None,
+                 gimbal: GimbalParams | None = None, dt: float = 1e-3, kalman=None,
+                 kalman_state=None, sequence: str = "zxy", degrees: bool = False):
+        self.controller = controller or ControllerParams()
+        self.gimbal = gimbal or GimbalParams()
+        self.dt = float(dt)
+        self._coef = self.controller.coefficients(self.gimbal, self.dt)
+        self._code = sequence_code(sequence)
+        self.sequence = sequence
+        self.degrees = bool(degrees)
+        L3 = _resolve_mount(mount, sequence, degrees, False)
+        if L3.ndim != 2:
+            raise ValueError("mount must be a single mount for a stepper")
+        self.C_turntable_from_body = np.array(L3, dtype=np.float64)
+        self._mode = mode_code(self.controller.mode)
+        self._use_ff = bool(self.controller.rate_feedforward)
+        self._kparams = kalman
+        self._kf = None
+        if kalman is not None:
+            from ..kalman import KalmanFilter, KalmanParams
+
+            if not isinstance(kalman, KalmanParams):
+                raise ValueError(f"kalman must be a KalmanParams; got {type(kalman).__name__}")
+            if kalman.k not in (3, 6):
+                raise ValueError(
+                    f"kalman must measure 3 angles or 3 angles + 3 rates; k = {kalman.k}")
+            self._angle_idx = np.array(
+                [int(np.flatnonzero(kalman.H[i])[0]) for i in range(3)], dtype=np.int64)
+            if kalman_state is not None:
+                self._kf = KalmanFilter(kalman, kalman_state)
+        self._cst = np.zeros(N_CTRL_STATE)
+        self._att = np.zeros(3)
+        self._meas = np.zeros(3)
+        self._gyro = np.zeros(3)
+        self._z = np.zeros(kalman.k if kalman is not None else 3)
+        self._out = np.zeros(N_CTRL_OUT)
+        self._t_last = math.nan
+        self._started = False
+
+    # -- state --------------------------------------------------------------------------
+
+    @property
+    def state(self) -> StepperState:
+        """A snapshot copy of everything that evolves."""
+        return StepperState(None if self._kf is None else self._kf.state, self._att.copy(),
+                            self._cst.copy(), self._t_last, self._started)
+
+    def restore(self, state: StepperState) -> None:
+        """Continue from a :attr:`state` snapshot (copied)."""
+        if not isinstance(state, StepperState):
+            raise ValueError(f"state must be a StepperState; got {type(state).__name__}")
+        if state.kalman is not None:
+            from ..kalman import KalmanFilter
+
+            if self._kf is None:
+                self._kf = KalmanFilter(self._kparams, state.kalman)
+            else:
+                self._kf.restore(state.kalman)
+        elif self._kparams is not None:
+            self._kf = None
+        self._att[:] = state.attitude
+        self._cst[:] = state.controller
+        self._t_last = float(state.t_last)
+        self._started = bool(state.started)
+
+    @property
+    def attitude(self) -> np.ndarray:
+        """Current attitude estimate (yaw, pitch, roll), rad (a copy)."""
+        return self._att.copy()
+
+    @property
+    def command(self) -> JointCommand:
+        """The last step's output as a :class:`JointCommand` (SI units)."""
+        o = self._out
+        return JointCommand(*(float(v) for v in o[:8]), bool(o[8]), bool(o[9]))
+
+    # -- the door -----------------------------------------------------------------------
+
+    def _init_filter(self):
+        from ..kalman import KalmanFilter, KalmanState
+
+        p = self._kparams
+        Hp = np.linalg.pinv(p.H)
+        z = np.nan_to_num(self._z, nan=0.0)
+        x0 = Hp @ z
+        P0 = Hp @ p.R @ Hp.T
+        observed = np.abs(p.H[np.isfinite(self._z)]).sum(axis=0) > 0
+        P0[~observed, :] = 0.0
+        P0[:, ~observed] = 0.0
+        P0[np.diag_indices_from(P0)] += np.where(observed, 0.0, 1.0)
+        self._kf = KalmanFilter(p, KalmanState(x0, P0))
+
+    def step(self, t, yaw=None, pitch=None, roll=None, gyro=None, target=(0.0, 0.0),
+             encoders=None) -> np.ndarray:
+        """One control period.
+
+        Parameters
+        ----------
+        t : float
+            Time of this call, s (increasing).
+        yaw, pitch, roll : float or None
+            A new INS attitude sample (``sequence``), or None (all three) when
+            none arrived this period (the estimate is propagated with the gyro).
+        gyro : array_like, shape (3,), optional
+            Body rates (x right, y forward, z up), rad/s (deg/s with ``degrees``).
+            Without it there is no feed-forward and no propagation.
+        target : (float, float)
+            Target azimuth and pitch, geographic ("lock"); in "follow" mode the
+            azimuth is relative to the body heading.
+        encoders : (float, float), optional
+            Measured joint angles (azimuth, pitch). ``None``: the joints are taken
+            to sit at the reference (a position servo downstream; the rates and
+            torques returned are then feed-forward only).
+
+        Returns
+        -------
+        ndarray, shape (10,)
+            The entries named in :data:`OUT_FIELDS` (a view, overwritten by the
+            next call; :attr:`command` gives a named copy). Angles and rates in
+            radians unless ``degrees``.
+        """
+        deg = self.degrees
+        t = float(t)
+        if self._started and not t > self._t_last:
+            raise ValueError(f"t must increase; got {t} after {self._t_last}")
+        has_att = yaw is not None
+        if has_att != (pitch is not None) or has_att != (roll is not None):
+            raise ValueError("yaw, pitch and roll must be given together (or all None)")
+        has_gyro = gyro is not None
+        if has_gyro:
+            g = self._gyro
+            g[0] = gyro[0]
+            g[1] = gyro[1]
+            g[2] = gyro[2]
+            if deg:
+                g *= math.pi / 180.0
+            if not (math.isfinite(g[0]) and math.isfinite(g[1]) and math.isfinite(g[2])):
+                raise ValueError("gyro must be finite")
+        dtc = self.dt if not self._started else t - self._t_last
+        if has_att:
+            m = self._meas
+            m[0] = yaw
+            m[1] = pitch
+            m[2] = roll
+            if deg:
+                m *= math.pi / 180.0
+            if not (math.isfinite(m[0]) and math.isfinite(m[1]) and math.isfinite(m[2])):
+                raise ValueError("yaw, pitch and roll must be finite")
+            if self._kparams is None:
+                self._att[:] = m
+            else:
+                _fill_z(self._z, m, self._gyro, has_gyro)
+                if self._kf is None:
+                    self._init_filter()
+                    x = self._kf.x
+                else:
+                    x = self._kf.step(self._z)
+                self._att[:] = x[self._angle_idx]
+            self._started = True
+        elif not self._started:
+            raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
+        elif has_gyro and self._code == 0:
+            _propagate(self._att, self._gyro, dtc)
+        taz = float(target[0])
+        tel = float(target[1])
+        if deg:
+            taz = math.radians(taz)
+            tel = math.radians(tel)
+        if not (math.isfinite(taz) and math.isfinite(tel) and abs(tel) <= math.pi / 2 + 1e-12):
+            raise ValueError(f"target must be finite with pitch within ±90°; got {target!r}")
+        if encoders is None:
+            qa = self._cst[4] if self._cst[10] else math.nan
+            qe = self._cst[9] if self._cst[10] else math.nan
+            if not self._cst[10]:
+                a, e, _s = _kernels.aim_one(self._att[0], self._att[1], self._att[2],
+                                            taz + (self._att[0] if self._mode else 0.0), tel,
+                                            self.C_turntable_from_body, self._code)
+                qa, qe = a, e
+        else:
+            qa = float(encoders[0])
+            qe = float(encoders[1])
+            if deg:
+                qa = math.radians(qa)
+                qe = math.radians(qe)
+        stepper_tick(self._coef, self._cst, self._att, self._gyro, has_gyro,
+                     self.C_turntable_from_body, self._code, taz, tel, self._mode,
+                     self._use_ff, qa, qe, dtc, self._out)
+        self._t_last = t
+        if deg:
+            out = self._out.copy()
+            out[:4] *= 180.0 / math.pi
+            out[6:8] *= 180.0 / math.pi
+            return out
+        return self._out
+
+
+def _check_gimbal(gimbal):
+    if not isinstance(gimbal, GimbalParams):
+        raise ValueError(f"gimbal must be a GimbalParams; got {type(gimbal).__name__}")
+    return gimbal
