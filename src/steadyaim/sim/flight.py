@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rotations import euler_from_matrix, mount_matrix
+from ..rotations import attitude_matrix, mount_matrix
 from .ins import gyro_rates, ins_attitude
 from .scenario import Scenario
 from .uav import simulate_attitude
@@ -86,7 +86,10 @@ def flight_wind(scenario: Scenario, n: int, rng: np.random.Generator) -> np.ndar
     t = np.arange(n) * dt
     V = scenario.airframe.airspeed
     w = one_minus_cosine_gust(
-        t, onset=scenario.gust_onset, length=scenario.gust_length, airspeed=V,
+        t,
+        onset=scenario.gust_onset,
+        length=scenario.gust_length,
+        airspeed=V,
         amplitude=scenario.gust_amplitude,
     )
     turb = dryden_turbulence(dryden_low_altitude(scenario.altitude, V, scenario.w20), n, dt, rng)
@@ -124,17 +127,33 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
     window_start = int(round(scenario.lead_in / dt))
     rng_wind, rng_ins, rng_gyro = _streams(seed)
     wind = flight_wind(scenario, n, rng_wind)
-    C, rates = simulate_attitude(
-        scenario.attitude, wind, dt, airframe=scenario.airframe, autopilot=scenario.autopilot,
-        substeps=scenario.substeps,
-    )
-    yaw, pitch, roll = euler_from_matrix(C)
+    if np.any(wind):
+        C, rates = simulate_attitude(
+            scenario.attitude,
+            wind,
+            dt,
+            airframe=scenario.airframe,
+            autopilot=scenario.autopilot,
+            substeps=scenario.substeps,
+        )
+    else:  # no wind: the UAV stays at its set point (exactly what the integrator gives)
+        C = np.broadcast_to(attitude_matrix(*scenario.attitude), (n, 3, 3)).copy()
+        rates = np.zeros((n, 3))
+    # zxy Euler angles (as rotations.euler_from_matrix, without its validation: C is
+    # a rotation by construction)
+    pitch = np.arcsin(np.clip(C[:, 1, 2], -1.0, 1.0))
+    yaw = np.arctan2(C[:, 1, 0], C[:, 1, 1])
+    roll = np.arctan2(-C[:, 0, 2], C[:, 2, 2])
     yaw = np.unwrap(yaw)
     yaw = yaw + 2 * np.pi * np.round((scenario.attitude[0] - yaw[0]) / (2 * np.pi))
     att = np.stack([yaw, pitch, roll], axis=-1)
     att_ins, err = ins_attitude(
-        att, dt, noise_std=scenario.ins_noise_std, error_std=scenario.ins_error_std,
-        error_tau=scenario.ins_error_tau, rng=rng_ins,
+        att,
+        dt,
+        noise_std=scenario.ins_noise_std,
+        error_std=scenario.ins_error_std,
+        error_tau=scenario.ins_error_tau,
+        rng=rng_ins,
     )
     gyro = gyro_rates(rates, noise_std=scenario.gyro_noise_std, rng=rng_gyro)
     L3 = mount_matrix(np.asarray(scenario.mount), sequence=scenario.mount_sequence)

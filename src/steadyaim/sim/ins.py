@@ -4,11 +4,14 @@
 
 * ``e_white`` — white noise, σ = "standard deviation of attitude angle"
   (Table 1: 0.01° per axis), independent per sample;
-* ``e_slow`` — the "attitude-angle error" (Table 1: σ = 0.3°), a first-order
-  Gauss-Markov process per axis with correlation time τ, discretised exactly
-  (``e[k+1] = φ e[k] + σ sqrt(1 − φ²) ξ``, ``φ = exp(−dt/τ)``) and started from
-  its stationary distribution. ``τ = inf`` makes it a constant per flight (an
-  alignment error), the default of the shipped scenarios.
+* ``e_slow`` — the "attitude-angle error" (Table 1: σ = 0.3°, the error the
+  paper's measurement variance ``R = 0.09 deg² = (0.3°)²`` describes), a
+  first-order Gauss-Markov process per axis with correlation time τ,
+  discretised exactly (``e[k+1] = φ e[k] + σ sqrt(1 − φ²) ξ``,
+  ``φ = exp(−dt/τ)``) and started from its stationary distribution. ``τ = 0``
+  makes it white (independent per sample, the paper filter's own assumption and
+  the default of the shipped scenarios); ``τ = inf`` a constant per flight (an
+  alignment error).
 
 Gyros: ``gyro_body = rates_body_true + white noise`` (σ per sample, rad/s).
 """
@@ -25,11 +28,13 @@ __all__ = ["gauss_markov", "ins_attitude", "gyro_rates"]
 def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator, k: int = 3):
     """Stationary first-order Gauss-Markov sequences, shape ``(n, k)``, std ``sigma``.
 
-    ``tau = inf`` gives a constant per column (drawn once).
+    ``tau = 0`` gives white noise, ``tau = inf`` a constant per column (drawn once).
     """
     if sigma == 0.0:
         rng.standard_normal(k)
         return np.zeros((n, k))
+    if tau == 0.0:
+        return sigma * rng.standard_normal((n, k))
     e0 = sigma * rng.standard_normal(k)
     if math.isinf(tau):
         return np.broadcast_to(e0, (n, k)).copy()

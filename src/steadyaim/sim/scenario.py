@@ -67,10 +67,10 @@ class Scenario:
         White attitude noise (Table 1 "standard deviation of attitude angle"), rad.
     ins_error_std : float
         Attitude-angle error (Table 1: 0.3°), rad, a first-order Gauss-Markov
-        process per axis with correlation time ``ins_error_tau`` (``inf``: a
-        constant per flight).
+        process per axis with correlation time ``ins_error_tau`` (``0``: white,
+        ``inf``: a constant per flight).
     ins_error_tau : float
-        s, > 0 or ``inf``.
+        s, >= 0 or ``inf``.
     gyro_noise_std : float
         White gyro noise per sample, rad/s.
     mount : tuple of 3 float
@@ -235,7 +235,7 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
     amp = r.vec("wind.gust.amplitude_mps", lo=-50.0, hi=50.0)
     noise = r.vec("ins.noise_std_deg", lo=0.0, hi=10.0)
     err = r.num("ins.attitude_error_std_deg", lo=0.0, hi=10.0)
-    tau = r.num("ins.attitude_error_tau_s", lo=0, lo_open=True, allow_inf=True)
+    tau = r.num("ins.attitude_error_tau_s", lo=0.0, allow_inf=True)
     gyro = r.num("ins.gyro_noise_std_dps", lo=0.0, hi=100.0)
     mount = r.vec("mount.angles_deg", lo=-180.0, hi=180.0)
     mseq = r.text("mount.sequence", SEQUENCES)

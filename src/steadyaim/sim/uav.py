@@ -123,16 +123,21 @@ def damping_coefficients(af: Airframe) -> np.ndarray:
 @njit(cache=True, inline="always")
 def _err_vec(C, Csp):  # pragma: no cover - compiled
     # E = C_body_from_sp = C @ Csp^T; body rotated by δ from sp: E = exp(-[δ]x)
-    E = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            E[i, j] = C[i, 0] * Csp[j, 0] + C[i, 1] * Csp[j, 1] + C[i, 2] * Csp[j, 2]
-    tr = E[0, 0] + E[1, 1] + E[2, 2]
+    e00 = C[0, 0] * Csp[0, 0] + C[0, 1] * Csp[0, 1] + C[0, 2] * Csp[0, 2]
+    e11 = C[1, 0] * Csp[1, 0] + C[1, 1] * Csp[1, 1] + C[1, 2] * Csp[1, 2]
+    e22 = C[2, 0] * Csp[2, 0] + C[2, 1] * Csp[2, 1] + C[2, 2] * Csp[2, 2]
+    e01 = C[0, 0] * Csp[1, 0] + C[0, 1] * Csp[1, 1] + C[0, 2] * Csp[1, 2]
+    e10 = C[1, 0] * Csp[0, 0] + C[1, 1] * Csp[0, 1] + C[1, 2] * Csp[0, 2]
+    e02 = C[0, 0] * Csp[2, 0] + C[0, 1] * Csp[2, 1] + C[0, 2] * Csp[2, 2]
+    e20 = C[2, 0] * Csp[0, 0] + C[2, 1] * Csp[0, 1] + C[2, 2] * Csp[0, 2]
+    e12 = C[1, 0] * Csp[2, 0] + C[1, 1] * Csp[2, 1] + C[1, 2] * Csp[2, 2]
+    e21 = C[2, 0] * Csp[1, 0] + C[2, 1] * Csp[1, 1] + C[2, 2] * Csp[1, 2]
+    tr = e00 + e11 + e22
     c = max(-1.0, min(1.0, 0.5 * (tr - 1.0)))
     ang = math.acos(c)
-    vx = 0.5 * (E[2, 1] - E[1, 2])
-    vy = 0.5 * (E[0, 2] - E[2, 0])
-    vz = 0.5 * (E[1, 0] - E[0, 1])
+    vx = 0.5 * (e21 - e12)
+    vy = 0.5 * (e02 - e20)
+    vz = 0.5 * (e10 - e01)
     s = math.sin(ang)
     f = 1.0 if s < 1e-12 else ang / s
     # E = I - sin θ [n]x + ...  ->  vee(E - E^T)/2 = -sin θ n
@@ -156,8 +161,10 @@ def attitude_error_body(C_body_from_geo, C_sp_from_geo) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _quat_to_C_body_from_geo(q, C):  # pragma: no cover - compiled
-    w, x, y, z = q[0], q[1], q[2], q[3]
+def _quat_to_C_body_from_geo(q, C, s2):  # pragma: no cover - compiled
+    # s2 = 1 / |q|^2 normalises on the fly
+    r = math.sqrt(s2)
+    w, x, y, z = q[0] * r, q[1] * r, q[2] * r, q[3] * r
     # R = C_geo_from_body; C_body_from_geo = R^T
     C[0, 0] = 1 - 2 * (y * y + z * z)
     C[1, 0] = 2 * (x * y - w * z)
@@ -174,9 +181,7 @@ def _quat_to_C_body_from_geo(q, C):  # pragma: no cover - compiled
 def _deriv(q, om, Csp, J, kp, kd, D, Mg, dq, dom, C):  # pragma: no cover - compiled
     n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     qn0, qn1, qn2, qn3 = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    qq = np.empty(4)
-    qq[0], qq[1], qq[2], qq[3] = qn0, qn1, qn2, qn3
-    _quat_to_C_body_from_geo(qq, C)
+    _quat_to_C_body_from_geo(q, C, 1.0 / (n * n))
     ex, ey, ez = _err_vec(C, Csp)
     wx, wy, wz = om[0], om[1], om[2]
     # q_dot = 0.5 q ⊗ (0, ω)
@@ -212,7 +217,7 @@ def _simulate(q0, om0, Csp, J, kp, kd, D, Kg, gust, dt, nsub):  # pragma: no cov
         nrm = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
         for i in range(4):
             q[i] /= nrm
-        _quat_to_C_body_from_geo(q, C)
+        _quat_to_C_body_from_geo(q, C, 1.0)
         for i in range(3):
             for j in range(3):
                 Cs[k, i, j] = C[i, j]

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -182,6 +183,11 @@ class _Discrete:
     C: np.ndarray  # (n,) output row
 
 
+@lru_cache(maxsize=64)
+def _discretise_cached(num: tuple, den: tuple, dt: float) -> _Discrete:
+    return _discretise(np.array(num), np.array(den), dt)
+
+
 def _discretise(num, den, dt: float) -> _Discrete:
     """Exact zero-mean-noise discretisation (Van Loan) of a strictly proper SISO filter."""
     A, B, C, D = tf2ss(num, den)
@@ -261,7 +267,7 @@ def dryden_turbulence(
         if params.sigma[axis] == 0.0:
             rng.standard_normal((n + 1, k))  # keep the stream aligned
             continue
-        d = _discretise(num, den, dt)
+        d = _discretise_cached(tuple(num), tuple(den), float(dt))
         z = rng.standard_normal((n + 1, k))
         x0 = d.chol_P @ z[0]
         out[:, axis] = _run_filter(d.Phi, d.chol_Qd, d.C, x0, np.ascontiguousarray(z[1:]))

@@ -1,0 +1,83 @@
+"""``steadyaim reproduce``: the paper's Table 2 and Figs. 2-17, and pointing errors beyond it."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ._common import CLIError, print_json
+
+#: Default Monte-Carlo runs per wind case: the std of the compensation is then
+#: known to about ±5 % (1/sqrt(2N)), and the defaults run well under a minute.
+DEFAULT_RUNS = 200
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's Table 2 and Figs. 2-17 (simulated weak/strong wind)",
+        description=(
+            "Run the paper's experiment end to end: both wind cases, before and after the "
+            "coordinate transformation, with the paper's filter (Table 1). Prints Table 2 side "
+            "by side (paper, one seeded run, Monte-Carlo mean ± std) and the pointing error of "
+            "the paper's method and steadyaim's; writes DIR/table2.json, table2.csv, "
+            "pointing.json, report.md and PNG figures. Angles in degrees, pointing in mrad."
+        ),
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default="reproduction",
+        help="output directory (default ./reproduction)",
+    )
+    p.add_argument(
+        "--runs",
+        metavar="N",
+        type=int,
+        default=DEFAULT_RUNS,
+        help=f"Monte-Carlo runs per wind case (default {DEFAULT_RUNS})",
+    )
+    p.add_argument(
+        "--seed",
+        metavar="S",
+        type=int,
+        default=0,
+        help="seed of the single run; MC runs use S+1..S+N (default 0)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..sim.reproduce import format_pointing, format_table2, run_reproduction, write_outputs
+
+    if args.runs < 2:
+        raise CLIError(f"--runs must be >= 2; got {args.runs}")
+    if args.seed < 0:
+        raise CLIError(f"--seed must be >= 0; got {args.seed}")
+    t0 = time.perf_counter()
+    progress = not args.json and sys.stderr.isatty()
+    rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress)
+    written = write_outputs(rep, args.out, figures=not args.no_figures)
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        print_json(
+            {
+                "table2": rep.table2,
+                "pointing": rep.pointing,
+                "meta": rep.meta,
+                "out_dir": args.out,
+                "files": written["files"],
+                "elapsed_s": elapsed,
+            }
+        )
+    else:
+        print(format_table2(rep.table2, args.runs))
+        print()
+        print(format_pointing(rep.pointing))
+        print(
+            f"wrote {len(written['files'])} files to {args.out}/ (report.md, table2.json, "
+            f"table2.csv, pointing.json, PNGs) in {elapsed:.1f} s"
+        )
+    return 0

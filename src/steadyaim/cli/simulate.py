@@ -1,0 +1,112 @@
+"""``steadyaim simulate``: run one scenario file (a UAV gimbal in wind)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ._common import print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a UAV in wind (Dryden + 1-cosine gust) from a scenario TOML",
+        description=(
+            "Simulate one flight of SCENARIO.toml (or of a shipped preset: 'weak', 'strong'): "
+            "wind, the UAV's attitude response under its autopilot, the INS measurements and "
+            "the pointing error of the transformation with and without filtering. --out DIR "
+            "writes flight.csv (time series, degrees) and flight.png. Angles in degrees."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file, or 'weak'/'strong'")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="aiming-window length in s (default: the scenario's)",
+    )
+    p.add_argument("--out", metavar="DIR", help="write flight.csv and flight.png here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def _load(arg: str):
+    from ..sim import PRESETS, load_scenario, preset_scenario
+
+    if not Path(arg).exists() and arg in PRESETS:
+        return preset_scenario(arg)
+    return load_scenario(arg)
+
+
+def run(args) -> int:
+    from ..sim import simulate_flight
+    from ..sim.reproduce import pointing_errors
+
+    scn = _load(args.scenario)
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0; got {args.seed}")
+    fl = simulate_flight(scn, seed=args.seed, duration=args.duration)
+    w = fl.window
+    a0 = np.degrees(scn.attitude)
+    dev = np.degrees(fl.attitude_true[w]) - a0
+    pe = pointing_errors(fl)
+    out = {
+        "scenario": scn.name,
+        "source": scn.source,
+        "seed": args.seed,
+        "samples": len(fl),
+        "rate_hz": scn.rate,
+        "window_start_s": float(fl.t[fl.window_start]),
+        "attitude_deviation_mean_deg": dev.mean(axis=0),
+        "attitude_deviation_std_deg": dev.std(axis=0),
+        "wind_std_mps": fl.wind[w].std(axis=0),
+        "ins_error_std_deg": np.degrees(fl.attitude_ins[w] - fl.attitude_true[w]).std(axis=0),
+        "max_body_rate_dps": np.degrees(np.abs(fl.rates_body_true).max(axis=0)),
+        "pointing_rms_mrad": {k: float(np.sqrt(np.mean(v**2)) * 1e3) for k, v in pe.items()},
+    }
+    if args.out:
+        d = Path(args.out)
+        d.mkdir(parents=True, exist_ok=True)
+        from ..sim.plots import plot_flight
+
+        cols = np.column_stack(
+            [
+                fl.t,
+                np.degrees(fl.attitude_true),
+                np.degrees(fl.attitude_ins),
+                np.degrees(fl.rates_body_true),
+                np.degrees(fl.gyro_body),
+                fl.wind,
+            ]
+        )
+        header = (
+            "t_s,yaw_true_deg,pitch_true_deg,roll_true_deg,yaw_ins_deg,pitch_ins_deg,"
+            "roll_ins_deg,rate_x_true_dps,rate_y_true_dps,rate_z_true_dps,gyro_x_dps,"
+            "gyro_y_dps,gyro_z_dps,wind_x_mps,wind_y_mps,wind_z_mps"
+        )
+        np.savetxt(d / "flight.csv", cols, delimiter=",", header=header, comments="", fmt="%.7g")
+        plot_flight(fl, d / "flight.png")
+        out["files"] = [str(d / "flight.csv"), str(d / "flight.png")]
+    if args.json:
+        print_json(out)
+    else:
+        f3 = lambda v: "(" + ", ".join(f"{x:+.3f}" for x in v) + ")"  # noqa: E731
+        print(
+            f"scenario {scn.name} ({scn.source}), seed {args.seed}: {len(fl)} samples at "
+            f"{scn.rate:g} Hz, aiming window from t = {out['window_start_s']:g} s"
+        )
+        print(
+            f"attitude deviation in the window (yaw, pitch, roll), deg: mean {f3(dev.mean(0))}"
+            f"  std {f3(dev.std(0))}"
+        )
+        print(f"wind std in the window (x, y, z), m/s: {f3(out['wind_std_mps'])}")
+        print(
+            "pointing error RMS, mrad: "
+            + ", ".join(f"{k} {v:.2f}" for k, v in out["pointing_rms_mrad"].items())
+        )
+        if args.out:
+            print(f"wrote {', '.join(out['files'])}")
+    return 0
