@@ -15,7 +15,9 @@ import sys
 from ._common import CLIError
 
 #: Command modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("aim", "calibrate", "replay", "info", "stabilize")
+COMMANDS: tuple[str, ...] = (
+    "aim", "calibrate", "replay", "info", "simulate", "reproduce", "stabilize",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
