@@ -55,7 +55,7 @@ _LAZY: dict[str, str] = {
     "FlightLog": "steadyaim.logs",
     "LogFormatError": "steadyaim.logs",
     "detect_format": "steadyaim.logs",
-    "replay": "steadyaim.replay",
+    "replay_log": "steadyaim.replay",
     "ReplayResult": "steadyaim.replay",
     "gimbal_look_points": "steadyaim.replay",
 }

@@ -28,6 +28,7 @@ __all__ = [
     "FILTERS",
     "ReplayResult",
     "replay",
+    "replay_log",
     "replay_angles",
     "geodetic_los",
     "gimbal_look_points",
@@ -43,34 +44,44 @@ _F = 1.0 / 298.257223563
 _E2 = _F * (2.0 - _F)
 
 
-@njit(cache=True, inline="always")
 def _ecef(lat, lon, h):
-    sl, cl = math.sin(lat), math.cos(lat)
-    n = _A / math.sqrt(1.0 - _E2 * sl * sl)
-    return (
-        (n + h) * cl * math.cos(lon),
-        (n + h) * cl * math.sin(lon),
-        (n * (1.0 - _E2) + h) * sl,
-        sl,
-        cl,
-    )
+    """WGS-84 geodetic (rad, rad, m) -> ECEF (m), numpy."""
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = _A / np.sqrt(1.0 - _E2 * sl * sl)
+    return (n + h) * cl * np.cos(lon), (n + h) * cl * np.sin(lon), (n * (1.0 - _E2) + h) * sl
+
+
+@njit(cache=True, inline="always")
+def _los_one(lat, lon, h, x1, y1, z1):
+    """ENU line of sight at the platform (rad, rad, m) to an ECEF point: (azimuth, pitch, range)."""
+    sp, cp = math.sin(lat), math.cos(lat)
+    slo, clo = math.sin(lon), math.cos(lon)
+    n = _A / math.sqrt(1.0 - _E2 * sp * sp)
+    dx = x1 - (n + h) * cp * clo
+    dy = y1 - (n + h) * cp * slo
+    dz = z1 - (n * (1.0 - _E2) + h) * sp
+    e = -slo * dx + clo * dy
+    t = clo * dx + slo * dy
+    nn = -sp * t + cp * dz
+    u = cp * t + sp * dz
+    hz = math.sqrt(e * e + nn * nn)
+    return math.atan2(e, nn), math.atan2(u, hz), math.sqrt(hz * hz + u * u)
+
+
+@njit(cache=True)
+def _los_serial(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
+    for i in range(lat.shape[0]):
+        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])
 
 
 @njit(cache=True, parallel=True)
-def _los_kernel(lat, lon, h, tlat, tlon, th, out_az, out_el, out_rng):
+def _los_parallel(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
     for i in prange(lat.shape[0]):
-        x0, y0, z0, sp, cp = _ecef(lat[i], lon[i], h[i])
-        x1, y1, z1, _, _ = _ecef(tlat[i], tlon[i], th[i])
-        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
-        slo, clo = math.sin(lon[i]), math.cos(lon[i])
-        e = -slo * dx + clo * dy
-        t = clo * dx + slo * dy
-        nn = -sp * t + cp * dz
-        u = cp * t + sp * dz
-        hz = math.hypot(e, nn)
-        out_az[i] = math.atan2(e, nn)
-        out_el[i] = math.atan2(u, hz)
-        out_rng[i] = math.sqrt(hz * hz + u * u)
+        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])
+
+
+#: Logs at least this long run the line-of-sight kernel on all cores.
+PARALLEL_MIN = 20_000
 
 
 def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m):
@@ -92,20 +103,19 @@ def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target
         Azimuth clockwise from North in ``(-π, π]``, pitch above the local
         horizontal, slant range in metres.
     """
-    arrs = np.broadcast_arrays(
-        *(
-            np.asarray(a, dtype=np.float64)
-            for a in (lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m)
-        )
-    )
-    flat = [np.ascontiguousarray(a).reshape(-1) for a in arrs]
-    for k in (0, 1, 3, 4):
-        flat[k] = np.deg2rad(flat[k])
-    n = flat[0].shape[0]
+    plat = [np.asarray(a, dtype=np.float64) for a in (lat_deg, lon_deg, alt_m)]
+    targ = [np.asarray(a, dtype=np.float64) for a in (target_lat_deg, target_lon_deg, target_alt_m)]
+    shape = np.broadcast_shapes(*(a.shape for a in plat + targ))
+    # the target's ECEF once per distinct target (a fixed target: once)
+    tx, ty, tz = _ecef(np.deg2rad(targ[0]), np.deg2rad(targ[1]), targ[2])
+    tgt = [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (tx, ty, tz)]
+    la, lo, h = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in plat)
+    la, lo = np.deg2rad(la), np.deg2rad(lo)
+    n = la.shape[0]
     az, el, rng = np.empty(n), np.empty(n), np.empty(n)
     if n:
-        _los_kernel(*flat, az, el, rng)
-    shape = arrs[0].shape
+        kernel = _los_parallel if n >= PARALLEL_MIN else _los_serial
+        kernel(la, lo, h, *tgt, az, el, rng)
     return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
 
 
@@ -567,6 +577,10 @@ def replay(
     if log.gimbal is not None and log.gimbal.frame == "earth":
         res.gimbal_error = gimbal_error(log, res, mount=mount)
     return res
+
+
+#: ``steadyaim.replay_log``: :func:`replay` under a name that does not collide with this module.
+replay_log = replay
 
 
 def _gimbal_on_attitude_times(log: FlightLog):

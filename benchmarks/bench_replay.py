@@ -1,0 +1,163 @@
+"""Replay: parse time per shared log, and aim + filter throughput after parsing.
+
+Parse: ``steadyaim.logs.load_log`` against reading the same file with the raw
+library loop a user would write (``pyulog.ULog`` on all topics; pymavlink
+``recv_match`` over every record; ``csv.DictReader`` for the DJI CSV).
+
+After parsing, per attitude sample: target line of sight from the WGS-84
+positions, eqs. 15-19 with a mount, then the Kalman filter over (azimuth,
+pitch) — ``steadyaim.replay.geodetic_los`` + ``replay_angles`` — against the
+same chain written with pymap3d, scipy ``Rotation`` and filterpy's
+``KalmanFilter`` (per-sample Python loop, so it is timed on a shorter slice and
+compared per sample). Sizes 10^3 and 10^6 samples (the DJI flight tiled).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from _timing import median_time, row
+
+from steadyaim.logs import detect_format, load_log
+from steadyaim.replay import geodetic_los, replay_angles
+from steadyaim.rotations import mount_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path("/work/shared/data")
+TARGET = (55.5073, 10.7178, 21.17)
+MOUNT = (0.01, -0.02, 0.015)
+
+
+def _logs() -> list[Path]:
+    if SHARED.exists():
+        found = sorted(SHARED.glob("px4/*.ulg")) + sorted(SHARED.glob("ardupilot/*"))
+        found += sorted(SHARED.glob("dji/*.csv"))
+    else:
+        found = sorted((ROOT / "tests/data").glob("*/*"))
+    return [p for p in found if p.suffix in (".ulg", ".bin", ".tlog", ".csv", ".log")]
+
+
+def _raw_read(p: Path) -> None:
+    fmt = detect_format(p)
+    sink = io.StringIO()
+    if fmt == "ulog":
+        from pyulog import ULog
+
+        ULog(str(p))
+    elif fmt == "dataflash":
+        from pymavlink import DFReader
+
+        with redirect_stdout(sink), redirect_stderr(sink):
+            m = DFReader.DFReader_binary(str(p))
+            while m.recv_match() is not None:
+                pass
+    elif fmt == "tlog":
+        from pymavlink import mavutil
+
+        with redirect_stdout(sink), redirect_stderr(sink):
+            m = mavutil.mavmmaplog(str(p))
+            while m.recv_match() is not None:
+                pass
+    else:
+        with open(p, newline="") as f:
+            for _ in csv.DictReader(f):
+                pass
+
+
+def _filterpy_chain(lat, lon, alt, yaw, pitch, roll, L3, dt):
+    """pymap3d LOS + scipy rotations + a filterpy CV Kalman filter per sample."""
+    import pymap3d
+    from filterpy.kalman import KalmanFilter
+    from scipy.spatial.transform import Rotation
+
+    e, n, u = pymap3d.geodetic2enu(*TARGET, lat, lon, alt)
+    az0 = np.arctan2(e, n)
+    el0 = np.arctan2(u, np.hypot(e, n))
+    I0 = np.stack([np.sin(az0) * np.cos(el0), np.cos(az0) * np.cos(el0), np.sin(el0)], -1)
+    body_to_geo = Rotation.from_euler("ZXY", np.stack([-yaw, pitch, roll], axis=-1))
+    v = (Rotation.from_matrix(L3) * body_to_geo.inv()).apply(I0)
+    az = np.unwrap(np.arctan2(v[:, 0], v[:, 1]))
+    el = np.arcsin(np.clip(v[:, 2], -1, 1))
+    kf = KalmanFilter(dim_x=4, dim_z=2)
+    f1 = np.array([[1.0, dt], [0.0, 1.0]])
+    kf.F = np.kron(np.eye(2), f1)
+    kf.H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    q = np.deg2rad(np.sqrt(1e3)) ** 2
+    kf.Q = np.kron(np.eye(2), q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]))
+    kf.R = np.eye(2) * np.deg2rad(0.3) ** 2
+    kf.x = np.array([az[0], 0.0, el[0], 0.0])
+    out = np.empty((az.shape[0], 2))
+    for i in range(az.shape[0]):
+        kf.predict()
+        kf.update(np.array([az[i], el[i]]))
+        out[i] = kf.x[0], kf.x[2]
+    return out
+
+
+def _chain(lat, lon, alt, yaw, pitch, roll, L3, dt, filt):
+    """What replay() does after parsing: LOS from positions, eqs. 15-19, the filter."""
+    taz, tel, _ = geodetic_los(lat, lon, alt, *TARGET)
+    return replay_angles(yaw, pitch, roll, taz, tel, mount=L3, filter=filt, dt=dt)
+
+
+def run(quick: bool) -> list[dict]:
+    rows: list[dict] = []
+    repeat = 3 if quick else 5
+    print("  parse (load_log vs raw library read of every record):")
+    for p in _logs():
+        t0 = time.perf_counter()
+        log = load_log(p)
+        first = time.perf_counter() - t0
+        t_sa = median_time(partial(load_log, p), repeat=repeat, warmup=0)
+        t_raw = median_time(partial(_raw_read, p), repeat=max(1, repeat - 2), warmup=0)
+        name = f"parse {p.parent.name}/{p.name} ({len(log)} att. samples)"
+        rows.append(
+            row(
+                name,
+                t_sa,
+                per="file",
+                raw_read_s=t_raw,
+                first_call_s=first,
+                size_mb=p.stat().st_size / 1e6,
+            )
+        )
+
+    base = load_log(ROOT / "tests/data/dji/phantom4pro_flight_part1.csv")
+    L3 = mount_matrix(MOUNT)
+    dt = float(np.median(np.diff(base.time)))
+    print("  after parsing: geodetic LOS + aim (eqs. 15-19) + filter, per sample:")
+    for n in (10**3, 10**6):
+        reps = -(-n // len(base))
+        cols = [
+            np.ascontiguousarray(np.tile(a, reps)[:n])
+            for a in (base.lat_deg, base.lon_deg, base.alt_m, base.yaw, base.pitch, base.roll)
+        ]
+        number = 20 if n == 10**3 else 1
+        t_cv = None
+        for filt in ("none", "paper", "cv"):
+            t = median_time(partial(_chain, *cols, L3, dt, filt), repeat=repeat, number=number)
+            t_cv = t if filt == "cv" else t_cv
+            rows.append(row(f"aim+filter={filt} n={n}", t, n=n, samples_per_s=n / t))
+        # the alternative chain: pymap3d + scipy + filterpy (Python loop) on a slice
+        m = min(n, 2000 if quick else 10_000)
+        t_alt = median_time(
+            partial(_filterpy_chain, *(c[:m] for c in cols), L3, dt),
+            repeat=max(1, repeat - 2),
+            number=1,
+        )
+        rows.append(
+            row(
+                f"pymap3d+scipy+filterpy cv n={m} (of {n})",
+                t_alt,
+                n=m,
+                samples_per_s=m / t_alt,
+                ratio_vs=(t_alt / m) / (t_cv / n),
+            )
+        )
+    return rows
