@@ -58,6 +58,18 @@ _LAZY: dict[str, str] = {
     "replay_log": "steadyaim.replay",
     "ReplayResult": "steadyaim.replay",
     "gimbal_look_points": "steadyaim.replay",
+    "StabilizationStepper": "steadyaim.servo",
+    "StepperState": "steadyaim.servo",
+    "JointCommand": "steadyaim.servo",
+    "GimbalParams": "steadyaim.servo",
+    "JointParams": "steadyaim.servo",
+    "GimbalPlant": "steadyaim.servo",
+    "ControllerParams": "steadyaim.servo",
+    "BenchPlantModel": "steadyaim.servo",
+    "identify_bench_plant": "steadyaim.servo",
+    "bench_plant_preset": "steadyaim.servo",
+    "simulate_closed_loop": "steadyaim.servo",
+    "compare_pipelines": "steadyaim.servo",
 }
 
 __all__ = [
