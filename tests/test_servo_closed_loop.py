@@ -1,0 +1,72 @@
+"""Closed loop on the simulated flights (steadyaim.sim) and the `steadyaim stabilize` CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from steadyaim.cli import main
+from steadyaim.servo.stabilize import PIPELINES, compare_pipelines
+from steadyaim.sim import preset_scenario, simulate_flight
+from steadyaim.sim.scenario import preset_path
+
+
+@pytest.fixture(scope="module")
+def strong():
+    flight = simulate_flight(preset_scenario("strong"), seed=0, duration=8.0)
+    return flight, compare_pipelines(flight)
+
+
+def test_closed_loop_holds_the_line_of_sight_in_strong_wind(strong):
+    flight, cmp = strong
+    m = cmp["metrics"]
+    assert set(m) == set(PIPELINES)
+    none = m["no_stabilization"]["los_error_rms_mrad"]
+    paper = m["paper_open_loop"]["los_error_rms_mrad"]
+    closed = m["closed_loop"]["los_error_rms_mrad"]
+    assert closed < 0.05 * none  # well below the uncompensated case
+    assert closed < 0.5 * paper  # and below the paper's open-loop pipeline
+    # within a small factor of the INS white-noise floor (it averages the INS error away)
+    assert closed < 3.0 * cmp["floors"]["white_noise_floor"]["los_error_rms_mrad"]
+    assert m["closed_loop"]["torque_saturation_fraction"] < 0.05
+    for name in PIPELINES:
+        r = m[name]
+        assert r["los_error_rms_mrad"] <= r["los_error_p95_mrad"] * 1.5
+        assert r["los_error_p95_mrad"] <= r["los_error_max_mrad"]
+
+
+def test_closed_loop_is_reproducible(strong):
+    flight, cmp = strong
+    again = compare_pipelines(simulate_flight(preset_scenario("strong"), seed=0, duration=8.0))
+    assert again["metrics"] == cmp["metrics"]
+    assert np.array_equal(again["results"]["closed_loop"].los_error,
+                          cmp["results"]["closed_loop"].los_error)
+
+
+def test_cli_json_and_plots(tmp_path, capsys):
+    assert main(["stabilize", "--wind", "weak", "--duration", "3", "--seed", "1", "--json",
+                 "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scenario"] == "weak" and out["seed"] == 1
+    for name in PIPELINES:
+        for key in ("los_error_rms_mrad", "los_error_p95_mrad", "los_error_max_mrad"):
+            assert np.isfinite(out["pipelines"][name][key])
+    assert "torque_saturation_fraction" in out["pipelines"]["closed_loop"]
+    assert out["sensor_floor"]["los_error_rms_mrad"] > 0
+    for png in ("los_error.png", "joint_angles.png"):
+        assert (tmp_path / png).stat().st_size > 10_000
+
+
+def test_cli_scenario_file_and_errors(tmp_path, capsys):
+    text = preset_path("strong").read_text().replace("duration_s = 60.0", "duration_s = 2.0")
+    assert "duration_s = 2.0" in text
+    f = tmp_path / "short.toml"
+    f.write_text(text)
+    assert main(["stabilize", "--scenario", str(f)]) == 0
+    printed = capsys.readouterr().out
+    assert "closed_loop" in printed and "sensor floor" in printed
+    assert main(["stabilize", "--wind", "weak", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
+    assert main(["stabilize", "--scenario", str(tmp_path / "missing.toml")]) == 2
