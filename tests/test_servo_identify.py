@@ -101,3 +101,33 @@ def test_plot(rec, fit, tmp_path):
     out = tmp_path / "ident.png"
     plot_identification(rec, fit, out)
     assert out.stat().st_size > 10_000
+
+
+def test_firmware_closed_loop_rerun_on_the_model(rec, fit):
+    # independent of the open-loop fit: only the reference schedule and the initial
+    # integrator come from the recording; the model must reproduce the closed loop
+    from steadyaim.servo.identify import bench_reference, simulate_bench_closed_loop
+
+    ref = bench_reference(rec.t)
+    assert ref[0] == 5.0 and ref[200] == 0.0 and ref[400] == 5.0
+    cl = simulate_bench_closed_loop(fit.model, ref,
+                                    integrator0=rec.integrator[0] - (ref[0] - rec.angle_deg[0]),
+                                    angle0_deg=rec.angle_deg[0])
+    err = cl["angle_deg"] - rec.angle_deg
+    assert np.sqrt(np.mean(err**2)) < 0.05  # measured 0.029 deg
+    # and a clearly wrong model does not (the check has teeth)
+    slow = BenchPlantModel(fit.model.gain, fit.model.omega_n / 3, fit.model.zeta,
+                           fit.model.delay_s, fit.model.command_offset_deg, fit.model.dt)
+    bad = simulate_bench_closed_loop(slow, ref, integrator0=rec.integrator[0] - 5.0)
+    assert np.sqrt(np.mean((bad["angle_deg"] - rec.angle_deg) ** 2)) > 0.1
+
+
+def test_bench_report_cli(tmp_path, capsys):
+    import json
+
+    from steadyaim.servo.identify import main
+
+    assert main([str(DATA), "--out", str(tmp_path), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["rms_error_deg"] < 0.04 and rep["closed_loop_rms_error_deg"] < 0.05
+    assert (tmp_path / "bench_identification.png").stat().st_size > 10_000

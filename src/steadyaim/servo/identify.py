@@ -59,6 +59,11 @@ __all__ = [
     "plot_identification",
     "PARAM_NAMES",
     "NUISANCE_NAMES",
+    "FIRMWARE_GAINS",
+    "bench_reference",
+    "simulate_bench_closed_loop",
+    "bench_report",
+    "main",
 ]
 
 #: Plant parameters, in the order of the Jacobian's first columns.
@@ -361,8 +366,13 @@ def write_bench_preset(result: IdentificationResult, path, *, source: str) -> No
     Path(path).write_text(header + tomli_w.dumps(doc))
 
 
-def plot_identification(rec: BenchRecording, result: IdentificationResult, path) -> None:
-    """PNG: measured vs simulated angle, the residual, and the command."""
+def plot_identification(rec: BenchRecording, result: IdentificationResult, path, *,
+                        closed_loop_deg=None) -> None:
+    """PNG: measured vs simulated angle, the residual, and the command.
+
+    ``closed_loop_deg`` (N,), optional: the firmware loop re-simulated on the
+    model (:func:`simulate_bench_closed_loop`), drawn as well.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -373,13 +383,19 @@ def plot_identification(rec: BenchRecording, result: IdentificationResult, path)
     ax[0].plot(rec.t, rec.angle_deg, ".", ms=2.5, label="measured (gyro-integrated)")
     ax[0].plot(rec.t, result.simulated_deg, "-", lw=1.0,
                label="identified model, simulated from the measured command")
+    if closed_loop_deg is not None:
+        ax[0].plot(rec.t, closed_loop_deg, "--", lw=0.9,
+                   label="firmware loop re-simulated on the model (reference only)")
     ax[0].set_ylabel("angle [deg]")
     m = result.model
     ax[0].set_title(
         f"bench gimbal: K={m.gain:.3f}, ωn={m.omega_n:.1f} rad/s, ζ={m.zeta:.3f}, "
         f"τ={m.delay_s * 1e3:.2f} ms; RMS error {result.rms_error_deg:.3f}°", fontsize=9)
     ax[0].legend(loc="upper right", fontsize=8)
-    ax[1].plot(rec.t, rec.angle_deg - result.simulated_deg, lw=0.8)
+    ax[1].plot(rec.t, rec.angle_deg - result.simulated_deg, lw=0.8, label="open-loop fit")
+    if closed_loop_deg is not None:
+        ax[1].plot(rec.t, rec.angle_deg - closed_loop_deg, lw=0.8, label="closed-loop re-run")
+        ax[1].legend(loc="upper right", fontsize=8)
     ax[1].set_ylabel("error [deg]")
     ax[2].plot(rec.t, rec.command_deg, lw=0.8)
     ax[2].set_ylabel("command u [deg]")
@@ -389,3 +405,135 @@ def plot_identification(rec: BenchRecording, result: IdentificationResult, path)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+#: The bench firmware's state feedback ``u = -k0 phi - k1 omega - k2 w`` (closed-loop poles at
+#: -101, -100, -102 rad/s), from ``record_closed_loop_data_for_matlab.ino`` of the recording.
+FIRMWARE_GAINS = (1.473058724086584, 0.021489161153940, -0.354896359596025)
+
+
+def bench_reference(t, *, step_deg: float = 5.0, period_s: float = 1.0) -> np.ndarray:
+    """The recording's reference: ``step_deg`` for the first ``period_s``, 0 for the next, ..."""
+    t = np.asarray(t, dtype=float)
+    return np.where(np.floor((t - t[0]) / period_s + 1e-9) % 2 == 0, step_deg, 0.0)
+
+
+def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integrator0: float,
+                               angle0_deg: float = 0.0, gains=FIRMWARE_GAINS) -> dict:
+    """Re-run the bench firmware's closed loop on the identified model.
+
+    The firmware integrates its gyro into ``phi``, integrates ``r - phi`` into
+    ``w`` and commands ``u = -k0 phi - k1 omega - k2 w`` every sample (held, with
+    the model's dead time). Only the reference and the initial integrator come
+    from the recording, so agreement with the recorded angle checks the model
+    in closed loop, independently of the open-loop fit.
+
+    Parameters
+    ----------
+    model : BenchPlantModel
+    reference_deg : array_like, shape (N,)
+    integrator0 : float
+        The firmware integrator ``w`` before the first sample.
+    angle0_deg : float
+    gains : (k0, k1, k2)
+
+    Returns
+    -------
+    dict
+        ``angle_deg``, ``rate_dps``, ``command_deg`` (arrays (N,), the firmware's
+        variables).
+    """
+    r = np.asarray(reference_deg, dtype=float)
+    k0, k1, k2 = (float(g) for g in gains)
+    m = model
+    Ad, Bd = m.discrete()
+    dt = m.dt
+    ds = m.delay_s / dt
+    d = int(math.floor(ds))
+    f = ds - d
+    n = r.shape[0]
+    x = np.array([float(angle0_deg), 0.0])
+    hist = [x[0] / m.gain] * (d + 2)  # held command minus offset, newest last
+    phi = float(angle0_deg)
+    w = float(integrator0)
+    out_phi = np.empty(n)
+    out_om = np.empty(n)
+    out_u = np.empty(n)
+    for k in range(n):
+        om = x[1]
+        phi = phi + om * dt
+        w = w + r[k] - phi
+        u = -k0 * phi - k1 * om - k2 * w
+        out_phi[k], out_om[k], out_u[k] = phi, om, u
+        hist.append(u - m.command_offset_deg)
+        hist.pop(0)
+        ud = (1.0 - f) * hist[-1 - d] + f * hist[-2 - d]
+        x = Ad @ x + Bd * ud
+    return {"angle_deg": out_phi, "rate_dps": out_om, "command_deg": out_u}
+
+
+def bench_report(path=None, *, out_dir=None) -> dict:
+    """Identify the bench plant, re-run the firmware loop on it, optionally plot.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The recording; default ``tests/data/gimbal_bench`` of a source checkout.
+    out_dir : path-like, optional
+        Write ``bench_identification.png`` there.
+
+    Returns
+    -------
+    dict
+        :meth:`IdentificationResult.summary` plus ``closed_loop_rms_error_deg`` and
+        ``closed_loop_max_error_deg`` of the firmware re-run.
+    """
+    if path is None:
+        path = (Path(__file__).resolve().parents[3] / "tests" / "data" / "gimbal_bench"
+                / "closed_loop_step_response.txt")
+    rec = load_bench_recording(path)
+    res = identify_bench_plant(rec)
+    ref = bench_reference(rec.t)
+    cl = simulate_bench_closed_loop(res.model, ref,
+                                    integrator0=rec.integrator[0] - (ref[0] - rec.angle_deg[0]),
+                                    angle0_deg=rec.angle_deg[0])
+    e = cl["angle_deg"] - rec.angle_deg
+    out = res.summary()
+    out["closed_loop_rms_error_deg"] = float(np.sqrt(np.mean(e * e)))
+    out["closed_loop_max_error_deg"] = float(np.max(np.abs(e)))
+    if out_dir is not None:
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        png = d / "bench_identification.png"
+        plot_identification(rec, res, png, closed_loop_deg=cl["angle_deg"])
+        out["plot"] = str(png)
+    return out
+
+
+def main(argv=None) -> int:
+    """``python -m steadyaim.servo [FILE] [--out DIR] [--json]``: the bench identification."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="python -m steadyaim.servo",
+                                 description="Identify the one-axis bench gimbal plant.")
+    ap.add_argument("file", nargs="?", help="recording (default: tests/data/gimbal_bench)")
+    ap.add_argument("--out", metavar="DIR", help="write bench_identification.png")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    rep = bench_report(args.file, out_dir=args.out)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+        return 0
+    p, se = rep["parameters"], rep["stderr"]
+    units = {"gain": "deg/deg", "omega_n": "rad/s", "zeta": "", "delay_s": "s",
+             "command_offset_deg": "deg"}
+    for k in PARAM_NAMES:
+        print(f"  {k:<20s} {p[k]:12.6g} ± {se[k]:.2g} {units[k]}")
+    print(f"  open-loop fit:   RMS {rep['rms_error_deg']:.4f} deg, max {rep['max_error_deg']:.4f}"
+          f" deg over {rep['n_samples']} samples")
+    print(f"  firmware re-run: RMS {rep['closed_loop_rms_error_deg']:.4f} deg, max "
+          f"{rep['closed_loop_max_error_deg']:.4f} deg")
+    if "plot" in rep:
+        print(f"wrote {rep['plot']}")
+    return 0
