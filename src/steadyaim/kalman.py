@@ -1048,6 +1048,13 @@ def filter_angles(z, *, model: str = "paper", dt=None, x0=None, degrees: bool = 
     estimates : (N, k) array (or (N,) for 1-D ``z``)
     std : same shape, only with ``return_std=True``
     """
+    est, std, _ = _filter_angles(z, model=model, dt=dt, x0=x0, degrees=degrees, smooth=smooth,
+                                 unwrap=unwrap, **params)
+    return (est, std) if return_std else est
+
+
+def _filter_angles(z, *, model, dt, x0, degrees, smooth, unwrap, **params):
+    """:func:`filter_angles` returning ``(estimates, std, KalmanResult)``."""
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}; got {model!r}")
     unknown = set(params) - _KEYS[model]
@@ -1134,7 +1141,7 @@ def filter_angles(z, *, model: str = "paper", dt=None, x0=None, degrees: bool = 
         std = np.sqrt(np.clip(np.diagonal(Ps, axis1=1, axis2=2)[:, angle_cols], 0, None))
     else:
         est = res.x[:, angle_cols]
-        std = res.std[:, angle_cols] if return_std else None
+        std = res.std[:, angle_cols]
     if not unwrap:
         # the branch nearest the measurement (last finite one for dropouts)
         ref = Zr.copy()
@@ -1150,7 +1157,7 @@ def filter_angles(z, *, model: str = "paper", dt=None, x0=None, degrees: bool = 
     est = est * u
     if one_d:
         est = est[:, 0]
-    if not return_std:
-        return est
     std = std * u
-    return est, (std[:, 0] if one_d else std)
+    if one_d:
+        std = std[:, 0]
+    return est, std, res

@@ -16,7 +16,7 @@ from ._common import CLIError
 
 #: Command modules, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
-    "aim", "calibrate", "replay", "info", "simulate", "reproduce", "stabilize",
+    "aim", "calibrate", "replay", "info", "simulate", "reproduce", "stabilize", "filter",
 )
 
 
