@@ -360,3 +360,56 @@ def test_tlog_attitude_time_and_mount_status(data_dir):
     assert not log.position_valid.any() and (log.gps.flag == GPS_NO_FIX).all()
     # MOUNT_STATUS has no boot time: it lies inside the attitude time span
     assert log.time[0] - 1 < g.time[0] < log.time[-1]
+
+
+def _synthetic_tlog(path):
+    """A tlog written with pymavlink's own encoder: the message types the real one lacks."""
+    import struct
+
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    wall0 = 1_700_000_000_000_000  # µs
+    gq = Rotation.from_euler("ZYX", [0.3, -0.5, 0.0]).as_quat()
+    for k in range(50):
+        tb = 1000 + 100 * k  # time_boot_ms
+        q = Rotation.from_euler("ZYX", [0.1 * k, 0.05, -0.02]).as_quat()  # FRD -> NED, xyzw
+        msgs = [mav.attitude_quaternion_encode(tb, q[3], q[0], q[1], q[2], 0.1, 0.2, 0.3)]
+        if k % 5 == 0:  # GPS_RAW_INT carries GPS time, not boot time
+            msgs.append(
+                mav.gps_raw_int_encode(
+                    123, 3, 471_000_000 + 10 * k, 85_000_000, 450_000, 100, 100, 0, 0, 12
+                )
+            )
+        msgs.append(
+            mav.gimbal_device_attitude_status_encode(
+                0, 0, tb + 5, 16, [gq[3], gq[0], gq[1], gq[2]], 0, 0, 0, 0
+            )
+        )  # 16 = yaw lock
+        for j, msg in enumerate(msgs):
+            out += struct.pack(">Q", wall0 + tb * 1000 + 10 * j) + msg.pack(mav)
+    path.write_bytes(bytes(out))
+
+
+def test_tlog_quaternion_gps_and_gimbal_device_status(tmp_path):
+    p = tmp_path / "synthetic.bin"  # wrong name on purpose
+    _synthetic_tlog(p)
+    log = load_log(p)
+    assert log.format == "tlog" and log.attitude_source.startswith("ATTITUDE_QUATERNION")
+    np.testing.assert_allclose(log.time, 1.0 + 0.1 * np.arange(50), atol=1e-9)
+    yaw_ref = np.angle(np.exp(1j * 0.1 * np.arange(50)))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - yaw_ref))), 0, atol=1e-6)
+    np.testing.assert_allclose(log.pitch, 0.05, atol=1e-6)
+    np.testing.assert_allclose(log.roll, -0.02, atol=1e-6)
+    g = log.gps
+    np.testing.assert_allclose(g.time, 1.0 + 0.5 * np.arange(10), atol=1e-4)  # wall -> boot
+    np.testing.assert_allclose(g.lat_deg, 47.1 + 1e-6 * np.arange(0, 50, 5))
+    np.testing.assert_allclose(g.alt_m, 450.0)
+    # fixes at 1.00001 .. 5.50001 s (10 µs after their attitude): no extrapolation before the first
+    assert log.position_valid.sum() == 45 and not log.position_valid[0]
+    gb = log.gimbal
+    assert gb.frame == "earth" and gb.source.startswith("GIMBAL_DEVICE_ATTITUDE_STATUS")
+    np.testing.assert_allclose(gb.yaw, 0.3, atol=1e-6)
+    np.testing.assert_allclose(gb.pitch, -0.5, atol=1e-6)
+    np.testing.assert_allclose(gb.time, log.time + 0.005, atol=1e-9)

@@ -271,3 +271,24 @@ def test_attitude_matrix_of_dji_is_the_log_matrix(dji):
     # replay uses yaw/pitch/roll; they rebuild the log's C_body_from_geo exactly
     C = attitude_matrix(dji.yaw, dji.pitch, dji.roll, sequence="zxy")
     np.testing.assert_allclose(C, dji.C_body_from_geo, atol=1e-12)
+
+
+def test_mount_file_is_applied(data_dir, tmp_path, capsys):
+    from steadyaim.mountfile import MountSpec, write_mount_file
+
+    mf = tmp_path / "MOUNT.toml"
+    spec = MountSpec(np.deg2rad(3.0), np.deg2rad(-2.0), np.deg2rad(1.0), sequence="paper")
+    write_mount_file(mf, spec)
+    target = ",".join(str(x) for x in DJI_TARGET)
+    out = tmp_path / "m.csv"
+    argv = ["replay", str(data_dir / DJI), "--target", target, "--mount-file", str(mf)]
+    assert main(argv + ["--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    got = np.genfromtxt(out, delimiter=",", names=True)
+    log = load_log(data_dir / DJI)
+    ref = replay(log, DJI_TARGET, mount=mount_matrix(spec.angles, sequence="paper"))
+    np.testing.assert_allclose(got["pitch_deg"], np.rad2deg(ref.pitch), atol=1e-5)
+    d = (got["azimuth_deg"] - np.rad2deg(ref.azimuth) + 180) % 360 - 180
+    assert np.abs(d).max() < 1e-5
+    plain = replay(log, DJI_TARGET)
+    assert np.abs(np.rad2deg(plain.pitch - ref.pitch)).max() > 1.0
