@@ -53,6 +53,13 @@ __all__ = [
     "pointing_errors",
     "run_reproduction",
     "Reproduction",
+    "Table2Run",
+    "write_outputs",
+    "render_report",
+    "format_table2",
+    "format_pointing",
+    "table2_rows",
+    "CV_ACCEL_PSD",
 ]
 
 #: Table 2 of the paper: error compensation (deg) and deviation estimate per column.
@@ -526,6 +533,12 @@ def render_report(rep: Reproduction, figures: list[str]) -> str:
         dev_lines.append(f"{w}: ({d[0]:+.2f}°, {d[1]:+.2f}°, {d[2]:+.2f}°)")
     pw = rep.pointing
     best = {w: pw[w]["best"] for w in winds}
+    after = [
+        t2[c][a] for c in ("after_weak", "after_strong") if c in t2 for a in ("azimuth", "pitch")
+    ]
+    zmax = max((abs(e["paper"] - e["mc_mean"]) / e["mc_std"] for e in after), default=float("nan"))
+    sd_lo = min((e["mc_std"] for e in after), default=float("nan"))
+    sd_hi = max((e["mc_std"] for e in after), default=float("nan"))
 
     def rms(w, n):
         return pw[w][n]["rms"]["mean_mrad"]
@@ -591,12 +604,13 @@ initial estimate, converges to it: the compensation is the ideal 0.2°/0.1° (0.
 minus the filter's final estimation error. Our Monte-Carlo means
 ({t2["after_weak"]["azimuth"]["mc_mean"]:.3f}°, {t2["after_weak"]["pitch"]["mc_mean"]:.3f}°
 weak; {t2["after_strong"]["azimuth"]["mc_mean"]:.3f}°,
-{t2["after_strong"]["pitch"]["mc_mean"]:.3f}° strong) bracket the paper's 0.165°/0.083° and
-0.455°/0.357° within about one to two Monte-Carlo standard deviations
-(± {t2["after_weak"]["azimuth"]["mc_std"]:.3f}°): the paper's single numbers are one draw
-of this distribution; they are below the ideal by 0.017°–0.045°, which is the size of the
-final estimation error (the azimuth one is larger than the pitch one because at 60°
-elevation an attitude error moves the azimuth by 1/cos 60° = 2 times more).
+{t2["after_strong"]["pitch"]["mc_mean"]:.3f}° strong) are the ideal to within the
+final estimation error; the paper's 0.165°/0.083° and 0.455°/0.357° lie within
+{zmax:.1f} Monte-Carlo standard deviations (± {sd_lo:.3f}° .. {sd_hi:.3f}°) of our means, so
+each of them is a plausible single draw of this distribution. (All four of the paper's
+values are below the ideal, by 0.017°–0.045°; under our model that happens by chance
+once in 16 experiments, so the paper's filter may also have been slightly short of
+convergence.)
 
 ### Where our numbers differ from the paper's, and why
 
