@@ -210,3 +210,17 @@ def test_stepper_units_and_errors():
         s_rad.step(1.0, 0.1, 0.2, 0.3, gyro=(0.0, math.nan, 0.0))
     with pytest.raises(ValueError, match="kalman"):
         StabilizationStepper(kalman="paper")
+
+
+def test_robust_to_plant_mismatch():
+    # the true plant has 1.5x the inertia and twice the friction the controller assumes
+    truth = GimbalParams(
+        azimuth=JointParams(inertia=0.03, viscous=0.04, coulomb=0.06, torque_max=1.5,
+                            rate_max=8.0),
+        pitch=JointParams(inertia=0.015, viscous=0.03, coulomb=0.04, torque_max=1.0,
+                          rate_max=8.0, angle_min=D(-135), angle_max=D(135)))
+    motion = wobble(n=600)
+    nominal = simulate_closed_loop(motion, kalman=None).metrics()["los_error_rms_mrad"]
+    mismatched = simulate_closed_loop(motion, kalman=None, plant=truth)
+    assert mismatched.metrics()["los_error_rms_mrad"] < 2.0 * nominal
+    assert mismatched.metrics()["los_error_max_mrad"] < 1.0
