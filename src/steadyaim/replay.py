@@ -442,13 +442,15 @@ class ReplayResult:
                 float(np.median(self.target_alt_m[v])),
             )
             e, n, _ = pymap3d.geodetic2enu(self.lat_deg[v], self.lon_deg[v], self.alt_m[v], *ref)
-            sc = ax.scatter(e, n, c=self.time[v], s=4, cmap="viridis", label="track")
+            sc = ax.scatter(e, n, c=self.time[v], s=4, cmap="viridis", label="track", zorder=3)
             fig.colorbar(sc, ax=ax, label="time (s)")
             te, tn, _ = pymap3d.geodetic2enu(
                 self.target_lat_deg[v], self.target_lon_deg[v], self.target_alt_m[v], *ref
             )
             if np.ptp(te) + np.ptp(tn) > 0.01:
-                ax.scatter(te, tn, s=3, color="C3", alpha=0.4, label="target (per sample)")
+                ax.scatter(
+                    te, tn, s=3, color="C3", alpha=0.4, label="target (per sample)", zorder=2
+                )
             else:
                 ax.plot([te[0]], [tn[0]], marker="*", ms=14, color="C3", ls="", label="target")
             ax.set_aspect("equal", adjustable="datalim")
@@ -457,8 +459,10 @@ class ReplayResult:
             ax.text(
                 0.5, 0.5, "no usable position", ha="center", va="center", transform=ax.transAxes
             )
-        ax.set_xlabel("east of target (m)")
-        ax.set_ylabel("north of target (m)")
+        moving = bool(v.any()) and float(np.ptp(self.target_lat_deg[v])) > 0
+        ref_name = "the median target" if moving else "the target"
+        ax.set_xlabel(f"east of {ref_name} (m)")
+        ax.set_ylabel(f"north of {ref_name} (m)")
         ax.grid(True, alpha=0.3)
         if has_g:
             ax = axes[2]
