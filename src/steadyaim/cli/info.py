@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -39,6 +40,17 @@ def progress_bar(enabled: bool, desc: str):
     return cb, bar.close
 
 
+def finite_json(o):
+    """``o`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(o, dict):
+        return {k: finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [finite_json(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
 def load_with_progress(path: str, quiet: bool):
     from ..logs import load_log
 
@@ -58,7 +70,7 @@ def run(args) -> int:
     d = describe_log(log)
     d["parse_time_s"] = parse_s
     if args.json:
-        print_json(d)
+        print_json(finite_json(d))
         return 0
     print(f"{d['path']}: {d['format']}, {d['duration_s']:.1f} s, parsed in {parse_s:.2f} s")
     print(f"attitude: {d['attitude_samples']} samples from {d['attitude_source']}")

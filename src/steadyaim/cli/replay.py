@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -54,7 +53,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..replay import gimbal_look_points, replay
     from ..rotations import mount_matrix
-    from .info import load_with_progress
+    from .info import finite_json, load_with_progress
 
     position = floats(args.position, 3, "--position") if args.position else None
     if position and abs(position[0]) > 90:
@@ -102,7 +101,7 @@ def run(args) -> int:
     if args.plot:
         s["plot"] = args.plot
     if args.json:
-        print_json(_finite(s))
+        print_json(finite_json(s))
     else:
         print(
             f"{log.path}: {log.format}, {s['rows']} rows, {s['valid_rows']} valid, "
@@ -126,12 +125,3 @@ def run(args) -> int:
             print(f"warning: {w}", file=sys.stderr)
     return 0 if s["valid_rows"] else 1
 
-
-def _finite(o):
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, list):
-        return [_finite(v) for v in o]
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
