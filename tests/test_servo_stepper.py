@@ -224,3 +224,35 @@ def test_robust_to_plant_mismatch():
     mismatched = simulate_closed_loop(motion, kalman=None, plant=truth)
     assert mismatched.metrics()["los_error_rms_mrad"] < 2.0 * nominal
     assert mismatched.metrics()["los_error_max_mrad"] < 1.0
+
+
+@pytest.mark.parametrize("sequence", ["zxy", "paper"])
+def test_follow_feedforward_drops_the_vertical_base_rate(sequence):
+    from steadyaim.rotations import attitude_matrix
+    from steadyaim.servo.controller import feedforward_rates
+
+    att = (D(30), D(20), D(-40))
+    w = np.array([0.3, -0.2, 0.5])
+    mount = (D(1.0), D(-2.0), D(0.5))
+    outs = {}
+    for mode in ("lock", "follow"):
+        st = StabilizationStepper(mount, controller=ControllerParams(mode=mode), sequence=sequence)
+        outs[mode] = st.step(0.0, *att, gyro=w, target=(D(10), D(-30)),
+                             encoders=(D(5), D(-20))).copy()
+        L3 = st.C_turntable_from_body
+    up_in_body = attitude_matrix(*att, sequence=sequence)[:, 2]
+    w_tilt = w - (w @ up_in_body) * up_in_body
+    assert np.allclose(outs["lock"][6:8], feedforward_rates(D(5), D(-20), *(L3 @ w)))
+    assert np.allclose(outs["follow"][6:8], feedforward_rates(D(5), D(-20), *(L3 @ w_tilt)))
+
+
+def test_position_servo_mode_returns_the_aim_solution():
+    # without encoders the stepper is a reference generator for a downstream position servo
+    mount = (D(0.5), D(-0.3), D(0.2))
+    st = StabilizationStepper(mount)
+    out = st.step(0.0, D(40), D(10), D(-5), target=(D(60), D(-20)))
+    a = aim(D(40), D(10), D(-5), D(60), D(-20), mount=mount)
+    assert out[0] == pytest.approx(a[0], abs=1e-12) and out[1] == pytest.approx(a[1], abs=1e-12)
+    out = st.step(0.01, D(40.5), D(10), D(-5), target=(D(60), D(-20)))
+    a = aim(D(40.5), D(10), D(-5), D(60), D(-20), mount=mount)
+    assert out[0] == pytest.approx(a[0], abs=1e-12)

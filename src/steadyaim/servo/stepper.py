@@ -213,7 +213,9 @@ class StabilizationStepper:
         each call is the difference of successive ``t``).
     kalman : steadyaim.kalman.KalmanParams, optional
         Attitude filter with ``k = 3`` or ``k = 6`` measurement components (see
-        the module docstring). ``None``: the INS angles are used as they come.
+        the module docstring), built for the INS sample interval (one filter
+        step per INS sample, whatever the control rate). ``None``: the INS
+        angles are used as they come.
     kalman_state : steadyaim.kalman.KalmanState, optional
         Initial filter state; by default it is initialised from the first sample
         (angles and, with ``k = 6``, Euler rates from the gyro, with their
@@ -230,6 +232,11 @@ class StabilizationStepper:
                  kalman_state=None, sequence: str = "zxy", degrees: bool = False):
         self.controller = controller or ControllerParams()
         self.gimbal = gimbal or GimbalParams()
+        if not isinstance(self.controller, ControllerParams):
+            raise ValueError(
+                f"controller must be a ControllerParams; got {type(self.controller).__name__}")
+        if not isinstance(self.gimbal, GimbalParams):
+            raise ValueError(f"gimbal must be a GimbalParams; got {type(self.gimbal).__name__}")
         self.dt = float(dt)
         self._coef = self.controller.coefficients(self.gimbal, self.dt)
         self._code = sequence_code(sequence)
@@ -419,9 +426,3 @@ class StabilizationStepper:
             out[6:8] *= 180.0 / math.pi
             return out
         return self._out
-
-
-def _check_gimbal(gimbal):
-    if not isinstance(gimbal, GimbalParams):
-        raise ValueError(f"gimbal must be a GimbalParams; got {type(gimbal).__name__}")
-    return gimbal
