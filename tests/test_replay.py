@@ -189,10 +189,17 @@ def test_invalid_rows_where_gps_unusable_csv_and_json(data_dir, tmp_path, capsys
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
 
-def test_cli_target_gimbal_reports_reproduction(data_dir, capsys):
-    assert main(["replay", str(data_dir / DJI), "--target", "gimbal", "--json"]) == 0
+def test_cli_target_gimbal_reports_reproduction(data_dir, tmp_path, capsys):
+    out = tmp_path / "look.csv"
+    argv = ["replay", str(data_dir / DJI), "--target", "gimbal", "--json", "--out", str(out)]
+    assert main(argv) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["gimbal_error_deg"]["samples"] > 1400 and s["gimbal_error_deg"]["max"] < 1e-6
+    got = np.genfromtxt(out, delimiter=",", names=True)
+    lat, lon, alt, ok = gimbal_look_points(load_log(data_dir / DJI))
+    np.testing.assert_allclose(got["target_lat"][ok], lat[ok], atol=1e-8)
+    np.testing.assert_allclose(got["target_alt"][ok], alt[ok], atol=1e-3)
+    assert np.isnan(got["target_lat"][~ok]).all()
 
 
 def test_cli_errors_are_one_line_exit_2(data_dir, capsys):

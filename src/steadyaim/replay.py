@@ -318,7 +318,9 @@ class ReplayResult:
 
         Columns: ``time, lat, lon, alt, azimuth_deg, pitch_deg, azimuth_filtered_deg,
         pitch_filtered_deg, valid, singular, target_azimuth_deg, target_pitch_deg,
-        range_m, body_yaw_deg, body_pitch_deg, body_roll_deg`` (+ ``gimbal_error_deg``).
+        range_m, body_yaw_deg, body_pitch_deg, body_roll_deg, target_lat, target_lon,
+        target_alt`` (+ ``gimbal_error_deg``). The target columns hold the DJI look points
+        when those were the targets.
         """
         cols = [
             "time",
@@ -337,6 +339,9 @@ class ReplayResult:
             "body_yaw_deg",
             "body_pitch_deg",
             "body_roll_deg",
+            "target_lat",
+            "target_lon",
+            "target_alt",
         ]
         d = np.rad2deg
         data = [
@@ -356,6 +361,9 @@ class ReplayResult:
             d(self.body_yaw),
             d(self.body_pitch),
             d(self.body_roll),
+            self.target_lat_deg,
+            self.target_lon_deg,
+            self.target_alt_m,
         ]
         fmts = (
             ["%.6f", "%.8f", "%.8f", "%.3f"]
@@ -363,6 +371,7 @@ class ReplayResult:
             + [None, None]
             + ["%.6f"] * 3
             + ["%.4f"] * 3
+            + ["%.8f", "%.8f", "%.3f"]
         )
         if self.gimbal_error is not None:
             cols.append("gimbal_error_deg")
