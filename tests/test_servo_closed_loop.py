@@ -28,8 +28,14 @@ def test_closed_loop_holds_the_line_of_sight_in_strong_wind(strong):
     closed = m["closed_loop"]["los_error_rms_mrad"]
     assert closed < 0.05 * none  # well below the uncompensated case
     assert closed < 0.5 * paper  # and below the paper's open-loop pipeline
-    # within a small factor of the INS white-noise floor (it averages the INS error away)
-    assert closed < 3.0 * cmp["floors"]["white_noise_floor"]["los_error_rms_mrad"]
+    floors = cmp["floors"]
+    if flight.scenario.ins_error_tau == 0.0:
+        # a white INS attitude error is averaged away by the gyro-aided filter: the loop
+        # ends within a small factor of the 0.01° white-noise floor
+        assert closed < 3.0 * floors["white_noise_floor"]["los_error_rms_mrad"]
+    else:
+        # a slow (unobservable) INS error: no worse than an ideal servo on the raw INS
+        assert closed < 1.1 * floors["sensor_floor"]["los_error_rms_mrad"]
     assert m["closed_loop"]["torque_saturation_fraction"] < 0.05
     for name in PIPELINES:
         r = m[name]
