@@ -232,3 +232,73 @@ def test_exact_discretisation_autocovariance():
             a = params.airspeed * tau / L
             want = s**2 * np.exp(-a) * (1.0 if axis == 1 else (1 - a / 2))
             assert got == pytest.approx(want, rel=1e-7, abs=1e-10), (axis, k)
+
+
+# ---------------------------------------------------------------------------- cross-checks
+
+
+def test_attitude_error_matches_scipy_rotvec():
+    """δ (body rotated by δ from the set point, body axes) against scipy's rotation vector."""
+    from scipy.spatial.transform import Rotation
+
+    from steadyaim.sim.uav import attitude_error_body
+
+    rng = np.random.default_rng(42)
+    for _ in range(200):
+        Csp = Rotation.random(random_state=rng).as_matrix()
+        u = rng.normal(size=3)
+        d = u / np.linalg.norm(u) * rng.uniform(1e-6, 3.0)  # |δ| < π: the shortest rotation
+        # C_geo_from_body = C_geo_from_sp exp([δ]x)  ->  C_body_from_geo = exp([δ]x)ᵀ Csp
+        C = Rotation.from_rotvec(d).as_matrix().T @ Csp
+        np.testing.assert_allclose(attitude_error_body(C, Csp), d, atol=1e-9)
+
+
+def test_rk4_integrator_against_solve_ivp():
+    """The compiled RK4 rigid body + autopilot against scipy's solve_ivp (rtol 1e-10) on
+    the same equations written in numpy, under a time-varying gust."""
+    from scipy.integrate import solve_ivp
+    from scipy.spatial.transform import Rotation
+
+    from steadyaim.rotations import attitude_matrix
+    from steadyaim.sim.uav import (
+        attitude_error_body,
+        damping_coefficients,
+        gust_moment_matrix,
+        simulate_attitude,
+    )
+
+    s = preset_scenario("strong")
+    af, ap = s.airframe, s.autopilot
+    dt, n = 0.02, 100
+    t = np.arange(n) * dt
+    gust = np.stack([4 * np.sin(2.6 * t), 0 * t, 1.5 * np.cos(4.2 * t)], axis=-1)
+    C, rates = simulate_attitude(s.attitude, gust, dt, airframe=af, autopilot=ap, substeps=4)
+    J = np.asarray(af.inertia)
+    Kg, D = gust_moment_matrix(af), damping_coefficients(af)
+    Csp = attitude_matrix(*s.attitude)
+
+    def f(tt, y):
+        k = min(int(tt / dt + 1e-9), n - 1)  # gust held over each sample
+        a, b, c, d = y[:4] / np.linalg.norm(y[:4])
+        R = np.array([  # C_geo_from_body of q = (a, b, c, d)
+            [a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+            [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
+            [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d],
+        ])
+        w = y[4:]
+        e = attitude_error_body(R.T, Csp)
+        M = -J * (ap.kp * e + ap.kd * w) + Kg @ gust[k] - D * w - np.cross(w, J * w)
+        q = y[:4]
+        dq = 0.5 * np.array([-q[1:] @ w, *(q[0] * w + np.cross(q[1:], w))])
+        return np.concatenate([dq, M / J])
+
+    q0 = Rotation.from_matrix(Csp.T).as_quat()[[3, 0, 1, 2]]
+    y = np.concatenate([q0, np.zeros(3)])
+    for k in range(n - 1):  # integrate sample by sample (the gust jumps between samples)
+        sol = solve_ivp(f, (t[k], t[k + 1]), y, rtol=1e-10, atol=1e-12, method="DOP853")
+        y = sol.y[:, -1]
+        y[:4] /= np.linalg.norm(y[:4])
+    R = Rotation.from_quat(y[[1, 2, 3, 0]]).as_matrix()
+    np.testing.assert_allclose(C[-1], R.T, atol=1e-7)
+    np.testing.assert_allclose(rates[-1], y[4:], atol=1e-6)
+    assert np.abs(np.degrees(rates)).max() > 1.0  # the gust really moved it

@@ -147,6 +147,8 @@ def _err_vec(C, Csp):  # pragma: no cover - compiled
 def attitude_error_body(C_body_from_geo, C_sp_from_geo) -> np.ndarray:
     """Rotation vector ``δ`` (rad, body axes) of the body relative to the set-point attitude.
 
+    The shortest rotation: ``|δ| <= π`` (``C_body_from_geo = exp([δ]×)ᵀ C_sp_from_geo``).
+
     Parameters
     ----------
     C_body_from_geo, C_sp_from_geo : ndarray, shape (3, 3)
