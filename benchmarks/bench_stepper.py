@@ -199,4 +199,23 @@ def run(quick: bool) -> list[dict]:
     ]
     print(f"  1 kHz loop: {m_fast * 1e3 * 100:.2f} % of a core (goal <= 2 %); "
           f"naive / steadyaim = {m_naive / m_fast:.1f}x")
+
+    # batch: the closed-loop simulation (stepper + plant) over a synthetic flight
+    from _timing import median_time
+
+    from steadyaim.servo.stabilize import base_motion, simulate_closed_loop
+
+    for secs in ((1.0,) if quick else (1.0, 30.0)):
+        nn = int(secs * 100)
+        tt = np.arange(nn) * 0.01
+        motion = base_motion(tt, np.stack([D(40) + D(3) * np.sin(1.3 * tt),
+                                           D(10) + D(4) * np.sin(2.1 * tt),
+                                           D(-5) + D(5) * np.sin(1.7 * tt)], axis=-1),
+                             target=(D(60), D(-20)), gyro_noise_std=D(0.02))
+        kp100 = cv_params(0.01, accel_psd=1e-3, r=D(0.3) ** 2, gyro_r=D(0.02) ** 2)
+        periods = nn * 10
+        sec = median_time(lambda m=motion, k=kp100: simulate_closed_loop(m, kalman=k),
+                          repeat=3 if quick else 5)
+        rows.append(row(f"simulate_closed_loop, {secs:g} s flight at 1 kHz", sec,
+                        n=periods, periods_per_s=periods / sec))
     return rows

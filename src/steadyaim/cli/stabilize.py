@@ -28,16 +28,12 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--control-rate", type=float, default=1000.0, metavar="HZ",
                    help="control loop rate, Hz (default 1000)")
-    p.add_argument("--mode", choices=("lock", "follow"), default="lock",
-                   help="lock: hold the line of sight in the geographic frame (default); "
-                        "follow: turn with the body's heading")
     p.add_argument("--out", metavar="DIR", help="write los_error.png and joint_angles.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from ..servo.controller import ControllerParams
     from ..servo.stabilize import compare_pipelines, plot_pipelines
     from ..sim import load_scenario, preset_scenario, simulate_flight
 
@@ -53,15 +49,14 @@ def run(args) -> int:
         scenario = preset_scenario(args.wind or "strong")
     flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
     progress = not args.json and sys.stderr.isatty()
-    cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
-                            controller=ControllerParams(mode=args.mode))
+    cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate)
     metrics = cmp["metrics"]
     out = {
         "scenario": scenario.name,
         "seed": args.seed,
         "duration_s": float(flight.t[-1] - flight.t[flight.window_start] + flight.dt),
         "ins_rate_hz": 1.0 / flight.dt,
-        "mode": args.mode,
+        "mode": "lock",
         "pipelines": metrics,
         "sensor_floor": cmp["floors"]["sensor_floor"],
         "white_noise_floor": cmp["floors"]["white_noise_floor"],
@@ -75,7 +70,7 @@ def run(args) -> int:
         return 0
     print(f"scenario {scenario.name}, seed {args.seed}, {out['duration_s']:.1f} s window, "
           f"INS {out['ins_rate_hz']:.0f} Hz, control "
-          f"{metrics['closed_loop']['control_rate_hz']:.0f} Hz, mode {args.mode}")
+          f"{metrics['closed_loop']['control_rate_hz']:.0f} Hz, line of sight locked")
     print(f"  {'pipeline':<20s} {'RMS':>9s} {'p95':>9s} {'max':>9s}  [mrad]")
     rows = list(metrics.items()) + [("(sensor floor)", out["sensor_floor"]),
                                     ("(white-noise floor)", out["white_noise_floor"])]
