@@ -22,7 +22,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 #: Sections in the order they run.
-SECTIONS: tuple[str, ...] = ("aim", "replay", "stepper")
+SECTIONS: tuple[str, ...] = ("aim", "replay", "stepper", "kalman")
 
 
 def main(argv=None) -> int:

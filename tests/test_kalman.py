@@ -111,7 +111,8 @@ def cv_data(N=600, seed=0, dt=0.01, k=3):
 # agreement with FilterPy (each kernel: scalar, two-state blocks, general)
 
 
-@pytest.mark.parametrize("case", ["paper", "paper-gated", "cv", "cv-gyro", "general"])
+@pytest.mark.parametrize("case", ["paper", "paper-gated", "paper-full", "cv", "cv-gyro",
+                                  "general"])
 def test_agrees_with_filterpy(case):
     rng = np.random.default_rng(3)
     if case.startswith("paper"):
@@ -130,9 +131,9 @@ def test_agrees_with_filterpy(case):
     else:
         params, state = random_model(rng)
         Z = rng.normal(size=(400, params.k))
-    kf = KalmanFilter(params, state)
-    expected_mode = {"paper": "scalar", "paper-gated": "general", "cv": "two",
-                     "cv-gyro": "general", "general": "general"}[case]
+    kf = KalmanFilter(params, state, decompose=case != "paper-full")
+    expected_mode = {"paper": "scalar", "paper-gated": "scalar", "paper-full": "general",
+                     "cv": "two", "cv-gyro": "general", "general": "general"}[case]
     assert kf._pk.mode == expected_mode
     res = kf.run(Z)
     xs, Ps = filterpy_run(params, state, Z)
@@ -289,17 +290,19 @@ def test_split_batch_with_restored_state_equals_one_batch(name):
         assert full.scale[137:].max() > 1.0  # the restored window matters here
 
 
-@pytest.mark.parametrize("name", ["paper", "cv"])
+@pytest.mark.parametrize("name", ["paper", "paper-gate", "cv"])
 def test_block_kernels_equal_general_kernel(name):
     params, state, Z = _models()[name]
     fast = KalmanFilter(params, state)
     assert fast._pk.mode in ("scalar", "two")
-    slow = KalmanFilter(params.replace(gate=1e300), state)  # forces the general kernel
-    assert slow._pk.mode == "general"
+    slow = KalmanFilter(params, state, decompose=False)
+    assert slow._pk.mode == "general" and slow._pk.nb == 1
     a, b = fast.run(Z), slow.run(Z)
     assert_close(a.x, b.x, 1e-14)
     assert_close(a.P, b.P, 1e-14)
-    assert not b.rejected.any()
+    if params.gate is not None:
+        np.testing.assert_array_equal(a.rejected, b.rejected)
+        assert a.rejected.any()
 
 
 @settings(derandomize=True, max_examples=25, deadline=None)
@@ -386,11 +389,11 @@ def _spd(P):
 
 def test_P_symmetric_positive_definite_after_1e6_steps():
     rng = np.random.default_rng(8)
-    for params, state in [
-        (cv_params(0.001, accel_psd=1e-6, r=1e-2, k=1), KalmanState([0.0, 0.0], np.eye(2))),
-        (paper_params(gate=1e9), paper_state([0.0, 0.0, 0.0])),
+    for params, state, decompose in [
+        (cv_params(0.001, accel_psd=1e-6, r=1e-2, k=1), KalmanState([0.0, 0.0], np.eye(2)), True),
+        (paper_params(), paper_state([0.0, 0.0, 0.0]), False),  # the general kernel
     ]:
-        kf = KalmanFilter(params, state)
+        kf = KalmanFilter(params, state, decompose=decompose)
         for _ in range(10):
             res = kf.run(rng.normal(0, 0.1, (100_000, params.k)))
             assert np.all(np.isfinite(res.x))

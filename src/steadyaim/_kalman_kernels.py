@@ -407,7 +407,9 @@ def update_blocks(H, R, Qd, wrap, midx, gate_thr, adapt, adapt_thr, adapt_max,
 
 
 # --------------------------------------------------------------------------------------
-# b = c = 1 without gating or adaptation: independent scalar filters (exact special case)
+# b = c = 1 without adaptation: independent scalar filters (exact special case of the
+# general kernel). With a gate, all innovations are formed first, the NIS over the
+# present components decides, then the updates are applied.
 
 
 @njit(cache=True, inline="always")
@@ -423,16 +425,61 @@ def _scalar_step(phi, qd, h, r, wrap, midx, x, p, z):
             if wrap[q] and (d > math.pi or d <= -math.pi):
                 d = wrap_pi(d)
             hp = h[q] * pq
-            s = hp * h[q] + r[q]
-            kq = hp / s
-            xq += hp * (d / s)
+            inv = 1.0 / (hp * h[q] + r[q])
+            kq = hp * inv
+            dn = d * inv
+            xq += hp * dn
             a = 1.0 - kq * h[q]
             pq = (a * pq) * a + kq * (r[q] * kq)
-            nis += d * (d / s)
+            nis += d * dn
             m += 1
         x[q] = xq
         p[q] = pq
     return nis if m > 0 else math.nan
+
+
+@njit(cache=True, inline="always")
+def _scalar_step_gated(phi, qd, h, r, wrap, midx, x, p, z, gate_thr, rej, dd):
+    """As :func:`_scalar_step`, but the NIS over the present components decides first."""
+    nb = x.shape[0]
+    nis = 0.0
+    m = 0
+    for q in range(rej.shape[0]):
+        rej[q] = False
+    for q in range(nb):
+        xq = phi[q] * x[q]
+        pq = phi[q] * p[q] * phi[q] + qd[q]
+        x[q] = xq
+        p[q] = pq
+        dd[q, 0] = 0.0
+        zq = z[midx[q]]
+        if math.isfinite(zq):
+            d = zq - h[q] * xq
+            if wrap[q] and (d > math.pi or d <= -math.pi):
+                d = wrap_pi(d)
+            hp = h[q] * pq
+            inv = 1.0 / (hp * h[q] + r[q])
+            dn = d * inv
+            nis += d * dn
+            m += 1
+            dd[q, 0] = 1.0
+            dd[q, 1] = dn
+            dd[q, 2] = hp * inv
+    if m == 0:
+        return math.nan
+    if nis > gate_thr[m]:
+        for q in range(nb):
+            if dd[q, 0] != 0.0:
+                rej[midx[q]] = True
+        return nis
+    for q in range(nb):
+        if dd[q, 0] != 0.0:
+            pq = p[q]
+            kq = dd[q, 2]
+            x[q] += (h[q] * pq) * dd[q, 1]
+            a = 1.0 - kq * h[q]
+            p[q] = (a * pq) * a + kq * (r[q] * kq)
+    return nis
 
 
 @njit(cache=True)
@@ -447,9 +494,29 @@ def run_scalar(phi, qd, h, r, wrap, sidx, midx, x, p, Z, X_out, p_out, nis_out):
 
 
 @njit(cache=True)
+def run_scalar_gated(phi, qd, h, r, wrap, sidx, midx, gate_thr, x, p, Z, X_out, p_out,
+                     nis_out, rej_out, rej, dd):
+    """Gated batch of independent scalar filters; ``rej_out`` (N, k)."""
+    for t in range(Z.shape[0]):
+        nis_out[t] = _scalar_step_gated(phi, qd, h, r, wrap, midx, x, p, Z[t], gate_thr, rej, dd)
+        for q in range(x.shape[0]):
+            X_out[t, sidx[q]] = x[q]
+            p_out[t, q] = p[q]
+        for i in range(rej.shape[0]):
+            rej_out[t, i] = rej[i]
+    return 0, Z.shape[0]
+
+
+@njit(cache=True)
 def step_scalar(phi, qd, h, r, wrap, midx, x, p, z):
     """One step of the scalar filters in place; returns the NIS."""
     return _scalar_step(phi, qd, h, r, wrap, midx, x, p, z)
+
+
+@njit(cache=True)
+def step_scalar_gated(phi, qd, h, r, wrap, midx, gate_thr, x, p, z, rej, dd):
+    """One gated step of the scalar filters in place; returns the NIS."""
+    return _scalar_step_gated(phi, qd, h, r, wrap, midx, x, p, z, gate_thr, rej, dd)
 
 
 # --------------------------------------------------------------------------------------

@@ -409,7 +409,7 @@ class _Packed:
         self.identity = bool(np.array_equal(S.reshape(-1), np.arange(params.n)))
         self.c = M.shape[1]
         plain = params.gate is None and params.adapt is None and self.c == 1
-        self.scalar = plain and self.b == 1
+        self.scalar = params.adapt is None and self.c == 1 and self.b == 1
         #: kernel used by run/step: "scalar" (b = c = 1), "two" (b = 2, c = 1), "general"
         self.mode = "scalar" if self.scalar else ("two" if plain and self.b == 2 else "general")
         if self.scalar:
@@ -468,7 +468,13 @@ class KalmanResult:
         self._P = None
         self.rejected = rejected
         self.nis = nis
-        self.scale = scale
+        self._scale = scale  # None: no adaptation (all ones, built on access)
+
+    @property
+    def scale(self) -> np.ndarray:
+        if self._scale is None:
+            self._scale = np.ones(self.x.shape[0])
+        return self._scale
 
     @property
     def P(self) -> np.ndarray:
@@ -504,6 +510,10 @@ class KalmanFilter:
         The model.
     state : KalmanState
         Initial estimate x0 (n,) and covariance P0 (n, n); copied.
+    decompose : bool
+        Split the model into independent blocks when it is exactly separable
+        (default). False always runs the general kernel on the full matrices —
+        the same results to rounding, slower; for testing and diagnosis.
 
     Notes
     -----
@@ -511,12 +521,15 @@ class KalmanFilter:
     When Φ, ΓQΓᵀ, H, R and P0 split into identical-sized independent blocks
     (e.g. the paper's Φ = H = I, or per-axis constant-velocity models), the
     kernel runs the blocks separately — the same arithmetic, because every
-    skipped term is an exact zero. With b = c = 1 and no gating/adaptation a
-    dedicated scalar kernel is used. ``update`` and ``step`` write the state in
+    skipped term is an exact zero. Dedicated kernels handle one-state blocks
+    (the paper's preset, with or without a gate) and two-state blocks observed
+    by one component (the cv model, without gate); adaptation and everything
+    else run the general kernel. ``update`` and ``step`` write the state in
     place; no arrays are allocated in ``step`` beyond the returned copy.
     """
 
-    def __init__(self, params: KalmanParams, state: KalmanState):
+    def __init__(self, params: KalmanParams, state: KalmanState, *, decompose: bool = True):
+        self._decompose = bool(decompose)
         if not isinstance(params, KalmanParams):
             raise ValueError(f"params must be a KalmanParams; got {type(params).__name__}")
         self._params = params
@@ -555,7 +568,7 @@ class KalmanFilter:
             raise ValueError(f"state.x must have shape ({p.n},); got {state.x.shape}")
         if not (np.all(np.isfinite(state.x)) and np.all(np.isfinite(state.P))):
             raise ValueError("state must be finite (no NaN or inf in x or P)")
-        self._pk = _Packed(p, _components(p, state.P))
+        self._pk = _Packed(p, _components(p, state.P) if self._decompose else None)
         xb, Pb = self._pk.pack(state.x, state.P)
         if self._pk.scalar:
             self._xb = np.ascontiguousarray(xb[:, 0])
@@ -571,6 +584,7 @@ class KalmanFilter:
             self._window = np.array(state.window)
         nf, ni = kk.work_sizes(self._pk.nb, self._pk.b, self._pk.c)
         self._wf = np.zeros(nf)
+        self._dd = np.zeros((self._pk.nb, 3))
         self._wi = np.zeros(ni, dtype=np.int64)
 
     @property
@@ -636,8 +650,13 @@ class KalmanFilter:
         z = self._z(z)
         pk, p = self._pk, self._params
         if pk.scalar:
-            self.last_nis = kk.step_scalar(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1, pk.midx1,
-                                           self._xb, self._pb, z)
+            if p.gate is None:
+                self.last_nis = kk.step_scalar(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1,
+                                               pk.midx1, self._xb, self._pb, z)
+            else:
+                self.last_nis = kk.step_scalar_gated(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1,
+                                                     pk.midx1, p.gate_thresholds, self._xb,
+                                                     self._pb, z, self._rej, self._dd)
             if pk.identity:
                 return self._xb.copy()
             x = np.empty(p.n)
@@ -688,16 +707,21 @@ class KalmanFilter:
         nis = np.empty(N)
         if pk.scalar:
             Pb = np.empty((N, pk.nb))
-            kk.run_scalar(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1, pk.sidx1, pk.midx1,
-                          self._xb, self._pb, Z, X, Pb, nis)
             rej = np.zeros((N, p.k), dtype=bool)
-            scale = np.ones(N)
+            if p.gate is None:
+                kk.run_scalar(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1, pk.sidx1, pk.midx1,
+                              self._xb, self._pb, Z, X, Pb, nis)
+            else:
+                kk.run_scalar_gated(pk.phi1, pk.qd1, pk.h1, pk.r1, pk.wrap1, pk.sidx1, pk.midx1,
+                                    p.gate_thresholds, self._xb, self._pb, Z, X, Pb, nis, rej,
+                                    self._rej, self._dd)
+            scale = None
         elif pk.mode == "two":
             Pb = np.empty((N, pk.nb, 2, 2))
             kk.run_two(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.sidx, pk.midx,
                        self._xb, self._Pb, Z, X, Pb, nis)
             rej = np.zeros((N, p.k), dtype=bool)
-            scale = np.ones(N)
+            scale = None
         else:
             Pb = np.empty((N, pk.nb, pk.b, pk.b))
             rej = np.empty((N, p.k), dtype=bool)
@@ -709,7 +733,7 @@ class KalmanFilter:
             self._check(st, done)
         if N:
             self.last_nis = float(nis[-1])
-            self.last_scale = float(scale[-1])
+            self.last_scale = 1.0 if scale is None else float(scale[-1])
             self._rej[:] = rej[-1]
         return KalmanResult(X, Pb, pk, rej, nis, scale)
 

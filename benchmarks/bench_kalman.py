@@ -1,0 +1,142 @@
+"""Kalman filter (eqs. 24-30): steadyaim against FilterPy's predict()+update() loop.
+
+Same data, same model, same run: the paper preset (Table 1, 3 angle states,
+Φ = H = I) over 10^5 steps of 3-axis data, the per-axis constant-velocity model
+(6 states, 3 measurements), the NIS gate, the general kernel (the paper preset
+on its full 3x3 matrices, ``decompose=False``), one ``step()`` at a time, and the RTS
+smoother against FilterPy's ``rts_smoother``. FilterPy runs its plain loop
+without storing histories (its cheapest use), steadyaim's batch returns the full
+x and P histories. Results are checked to agree to 1e-12 before timing.
+
+Goals (issue 3): paper batch >= 500x FilterPy, single step() <= 5 µs, cv batch
+>= 100x FilterPy on the same cv model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from _timing import median_time, row
+from filterpy.kalman import KalmanFilter as FPKalmanFilter
+
+from steadyaim.kalman import (
+    KalmanFilter,
+    KalmanState,
+    cv_params,
+    paper_params,
+    paper_state,
+    rts_smooth,
+)
+
+DT = 0.01
+
+
+def _filterpy(params, state):
+    f = FPKalmanFilter(dim_x=params.n, dim_z=params.k)
+    f.x = state.x.copy().reshape(-1, 1)
+    f.P = state.P.copy()
+    f.F = params.Phi.copy()
+    f.Q = params.Qd.copy()
+    f.H = params.H.copy()
+    f.R = params.R.copy()
+    return f
+
+
+def _fp_loop(params, state, Z, store=False):
+    f = _filterpy(params, state)
+    xs = []
+    for z in Z:
+        f.predict()
+        f.update(z)
+        if store:
+            xs.append(f.x[:, 0].copy())
+    return np.array(xs) if store else None
+
+
+def _data(N, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * DT
+    truth = np.radians(np.array([120.0, 60.0, 80.0])) + 0.02 * np.sin(2 * np.pi * 0.2 * t)[:, None]
+    return truth + rng.normal(0, math.radians(0.3), (N, 3))
+
+
+def run(quick: bool) -> list[dict]:
+    rows: list[dict] = []
+    rep = 3 if quick else 11
+    rep_fp = 1 if quick else 3
+    N = 10**5
+    Z = _data(N)
+    paper = paper_params()
+    s_paper = paper_state([120.2, 60.1, 80.0], degrees=True)
+    cv = cv_params(DT, accel_psd=math.radians(1.0) ** 2 * 1e3, r=math.radians(0.3) ** 2)
+    s_cv = KalmanState(np.concatenate([[a, 0.0] for a in Z[0]]),
+                       np.diag([cv.R[0, 0], math.radians(30) ** 2] * 3))
+    gated = paper_params(gate=1e6)
+
+    # correctness first (1e-12), on the first 2000 rows
+    for params, state in ((paper, s_paper), (cv, s_cv), (gated, s_paper)):
+        a = KalmanFilter(params, state).run(Z[:2000]).x
+        b = _fp_loop(params, state, Z[:2000], store=True)
+        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max()), "disagrees with FilterPy"
+
+    def batch(params, state, Zs, decompose=True):
+        kf = KalmanFilter(params, state, decompose=decompose)
+        return lambda: kf.run(Zs)  # the state advances; the work per call is the same
+
+    # --- paper preset, 10^5 steps
+    t_fp = median_time(lambda: _fp_loop(paper, s_paper, Z), repeat=rep_fp, warmup=0)
+    t_sa = median_time(batch(paper, s_paper, Z), repeat=rep)
+    rows.append(row(f"FilterPy predict()+update() loop, paper preset, N={N}", t_fp, n=N))
+    rows.append(row(f"steadyaim KalmanFilter.run, paper preset, N={N}", t_sa, n=N,
+                    x_filterpy=t_fp / t_sa))
+    fp_step = t_fp / N
+    # other sizes (per-call overhead and throughput)
+    for n in (1000, 10**6):
+        Zn = Z[:n] if n <= N else _data(n, seed=1)
+        t = median_time(batch(paper, s_paper, Zn), repeat=rep, number=20 if n == 1000 else 1)
+        rows.append(row(f"steadyaim KalmanFilter.run, paper preset, N={n}", t, n=n,
+                        x_filterpy=fp_step * n / t))
+
+    # --- with an NIS gate (scalar kernel), and the general kernel on the full 3x3 matrices
+    t_g = median_time(batch(gated, s_paper, Z), repeat=rep)
+    rows.append(row(f"steadyaim KalmanFilter.run, paper preset + NIS gate, N={N}", t_g, n=N,
+                    x_filterpy=t_fp / t_g))
+    t_gen = median_time(batch(paper, s_paper, Z, decompose=False), repeat=rep)
+    rows.append(row(f"steadyaim run, paper preset, general 3x3 kernel, N={N}", t_gen, n=N,
+                    x_filterpy=t_fp / t_gen))
+
+    # --- constant-velocity model, 6 states, same data
+    t_fpcv = median_time(lambda: _fp_loop(cv, s_cv, Z), repeat=rep_fp, warmup=0)
+    t_cv = median_time(batch(cv, s_cv, Z), repeat=rep)
+    rows.append(row(f"FilterPy predict()+update() loop, cv model, N={N}", t_fpcv, n=N))
+    rows.append(row(f"steadyaim KalmanFilter.run, cv model, N={N}", t_cv, n=N,
+                    x_filterpy=t_fpcv / t_cv))
+
+    # --- one step at a time
+    z0 = Z[100].copy()
+    for name, params, state, fp_t, dec in (
+        ("paper preset", paper, s_paper, fp_step, True),
+        ("paper preset + NIS gate", gated, s_paper, fp_step, True),
+        ("cv model", cv, s_cv, t_fpcv / N, True),
+        ("paper preset, general 3x3 kernel", paper, s_paper, fp_step, False),
+    ):
+        kf = KalmanFilter(params, state, decompose=dec)
+        kf.step(z0)
+        t1 = median_time(lambda kf=kf: kf.step(z0), repeat=rep, number=20000)
+        rows.append(row(f"steadyaim KalmanFilter.step, {name}", t1, per="step",
+                        x_filterpy=fp_t / t1))
+
+    # --- RTS smoother, cv model, 10^4 steps
+    n_s = 10**4
+    res = KalmanFilter(cv, s_cv).run(Z[:n_s])
+    f = _filterpy(cv, s_cv)
+    Xs3, Ps = res.x[:, :, None].copy(), res.P.copy()
+    xr = f.rts_smoother(Xs3, Ps)[0][:, :, 0]
+    assert np.abs(rts_smooth(cv, res)[0] - xr).max() < 1e-12
+    t_fr = median_time(lambda: f.rts_smoother(Xs3, Ps), repeat=rep_fp)
+    t_sr = median_time(lambda: rts_smooth(cv, res), repeat=rep)
+    rows.append(row(f"FilterPy rts_smoother, cv model, N={n_s}", t_fr, n=n_s))
+    rows.append(row(f"steadyaim rts_smooth, cv model, N={n_s}", t_sr, n=n_s,
+                    x_filterpy=t_fr / t_sr))
+    return rows
