@@ -256,3 +256,30 @@ def test_position_servo_mode_returns_the_aim_solution():
     out = st.step(0.01, D(40.5), D(10), D(-5), target=(D(60), D(-20)))
     a = aim(D(40.5), D(10), D(-5), D(60), D(-20), mount=mount)
     assert out[0] == pytest.approx(a[0], abs=1e-12)
+
+
+def test_large_slew_is_rate_limited_without_windup_overshoot():
+    # 86° azimuth and 17° pitch step from rest: the rate command saturates for ~0.25 s;
+    # with conditional integration the angle integrator does not wind up (without it the
+    # accumulated ∫e ≈ 0.19 rad s would add tens of rad/s of rate command)
+    ctrl = ControllerParams()
+    st = StabilizationStepper(dt=1e-3, controller=ctrl)
+    pl = GimbalPlant(q0=(0.0, 0.0))
+    pl.set_base_rate([0.0, 0.0, 0.0])
+    q = np.empty((3000, 2))
+    rate_cmd = np.empty((3000, 2))
+    for k in range(3000):
+        if k % 10 == 0:
+            out = st.step(k * 1e-3, 0.0, 0.0, 0.0, gyro=(0, 0, 0), target=(1.5, 0.3),
+                          encoders=pl.encoders())
+        else:
+            out = st.step(k * 1e-3, gyro=(0, 0, 0), target=(1.5, 0.3), encoders=pl.encoders())
+        pl.advance(out[4:6], [0.0, 0.0, 0.0], 1e-3)
+        q[k] = pl.q
+        rate_cmd[k] = out[2:4]
+    assert np.all(np.abs(rate_cmd) <= ctrl.rate_limit + 1e-12)
+    assert np.mean(np.abs(rate_cmd[:, 0]) == ctrl.rate_limit) > 0.05  # it did saturate
+    assert q[:, 0].max() < 1.5 * 1.05  # overshoot below 5 % (measured 2.7 %)
+    settled = np.flatnonzero(np.abs(q[:, 0] - 1.5) > 1e-3)[-1] * 1e-3
+    assert settled < 0.8
+    assert np.allclose(q[-1], (1.5, 0.3), atol=1e-4)
