@@ -200,3 +200,23 @@ def test_boresight_matches_eq15():
     a = np.array([0.3, -2.0, 3.1])
     e = np.array([0.1, -1.2, 0.9])
     assert np.allclose(boresight_turntable(a, e), los_vector(a, e))
+
+
+@settings(derandomize=True, max_examples=30, deadline=None)
+@given(v0=st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0)),
+       c=st.floats(0.0, 0.1), F=st.floats(0.0, 0.2))
+def test_friction_only_dissipates(v0, c, F):
+    # base at rest, no torque: the kinetic energy of each stage never grows
+    j = dict(viscous=c, coulomb=F, torque_max=1.0, rate_max=10.0, encoder_bits=0)
+    g = GimbalParams(JointParams(inertia=0.02, **j), JointParams(inertia=0.01, **j))
+    pl = GimbalPlant(g)
+    pl.restore(PlantState(np.zeros(2), np.array(v0), np.array(v0), np.zeros(3)))
+    J = np.array([0.02, 0.01])
+    e_prev = 0.5 * J * np.array(v0) ** 2
+    for _ in range(200):
+        pl.advance((0.0, 0.0), [0.0, 0.0, 0.0], 5e-3)
+        e = 0.5 * J * pl.state.v**2
+        assert np.all(e <= e_prev + 1e-15)
+        e_prev = e
+    if F > 0.01:
+        assert np.all(pl.state.v == 0.0)  # Coulomb friction brings it to rest in finite time
