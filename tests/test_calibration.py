@@ -53,7 +53,9 @@ def make_paired(rng, n, mount, *, sigma_deg=(0.3, 0.05, 0.05), sequence="zxy"):
     return L1m, L2m
 
 
-def make_landmarks(rng, n, mount, *, sigma_deg=0.05, offset=0.0, n_marks=4, heading=None):
+def make_landmarks(
+    rng, n, mount, *, sigma_deg=0.05, offset=0.0, n_marks=4, heading=None, ins_deg=0.02
+):
     """Sightings of ``n_marks`` landmark directions; centring noise isotropic on the image."""
     L3 = mount_matrix(mount)
     yaw = rng.uniform(-np.pi, np.pi, n) if heading is None else np.full(n, heading)
@@ -68,7 +70,7 @@ def make_landmarks(rng, n, mount, *, sigma_deg=0.05, offset=0.0, n_marks=4, head
     s = D(sigma_deg)
     az = ta.azimuth + rng.normal(0, s, n) / np.cos(ta.pitch)
     el = ta.pitch + rng.normal(0, s, n) + offset
-    att = D(rng.normal(0, 0.02, (n, 3)))  # INS noise at the sightings
+    att = D(rng.normal(0, ins_deg, (n, 3)))  # INS noise at the sightings
     L1m = attitude_matrix(yaw + att[:, 0], pitch + att[:, 1], roll + att[:, 2])
     return L1m, I0, az, el
 
@@ -273,6 +275,10 @@ def test_paired_outliers_in_10_percent_of_rows_do_not_move_the_estimate(seed):
     assert set(bad) <= set(dirty.outlier_rows)
     moved = np.abs(np.array(dirty.mount) - np.array(clean.mount)) / np.array(clean.std)
     assert np.all(moved < 1), moved
+    # what is left of the move is the loss of 6 good rows, not the outliers' pull
+    keep = np.setdiff1d(np.arange(n), bad)
+    same = quiet(calibrate_paired, L1[keep], L2[keep])
+    assert np.all(np.abs(np.array(dirty.mount) - same.mount) < 0.05 * np.array(same.std))
     # and without rejection the same outliers do move it
     naive = quiet(calibrate_paired, L1, L2b, reject_outliers=False)
     assert np.max(np.abs(np.array(naive.mount) - np.array(clean.mount)) / clean.std) > 1
@@ -293,6 +299,9 @@ def test_landmark_outliers_in_10_percent_of_rows_do_not_move_the_estimate(seed):
     assert set(bad) <= set(dirty.outlier_rows)
     moved = np.abs(np.array(dirty.mount) - np.array(clean.mount)) / np.array(clean.std)
     assert np.all(moved < 1), moved
+    keep = np.setdiff1d(np.arange(n), dirty.outlier_rows)
+    same = quiet(calibrate_landmarks, L1[keep], I0[keep], az[keep], el[keep])
+    assert np.all(np.abs(np.array(dirty.mount) - same.mount) < 0.05 * np.array(same.std))
 
 
 # --------------------------------------------------------------------------- observability

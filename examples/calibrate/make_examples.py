@@ -13,6 +13,10 @@ writes, next to this script:
     30 sightings of three surveyed landmarks from a platform 60-120 m above
     them, same mount, a pitch-encoder zero offset of +0.3 deg, 0.05 deg centring
     noise, one wrong sighting (a mis-identified landmark).
+``landmarks_degenerate.csv``, ``landmarks_one_heading.csv``
+    Sightings whose geometry cannot observe an angle (one line of sight), or
+    cannot separate the pitch-encoder zero from the mount pitch (one heading,
+    every landmark straight ahead).
 ``dji_steady_level.csv``
     The real DJI Phantom 4 Pro flight (``tests/data/dji``): the rows where the
     gimbal held a level set-point (gimbal pitch 0) in a steady state, as a paired
@@ -139,6 +143,55 @@ def landmarks(rng: np.random.Generator) -> None:
     )
 
 
+def observability(rng: np.random.Generator) -> None:
+    """Two landmark files whose geometry cannot (or can hardly) observe an angle."""
+    L3 = mount_matrix(MOUNT_DEG, degrees=True)
+    header = [
+        "time",
+        "lat",
+        "lon",
+        "alt",
+        "body_yaw",
+        "body_pitch",
+        "body_roll",
+        "joint_azimuth",
+        "joint_pitch",
+        "landmark_lat",
+        "landmark_lon",
+        "landmark_alt",
+    ]
+    lat0, lon0, alt0 = 55.5072, 10.7171, 130.0
+
+    def rows_for(yaw, pitch, roll, marks, noise):
+        n = len(yaw)
+        td = target_direction_geodetic(
+            lat0, lon0, alt0, marks[:, 0], marks[:, 1], marks[:, 2], degrees=True
+        )
+        L1 = attitude_matrix(yaw, pitch, roll, degrees=True)
+        I0 = td.los_enu / td.range[:, None]
+        ta = turntable_angles(np.einsum("ij,njk,nk->ni", L3, L1, I0), degrees=True)
+        jaz = ta.azimuth + rng.normal(0, noise, n)
+        jel = ta.pitch + rng.normal(0, noise, n) + JOINT_PITCH_OFFSET_DEG
+        pos = np.tile([lat0, lon0, alt0], (n, 1))
+        return np.column_stack([np.arange(n) * 5.0, pos, yaw, pitch, roll, jaz, jel, marks])
+
+    # hovering at one heading, level, always the same landmark: one line of sight
+    n = 8
+    mark = np.tile([55.5080, 10.7171, 30.0], (n, 1))
+    z = np.zeros(n)
+    _write(HERE / "landmarks_degenerate.csv", header, rows_for(np.full(n, 0.0), z, z, mark, 0.0))
+    # one heading, landmarks all straight ahead at different distances (one azimuth)
+    n = 12
+    north = np.column_stack(
+        [55.5072 + np.linspace(0.0004, 0.004, n), np.full(n, 10.7171), np.full(n, 30.0)]
+    )
+    _write(
+        HERE / "landmarks_one_heading.csv",
+        header,
+        rows_for(np.full(n, 0.0), rng.normal(0, 1, n), rng.normal(0, 1, n), north, 0.05),
+    )
+
+
 def dji_columns(path: Path = DJI) -> dict[str, np.ndarray]:
     """The DJI log columns the calibration needs (degrees; 10 Hz rows)."""
     with path.open(newline="") as fh:
@@ -194,6 +247,7 @@ def main() -> None:
     rng = np.random.default_rng(20260512)
     paired(rng)
     landmarks(rng)
+    observability(rng)
     dji()
     for p in sorted(HERE.glob("*.csv")):
         print(f"wrote {p.relative_to(ROOT)} ({sum(1 for _ in p.open()) - 1} rows)")

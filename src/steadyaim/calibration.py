@@ -15,12 +15,18 @@ Two estimators, both returning a :class:`MountCalibration`:
     2. a robust refinement ``L3 = L3_0 Exp(δ)`` with
        :func:`scipy.optimize.least_squares` and a ``soft_l1`` loss on the body-frame
        rotation-vector residuals :math:`r_i = \mathrm{Log}(L_3^T A_i)`;
-    3. outlier rejection by the Mahalanobis distance of :math:`r_i` under a
-       robustly estimated 3x3 residual covariance :math:`\hat\Sigma` (χ²₃, 99.9 %);
-    4. a final whitened least-squares fit on the inliers. The covariance is
+    3. outlier rejection by the Mahalanobis distance of :math:`L_{1,i}^T r_i` (the
+       errors in geo axes, where heading and tilt noise keep the same covariance
+       whatever the attitude) under a robustly estimated 3x3 covariance, gated at
+       the 99.9 % quantile of its finite-sample (Hotelling) distribution;
+    4. a final least-squares fit on the inliers, whitened by the 3x3 covariance
+       :math:`\hat\Sigma` of the body-frame residuals. The covariance is
        :math:`s^2 (J_w^T J_w)^{-1}` with the Jacobian ``J_w`` of the whitened
        residuals and the residual variance
-       :math:`s^2 = \sum |w_i|^2 / (3 n - 3)`.
+       :math:`s^2 = \sum |w_i|^2 / (3 n - 3)`. (With every row's Jacobian equal to
+       ``-I`` this is the mean residual and :math:`\hat\Sigma/(n-1)`: right even
+       when the noise differs between rows, e.g. heading noise leaking into the
+       body x-y axes of a tilted platform.)
 
 **Landmark sightings** (:func:`calibrate_landmarks`)
     Each row holds the platform attitude ``L1_i``, the ENU line of sight ``I0_i``
@@ -55,11 +61,12 @@ Covariance, honestly
 
 Observability
 -------------
-For the landmark estimator the Jacobian with respect to the reported angles is
-analysed (all parameters are angles in radians, so the singular values
-compare directly): the condition number and the correlation matrix of the
-parameters. A numerically singular Jacobian raises a
-``ValueError`` naming the unobservable angle; a weakly observable one
+For the landmark estimator the Jacobian with respect to a small rotation of the
+mount about the body x, y, z axes (for a small mount: mount pitch, roll and yaw)
+and the encoder zero is analysed (all radians, so the singular values compare
+directly): the condition number and the correlation matrix of the parameters.
+A numerically singular Jacobian raises a ``ValueError`` naming the unobservable
+angle and the rotation axis; a weakly observable one
 (condition number > 30 or |correlation| > 0.95) adds a
 :class:`CalibrationWarning` naming it.
 """
@@ -76,6 +83,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
+from scipy.stats import f as f_dist
 
 from ._validate import as_float_array, as_vectors, check_rotation_matrix, project_to_rotation
 from .conventions import sequence_code
@@ -126,7 +134,6 @@ _COLUMNS = {"paired": PAIRED_COLUMNS, "landmarks": LANDMARK_COLUMNS}
 #: Outlier gate: probability that an inlier row is rejected.
 OUTLIER_ALPHA = 1e-3
 _MEDIAN_CHI2 = {2: chi2.median(2), 3: chi2.median(3)}
-_ANGLE_NAMES = ("mount yaw", "mount pitch", "mount roll")
 _OFFSET_NAME = "joint pitch offset"
 #: Warning thresholds of the observability analysis (landmark Jacobian).
 WEAK_CONDITION = 30.0
@@ -173,8 +180,9 @@ class MountCalibration:
     autocorrelation : float
         Lag-1 autocorrelation of the whitened residuals (largest component).
     condition_number : float
-        Condition number of the Jacobian of the residuals with respect to the
-        reported angles (landmarks), or of the Euler-angle map (paired).
+        Condition number of the Jacobian of the residuals with respect to a small
+        mount rotation [and the encoder zero] (landmarks), or of the Euler-angle
+        map (paired; large near the gimbal lock of the sequence).
     warnings : tuple of str
     """
 
@@ -370,7 +378,7 @@ def calibrate_paired(
         Row times (any unit), used only to order the rows for the
         autocorrelation correction (row order otherwise).
     reject_outliers : bool
-        Reject rows whose Mahalanobis distance exceeds the χ²₃ 99.9 % gate.
+        Reject rows beyond the 99.9 % gate of their Mahalanobis distance (geo axes).
     time_correlation : bool
         Inflate the covariance for significant lag-1 autocorrelation.
     orthonormalize : bool
@@ -408,8 +416,15 @@ def calibrate_paired(
     L3_0 = project_to_rotation(A.sum(axis=0))
     B = np.swapaxes(L3_0, -1, -2)[None] @ A  # L3_0^T A_i
 
-    def resid(delta):
-        return _log(_exp(-delta)[None] @ B)  # Log(Exp(δ)^T L3_0^T A_i), (n, 3)
+    def resid(delta, idx=slice(None)):
+        """Body-frame error Log(Exp(δ)^T L3_0^T A_i), (n, 3)."""
+        return _log(_exp(-delta)[None] @ B[idx])
+
+    def geo(r):
+        """The same errors in geo axes (L1^T r): heading noise always lies along geo z and
+        tilt noise in the x-y plane, so one 3x3 covariance fits every row whatever the
+        attitude; the outlier gate uses these."""
+        return np.einsum("nji,nj->ni", L1, r)
 
     r0 = resid(np.zeros(3))
     scale0 = math.sqrt(max(np.median(np.sum(r0 * r0, axis=1)) / _MEDIAN_CHI2[3], 1e-30))
@@ -424,12 +439,11 @@ def calibrate_paired(
 
     # 3./4. gate, whitened final fit, repeat until the inlier set is stable
     inl = np.ones(n, bool)
-    gate = chi2.ppf(1 - OUTLIER_ALPHA, 3)
     W = np.eye(3) / scale0
     for _ in range(6):
         r = resid(delta)
         if reject_outliers:
-            new = _gate_mahalanobis(r, gate, inl)
+            new = _gate_mahalanobis(geo(r), OUTLIER_ALPHA)
             if new.sum() < 2:
                 raise ValueError(
                     "paired calibration: fewer than 2 rows agree with each other; the data "
@@ -439,12 +453,12 @@ def calibrate_paired(
             new = inl
         Sigma = _floor_cov(r[new].T @ r[new] / new.sum())
         W = np.linalg.inv(np.linalg.cholesky(Sigma))  # w = W r
-        Bi = B[new]
+        idx = np.flatnonzero(new)
 
-        def wres(d, Bi=Bi, W=W):
-            return (_log(_exp(-d)[None] @ Bi) @ W.T).ravel()
+        def wres(d, idx=idx, W=W):
+            return (resid(d, idx) @ W.T).ravel()
 
-        sol = least_squares(wres, delta, method="lm" if Bi.shape[0] * 3 > 3 else "trf")
+        sol = least_squares(wres, delta, method="lm" if idx.size * 3 > 3 else "trf")
         changed = not np.array_equal(new, inl) or not np.allclose(sol.x, delta, atol=1e-12)
         inl, delta = new, sol.x
         if not changed:
@@ -464,7 +478,7 @@ def calibrate_paired(
     warn: list[str] = []
     ang, G, cov = _finish_angles(L3_0, delta, cov_delta, sequence, warn)
     r_all = resid(delta)
-    res_angle = np.linalg.norm(r_all, axis=1)
+    res_angle = np.linalg.norm(r_all, axis=1)  # rotation angle: the same in any frame
     rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     if n_in < 6:
         warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
@@ -494,18 +508,25 @@ def _floor_cov(S: np.ndarray) -> np.ndarray:
     return (V * np.maximum(ev, floor)) @ V.T
 
 
-def _gate_mahalanobis(r: np.ndarray, gate: float, prev: np.ndarray) -> np.ndarray:
-    """Inliers of (n, k) residuals: robust start, then iterated Mahalanobis gate."""
+def _gate_mahalanobis(r: np.ndarray, alpha: float) -> np.ndarray:
+    """Inliers of (n, k) residuals: robust start, then an iterated Mahalanobis gate.
+
+    The covariance is estimated from the current ``m`` inliers, so the gate is the
+    predictive (Hotelling) quantile ``k (m-1)(m+1) / (m (m-k)) F(k, m-k)`` at ``1 - alpha``
+    rather than χ²ₖ, which would reject good rows too often when ``m`` is small.
+    """
     k = r.shape[1]
     d2 = np.sum(r * r, axis=1)
     s2 = max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
-    inl = d2 / s2 <= gate
-    for _ in range(10):
-        if inl.sum() < k + 1:
+    inl = d2 / s2 <= chi2.ppf(1 - alpha, k)
+    for _ in range(20):
+        m = int(inl.sum())
+        if m < k + 2:
             return inl
-        S = _floor_cov(r[inl].T @ r[inl] / inl.sum())
-        m = np.einsum("ni,ij,nj->n", r, np.linalg.inv(S), r)
-        new = m <= gate
+        S = _floor_cov(r[inl].T @ r[inl] / m)
+        md = np.einsum("ni,ij,nj->n", r, np.linalg.inv(S), r)
+        gate = k * (m - 1) * (m + 1) / (m * (m - k)) * f_dist.ppf(1 - alpha, k, m - k)
+        new = md <= gate
         if np.array_equal(new, inl):
             break
         inl = new
@@ -608,7 +629,7 @@ def calibrate_landmarks(
         (``joint_pitch = true pitch + b``). The azimuth encoder zero is part of
         the mount (a rotation about the turntable z axis) and is absorbed by it.
     time, reject_outliers, time_correlation, orthonormalize
-        As in :func:`calibrate_paired` (χ²₂ gate for the outliers).
+        As in :func:`calibrate_paired` (the gate is on the angular residual, 99.9 %).
 
     Returns
     -------
@@ -667,18 +688,19 @@ def calibrate_landmarks(
         x = least_squares(lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0).x
 
     inl = np.ones(n, bool)
-    gate = chi2.ppf(1 - OUTLIER_ALPHA, 2)
     for _ in range(6):
         r = resid(x)
         if reject_outliers:
             d2 = np.sum(r * r, 1)
             s2 = max(np.median(d2) / _MEDIAN_CHI2[2], 1e-30)
-            new = d2 / s2 <= gate
-            for _ in range(10):
-                if 2 * new.sum() <= p:
+            new = d2 / s2 <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
+            for _ in range(20):
+                dof = 2 * int(new.sum()) - p
+                if dof <= 0:
                     break
-                s2 = max(np.sum(d2[new]) / (2 * new.sum() - p), 1e-30)
-                nxt = d2 / s2 <= gate
+                s2 = max(np.sum(d2[new]) / dof, 1e-30)
+                # |r|²/s² of a row is 2 F(2, dof) when s² comes from the other rows
+                nxt = d2 / s2 <= 2 * f_dist.ppf(1 - OUTLIER_ALPHA, 2, dof)
                 if np.array_equal(nxt, new):
                     break
                 new = nxt
@@ -702,15 +724,9 @@ def calibrate_landmarks(
     s2 = float(np.sum(w * w) / dof)
     warn: list[str] = []
     ang, G = _euler_jacobian(L3_0, x[:3], sequence)
-    # Jacobian with respect to the reported parameters (angles [, offset])
-    T = np.eye(p)
+    T = np.eye(p)  # d(reported parameters)/d(δ, b)
     T[:3, :3] = G
-    try:
-        J_phi = J @ np.linalg.inv(T)
-    except np.linalg.LinAlgError:
-        J_phi = J
-    names = list(_ANGLE_NAMES) + ([_OFFSET_NAME] if p == 4 else [])
-    cn = _observability(J_phi, names, v[inl], warn)
+    cn = _observability(J, p, warn)
     cov_x = s2 * np.linalg.inv(J.T @ J)
     factor, rho = (1.0, 0.0)
     if time_correlation:
@@ -745,34 +761,39 @@ def calibrate_landmarks(
     )
 
 
-def _observability(J_phi: np.ndarray, names: list[str], v: np.ndarray, warn: list[str]) -> float:
-    """Condition number of the Jacobian (rad/rad); raise or warn on poor observability."""
-    cn_ = np.linalg.norm(J_phi, axis=0)
-    if np.any(cn_ == 0):
-        k = int(np.argmin(cn_))
-        raise ValueError(f"degenerate geometry: the sightings do not depend on {names[k]}")
-    # every parameter is an angle in radians: the singular vectors are comparable as they are
-    Jn = J_phi
-    _, s, Vt = np.linalg.svd(Jn, full_matrices=False)
-    ratio = s[-1] / s[0]
+def _observability(J: np.ndarray, p: int, warn: list[str]) -> float:
+    """Condition number of the Jacobian; raise or warn on poor observability.
+
+    ``J`` is the Jacobian with respect to ``(δx, δy, δz[, b])``: a small rotation of
+    the mount about the body x, y, z axes (for a small mount these are the mount
+    pitch, roll and yaw of every sequence) and the pitch-encoder zero, all radians,
+    so the singular values compare directly.
+    """
+    names = ["mount pitch", "mount roll", "mount yaw"] + ([_OFFSET_NAME] if p == 4 else [])
+    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    ratio = s[-1] / s[0] if s[0] > 0 else 0.0
     null = Vt[-1]
     order = np.argsort(-np.abs(null))
     involved = [names[k] for k in order if abs(null[k]) >= 0.5 * np.max(np.abs(null))]
+    ax = null[:3] / max(np.linalg.norm(null[:3]), 1e-300)
+    axis = f"rotation about body axis ({ax[0]:+.2f}, {ax[1]:+.2f}, {ax[2]:+.2f})"
+    if p == 4 and abs(null[3]) > 0.9:
+        axis = "the pitch-encoder zero"
     if ratio < _SINGULAR_RATIO:
         raise ValueError(
             f"degenerate geometry: the sightings cannot observe {_join(involved)} "
-            f"(Jacobian singular, condition {1 / max(ratio, 1e-300):.1e}); add "
+            f"({axis}; Jacobian singular, condition {1 / max(ratio, 1e-300):.1e}); add "
             "sightings at other headings or attitudes, or of landmarks in other directions"
         )
     cond = 1.0 / ratio
-    C = np.linalg.inv(Jn.T @ Jn)
+    C = np.linalg.inv(J.T @ J)
     d = np.sqrt(np.diag(C))
     R = C / np.outer(d, d)
     np.fill_diagonal(R, 0.0)
     i, j = np.unravel_index(np.argmax(np.abs(R)), R.shape)
     if cond > WEAK_CONDITION or abs(R[i, j]) > WEAK_CORRELATION:
         warn.append(
-            f"weakly observable: {_join(involved)} (condition number {cond:.0f}; "
+            f"weakly observable: {_join(involved)} ({axis}; condition number {cond:.0f}; "
             f"correlation of {names[i]} and {names[j]} {R[i, j]:+.3f}); vary the heading, "
             "attitude or landmark direction between sightings"
         )
