@@ -213,10 +213,13 @@ def test_friction_only_dissipates(v0, c, F):
     pl.restore(PlantState(np.zeros(2), np.array(v0), np.array(v0), np.zeros(3)))
     J = np.array([0.02, 0.01])
     e_prev = 0.5 * J * np.array(v0) ** 2
-    for _ in range(200):
+    # Coulomb friction alone stops a stage within |v0| J / F
+    t_stop = np.max(np.abs(v0) * J) / F if F > 0 else 1.0
+    n = int(min(t_stop, 1.0) / 5e-3) + 2
+    for _ in range(n):
         pl.advance((0.0, 0.0), [0.0, 0.0, 0.0], 5e-3)
         e = 0.5 * J * pl.state.v**2
         assert np.all(e <= e_prev + 1e-15)
         e_prev = e
-    if F > 0.01:
-        assert np.all(pl.state.v == 0.0)  # Coulomb friction brings it to rest in finite time
+    if F > 0 and t_stop <= 1.0:
+        assert np.all(pl.state.v == 0.0)  # at rest in finite time, and stuck there
