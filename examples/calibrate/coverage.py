@@ -41,11 +41,42 @@ def report(name: str, z: np.ndarray, dof: int, seconds: float) -> None:
         )
 
 
+def sensitivity() -> None:
+    """Would the tests' coverage check notice a wrong σ? Rescale it on the tests' seeds."""
+    zp, zl = [], []
+    for seed in range(200):  # the seeds of test_paired_coverage_200_seeds
+        rng = np.random.default_rng(seed)
+        mount = tc.random_mount(rng)
+        res = calibrate_paired(*tc.make_paired(rng, 40, mount))
+        zp.append((np.array(res.mount) - mount) / np.array(res.std))
+    for seed in range(200):  # the seeds of test_landmark_coverage_200_seeds
+        rng = np.random.default_rng(10_000 + seed)
+        mount = tc.random_mount(rng)
+        res = calibrate_landmarks(*tc.make_landmarks(rng, 20, mount))
+        zl.append((np.array(res.mount) - mount) / np.array(res.std))
+    for name, z, dof in (("paired", np.array(zp), 39), ("landmarks", np.array(zl), 37)):
+        out = []
+        for scale in (0.8, 0.9, 1.0, 1.1, 1.2):
+            try:
+                tc._coverage_check(z / scale, dof)
+                out.append(f"σ x{scale}: pass")
+            except AssertionError:
+                out.append(f"σ x{scale}: FAIL")
+        print(f"{name} (pooled 1σ {np.mean(np.abs(z) < 1):.3f}): " + ", ".join(out))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=1000)
-    n = ap.parse_args().seeds
+    ap.add_argument(
+        "--sensitivity", action="store_true", help="only: does the test catch a rescaled σ?"
+    )
+    args = ap.parse_args()
+    n = args.seeds
     warnings.simplefilter("ignore", CalibrationWarning)
+    if args.sensitivity:
+        sensitivity()
+        return
 
     z, moved, moved_same = [], [], []
     rejected = 0
