@@ -55,6 +55,32 @@ def scipy_aim(yaw, pitch, roll, az0, el0, mount_rot):
     return np.arctan2(v[..., 0], v[..., 1]), np.arcsin(np.clip(v[..., 2], -1, 1))
 
 
+def _sizes(n: int, sub: list, L3: np.ndarray, mount_rot: Rotation, repeat: int) -> list[dict]:
+    """scipy, the fused loop and steadyaim (1 thread and all cores) on ``n`` samples."""
+    number = 50 if n <= 1000 else 1
+    t_sa = median_time(lambda: sa.aim(*sub, mount=MOUNT), repeat=repeat, number=number)
+    numba.set_num_threads(1)
+    t_sa1 = median_time(lambda: sa.aim(*sub, mount=MOUNT), repeat=repeat, number=number)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    t_sp = median_time(lambda: scipy_aim(*sub, mount_rot), repeat=repeat, number=number)
+    oaz, oel = np.empty(n), np.empty(n)
+    t_fu = median_time(lambda: fused_reference(*sub, L3, oaz, oel), repeat=repeat, number=number)
+    return [
+        row(f"scipy Rotation chain, N={n}", t_sp, n=n),
+        row(f"fused numba loop (hand-written), N={n}", t_fu, n=n),
+        row(
+            f"steadyaim.aim 1 thread, N={n}",
+            t_sa1,
+            n=n,
+            x_scipy=t_sp / t_sa1,
+            vs_fused=t_sa1 / t_fu,
+        ),
+        row(
+            f"steadyaim.aim all cores, N={n}", t_sa, n=n, x_scipy=t_sp / t_sa, vs_fused=t_sa / t_fu
+        ),
+    ]
+
+
 def run(quick: bool) -> list[dict]:
     rng = np.random.default_rng(0)
     rows = []
@@ -73,21 +99,7 @@ def run(quick: bool) -> list[dict]:
     assert np.allclose(a_az, s_az, atol=1e-9) and np.allclose(a_el, s_el, atol=1e-9)
 
     for n in (1000, n_big):
-        sub = [a[:n] for a in args]
-        number = 50 if n == 1000 else 1
-        t_sa = median_time(lambda: sa.aim(*sub, mount=MOUNT), repeat=repeat, number=number)
-        numba.set_num_threads(1)
-        t_sa1 = median_time(lambda: sa.aim(*sub, mount=MOUNT), repeat=repeat, number=number)
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-        t_sp = median_time(lambda: scipy_aim(*sub, mount_rot), repeat=repeat, number=number)
-        oaz, oel = np.empty(n), np.empty(n)
-        t_fu = median_time(lambda: fused_reference(*sub, L3, oaz, oel), repeat=repeat, number=number)
-        rows.append(row(f"scipy Rotation chain, N={n}", t_sp, n=n))
-        rows.append(row(f"fused numba loop (hand-written), N={n}", t_fu, n=n))
-        rows.append(row(f"steadyaim.aim 1 thread, N={n}", t_sa1, n=n,
-                        x_scipy=t_sp / t_sa1, vs_fused=t_sa1 / t_fu))
-        rows.append(row(f"steadyaim.aim all cores, N={n}", t_sa, n=n,
-                        x_scipy=t_sp / t_sa, vs_fused=t_sa / t_fu))
+        rows += _sizes(n, [a[:n] for a in args], L3, mount_rot, repeat)
 
     # single sample
     vals = [float(a[0]) for a in args]
