@@ -12,8 +12,19 @@ from __future__ import annotations
 
 import importlib
 
-from .aiming import Aimer, AimResult, aim, los_vector, target_direction_geodetic, turntable_angles
-from .rotations import (
+from ._jitcache import purge_stale_cache
+
+purge_stale_cache()  # before any kernel module is imported
+
+from .aiming import (  # noqa: E402
+    Aimer,
+    AimResult,
+    aim,
+    los_vector,
+    target_direction_geodetic,
+    turntable_angles,
+)
+from .rotations import (  # noqa: E402
     Lx,
     Ly,
     Lz,
