@@ -290,11 +290,12 @@ def test_split_batch_with_restored_state_equals_one_batch(name):
         assert full.scale[137:].max() > 1.0  # the restored window matters here
 
 
-@pytest.mark.parametrize("name", ["paper", "paper-gate", "cv"])
+@pytest.mark.parametrize("name", ["paper", "paper-gate", "cv", "adaptive", "adaptive-R"])
 def test_block_kernels_equal_general_kernel(name):
+    """Exploiting the block structure changes nothing but rounding (adaptation included)."""
     params, state, Z = _models()[name]
     fast = KalmanFilter(params, state)
-    assert fast._pk.mode in ("scalar", "two")
+    assert fast._pk.nb == 3
     slow = KalmanFilter(params, state, decompose=False)
     assert slow._pk.mode == "general" and slow._pk.nb == 1
     a, b = fast.run(Z), slow.run(Z)
@@ -303,6 +304,9 @@ def test_block_kernels_equal_general_kernel(name):
     if params.gate is not None:
         np.testing.assert_array_equal(a.rejected, b.rejected)
         assert a.rejected.any()
+    if params.adapt is not None:
+        assert_close(a.scale, b.scale, 1e-12)
+        assert a.scale.max() > 1.0
 
 
 @settings(derandomize=True, max_examples=25, deadline=None)

@@ -141,6 +141,8 @@ def test_paper_lags_real_yaw_manoeuvres_more_than_cv(tmp_path, capsys):
         (["time", "a"], [[0, float("nan")], [1, float("nan")]], [], "column 'a' has no value"),
         (["time", "a"], [[0, 1.0], [1, 2.0]], ["--model", "cv", "--q", "1"], "--q"),
         (["time", "a"], [[0, 1.0]], ["--model", "cv"], "two samples"),
+        (["time", "a"], [[0, 1.0], [1, 2.0]], ["--model", "cv", "--window", "5"], "--window"),
+        (["time", "a"], [[0, 1.0], [1, 2.0]], ["--accel-psd", "5"], "--accel-psd"),
         (["time", "a"], [[0, 1.0], [1, 2.0]], ["--r", "-1"], "r must be"),
     ],
 )

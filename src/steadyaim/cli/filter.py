@@ -130,11 +130,15 @@ def run(args) -> int:
         v = getattr(args, key)
         if v is not None:
             params[key] = v
-    if args.model == "paper" and (args.accel_psd is not None or args.window is not None):
-        raise CLIError("--accel-psd / --window do not apply to the paper model")
+    if args.model != "cv" and args.accel_psd is not None:
+        raise CLIError(f"--accel-psd applies to the cv model only (not {args.model})")
+    if args.model == "paper" and args.window is not None:
+        raise CLIError("--window applies to the adaptive model only")
     if args.model == "cv":
         if args.q is not None:
             raise CLIError("--q does not apply to the cv model (use --accel-psd)")
+        if args.window is not None:
+            raise CLIError("--window applies to the adaptive model only")
         if args.accel_psd is not None:
             params["accel_psd"] = args.accel_psd
     if args.model == "adaptive":
