@@ -133,7 +133,7 @@ def test_agrees_with_filterpy(case):
         Z = rng.normal(size=(400, params.k))
     kf = KalmanFilter(params, state, decompose=case != "paper-full")
     expected_mode = {"paper": "scalar", "paper-gated": "scalar", "paper-full": "general",
-                     "cv": "two", "cv-gyro": "general", "general": "general"}[case]
+                     "cv": "two", "cv-gyro": "two2", "general": "general"}[case]
     assert kf._pk.mode == expected_mode
     res = kf.run(Z)
     xs, Ps = filterpy_run(params, state, Z)
@@ -141,10 +141,15 @@ def test_agrees_with_filterpy(case):
     assert_close(res.P, Ps)
 
 
-def test_nan_components_match_filterpy_partial_update():
+@pytest.mark.parametrize("model", ["general", "cv-gyro"])
+def test_nan_components_match_filterpy_partial_update(model):
     rng = np.random.default_rng(5)
-    params, state = random_model(rng, n=4, k=3)
-    Z = rng.normal(size=(300, 3))
+    if model == "general":
+        params, state = random_model(rng, n=4, k=3)
+    else:
+        params = cv_params(0.01, accel_psd=0.5, r=2e-5, gyro_r=1e-4)
+        state = KalmanState(np.zeros(6), np.eye(6) * 1e-2)
+    Z = rng.normal(size=(300, params.k)) * 0.05
     Z[rng.random(Z.shape) < 0.2] = np.nan
     Z[10] = np.nan  # a full dropout
     res = KalmanFilter(params, state).run(Z)
@@ -225,6 +230,10 @@ def _models():
         "paper": (paper_params(), paper_state([120.2, 60.1, 80.0], degrees=True), paper_data(300)),
         "paper-gate": (paper_params(gate=9.0), paper_state([120.2, 60.1, 80.0], degrees=True),
                        paper_data(300)),
+        "cv-gyro": (cv_params(0.01, accel_psd=0.5, r=2e-5, gyro_r=1e-4),
+                    KalmanState(np.zeros(6), np.eye(6)),
+                    np.concatenate([cv_data(300)[0],
+                                    np.random.default_rng(2).normal(0, 0.01, (300, 3))], axis=1)),
         "cv": (cv_params(0.01, accel_psd=0.5, r=2e-5), KalmanState(np.zeros(6), np.eye(6)),
                cv_data(300)[0]),
         # a window around the 4°/6° step, so that the adaptation really acts
@@ -237,7 +246,7 @@ def _models():
     }
 
 
-MODEL_NAMES = ["paper", "paper-gate", "cv", "adaptive", "adaptive-R", "general"]
+MODEL_NAMES = ["paper", "paper-gate", "cv", "cv-gyro", "adaptive", "adaptive-R", "general"]
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
@@ -290,7 +299,8 @@ def test_split_batch_with_restored_state_equals_one_batch(name):
         assert full.scale[137:].max() > 1.0  # the restored window matters here
 
 
-@pytest.mark.parametrize("name", ["paper", "paper-gate", "cv", "adaptive", "adaptive-R"])
+@pytest.mark.parametrize("name", ["paper", "paper-gate", "cv", "cv-gyro", "adaptive",
+                                  "adaptive-R"])
 def test_block_kernels_equal_general_kernel(name):
     """Exploiting the block structure changes nothing but rounding (adaptation included)."""
     params, state, Z = _models()[name]

@@ -608,6 +608,166 @@ def step_two(Phi, Qd, H, R, wrap, midx, x, P, z):
 
 
 # --------------------------------------------------------------------------------------
+# b = 2, c = 2 without gating or adaptation (angle + rate observed by angle and gyro);
+# one present component falls back to the scalar update of _two_step
+
+
+@njit(cache=True, inline="always")
+def _two2_step(Phi, Qd, H, R, wrap, midx, x, P, z):
+    nis = 0.0
+    m = 0
+    for q in range(x.shape[0]):
+        f00 = Phi[q, 0, 0]
+        f01 = Phi[q, 0, 1]
+        f10 = Phi[q, 1, 0]
+        f11 = Phi[q, 1, 1]
+        x0 = x[q, 0]
+        x1 = x[q, 1]
+        p00 = P[q, 0, 0]
+        p01 = P[q, 0, 1]
+        p11 = P[q, 1, 1]
+        x0, x1 = f00 * x0 + f01 * x1, f10 * x0 + f11 * x1
+        t00 = f00 * p00 + f01 * p01
+        t01 = f00 * p01 + f01 * p11
+        t10 = f10 * p00 + f11 * p01
+        t11 = f10 * p01 + f11 * p11
+        p00 = (t00 * f00 + t01 * f01) + Qd[q, 0, 0]
+        p01 = (t00 * f10 + t01 * f11) + Qd[q, 0, 1]
+        p11 = (t10 * f10 + t11 * f11) + Qd[q, 1, 1]
+        za = z[midx[q, 0]]
+        zb = z[midx[q, 1]]
+        oka = math.isfinite(za)
+        okb = math.isfinite(zb)
+        if oka and okb:
+            ha0 = H[q, 0, 0]
+            ha1 = H[q, 0, 1]
+            hb0 = H[q, 1, 0]
+            hb1 = H[q, 1, 1]
+            da = za - (ha0 * x0 + ha1 * x1)
+            if wrap[q, 0] and (da > math.pi or da <= -math.pi):
+                da = wrap_pi(da)
+            db = zb - (hb0 * x0 + hb1 * x1)
+            if wrap[q, 1] and (db > math.pi or db <= -math.pi):
+                db = wrap_pi(db)
+            # HP (2×2) and S = HP Hᵀ + R (eq. 28)
+            ga0 = ha0 * p00 + ha1 * p01
+            ga1 = ha0 * p01 + ha1 * p11
+            gb0 = hb0 * p00 + hb1 * p01
+            gb1 = hb0 * p01 + hb1 * p11
+            saa = (ga0 * ha0 + ga1 * ha1) + R[q, 0, 0]
+            sba = (gb0 * ha0 + gb1 * ha1) + R[q, 1, 0]
+            sbb = (gb0 * hb0 + gb1 * hb1) + R[q, 1, 1]
+            # Cholesky S = L Lᵀ
+            if not (saa > 0.0):
+                return -1.0e300
+            l00 = math.sqrt(saa)
+            l10 = sba / l00
+            e = sbb - l10 * l10
+            if not (e > 0.0):
+                return -1.0e300
+            l11 = math.sqrt(e)
+            # w = S⁻¹ y
+            u0 = da / l00
+            u1 = (db - l10 * u0) / l11
+            w1 = u1 / l11
+            w0 = (u0 - l10 * w1) / l00
+            nis += da * w0 + db * w1
+            m += 2
+            # x ← x + (HP)ᵀ w  (eq. 29)
+            x0 += ga0 * w0 + gb0 * w1
+            x1 += ga1 * w0 + gb1 * w1
+            # Kᵀ = S⁻¹ HP, column j = (ga_j, gb_j)
+            v0 = ga0 / l00
+            v1 = (gb0 - l10 * v0) / l11
+            kb0 = v1 / l11
+            ka0 = (v0 - l10 * kb0) / l00
+            v0 = ga1 / l00
+            v1 = (gb1 - l10 * v0) / l11
+            kb1 = v1 / l11
+            ka1 = (v0 - l10 * kb1) / l00
+            # K[j, a]: K[0] = (ka0, kb0), K[1] = (ka1, kb1); Joseph form (eq. 30)
+            a00 = 1.0 - (ka0 * ha0 + kb0 * hb0)
+            a01 = -(ka0 * ha1 + kb0 * hb1)
+            a10 = -(ka1 * ha0 + kb1 * hb0)
+            a11 = 1.0 - (ka1 * ha1 + kb1 * hb1)
+            u00 = a00 * p00 + a01 * p01
+            u01 = a00 * p01 + a01 * p11
+            u10 = a10 * p00 + a11 * p01
+            u11 = a10 * p01 + a11 * p11
+            raa = R[q, 0, 0]
+            rab = R[q, 0, 1]
+            rbb = R[q, 1, 1]
+            kr00 = ka0 * raa + kb0 * rab
+            kr01 = ka0 * rab + kb0 * rbb
+            kr10 = ka1 * raa + kb1 * rab
+            kr11 = ka1 * rab + kb1 * rbb
+            p00 = (u00 * a00 + u01 * a01) + (kr00 * ka0 + kr01 * kb0)
+            p01 = (u00 * a10 + u01 * a11) + (kr00 * ka1 + kr01 * kb1)
+            p11 = (u10 * a10 + u11 * a11) + (kr10 * ka1 + kr11 * kb1)
+        elif oka or okb:
+            a = 0 if oka else 1
+            zq = za if oka else zb
+            h0 = H[q, a, 0]
+            h1 = H[q, a, 1]
+            r = R[q, a, a]
+            d = zq - (h0 * x0 + h1 * x1)
+            if wrap[q, a] and (d > math.pi or d <= -math.pi):
+                d = wrap_pi(d)
+            hp0 = h0 * p00 + h1 * p01
+            hp1 = h0 * p01 + h1 * p11
+            inv = 1.0 / ((hp0 * h0 + hp1 * h1) + r)
+            dn = d * inv
+            x0 += hp0 * dn
+            x1 += hp1 * dn
+            k0 = hp0 * inv
+            k1 = hp1 * inv
+            nis += d * dn
+            m += 1
+            a00 = 1.0 - k0 * h0
+            a01 = -(k0 * h1)
+            a10 = -(k1 * h0)
+            a11 = 1.0 - k1 * h1
+            u00 = a00 * p00 + a01 * p01
+            u01 = a00 * p01 + a01 * p11
+            u10 = a10 * p00 + a11 * p01
+            u11 = a10 * p01 + a11 * p11
+            p00 = (u00 * a00 + u01 * a01) + k0 * (r * k0)
+            p01 = (u00 * a10 + u01 * a11) + k0 * (r * k1)
+            p11 = (u10 * a10 + u11 * a11) + k1 * (r * k1)
+        x[q, 0] = x0
+        x[q, 1] = x1
+        P[q, 0, 0] = p00
+        P[q, 0, 1] = p01
+        P[q, 1, 0] = p01
+        P[q, 1, 1] = p11
+    return nis if m > 0 else math.nan
+
+
+@njit(cache=True)
+def run_two2(Phi, Qd, H, R, wrap, sidx, midx, x, P, Z, X_out, P_out, nis_out):
+    """Batch for b = 2, c = 2 blocks (no gating/adaptation); returns (status, rows)."""
+    for t in range(Z.shape[0]):
+        v = _two2_step(Phi, Qd, H, R, wrap, midx, x, P, Z[t])
+        if v == -1.0e300:
+            return -1, t
+        nis_out[t] = v
+        for q in range(x.shape[0]):
+            X_out[t, sidx[q, 0]] = x[q, 0]
+            X_out[t, sidx[q, 1]] = x[q, 1]
+            P_out[t, q, 0, 0] = P[q, 0, 0]
+            P_out[t, q, 0, 1] = P[q, 0, 1]
+            P_out[t, q, 1, 0] = P[q, 1, 0]
+            P_out[t, q, 1, 1] = P[q, 1, 1]
+    return 0, Z.shape[0]
+
+
+@njit(cache=True)
+def step_two2(Phi, Qd, H, R, wrap, midx, x, P, z):
+    """One step of b = 2, c = 2 blocks in place; returns the NIS (-1e300: S not SPD)."""
+    return _two2_step(Phi, Qd, H, R, wrap, midx, x, P, z)
+
+
+# --------------------------------------------------------------------------------------
 # Rauch-Tung-Striebel smoother (full matrices)
 
 

@@ -408,10 +408,16 @@ class _Packed:
         self.nb, self.b = S.shape
         self.identity = bool(np.array_equal(S.reshape(-1), np.arange(params.n)))
         self.c = M.shape[1]
-        plain = params.gate is None and params.adapt is None and self.c == 1
+        plain = params.gate is None and params.adapt is None and self.b == 2
         self.scalar = params.adapt is None and self.c == 1 and self.b == 1
-        #: kernel used by run/step: "scalar" (b = c = 1), "two" (b = 2, c = 1), "general"
-        self.mode = "scalar" if self.scalar else ("two" if plain and self.b == 2 else "general")
+        #: kernel used by run/step: "scalar" (b = c = 1), "two" (b = 2, c = 1),
+        #: "two2" (b = c = 2), "general"
+        if self.scalar:
+            self.mode = "scalar"
+        elif plain and self.c in (1, 2):
+            self.mode = "two" if self.c == 1 else "two2"
+        else:
+            self.mode = "general"
         if self.scalar:
             self.phi1 = np.ascontiguousarray(self.Phi[:, 0, 0])
             self.qd1 = np.ascontiguousarray(self.Qd[:, 0, 0])
@@ -523,9 +529,10 @@ class KalmanFilter:
     kernel runs the blocks separately — the same arithmetic, because every
     skipped term is an exact zero. Dedicated kernels handle one-state blocks
     (the paper's preset, with or without a gate) and two-state blocks observed
-    by one component (the cv model, without gate); adaptation and everything
-    else run the general kernel. ``update`` and ``step`` write the state in
-    place; no arrays are allocated in ``step`` beyond the returned copy.
+    by one or two components (the cv model, with or without gyro rates; no
+    gate); adaptation and everything else run the general kernel. ``update``
+    and ``step`` write the state in place; no arrays are allocated in ``step``
+    beyond the returned copy.
     """
 
     def __init__(self, params: KalmanParams, state: KalmanState, *, decompose: bool = True):
@@ -666,6 +673,13 @@ class KalmanFilter:
             self.last_nis = kk.step_two(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.midx,
                                         self._xb, self._Pb, z)
             return pk.unpack_x(self._xb, p.n)
+        if pk.mode == "two2":
+            nis = kk.step_two2(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.midx,
+                               self._xb, self._Pb, z)
+            if nis == -1.0e300:
+                self._check(-1)
+            self.last_nis = nis
+            return pk.unpack_x(self._xb, p.n)
         st, nis, sc = kk.step_blocks(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.midx,
                                      p.gate_thresholds, _ADAPT[p.adapt], p.adapt_thresholds,
                                      p.adapt_max, self._xb, self._Pb, self._window, z, self._rej,
@@ -716,10 +730,12 @@ class KalmanFilter:
                                     p.gate_thresholds, self._xb, self._pb, Z, X, Pb, nis, rej,
                                     self._rej, self._dd)
             scale = None
-        elif pk.mode == "two":
+        elif pk.mode in ("two", "two2"):
             Pb = np.empty((N, pk.nb, 2, 2))
-            kk.run_two(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.sidx, pk.midx,
-                       self._xb, self._Pb, Z, X, Pb, nis)
+            fn = kk.run_two if pk.mode == "two" else kk.run_two2
+            st, done = fn(pk.Phi, pk.Qd, pk.H, pk.R, pk.wrap, pk.sidx, pk.midx,
+                          self._xb, self._Pb, Z, X, Pb, nis)
+            self._check(st, done)
             rej = np.zeros((N, p.k), dtype=bool)
             scale = None
         else:
