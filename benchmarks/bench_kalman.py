@@ -2,11 +2,12 @@
 
 Same data, same model, same run: the paper preset (Table 1, 3 angle states,
 Φ = H = I) over 10^5 steps of 3-axis data, the per-axis constant-velocity model
-(6 states, 3 measurements), the NIS gate, the general kernel (the paper preset
-on its full 3x3 matrices, ``decompose=False``), one ``step()`` at a time, and the RTS
-smoother against FilterPy's ``rts_smoother``. FilterPy runs its plain loop
-without storing histories (its cheapest use), steadyaim's batch returns the full
-x and P histories. Results are checked to agree to 1e-12 before timing.
+(6 states, 3 measurements) with and without gyro rates, the NIS gate, the
+general kernel (the paper preset on its full 3x3 matrices, ``decompose=False``),
+one ``step()`` at a time, and the RTS smoother against FilterPy's
+``rts_smoother``. FilterPy runs its plain loop without storing histories (its
+cheapest use), steadyaim's batch returns the full x and P histories. Results
+are checked to agree to 1e-12 before timing.
 
 Goals (issue 3): paper batch >= 500x FilterPy, single step() <= 5 µs, cv batch
 >= 100x FilterPy on the same cv model.
@@ -113,17 +114,33 @@ def run(quick: bool) -> list[dict]:
     rows.append(row(f"steadyaim KalmanFilter.run, cv model, N={N}", t_cv, n=N,
                     x_filterpy=t_fpcv / t_cv))
 
+    # --- cv model with gyro rates (6 states, 6 measurements)
+    cvg = cv_params(DT, accel_psd=math.radians(1.0) ** 2 * 1e3, r=math.radians(0.3) ** 2,
+                    gyro_r=math.radians(0.5) ** 2)
+    Zg = np.concatenate([Z, np.random.default_rng(3).normal(0, math.radians(0.5), Z.shape)],
+                        axis=1)
+    a = KalmanFilter(cvg, s_cv).run(Zg[:2000]).x
+    assert np.abs(a - _fp_loop(cvg, s_cv, Zg[:2000], store=True)).max() <= 1e-12 * 10
+    t_fpg = median_time(lambda: _fp_loop(cvg, s_cv, Zg), repeat=rep_fp, warmup=0)
+    t_cvg = median_time(batch(cvg, s_cv, Zg), repeat=rep)
+    rows.append(row(f"FilterPy predict()+update() loop, cv + gyro, N={N}", t_fpg, n=N))
+    rows.append(row(f"steadyaim KalmanFilter.run, cv + gyro, N={N}", t_cvg, n=N,
+                    x_filterpy=t_fpg / t_cvg))
+
     # --- one step at a time
     z0 = Z[100].copy()
+    zg0 = Zg[100].copy()
     for name, params, state, fp_t, dec in (
         ("paper preset", paper, s_paper, fp_step, True),
         ("paper preset + NIS gate", gated, s_paper, fp_step, True),
         ("cv model", cv, s_cv, t_fpcv / N, True),
+        ("cv + gyro", cvg, s_cv, t_fpg / N, True),
         ("paper preset, general 3x3 kernel", paper, s_paper, fp_step, False),
     ):
         kf = KalmanFilter(params, state, decompose=dec)
-        kf.step(z0)
-        t1 = median_time(lambda kf=kf: kf.step(z0), repeat=rep, number=20000)
+        zz = zg0 if params.k == 6 else z0
+        kf.step(zz)
+        t1 = median_time(lambda kf=kf, zz=zz: kf.step(zz), repeat=rep, number=20000)
         rows.append(row(f"steadyaim KalmanFilter.step, {name}", t1, per="step",
                         x_filterpy=fp_t / t1))
 

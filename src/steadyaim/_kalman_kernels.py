@@ -660,31 +660,31 @@ def _two2_step(Phi, Qd, H, R, wrap, midx, x, P, z):
             # Cholesky S = L Lᵀ
             if not (saa > 0.0):
                 return -1.0e300
-            l00 = math.sqrt(saa)
-            l10 = sba / l00
+            i00 = 1.0 / math.sqrt(saa)  # reciprocals of the diagonal of L
+            l10 = sba * i00
             e = sbb - l10 * l10
             if not (e > 0.0):
                 return -1.0e300
-            l11 = math.sqrt(e)
+            i11 = 1.0 / math.sqrt(e)
             # w = S⁻¹ y
-            u0 = da / l00
-            u1 = (db - l10 * u0) / l11
-            w1 = u1 / l11
-            w0 = (u0 - l10 * w1) / l00
+            u0 = da * i00
+            u1 = (db - l10 * u0) * i11
+            w1 = u1 * i11
+            w0 = (u0 - l10 * w1) * i00
             nis += da * w0 + db * w1
             m += 2
             # x ← x + (HP)ᵀ w  (eq. 29)
             x0 += ga0 * w0 + gb0 * w1
             x1 += ga1 * w0 + gb1 * w1
             # Kᵀ = S⁻¹ HP, column j = (ga_j, gb_j)
-            v0 = ga0 / l00
-            v1 = (gb0 - l10 * v0) / l11
-            kb0 = v1 / l11
-            ka0 = (v0 - l10 * kb0) / l00
-            v0 = ga1 / l00
-            v1 = (gb1 - l10 * v0) / l11
-            kb1 = v1 / l11
-            ka1 = (v0 - l10 * kb1) / l00
+            v0 = ga0 * i00
+            v1 = (gb0 - l10 * v0) * i11
+            kb0 = v1 * i11
+            ka0 = (v0 - l10 * kb0) * i00
+            v0 = ga1 * i00
+            v1 = (gb1 - l10 * v0) * i11
+            kb1 = v1 * i11
+            ka1 = (v0 - l10 * kb1) * i00
             # K[j, a]: K[0] = (ka0, kb0), K[1] = (ka1, kb1); Joseph form (eq. 30)
             a00 = 1.0 - (ka0 * ha0 + kb0 * hb0)
             a01 = -(ka0 * ha1 + kb0 * hb1)
