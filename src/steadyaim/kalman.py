@@ -229,8 +229,8 @@ class KalmanParams:
                     )
                 wrap[i] = True
         gate = self.gate
-        from scipy.stats import chi2
-
+        if gate is not None or self.adapt is not None:
+            from scipy.stats import chi2  # only needed for thresholds (import is slow)
         if gate is not None:
             gate = float(gate)
             if not math.isfinite(gate) or gate <= 0:
