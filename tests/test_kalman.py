@@ -620,6 +620,10 @@ def test_angle_row_mixing_states_raises():
         (lambda: KalmanFilter(paper_params(), paper_state([0, 0, 0])).step([1.0, 2.0]), "z"),
         (lambda: KalmanFilter(paper_params(), paper_state([0, 0, 0])).step([1.0, 2.0, np.inf]),
          "z"),
+        (lambda: KalmanFilter(paper_params(), paper_state([0, 0, 0])).step(
+            np.array([1.0, -np.inf, 0.0])), "z"),
+        (lambda: KalmanFilter(cv_params(0.1, accel_psd=1.0, r=1.0, k=1),
+                              KalmanState([0.0, 0.0], np.eye(2))).update(np.array([np.inf])), "z"),
         (lambda: KalmanFilter(paper_params(), paper_state([0, 0, 0])).run(np.zeros((4, 2))), "Z"),
         (lambda: KalmanFilter(paper_params(), paper_state([0, 0, 0])).run("abc"), "Z"),
         (lambda: cv_params(0.0, accel_psd=1.0, r=1.0), "dt"),

@@ -48,6 +48,15 @@ def wrap_pi(a):
     return w
 
 
+@njit(cache=True)
+def has_inf(z):
+    """True if the 1-D array ``z`` holds ±inf (NaN is a dropout, inf an error)."""
+    for i in range(z.shape[0]):
+        if math.isinf(z[i]):
+            return True
+    return False
+
+
 @njit(cache=True, inline="always")
 def _predict(Phi, Qd, x, P, tb, tbb):
     """Eqs. 26-27 for every block: x ← Φx, P ← ΦPΦᵀ + ΓQΓᵀ."""

@@ -608,7 +608,8 @@ class KalmanFilter:
 
     def _z(self, z) -> np.ndarray:
         if type(z) is np.ndarray and z.dtype == np.float64 and z.shape == self._zbuf.shape:
-            return z
+            if z.flags.c_contiguous and not kk.has_inf(z):
+                return z
         try:
             a = np.asarray(z, dtype=np.float64)
         except (TypeError, ValueError):
@@ -619,7 +620,7 @@ class KalmanFilter:
             raise ValueError(f"z must have shape ({self._params.k},); got {a.shape}")
         if np.any(np.isinf(a)):
             raise ValueError("z must not be infinite (use NaN for a missing component)")
-        return a
+        return np.ascontiguousarray(a)
 
     def predict(self) -> None:
         """One-step prediction, eqs. 26-27 (nominal Q)."""
