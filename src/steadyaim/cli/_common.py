@@ -74,3 +74,30 @@ def resolve_mount_args(args, sequence: str | None = None):
     if getattr(args, "mount", None):
         return floats(args.mount, 3, "--mount"), sequence
     return (0.0, 0.0, 0.0), sequence
+
+
+def assumed_mount_matrix(args, sequence: str = "zxy") -> np.ndarray | None:
+    """``C_turntable_from_body`` (3, 3) from ``--mount`` / ``--mount-file``; None if neither.
+
+    ``--mount`` angles are degrees in ``sequence``; a mount file carries its own
+    sequence. Used by the simulation commands, where None means "the aiming
+    assumes the scenario's true mount".
+    """
+    if not (getattr(args, "mount", None) or getattr(args, "mount_file", None)):
+        return None
+    from ..rotations import mount_matrix
+
+    mount, mseq = resolve_mount_args(args, sequence)
+    if isinstance(mount, np.ndarray):
+        return mount
+    return mount_matrix(mount, sequence=mseq or sequence, degrees=True)
+
+
+def mount_report(C_turntable_from_body, sequence: str = "zxy"):
+    """JSON value for an assumed mount: ``"true"`` for None, else its angles in degrees."""
+    if C_turntable_from_body is None:
+        return "true"
+    from ..rotations import euler_from_matrix
+
+    return [float(a) for a in euler_from_matrix(C_turntable_from_body, sequence=sequence,
+                                                degrees=True)]

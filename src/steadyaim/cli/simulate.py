@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import print_json
+from ._common import add_mount_args, assumed_mount_matrix, mount_report, print_json
 
 
 def register(sub) -> None:
@@ -17,7 +17,12 @@ def register(sub) -> None:
             "Simulate one flight of SCENARIO.toml (or of a shipped preset: 'weak', 'strong'): "
             "wind, the UAV's attitude response under its autopilot, the INS measurements and "
             "the pointing error of the transformation with and without filtering. --out DIR "
-            "writes flight.csv (time series, degrees) and flight.png. Angles in degrees."
+            "writes flight.csv (time series, degrees) and flight.png. Angles in degrees. "
+            "The scenario's [mount] is the TRUE installation error of the simulated aircraft; "
+            "--mount Y,P,R (sequence zxy) or --mount-file MOUNT.toml (from `steadyaim "
+            "calibrate --out`) is the mount the AIMING assumes (default: the true one). The "
+            "turntable always sits on the true mount, so a wrong assumed mount shows as "
+            "pointing error."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file, or 'weak'/'strong'")
@@ -28,6 +33,7 @@ def register(sub) -> None:
         metavar="S",
         help="aiming-window length in s (default: the scenario's)",
     )
+    add_mount_args(p)
     p.add_argument("--out", metavar="DIR", help="write flight.csv and flight.png here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -48,11 +54,12 @@ def run(args) -> int:
     scn = _load(args.scenario)
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0; got {args.seed}")
+    L3_assumed = assumed_mount_matrix(args)  # None: the aiming assumes the true mount
     fl = simulate_flight(scn, seed=args.seed, duration=args.duration)
     w = fl.window
     a0 = np.degrees(scn.attitude)
     dev = np.degrees(fl.attitude_true[w]) - a0
-    pe = pointing_errors(fl)
+    pe = pointing_errors(fl, mount=L3_assumed)
     out = {
         "scenario": scn.name,
         "source": scn.source,
@@ -66,6 +73,9 @@ def run(args) -> int:
         "ins_error_std_deg": np.degrees(fl.attitude_ins[w] - fl.attitude_true[w]).std(axis=0),
         "max_body_rate_dps": np.degrees(np.abs(fl.rates_body_true).max(axis=0)),
         "pointing_rms_mrad": {k: float(np.sqrt(np.mean(v**2)) * 1e3) for k, v in pe.items()},
+        "mount_sequence": scn.mount_sequence,
+        "true_mount_deg": np.degrees(scn.mount),
+        "assumed_mount_deg": mount_report(L3_assumed, scn.mount_sequence),
     }
     if args.out:
         d = Path(args.out)
@@ -103,6 +113,11 @@ def run(args) -> int:
             f"  std {f3(dev.std(0))}"
         )
         print(f"wind std in the window (x, y, z), m/s: {f3(out['wind_std_mps'])}")
+        am = out["assumed_mount_deg"]
+        print(
+            f"mount (yaw, pitch, roll; {scn.mount_sequence}), deg: true {f3(out['true_mount_deg'])}"
+            f", aiming assumes {'the true one' if am == 'true' else f3(am)}"
+        )
         print(
             "pointing error RMS, mrad: "
             + ", ".join(f"{k} {v:.2f}" for k, v in out["pointing_rms_mrad"].items())

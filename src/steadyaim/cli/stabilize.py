@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
-from ._common import CLIError, print_json
+from ._common import CLIError, add_mount_args, assumed_mount_matrix, mount_report, print_json
 
 
 def register(sub) -> None:
@@ -17,7 +18,12 @@ def register(sub) -> None:
             "paper_open_loop (the paper's filtered angles to an ideal servo) and closed_loop "
             "(gimbal plant + cascaded controller + gyro feed-forward + Kalman filter). Prints "
             "the line-of-sight error (mrad) of each over the aiming window and the sensor "
-            "floors."
+            "floors. The scenario's [mount] is the TRUE installation error of the simulated "
+            "aircraft; --mount Y,P,R (sequence zxy) or --mount-file MOUNT.toml (from "
+            "`steadyaim calibrate --out`) is the mount the pipelines' commands assume "
+            "(default: the true one). The plant and the error always use the true mount, "
+            "so a wrong assumed mount shows as line-of-sight error; the floors use the true "
+            "mount."
         ),
     )
     src = p.add_mutually_exclusive_group()
@@ -28,6 +34,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--control-rate", type=float, default=1000.0, metavar="HZ",
                    help="control loop rate, Hz (default 1000)")
+    add_mount_args(p)
     p.add_argument("--out", metavar="DIR", help="write los_error.png and joint_angles.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -47,9 +54,11 @@ def run(args) -> int:
         scenario = load_scenario(args.scenario)
     else:
         scenario = preset_scenario(args.wind or "strong")
+    L3_assumed = assumed_mount_matrix(args)  # None: the commands assume the true mount
     flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
     progress = not args.json and sys.stderr.isatty()
-    cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate)
+    cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
+                            mount=L3_assumed)
     metrics = cmp["metrics"]
     out = {
         "scenario": scenario.name,
@@ -60,6 +69,9 @@ def run(args) -> int:
         "pipelines": metrics,
         "sensor_floor": cmp["floors"]["sensor_floor"],
         "white_noise_floor": cmp["floors"]["white_noise_floor"],
+        "mount_sequence": scenario.mount_sequence,
+        "true_mount_deg": [math.degrees(a) for a in scenario.mount],
+        "assumed_mount_deg": mount_report(L3_assumed, scenario.mount_sequence),
     }
     if args.out:
         paths = plot_pipelines(cmp["results"], args.out,
@@ -71,6 +83,11 @@ def run(args) -> int:
     print(f"scenario {scenario.name}, seed {args.seed}, {out['duration_s']:.1f} s window, "
           f"INS {out['ins_rate_hz']:.0f} Hz, control "
           f"{metrics['closed_loop']['control_rate_hz']:.0f} Hz, line of sight locked")
+    am = out["assumed_mount_deg"]
+    f3 = lambda v: "(" + ", ".join(f"{x:+.3f}" for x in v) + ")"  # noqa: E731
+    print(f"  mount (yaw, pitch, roll; {scenario.mount_sequence}), deg: true "
+          f"{f3(out['true_mount_deg'])}, commands assume "
+          f"{'the true one' if am == 'true' else f3(am)}")
     print(f"  {'pipeline':<20s} {'RMS':>9s} {'p95':>9s} {'max':>9s}  [mrad]")
     rows = list(metrics.items()) + [("(sensor floor)", out["sensor_floor"]),
                                     ("(white-noise floor)", out["white_noise_floor"])]

@@ -1,8 +1,10 @@
 r"""Closed-loop stabilisation on a simulated flight, and the pipelines it is compared with.
 
 Pipelines (all use the scenario's mount L3 as known, i.e. after the paper's
-coordinate transformation; the line-of-sight error is measured against the
-*true* attitude):
+coordinate transformation, unless ``mount=`` gives the mount the aiming
+*assumes*; the line-of-sight error is measured against the *true* attitude and
+the *true* mount, so an assumed mount that differs from the true one shows as
+line-of-sight error):
 
 ``no_stabilization``
     The turntable is fixed to the body: the joints are set once to the eq. 14-19
@@ -22,7 +24,8 @@ coordinate transformation; the line-of-sight error is measured against the
     The raw INS angles through eqs. 14-19 to an ideal servo: what any pipeline
     that trusts this INS gets at best without filtering, dominated by the INS
     attitude-angle error (Table 1: 0.3°). ``white_noise_floor`` is the same with
-    only the INS white noise (Table 1: 0.01°) on the true attitude.
+    only the INS white noise (Table 1: 0.01°) on the true attitude. The floors
+    always use the true mount (they are the sensors' limits).
 
 The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
 (:func:`steadyaim.servo.plant.boresight_turntable`) and the target line of
@@ -45,6 +48,7 @@ from .stepper import StabilizationStepper
 __all__ = [
     "PipelineResult",
     "los_error",
+    "assumed_mount",
     "no_stabilization",
     "paper_open_loop",
     "sensor_floor",
@@ -225,29 +229,51 @@ def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
     return angle_between(b_geo, los)
 
 
-def _aim_series(flight, attitude) -> tuple[np.ndarray, np.ndarray]:
+def assumed_mount(flight, mount=None) -> np.ndarray:
+    """``C_turntable_from_body`` (3, 3) the aiming assumes: ``mount``, or the flight's true one.
+
+    Parameters
+    ----------
+    flight : Flight or BaseMotion
+    mount : array_like, shape (3,) or (3, 3), optional
+        (yaw, pitch, roll) of the turntable relative to the body, rad, sequence
+        ``"zxy"``, or the matrix (checked to be a rotation). None:
+        ``flight.C_turntable_from_body``.
+    """
+    from ..sim.reproduce import assumed_mount as _assumed
+
+    return _assumed(flight, mount)
+
+
+def _aim_series(flight, attitude, mount=None) -> tuple[np.ndarray, np.ndarray]:
     res = aim(attitude[:, 0], attitude[:, 1], attitude[:, 2], flight.target_azimuth,
-              flight.target_pitch, mount=flight.C_turntable_from_body, sequence="zxy")
+              flight.target_pitch, mount=assumed_mount(flight, mount), sequence="zxy")
     return np.asarray(res[0]), np.asarray(res[1])
 
 
-def _ideal(name, flight, attitude) -> PipelineResult:
-    az, el = _aim_series(flight, attitude)
+def _ideal(name, flight, attitude, mount=None) -> PipelineResult:
+    az, el = _aim_series(flight, attitude, mount)
     return PipelineResult(name, flight.t, az, el, los_error(flight, az, el), flight.window)
 
 
-def no_stabilization(flight) -> PipelineResult:
-    """Joints set for the undisturbed attitude and held (turntable fixed to the body)."""
+def no_stabilization(flight, *, mount=None) -> PipelineResult:
+    """Joints set for the undisturbed attitude and held (turntable fixed to the body).
+
+    ``mount``: the L3 the aiming assumes (:func:`assumed_mount`); default the true one.
+    """
     nominal = np.broadcast_to(np.asarray(flight.scenario.attitude, dtype=float), (len(flight), 3))
-    az, el = _aim_series(flight, nominal[:1])
+    az, el = _aim_series(flight, nominal[:1], mount)
     az = np.full(len(flight), az[0])
     el = np.full(len(flight), el[0])
     return PipelineResult("no_stabilization", flight.t, az, el, los_error(flight, az, el),
                           flight.window)
 
 
-def paper_open_loop(flight) -> PipelineResult:
-    """The paper's filter on the INS angles, eqs. 14-19, an ideal servo."""
+def paper_open_loop(flight, *, mount=None) -> PipelineResult:
+    """The paper's filter on the INS angles, eqs. 14-19, an ideal servo.
+
+    ``mount``: the L3 the aiming assumes (:func:`assumed_mount`); default the true one.
+    """
     from ..kalman import KalmanFilter, paper_params, paper_state
 
     sc = flight.scenario
@@ -256,7 +282,7 @@ def paper_open_loop(flight) -> PipelineResult:
     st = paper_state(np.asarray(sc.initial_estimate))
     st = type(st)(st.x, sc.kalman_P0 * deg2 * np.eye(3))
     x = KalmanFilter(p, st).run(flight.attitude_ins).x
-    return _ideal("paper_open_loop", flight, x)
+    return _ideal("paper_open_loop", flight, x, mount)
 
 
 def sensor_floor(flight) -> dict:
@@ -290,7 +316,7 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                          plant: GimbalParams | None = None,
                          controller: ControllerParams | None = None, kalman="default",
                          control_rate_hz: float = 1000.0, use_gyro: bool = True,
-                         progress: bool = False) -> PipelineResult:
+                         progress: bool = False, mount=None) -> PipelineResult:
     """Run the stepper and the plant in closed loop over ``flight``.
 
     Parameters
@@ -310,6 +336,11 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
         Give the gyro to the stepper (feed-forward and propagation).
     progress : bool
         tqdm progress bar over the flight samples.
+    mount : array_like, shape (3,) or (3, 3), optional
+        The L3 the stepper assumes (its mount matrix, hence its aim and the
+        body-to-turntable rotation of its gyro feed-forward) and the start
+        joint angles are computed with (:func:`assumed_mount`); default the true
+        one. The plant always moves on the true mount.
 
     Returns
     -------
@@ -327,14 +358,15 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
         if kalman != "default":
             raise ValueError(f"kalman must be 'default', None or a KalmanParams; got {kalman!r}")
         kalman = default_kalman(flight)
-    L3 = flight.C_turntable_from_body
-    stepper = StabilizationStepper(L3, controller=controller, gimbal=gimbal, dt=h,
+    L3 = flight.C_turntable_from_body  # true mount: the plant
+    L3_cmd = assumed_mount(flight, mount)  # assumed mount: the stepper's commands
+    stepper = StabilizationStepper(L3_cmd, controller=controller, gimbal=gimbal, dt=h,
                                    kalman=kalman)
     wT = flight.rates_body_true @ L3.T  # (N, 3) true base rate, turntable axes
     follow = controller.mode == "follow"
     res0 = aim(*flight.attitude_true[0], flight.target_azimuth
                + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
-               mount=L3, sequence="zxy")
+               mount=L3_cmd, sequence="zxy")
     az0, el0 = [res0[0]], [res0[1]]
     pl = GimbalPlant(plant_params, q0=(float(az0[0]), float(el0[0])))
     pl.set_base_rate(wT[0])
@@ -378,8 +410,18 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     return res
 
 
-def compare_pipelines(flight, *, progress: bool = False, **closed_loop_kw) -> dict:
+def compare_pipelines(flight, *, progress: bool = False, mount=None, **closed_loop_kw) -> dict:
     """Every pipeline of :data:`PIPELINES` on ``flight`` plus the sensor floors.
+
+    Parameters
+    ----------
+    flight : steadyaim.sim.Flight
+    progress : bool
+    mount : array_like, shape (3,) or (3, 3), optional
+        The L3 every pipeline's command assumes (:func:`assumed_mount`); default
+        the flight's true mount. The floors use the true mount.
+    **closed_loop_kw
+        Passed to :func:`simulate_closed_loop`.
 
     Returns
     -------
@@ -387,9 +429,10 @@ def compare_pipelines(flight, *, progress: bool = False, **closed_loop_kw) -> di
         ``{"results": {name: PipelineResult}, "metrics": {name: dict}, "floors": dict}``.
     """
     results = {
-        "no_stabilization": no_stabilization(flight),
-        "paper_open_loop": paper_open_loop(flight),
-        "closed_loop": simulate_closed_loop(flight, progress=progress, **closed_loop_kw),
+        "no_stabilization": no_stabilization(flight, mount=mount),
+        "paper_open_loop": paper_open_loop(flight, mount=mount),
+        "closed_loop": simulate_closed_loop(flight, progress=progress, mount=mount,
+                                            **closed_loop_kw),
     }
     return {
         "results": results,

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..aiming import aim, los_vector, turntable_angles
 from ..kalman import filter_angles
-from ..rotations import angle_between
+from ..rotations import angle_between, mount_matrix
 from .flight import Flight, simulate_flight
 from .scenario import Scenario, preset_scenario
 
@@ -47,6 +47,7 @@ __all__ = [
     "PAPER_TABLE2",
     "PIPELINES",
     "COLUMNS",
+    "assumed_mount",
     "boresight_geo",
     "commanded_angles",
     "table2_run",
@@ -94,7 +95,26 @@ CV_ACCEL_PSD = 30.0 * (math.pi / 180.0) ** 2
 BEST_CANDIDATES = ("cv", "adaptive")
 
 
-def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None):
+def assumed_mount(flight: Flight, mount=None) -> np.ndarray:
+    """The ``C_turntable_from_body`` (3, 3) the aiming assumes: ``mount``, or the flight's true one.
+
+    Parameters
+    ----------
+    flight : Flight
+    mount : array_like, shape (3,) or (3, 3), optional
+        (yaw, pitch, roll) of the turntable relative to the body in rad, sequence
+        ``"zxy"``, or the matrix itself (checked to be a rotation). None: the true
+        mount ``flight.C_turntable_from_body`` (the scenario's ``[mount]``).
+    """
+    if mount is None:
+        return flight.C_turntable_from_body
+    L3 = mount_matrix(mount)
+    if L3.shape != (3, 3):
+        raise ValueError(f"mount must be one mount (3 angles or a 3x3 matrix); got {L3.shape}")
+    return L3
+
+
+def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None, mount=None):
     """Turntable command (azimuth, pitch), rad, from the INS attitude by eqs. 14-19.
 
     Parameters
@@ -104,6 +124,10 @@ def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None):
         How the three INS angles are turned into ``C_body_from_geo``.
     attitude : ndarray, shape (N, 3), optional
         Attitude to use instead of ``flight.attitude_ins``.
+    mount : array_like, shape (3,) or (3, 3), optional
+        The mount L3 the aiming *assumes* (see :func:`assumed_mount`); default the
+        flight's true mount. The turntable physically sits on the true mount
+        (:func:`boresight_geo`), so a wrong ``mount`` shows as pointing error.
 
     Returns
     -------
@@ -116,7 +140,7 @@ def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None):
         a[:, 2],
         flight.target_azimuth,
         flight.target_pitch,
-        mount=flight.C_turntable_from_body,
+        mount=assumed_mount(flight, mount),
         sequence=sequence,
     )
     return np.stack([np.asarray(res[0]), np.asarray(res[1])], axis=-1)
@@ -206,7 +230,7 @@ def _filter_cmd(cmd, model: str, dt: float):
 
 
 def pointing_errors(
-    flight: Flight, *, static_flight: Flight | None = None
+    flight: Flight, *, static_flight: Flight | None = None, mount=None
 ) -> dict[str, np.ndarray]:
     """Pointing error (rad, shape (N,)) of every pipeline over the whole flight.
 
@@ -216,17 +240,24 @@ def pointing_errors(
     static_flight : Flight, optional
         The same scenario without wind: its ``cv`` pipeline error is returned as
         ``"noise_floor"`` (what the filter leaves of the INS noise when the UAV
-        does not move).
+        does not move). The floor always uses the true mount: it is the sensor's.
+    mount : array_like, shape (3,) or (3, 3), optional
+        The mount L3 the aiming assumes (rad ``"zxy"`` angles or a matrix), used for
+        every pipeline's command; default the flight's true mount. The boresight
+        is always computed with the true mount, so the difference between the two
+        shows as pointing error (about the misalignment angle for a line of sight
+        perpendicular to its rotation axis).
     """
     los = los_vector(flight.target_azimuth, flight.target_pitch)
     out: dict[str, np.ndarray] = {}
     n = len(flight)
+    L3 = assumed_mount(flight, mount)
     a0 = np.asarray(flight.scenario.attitude)
-    hold = commanded_angles(flight, attitude=np.broadcast_to(a0, (n, 3)))
+    hold = commanded_angles(flight, attitude=np.broadcast_to(a0, (n, 3)), mount=L3)
     out["body_fixed"] = angle_between(boresight_geo(flight, hold), los)
-    cmd = commanded_angles(flight)
+    cmd = commanded_angles(flight, mount=L3)
     out["raw"] = angle_between(boresight_geo(flight, cmd), los)
-    cmd_paper = commanded_angles(flight, sequence="paper")
+    cmd_paper = commanded_angles(flight, sequence="paper", mount=L3)
     out["paper"] = angle_between(
         boresight_geo(flight, _filter_cmd(cmd_paper, "paper", flight.dt)), los
     )
