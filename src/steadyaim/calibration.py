@@ -826,7 +826,8 @@ def read_calibration_csv(path, kind: str) -> dict[str, np.ndarray]:
     """
     cols = _columns(kind)
     p = Path(path)
-    with p.open(newline="") as fh:
+    # utf-8-sig: spreadsheet programs ("CSV UTF-8") write a byte-order mark before the header
+    with p.open(newline="", encoding="utf-8-sig") as fh:
         reader = csv.reader(fh)
         try:
             header = [h.strip() for h in next(reader)]
