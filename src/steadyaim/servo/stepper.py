@@ -355,31 +355,55 @@ class StabilizationStepper:
         """
         deg = self.degrees
         t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite; got {t}")
         if self._started and not t > self._t_last:
             raise ValueError(f"t must increase; got {t} after {self._t_last}")
         has_att = yaw is not None
         if has_att != (pitch is not None) or has_att != (roll is not None):
             raise ValueError("yaw, pitch and roll must be given together (or all None)")
+        # validate every input before any state changes: a rejected call leaves the
+        # stepper as it was (and a NaN never reaches the integrators)
+        taz = float(target[0])
+        tel = float(target[1])
+        if deg:
+            taz = math.radians(taz)
+            tel = math.radians(tel)
+        if not (math.isfinite(taz) and math.isfinite(tel) and abs(tel) <= math.pi / 2 + 1e-12):
+            raise ValueError(f"target must be finite with pitch within ±90°; got {target!r}")
+        if encoders is not None:
+            qa_in = float(encoders[0])
+            qe_in = float(encoders[1])
+            if not (math.isfinite(qa_in) and math.isfinite(qe_in)):
+                raise ValueError(f"encoders must be finite; got {encoders!r}")
+            if deg:
+                qa_in = math.radians(qa_in)
+                qe_in = math.radians(qe_in)
+        if has_att:
+            ya, pa, ra = float(yaw), float(pitch), float(roll)
+            if not (math.isfinite(ya) and math.isfinite(pa) and math.isfinite(ra)):
+                raise ValueError("yaw, pitch and roll must be finite")
+        elif not self._started:
+            raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
         has_gyro = gyro is not None
         if has_gyro:
+            gx, gy, gz = float(gyro[0]), float(gyro[1]), float(gyro[2])
+            if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
+                raise ValueError("gyro must be finite")
             g = self._gyro
-            g[0] = gyro[0]
-            g[1] = gyro[1]
-            g[2] = gyro[2]
+            g[0] = gx
+            g[1] = gy
+            g[2] = gz
             if deg:
                 g *= math.pi / 180.0
-            if not (math.isfinite(g[0]) and math.isfinite(g[1]) and math.isfinite(g[2])):
-                raise ValueError("gyro must be finite")
         dtc = self.dt if not self._started else t - self._t_last
         if has_att:
             m = self._meas
-            m[0] = yaw
-            m[1] = pitch
-            m[2] = roll
+            m[0] = ya
+            m[1] = pa
+            m[2] = ra
             if deg:
                 m *= math.pi / 180.0
-            if not (math.isfinite(m[0]) and math.isfinite(m[1]) and math.isfinite(m[2])):
-                raise ValueError("yaw, pitch and roll must be finite")
             if self._kparams is None:
                 self._att[:] = m
             else:
@@ -395,13 +419,6 @@ class StabilizationStepper:
             raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
         elif has_gyro and self._code == 0:
             _propagate(self._att, self._gyro, dtc)
-        taz = float(target[0])
-        tel = float(target[1])
-        if deg:
-            taz = math.radians(taz)
-            tel = math.radians(tel)
-        if not (math.isfinite(taz) and math.isfinite(tel) and abs(tel) <= math.pi / 2 + 1e-12):
-            raise ValueError(f"target must be finite with pitch within ±90°; got {target!r}")
         if encoders is None:
             qa = self._cst[4] if self._cst[10] else math.nan
             qe = self._cst[9] if self._cst[10] else math.nan
@@ -411,11 +428,8 @@ class StabilizationStepper:
                                             self.C_turntable_from_body, self._code)
                 qa, qe = a, e
         else:
-            qa = float(encoders[0])
-            qe = float(encoders[1])
-            if deg:
-                qa = math.radians(qa)
-                qe = math.radians(qe)
+            qa = qa_in
+            qe = qe_in
         stepper_tick(self._coef, self._cst, self._att, self._gyro, has_gyro,
                      self.C_turntable_from_body, self._code, taz, tel, self._mode,
                      self._use_ff, qa, qe, dtc, self._out)

@@ -1,0 +1,67 @@
+"""Review of issue 6: bad inputs to the real-time stepper are rejected before they touch
+its state (a NaN encoder reading used to poison the controller's integrators for good)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from steadyaim.servo.stepper import StabilizationStepper
+
+TARGET = (0.5, 0.1)
+
+
+def _started():
+    st = StabilizationStepper()
+    st.step(0.0, 0.1, 0.2, 0.3, gyro=(0.01, 0.0, 0.0), target=TARGET, encoders=(0.0, 0.0))
+    return st
+
+
+def _assert_same_state(a, b):
+    assert a.started == b.started
+    np.testing.assert_array_equal(a.t_last, b.t_last)  # NaN == NaN here
+    np.testing.assert_array_equal(a.attitude, b.attitude)
+    np.testing.assert_array_equal(a.controller, b.controller)
+
+
+@pytest.mark.parametrize(
+    "kwargs,words",
+    [
+        ({"encoders": (math.nan, 0.0)}, "encoders"),
+        ({"encoders": (0.0, math.inf)}, "encoders"),
+        ({"target": (0.5, 2.0)}, "target"),
+        ({"target": (math.nan, 0.1)}, "target"),
+        ({"gyro": (math.nan, 0.0, 0.0)}, "gyro"),
+        ({"att": (0.1, math.nan, 0.3)}, "yaw, pitch and roll"),
+    ],
+)
+def test_rejected_call_leaves_the_stepper_unchanged(kwargs, words):
+    st = _started()
+    before = st.state
+    kw = {"gyro": (0.01, 0.0, 0.0), "target": TARGET, "encoders": (0.001, 0.0)}
+    att = kwargs.pop("att", (0.15, 0.25, 0.3))  # differs: an early state change shows
+    kw.update(kwargs)
+    with pytest.raises(ValueError, match=words):
+        st.step(0.001, *att, **kw)
+    _assert_same_state(st.state, before)
+    # and the next good call gives finite commands, as if the bad one never happened
+    out = st.step(0.001, 0.1, 0.2, 0.3, gyro=(0.01, 0.0, 0.0), target=TARGET,
+                  encoders=(0.001, 0.0))
+    assert np.all(np.isfinite(out))
+    ref = _started()
+    np.testing.assert_array_equal(
+        out, ref.step(0.001, 0.1, 0.2, 0.3, gyro=(0.01, 0.0, 0.0), target=TARGET,
+                      encoders=(0.001, 0.0)))
+
+
+def test_non_finite_time_rejected():
+    st = StabilizationStepper()
+    with pytest.raises(ValueError, match="t must be finite"):
+        st.step(math.nan, 0.1, 0.2, 0.3, target=TARGET)
+    assert not st.state.started
+    st.step(0.0, 0.1, 0.2, 0.3, target=TARGET)  # still usable
+    with pytest.raises(ValueError, match="t must be finite"):
+        st.step(math.inf, 0.1, 0.2, 0.3, target=TARGET)
+
