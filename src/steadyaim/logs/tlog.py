@@ -13,8 +13,10 @@ Only packets from the vehicle are used: the system id that sent most
   ``satellites_visible``).
 * gyro: ``ATTITUDE`` ``rollspeed/pitchspeed/yawspeed`` (FRD rad/s) rotated to body
   x right / y forward / z up.
-* gimbal: ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (quaternion; earth frame when the
-  yaw-lock flag is set, else yaw relative to the vehicle) or ``MOUNT_STATUS``
+* gimbal: ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (quaternion; its frame from the
+  flags as the MAVLink message definition states: ``YAW_IN_EARTH_FRAME`` (64)
+  earth, ``YAW_IN_VEHICLE_FRAME`` (32) yaw relative to the vehicle, and only when
+  neither is set the legacy rule, earth frame if ``YAW_LOCK`` (16)) or ``MOUNT_STATUS``
   (``pointing_a/b/c`` = pitch/roll/yaw in centidegrees; the message does not say
   which frame, so ``frame="unknown"``).
 """
@@ -45,6 +47,19 @@ _TYPES = [
     "HEARTBEAT",
 ]
 _YAW_LOCK = 16  # GIMBAL_DEVICE_FLAGS_YAW_LOCK
+_YAW_IN_VEHICLE_FRAME = 32  # GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+_YAW_IN_EARTH_FRAME = 64  # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+
+
+def _gimbal_device_earth_frame(flags) -> np.ndarray:
+    """Per ``GIMBAL_DEVICE_ATTITUDE_STATUS``: is the quaternion's yaw relative to North?
+
+    The explicit frame flags win; ``YAW_LOCK`` decides only when neither is set
+    (a yaw-locked gimbal may still report its attitude in the vehicle frame).
+    """
+    f = np.asarray(flags, dtype=np.int64)
+    explicit = (f & (_YAW_IN_VEHICLE_FRAME | _YAW_IN_EARTH_FRAME)) != 0
+    return np.where(explicit, (f & _YAW_IN_EARTH_FRAME) != 0, (f & _YAW_LOCK) != 0)
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:
@@ -166,8 +181,8 @@ def load_tlog(path, *, progress=None) -> FlightLog:
         # q rotates camera FRD into NED (yaw-lock) or into the vehicle-heading frame
         C_cam_from_geo = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
         y, pt, r = euler_from_matrix(C_cam_from_geo, sequence="zxy")
-        lock = np.array([int(x.flags) & _YAW_LOCK for x in g])
-        frame = "earth" if lock.all() else ("body" if not lock.any() else "unknown")
+        earth = _gimbal_device_earth_frame([int(x.flags) for x in g])
+        frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")
         gimbal_raw = dict(
             time=np.array([boot_time(i) for i in idx]),
             yaw=y,

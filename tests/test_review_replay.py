@@ -1,0 +1,53 @@
+"""Review of issue 7 (replay): cases a user's own logs hit that the author's tests did not."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from steadyaim.logs import load_log
+
+
+def _gimbal_tlog(path, flags: int) -> None:
+    """A tlog (pymavlink encoder) with attitude and one gimbal status per sample, given flags."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    gq = Rotation.from_euler("ZYX", [0.3, -0.5, 0.0]).as_quat()  # xyzw
+    for k in range(20):
+        tb = 1000 + 100 * k
+        q = Rotation.from_euler("ZYX", [0.1 * k, 0.05, -0.02]).as_quat()
+        msgs = [
+            mav.attitude_quaternion_encode(tb, q[3], q[0], q[1], q[2], 0.0, 0.0, 0.0),
+            mav.gimbal_device_attitude_status_encode(
+                0, 0, tb + 5, flags, [gq[3], gq[0], gq[1], gq[2]], 0, 0, 0, 0
+            ),
+        ]
+        for j, msg in enumerate(msgs):
+            out += struct.pack(">Q", 1_700_000_000_000_000 + tb * 1000 + 10 * j) + msg.pack(mav)
+    path.write_bytes(bytes(out))
+
+
+@pytest.mark.parametrize(
+    "flags, frame",
+    [
+        (16, "earth"),  # legacy: YAW_LOCK alone means earth frame
+        (0, "body"),  # legacy: no lock, vehicle frame
+        (16 | 32, "body"),  # yaw-locked gimbal reporting in the VEHICLE frame (explicit flag wins)
+        (64, "earth"),  # explicit earth frame without yaw lock (follow mode, earth-frame report)
+        (16 | 64, "earth"),
+    ],
+)
+def test_gimbal_device_frame_follows_the_explicit_frame_flags(tmp_path, flags, frame):
+    # MAVLink GIMBAL_DEVICE_ATTITUDE_STATUS: YAW_IN_VEHICLE_FRAME / YAW_IN_EARTH_FRAME decide the
+    # quaternion's frame; YAW_LOCK only when neither is set. A vehicle-frame attitude taken as
+    # earth frame would put every DJI-style look point off by the vehicle heading.
+    p = tmp_path / "gimbal.tlog"
+    _gimbal_tlog(p, flags)
+    log = load_log(p)
+    assert log.gimbal is not None and log.gimbal.frame == frame
+    np.testing.assert_allclose(log.gimbal.yaw, 0.3, atol=1e-6)
