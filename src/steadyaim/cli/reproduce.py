@@ -6,6 +6,7 @@ import sys
 import time
 
 from ._common import CLIError, print_json
+from .simulate import output_dir
 
 #: Default Monte-Carlo runs per wind case: the std of the compensation is then
 #: known to about ±5 % (1/sqrt(2N)), and the defaults run well under a minute.
@@ -56,6 +57,7 @@ def run(args) -> int:
         raise CLIError(f"--runs must be >= 2; got {args.runs}")
     if args.seed < 0:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
+    output_dir(args.out)  # now, not after a minute of simulation
     t0 = time.perf_counter()
     progress = not args.json and sys.stderr.isatty()
     rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress)

@@ -6,7 +6,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_mount_args, assumed_mount_matrix, mount_report, print_json
+from ._common import CLIError, add_mount_args, assumed_mount_matrix, mount_report, print_json
+
+
+def output_dir(path: str, option: str = "--out") -> Path:
+    """Create the output directory ``path`` now, before any long computation.
+
+    :class:`CLIError` (one line, exit 2) naming ``option`` if it is an existing
+    file or cannot be created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"{option} {path}: exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CLIError(f"{option} {path}: cannot create the directory ({e.strerror})") from None
+    return p
 
 
 def register(sub) -> None:
@@ -55,6 +71,7 @@ def run(args) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0; got {args.seed}")
     L3_assumed = assumed_mount_matrix(args)  # None: the aiming assumes the true mount
+    d = output_dir(args.out) if args.out else None
     fl = simulate_flight(scn, seed=args.seed, duration=args.duration)
     w = fl.window
     a0 = np.degrees(scn.attitude)
@@ -77,9 +94,7 @@ def run(args) -> int:
         "true_mount_deg": np.degrees(scn.mount),
         "assumed_mount_deg": mount_report(L3_assumed, scn.mount_sequence),
     }
-    if args.out:
-        d = Path(args.out)
-        d.mkdir(parents=True, exist_ok=True)
+    if d is not None:
         from ..sim.plots import plot_flight
 
         cols = np.column_stack(

@@ -6,6 +6,7 @@ import math
 import sys
 
 from ._common import CLIError, add_mount_args, assumed_mount_matrix, mount_report, print_json
+from .simulate import output_dir
 
 
 def register(sub) -> None:
@@ -55,6 +56,8 @@ def run(args) -> int:
     else:
         scenario = preset_scenario(args.wind or "strong")
     L3_assumed = assumed_mount_matrix(args)  # None: the commands assume the true mount
+    if args.out:
+        output_dir(args.out)  # now, not after the simulation
     flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
     progress = not args.json and sys.stderr.isatty()
     cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,

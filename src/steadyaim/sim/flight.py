@@ -8,7 +8,7 @@ import numpy as np
 
 from ..rotations import attitude_matrix, mount_matrix
 from .ins import gyro_rates, ins_attitude
-from .scenario import Scenario
+from .scenario import MAX_DURATION_S, Scenario, check_integration_step
 from .uav import simulate_attitude
 from .wind import dryden_low_altitude, dryden_turbulence, one_minus_cosine_gust
 
@@ -122,6 +122,11 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
     win = scenario.duration if duration is None else float(duration)
     if not win > 0 or not np.isfinite(win):
         raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+    if win > MAX_DURATION_S:
+        raise ValueError(
+            f"duration must be <= {MAX_DURATION_S:g} s (as simulation.duration_s); got {win:g}")
+    check_integration_step(scenario.rate, scenario.substeps, scenario.airframe,
+                           scenario.autopilot, where=scenario.source or scenario.name)
     dt = scenario.dt
     n = int(round((scenario.lead_in + win) / dt))
     window_start = int(round(scenario.lead_in / dt))
@@ -139,6 +144,10 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
     else:  # no wind: the UAV stays at its set point (exactly what the integrator gives)
         C = np.broadcast_to(attitude_matrix(*scenario.attitude), (n, 3, 3)).copy()
         rates = np.zeros((n, 3))
+    if not (np.all(np.isfinite(C)) and np.all(np.isfinite(rates))):  # never silently NaN
+        raise ValueError(
+            f"{scenario.source or scenario.name}: the attitude integration diverged; raise "
+            "simulation.substeps or lower the autopilot gains / the wind")
     # zxy Euler angles (as rotations.euler_from_matrix, without its validation: C is
     # a rotation by construction)
     pitch = np.arcsin(np.clip(C[:, 1, 2], -1.0, 1.0))

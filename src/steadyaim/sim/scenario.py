@@ -22,9 +22,13 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from ..conventions import SEQUENCES
-from .uav import Airframe, Autopilot
+from .uav import MAX_STEP_TIMES_RATE, Airframe, Autopilot, fastest_mode
 
-__all__ = ["Scenario", "load_scenario", "preset_scenario", "parse_scenario", "PRESETS"]
+__all__ = ["Scenario", "load_scenario", "preset_scenario", "parse_scenario", "PRESETS",
+           "check_integration_step"]
+
+#: Longest aiming window, s (``simulation.duration_s`` and ``simulate_flight(duration=)``).
+MAX_DURATION_S = 3600.0
 
 #: Names of the scenarios shipped in ``steadyaim/scenarios``.
 PRESETS: tuple[str, ...] = ("weak", "strong")
@@ -122,6 +126,25 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (``dataclasses.replace``)."""
         return replace(self, **changes)
+
+
+def check_integration_step(rate: float, substeps: int, airframe: Airframe, autopilot: Autopilot,
+                           *, where: str = "scenario") -> None:
+    """ValueError naming ``simulation.substeps`` if the RK4 step is too long for the UAV.
+
+    The step ``1 / (rate substeps)`` times the fastest attitude mode
+    (:func:`steadyaim.sim.uav.fastest_mode`) must be <= :data:`MAX_STEP_TIMES_RATE`;
+    beyond it the integration loses accuracy and then diverges to NaN.
+    """
+    lam = fastest_mode(airframe, autopilot)
+    h = 1.0 / (rate * substeps)
+    if lam * h > MAX_STEP_TIMES_RATE:
+        need = math.ceil(lam / (rate * MAX_STEP_TIMES_RATE))
+        raise ValueError(
+            f"{where}: simulation.substeps = {substeps} at simulation.rate_hz = {rate:g} is an "
+            f"RK4 step of {h * 1e3:.3g} ms, too long for the UAV's fastest attitude mode "
+            f"({lam:.1f} rad/s, autopilot + aerodynamic damping); use simulation.substeps "
+            f">= {need}")
 
 
 class _Reader:
@@ -224,7 +247,7 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
         damping_ratio=r.vec("autopilot.damping_ratio", lo=0, lo_open=True, hi=5.0),
     )
     rate = r.num("simulation.rate_hz", lo=1.0, hi=2000.0)
-    duration = r.num("simulation.duration_s", lo=0, lo_open=True, hi=3600.0)
+    duration = r.num("simulation.duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S)
     lead_in = r.num("simulation.lead_in_s", lo=0.0, hi=3600.0)
     substeps = r.integer("simulation.substeps", lo=1, hi=100)
     altitude = r.num("wind.altitude_m", lo=10 * 0.3048, hi=1000 * 0.3048)
@@ -247,6 +270,7 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
     R = r.num("kalman.R_deg2", lo=0, lo_open=True)
     name = r.text("scenario.name")
     desc = r.text("scenario.description")
+    check_integration_step(rate, substeps, airframe, autopilot, where=where)
     return Scenario(
         name=name,
         description=desc,

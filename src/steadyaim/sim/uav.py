@@ -47,7 +47,13 @@ __all__ = [
     "attitude_error_body",
     "simulate_attitude",
     "steady_state_gust",
+    "fastest_mode",
+    "MAX_STEP_TIMES_RATE",
 ]
+
+#: Largest RK4 step times the fastest attitude mode, ``h |λ|max`` (RK4 is stable up to
+#: 2.78 on the real axis; 1 keeps the per-step error below 1 % of the mode's motion).
+MAX_STEP_TIMES_RATE = 1.0
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,19 @@ class Autopilot:
     def kd(self) -> np.ndarray:
         zeta = np.asarray(self.damping_ratio, float)
         return 2.0 * zeta * np.asarray(self.natural_frequency, float)
+
+
+def fastest_mode(af: Airframe, ap: Autopilot) -> float:
+    """Largest |eigenvalue| (rad/s) of the linearised attitude loops, over the three axes.
+
+    Per body axis ``s² + (K_d + D/J) s + K_p = 0`` (autopilot PD plus aerodynamic
+    damping); the RK4 step must be short against it (:data:`MAX_STEP_TIMES_RATE`).
+    """
+    b = ap.kd + damping_coefficients(af) / np.asarray(af.inertia, dtype=float)
+    c = ap.kp
+    disc = b * b - 4.0 * c
+    mag = np.where(disc > 0, 0.5 * (b + np.sqrt(np.maximum(disc, 0.0))), np.sqrt(c))
+    return float(np.max(mag))
 
 
 def gust_moment_matrix(af: Airframe) -> np.ndarray:

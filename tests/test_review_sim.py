@@ -1,0 +1,83 @@
+"""Review of issue 4 (simulation, reproduction): inputs that used to give a traceback, a
+MemoryError or silent NaN are rejected with one line naming the field or option."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from steadyaim.cli import main
+from steadyaim.sim import load_scenario, preset_scenario, simulate_flight
+from steadyaim.sim.scenario import preset_path
+from steadyaim.sim.uav import MAX_STEP_TIMES_RATE, fastest_mode
+
+
+def _one_line_error(capsys, words):
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("steadyaim: error:") and "\n" not in err, err
+    assert "Traceback" not in err
+    for w in words:
+        assert w in err, (w, err)
+
+
+# ---------------------------------------------------------------- RK4 step vs the UAV
+
+
+def test_too_long_integration_step_rejected_instead_of_nan(tmp_path):
+    s = preset_scenario("strong")
+    slow = s.replace(rate=10.0, substeps=1)  # 0.1 s RK4 step: used to integrate to NaN
+    with pytest.raises(ValueError, match="simulation.substeps"):
+        simulate_flight(slow, seed=0, duration=5.0)
+    text = preset_path("weak").read_text().replace("rate_hz = 100.0", "rate_hz = 10.0")
+    p = tmp_path / "slow.toml"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=r"slow\.toml: simulation\.substeps = 2 .*>= 4"):
+        load_scenario(p)
+    # the suggested substeps work and integrate finitely
+    lam = fastest_mode(s.airframe, s.autopilot)
+    need = int(np.ceil(lam / (10.0 * MAX_STEP_TIMES_RATE)))
+    f = simulate_flight(s.replace(rate=10.0, substeps=need), seed=0, duration=5.0)
+    assert np.all(np.isfinite(f.attitude_true))
+
+
+def test_fastest_mode_is_the_largest_root():
+    s = preset_scenario("weak")
+    from steadyaim.sim.uav import damping_coefficients
+
+    b = s.autopilot.kd + damping_coefficients(s.airframe) / np.asarray(s.airframe.inertia)
+    roots = [np.roots([1.0, bi, ci]) for bi, ci in zip(b, s.autopilot.kp)]
+    assert fastest_mode(s.airframe, s.autopilot) == pytest.approx(
+        max(np.abs(r).max() for r in roots), rel=1e-12)
+    # the shipped presets are well inside the bound
+    assert fastest_mode(s.airframe, s.autopilot) / (s.rate * s.substeps) < 0.2
+
+
+def test_huge_duration_rejected_before_allocating():
+    s = preset_scenario("weak")
+    with pytest.raises(ValueError, match="duration must be <= 3600"):
+        simulate_flight(s, seed=0, duration=1e9)
+
+
+def test_cli_huge_duration_one_line(capsys):
+    assert main(["simulate", "weak", "--duration", "1e9", "--json"]) == 2
+    _one_line_error(capsys, ["duration"])
+
+
+# ---------------------------------------------------------------- --out is checked first
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "weak", "--duration", "0.5"],
+        ["stabilize", "--wind", "weak", "--duration", "0.5"],
+        ["reproduce", "--runs", "2", "--no-figures"],
+    ],
+)
+def test_out_is_a_file_one_line_exit_2(tmp_path, capsys, argv):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    assert main([*argv, "--out", str(f)]) == 2
+    _one_line_error(capsys, ["--out", "not a directory"])
+    assert main([*argv, "--out", str(f / "sub")]) == 2
+    _one_line_error(capsys, ["--out", "cannot create"])
