@@ -1,10 +1,13 @@
 """Review of the core (issue 2): cases a gimbal integrator hits that the first tests missed."""
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 import steadyaim as sa
+from steadyaim.aiming import Aimer
 from steadyaim.cli import main
 
 
@@ -32,3 +35,31 @@ def test_cli_unknown_option_is_still_an_error(capsys):
         main(["aim", "--attitude", "0,0,0", "--target", "5,0", "-x"])
     assert e.value.code == 2
     assert "-x" in capsys.readouterr().err
+
+
+def test_aimer_step_names_the_bad_argument():
+    a = Aimer()
+    with pytest.raises(ValueError, match="^pitch must be finite"):
+        a.step(0.0, math.nan, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="^target_azimuth must be a number"):
+        a.step(0.0, 0.0, 0.0, "x", 0.0)
+
+
+def test_aimer_step_vector_rejects_nan_and_keeps_its_azimuth():
+    a = Aimer()
+    az, el, sing = a.step_vector(np.eye(3), np.array([1.0, 1.0, 0.0]))
+    assert az == pytest.approx(math.pi / 4) and not sing
+    with pytest.raises(ValueError, match="I0"):
+        a.step_vector(np.eye(3), np.array([math.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="C_body_from_geo"):
+        a.step_vector(np.full((3, 3), math.nan), np.array([1.0, 0.0, 0.0]))
+    # the held azimuth was not poisoned: at the zenith it is still pi/4, not NaN
+    az, el, sing = a.step_vector(np.eye(3), np.array([0.0, 0.0, 1.0]))
+    assert sing and az == pytest.approx(math.pi / 4)
+
+
+def test_aimer_step_degrees_matches_aim():
+    a = Aimer(mount=(1.0, -0.5, 0.2), degrees=True)
+    az, el, sing = a.step(-30.0, 5.0, 2.0, 170.0, -10.0)
+    ref = sa.aim(-30.0, 5.0, 2.0, 170.0, -10.0, mount=(1.0, -0.5, 0.2), degrees=True)
+    assert (az, el) == pytest.approx((ref[0], ref[1]), abs=1e-12)

@@ -156,6 +156,17 @@ def _flat(a: np.ndarray, shape: tuple) -> np.ndarray:
     return np.ascontiguousarray(a).reshape(-1)
 
 
+def _step_args(args) -> tuple[float, float, float, float, float]:
+    """The five :meth:`Aimer.step` arguments as floats; ``ValueError`` naming a bad one."""
+    out = []
+    for name, a in zip(_ARG_NAMES, args):
+        try:
+            out.append(float(a))
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number; got {a!r}") from None
+    return out[0], out[1], out[2], out[3], out[4]
+
+
 def _check_finite_scalars(args) -> None:
     for name, a in zip(_ARG_NAMES, args):
         if not math.isfinite(a):
@@ -250,7 +261,8 @@ def aim(
         flat = [np.deg2rad(a) for a in flat]
     if L3.ndim > 2:
         L3 = np.ascontiguousarray(np.broadcast_to(L3, shape + (3, 3))).reshape(-1, 3, 3)
-    az, el, sing, n_bad = _kernels.aim_batch(*flat, L3, code)
+    y_, p_, r_, a_, e_ = flat
+    az, el, sing, n_bad = _kernels.aim_batch(y_, p_, r_, a_, e_, L3, code)
     if n_bad:  # the kernel counted non-finite inputs; name the first offending argument
         for name, a in zip(_ARG_NAMES, arrs):
             if not np.all(np.isfinite(a)):
@@ -288,13 +300,24 @@ class Aimer:
 
     def step(
         self, yaw: float, pitch: float, roll: float, target_azimuth: float, target_pitch: float
-    ):
-        """Return ``(azimuth, pitch, singular)`` for one sample."""
-        args = (float(yaw), float(pitch), float(roll), float(target_azimuth), float(target_pitch))
-        if not all(math.isfinite(a) for a in args):
-            raise ValueError("step() arguments must be finite")
+    ) -> tuple[float, float, bool]:
+        """Return ``(azimuth, pitch, singular)`` for one sample.
+
+        Arguments and results are radians (degrees with ``degrees=True``), with
+        the meaning of :func:`aim`'s; ``azimuth`` in ``(-π, π]``, held at its
+        last value where ``singular``. ``ValueError`` naming a non-numeric or
+        non-finite argument.
+        """
+        try:
+            args = (float(yaw), float(pitch), float(roll), float(target_azimuth),
+                    float(target_pitch))
+        except (TypeError, ValueError):
+            args = _step_args((yaw, pitch, roll, target_azimuth, target_pitch))
+        if not math.isfinite(args[0] + args[1] + args[2] + args[3] + args[4]):
+            _check_finite_scalars(args)
         if self.degrees:
-            args = tuple(math.radians(a) for a in args)
+            args = (math.radians(args[0]), math.radians(args[1]), math.radians(args[2]),
+                    math.radians(args[3]), math.radians(args[4]))
         az, el, sing = _kernels.aim_one(*args, self.C_turntable_from_body, self._code)
         if sing:
             az = self.last_azimuth
@@ -304,9 +327,22 @@ class Aimer:
             return math.degrees(az), math.degrees(el), sing
         return az, el, sing
 
-    def step_vector(self, C_body_from_geo: np.ndarray, I0: np.ndarray):
-        """Like :meth:`step` for a body attitude matrix and an ENU line of sight (radians out)."""
+    def step_vector(self, C_body_from_geo: np.ndarray, I0: np.ndarray) -> tuple[float, float, bool]:
+        """Like :meth:`step` for a body attitude matrix and an ENU line of sight (radians out).
+
+        Parameters
+        ----------
+        C_body_from_geo : ndarray, shape (3, 3)
+            Body attitude (the paper's L1); not checked for orthonormality here.
+        I0 : ndarray, shape (3,)
+            Line of sight in ENU (eq. 15), any non-zero length.
+        """
         v = self.C_turntable_from_body @ (np.asarray(C_body_from_geo) @ np.asarray(I0))
+        if v.shape != (3,) or not math.isfinite(float(v[0]) + float(v[1]) + float(v[2])):
+            as_float_array("C_body_from_geo", C_body_from_geo)
+            as_vectors("I0", I0)
+            raise ValueError(f"C_body_from_geo must be (3, 3) and I0 (3,); got "
+                             f"{np.shape(C_body_from_geo)} and {np.shape(I0)}")
         az, el, sing = _kernels.angles_of(float(v[0]), float(v[1]), float(v[2]))
         if sing:
             az = self.last_azimuth
