@@ -42,6 +42,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,7 @@ __all__ = [
 ]
 
 #: Table 1 of the paper, in the paper's units (degrees and degrees²).
-PAPER_TABLE1 = {
+PAPER_TABLE1: dict[str, Any] = {
     "P0_deg2": 1.0,
     "Q_deg2": 1e-4,
     "R_deg2": 0.09,
@@ -232,7 +233,7 @@ class KalmanParams:
         if gate is not None or self.adapt is not None:
             from scipy.stats import chi2  # only needed for thresholds (import is slow)
         if gate is not None:
-            gate = float(gate)
+            gate = _number("gate", gate)
             if not math.isfinite(gate) or gate <= 0:
                 raise ValueError(
                     f"gate must be a positive finite chi-square threshold; got {self.gate}"
@@ -247,10 +248,10 @@ class KalmanParams:
         win = self.adapt_window
         if isinstance(win, bool) or not isinstance(win, (int, np.integer)) or win < 1:
             raise ValueError(f"adapt_window must be an integer >= 1; got {win!r}")
-        alpha = float(self.adapt_alpha)
+        alpha = _number("adapt_alpha", self.adapt_alpha)
         if not (0.0 < alpha < 1.0):
             raise ValueError(f"adapt_alpha must be in (0, 1); got {self.adapt_alpha}")
-        amax = float(self.adapt_max)
+        amax = _number("adapt_max", self.adapt_max)
         if not (math.isfinite(amax) and amax >= 1.0):
             raise ValueError(f"adapt_max must be finite and >= 1; got {self.adapt_max}")
         if self.adapt is not None:
@@ -471,7 +472,7 @@ class KalmanResult:
         self.x = x
         self._P_blocks = P_blocks  # (N, nb, b, b), or (N, nb) variances in the scalar case
         self._packed = packed
-        self._P = None
+        self._P: np.ndarray | None = None
         self.rejected = rejected
         self.nis = nis
         self._scale = scale  # None: no adaptation (all ones, built on access)
@@ -484,12 +485,13 @@ class KalmanResult:
 
     @property
     def P(self) -> np.ndarray:
-        if self._P is None:
+        P = self._P
+        if P is None:
             Pb = self._P_blocks
             if Pb.ndim == 2:
                 Pb = Pb[:, :, None, None]
-            self._P = self._packed.unpack_P(Pb, self.x.shape[1])
-        return self._P
+            P = self._P = self._packed.unpack_P(Pb, self.x.shape[1])
+        return P
 
     @property
     def std(self) -> np.ndarray:
@@ -778,20 +780,24 @@ def paper_params(
         True (default): Table 1's ``Q = 1e-4`` and ``R = 0.09`` are degrees²
         (R = 0.09 deg² is the 0.3° measurement σ of the same table) and are
         converted to radians² — the returned filter works in **radians**.
-        False: the numbers are used as they stand (a filter in degrees).
+        False: the numbers are used as they stand (a filter in degrees). The
+        innovation wrap of the kernels is at ±π, so this filter does **not**
+        wrap: feed it angles that do not cross ±180° (or use the default,
+        radians, which wraps).
 
     Returns
     -------
     KalmanParams
         ``Q = 1e-4·I``, ``R = 0.09·I`` in rad² (deg² with ``degrees_unit=False``),
-        all states angles (innovations wrapped). P0 and x0 are state: see
-        :func:`paper_state`.
+        all states angles (innovations wrapped into (-π, π]; no wrap with
+        ``degrees_unit=False``). P0 and x0 are state: see :func:`paper_state`.
     """
     k = _posint("k", k)
     u = _DEG2 if degrees_unit else 1.0
+    # a wrap at ±π of an innovation in degrees would turn +5° into 5 - 2π = -1.28°
     return KalmanParams(Phi=np.eye(k), H=np.eye(k), Q=PAPER_TABLE1["Q_deg2"] * u * np.eye(k),
                         R=PAPER_TABLE1["R_deg2"] * u * np.eye(k),
-                        angle_mask=np.ones(k, dtype=bool), gate=gate)
+                        angle_mask=np.full(k, bool(degrees_unit)), gate=gate)
 
 
 def paper_state(x0, *, degrees: bool = False, degrees_unit: bool = True) -> KalmanState:
@@ -815,6 +821,14 @@ def paper_state(x0, *, degrees: bool = False, degrees_unit: bool = True) -> Kalm
         x0 = np.radians(x0)
     u = _DEG2 if degrees_unit else 1.0
     return KalmanState(x0, PAPER_TABLE1["P0_deg2"] * u * np.eye(x0.shape[0]))
+
+
+def _number(name: str, v) -> float:
+    """``float(v)``; ``ValueError`` naming ``name`` if it is not a number."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {v!r}") from None
 
 
 def _posint(name, v) -> int:
@@ -1164,6 +1178,8 @@ def _filter_angles(z, *, model, dt, x0, degrees, smooth, unwrap, **params):
                 W = W[:, None]
             if W.shape != Z.shape:
                 raise ValueError(f"rates must have the shape of z {Z.shape}; got {W.shape}")
+            if np.any(np.isinf(W)):
+                raise ValueError("rates must not contain inf (use NaN for dropouts)")
             Zin = np.concatenate([Zr, W / u], axis=1)
             gyro_r = _posfloat("gyro_r", gyro_r) / u2
         else:

@@ -1,0 +1,43 @@
+"""Review of the Kalman filters (issue 3): units, argument names, CLI input files."""
+
+import numpy as np
+import pytest
+
+from steadyaim.kalman import (
+    KalmanFilter,
+    adaptive_params,
+    filter_angles,
+    paper_params,
+    paper_state,
+)
+
+
+def test_paper_preset_in_degrees_equals_the_radian_filter():
+    # degrees_unit=False is "a filter in degrees"; its innovations used to be wrapped at
+    # ±pi (a +9.8° innovation became -2.77°, pulling the estimate the wrong way)
+    rng = np.random.default_rng(3)
+    z_deg = np.array([120.2, 60.1, 80.0]) + np.array([10.0, -7.0, 4.0]) + rng.normal(
+        0, 0.3, (200, 3))
+    x0 = [120.2, 60.1, 80.0]
+    kd = KalmanFilter(paper_params(degrees_unit=False), paper_state(x0, degrees_unit=False))
+    kr = KalmanFilter(paper_params(), paper_state(x0, degrees=True))
+    first = kd.step(z_deg[0])
+    assert first[0] > 120.2  # moved towards the 130° measurement
+    xd = np.vstack([first, kd.run(z_deg[1:]).x])
+    xr = np.rad2deg(np.vstack([kr.step(np.deg2rad(z_deg[0])), kr.run(np.deg2rad(z_deg[1:])).x]))
+    np.testing.assert_allclose(xd, xr, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kw, name",
+    [({"gate": "a"}, "gate"), ({"alpha": "x"}, "adapt_alpha"), ({"adapt_max": None}, "adapt_max")],
+)
+def test_non_numeric_parameters_name_the_argument(kw, name):
+    with pytest.raises(ValueError, match=f"^{name} must be a number"):
+        adaptive_params(3, **kw)
+
+
+def test_infinite_gyro_rate_names_rates():
+    z = np.zeros((5, 2))
+    with pytest.raises(ValueError, match="^rates must not contain inf"):
+        filter_angles(z, model="cv", dt=0.1, rates=np.full((5, 2), np.inf), gyro_r=1e-4)
