@@ -81,3 +81,27 @@ def test_out_is_a_file_one_line_exit_2(tmp_path, capsys, argv):
     _one_line_error(capsys, ["--out", "not a directory"])
     assert main([*argv, "--out", str(f / "sub")]) == 2
     _one_line_error(capsys, ["--out", "cannot create"])
+
+
+# ---------------------------------------------------------------- unknown keys
+
+
+@pytest.mark.parametrize(
+    "old,new,field",
+    [
+        ("gyro_noise_std_dps = 0.02", "gyro_noise_std_dps = 0.02\ngyro_bias_dps = 0.5",
+         "ins.gyro_bias_dps"),
+        ("[target]", "[target]\nrange_m = 1500.0", "target.range_m"),
+        ("[kalman]", "[filter]\nq = 1.0\n\n[kalman]", "filter.q"),
+    ],
+)
+def test_unknown_field_rejected_naming_it(tmp_path, capsys, old, new, field):
+    """A key no field reads (e.g. a model the simulator does not have) used to be ignored."""
+    text = preset_path("weak").read_text()
+    assert text.count(old) == 1
+    p = tmp_path / "extra.toml"
+    p.write_text(text.replace(old, new))
+    with pytest.raises(ValueError, match=rf"extra\.toml: unknown field '{field}'"):
+        load_scenario(p)
+    assert main(["simulate", str(p), "--json"]) == 2
+    _one_line_error(capsys, [field])

@@ -3,9 +3,10 @@
 Angles are in **degrees in the file** and radians in :class:`Scenario`; all other
 quantities are SI and carry their unit in the key name. Every key is required
 (the shipped ``weak.toml`` and ``strong.toml`` in ``steadyaim/scenarios`` are the
-templates); :func:`load_scenario` raises ``ValueError`` naming the first missing,
-mistyped or out-of-range field, e.g. ``scenario file weak.toml: ins.noise_std_deg
-must be >= 0; got -1``. See ``docs/simulation.md`` for the meaning of each key.
+templates) and unknown keys are rejected; :func:`load_scenario` raises ``ValueError``
+naming the first missing, unknown, mistyped or out-of-range field, e.g.
+``scenario file weak.toml: ins.noise_std_deg must be >= 0; got -1``.
+See ``docs/simulation.md`` for the meaning of each key.
 """
 
 from __future__ import annotations
@@ -151,8 +152,25 @@ class _Reader:
     def __init__(self, data: dict, where: str):
         self.data = data
         self.where = where
+        self.read: set[str] = set()
+
+    def unknown(self) -> list[str]:
+        """Keys in the file that no field read (a misspelt key would be ignored otherwise)."""
+        out = []
+
+        def walk(node, prefix):
+            for k, v in node.items():
+                key = f"{prefix}{k}"
+                if isinstance(v, dict):
+                    walk(v, key + ".")
+                elif key not in self.read:
+                    out.append(key)
+
+        walk(self.data, "")
+        return out
 
     def _get(self, key: str):
+        self.read.add(key)
         node = self.data
         parts = key.split(".")
         for i, p in enumerate(parts):
@@ -270,6 +288,11 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
     R = r.num("kalman.R_deg2", lo=0, lo_open=True)
     name = r.text("scenario.name")
     desc = r.text("scenario.description")
+    extra = r.unknown()
+    if extra:
+        raise ValueError(
+            f"{where}: unknown field {extra[0]!r} (misspelt? the keys are listed in "
+            "docs/simulation.md)")
     check_integration_step(rate, substeps, airframe, autopilot, where=where)
     return Scenario(
         name=name,
