@@ -1,8 +1,11 @@
 """Review of the Kalman filters (issue 3): units, argument names, CLI input files."""
 
+import csv
+
 import numpy as np
 import pytest
 
+from steadyaim.cli import main
 from steadyaim.kalman import (
     KalmanFilter,
     adaptive_params,
@@ -41,3 +44,29 @@ def test_infinite_gyro_rate_names_rates():
     z = np.zeros((5, 2))
     with pytest.raises(ValueError, match="^rates must not contain inf"):
         filter_angles(z, model="cv", dt=0.1, rates=np.full((5, 2), np.inf), gyro_r=1e-4)
+
+
+def _cli(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_filter_cli_binary_file_is_one_line_naming_it(tmp_path, capsys):
+    p = tmp_path / "log.bin"
+    p.write_bytes(bytes(range(128, 256)) * 4)
+    rc, out, err = _cli(capsys, "filter", str(p))
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "log.bin" in err and "not a text CSV" in err
+
+
+def test_filter_cli_time_column_is_not_an_angle(tmp_path, capsys):
+    p = tmp_path / "in.csv"
+    with open(p, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", "yaw"])
+        w.writerows([[0.0, 1.0], [0.1, 2.0]])
+    rc, out, err = _cli(capsys, "filter", str(p), "--columns", "time,yaw")
+    assert rc == 2
+    assert "time column" in err and len(err.strip().splitlines()) == 1

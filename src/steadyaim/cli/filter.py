@@ -59,13 +59,16 @@ def register(sub) -> None:
 
 def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | None = None):
     """``(names, t (N,), angles (N, k) deg)`` from a CSV; empty / ``nan`` cells are NaN."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise CLIError(f"{path} is empty") from None
-        rows = [r for r in reader if r and any(c.strip() for c in r)]
+    try:
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            try:
+                header = [h.strip() for h in next(reader)]
+            except StopIteration:
+                raise CLIError(f"{path} is empty") from None
+            rows = [r for r in reader if r and any(c.strip() for c in r)]
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise CLIError(f"{path} is not a text CSV file ({e})") from None
     lower = [h.lower() for h in header]
     if time_column.lower() not in lower:
         raise CLIError(f"{path} has no time column {time_column!r} (columns: "
@@ -79,6 +82,8 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
         if missing:
             raise CLIError(f"--columns: {', '.join(missing)} not in {path}")
         idx = [header.index(c) for c in columns]
+        if it in idx:
+            raise CLIError(f"--columns: {header[it]!r} is the time column, not an angle")
     if not idx:
         raise CLIError(f"{path} has no angle column besides {header[it]!r}")
     if not rows:
