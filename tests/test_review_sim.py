@@ -105,3 +105,27 @@ def test_unknown_field_rejected_naming_it(tmp_path, capsys, old, new, field):
         load_scenario(p)
     assert main(["simulate", str(p), "--json"]) == 2
     _one_line_error(capsys, [field])
+
+
+# ---------------------------------------------------------------- report wording
+
+
+def test_report_states_the_measured_scatter_not_a_fixed_phrase():
+    """report.md used to say the before-CT values scatter by "about a degree" whatever the
+    numbers (the defaults give 1.4°-4.5°); it now prints the Monte-Carlo std range."""
+    import re
+
+    from steadyaim.sim.reproduce import render_report, run_reproduction
+
+    rep = run_reproduction(runs=3, seed=0)
+    txt = render_report(rep, [])
+    assert "about a degree" not in txt
+    stds = [rep.table2[c][a]["mc_std"] for c in ("before_weak", "before_strong")
+            for a in ("azimuth", "pitch")]
+    m = re.search(r"Monte-Carlo std shown \((\d+\.\d)°–(\d+\.\d)°\)", txt)
+    assert m, txt
+    assert float(m.group(1)) == pytest.approx(min(stds), abs=0.051)
+    assert float(m.group(2)) == pytest.approx(max(stds), abs=0.051)
+    f = rep.flights["strong"]
+    sd = np.degrees(f.attitude_true[f.window] - np.asarray(f.scenario.attitude)).std(axis=0)
+    assert f"({sd[0]:.1f}°, {sd[1]:.1f}°, {sd[2]:.1f}°) strong" in txt

@@ -557,11 +557,17 @@ def render_report(rep: Reproduction, figures: list[str]) -> str:
     winds = m["winds"]
     fl = rep.flights[winds[0]]
     s = fl.scenario
-    dev_lines = []
+    dev_lines, wander = [], []
     for w in winds:
         f = rep.flights[w]
-        d = np.degrees(f.attitude_true[f.window] - np.asarray(f.scenario.attitude)).mean(axis=0)
+        dd = np.degrees(f.attitude_true[f.window] - np.asarray(f.scenario.attitude))
+        d, sd = dd.mean(axis=0), dd.std(axis=0)
         dev_lines.append(f"{w}: ({d[0]:+.2f}°, {d[1]:+.2f}°, {d[2]:+.2f}°)")
+        wander.append(f"({sd[0]:.1f}°, {sd[1]:.1f}°, {sd[2]:.1f}°) {w}")
+    before = [t2[c][a]["mc_std"] for c in ("before_weak", "before_strong") if c in t2
+              for a in ("azimuth", "pitch")]
+    b_lo = min(before, default=float("nan"))
+    b_hi = max(before, default=float("nan"))
     pw = rep.pointing
     best = {w: pw[w]["best"] for w in winds}
     after = [
@@ -587,7 +593,8 @@ files: `steadyaim/scenarios/weak.toml`, `strong.toml` (see `docs/simulation.md`)
 Attitude deviation of the seeded run, mean over the window (yaw, pitch, roll) from
 (120°, 60°, 80°): {"; ".join(dev_lines)} (the paper: (−2°, +3°, 0°) weak,
 (−4°, +6°, 0°) strong; the turbulence moves the attitude around this quasi-steady
-deviation by about a degree, see `flight_*.png`).
+deviation with a within-window std (yaw, pitch, roll) of {"; ".join(wander)} in the seeded
+run, see `flight_*.png`).
 
 ## What is compared
 
@@ -623,8 +630,8 @@ average (Monte-Carlo mean near 0) — while the compensation actually needed (th
 column) is the wind deviation itself, about −2°/+3° (weak) and −4°/+6° (strong). In the
 paper this difference is 0.003°–0.015° because its simulated attitude is constant; here
 the Dryden turbulence keeps moving the UAV, so the single-run values scatter by the
-Monte-Carlo std shown (about a degree) — still with mean ≈ 0, and still nowhere near the
-needed correction. This is the paper's point, reproduced: no amount of filtering of the
+Monte-Carlo std shown ({b_lo:.1f}°–{b_hi:.1f}°) — still with mean ≈ 0, and still nowhere
+near the needed correction. This is the paper's point, reproduced: no amount of filtering of the
 untransformed angles compensates the wind.
 
 ### After the transformation
