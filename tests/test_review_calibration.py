@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import csv
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from steadyaim.calibration import read_calibration_csv
+from steadyaim import calibrate_mount
+from steadyaim.calibration import CalibrationWarning, read_calibration_csv
 from steadyaim.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "calibrate"
@@ -26,3 +30,66 @@ def test_csv_with_a_byte_order_mark_reads_like_without(tmp_path, capsys):
     assert main(["calibrate", str(bom), "--kind", "paired", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["n_used"] == 54 and d["n_nan_skipped"] == 2
+
+
+def _rewrite(src: Path, dst: Path, change) -> Path:
+    with src.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    change(rows)
+    with dst.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return dst
+
+
+def test_a_sign_error_in_the_joint_azimuth_warns_of_a_poor_fit(tmp_path, capsys):
+    # an encoder counting the other way: the fit converges to a meaningless mount
+    def flip(rows):
+        for r in rows:
+            r["joint_azimuth"] = repr(-float(r["joint_azimuth"]))
+
+    bad = _rewrite(EXAMPLES / "landmarks_synthetic.csv", tmp_path / "neg.csv", flip)
+    assert main(["calibrate", str(bad), "--kind", "landmarks", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["residual_rms_deg"] > 10
+    assert any(w.startswith("poor fit") and "azimuth clockwise" in w for w in d["warnings"])
+    # the correct file: no such warning
+    assert (
+        main(
+            [
+                "calibrate",
+                str(EXAMPLES / "landmarks_synthetic.csv"),
+                "--kind",
+                "landmarks",
+                "--joint-pitch-offset",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    d = json.loads(capsys.readouterr().out)
+    assert not any(w.startswith("poor fit") for w in d["warnings"])
+
+
+def test_paired_rows_of_different_instants_warn_of_a_poor_fit(tmp_path):
+    rng = np.random.default_rng(5)
+
+    def shuffle_turntable(rows):
+        cols = ("turntable_yaw", "turntable_pitch", "turntable_roll")
+        tt = [[r[c] for c in cols] for r in rows]
+        perm = rng.permutation(len(rows))
+        for r, j in zip(rows, perm):
+            r.update(zip(cols, tt[j]))
+
+    bad = _rewrite(EXAMPLES / "paired_synthetic.csv", tmp_path / "shuf.csv", shuffle_turntable)
+    with pytest.warns(CalibrationWarning, match="poor fit.*same instant"):
+        res = calibrate_mount(read_calibration_csv(bad, "paired"), kind="paired", degrees=True)
+    assert np.degrees(res.residual_rms) > 10
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        calibrate_mount(
+            read_calibration_csv(EXAMPLES / "paired_synthetic.csv", "paired"),
+            kind="paired",
+            degrees=True,
+        )

@@ -533,6 +533,10 @@ def _gate_mahalanobis(r: np.ndarray, alpha: float) -> np.ndarray:
     return inl
 
 
+#: A residual RMS above this (rad) is no sensor noise: a sign, unit or sequence error.
+_MISFIT_RMS = math.radians(10.0)
+
+
 def _make_result(
     kind,
     sequence,
@@ -559,6 +563,17 @@ def _make_result(
     total = n if n_rows is None else n_rows
     residuals = np.full(total, np.nan)
     residuals[idx] = res_angle
+    if rms > _MISFIT_RMS:
+        warn = [
+            *warn,
+            f"poor fit: residual RMS {math.degrees(rms):.1f} deg, far above any sensor noise; "
+            "the mount is not meaningful: check the angle units (degrees), the Euler sequence"
+            + (
+                ", the joint angle signs (azimuth clockwise, pitch up) and the landmark of each row"
+                if kind == "landmarks"
+                else " and that both attitudes of a row are of the same instant"
+            ),
+        ]
     for msg in warn:
         warnings.warn(msg, CalibrationWarning, stacklevel=3)
     return MountCalibration(
