@@ -129,3 +129,19 @@ def test_report_states_the_measured_scatter_not_a_fixed_phrase():
     f = rep.flights["strong"]
     sd = np.degrees(f.attitude_true[f.window] - np.asarray(f.scenario.attitude)).std(axis=0)
     assert f"({sd[0]:.1f}°, {sd[1]:.1f}°, {sd[2]:.1f}°) strong" in txt
+
+
+def test_mil_hdbk_1797_notation_is_the_same_spectrum():
+    """docs/simulation.md: 1797's forms with L_v = L_u/2, L_w = h/2 equal dryden_psd's
+    8785C forms with L_v = L_u, L_w = h (checks the stated equivalence)."""
+    from steadyaim.sim.wind import FT, W20_MODERATE, dryden_low_altitude, dryden_psd
+
+    p = dryden_low_altitude(300 * FT, 25.0, W20_MODERATE)
+    V = p.airspeed
+    w = np.geomspace(1e-3, 50.0, 200)
+    for axis, kind in ((0, "v"), (2, "w")):
+        s, L = p.sigma[axis], p.length[axis] / 2.0  # 1797's length
+        a = (L * w / V) ** 2
+        phi_1797 = s**2 * 2 * L / (np.pi * V) * (1 + 12 * a) / (1 + 4 * a) ** 2
+        np.testing.assert_allclose(dryden_psd(w, s, p.length[axis], V, kind=kind), phi_1797,
+                                   rtol=1e-12)

@@ -2,10 +2,13 @@
 
 Axes are the body axes of :mod:`steadyaim.conventions` (x right, y forward, z
 up); the turbulence components are taken along them (the flight path is the
-body y axis). Velocities are in m/s, the gust velocity is the velocity of the
-air relative to the ground.
+body y axis). This is a simplification: below 1000 ft the standard defines u
+along the horizontal mean wind and w vertical (body axes are its medium/high
+altitude convention); see docs/simulation.md. Velocities are in m/s, the gust
+velocity is the velocity of the air relative to the ground.
 
-Low-altitude (h < 1000 ft) forms, MIL-HDBK-1797 / MIL-F-8785C (h in feet)::
+Low-altitude (h < 1000 ft) forms in MIL-F-8785C notation (h in feet; MIL-HDBK-1797
+writes the same spectra with ``L_v = L_u / 2`` and ``L_w = h / 2``)::
 
     sigma_w = 0.1 W20
     sigma_u / sigma_w = sigma_v / sigma_w = 1 / (0.177 + 0.000823 h) ** 0.4
