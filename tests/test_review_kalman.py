@@ -70,3 +70,18 @@ def test_filter_cli_time_column_is_not_an_angle(tmp_path, capsys):
     rc, out, err = _cli(capsys, "filter", str(p), "--columns", "time,yaw")
     assert rc == 2
     assert "time column" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("model", ["paper", "cv"])
+def test_filter_cli_adapt_is_rejected_for_models_without_adaptation(tmp_path, capsys, model):
+    # "--model paper --adapt R" used to run the paper preset and ignore --adapt silently
+    p = tmp_path / "in.csv"
+    with open(p, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", "yaw"])
+        w.writerows([[0.0, 1.0], [0.1, 2.0], [0.2, 2.5]])
+    rc, out, err = _cli(capsys, "filter", str(p), "--model", model, "--adapt", "R")
+    assert rc == 2
+    assert "--adapt" in err and len(err.strip().splitlines()) == 1
+    rc, out, err = _cli(capsys, "filter", str(p), "--model", "adaptive", "--adapt", "R", "--json")
+    assert rc == 0, err

@@ -48,7 +48,7 @@ def register(sub) -> None:
                    help="cv: angular-acceleration spectral density, deg²/s³ (default 1e3)")
     p.add_argument("--gate", type=float, metavar="CHI2",
                    help="reject samples whose NIS exceeds this chi-square threshold")
-    p.add_argument("--adapt", choices=("Q", "R"), default="Q",
+    p.add_argument("--adapt", choices=("Q", "R"),
                    help="adaptive: inflate Q (track changes, default) or R (ride out bursts)")
     p.add_argument("--window", type=int, metavar="N", help="adaptive: innovation window (10)")
     p.add_argument("--smooth", action="store_true",
@@ -139,6 +139,8 @@ def run(args) -> int:
         raise CLIError(f"--accel-psd applies to the cv model only (not {args.model})")
     if args.model == "paper" and args.window is not None:
         raise CLIError("--window applies to the adaptive model only")
+    if args.model != "adaptive" and args.adapt is not None:
+        raise CLIError(f"--adapt applies to the adaptive model only (not {args.model})")
     if args.model == "cv":
         if args.q is not None:
             raise CLIError("--q does not apply to the cv model (use --accel-psd)")
@@ -147,7 +149,7 @@ def run(args) -> int:
         if args.accel_psd is not None:
             params["accel_psd"] = args.accel_psd
     if args.model == "adaptive":
-        params["adapt"] = args.adapt
+        params["adapt"] = args.adapt or "Q"
         if args.window is not None:
             params["window"] = args.window
     for c in range(z.shape[1]):
