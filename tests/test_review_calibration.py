@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -93,3 +96,19 @@ def test_paired_rows_of_different_instants_warn_of_a_poor_fit(tmp_path):
             kind="paired",
             degrees=True,
         )
+
+
+def test_example_scripts_do_not_shadow_installed_modules(tmp_path):
+    # a script directory is sys.path[0]: a file named like an installed module (numba imports
+    # `coverage`) replaces it for every script run from there, here crashing `import steadyaim`
+    # in a copy of the examples outside the repository
+    copy = tmp_path / "calibrate"
+    shutil.copytree(EXAMPLES, copy)
+    r = subprocess.run(
+        [sys.executable, "-c", "import steadyaim; print(steadyaim.aim(0.1, 0.0, 0.0, 0.3, 0.1))"],
+        cwd=copy,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr[-800:]

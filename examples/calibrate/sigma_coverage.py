@@ -1,6 +1,6 @@
 """Measure how honest the 1σ of both estimators is (the numbers in docs/calibration.md).
 
-    python examples/calibrate/coverage.py [--seeds 1000]
+    python examples/calibrate/sigma_coverage.py [--seeds 1000]
 
 Uses the synthetic generators of ``tests/test_calibration.py`` (known mounts of
 0.1°-3° per axis; paired: heading 0.3°, tilt 0.05° noise on each IMU, 40 rows;
