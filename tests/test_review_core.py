@@ -9,6 +9,7 @@ import pytest
 import steadyaim as sa
 from steadyaim.aiming import Aimer
 from steadyaim.cli import main
+from steadyaim.mountfile import load_mount_file
 
 
 def run_cli(capsys, *argv):
@@ -63,3 +64,25 @@ def test_aimer_step_degrees_matches_aim():
     az, el, sing = a.step(-30.0, 5.0, 2.0, 170.0, -10.0)
     ref = sa.aim(-30.0, 5.0, 2.0, 170.0, -10.0, mount=(1.0, -0.5, 0.2), degrees=True)
     assert (az, el) == pytest.approx((ref[0], ref[1]), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "extra, field",
+    [
+        ('yaw_std_deg = "abc"\npitch_std_deg = 1\nroll_std_deg = 1', "mount.yaw_std_deg"),
+        ("yaw_std_deg = 1\npitch_std_deg = nan\nroll_std_deg = 1", "mount.pitch_std_deg"),
+        ("yaw_std_deg = 1\npitch_std_deg = 1\nroll_std_deg = -0.5", "mount.roll_std_deg"),
+        ("meta = 5", "mount.meta"),  # was a TypeError traceback at the CLI
+    ],
+)
+def test_mount_file_bad_optional_fields_are_one_line_errors(tmp_path, capsys, extra, field):
+    p = tmp_path / "MOUNT.toml"
+    p.write_text(
+        f'[mount]\nsequence = "zxy"\nyaw_deg = 1\npitch_deg = 0\nroll_deg = 0\n{extra}\n'
+    )
+    with pytest.raises(ValueError, match=field):
+        load_mount_file(p)
+    rc, out, err = run_cli(
+        capsys, "aim", "--attitude", "0,0,0", "--target", "10,0", "--mount-file", str(p)
+    )
+    assert rc == 2 and field in err and len(err.strip().splitlines()) == 1

@@ -77,8 +77,20 @@ def load_mount_file(path) -> MountSpec:
         vals.append(math.radians(v))
     std = None
     if all(f"{k}_std_deg" in m for k in ("yaw", "pitch", "roll")):
-        std = tuple(math.radians(float(m[f"{k}_std_deg"])) for k in ("yaw", "pitch", "roll"))
-    return MountSpec(*vals, sequence=seq, std=std, meta=dict(m.get("meta", {})))
+        sd = []
+        for k in ("yaw_std_deg", "pitch_std_deg", "roll_std_deg"):
+            v = m[k]
+            if (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)
+                    or v < 0):
+                raise ValueError(
+                    f"mount file {p}: mount.{k} must be a finite number >= 0; got {v!r}"
+                )
+            sd.append(math.radians(v))
+        std = (sd[0], sd[1], sd[2])
+    meta = m.get("meta", {})
+    if not isinstance(meta, dict):
+        raise ValueError(f"mount file {p}: mount.meta must be a table; got {meta!r}")
+    return MountSpec(*vals, sequence=seq, std=std, meta=dict(meta))
 
 
 def write_mount_file(path, spec: MountSpec) -> None:
