@@ -65,3 +65,26 @@ def test_non_finite_time_rejected():
     with pytest.raises(ValueError, match="t must be finite"):
         st.step(math.inf, 0.1, 0.2, 0.3, target=TARGET)
 
+
+
+# ---------------------------------------------------------------- bench identification CLI
+
+
+@pytest.mark.parametrize("kind", ["missing", "directory", "empty", "out_is_file"])
+def test_bench_cli_bad_input_one_line_exit_2(tmp_path, capsys, kind):
+    """``python -m steadyaim.servo`` used to end in a traceback on a bad path."""
+    from steadyaim.servo.identify import main
+
+    f = tmp_path / "empty.txt"
+    f.write_text("")
+    argv = {
+        "missing": [str(tmp_path / "nope.txt")],
+        "directory": [str(tmp_path)],
+        "empty": [str(f)],
+        "out_is_file": ["--out", str(f)],
+    }[kind]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("python -m steadyaim.servo: error:") and "\n" not in err, err
+    assert {"missing": "nope.txt", "directory": "directory", "empty": "too few samples",
+            "out_is_file": "--out"}[kind] in err

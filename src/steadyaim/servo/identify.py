@@ -521,7 +521,16 @@ def main(argv=None) -> int:
     ap.add_argument("--out", metavar="DIR", help="write bench_identification.png")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    rep = bench_report(args.file, out_dir=args.out)
+    try:
+        if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+            raise ValueError(f"--out {args.out}: exists and is not a directory")
+        rep = bench_report(args.file, out_dir=args.out)
+    except (ValueError, OSError) as e:  # bad input: one line, exit 2, no traceback
+        import sys
+
+        msg = f"{e.strerror}: {e.filename}" if isinstance(e, OSError) and e.strerror else e
+        print(f"{ap.prog}: error: {msg}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(rep, indent=2))
         return 0
