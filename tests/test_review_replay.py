@@ -51,3 +51,22 @@ def test_gimbal_device_frame_follows_the_explicit_frame_flags(tmp_path, flags, f
     log = load_log(p)
     assert log.gimbal is not None and log.gimbal.frame == frame
     np.testing.assert_allclose(log.gimbal.yaw, 0.3, atol=1e-6)
+
+
+def test_ulog_with_appended_data_sections_is_read_whole_without_a_false_truncation(data_dir):
+    # pyulog's edge-case file: data appended at three offsets after the first section; the
+    # loader's own message-header walk must not call that a truncated file
+    from pyulog import ULog
+
+    p = data_dir / "px4" / "sample_appended_multiple.ulg"
+    log = load_log(p)
+    ref = ULog(str(p), ["vehicle_attitude"])
+    assert ref.has_data_appended
+    d = next(x.data for x in ref.data_list if x.name == "vehicle_attitude" and x.multi_id == 0)
+    np.testing.assert_array_equal(log.time, d["timestamp"] / 1e6)
+    q = np.stack([d[f"q[{i}]"] for i in range(4)], 1)
+    ypr = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler("ZYX")
+    np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - ypr[:, 0]))), 0, atol=1e-12)
+    np.testing.assert_allclose(log.pitch, ypr[:, 1], atol=1e-12)
+    np.testing.assert_allclose(log.roll, ypr[:, 2], atol=1e-12)
+    assert not any("truncat" in w or "mid-message" in w for w in log.warnings), log.warnings
