@@ -86,3 +86,17 @@ def test_mount_file_bad_optional_fields_are_one_line_errors(tmp_path, capsys, ex
         capsys, "aim", "--attitude", "0,0,0", "--target", "10,0", "--mount-file", str(p)
     )
     assert rc == 2 and field in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.zeros((3, 3)), np.diag([1.0, 1.0, 0.0]), np.diag([1.0, 1.0, -1.0]),
+     sa.attitude_matrix(0.3, 0.1, 0.2) @ np.diag([1.0, -1.0, 1.0])],
+    ids=["zero", "singular", "reflection", "left-handed attitude"],
+)
+def test_orthonormalize_does_not_turn_a_reflection_into_a_rotation(bad):
+    # these used to come back as the identity (or another arbitrary rotation)
+    with pytest.raises(ValueError, match="C_turntable_from_geo has determinant"):
+        sa.mounting_matrix(np.eye(3), bad, orthonormalize=True)
+    with pytest.raises(ValueError, match="mount has determinant"):
+        sa.aim(0.0, 0.0, 0.0, 0.2, 0.0, mount=bad, orthonormalize=True)

@@ -30,13 +30,20 @@ def check_rotation_matrix(
     """A float64 array of shape ``(..., 3, 3)`` holding proper rotations.
 
     With ``orthonormalize=True`` each matrix is projected onto SO(3) by SVD (the
-    nearest rotation in the Frobenius norm); otherwise a matrix further than
-    ``atol`` from orthonormal, or with determinant -1, raises ``ValueError``.
+    nearest rotation in the Frobenius norm); a matrix with determinant <= 0 (a
+    reflection, e.g. a frame of the other handedness, or a singular matrix) has
+    no meaningful nearest rotation and still raises. Otherwise a matrix further
+    than ``atol`` from orthonormal, or with determinant -1, raises ``ValueError``.
     """
     arr = as_float_array(name, value)
     if arr.ndim < 2 or arr.shape[-2:] != (3, 3):
         raise ValueError(f"{name} must have shape (..., 3, 3); got {arr.shape}")
     if orthonormalize:
+        if np.any(np.linalg.det(arr) <= 0):
+            raise ValueError(
+                f"{name} has determinant <= 0 (a reflection or a singular matrix); "
+                "orthonormalize only repairs a nearly orthonormal rotation"
+            )
         return project_to_rotation(arr)
     err = np.abs(np.einsum("...ji,...jk->...ik", arr, arr) - np.eye(3)).max(initial=0.0)
     if err > atol:
