@@ -88,3 +88,25 @@ def test_bench_cli_bad_input_one_line_exit_2(tmp_path, capsys, kind):
     assert err.startswith("python -m steadyaim.servo: error:") and "\n" not in err, err
     assert {"missing": "nope.txt", "directory": "directory", "empty": "too few samples",
             "out_is_file": "--out"}[kind] in err
+
+
+# ---------------------------------------------------------------- stabilize --control-rate
+
+
+def test_stabilize_slow_control_rate_names_the_option(capsys):
+    """A control rate too slow for the rate loop used to report rate_bandwidth_hz, which
+    the CLI has no option for; it now names --control-rate and the rate that works."""
+    from steadyaim.cli import main
+
+    assert main(["stabilize", "--wind", "weak", "--duration", "0.5", "--control-rate", "100",
+                 "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("steadyaim: error: --control-rate 100 Hz") and "\n" not in err
+    assert "use --control-rate >= 300" in err
+    # the rate it names works (and is what the closed loop then runs at)
+    assert main(["stabilize", "--wind", "weak", "--duration", "0.5", "--control-rate", "300",
+                 "--json"]) == 0
+    import json
+
+    out = json.loads(capsys.readouterr().out)
+    assert out["pipelines"]["closed_loop"]["control_rate_hz"] == pytest.approx(300.0)

@@ -28,7 +28,8 @@ def register(sub) -> None:
         ),
     )
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--wind", choices=("weak", "strong"), help="the paper's wind case (preset)")
+    src.add_argument("--wind", choices=("weak", "strong"),
+                     help="the paper's wind case (preset; default strong)")
     src.add_argument("--scenario", metavar="FILE.toml", help="any scenario file")
     p.add_argument("--duration", type=float, metavar="S",
                    help="aiming window, s (default: the scenario's)")
@@ -39,6 +40,23 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="write los_error.png and joint_angles.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
+
+
+def _check_control_rate(rate_hz: float, ins_dt: float) -> None:
+    """CLIError if ``--control-rate`` (rounded to a whole multiple of the INS rate, as the
+    closed loop runs it) is too slow for the default controller's rate loop."""
+    from ..servo.controller import ControllerParams
+
+    m = max(1, int(round(rate_hz * ins_dt)))
+    h = ins_dt / m
+    c = ControllerParams()
+    if 2 * math.pi * c.rate_bandwidth_hz * h > 0.6:
+        need = 2 * math.pi * c.rate_bandwidth_hz / 0.6
+        k = math.ceil(need * ins_dt)
+        raise CLIError(
+            f"--control-rate {rate_hz:g} Hz runs at {1 / h:g} Hz (a whole multiple of the "
+            f"{1 / ins_dt:g} Hz INS rate), too slow for the {c.rate_bandwidth_hz:g} Hz rate "
+            f"loop; use --control-rate >= {k / ins_dt:g}")
 
 
 def run(args) -> int:
@@ -58,6 +76,7 @@ def run(args) -> int:
     L3_assumed = assumed_mount_matrix(args)  # None: the commands assume the true mount
     if args.out:
         output_dir(args.out)  # now, not after the simulation
+    _check_control_rate(args.control_rate, scenario.dt)
     flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
     progress = not args.json and sys.stderr.isatty()
     cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
