@@ -70,3 +70,32 @@ def test_ulog_with_appended_data_sections_is_read_whole_without_a_false_truncati
     np.testing.assert_allclose(log.pitch, ypr[:, 1], atol=1e-12)
     np.testing.assert_allclose(log.roll, ypr[:, 2], atol=1e-12)
     assert not any("truncat" in w or "mid-message" in w for w in log.warnings), log.warnings
+
+
+def test_rate_of_alternating_intervals_is_the_mean_not_the_median():
+    # PX4 publishes vehicle_attitude at alternating 8 ms / 12 ms (sample.ulg): 100 samples/s
+    # over the log, which the median interval (12 ms) reported as 83.3 Hz
+    from steadyaim.logs._series import build_flight_log, clean_times
+    from steadyaim.replay import replay
+    from steadyaim.rotations import attitude_matrix
+
+    t = 100.0 + np.cumsum(np.tile([0.008, 0.012], 200))
+    keep, st = clean_times("vehicle_attitude", t)
+    assert keep.all() and st.gaps == ()
+    assert st.rate_hz == pytest.approx(100.0, rel=1e-3)
+    n = t.shape[0]
+    log = build_flight_log(
+        path="synthetic",
+        fmt="ulog",
+        att_time=t,
+        C_body_from_geo=attitude_matrix(np.zeros(n), np.zeros(n), np.zeros(n)),
+        attitude_source="synthetic",
+        att_name="vehicle_attitude",
+    )
+    assert log.streams["attitude"].rate_hz == pytest.approx(100.0, rel=1e-3)
+    s = replay(log, (47.001, 8.0, 400.0), position=(47.0, 8.0, 450.0)).summary()
+    assert s["sample_rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    # a real gap (here 1 s) is still left out of the rate, and reported
+    t2 = np.concatenate([t, t[-1] + 1.0 + 0.01 * np.arange(1, 50)])
+    _, st2 = clean_times("vehicle_attitude", t2)
+    assert len(st2.gaps) == 1 and st2.rate_hz == pytest.approx(100.0, rel=1e-3)

@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from .aiming import aim, los_vector
 from .logs import FlightLog
+from .logs._series import sample_interval
 
 __all__ = [
     "FILTERS",
@@ -268,7 +269,7 @@ class ReplayResult:
             out["time_end_s"] = float(self.time[-1])
             out["time_span_s"] = float(self.time[-1] - self.time[0])
         if len(self) > 1:
-            out["sample_rate_hz"] = float(1.0 / np.median(np.diff(self.time)))
+            out["sample_rate_hz"] = float(1.0 / sample_interval(self.time))
         if v.any():
             deg = np.rad2deg
             for name, a in (
@@ -552,7 +553,7 @@ def replay(
         )
         valid &= ~zero
         taz[zero] = tel[zero] = np.nan
-    dt = float(np.median(np.diff(log.time))) if n > 1 else None
+    dt = sample_interval(log.time) if n > 1 else None
     az, el, azf, elf, sing = replay_angles(
         log.yaw,
         log.pitch,

@@ -32,6 +32,7 @@ __all__ = [
     "clean_times",
     "flag_gps",
     "interpolate_positions",
+    "sample_interval",
     "GPS_OK",
     "GPS_NO_FIX",
     "GPS_ZERO",
@@ -67,7 +68,9 @@ class StreamStats:
     start, end : float
         First and last kept time, s.
     rate_hz : float
-        Median sample rate of the kept samples (``1 / median(dt)``), NaN if < 2 samples.
+        Nominal sample rate of the kept samples, 1 / :func:`sample_interval` (the
+        mean regular interval, not the median one: PX4 publishes at alternating
+        8 ms / 12 ms, whose median would say 83 Hz for 94 Hz). NaN if < 2 samples.
     n_backwards : int
         Samples dropped because their time was not later than an earlier sample
         (time going backwards, or repeated).
@@ -235,6 +238,26 @@ class FlightLog:
 # time stamps
 
 
+def sample_interval(t, *, regular_factor: float = 1.5) -> float:
+    """Nominal sample interval of strictly increasing stamps ``t`` (s).
+
+    The mean of the *regular* intervals, those at most ``regular_factor`` times
+    the median one; longer intervals are missed samples or gaps and are left out.
+    The mean, not the median, because loggers alternate intervals: PX4
+    ``vehicle_attitude`` in ``sample.ulg`` comes at 8 ms and 12 ms (median 12 ms
+    = 83 Hz; mean 10.7 ms = 94 Hz, what the log holds). NaN with fewer than two
+    stamps.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if t.shape[0] < 2:
+        return float("nan")
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if not med > 0:
+        return float("nan")
+    return float(np.mean(dt[dt <= regular_factor * med]))
+
+
 def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     """Keep a strictly increasing subsequence of time stamps and report what was removed.
 
@@ -279,7 +302,7 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     if tk.shape[0] >= 2:
         dt = np.diff(tk)
         med = float(np.median(dt))
-        rate = 1.0 / med if med > 0 else float("nan")
+        rate = 1.0 / sample_interval(tk) if med > 0 else float("nan")
         big = np.flatnonzero(dt > gap_factor * med)
         gaps = tuple((float(tk[i]), float(dt[i])) for i in big)
     else:
