@@ -99,3 +99,29 @@ def test_rate_of_alternating_intervals_is_the_mean_not_the_median():
     t2 = np.concatenate([t, t[-1] + 1.0 + 0.01 * np.arange(1, 50)])
     _, st2 = clean_times("vehicle_attitude", t2)
     assert len(st2.gaps) == 1 and st2.rate_hz == pytest.approx(100.0, rel=1e-3)
+
+
+def test_replay_says_it_does_not_apply_a_pitch_encoder_zero_from_the_mount_file(
+    data_dir, tmp_path, capsys
+):
+    import json
+
+    from steadyaim.cli import main
+    from steadyaim.mountfile import MountSpec, write_mount_file
+
+    with_zero = tmp_path / "with_zero.toml"
+    write_mount_file(
+        with_zero, MountSpec(0.01, -0.02, 0.005, meta={"joint_pitch_offset_deg": 0.29})
+    )
+    plain = tmp_path / "plain.toml"
+    write_mount_file(plain, MountSpec(0.01, -0.02, 0.005))
+    dji = str(data_dir / "dji" / "phantom4pro_flight_part1.csv")
+    target = "55.5073,10.7178,21.17"
+    got = {}
+    for f in (with_zero, plain):
+        assert main(["replay", dji, "--target", target, "--mount-file", str(f), "--json"]) == 0
+        got[f.name] = json.loads(capsys.readouterr().out)
+    assert any("pitch-encoder zero of +0.2900" in w for w in got["with_zero.toml"]["warnings"])
+    assert not any("encoder" in w for w in got["plain.toml"]["warnings"])
+    # the angles themselves are the same: the zero is reported, not folded in
+    assert got["with_zero.toml"]["pitch_deg"] == got["plain.toml"]["pitch_deg"]

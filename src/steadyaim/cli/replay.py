@@ -96,6 +96,15 @@ def run(args) -> int:
         warnings=[w for w in log.warnings if not (position and w.startswith("no usable position"))]
         + res.warnings,
     )
+    if args.mount_file:
+        from ..mountfile import load_mount_file
+
+        off = load_mount_file(args.mount_file).meta.get("joint_pitch_offset_deg")
+        if off:
+            s["warnings"].append(
+                f"{args.mount_file} holds a pitch-encoder zero of {off:+.4f} deg, not applied: "
+                f"pitch_deg is the turntable's pitch; its encoder would read pitch_deg {off:+.4f}"
+            )
     if args.out:
         s["csv"] = args.out
     if args.plot:
@@ -124,4 +133,3 @@ def run(args) -> int:
         for w in s["warnings"]:
             print(f"warning: {w}", file=sys.stderr)
     return 0 if s["valid_rows"] else 1
-
