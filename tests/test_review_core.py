@@ -100,3 +100,17 @@ def test_orthonormalize_does_not_turn_a_reflection_into_a_rotation(bad):
         sa.mounting_matrix(np.eye(3), bad, orthonormalize=True)
     with pytest.raises(ValueError, match="mount has determinant"):
         sa.aim(0.0, 0.0, 0.0, 0.2, 0.0, mount=bad, orthonormalize=True)
+
+
+def test_aimer_reset_takes_the_stepper_unit():
+    # with degrees=True, reset(90) used to store 90 *radians* and the next zenith
+    # sample reported an azimuth of 5156.6 degrees
+    a = Aimer(degrees=True)
+    a.reset(90.0)
+    az, el, sing = a.step(0.0, 0.0, 0.0, 0.0, 90.0)
+    assert sing and az == pytest.approx(90.0) and el == pytest.approx(90.0)
+    r = Aimer()
+    r.reset(1.0)
+    assert r.step(0.0, 0.0, 0.0, 0.0, math.pi / 2)[0] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="last_azimuth"):
+        r.reset(math.nan)

@@ -74,7 +74,10 @@ def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
     Parameters
     ----------
     v : array_like, shape (..., 3)
-        Direction in the turntable frame (``I2``); need not be unit length.
+        Direction in the turntable frame (``I2``); need not be unit length, must
+        not be zero.
+    degrees : bool
+        Return degrees instead of radians.
 
     Returns
     -------
@@ -351,10 +354,17 @@ class Aimer:
         return az, el, sing
 
     def reset(self, last_azimuth: float = 0.0) -> None:
-        self.last_azimuth = last_azimuth
+        """Set the held azimuth: radians, or degrees with ``degrees=True`` like :meth:`step`.
+
+        (The attribute :attr:`last_azimuth` itself is always radians.)
+        """
+        a = float(as_float_array("last_azimuth", last_azimuth))
+        self.last_azimuth = math.radians(a) if self.degrees else a
 
 
 class TargetDirection(NamedTuple):
+    """Result of :func:`target_direction_geodetic`: angles (rad or deg), range (m), ENU LOS (m)."""
+
     azimuth: np.ndarray
     pitch: np.ndarray
     range: np.ndarray

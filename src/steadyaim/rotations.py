@@ -50,6 +50,7 @@ def Lz(alpha, *, degrees: bool = False) -> np.ndarray:
     Parameters
     ----------
     alpha : array_like, shape (...)
+        Radians, or degrees with ``degrees=True``.
     degrees : bool
 
     Returns
@@ -69,6 +70,16 @@ def Lx(beta, *, degrees: bool = False) -> np.ndarray:
 
     .. math:: L(\beta) = \begin{bmatrix}1 & 0 & 0\\ 0 & \cos\beta & \sin\beta\\
               0 & -\sin\beta & \cos\beta\end{bmatrix}
+
+    Parameters
+    ----------
+    beta : array_like, shape (...)
+        Radians, or degrees with ``degrees=True``.
+    degrees : bool
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
     """
     b = _angle("beta", beta, degrees)
     c, s = np.cos(b), np.sin(b)
@@ -83,6 +94,16 @@ def Ly(gamma, *, degrees: bool = False) -> np.ndarray:
 
     .. math:: L(\gamma) = \begin{bmatrix}\cos\gamma & 0 & -\sin\gamma\\ 0 & 1 & 0\\
               \sin\gamma & 0 & \cos\gamma\end{bmatrix}
+
+    Parameters
+    ----------
+    gamma : array_like, shape (...)
+        Radians, or degrees with ``degrees=True``.
+    degrees : bool
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
     """
     g = _angle("gamma", gamma, degrees)
     c, s = np.cos(g), np.sin(g)
