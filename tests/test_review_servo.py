@@ -110,3 +110,50 @@ def test_stabilize_slow_control_rate_names_the_option(capsys):
 
     out = json.loads(capsys.readouterr().out)
     assert out["pipelines"]["closed_loop"]["control_rate_hz"] == pytest.approx(300.0)
+
+
+
+# ---------------------------------------------------------------- torque saturation counted
+
+
+def test_saturation_flags_count_what_the_true_motor_could_not_deliver():
+    """torque_saturation_fraction used to count only the controller's own clip at the
+    nominal ±torque_max. A true plant whose motor gives less (here its torque-speed line,
+    no-load speed 0.15 rad/s) was under-counted (4.3 % instead of 11.7 % here). The flags
+    now equal a loop written with the public API that flags a period when the controller
+    clipped or the plant applied less than commanded."""
+    from steadyaim.aiming import aim
+    from steadyaim.servo.plant import GimbalParams, GimbalPlant, JointParams
+    from steadyaim.servo.stabilize import base_motion, simulate_closed_loop
+
+    n, dt, m = 300, 0.01, 10
+    t = np.arange(n) * dt
+    att = np.stack([0.4 + 0.05 * np.sin(3 * t), 0.1 + 0.05 * np.sin(2.3 * t),
+                    0.05 * np.sin(1.7 * t)], axis=-1)
+    motion = base_motion(t, att, target=(0.6, 0.2))
+    nominal = GimbalParams()
+    slow = GimbalParams(azimuth=JointParams(inertia=0.02, viscous=0.02, coulomb=0.03,
+                                            torque_max=1.5, rate_max=0.15),
+                        pitch=nominal.pitch)
+    res = simulate_closed_loop(motion, kalman=None, gimbal=nominal, plant=slow,
+                               control_rate_hz=1000.0)
+
+    L3 = motion.C_turntable_from_body
+    st = StabilizationStepper(L3, dt=dt / m)
+    a0 = aim(*motion.attitude_true[0], motion.target_azimuth, motion.target_pitch, mount=L3)
+    pl = GimbalPlant(slow, q0=(a0[0], a0[1]))
+    wT = motion.rates_body_true @ L3.T
+    pl.set_base_rate(wT[0])
+    flags = []
+    for k in range(n):
+        w1 = wT[k + 1] if k + 1 < n else wT[k]
+        for i in range(m):
+            args = motion.attitude_ins[k] if i == 0 else (None, None, None)
+            out = st.step(t[k] + i * dt / m, *args, gyro=motion.gyro_body[k],
+                          target=(motion.target_azimuth, motion.target_pitch),
+                          encoders=pl.encoders()).copy()
+            applied = pl.advance(out[4:6], wT[k] + (i + 1.0) / m * (w1 - wT[k]), dt / m)
+            flags.append(bool(out[8]) or bool(np.any(np.abs(applied) < np.abs(out[4:6]) - 1e-12)))
+    np.testing.assert_array_equal(res.torque_saturated, flags)
+    frac = res.metrics()["torque_saturation_fraction"]
+    assert 0.08 < frac < 0.2

@@ -83,7 +83,9 @@ class PipelineResult:
     torque : ndarray, shape (M, 2), optional
         Applied joint torques at every control period (closed loop), N m.
     torque_saturated : ndarray, shape (M,), optional
-        Controller torque saturation flag per control period.
+        Torque saturation flag per control period: the controller clipped its torque
+        at ``±torque_max``, or the motor applied less than commanded (its torque-speed
+        line, or a true plant weaker than the nominal one).
     control_window : slice, optional
         Control periods inside the metric window.
     """
@@ -399,8 +401,12 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                 out = stepper.step(t, gyro=g, target=target, encoders=enc)
             s = (i + 1.0) / m
             w_end[:] = w0 + s * (w1 - w0)
-            tau_log[j] = pl.advance(out[4:6], w_end, h)
-            sat_log[j] = out[8] != 0.0
+            applied = pl.advance(out[4:6], w_end, h)
+            tau_log[j] = applied
+            # saturated: clipped by the controller's ±torque_max, or the motor (torque-speed
+            # line, or a true plant weaker than the nominal one) applied less than commanded
+            sat_log[j] = (out[8] != 0.0 or abs(applied[0]) < abs(out[4]) - 1e-12
+                          or abs(applied[1]) < abs(out[5]) - 1e-12)
             j += 1
     az, el = q_log[:, 0], q_log[:, 1]
     res = PipelineResult("closed_loop", flight.t, az, el, los_error(flight, az, el, follow=follow),
