@@ -85,3 +85,12 @@ def test_filter_cli_adapt_is_rejected_for_models_without_adaptation(tmp_path, ca
     assert "--adapt" in err and len(err.strip().splitlines()) == 1
     rc, out, err = _cli(capsys, "filter", str(p), "--model", "adaptive", "--adapt", "R", "--json")
     assert rc == 0, err
+
+
+def test_filter_cli_reads_a_csv_with_a_byte_order_mark(tmp_path, capsys):
+    # Excel's "CSV UTF-8" starts with a BOM; the header then read "\ufefftime"
+    p = tmp_path / "excel.csv"
+    p.write_bytes(b"\xef\xbb\xbftime,yaw\r\n0,1\r\n0.1,2\r\n0.2,3\r\n")
+    rc, out, err = _cli(capsys, "filter", str(p))
+    assert rc == 0, err
+    assert out.splitlines()[0] == "time,yaw,yaw_std"

@@ -60,7 +60,7 @@ def register(sub) -> None:
 def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | None = None):
     """``(names, t (N,), angles (N, k) deg)`` from a CSV; empty / ``nan`` cells are NaN."""
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: Excel's BOM
             reader = csv.reader(f)
             try:
                 header = [h.strip() for h in next(reader)]
