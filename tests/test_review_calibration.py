@@ -112,3 +112,16 @@ def test_example_scripts_do_not_shadow_installed_modules(tmp_path):
         timeout=120,
     )
     assert r.returncode == 0, r.stderr[-800:]
+
+
+def test_landmarks_with_few_rows_warn_like_paired(tmp_path):
+    # two sightings leave 4 - 3 = 1 degree of freedom for the sigma: say so, as paired does
+    lines = (EXAMPLES / "landmarks_synthetic.csv").read_text().splitlines()
+    few = tmp_path / "few.csv"
+    few.write_text("\n".join(lines[:3]) + "\n")
+    with pytest.warns(CalibrationWarning, match=r"only 2 rows used \(1 degrees of freedom\)"):
+        calibrate_mount(read_calibration_csv(few, "landmarks"), kind="landmarks", degrees=True)
+    many = read_calibration_csv(EXAMPLES / "landmarks_synthetic.csv", "landmarks")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        calibrate_mount(many, kind="landmarks", degrees=True, joint_pitch_offset=True)

@@ -742,6 +742,10 @@ def calibrate_landmarks(
     T = np.eye(p)  # d(reported parameters)/d(δ, b)
     T[:3, :3] = G
     cn = _observability(J, p, warn)
+    if dof < 12:  # as the paired estimator's n < 6 rows (< 15 dof)
+        warn.append(
+            f"only {n_in} rows used ({dof} degrees of freedom): the 1 sigma rests on few residuals"
+        )
     cov_x = s2 * np.linalg.inv(J.T @ J)
     factor, rho = (1.0, 0.0)
     if time_correlation:
