@@ -90,7 +90,7 @@ def load_mount_file(path) -> MountSpec:
     meta = m.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError(f"mount file {p}: mount.meta must be a table; got {meta!r}")
-    return MountSpec(*vals, sequence=seq, std=std, meta=dict(meta))
+    return MountSpec(vals[0], vals[1], vals[2], sequence=seq, std=std, meta=dict(meta))
 
 
 def write_mount_file(path, spec: MountSpec) -> None:
