@@ -125,3 +125,22 @@ def test_replay_says_it_does_not_apply_a_pitch_encoder_zero_from_the_mount_file(
     assert not any("encoder" in w for w in got["plain.toml"]["warnings"])
     # the angles themselves are the same: the zero is reported, not folded in
     assert got["with_zero.toml"]["pitch_deg"] == got["plain.toml"]["pitch_deg"]
+
+
+@pytest.mark.parametrize("jump", [0.05, 0.5, 5.0])
+def test_a_single_stamp_jumping_ahead_costs_one_sample_not_all_it_overtook(jump):
+    from steadyaim.logs import clean_times
+
+    t = 10.0 + 0.005 * np.arange(400)  # 200 Hz
+    t_bad = t.copy()
+    t_bad[150] += jump
+    keep, st = clean_times("vehicle_attitude", t_bad)
+    expect = np.ones(400, dtype=bool)
+    expect[150] = False
+    np.testing.assert_array_equal(keep, expect)
+    assert st.n_spikes == 1 and st.n_backwards == 0
+    # a stamp that steps back and stays (clock step) is still the later one dropped
+    t_step = t.copy()
+    t_step[150:] -= 0.0075
+    keep2, st2 = clean_times("vehicle_attitude", t_step)
+    assert st2.n_spikes == 0 and np.flatnonzero(~keep2).tolist() == [150]

@@ -262,7 +262,8 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     """Keep a strictly increasing subsequence of time stamps and report what was removed.
 
     1. Single-sample *spikes* — a stamp more than ``spike_s`` after its predecessor
-       whose successor is earlier again — are dropped (a glitch, not a gap).
+       whose successor is earlier again, or any stamp later than both of its next
+       two while its neighbours are in order — are dropped (a glitch, not a gap).
     2. Every stamp not later than the latest stamp kept so far is dropped
        (time going backwards or repeating). After a clock reset the log's
        earlier part is kept and the rest dropped — reported, not hidden.
@@ -293,6 +294,9 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
         d_next[-1] = 0.0
         d_next[:-1] = t[1:] - t[:-1]
         spikes[1:-1] = (d_prev[1:-1] > spike_s) & (d_next[1:-1] < 0) & (t[2:] > t[:-2])
+        # a stamp ahead of its next two while its neighbours are in order is the odd one
+        # out, however small the jump: drop it alone, not every later sample it overtook
+        spikes[1:-2] |= (d_next[1:-2] < 0) & (t[2:-1] > t[:-3]) & (t[1:-2] > t[3:])
     cand = ok & ~spikes
     tc = np.where(cand, t, -np.inf)
     prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], tc[:-1])))
