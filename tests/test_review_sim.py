@@ -25,10 +25,10 @@ def _one_line_error(capsys, words):
 
 def test_too_long_integration_step_rejected_instead_of_nan(tmp_path):
     s = preset_scenario("strong")
-    slow = s.replace(rate=10.0, substeps=1)  # 0.1 s RK4 step: used to integrate to NaN
+    slow = s.replace(rate=10.0, substeps=1)  # 0.1 s RK4 step: NaN or ZeroDivisionError
     with pytest.raises(ValueError, match="simulation.substeps"):
         simulate_flight(slow, seed=0, duration=5.0)
-    text = preset_path("weak").read_text().replace("rate_hz = 100.0", "rate_hz = 10.0")
+    text = preset_path("weak").read_text().replace("rate_hz = 100.0", "rate_hz = 5.0")
     p = tmp_path / "slow.toml"
     p.write_text(text)
     with pytest.raises(ValueError, match=r"slow\.toml: simulation\.substeps = 2 .*>= 4"):

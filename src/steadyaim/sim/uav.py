@@ -51,9 +51,10 @@ __all__ = [
     "MAX_STEP_TIMES_RATE",
 ]
 
-#: Largest RK4 step times the fastest attitude mode, ``h |λ|max`` (RK4 is stable up to
-#: 2.78 on the real axis; 1 keeps the per-step error below 1 % of the mode's motion).
-MAX_STEP_TIMES_RATE = 1.0
+#: Largest RK4 step times the fastest attitude mode, ``h |λ|max``. RK4 is stable up to
+#: 2.78 on the real axis (the presets at 11 Hz, 1 substep: NaN); at 2 the attitude of a
+#: whole preset flight differs from a 64x finer integration by < 0.015 deg.
+MAX_STEP_TIMES_RATE = 2.0
 
 
 @dataclass(frozen=True)
