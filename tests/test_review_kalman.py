@@ -94,3 +94,17 @@ def test_filter_cli_reads_a_csv_with_a_byte_order_mark(tmp_path, capsys):
     rc, out, err = _cli(capsys, "filter", str(p))
     assert rc == 0, err
     assert out.splitlines()[0] == "time,yaw,yaw_std"
+
+
+def test_filter_cli_ignores_the_empty_column_of_a_trailing_comma(tmp_path, capsys):
+    p = tmp_path / "trailing.csv"
+    p.write_text("time,yaw,\n0,1,\n0.1,2,\n0.2,3,\n")
+    rc, out, err = _cli(capsys, "filter", str(p))
+    assert rc == 0, err
+    assert out.splitlines()[0] == "time,yaw,yaw_std"
+    # an unnamed column that holds data is still filtered
+    q = tmp_path / "unnamed.csv"
+    q.write_text("time,yaw,\n0,1,5\n0.1,2,6\n")
+    rc, out, err = _cli(capsys, "filter", str(q))
+    assert rc == 0, err
+    assert out.splitlines()[0] == "time,yaw,,yaw_std,_std"

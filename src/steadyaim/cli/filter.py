@@ -76,7 +76,9 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
                        "use --time-column")
     it = lower.index(time_column.lower())
     if columns is None:
-        idx = [i for i in range(len(header)) if i != it]
+        # an unnamed column with no cells is the trailing comma of many exporters
+        idx = [i for i in range(len(header)) if i != it and not (
+            header[i] == "" and all(i >= len(r) or not r[i].strip() for r in rows))]
     else:
         missing = [c for c in columns if c not in header]
         if missing:
