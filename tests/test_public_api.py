@@ -31,3 +31,21 @@ def test_no_command_prints_help_and_exits_2(capsys):
 def test_unknown_attribute_raises():
     with pytest.raises(AttributeError):
         steadyaim.no_such_thing  # noqa: B018
+
+
+def test_broken_pipe_is_quiet():
+    """`steadyaim info ... | head -1` must not end in a BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from steadyaim.cli import main; "
+        "sys.exit(main(['aim', '--attitude', '0,0,0', '--target', '10,5', '--json']))"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()  # the reader goes away before anything is written
+    err = p.stderr.read().decode()
+    p.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipe" not in err
+    assert p.returncode in (0, 141)
