@@ -108,3 +108,28 @@ def test_filter_cli_ignores_the_empty_column_of_a_trailing_comma(tmp_path, capsy
     rc, out, err = _cli(capsys, "filter", str(q))
     assert rc == 0, err
     assert out.splitlines()[0] == "time,yaw,,yaw_std,_std"
+
+
+def test_filter_cli_cv_predicts_through_missing_samples(tmp_path, capsys):
+    # a 10°/s ramp at 10 Hz with single samples missing (0.2 s gaps, as in the DJI log):
+    # the cv model used to advance one median dt per gap, i.e. lose 1° at each gap
+    rng = np.random.default_rng(5)
+    t_full = np.arange(200) * 0.1
+    truth = 10.0 * t_full
+    keep = np.ones(200, dtype=bool)
+    keep[[50, 90, 91, 150]] = False  # gaps of 2, 3 and 2 intervals
+    z_full = truth + rng.normal(0, 0.3, 200)
+    p = tmp_path / "gaps.csv"
+    with open(p, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", "yaw"])
+        w.writerows(zip(t_full[keep], z_full[keep]))
+    out = tmp_path / "out.csv"
+    rc, _, err = _cli(capsys, "filter", str(p), "--model", "cv", "--out", str(out), "--json")
+    assert rc == 0, err
+    with open(out, newline="") as f:
+        est = np.array([float(r[1]) for r in list(csv.reader(f))[1:]])
+    z_nan = np.where(keep, z_full, np.nan)
+    ref = filter_angles(z_nan, model="cv", dt=0.1, degrees=True)[keep]
+    np.testing.assert_allclose(est, ref, rtol=0, atol=1e-7)  # CSV keeps 10 digits
+    assert np.abs(est - truth[keep])[60:].max() < 1.0

@@ -123,13 +123,22 @@ def run(args) -> int:
     N = len(t)
     dt = None
     warnings = []
+    grid = None  # cv: row of each sample on the regular grid, when gaps are whole intervals
     if N > 1:
         d = np.diff(t)
         dt = float(np.median(d))
         spread = float(np.max(np.abs(d - dt)) / dt)
         if args.model == "cv" and spread > IRREGULAR:
-            warnings.append(f"irregular sampling (interval {d.min():.4g}..{d.max():.4g} s); "
-                            f"the cv model uses the median {dt:.4g} s")
+            steps = np.rint(d / dt)
+            whole = (steps >= 1) & (np.abs(d - steps * dt) <= IRREGULAR * dt)
+            if np.all(whole) and steps.sum() <= 10 * N:
+                # missing samples: predict through them instead of one dt per gap
+                grid = np.concatenate([[0], np.cumsum(steps.astype(np.int64))])
+                warnings.append(f"irregular sampling: {int(steps.sum()) - (N - 1)} missing "
+                                f"samples of {dt:.4g} s filled as dropouts (predicted only)")
+            else:
+                warnings.append(f"irregular sampling (interval {d.min():.4g}..{d.max():.4g} s);"
+                                f" the cv model uses the median {dt:.4g} s")
     elif args.model == "cv":
         raise CLIError("the cv model needs at least two samples (for the sample time)")
     params: dict = {}
@@ -157,9 +166,16 @@ def run(args) -> int:
     for c in range(z.shape[1]):
         if not np.any(np.isfinite(z[:, c])):
             raise CLIError(f"column {names[c]!r} has no value")
-    est, std, res = _filter_angles(z, model=args.model, dt=dt, x0=None, degrees=True,
+    zin = z
+    if grid is not None:
+        zin = np.full((int(grid[-1]) + 1, z.shape[1]), np.nan)
+        zin[grid] = z
+    est, std, res = _filter_angles(zin, model=args.model, dt=dt, x0=None, degrees=True,
                                    smooth=args.smooth, unwrap=False, **params)
-    nrej = int(res.rejected.any(axis=1).sum())
+    rejected = res.rejected
+    if grid is not None:
+        est, std, rejected = est[grid], std[grid], rejected[grid]
+    nrej = int(rejected.any(axis=1).sum())
     for w in warnings:
         print(f"steadyaim: warning: {w}", file=sys.stderr)
     header = [tname, *names, *[f"{n}_std" for n in names]]
