@@ -144,3 +144,26 @@ def test_a_single_stamp_jumping_ahead_costs_one_sample_not_all_it_overtook(jump)
     t_step[150:] -= 0.0075
     keep2, st2 = clean_times("vehicle_attitude", t_step)
     assert st2.n_spikes == 0 and np.flatnonzero(~keep2).tolist() == [150]
+
+
+def test_tlog_attitude_of_another_component_of_the_vehicle_is_not_mixed_in(tmp_path):
+    # a gimbal controller (component 154) with the vehicle's system id sending its own ATTITUDE
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    gimbal = mavlink2.MAVLink(None, srcSystem=1, srcComponent=154)
+    out = bytearray()
+    for k in range(40):
+        tb = 1000 + 100 * k
+        msgs = [(ap, ap.attitude_encode(tb, 0.02, 0.05, 0.1 * k, 0.0, 0.0, 0.0))]
+        if k % 2 == 0:
+            msgs.append((gimbal, gimbal.attitude_encode(tb + 50, 0.0, -1.2, 2.5, 0.0, 0.0, 0.0)))
+        for j, (sender, msg) in enumerate(msgs):
+            out += struct.pack(">Q", 1_700_000_000_000_000 + tb * 1000 + 10 * j) + msg.pack(sender)
+    p = tmp_path / "two_components.tlog"
+    p.write_bytes(bytes(out))
+    log = load_log(p)
+    assert len(log) == 40
+    np.testing.assert_allclose(log.pitch, 0.05, atol=1e-6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - 0.1 * np.arange(40)))), 0, atol=1e-6)
+    assert any("component(s) [154] ignored" in w for w in log.warnings)

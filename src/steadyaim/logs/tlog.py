@@ -2,7 +2,9 @@
 
 A tlog is a sequence of ``(8-byte big-endian µs wall-clock stamp, MAVLink packet)``.
 Only packets from the vehicle are used: the system id that sent most
-``ATTITUDE``/``ATTITUDE_QUATERNION`` packets.
+``ATTITUDE``/``ATTITUDE_QUATERNION`` packets, and for the attitude itself the
+component of that system that sent most of them (a gimbal controller with the
+vehicle's system id may send its own ``ATTITUDE``).
 
 * time: the vehicle's ``time_boot_ms`` / 1e3 where the message has it. Messages
   without it (``GPS_RAW_INT`` carries GPS time, ``MOUNT_STATUS`` none) get the
@@ -113,6 +115,19 @@ def load_tlog(path, *, progress=None) -> FlightLog:
     warns: list[str] = []
     if len(counts) > 1:
         warns.append(f"several vehicles in the log (system ids {sorted(counts)}); using {sysid}")
+    # the vehicle's attitude comes from one component (the autopilot); other components of
+    # the same system may send their own ATTITUDE (a gimbal controller its camera's), which
+    # interleaved with the vehicle's would make a zig-zag of two bodies
+    _att = ("ATTITUDE", "ATTITUDE_QUATERNION")
+    comps = Counter(r[4].get_srcComponent() for r in rows if r[0] in _att)
+    compid = comps.most_common(1)[0][0]
+    if len(comps) > 1:
+        other = sorted(c for c in comps if c != compid)
+        warns.append(
+            f"attitude from component {compid} of system {sysid}; "
+            f"{sum(comps[c] for c in other)} ATTITUDE message(s) of component(s) {other} ignored"
+        )
+        rows = [r for r in rows if r[0] not in _att or r[4].get_srcComponent() == compid]
 
     wall = np.array([r[2] for r in rows])
     boot = np.array([r[3] for r in rows])
@@ -202,7 +217,7 @@ def load_tlog(path, *, progress=None) -> FlightLog:
             frame="unknown",
             source="MOUNT_STATUS pointing_a/b/c (pitch/roll/yaw, cdeg)",
         )
-    meta = {"system_id": int(sysid), "messages_read": n}
+    meta = {"system_id": int(sysid), "component_id": int(compid), "messages_read": n}
     hb = [rows[i][4] for i in by.get("HEARTBEAT", [])]
     if hb:
         meta["mav_type"] = int(hb[0].type)
