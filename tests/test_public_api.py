@@ -49,3 +49,15 @@ def test_broken_pipe_is_quiet():
     p.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipe" not in err
     assert p.returncode in (0, 141)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["aim", "--attitude", "-10,0,0", "--target", "-120,-5"],
+        ["simulate", "weak", "--duration", "1", "--mount", "-1,0.5,0"],
+    ],
+)
+def test_negative_comma_values_are_values_not_options(argv, capsys):
+    assert main(argv) == 0
+    assert "expected one argument" not in capsys.readouterr().err

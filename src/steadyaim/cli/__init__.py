@@ -11,9 +11,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 from ._common import CLIError
+
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 
 #: Command modules, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -30,6 +33,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"steadyaim.cli.{name}").register(sub)
+    for p in sub.choices.values():
+        # "--attitude -10,5,0", "--mount -1,0,0": a value that starts with a minus
+        # sign and a digit is a value, not an option (argparse's default accepts only
+        # plain negative numbers like "-10"); no option of ours looks like one.
+        p._negative_number_matcher = _NEGATIVE_VALUE
     return parser
 
 

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 
 from ..aiming import aim, target_direction_geodetic
 from ..conventions import SEQUENCES
 from ._common import CLIError, add_mount_args, floats, print_json, resolve_mount_args
-
-_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 
 
 def register(sub) -> None:
@@ -41,10 +38,6 @@ def register(sub) -> None:
         "--sequence", choices=SEQUENCES, default="zxy", help="Euler sequence (default zxy)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    # "--attitude -10,5,0" / "--target -120,-5": a value that starts with a minus
-    # sign and a digit is a value, not an option (argparse's default only accepts
-    # plain negative numbers like "-10", not "-10,5,0"); no option here looks like one.
-    p._negative_number_matcher = _NEGATIVE_VALUE
     p.set_defaults(func=run)
 
 
