@@ -131,3 +131,17 @@ def test_console_script_runs():
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["azimuth_deg"] == pytest.approx(-160.0)
+
+
+def test_aim_reports_the_calibrated_pitch_encoder_zero(tmp_path, capsys):
+    p = tmp_path / "MOUNT.toml"
+    meta = {"joint_pitch_offset_deg": 0.25}
+    write_mount_file(p, MountSpec(0.0, 0.0, 0.0, sequence="zxy", meta=meta))
+    rc, out, _ = run_cli(capsys, "aim", "--attitude", "0,0,0", "--target", "30,10",
+                         "--mount-file", str(p), "--json")
+    d = json.loads(out)
+    assert d["pitch_deg"] == pytest.approx(10.0)
+    assert d["pitch_encoder_deg"] == pytest.approx(10.25)
+    rc, out, _ = run_cli(capsys, "aim", "--attitude", "0,0,0", "--target", "30,10",
+                         "--mount-file", str(p))
+    assert "pitch encoder 10.2500 deg" in out

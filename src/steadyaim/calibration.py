@@ -265,7 +265,7 @@ class MountCalibration:
         if self.joint_pitch_offset is not None:
             m["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
             m["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
-            m["joint_pitch_offset_note"] = "add to the commanded joint pitch; aim does not apply it"
+            m["joint_pitch_offset_note"] = "encoder = pitch + zero (aim: pitch_encoder_deg)"
         if meta:
             m.update(meta)
         return MountSpec(*self.mount, sequence=self.sequence, std=tuple(self.std), meta=m)

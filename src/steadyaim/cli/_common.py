@@ -101,3 +101,14 @@ def mount_report(C_turntable_from_body, sequence: str = "zxy"):
 
     return [float(a) for a in euler_from_matrix(C_turntable_from_body, sequence=sequence,
                                                 degrees=True)]
+
+
+def pitch_encoder_zero_deg(args) -> float | None:
+    """The pitch-encoder zero (degrees) stored in ``--mount-file`` by
+    ``calibrate --joint-pitch-offset``, or None. Measured encoder = true pitch + zero."""
+    if not getattr(args, "mount_file", None):
+        return None
+    from ..mountfile import load_mount_file
+
+    off = load_mount_file(args.mount_file).meta.get("joint_pitch_offset_deg")
+    return float(off) if isinstance(off, (int, float)) and off else None

@@ -8,7 +8,14 @@ import numpy as np
 
 from ..aiming import aim, target_direction_geodetic
 from ..conventions import SEQUENCES
-from ._common import CLIError, add_mount_args, floats, print_json, resolve_mount_args
+from ._common import (
+    CLIError,
+    add_mount_args,
+    floats,
+    pitch_encoder_zero_deg,
+    print_json,
+    resolve_mount_args,
+)
 
 
 def register(sub) -> None:
@@ -75,6 +82,10 @@ def run(args) -> int:
     az, el = float(res[0]), float(res[1])
     out = {"azimuth_deg": az, "pitch_deg": el, "singular": bool(res.singular), **out}
     out["sequence"] = args.sequence
+    zero = pitch_encoder_zero_deg(args)
+    if zero is not None:  # calibrated encoder zero: what the pitch encoder should read
+        out["pitch_encoder_zero_deg"] = zero
+        out["pitch_encoder_deg"] = el + zero
     if args.json:
         print_json(out)
     else:
@@ -82,6 +93,8 @@ def run(args) -> int:
         if res.singular:
             line += "  (line of sight along the turntable axis: azimuth undefined)"
         print(line)
+        if zero is not None:
+            print(f"pitch encoder {el + zero:.4f} deg (calibrated zero {zero:+.4f} deg)")
         if "range_m" in out:
             print(
                 f"target: azimuth {taz:.4f} deg  pitch {tel:.4f} deg  range {out['range_m']:.1f} m"

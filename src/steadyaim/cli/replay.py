@@ -7,7 +7,14 @@ import time
 
 import numpy as np
 
-from ._common import CLIError, add_mount_args, floats, print_json, resolve_mount_args
+from ._common import (
+    CLIError,
+    add_mount_args,
+    floats,
+    pitch_encoder_zero_deg,
+    print_json,
+    resolve_mount_args,
+)
 
 
 def register(sub) -> None:
@@ -96,15 +103,12 @@ def run(args) -> int:
         warnings=[w for w in log.warnings if not (position and w.startswith("no usable position"))]
         + res.warnings,
     )
-    if args.mount_file:
-        from ..mountfile import load_mount_file
-
-        off = load_mount_file(args.mount_file).meta.get("joint_pitch_offset_deg")
-        if off:
-            s["warnings"].append(
-                f"{args.mount_file} holds a pitch-encoder zero of {off:+.4f} deg, not applied: "
-                f"pitch_deg is the turntable's pitch; its encoder would read pitch_deg {off:+.4f}"
-            )
+    off = pitch_encoder_zero_deg(args)
+    if off is not None:
+        s["warnings"].append(
+            f"{args.mount_file} holds a pitch-encoder zero of {off:+.4f} deg, not applied: "
+            f"pitch_deg is the turntable's pitch; its encoder would read pitch_deg {off:+.4f}"
+        )
     if args.out:
         s["csv"] = args.out
     if args.plot:
