@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from steadyaim.aiming import target_direction_geodetic, turntable_angles
-from steadyaim.calibration import steady_mask
+from steadyaim.calibration import LANDMARK_COLUMNS, PAIRED_COLUMNS, steady_mask
 from steadyaim.rotations import attitude_matrix, euler_from_matrix, mount_matrix
 
 HERE = Path(__file__).resolve().parent
@@ -75,15 +75,7 @@ def paired(rng: np.random.Generator) -> None:
     rows = np.column_stack([t, body, turn])
     _write(
         HERE / "paired_synthetic.csv",
-        [
-            "time",
-            "body_yaw",
-            "body_pitch",
-            "body_roll",
-            "turntable_yaw",
-            "turntable_pitch",
-            "turntable_roll",
-        ],
+        list(PAIRED_COLUMNS),
         rows,
     )
     (HERE / "paired_synthetic.truth.toml").write_text(
@@ -120,20 +112,7 @@ def landmarks(rng: np.random.Generator) -> None:
     rows = np.column_stack([np.arange(n) * 5.0, lat, lon, alt, att, jaz, jel, lm])
     _write(
         HERE / "landmarks_synthetic.csv",
-        [
-            "time",
-            "lat",
-            "lon",
-            "alt",
-            "body_yaw",
-            "body_pitch",
-            "body_roll",
-            "joint_azimuth",
-            "joint_pitch",
-            "landmark_lat",
-            "landmark_lon",
-            "landmark_alt",
-        ],
+        list(LANDMARK_COLUMNS),
         rows,
     )
     (HERE / "landmarks_synthetic.truth.toml").write_text(
@@ -146,20 +125,7 @@ def landmarks(rng: np.random.Generator) -> None:
 def observability(rng: np.random.Generator) -> None:
     """Two landmark files whose geometry cannot (or can hardly) observe an angle."""
     L3 = mount_matrix(MOUNT_DEG, degrees=True)
-    header = [
-        "time",
-        "lat",
-        "lon",
-        "alt",
-        "body_yaw",
-        "body_pitch",
-        "body_roll",
-        "joint_azimuth",
-        "joint_pitch",
-        "landmark_lat",
-        "landmark_lon",
-        "landmark_alt",
-    ]
+    header = list(LANDMARK_COLUMNS)
     lat0, lon0, alt0 = 55.5072, 10.7171, 130.0
 
     def rows_for(yaw, pitch, roll, marks, noise):
@@ -227,15 +193,7 @@ def dji_steady(c: dict[str, np.ndarray]) -> np.ndarray:
 def dji() -> None:
     c = dji_columns()
     m = dji_steady(c)
-    keys = [
-        "time",
-        "body_yaw",
-        "body_pitch",
-        "body_roll",
-        "turntable_yaw",
-        "turntable_pitch",
-        "turntable_roll",
-    ]
+    keys = list(PAIRED_COLUMNS)
     setpoint = np.round(c["turntable_pitch"])
     rows = np.column_stack([c[k][m] for k in keys] + [setpoint[m]])
     _write(HERE / "dji_steady_all.csv", keys + ["gimbal_setpoint"], rows)
