@@ -16,7 +16,7 @@ mean sea level where the log provides it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -504,16 +504,8 @@ def build_flight_log(
         gt = np.asarray(gps_raw["time"], dtype=np.float64)
         if position_same_record:
             gkeep = keep
-            st_gps = StreamStats(
-                gps_raw.get("source", "gps"),
-                int(keep.sum()),
-                int(gt.shape[0]),
-                st_att.start,
-                st_att.end,
-                st_att.rate_hz,
-                st_att.n_backwards,
-                st_att.n_spikes,
-                st_att.gaps,
+            st_gps = replace(
+                st_att, name=gps_raw.get("source", "gps"), raw_count=int(gt.shape[0])
             )
         else:
             gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
@@ -571,17 +563,7 @@ def build_flight_log(
     if gimbal_raw is not None and len(gimbal_raw["time"]):
         if gimbal_raw.get("same_record"):
             k3 = keep
-            streams["gimbal"] = StreamStats(
-                gimbal_raw.get("source", "gimbal"),
-                int(keep.sum()),
-                int(keep.shape[0]),
-                st_att.start,
-                st_att.end,
-                st_att.rate_hz,
-                st_att.n_backwards,
-                st_att.n_spikes,
-                st_att.gaps,
-            )
+            streams["gimbal"] = replace(st_att, name=gimbal_raw.get("source", "gimbal"))
         else:
             k3, st = clean_times(gimbal_raw.get("source", "gimbal"), gimbal_raw["time"])
             warns += _time_warning("gimbal", st)
