@@ -48,6 +48,7 @@ import numpy as np
 
 from . import _kalman_kernels as kk
 from ._validate import as_float_array
+from .rotations import wrap_angle
 
 __all__ = [
     "KalmanParams",
@@ -84,14 +85,6 @@ MODELS = ("paper", "cv", "adaptive")
 
 _DEG2 = (math.pi / 180.0) ** 2
 _ADAPT = {None: 0, "Q": 1, "R": 2}
-
-
-def wrap_angle(a, *, degrees: bool = False):
-    """Angles wrapped into (-π, π] (or (-180°, 180°] with ``degrees=True``)."""
-    half = 180.0 if degrees else math.pi
-    a = np.asarray(a, dtype=np.float64)
-    w = a - 2 * half * np.floor((a + half) / (2 * half))
-    return np.where(w == -half, half, w)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

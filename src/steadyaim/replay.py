@@ -24,6 +24,7 @@ from numba import njit, prange
 from .aiming import aim, los_vector
 from .logs import FlightLog
 from .logs._series import sample_interval
+from .rotations import wrap_angle
 
 __all__ = [
     "FILTERS",
@@ -127,9 +128,7 @@ def _unwrap_nan(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
+_wrap = wrap_angle  # (-π, π], shared with the Kalman module
 
 
 def replay_angles(

@@ -33,6 +33,7 @@ __all__ = [
     "c_body_from_geo_from_q_ned_from_frd",
     "c_body_from_geo_from_ned_euler",
     "angle_between",
+    "wrap_angle",
 ]
 
 
@@ -173,6 +174,14 @@ def euler_from_matrix(
     if degrees:
         return np.rad2deg(yaw), np.rad2deg(pitch), np.rad2deg(roll)
     return yaw, pitch, roll
+
+
+def wrap_angle(a, *, degrees: bool = False) -> np.ndarray:
+    """Angles wrapped into (-π, π] (or (-180°, 180°] with ``degrees=True``)."""
+    half = 180.0 if degrees else np.pi
+    a = np.asarray(a, dtype=np.float64)
+    w = a - 2 * half * np.floor((a + half) / (2 * half))
+    return np.where(w == -half, half, w)
 
 
 def _wrap_pi(a: np.ndarray) -> np.ndarray:
