@@ -42,13 +42,18 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _check_control_rate(rate_hz: float, ins_dt: float) -> None:
+def _check_control_rate(rate_hz: float, ins_dt: float) -> str | None:
     """CLIError if ``--control-rate`` (rounded to a whole multiple of the INS rate, as the
-    closed loop runs it) is too slow for the default controller's rate loop."""
+    closed loop runs it) is too slow for the default controller's rate loop; a warning
+    (returned) when the rate that runs is not the one asked for."""
     from ..servo.controller import ControllerParams
 
     m = max(1, int(round(rate_hz * ins_dt)))
     h = ins_dt / m
+    warning = None
+    if abs(1 / h - rate_hz) > 1e-9 * rate_hz:
+        warning = (f"--control-rate {rate_hz:g} Hz is not a whole multiple of the "
+                   f"{1 / ins_dt:g} Hz INS rate; running at {1 / h:g} Hz")
     c = ControllerParams()
     if 2 * math.pi * c.rate_bandwidth_hz * h > 0.6:
         need = 2 * math.pi * c.rate_bandwidth_hz / 0.6
@@ -57,6 +62,7 @@ def _check_control_rate(rate_hz: float, ins_dt: float) -> None:
             f"--control-rate {rate_hz:g} Hz runs at {1 / h:g} Hz (a whole multiple of the "
             f"{1 / ins_dt:g} Hz INS rate), too slow for the {c.rate_bandwidth_hz:g} Hz rate "
             f"loop; use --control-rate >= {k / ins_dt:g}")
+    return warning
 
 
 def run(args) -> int:
@@ -76,7 +82,9 @@ def run(args) -> int:
     L3_assumed = assumed_mount_matrix(args)  # None: the commands assume the true mount
     if args.out:
         output_dir(args.out)  # now, not after the simulation
-    _check_control_rate(args.control_rate, scenario.dt)
+    rate_warning = _check_control_rate(args.control_rate, scenario.dt)
+    if rate_warning and not args.json:
+        print(f"steadyaim: warning: {rate_warning}", file=sys.stderr)
     flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
     progress = not args.json and sys.stderr.isatty()
     cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
@@ -94,6 +102,7 @@ def run(args) -> int:
         "mount_sequence": scenario.mount_sequence,
         "true_mount_deg": [math.degrees(a) for a in scenario.mount],
         "assumed_mount_deg": mount_report(L3_assumed, scenario.mount_sequence),
+        "warnings": [rate_warning] if rate_warning else [],
     }
     if args.out:
         paths = plot_pipelines(cmp["results"], args.out,
