@@ -396,7 +396,7 @@ def flag_gps(
     flag[(flag == GPS_OK) & (bad | ((la == 0) & (lo == 0)))] = GPS_ZERO
     anchor = -1
     pending: list[int] = []
-    for i in np.flatnonzero(flag == GPS_OK):
+    for i in np.flatnonzero(flag == GPS_OK).tolist():
         if anchor < 0:
             anchor = i
             continue
@@ -568,8 +568,14 @@ def build_flight_log(
             k3, st = clean_times(gimbal_raw.get("source", "gimbal"), gimbal_raw["time"])
             warns += _time_warning("gimbal", st)
             streams["gimbal"] = st
+        g_time, g_yaw, g_pitch, g_roll = (
+            np.asarray(gimbal_raw[k], float)[k3] for k in ("time", "yaw", "pitch", "roll")
+        )
         gimbal = GimbalSeries(
-            *(np.asarray(gimbal_raw[k], float)[k3] for k in ("time", "yaw", "pitch", "roll")),
+            g_time,
+            g_yaw,
+            g_pitch,
+            g_roll,
             frame=gimbal_raw.get("frame", "unknown"),
             source=gimbal_raw.get("source", ""),
         )

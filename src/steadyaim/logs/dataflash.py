@@ -176,6 +176,7 @@ def load_dataflash(path, *, progress=None) -> FlightLog:
     source = ""
     t = C = None
     if cores:
+        assert fam is not None  # cores is empty when fam is None
         pri = [c for (f, c), _ in primary.most_common() if f == fam[0]]
         par = params.get("EK3_PRIMARY" if fam == "XKQ" else "EK2_PRIMARY")
         core = pri[0] if pri else (int(par) if par is not None else 0)

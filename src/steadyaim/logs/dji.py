@@ -63,14 +63,14 @@ def load_dji_csv(path, *, progress=None) -> FlightLog:
         Called with the fraction done (0..1).
     """
     p = os.fspath(path)
-    with open(p, newline="", encoding="utf-8-sig", errors="replace") as f:
-        text = f.read()
+    with open(p, newline="", encoding="utf-8-sig", errors="replace") as fh:
+        text = fh.read()
     reader = csv.reader(io.StringIO(text))
     try:
         header = next(reader)
     except StopIteration:
         raise LogFormatError(f"{p}: empty file") from None
-    col = {}
+    col: dict[str, int] = {}
     for j, h in enumerate(header):
         col.setdefault(_norm(h), j)
     need = ["OSD.latitude", "OSD.longitude", "OSD.yaw", "OSD.pitch", "OSD.roll"]

@@ -158,8 +158,8 @@ def load_tlog(path, *, progress=None) -> FlightLog:
     else:
         idx = by["ATTITUDE"]
         t = np.array([boot_time(i) for i in idx])
-        e = np.array([[rows[i][4].yaw, rows[i][4].pitch, rows[i][4].roll] for i in idx])
-        C = attitude_matrix(e[:, 0], e[:, 1], e[:, 2], sequence="ned-zyx")
+        ypr = np.array([[rows[i][4].yaw, rows[i][4].pitch, rows[i][4].roll] for i in idx])
+        C = attitude_matrix(ypr[:, 0], ypr[:, 1], ypr[:, 2], sequence="ned-zyx")
         source = "ATTITUDE roll/pitch/yaw (radians, aerospace ZYX)"
     if by.get("ATTITUDE"):
         idx = by["ATTITUDE"]
@@ -195,14 +195,14 @@ def load_tlog(path, *, progress=None) -> FlightLog:
         q = np.array([list(x.q) for x in g], dtype=np.float64)
         # q rotates camera FRD into NED (yaw-lock) or into the vehicle-heading frame
         C_cam_from_geo = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
-        y, pt, r = euler_from_matrix(C_cam_from_geo, sequence="zxy")
+        y, pt, rl = euler_from_matrix(C_cam_from_geo, sequence="zxy")
         earth = _gimbal_device_earth_frame([int(x.flags) for x in g])
         frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")
         gimbal_raw = dict(
             time=np.array([boot_time(i) for i in idx]),
             yaw=y,
             pitch=pt,
-            roll=r,
+            roll=rl,
             frame=frame,
             source="GIMBAL_DEVICE_ATTITUDE_STATUS q",
         )
