@@ -244,6 +244,7 @@ class MountCalibration:
             "warnings": list(self.warnings),
         }
         if self.joint_pitch_offset is not None:
+            assert self.joint_pitch_offset_std is not None  # set together with the offset
             d["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
             d["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
         return d
@@ -263,12 +264,13 @@ class MountCalibration:
             "n_nan_skipped": self.n_nan,
         }
         if self.joint_pitch_offset is not None:
+            assert self.joint_pitch_offset_std is not None  # set together with the offset
             m["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
             m["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
             m["joint_pitch_offset_note"] = "encoder = pitch + zero (aim: pitch_encoder_deg)"
         if meta:
             m.update(meta)
-        return MountSpec(*self.mount, sequence=self.sequence, std=tuple(self.std), meta=m)
+        return MountSpec(*self.mount, sequence=self.sequence, std=(*self.std,), meta=m)
 
 
 # --------------------------------------------------------------------------- helpers

@@ -83,6 +83,7 @@ def run(args) -> int:
             f"± {math.degrees(res.std[k]):.4f} (1 sigma)"
         )
     if res.joint_pitch_offset is not None:
+        assert res.joint_pitch_offset_std is not None  # set together with the offset
         print(
             f"  joint pitch offset {math.degrees(res.joint_pitch_offset):+.4f} deg  "
             f"± {math.degrees(res.joint_pitch_offset_std):.4f} (1 sigma)"

@@ -197,7 +197,8 @@ class _Reader:
             raise self._err(key, f"must be <= {hi:g}", v)
         return v
 
-    def vec(self, key, n=3, *, lo=None, hi=None, lo_open=False) -> tuple[float, ...]:
+    def vec(self, key, *, lo=None, hi=None, lo_open=False) -> tuple[float, float, float]:
+        n = 3  # every vector in a scenario file is a 3-vector
         v = self._get(key)
         if not isinstance(v, list) or len(v) != n:
             raise self._err(key, f"must be a list of {n} numbers", v)
@@ -210,7 +211,7 @@ class _Reader:
             if hi is not None and x > hi:
                 raise self._err(f"{key}[{i}]", f"must be <= {hi:g}", x)
             out.append(float(x))
-        return tuple(out)
+        return out[0], out[1], out[2]
 
     def text(self, key, choices=None) -> str:
         v = self._get(key)
