@@ -474,6 +474,7 @@ class ReplayResult:
         ax.set_ylabel(f"north of {ref_name} (m)")
         ax.grid(True, alpha=0.3)
         if has_g:
+            assert self.gimbal_error is not None  # has_g checked it
             ax = axes[2]
             ax.plot(self.time, d(self.gimbal_error), lw=0.8, color="C2")
             ax.set_xlabel("time (s)")
@@ -668,7 +669,7 @@ def gimbal_error(log: FlightLog, result: ReplayResult, *, mount=(0.0, 0.0, 0.0))
     from .rotations import angle_between
 
     got = _gimbal_on_attitude_times(log)
-    if got is None or log.gimbal.frame != "earth":
+    if got is None or log.gimbal is None or log.gimbal.frame != "earth":
         raise ValueError("log has no earth-frame gimbal attitude")
     gy, gp = got
     L3 = _resolve_mount(mount if not isinstance(mount, list) else tuple(mount), "zxy", False, False)

@@ -312,7 +312,8 @@ def identify_bench_plant(rec: BenchRecording, *, x0=None) -> IdentificationResul
     cov = s2 * np.linalg.pinv(J.T @ J)
     se = np.sqrt(np.diag(cov))
     corr = cov / np.outer(se, se)
-    model = BenchPlantModel(*map(float, sol.x[:5]), dt=dt)
+    gain, omega_n, zeta, delay_s, command_offset = map(float, sol.x[:5])
+    model = BenchPlantModel(gain, omega_n, zeta, delay_s, command_offset, dt=dt)
     sim = resid(sol.x) + y
     return IdentificationResult(
         model=model,

@@ -366,7 +366,8 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                                    kalman=kalman)
     wT = flight.rates_body_true @ L3.T  # (N, 3) true base rate, turntable axes
     follow = controller.mode == "follow"
-    res0 = aim(*flight.attitude_true[0], flight.target_azimuth
+    yaw0, pitch0, roll0 = flight.attitude_true[0]
+    res0 = aim(yaw0, pitch0, roll0, flight.target_azimuth
                + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
                mount=L3_cmd, sequence="zxy")
     az0, el0 = [res0[0]], [res0[1]]

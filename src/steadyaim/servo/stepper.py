@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -37,6 +37,9 @@ from ..aiming import _resolve_mount
 from ..conventions import sequence_code
 from .controller import N_CTRL_OUT, N_CTRL_STATE, ControllerParams, control_step, mode_code
 from .plant import GimbalParams
+
+if TYPE_CHECKING:
+    from ..kalman import KalmanState
 
 __all__ = ["StabilizationStepper", "StepperState", "JointCommand", "euler_rates_zxy",
            "OUT_FIELDS"]
@@ -190,7 +193,7 @@ class StepperState:
         An attitude sample has been received.
     """
 
-    kalman: object
+    kalman: KalmanState | None
     attitude: np.ndarray
     controller: np.ndarray
     t_last: float
@@ -306,7 +309,11 @@ class StabilizationStepper:
     def command(self) -> JointCommand:
         """The last step's output as a :class:`JointCommand` (SI units)."""
         o = self._out
-        return JointCommand(*(float(v) for v in o[:8]), bool(o[8]), bool(o[9]))
+        return JointCommand(
+            float(o[0]), float(o[1]), float(o[2]), float(o[3]),
+            float(o[4]), float(o[5]), float(o[6]), float(o[7]),
+            bool(o[8]), bool(o[9]),
+        )
 
     # -- the door -----------------------------------------------------------------------
 
@@ -410,6 +417,7 @@ class StabilizationStepper:
                 _fill_z(self._z, m, self._gyro, has_gyro)
                 if self._kf is None:
                     self._init_filter()
+                    assert self._kf is not None  # _init_filter sets it
                     x = self._kf.x
                 else:
                     x = self._kf.step(self._z)

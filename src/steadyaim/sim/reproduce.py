@@ -317,9 +317,10 @@ def run_reproduction(
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     scns = {w: preset_scenario(w) for w in winds}
     single, flights, p_single = {}, {}, {}
-    comp = {w: {"before": [], "after": []} for w in winds}
-    ideal = {w: {"before": [], "after": []} for w in winds}
-    devs = {w: {"before": [], "after": []} for w in winds}
+    # wind -> {"before" | "after": [(2,) ndarray per Monte-Carlo run]}
+    comp: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
+    ideal: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
+    devs: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
     pstats: dict = {w: {} for w in winds}
     total = len(winds) * (runs + 1)
     bar = None
