@@ -166,6 +166,22 @@ def _rewrite_dji(src, dst, edit):
         csv.writer(f).writerows([rows[0]] + body)
 
 
+@pytest.mark.parametrize("keep_takeoff", [True, False])
+def test_dji_csv_without_height_column_is_a_format_error(data_dir, tmp_path, keep_takeoff):
+    # without OSD.height/OSD.altitude the loader used to crash (TypeError None + float,
+    # or an IndexError on a 0-d altitude array) instead of naming the missing column
+    with open(data_dir / DJI, newline="") as f:
+        rows = list(csv.reader(f))
+    head = [h.split(" [")[0] for h in rows[0]]
+    drop = {"OSD.height", "OSD.altitude"} | (set() if keep_takeoff else {"DETAILS.takeOffAltitude"})
+    keep = [j for j, h in enumerate(head) if h not in drop]
+    p = tmp_path / "no_height.csv"
+    with open(p, "w", newline="") as f:
+        csv.writer(f).writerows([[r[j] for j in keep] for r in rows[:50]])
+    with pytest.raises(LogFormatError, match="OSD.height"):
+        load_log(p)
+
+
 def test_backwards_repeated_spiking_and_gapped_time_stamps_are_handled_and_reported(
     data_dir, tmp_path
 ):

@@ -127,6 +127,8 @@ def load_dji_csv(path, *, progress=None) -> FlightLog:
     height = f("OSD.height")
     if height is None:
         height = f("OSD.altitude")
+    if height is None:
+        raise LogFormatError(f"{p}: DJI CSV lacks column OSD.height (or OSD.altitude)")
     takeoff = f("DETAILS.takeOffAltitude")
     take = (
         float(np.nanmedian(takeoff)) if takeoff is not None and np.isfinite(takeoff).any() else None
