@@ -534,58 +534,70 @@ def step_scalar_gated(phi, qd, h, r, wrap, midx, gate_thr, x, p, z, rej, dd):
 
 
 @njit(cache=True, inline="always")
+def _two_predict(Phi, Qd, q, x0, x1, p00, p01, p11):
+    """Eqs. 26-27 for one two-state block ``q`` (P symmetric: p00, p01, p11)."""
+    f00 = Phi[q, 0, 0]
+    f01 = Phi[q, 0, 1]
+    f10 = Phi[q, 1, 0]
+    f11 = Phi[q, 1, 1]
+    x0, x1 = f00 * x0 + f01 * x1, f10 * x0 + f11 * x1
+    t00 = f00 * p00 + f01 * p01
+    t01 = f00 * p01 + f01 * p11
+    t10 = f10 * p00 + f11 * p01
+    t11 = f10 * p01 + f11 * p11
+    p00 = (t00 * f00 + t01 * f01) + Qd[q, 0, 0]
+    p01 = (t00 * f10 + t01 * f11) + Qd[q, 0, 1]
+    p11 = (t10 * f10 + t11 * f11) + Qd[q, 1, 1]
+    return x0, x1, p00, p01, p11
+
+
+@njit(cache=True, inline="always")
+def _two_update_one(h0, h1, r, wrap_it, zq, x0, x1, p00, p01, p11):
+    """Eqs. 28-30 (Joseph form) for a two-state block seeing one component ``zq``.
+
+    Returns the updated ``(x0, x1, p00, p01, p11)`` and the NIS term ``d² / S``.
+    """
+    d = zq - (h0 * x0 + h1 * x1)
+    if wrap_it and (d > math.pi or d <= -math.pi):
+        d = wrap_pi(d)
+    hp0 = h0 * p00 + h1 * p01
+    hp1 = h0 * p01 + h1 * p11
+    inv = 1.0 / ((hp0 * h0 + hp1 * h1) + r)  # eq. 28
+    dn = d * inv
+    x0 += hp0 * dn  # eq. 29
+    x1 += hp1 * dn
+    k0 = hp0 * inv
+    k1 = hp1 * inv
+    # Joseph form (eq. 30): A = I - K H
+    a00 = 1.0 - k0 * h0
+    a01 = -(k0 * h1)
+    a10 = -(k1 * h0)
+    a11 = 1.0 - k1 * h1
+    u00 = a00 * p00 + a01 * p01
+    u01 = a00 * p01 + a01 * p11
+    u10 = a10 * p00 + a11 * p01
+    u11 = a10 * p01 + a11 * p11
+    p00 = (u00 * a00 + u01 * a01) + k0 * (r * k0)
+    p01 = (u00 * a10 + u01 * a11) + k0 * (r * k1)
+    p11 = (u10 * a10 + u11 * a11) + k1 * (r * k1)
+    return x0, x1, p00, p01, p11, d * dn
+
+
+@njit(cache=True, inline="always")
 def _two_step(Phi, Qd, H, R, wrap, midx, x, P, z):
     nis = 0.0
     m = 0
     for q in range(x.shape[0]):
-        f00 = Phi[q, 0, 0]
-        f01 = Phi[q, 0, 1]
-        f10 = Phi[q, 1, 0]
-        f11 = Phi[q, 1, 1]
-        x0 = x[q, 0]
-        x1 = x[q, 1]
-        p00 = P[q, 0, 0]
-        p01 = P[q, 0, 1]
-        p11 = P[q, 1, 1]
         # eqs. 26-27
-        x0, x1 = f00 * x0 + f01 * x1, f10 * x0 + f11 * x1
-        t00 = f00 * p00 + f01 * p01
-        t01 = f00 * p01 + f01 * p11
-        t10 = f10 * p00 + f11 * p01
-        t11 = f10 * p01 + f11 * p11
-        p00 = (t00 * f00 + t01 * f01) + Qd[q, 0, 0]
-        p01 = (t00 * f10 + t01 * f11) + Qd[q, 0, 1]
-        p11 = (t10 * f10 + t11 * f11) + Qd[q, 1, 1]
+        x0, x1, p00, p01, p11 = _two_predict(Phi, Qd, q, x[q, 0], x[q, 1], P[q, 0, 0],
+                                             P[q, 0, 1], P[q, 1, 1])
         zq = z[midx[q, 0]]
         if math.isfinite(zq):
-            h0 = H[q, 0, 0]
-            h1 = H[q, 0, 1]
-            r = R[q, 0, 0]
-            d = zq - (h0 * x0 + h1 * x1)
-            if wrap[q, 0] and (d > math.pi or d <= -math.pi):
-                d = wrap_pi(d)
-            hp0 = h0 * p00 + h1 * p01
-            hp1 = h0 * p01 + h1 * p11
-            inv = 1.0 / ((hp0 * h0 + hp1 * h1) + r)  # eq. 28
-            dn = d * inv
-            x0 += hp0 * dn  # eq. 29
-            x1 += hp1 * dn
-            k0 = hp0 * inv
-            k1 = hp1 * inv
-            nis += d * dn
+            x0, x1, p00, p01, p11, dnis = _two_update_one(
+                H[q, 0, 0], H[q, 0, 1], R[q, 0, 0], wrap[q, 0], zq, x0, x1, p00, p01, p11
+            )
+            nis += dnis
             m += 1
-            # Joseph form (eq. 30): A = I - K H
-            a00 = 1.0 - k0 * h0
-            a01 = -(k0 * h1)
-            a10 = -(k1 * h0)
-            a11 = 1.0 - k1 * h1
-            u00 = a00 * p00 + a01 * p01
-            u01 = a00 * p01 + a01 * p11
-            u10 = a10 * p00 + a11 * p01
-            u11 = a10 * p01 + a11 * p11
-            p00 = (u00 * a00 + u01 * a01) + k0 * (r * k0)
-            p01 = (u00 * a10 + u01 * a11) + k0 * (r * k1)
-            p11 = (u10 * a10 + u11 * a11) + k1 * (r * k1)
         x[q, 0] = x0
         x[q, 1] = x1
         P[q, 0, 0] = p00
@@ -626,23 +638,9 @@ def _two2_step(Phi, Qd, H, R, wrap, midx, x, P, z):
     nis = 0.0
     m = 0
     for q in range(x.shape[0]):
-        f00 = Phi[q, 0, 0]
-        f01 = Phi[q, 0, 1]
-        f10 = Phi[q, 1, 0]
-        f11 = Phi[q, 1, 1]
-        x0 = x[q, 0]
-        x1 = x[q, 1]
-        p00 = P[q, 0, 0]
-        p01 = P[q, 0, 1]
-        p11 = P[q, 1, 1]
-        x0, x1 = f00 * x0 + f01 * x1, f10 * x0 + f11 * x1
-        t00 = f00 * p00 + f01 * p01
-        t01 = f00 * p01 + f01 * p11
-        t10 = f10 * p00 + f11 * p01
-        t11 = f10 * p01 + f11 * p11
-        p00 = (t00 * f00 + t01 * f01) + Qd[q, 0, 0]
-        p01 = (t00 * f10 + t01 * f11) + Qd[q, 0, 1]
-        p11 = (t10 * f10 + t11 * f11) + Qd[q, 1, 1]
+        # eqs. 26-27
+        x0, x1, p00, p01, p11 = _two_predict(Phi, Qd, q, x[q, 0], x[q, 1], P[q, 0, 0],
+                                             P[q, 0, 1], P[q, 1, 1])
         za = z[midx[q, 0]]
         zb = z[midx[q, 1]]
         oka = math.isfinite(za)
@@ -716,33 +714,11 @@ def _two2_step(Phi, Qd, H, R, wrap, midx, x, P, z):
         elif oka or okb:
             a = 0 if oka else 1
             zq = za if oka else zb
-            h0 = H[q, a, 0]
-            h1 = H[q, a, 1]
-            r = R[q, a, a]
-            d = zq - (h0 * x0 + h1 * x1)
-            if wrap[q, a] and (d > math.pi or d <= -math.pi):
-                d = wrap_pi(d)
-            hp0 = h0 * p00 + h1 * p01
-            hp1 = h0 * p01 + h1 * p11
-            inv = 1.0 / ((hp0 * h0 + hp1 * h1) + r)
-            dn = d * inv
-            x0 += hp0 * dn
-            x1 += hp1 * dn
-            k0 = hp0 * inv
-            k1 = hp1 * inv
-            nis += d * dn
+            x0, x1, p00, p01, p11, dnis = _two_update_one(
+                H[q, a, 0], H[q, a, 1], R[q, a, a], wrap[q, a], zq, x0, x1, p00, p01, p11
+            )
+            nis += dnis
             m += 1
-            a00 = 1.0 - k0 * h0
-            a01 = -(k0 * h1)
-            a10 = -(k1 * h0)
-            a11 = 1.0 - k1 * h1
-            u00 = a00 * p00 + a01 * p01
-            u01 = a00 * p01 + a01 * p11
-            u10 = a10 * p00 + a11 * p01
-            u11 = a10 * p01 + a11 * p11
-            p00 = (u00 * a00 + u01 * a01) + k0 * (r * k0)
-            p01 = (u00 * a10 + u01 * a11) + k0 * (r * k1)
-            p11 = (u10 * a10 + u11 * a11) + k1 * (r * k1)
         x[q, 0] = x0
         x[q, 1] = x1
         P[q, 0, 0] = p00
