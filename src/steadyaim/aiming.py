@@ -17,7 +17,7 @@ import numpy as np
 from . import _kernels
 from ._validate import as_float_array, as_vectors, check_rotation_matrix
 from .conventions import sequence_code
-from .rotations import attitude_matrix, mount_matrix
+from .rotations import mount_matrix
 
 __all__ = [
     "los_vector",
@@ -130,14 +130,12 @@ def _cached_mount(mount: tuple, sequence: str, degrees: bool) -> np.ndarray:
 
 
 def _resolve_mount(mount, sequence: str, degrees: bool, orthonormalize: bool) -> np.ndarray:
-    if (
-        isinstance(mount, tuple)
-        and len(mount) == 3
-        and all(isinstance(m, (int, float)) for m in mount)
-    ):
-        if not all(math.isfinite(m) for m in mount):
-            raise ValueError("mount must be finite (no NaN or inf)")
-        return _cached_mount(mount, sequence, degrees)
+    """``C_turntable_from_body`` of any accepted ``mount`` form (see :func:`aim`)."""
+    if type(mount) is tuple:  # the common case: hashable angles, cached matrix
+        try:
+            return _cached_mount(mount, sequence, degrees)
+        except (TypeError, ValueError):
+            pass  # unhashable, or not a valid mount: the general path says why
     arr = as_float_array("mount", mount)
     if arr.ndim >= 2 and arr.shape[-2:] == (3, 3):
         return np.ascontiguousarray(
@@ -219,13 +217,7 @@ def aim(
         :data:`SINGULAR_AZIMUTH`.
     """
     code = sequence_code(sequence)
-    if type(mount) is tuple:  # the common case: angles, cached matrix
-        try:
-            L3 = _cached_mount(mount, sequence, degrees)
-        except (TypeError, ValueError):
-            L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
-    else:
-        L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
+    L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
     args = (yaw, pitch, roll, target_azimuth, target_pitch)
     if (
         L3.ndim == 2
@@ -436,11 +428,3 @@ def target_direction_geodetic(
     if degrees:
         az, el = np.rad2deg(az), np.rad2deg(el)
     return TargetDirection(az, el, rng, los)
-
-
-def attitude_and_mount(yaw, pitch, roll, mount, *, sequence="zxy", degrees=False):
-    """``(C_body_from_geo, C_turntable_from_body)`` for callers that need the matrices."""
-    return (
-        attitude_matrix(yaw, pitch, roll, sequence=sequence, degrees=degrees),
-        _resolve_mount(mount, sequence, degrees, False),
-    )

@@ -31,7 +31,6 @@ __all__ = [
     "matrix_to_rotation",
     "rotation_to_matrix",
     "c_body_from_geo_from_q_ned_from_frd",
-    "c_body_from_geo_from_ned_euler",
     "angle_between",
     "wrap_angle",
 ]
@@ -281,14 +280,6 @@ def c_body_from_geo_from_q_ned_from_frd(q_ned_from_frd, *, order: str = "wxyz") 
     C_ned_from_frd = quaternion_to_matrix(q_ned_from_frd, order=order)
     C_enu_from_rfu = C_ENU_FROM_NED @ C_ned_from_frd @ C_RFU_FROM_FRD.T
     return np.swapaxes(C_enu_from_rfu, -1, -2)
-
-
-def c_body_from_geo_from_ned_euler(roll, pitch, yaw, *, degrees: bool = False) -> np.ndarray:
-    """``C_body_from_geo`` from aerospace ZYX Euler angles (NED/FRD), in log argument order.
-
-    This equals ``attitude_matrix(yaw, pitch, roll, sequence="zxy")``.
-    """
-    return attitude_matrix(yaw, pitch, roll, sequence="zxy", degrees=degrees)
 
 
 def angle_between(u, v) -> np.ndarray:
