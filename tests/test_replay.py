@@ -99,9 +99,10 @@ def test_fixed_target_replay_points_at_the_target_through_scipy(dji):
     assert res.range_m.min() > 20 and res.range_m.max() < 80
 
 
-def test_filtered_columns_are_filter_angles_of_the_unwrapped_azimuth(dji):
+@pytest.mark.parametrize("model", ["paper", "cv", "adaptive"])
+def test_filtered_columns_are_filter_angles_of_the_unwrapped_azimuth(dji, model):
     lat, lon, alt, ok = gimbal_look_points(dji)  # this replay's azimuth crosses ±180°
-    res = replay(dji, (lat, lon, alt), filter="paper")
+    res = replay(dji, (lat, lon, alt), filter=model)
     v = res.valid
     assert np.isfinite(res.azimuth_filtered[v]).all() and np.isfinite(res.pitch_filtered[v]).all()
     assert np.isnan(res.azimuth_filtered[~v]).all()
@@ -109,7 +110,7 @@ def test_filtered_columns_are_filter_angles_of_the_unwrapped_azimuth(dji):
     assert crossings.any()
     z = np.c_[np.where(v, res.azimuth, np.nan), np.where(v, res.pitch, np.nan)]
     z[v, 0] = np.unwrap(z[v, 0])
-    est = filter_angles(z, model="paper")
+    est = filter_angles(z, model=model, t=dji.time)  # replay's filter is time-stamped
     d = res.azimuth_filtered[v] - est[v, 0]
     np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0, atol=1e-12)
     np.testing.assert_allclose(res.pitch_filtered[v], est[v, 1], atol=1e-12)
@@ -129,6 +130,46 @@ def test_filters_trade_smoothness_for_lag_on_the_real_flight(dji):
     lag_cv = cv.summary()["filter_minus_raw_rms_deg"]["pitch"]
     lag_paper = paper.summary()["filter_minus_raw_rms_deg"]["pitch"]
     assert lag_cv < 0.5 < 3.0 < lag_paper
+
+
+@pytest.mark.parametrize("model", ["paper", "cv", "adaptive"])
+def test_filter_stage_masks_invalid_rows_and_drops_singular_azimuths(model):
+    N = 400
+    t = np.arange(N) * 0.05
+    yaw = 0.9 * t  # the turntable azimuth turns through ±180° three times
+    zero = np.zeros(N)
+    taz = np.full(N, 0.3)
+    tel = np.full(N, -0.2)
+    taz[50:61] = np.nan  # no target direction: invalid rows
+    tel[100:106] = np.pi / 2  # straight up the turntable z axis: azimuth undefined
+    az, el, azf, elf, sing = replay_angles(yaw, zero, zero, taz, tel, filter=model, t=t)
+    valid = np.isfinite(taz)
+    assert sing[100:106].all() and sing.sum() == 6
+    assert np.isnan(azf[~valid]).all() and np.isnan(elf[~valid]).all()
+    assert np.isfinite(azf[valid]).all() and np.isfinite(elf[valid]).all()
+    # oracle: the filter of the unwrapped azimuth with dropouts where undefined
+    z = np.c_[np.where(sing | ~valid, np.nan, az), el]
+    ok = np.isfinite(z[:, 0])
+    assert np.abs(np.diff(z[ok, 0])).max() > np.pi
+    z[ok, 0] = np.unwrap(z[ok, 0])
+    est = filter_angles(z, model=model, t=t)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (azf[valid] - est[valid, 0]))), 0,
+                               atol=1e-9)
+    np.testing.assert_allclose(elf[valid], est[valid, 1], atol=1e-12)
+    assert np.all(azf[valid] > -np.pi) and np.all(azf[valid] <= np.pi)
+
+
+def test_filter_stage_with_no_defined_azimuth_filters_the_pitch_only():
+    N = 50
+    zero = np.zeros(N)
+    tel = np.full(N, np.pi / 2)
+    tel[::7] = np.nan  # some invalid rows as well
+    _, el, azf, elf, sing = replay_angles(zero, zero, zero, zero, tel, filter="paper")
+    v = np.isfinite(tel)
+    assert sing[v].all()
+    np.testing.assert_array_equal(azf[v], 0.0)  # a filter of zeros from x0 = 0 stays at 0
+    np.testing.assert_allclose(elf[v], np.pi / 2, atol=1e-12)
+    assert np.isnan(azf[~v]).all() and np.isnan(elf[~v]).all()
 
 
 def test_replay_angles_rejects_unknown_filter():

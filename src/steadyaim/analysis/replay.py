@@ -132,13 +132,6 @@ def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target
     return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
 
 
-def _unwrap_nan(a: np.ndarray) -> np.ndarray:
-    out = a.copy()
-    ok = np.isfinite(a)
-    out[ok] = np.unwrap(a[ok])
-    return out
-
-
 _wrap = wrap_angle  # (-π, π], shared with the Kalman module
 
 
@@ -204,7 +197,8 @@ def replay_angles(
     az = np.full(n, np.nan)
     el = np.full(n, np.nan)
     sing = np.zeros(n, dtype=bool)
-    if valid.all():
+    all_valid = bool(valid.all())
+    if all_valid:
         res = aim(yaw, pitch, roll, ta, target_pitch, mount=mount, sequence=sequence)
         az[:], el[:] = res[0], res[1]
         sing[:] = res.singular
@@ -223,19 +217,38 @@ def replay_angles(
         return az, el, az.copy(), el.copy(), sing
     from steadyaim.estimation.kalman import filter_angles
 
+    # The azimuth goes in wrapped, as aimed: every model of FILTERS has angle states whose
+    # innovations the kernel wraps into (-π, π] (tests/test_replay.py checks it against the
+    # filter of the unwrapped azimuth), and the estimates come out wrapped (wrap=True), in
+    # the compiled loop, into z itself (out=z: no second (N, 2) array). A singular row's
+    # azimuth is a dropout.
     z = np.empty((n, 2))
-    z[:, 0] = _unwrap_nan(np.where(sing, np.nan, az))
-    z[:, 1] = el
-    if not np.isfinite(z[:, 0]).any():
-        z[:, 0] = 0.0
+    if not _filter_input(az, el, sing, z):
+        z[:, 0] = 0.0  # no defined azimuth at all: filter the pitch only
+    kw = dict(model=filter, degrees=False, wrap=True, out=z, **(filter_params or {}))
     if t is not None:
-        est = filter_angles(z, model=filter, t=np.asarray(t, dtype=np.float64), degrees=False,
-                            **(filter_params or {}))
+        filter_angles(z, t=t, **kw)
     else:
-        est = filter_angles(z, model=filter, dt=dt, degrees=False, **(filter_params or {}))
-    azf = np.where(valid, _wrap(est[:, 0]), np.nan)
-    elf = np.where(valid, est[:, 1], np.nan)
+        filter_angles(z, dt=dt, **kw)
+    azf, elf = z[:, 0], z[:, 1]  # views of the one (N, 2) result
+    if not all_valid:
+        azf[~valid] = np.nan
+        elf[~valid] = np.nan
     return az, el, azf, elf, sing
+
+
+@njit(cache=True)
+def _filter_input(az, el, sing, z):
+    """``z`` (N, 2) = (azimuth, pitch), the azimuth NaN on singular rows, in one pass;
+    True if any azimuth is finite."""
+    found = False
+    for i in range(az.shape[0]):
+        a = math.nan if sing[i] else az[i]
+        if math.isfinite(a):
+            found = True
+        z[i, 0] = a
+        z[i, 1] = el[i]
+    return found
 
 
 @dataclass

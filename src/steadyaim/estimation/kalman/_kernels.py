@@ -959,14 +959,18 @@ def update(cf, ci, x, P, window, z, wf, wi, rej):
 
 
 @njit(cache=True, inline="always")
-def _emit(t, est, var, zj, last, j, u, est_out, std_out):
+def _emit(t, est, var, zj, last, j, u, est_out, std_out, ts):
     """Output column ``j`` of row ``t`` in the caller's unit ``u`` per radian.
 
-    The estimate goes on the 2π branch nearest its measurement ``zj`` (the last
-    finite one of the column during a dropout, itself before the first; callers
-    pass ``zj`` NaN for the continuous state, ``unwrap``: a run-time branch on
-    that flag here measured 5x slower for the whole scalar loop); the 1σ is
-    ``sqrt(max(var, 0))``.
+    The estimate goes on the 2π branch nearest the reference ``zj`` (the last
+    finite one of the column during a dropout, itself before the first). Callers
+    pick the branch through ``zj`` (``z * keep``) and the initial ``last``, with no
+    run-time branch here (a branch on an ``unwrap`` flag measured 5x slower for
+    the whole scalar loop): ``keep`` 1 and ``last`` NaN, the measurement's
+    branch; ``keep`` NaN (``last`` NaN), the continuous state; ``keep`` 0 and
+    ``last`` 0, the reference is always 0, i.e. the estimate wrapped into (-π, π].
+    The 1σ is ``sqrt(max(var, 0))``, into row ``t * ts`` of ``std_out`` (``ts`` 0: a
+    one-row sink, when the caller wants no 1σ: no (N, k) buffer to allocate and fill).
     """
     if math.isfinite(zj):
         last[j] = zj
@@ -974,17 +978,20 @@ def _emit(t, est, var, zj, last, j, u, est_out, std_out):
     if math.isfinite(ref):
         est = ref + _innov(est, ref, 1)
     est_out[t, j] = est * u
-    std_out[t, j] = math.sqrt(var if var > 0.0 else 0.0) * u
+    std_out[t * ts, j] = math.sqrt(var if var > 0.0 else 0.0) * u
 
 
 @njit(cache=True, inline="always")
-def _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej, est_out,
+def _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej, est_out,
                 std_out, nis_out, rej_out, scale_out, kind):
     """The batch behind ``filter_angles``: filter ``Z / u`` and emit angles in unit ``u``.
 
     ``Z`` (N, k) in the caller's unit (``u`` per radian); output column j is state
-    ``(oq[j], oi[j])`` of the packed layout, its measurement column j of Z; ``last``
-    (len(oq),) NaN-filled scratch (the last finite measurement of each column).
+    ``(oq[j], oi[j])`` of the packed layout, its measurement column j of Z; ``keep``
+    and ``last`` (len(oq),) (the reference of each column, updated in place) choose
+    the output branch, see :func:`_emit`. ``est_out`` (N, len(oq)) may be ``Z``
+    itself (each row is read before its estimates are written); ``std_out`` has N
+    rows, or one (no 1σ wanted).
     ``est_out``, ``std_out`` (N, len(oq)); ``nis_out``, ``rej_out``, ``scale_out``
     are written when they have N rows. Returns (status, rows done).
     """
@@ -997,10 +1004,10 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, r
     N = Z.shape[0]
     k = Z.shape[1]
     no = oq.shape[0]
-    keep = math.nan if unwrap else 1.0  # NaN: no reference branch (see _emit)
     want_nis = nis_out.shape[0] == N
     want_rej = rej_out.shape[0] == N
     want_scale = scale_out.shape[0] == N
+    ts = 1 if std_out.shape[0] == N else 0
     if kind == _SCALAR or kind == _SCALAR_GATED:
         phi, qd, h1, r1, wrap1, sidx1, midx1, x1, p1 = _flat(c, x, P)
         for t in range(N):
@@ -1011,7 +1018,7 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, r
                               x1, p1, z, rej, dd)
             for j in range(no):
                 q = oq[j]
-                _emit(t, x1[q], p1[q], z[j] * keep, last, j, u, est_out, std_out)
+                _emit(t, x1[q], p1[q], z[j] * keep, last, j, u, est_out, std_out, ts)
             if want_nis:
                 nis_out[t] = nis
             if want_rej:
@@ -1033,7 +1040,7 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, r
         for j in range(no):
             q = oq[j]
             i = oi[j]
-            _emit(t, x[q, i], P[q, i, i], z[j] * keep, last, j, u, est_out, std_out)
+            _emit(t, x[q, i], P[q, i, i], z[j] * keep, last, j, u, est_out, std_out, ts)
         if want_nis:
             nis_out[t] = nis
         if want_rej:
@@ -1064,10 +1071,10 @@ def step_scalar(cf, ci, x, P, window, z, dt, wf, wi, rej):
 
 
 @njit(cache=True)
-def run_angles_scalar(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+def run_angles_scalar(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                      est_out, std_out, nis_out, rej_out, scale_out):
     """:func:`_run_angles` for Structure.SCALAR."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                        est_out, std_out, nis_out, rej_out, scale_out, 0)
 
 
@@ -1086,10 +1093,10 @@ def step_scalar_gated(cf, ci, x, P, window, z, dt, wf, wi, rej):
 
 
 @njit(cache=True)
-def run_angles_scalar_gated(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+def run_angles_scalar_gated(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                            est_out, std_out, nis_out, rej_out, scale_out):
     """:func:`_run_angles` for Structure.SCALAR_GATED."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                        est_out, std_out, nis_out, rej_out, scale_out, 1)
 
 
@@ -1108,10 +1115,10 @@ def step_two(cf, ci, x, P, window, z, dt, wf, wi, rej):
 
 
 @njit(cache=True)
-def run_angles_two(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+def run_angles_two(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                   est_out, std_out, nis_out, rej_out, scale_out):
     """:func:`_run_angles` for Structure.TWO."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                        est_out, std_out, nis_out, rej_out, scale_out, 2)
 
 
@@ -1130,10 +1137,10 @@ def step_two2(cf, ci, x, P, window, z, dt, wf, wi, rej):
 
 
 @njit(cache=True)
-def run_angles_two2(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+def run_angles_two2(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                    est_out, std_out, nis_out, rej_out, scale_out):
     """:func:`_run_angles` for Structure.TWO2."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                        est_out, std_out, nis_out, rej_out, scale_out, 3)
 
 
@@ -1152,10 +1159,10 @@ def step_general(cf, ci, x, P, window, z, dt, wf, wi, rej):
 
 
 @njit(cache=True)
-def run_angles_general(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+def run_angles_general(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                       est_out, std_out, nis_out, rej_out, scale_out):
     """:func:`_run_angles` for Structure.GENERAL."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, unwrap, oq, oi, last, wf, wi, rej,
+    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
                        est_out, std_out, nis_out, rej_out, scale_out, 4)
 
 
@@ -1167,15 +1174,40 @@ RUN_ANGLES = (run_angles_scalar, run_angles_scalar_gated, run_angles_two, run_an
 
 
 @njit(cache=True)
-def emit_angles(X, var, Z, u, unwrap, cols, est_out, std_out):
-    """:func:`_emit` over histories (smoothed ``X`` (N, n), variances ``var`` (N, n))."""
+def emit_angles(X, var, Z, u, keep, last, cols, est_out, std_out):
+    """:func:`_emit` over histories (smoothed ``X`` (N, n), variances ``var`` (N, n));
+    ``keep``, ``last`` as for :func:`_run_angles`."""
     no = cols.shape[0]
-    last = np.full(no, np.nan)
-    keep = math.nan if unwrap else 1.0
     for t in range(X.shape[0]):
         for j in range(no):
             s = cols[j]
-            _emit(t, X[t, s], var[t, s], Z[t, j] / u * keep, last, j, u, est_out, std_out)
+            _emit(t, X[t, s], var[t, s], Z[t, j] / u * keep, last, j, u, est_out, std_out, 1)
+
+
+@njit(cache=True)
+def intervals(T, d):
+    """``d[i] = T[i] - T[i-1]`` for i >= 1 in one pass over time stamps ``T`` (N,).
+
+    Returns ``(code, i)``: ``(0, -1)`` fine; ``(1, i)`` ``T[i]`` not finite; ``(2, i)``
+    ``T[i] < T[i-1]``; ``(3, i)`` the difference overflows. The first problem wins,
+    in row order. ``d`` of length 0: only the checks.
+    """
+    store = d.shape[0] > 0
+    N = T.shape[0]
+    if N and not math.isfinite(T[0]):
+        return 1, 0
+    for i in range(1, N):
+        a = T[i]
+        if not math.isfinite(a):
+            return 1, i
+        v = a - T[i - 1]
+        if v < 0.0:
+            return 2, i
+        if math.isinf(v):
+            return 3, i
+        if store:
+            d[i] = v
+    return 0, -1
 
 
 @njit(cache=True)

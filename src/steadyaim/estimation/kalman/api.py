@@ -9,7 +9,7 @@ import numpy as np
 
 from steadyaim._validate import as_float_array
 from steadyaim.estimation.kalman import _kernels as kk
-from steadyaim.estimation.kalman.filter import Z_MAX, KalmanFilter, _too_large
+from steadyaim.estimation.kalman.filter import Z_MAX, KalmanFilter, _too_large, branch_reference
 from steadyaim.estimation.kalman.params import _posfloat
 from steadyaim.estimation.kalman.presets import (
     _DEG2,
@@ -43,26 +43,33 @@ class AngleDiagnostics:
         self.nis, self.rejected, self.scale = nis, rejected, scale
 
 
-def time_steps(t, N: int, dt0: float | None = None) -> tuple[np.ndarray, float]:
+def time_steps(t, N: int, dt0: float | None = None, *, check_only: bool = False
+               ) -> tuple[np.ndarray, float]:
     """``(intervals (N,), dt0)`` of time stamps ``t``: the interval before each row.
 
     The first row's interval is ``dt0`` (default the median positive interval):
     the initial state is one nominal sample before ``t[0]``, as with uniform
     input, so a time-stamped run on a subset of a uniform grid equals the
     uniform run with dropout rows. ``ValueError`` naming ``t`` unless it is
-    finite, (N,) and non-decreasing.
+    finite, (N,) and non-decreasing. ``check_only``: only the checks (returns
+    ``(empty, dt0)``, for the per-step models).
     """
-    T = as_float_array("t", t)
+    T = as_float_array("t", t, finite=False)
     if T.shape != (N,):
+        as_float_array("t", T)  # a NaN is named first, as everywhere
         raise ValueError(f"t must have shape ({N},) (one time stamp per row); got {T.shape}")
-    d = np.empty(N)
-    if N:
-        np.subtract(T[1:], T[:-1], out=d[1:])
-    if np.any(d[1:] < 0):
-        i = int(np.flatnonzero(d[1:] < 0)[0]) + 1
-        raise ValueError(f"t must not decrease (row {i}: {T[i]} after {T[i - 1]})")
-    if not np.all(np.isfinite(d[1:])):
+    d = np.empty(0 if check_only else N)
+    code, _ = kk.intervals(np.ascontiguousarray(T), d)  # intervals and checks in one pass
+    if code:  # the errors, in their documented order
+        as_float_array("t", T)
+        with np.errstate(over="ignore"):
+            dd = np.diff(T)
+        if np.any(dd < 0):
+            i = int(np.flatnonzero(dd < 0)[0]) + 1
+            raise ValueError(f"t must not decrease (row {i}: {T[i]} after {T[i - 1]})")
         raise ValueError("t spans more than a float can hold")
+    if check_only:
+        return d, dt0
     if dt0 is None:
         pos = d[1:][d[1:] > 0]
         if len(pos) == 0:
@@ -102,7 +109,7 @@ def _cv(dt, accel, r, k, gyro_r, gate):
 
 def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees: bool = False,
                   return_std: bool = False, smooth: bool = False, unwrap: bool = False,
-                  **params):
+                  wrap: bool = False, out=None, **params):
     """Filter an (N, k) array of angles with one of the :data:`MODELS`.
 
     Parameters
@@ -137,6 +144,14 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
         False (default): each estimate is reported on the 2π branch closest to
         its measurement (so outputs follow the input's angle convention). True:
         the continuous filter state.
+    wrap : bool
+        Report each estimate wrapped into (-π, π] (±180° with ``degrees``:
+        the wrap is done in radians, then the unit applied), in the compiled
+        loop, whatever branch the input is on. Not with ``unwrap``.
+    out : ndarray, optional
+        C-contiguous float64 array of the estimates' shape to write them into
+        (and return); it may be ``z`` itself (each row is read before its
+        estimates are written) to filter in place without a new array.
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
@@ -193,13 +208,16 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
        Academic Press, 1977 (processing a vector measurement one component at a time).
     """
     est, std, _ = _filter_angles(z, model=model, dt=dt, t=t, x0=x0, degrees=degrees,
-                                 smooth=smooth, unwrap=unwrap, **params)
+                                 smooth=smooth, unwrap=unwrap, wrap=wrap, out=out,
+                                 want_std=return_std, **params)
     return (est, std) if return_std else est
 
 
 def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=False,
-                   unwrap=False, diagnostics=False, **params):
-    """:func:`filter_angles` returning ``(estimates, std, info)``.
+                   unwrap=False, diagnostics=False, wrap=False, out=None, want_std=True,
+                   **params):
+    """:func:`filter_angles` returning ``(estimates, std, info)`` (``std`` None unless
+    ``want_std``, or with ``smooth``).
 
     ``info``: the :class:`KalmanResult` with ``smooth``, else an
     :class:`AngleDiagnostics` with ``diagnostics=True``, else None (the
@@ -207,6 +225,9 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     """
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}; got {model!r}")
+    if unwrap and wrap:
+        raise ValueError("unwrap and wrap exclude each other (the continuous state, or "
+                         "wrapped into (-π, π])")
     unknown = set(params) - _KEYS[model]
     if unknown:
         raise ValueError(f"unknown parameter(s) for model {model!r}: {', '.join(sorted(unknown))}"
@@ -249,10 +270,10 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
         else:
             kp = _cached(_adaptive, k, q, r, params.get("adapt", "Q"), params.get("window", 10),
                          params.get("alpha", 1e-3), params.get("adapt_max", 1e6), gate)
-        st = KalmanState(x0r, p0 * np.eye(k))
+        st = KalmanState._trusted(x0r, p0 * np.eye(k))  # x0r finite, p0 >= 0 checked
         angle_cols = np.arange(k)
         if t is not None:  # checked, but per-step models take one step per row
-            time_steps(t, N, 1.0)
+            time_steps(t, N, 1.0, check_only=True)
     else:
         if dt is None and t is None:
             raise ValueError("dt (sample time, s) or t (time stamps, s) is required for "
@@ -282,10 +303,11 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
         kp = _cached(_cv, dt, accel, r, k, gyro_r, gate)
         xs0 = np.zeros(2 * k)
         xs0[0::2] = x0r
-        st = KalmanState(xs0, np.diag(np.tile([p0, p0_rate], k)))
+        st = KalmanState._trusted(xs0, np.diag(np.tile([p0, p0_rate], k)))  # checked
         angle_cols = 2 * np.arange(k)
     kf = KalmanFilter(kp, st)
     Zin = np.ascontiguousarray(Zin)
+    est = None if out is None else _out_array(out, (N,) if one_d else (N, k))
     info = None
     if smooth:
         if np.any(np.isinf(Zin)):
@@ -294,16 +316,30 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
             raise ValueError(f"z must be within ±{Z_MAX:g} (its square must fit a float)")
         res = kf.run(Zin / u, dt=dts)
         xs, Ps = rts_smooth(kp, res)
-        est = np.empty((N, k))
+        est = np.empty((N, k)) if est is None else est
         std = np.empty((N, k))
+        keep, last = branch_reference(k, bool(unwrap), bool(wrap))
         kk.emit_angles(xs, np.ascontiguousarray(np.diagonal(Ps, axis1=1, axis2=2)), Zin, u,
-                       bool(unwrap), angle_cols, est, std)
+                       keep, last, angle_cols, est, std)
         info = res
     else:
         est, std, nis, rej, scale = kf._run_angles(Zin, unit=u, cols=angle_cols, unwrap=unwrap,
-                                                   dt=dts, diagnostics=diagnostics)
+                                                   dt=dts, diagnostics=diagnostics,
+                                                   wrap=bool(wrap), want_std=want_std,
+                                                   out=est)
         if diagnostics:
             info = AngleDiagnostics(nis, rej, scale)
     if one_d:
-        est, std = est[:, 0], std[:, 0]
+        est, std = est[:, 0], None if std is None else std[:, 0]
     return est, std, info
+
+
+def _out_array(out, shape) -> np.ndarray:
+    """``out`` as the kernels' (N, k) output; ``ValueError`` naming it unless it is a
+    C-contiguous float64 array of ``shape``."""
+    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.c_contiguous
+            and out.flags.writeable):
+        raise ValueError("out must be a writeable C-contiguous float64 array")
+    if out.shape != shape:
+        raise ValueError(f"out must have shape {shape}; got {out.shape}")
+    return out.reshape(shape[0], -1) if len(shape) == 1 else out

@@ -56,6 +56,15 @@ def check_dt(params: KalmanParams, dt, N: int | None) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+def branch_reference(m: int, unwrap: bool, wrap: bool) -> tuple[float, np.ndarray]:
+    """``(keep, last)`` of the angle kernels for ``m`` output columns (see ``_kernels._emit``):
+    the measurement's branch (default), the continuous state (``unwrap``), or wrapped
+    into (-π, π] (``wrap``)."""
+    if wrap:
+        return 0.0, np.zeros(m)
+    return (math.nan if unwrap else 1.0), np.full(m, np.nan)
+
+
 class KalmanResult:
     """Histories of a batch run (:meth:`KalmanFilter.run`).
 
@@ -346,29 +355,36 @@ class KalmanFilter:
         return KalmanResult(X, Pb, lay, rej, nis, scale, None if dt is None else dts)
 
     def _run_angles(self, Z, *, unit: float, cols, unwrap: bool, dt=None,
-                    diagnostics: bool = False):
+                    diagnostics: bool = False, wrap: bool = False, want_std: bool = True,
+                    out=None):
         """The batch of ``filter_angles``: only the estimates of states ``cols``.
 
         ``Z`` (N, k) in the caller's unit (``unit`` per radian, divided out in the
         kernel, which also rejects inf); returns ``(est, std, nis, rejected,
         scale)`` with ``est``, ``std`` (N, len(cols)) in that unit, each estimate
-        on the 2π branch of its measurement (column j of Z) unless ``unwrap``;
-        the other three are None unless ``diagnostics``. The state advances.
+        on the 2π branch of its measurement (column j of Z), the continuous
+        state with ``unwrap``, wrapped into (-π, π] (before the unit) with
+        ``wrap``; the other three are None unless ``diagnostics``; ``std`` is None
+        unless ``want_std``. ``out``: a C-contiguous float64 (N, len(cols)) array for
+        ``est`` (may be ``Z``). The state advances.
         """
         p, lay = self._params, self.layout
         N = Z.shape[0]
         dts = check_dt(p, dt, N)
         cols = np.asarray(cols, dtype=np.int64)
-        est = np.empty((N, len(cols)))
-        std = np.empty((N, len(cols)))
+        est = np.empty((N, len(cols))) if out is None else out
+        std = np.empty((N if want_std else 1, len(cols)))
         nis = np.empty(N) if diagnostics else _EMPTY
         rej = np.zeros((N, p.k), dtype=bool) if diagnostics else np.zeros((0, p.k), dtype=bool)
         scale = np.empty(N) if diagnostics else _EMPTY
+        keep, last = branch_reference(len(cols), unwrap, wrap)
         st, done = lay.angles_kernel(lay.cf, lay.ci, self._xb, self._Pb, self._window, Z, dts,
-                                     float(unit), bool(unwrap), lay.block_of[cols],
-                                     lay.local_of[cols], np.full(len(cols), np.nan), self._wf,
+                                     float(unit), keep, lay.block_of[cols],
+                                     lay.local_of[cols], last, self._wf,
                                      self._wi, self._rej, est, std, nis, rej, scale)
         check_status(st, done, "z")
+        if not want_std:
+            std = None
         if not diagnostics:
             return est, std, None, None, None
         return est, std, nis, rej, scale

@@ -56,6 +56,15 @@ class KalmanState:
                 raise ValueError(f"window must have shape (M, 2); got {w.shape}")
             self.window = np.array(w)
 
+    @classmethod
+    def _trusted(cls, x: np.ndarray, P: np.ndarray) -> KalmanState:
+        """A state from arrays its caller built and checked (float64, ``x`` (n,) finite,
+        ``P`` (n, n) diagonal and non-negative), without the checks of the constructor
+        (their eigen-decomposition is most of a short ``filter_angles`` call)."""
+        st = cls.__new__(cls)
+        st.x, st.P, st.window = x, P, None
+        return st
+
     def copy(self) -> KalmanState:
         """A deep copy."""
         return KalmanState(self.x.copy(), self.P.copy(),
