@@ -161,12 +161,30 @@ def run(quick: bool) -> list[dict]:
     return rows
 
 
+def _rounds(fns: dict, repeat: int) -> dict:
+    """Times of each function over ``repeat`` interleaved rounds (one call of each per
+    round, after one warm-up call): a load that drifts during the run hits all alike."""
+    for f in fns.values():
+        f()
+    out: dict = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            out[k].append(time.perf_counter() - t0)
+    return {k: np.array(v) for k, v in out.items()}
+
+
 def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
-    """Issue 16.6 for replay: the filter stage of replay_angles (filter="paper" minus
-    filter="none", same inputs) against FilterPy and the bare kernel on the same (n, 2)
-    angles, all at the same n."""
+    """Issue 16.6 for replay: the filter stage of ``replay_angles`` (its function
+    ``_filter_stage``, the exact code replay runs after aiming) against FilterPy and the
+    bare kernel on the same (n, 2) angles, all at the same n, in interleaved rounds (the
+    ratio is the median of the per-round ratios); with ``dt`` and with the time stamps
+    ``t`` that ``replay()`` passes. Cross-check: replay_angles with filter="paper" minus
+    filter="none" (a difference of two times dominated by the aiming, so noisier)."""
     from bench_kalman import _bare, _fp_loop
 
+    from steadyaim.analysis.replay import _filter_stage as stage_fn
     from steadyaim.estimation.kalman import paper_params, paper_state
 
     n = 2 * 10**4 if quick else 10**5
@@ -175,20 +193,32 @@ def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
             for a in (base.yaw, base.pitch, base.roll)]
     taz = np.full(n, np.radians(30.0))
     tel = np.full(n, np.radians(-20.0))
-    repeat = 3 if quick else 5
-    t_none = median_time(partial(replay_angles, *cols, taz, tel, mount=L3, filter="none", dt=dt),
-                         repeat=repeat)
-    t_paper = median_time(partial(replay_angles, *cols, taz, tel, mount=L3, filter="paper",
-                                  dt=dt), repeat=repeat)
-    az, el, _, _, _ = replay_angles(*cols, taz, tel, mount=L3, filter="none", dt=dt)
+    ts = np.arange(n) * dt
+    repeat = 5 if quick else 31
+    az, el, _, _, sing = replay_angles(*cols, taz, tel, mount=L3, filter="none", dt=dt)
     z = np.ascontiguousarray(np.stack([az, el], axis=1))
     params, state = paper_params(2), paper_state(z[0])  # what filter_angles(model="paper") uses
-    t_bare = median_time(_bare(params, state, z), repeat=repeat)
     t_fp = median_time(partial(_fp_loop, params, state, z), repeat=1, warmup=0)
-    stage = max(t_paper - t_none, 1e-12)
-    print(f"  replay filter stage (paper), n={n}: {stage / n * 1e9:.1f} ns/sample, "
-          f"{t_fp / stage:.0f}x FilterPy, {stage / t_bare:.2f}x the bare kernel")
-    return [row(f"replay filter stage (paper) n={n}", stage, n=n, x_filterpy=t_fp / stage,
-                x_bare_kernel=stage / t_bare),
-            row(f"bare kernel paper (n, 2) n={n}", t_bare, n=n),
-            row(f"FilterPy predict()+update() paper (n, 2) n={n}", t_fp, n=n)]
+    r = _rounds({
+        "dt": partial(stage_fn, az, el, sing, None, "paper", dt=dt),
+        "t": partial(stage_fn, az, el, sing, None, "paper", t=ts),
+        "bare": _bare(params, state, z),
+        "none": partial(replay_angles, *cols, taz, tel, mount=L3, filter="none", t=ts),
+        "paper": partial(replay_angles, *cols, taz, tel, mount=L3, filter="paper", t=ts),
+    }, repeat)
+    t_bare = float(np.median(r["bare"]))
+    out = []
+    for label in ("dt", "t"):
+        stage = float(np.median(r[label]))
+        ratio = float(np.median(r[label] / r["bare"]))
+        print(f"  replay filter stage (paper, {label}=), n={n}: {stage / n * 1e9:.1f} ns/sample, "
+              f"{t_fp / stage:.0f}x FilterPy, {ratio:.2f}x the bare kernel "
+              f"({t_bare / n * 1e9:.1f} ns/sample in the same rounds)")
+        out.append(row(f"replay filter stage (paper, {label}=) n={n}", stage, n=n,
+                       x_filterpy=t_fp / stage, x_bare_kernel=ratio))
+    diff = float(np.median(r["paper"] - r["none"]))
+    out.append(row(f"replay_angles paper minus none (t=) n={n}", max(diff, 1e-12), n=n,
+                   x_filterpy=t_fp / max(diff, 1e-12),
+                   x_bare_kernel=float(np.median((r["paper"] - r["none"]) / r["bare"]))))
+    return out + [row(f"bare kernel paper (n, 2) n={n}", t_bare, n=n),
+                  row(f"FilterPy predict()+update() paper (n, 2) n={n}", t_fp, n=n)]

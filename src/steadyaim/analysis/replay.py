@@ -215,8 +215,23 @@ def replay_angles(
         az[valid], el[valid], sing[valid] = res[0], res[1], res.singular
     if filter == "none" or not valid.any():
         return az, el, az.copy(), el.copy(), sing
+    azf, elf = _filter_stage(az, el, sing, None if all_valid else valid, filter, dt=dt, t=t,
+                             filter_params=filter_params)
+    return az, el, azf, elf, sing
+
+
+def _filter_stage(az, el, sing, valid, filter: str, *, dt=None, t=None, filter_params=None):
+    """The filter stage of :func:`replay_angles`: filtered turntable (azimuth, pitch), rad.
+
+    ``az``, ``el`` (N,) as aimed (azimuth wrapped into (-π, π]; NaN on invalid rows),
+    ``sing`` (N,) bool, ``valid`` (N,) bool or None (every row valid); ``filter`` one of
+    the models of :data:`FILTERS` (not ``"none"``). Returns ``(azimuth_filtered,
+    pitch_filtered)``, views of one (N, 2) array, NaN on invalid rows, the azimuth in
+    (-π, π]. Separate so that the benchmark times exactly this.
+    """
     from steadyaim.estimation.kalman import filter_angles
 
+    n = az.shape[0]
     # The azimuth goes in wrapped, as aimed: every model of FILTERS has angle states whose
     # innovations the kernel wraps into (-π, π] (tests/test_replay.py checks it against the
     # filter of the unwrapped azimuth), and the estimates come out wrapped (wrap=True), in
@@ -230,11 +245,11 @@ def replay_angles(
         filter_angles(z, t=t, **kw)
     else:
         filter_angles(z, dt=dt, **kw)
-    azf, elf = z[:, 0], z[:, 1]  # views of the one (N, 2) result
-    if not all_valid:
+    azf, elf = z[:, 0], z[:, 1]
+    if valid is not None:
         azf[~valid] = np.nan
         elf[~valid] = np.nan
-    return az, el, azf, elf, sing
+    return azf, elf
 
 
 @njit(cache=True)

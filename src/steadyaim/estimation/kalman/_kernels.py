@@ -1186,28 +1186,18 @@ def emit_angles(X, var, Z, u, keep, last, cols, est_out, std_out):
 
 @njit(cache=True)
 def intervals(T, d):
-    """``d[i] = T[i] - T[i-1]`` for i >= 1 in one pass over time stamps ``T`` (N,).
-
-    Returns ``(code, i)``: ``(0, -1)`` fine; ``(1, i)`` ``T[i]`` not finite; ``(2, i)``
-    ``T[i] < T[i-1]``; ``(3, i)`` the difference overflows. The first problem wins,
-    in row order. ``d`` of length 0: only the checks.
-    """
-    store = d.shape[0] > 0
+    """True if the time stamps ``T`` (N,) are finite and non-decreasing with finite
+    differences; then ``d[i] = T[i] - T[i-1]`` for i >= 1 (``d`` of length 0: only the
+    check). One branch-free pass (callers find the row of a problem in numpy)."""
     N = T.shape[0]
-    if N and not math.isfinite(T[0]):
-        return 1, 0
+    ok = N == 0 or math.isfinite(T[0])
     for i in range(1, N):
-        a = T[i]
-        if not math.isfinite(a):
-            return 1, i
-        v = a - T[i - 1]
-        if v < 0.0:
-            return 2, i
-        if math.isinf(v):
-            return 3, i
-        if store:
-            d[i] = v
-    return 0, -1
+        v = T[i] - T[i - 1]
+        ok &= (v >= 0.0) & (v < math.inf)  # NaN fails both: a NaN or inf stamp, a decrease
+    if ok and d.shape[0] > 0:
+        for i in range(1, N):
+            d[i] = T[i] - T[i - 1]
+    return ok
 
 
 @njit(cache=True)

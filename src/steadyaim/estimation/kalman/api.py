@@ -59,8 +59,7 @@ def time_steps(t, N: int, dt0: float | None = None, *, check_only: bool = False
         as_float_array("t", T)  # a NaN is named first, as everywhere
         raise ValueError(f"t must have shape ({N},) (one time stamp per row); got {T.shape}")
     d = np.empty(0 if check_only else N)
-    code, _ = kk.intervals(np.ascontiguousarray(T), d)  # intervals and checks in one pass
-    if code:  # the errors, in their documented order
+    if not kk.intervals(np.ascontiguousarray(T), d):  # the errors, in their documented order
         as_float_array("t", T)
         with np.errstate(over="ignore"):
             dd = np.diff(T)
