@@ -13,14 +13,16 @@ Goals (issue 3): paper batch >= 500x FilterPy, single step() <= 5 µs, cv batch
 >= 100x FilterPy on the same cv model. Issue 16.6: ``filter_angles(z,
 model="paper", x0=x0, degrees=True)`` on 10^5 x 3 samples >= 500x FilterPy end to
 end and <= 1.5x the bare kernel (the compiled batch called directly with
-preallocated x and P histories); the general (non-decomposed) kernel's figure is
-reported next to the decomposed one. Time-stamped cv input (issue 16.3) is timed
+preallocated x and P histories; the two timed in interleaved rounds, the ratio
+the median of the per-round ratios); the general (non-decomposed) kernel's
+figure is reported next to the decomposed one. Time-stamped cv input (issue 16.3) is timed
 against FilterPy with a per-step F(dt), Q(dt).
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from _timing import median_time, row
@@ -82,6 +84,20 @@ def _bare(params, state, Z, decompose=True):
     return lambda: lay.run_kernel(*args)
 
 
+def _rounds(fns: dict, repeat: int) -> dict:
+    """Times of each function over ``repeat`` interleaved rounds (one call of each per
+    round, after one warm-up call): a load that drifts during the run hits all alike."""
+    for f in fns.values():
+        f()
+    out: dict = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            out[k].append(time.perf_counter() - t0)
+    return {k: np.array(v) for k, v in out.items()}
+
+
 def _fp_timed(params, state, Z, dts):
     """FilterPy with F(dt), Q(dt) built per step (the cv model's closed form)."""
     f = _filterpy(params, state)
@@ -140,13 +156,17 @@ def run(quick: bool) -> list[dict]:
     est = filter_angles(Zdeg, model="paper", x0=x0, degrees=True)
     ref = np.degrees(KalmanFilter(paper, s_paper).run(Z).x)
     assert np.abs(est - ref).max() < 1e-9, "filter_angles disagrees with KalmanFilter.run"
-    t_bare = median_time(_bare(paper, s_paper, Z), repeat=rep)
-    t_fa = median_time(lambda: filter_angles(Zdeg, model="paper", x0=x0, degrees=True),
-                       repeat=rep)
+    # interleaved rounds (a load that drifts hits both); ratio: median of per-round ratios
+    r = _rounds({"bare": _bare(paper, s_paper, Z),
+                 "fa": lambda: filter_angles(Zdeg, model="paper", x0=x0, degrees=True)},
+                max(rep, 21))
+    t_bare, t_fa = float(np.median(r["bare"])), float(np.median(r["fa"]))
     rows.append(row(f"steadyaim bare kernel (decomposed, scalar), paper preset, N={N}", t_bare,
                     n=N, x_filterpy=t_fp / t_bare))
+    q25, q50, q75 = (float(q) for q in np.percentile(r["fa"] / r["bare"], [25, 50, 75]))
     rows.append(row(f"steadyaim filter_angles(degrees=True), paper preset, N={N}", t_fa, n=N,
-                    x_filterpy=t_fp / t_fa, x_bare_kernel=t_fa / t_bare))
+                    x_filterpy=t_fp / t_fa, x_bare_kernel=q50, x_bare_kernel_q25=q25,
+                    x_bare_kernel_q75=q75))
     t_bare_g = median_time(_bare(paper, s_paper, Z, decompose=False), repeat=rep)
     rows.append(row(f"steadyaim bare kernel (general 3x3, not decomposed), paper, N={N}",
                     t_bare_g, n=N, x_filterpy=t_fp / t_bare_g))

@@ -12,6 +12,13 @@ same chain written with pymap3d, scipy ``Rotation`` and filterpy's
 ``KalmanFilter`` (a per-sample Python loop), both at the same N: 10^3 and 10^6
 samples (10^3 and 10^4 with ``--quick``), the DJI flight tiled. The alternative's
 10^6 run takes tens of seconds, so it is timed once (``repeats`` in the row).
+
+Issue 16.6, replay's filter stage (the paper model on the aimed (azimuth, pitch)
+of 10^5 samples; goal >= 500x FilterPy, <= 1.5x the bare kernel): the stage
+function ``replay_angles`` calls, with ``dt`` and with the time stamps ``replay``
+passes, in rounds interleaved with the bare kernel on the same angles; FilterPy's
+predict()+update() loop on the same angles; and, as a cross-check,
+``replay_angles`` with filter="paper" minus filter="none".
 """
 
 from __future__ import annotations
@@ -161,20 +168,6 @@ def run(quick: bool) -> list[dict]:
     return rows
 
 
-def _rounds(fns: dict, repeat: int) -> dict:
-    """Times of each function over ``repeat`` interleaved rounds (one call of each per
-    round, after one warm-up call): a load that drifts during the run hits all alike."""
-    for f in fns.values():
-        f()
-    out: dict = {k: [] for k in fns}
-    for _ in range(repeat):
-        for k, f in fns.items():
-            t0 = time.perf_counter()
-            f()
-            out[k].append(time.perf_counter() - t0)
-    return {k: np.array(v) for k, v in out.items()}
-
-
 def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     """Issue 16.6 for replay: the filter stage of ``replay_angles`` (its function
     ``_filter_stage``, the exact code replay runs after aiming) against FilterPy and the
@@ -182,7 +175,7 @@ def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     ratio is the median of the per-round ratios); with ``dt`` and with the time stamps
     ``t`` that ``replay()`` passes. Cross-check: replay_angles with filter="paper" minus
     filter="none" (a difference of two times dominated by the aiming, so noisier)."""
-    from bench_kalman import _bare, _fp_loop
+    from bench_kalman import _bare, _fp_loop, _rounds
 
     from steadyaim.analysis.replay import _filter_stage as stage_fn
     from steadyaim.estimation.kalman import paper_params, paper_state
@@ -210,12 +203,14 @@ def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     out = []
     for label in ("dt", "t"):
         stage = float(np.median(r[label]))
-        ratio = float(np.median(r[label] / r["bare"]))
+        q25, ratio, q75 = (float(q) for q in np.percentile(r[label] / r["bare"], [25, 50, 75]))
         print(f"  replay filter stage (paper, {label}=), n={n}: {stage / n * 1e9:.1f} ns/sample, "
               f"{t_fp / stage:.0f}x FilterPy, {ratio:.2f}x the bare kernel "
-              f"({t_bare / n * 1e9:.1f} ns/sample in the same rounds)")
+              f"(quartiles {q25:.2f}-{q75:.2f}; {t_bare / n * 1e9:.1f} ns/sample in the same "
+              f"rounds)")
         out.append(row(f"replay filter stage (paper, {label}=) n={n}", stage, n=n,
-                       x_filterpy=t_fp / stage, x_bare_kernel=ratio))
+                       x_filterpy=t_fp / stage, x_bare_kernel=ratio, x_bare_kernel_q25=q25,
+                       x_bare_kernel_q75=q75))
     diff = float(np.median(r["paper"] - r["none"]))
     out.append(row(f"replay_angles paper minus none (t=) n={n}", max(diff, 1e-12), n=n,
                    x_filterpy=t_fp / max(diff, 1e-12),

@@ -258,13 +258,15 @@ def _write_back(sidx, x, P, t, X_out, P_out):
 
 
 @njit(cache=True, inline="always")
-def _read_row(Z, t, u, z):
-    """Row ``t`` of ``Z`` divided by ``u`` into ``z``; a status (an inf, or |Z| > Z_MAX)."""
+def _read_row(Z, t, ui, z):
+    """Row ``t`` of ``Z`` times ``ui`` (1 / the caller's unit) into ``z``; a status (an
+    inf, or |Z| > Z_MAX). A product, not a quotient: exact for radians (``ui`` = 1), and
+    cheaper (a division per component was a measurable part of the scalar step)."""
     for i in range(z.shape[0]):
         v = Z[t, i]
         if abs(v) > Z_MAX:
             return INFINITE if math.isinf(v) else TOO_LARGE
-        z[i] = v / u
+        z[i] = v * ui
     return OK
 
 
@@ -999,6 +1001,7 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej
     wk = work(c, wf, wi, rej)
     H, R, wrap, midx, gate_thr = c.H, c.R, c.wrap, c.midx, c.gate_thr
     cvi, cvq, dd, z = c.cvi, c.cvq, wk.dd, wk.z
+    ui = 1.0 / u
     timed = dts.shape[0] > 0
     Phi, Qd = (wk.Phi, wk.Qd) if timed else (c.Phi, c.Qd)
     N = Z.shape[0]
@@ -1011,7 +1014,7 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej
     if kind == _SCALAR or kind == _SCALAR_GATED:
         phi, qd, h1, r1, wrap1, sidx1, midx1, x1, p1 = _flat(c, x, P)
         for t in range(N):
-            rs = _read_row(Z, t, u, z)
+            rs = _read_row(Z, t, ui, z)
             if rs != OK:
                 return rs, t
             nis = _scalar_any(kind == _SCALAR_GATED, phi, qd, h1, r1, wrap1, midx1, gate_thr,
@@ -1028,7 +1031,7 @@ def _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej
                 scale_out[t] = 1.0
         return OK, N
     for t in range(N):
-        rs = _read_row(Z, t, u, z)
+        rs = _read_row(Z, t, ui, z)
         if rs != OK:
             return rs, t
         if timed:
