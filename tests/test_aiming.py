@@ -233,3 +233,39 @@ def test_geodetic_lever_arm_shifts_origin():
         )
     with pytest.raises(ValueError, match="lat"):
         target_direction_geodetic(95.0, lon, alt, tlat, tlon, talt, degrees=True)
+
+
+@given(st.lists(st.tuples(ang, el_s, ang, el_s, ang, ang, st.floats(-0.2, 0.2)), min_size=1,
+                max_size=6),
+       st.tuples(small, small, small), ang, el_s)
+def test_los_error_is_the_angle_to_the_rotated_boresight(samples, mnt, taz, tel):
+    """The compiled pointing error against scipy: the boresight of joint angles carried to
+    ENU through the mount (L3ᵀ) and the attitude (Cᵀ), then the angle to the line of sight
+    from arccos of the dot product (or a per-sample line of sight)."""
+    from steadyaim.geometry.aiming import los_error
+
+    s = np.array(samples)
+    az, el = s[:, 0], s[:, 1]
+    C = np.stack([Rotation.from_euler("ZXY", [-y, p, r]).as_matrix().T
+                  for y, p, r in s[:, 2:5]])
+    L3 = Rotation.from_euler("ZXY", [-mnt[0], mnt[1], mnt[2]]).as_matrix().T
+    b_tt = np.stack([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)], -1)
+    b_geo = np.einsum("nji,nj->ni", C, b_tt @ L3)
+    for los in (sa.los_vector(taz, tel),
+                sa.los_vector(taz + s[:, 5], np.clip(tel + s[:, 6], -1.5, 1.5))):
+        expect = np.arccos(np.clip(np.sum(b_geo * los, -1), -1, 1))
+        got = los_error(az, el, L3, C, los)
+        assert got.shape == az.shape and np.all((got >= 0) & (got <= math.pi))
+        np.testing.assert_allclose(got, expect, atol=2e-7)  # arccos loses digits near 0, π
+
+
+def test_los_error_bad_shapes():
+    from steadyaim.geometry.aiming import los_error
+
+    C = np.broadcast_to(np.eye(3), (2, 3, 3))
+    with pytest.raises(ValueError, match="azimuth and pitch"):
+        los_error(np.zeros(2), np.zeros(3), np.eye(3), C, (0, 1, 0))
+    with pytest.raises(ValueError, match="C_body_from_geo"):
+        los_error(np.zeros(2), np.zeros(2), np.eye(3), C[:1], (0, 1, 0))
+    with pytest.raises(ValueError, match="los must be"):
+        los_error(np.zeros(2), np.zeros(2), np.eye(3), C, np.zeros((3, 3)))

@@ -331,3 +331,20 @@ def test_cli_simulate(tmp_path, capsys):
     rows = np.loadtxt(tmp_path / "flight.csv", delimiter=",", skiprows=1)
     assert rows.shape == (1700, 16)
     np.testing.assert_allclose(rows[0, 1:4], [120, 60, 80], atol=1e-6)
+
+
+def test_figures_on_a_local_cluster_equal_the_serial_ones(rep, tmp_path):
+    """write_outputs on a real 2-process LocalCluster (the session `reproduce --scheduler
+    local` holds for its simulation) writes byte-identical PNGs, listed in the same order."""
+    from steadyaim.analysis._dask import scheduler_session
+
+    serial = write_outputs(rep, tmp_path / "none")
+    with scheduler_session("local", 2) as client:
+        assert type(client).__name__ == "Client"
+        par = write_outputs(rep, tmp_path / "local", scheduler=client)
+        # the session's client can run more work after the figures (it is still open)
+        assert client.submit(sum, [1, 2]).result() == 3
+    assert client.status == "closed"
+    assert par["files"] == serial["files"] and len(serial["files"]) == 4 + 19
+    for f in serial["files"]:
+        assert (tmp_path / "local" / f).read_bytes() == (tmp_path / "none" / f).read_bytes(), f

@@ -18,15 +18,16 @@ worker it lands on) comes back as a :class:`TaskFailed` instead of aborting the 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 __all__ = ["SCHEDULERS", "check_scheduler", "run_tasks", "TaskFailed", "default_workers",
-           "describe_error"]
+           "describe_error", "scheduler_session"]
 
 #: The scheduler choices besides an address.
 SCHEDULERS = ("none", "local")
@@ -104,10 +105,30 @@ def _warm_fork_server() -> None:
                 os.environ[k] = v
 
 
+#: Dask settings of the local cluster (its workers get them too): the statistical
+#: profiler samples every worker's task thread each 10 ms and the system and memory
+#: monitors poll psutil several times a second. On a 2-core machine those threads
+#: take CPU from the runs themselves; a local cluster here has no dashboard to show
+#: them, so they are off (profiler, GIL monitor) or slowed (monitors).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 def _local_cluster(workers: int):
+    import dask
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        _warm_fork_server()
+        return _new_local_cluster(workers)
+
+
+def _new_local_cluster(workers: int):
     from distributed import LocalCluster
 
-    _warm_fork_server()
     return LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
@@ -120,6 +141,41 @@ def _local_cluster(workers: int):
         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         silence_logs=logging.ERROR,
     )
+
+
+@contextlib.contextmanager
+def scheduler_session(scheduler="local", workers: int | None = None) -> Iterator:
+    """One cluster for several :func:`run_tasks` calls (a command's simulation, then its
+    figures): yields ``"none"`` for ``"none"``, else a :class:`distributed.Client` (a
+    LocalCluster started here for ``"local"``, a connection for an address), closed on exit.
+    A Client passed in is yielded as it is and left open."""
+    check_scheduler(scheduler)
+    if not isinstance(scheduler, str) or scheduler == "none":
+        yield scheduler
+        return
+    client, cluster = _connect(scheduler, workers)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _connect(scheduler: str, workers: int | None):
+    """``(client, cluster or None)`` for ``"local"`` or an address."""
+    from distributed import Client
+
+    if scheduler == "local":
+        n = workers or default_workers()
+        if n < 1:
+            raise ValueError(f"--workers must be >= 1; got {n}")
+        cluster = _local_cluster(n)
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except OSError as e:
+        raise ValueError(f"--scheduler {scheduler}: cannot connect: {e}") from None
 
 
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
@@ -184,23 +240,14 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
 def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
     import uuid
 
-    from distributed import Client, as_completed
+    from distributed import as_completed
 
     cluster = None
-    own_client = True
-    if isinstance(scheduler, str) and scheduler == "local":
-        n = workers or default_workers()
-        if n < 1:
-            raise ValueError(f"--workers must be >= 1; got {n}")
-        cluster = _local_cluster(n)
-        client = Client(cluster)
-    elif isinstance(scheduler, str):
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as e:
-            raise ValueError(f"--scheduler {scheduler}: cannot connect: {e}") from None
+    own_client = isinstance(scheduler, str)
+    if own_client:
+        client, cluster = _connect(scheduler, workers)
     else:
-        client, own_client = scheduler, False
+        client = scheduler
     try:
         tag = uuid.uuid4().hex[:8]
         futures = {}

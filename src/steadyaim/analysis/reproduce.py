@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from steadyaim.estimation.kalman import filter_angles
-from steadyaim.geometry.aiming import aim, los_vector, turntable_angles
-from steadyaim.geometry.rotations import angle_between, mount_matrix, wrap_angle
+from steadyaim.geometry.aiming import aim, los_error, los_vector, turntable_angles
+from steadyaim.geometry.rotations import mount_matrix, wrap_angle
 from steadyaim.sim.flight import Flight, simulate_flight
 from steadyaim.sim.scenario import Scenario, preset_scenario
 
@@ -250,21 +250,22 @@ def pointing_errors(
     n = len(flight)
     L3 = assumed_mount(flight, mount)
     a0 = np.asarray(flight.scenario.attitude)
+
+    def err(fl, cmd):  # angle_between(boresight_geo(fl, cmd), los), in one compiled pass
+        return los_error(cmd[:, 0], cmd[:, 1], fl.C_turntable_from_body, fl.C_body_from_geo_true,
+                         los)
+
     hold = commanded_angles(flight, attitude=np.broadcast_to(a0, (n, 3)), mount=L3)
-    out["body_fixed"] = angle_between(boresight_geo(flight, hold), los)
+    out["body_fixed"] = err(flight, hold)
     cmd = commanded_angles(flight, mount=L3)
-    out["raw"] = angle_between(boresight_geo(flight, cmd), los)
+    out["raw"] = err(flight, cmd)
     cmd_paper = commanded_angles(flight, sequence="paper", mount=L3)
-    out["paper"] = angle_between(
-        boresight_geo(flight, _filter_cmd(cmd_paper, "paper", flight.dt)), los
-    )
+    out["paper"] = err(flight, _filter_cmd(cmd_paper, "paper", flight.dt))
     for name, model in (("paper_zxy", "paper"), ("cv", "cv"), ("adaptive", "adaptive")):
-        out[name] = angle_between(boresight_geo(flight, _filter_cmd(cmd, model, flight.dt)), los)
+        out[name] = err(flight, _filter_cmd(cmd, model, flight.dt))
     if static_flight is not None:
         c = commanded_angles(static_flight)
-        out["noise_floor"] = angle_between(
-            boresight_geo(static_flight, _filter_cmd(c, "cv", static_flight.dt)), los
-        )
+        out["noise_floor"] = err(static_flight, _filter_cmd(c, "cv", static_flight.dt))
     return out
 
 

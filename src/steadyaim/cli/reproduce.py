@@ -58,6 +58,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from steadyaim.analysis._dask import scheduler_session
     from steadyaim.analysis.reproduce import run_reproduction
     from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
 
@@ -75,9 +76,10 @@ def run(args) -> int:
     if args.runs > 10 * DEFAULT_RUNS and not progress:  # long and no bar: say so at once
         print(f"steadyaim: warning: --runs {args.runs} is {args.runs / DEFAULT_RUNS:.0f} times "
               "the default; this takes correspondingly long", file=sys.stderr)
-    rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
-                           scheduler=args.scheduler, workers=args.workers)
-    written = write_outputs(rep, args.out, figures=not args.no_figures)
+    with scheduler_session(args.scheduler, args.workers) as sched:  # one cluster for both
+        rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
+                               scheduler=sched, workers=args.workers)
+        written = write_outputs(rep, args.out, figures=not args.no_figures, scheduler=sched)
     elapsed = time.perf_counter() - t0
     if args.json:
         print_json(

@@ -129,3 +129,29 @@ def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
     fn = aim_batch_parallel if n >= PARALLEL_MIN else aim_batch_serial
     n_bad = fn(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing)
     return out_az, out_el, out_sing, n_bad
+
+
+@njit(cache=True)
+def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover - compiled
+    """Angle (rad) between the boresight of joint angles ``az``/``el`` and ``los``, per sample.
+
+    ``b_geo = C_body_from_geo[i]ᵀ L3ᵀ [sin az cos el, cos az cos el, sin el]`` (the turntable
+    sits on the true mount ``L3`` = ``C_turntable_from_body``), and the angle is
+    ``atan2(|b × l|, b · l)`` as :func:`steadyaim.geometry.rotations.angle_between`.
+    ``los`` is (N, 3) (a stride-0 view for one line of sight).
+    """
+    for i in range(az.shape[0]):
+        ce = math.cos(el[i])
+        t0, t1, t2 = math.sin(az[i]) * ce, math.cos(az[i]) * ce, math.sin(el[i])
+        b0 = t0 * L3[0, 0] + t1 * L3[1, 0] + t2 * L3[2, 0]
+        b1 = t0 * L3[0, 1] + t1 * L3[1, 1] + t2 * L3[2, 1]
+        b2 = t0 * L3[0, 2] + t1 * L3[1, 2] + t2 * L3[2, 2]
+        C = C_body_from_geo[i]
+        g0 = b0 * C[0, 0] + b1 * C[1, 0] + b2 * C[2, 0]
+        g1 = b0 * C[0, 1] + b1 * C[1, 1] + b2 * C[2, 1]
+        g2 = b0 * C[0, 2] + b1 * C[1, 2] + b2 * C[2, 2]
+        l0, l1, l2 = los[i, 0], los[i, 1], los[i, 2]
+        c0 = g1 * l2 - g2 * l1
+        c1 = g2 * l0 - g0 * l2
+        c2 = g0 * l1 - g1 * l0
+        out[i] = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), g0 * l0 + g1 * l1 + g2 * l2)

@@ -34,6 +34,7 @@ __all__ = [
     "Aimer",
     "target_direction_geodetic",
     "SINGULAR_AZIMUTH",
+    "los_error",
 ]
 
 #: Azimuth returned by the batch functions where it is undefined (line of sight
@@ -540,3 +541,70 @@ def target_direction_geodetic(
     if degrees:
         az, el = np.rad2deg(az), np.rad2deg(el)
     return TargetDirection(az, el, rng, los)
+
+
+def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np.ndarray:
+    r"""Pointing error: the angle between the boresight of joint angles and a line of sight.
+
+    The boresight of turntable joint angles (``azimuth``, ``pitch``), carried to the
+    geographic frame through the mount and the attitude,
+
+    .. math:: b = C_{body\leftarrow geo}^T\, L_3^T\, I(\alpha, \beta),
+
+    against ``los``, as ``atan2(|b × los|, b · los)`` (accurate near 0 and π), in one
+    compiled pass (:func:`steadyaim.geometry._kernels.los_error_batch`).
+
+    Parameters
+    ----------
+    azimuth, pitch : array_like, shape (N,)
+        Joint angles, rad.
+    C_turntable_from_body : array_like, shape (3, 3)
+        The mount the turntable physically sits on (L3).
+    C_body_from_geo : array_like, shape (N, 3, 3)
+        Attitude per sample (L1).
+    los : array_like, shape (3,) or (N, 3)
+        Unit line of sight in ENU.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        rad, in [0, π].
+
+    Examples
+    --------
+    A level body and a square mount: joint angles are geographic angles.
+
+    >>> import numpy as np, steadyaim as sa
+    >>> from steadyaim.geometry.aiming import los_error
+    >>> C = np.broadcast_to(np.eye(3), (2, 3, 3))
+    >>> los = sa.los_vector(30.0, 10.0, degrees=True)
+    >>> np.degrees(los_error(np.radians([30.0, 31.0]), np.radians([10.0, 10.0]), np.eye(3), C,
+    ...                      los)).round(4) + 0.0
+    array([0.    , 0.9848])
+
+    References
+    ----------
+    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
+       Coordinate Transformation", IEEE Access, eqs. 15-19.
+    """
+    az = np.ascontiguousarray(azimuth, dtype=float)
+    el = np.ascontiguousarray(pitch, dtype=float)
+    if az.ndim != 1 or el.shape != az.shape:
+        raise ValueError(f"azimuth and pitch must be (N,) arrays of one length; got "
+                         f"{az.shape} and {el.shape}")
+    n = az.shape[0]
+    L3 = np.ascontiguousarray(C_turntable_from_body, dtype=float)
+    C = np.ascontiguousarray(C_body_from_geo, dtype=float)
+    if L3.shape != (3, 3) or C.shape != (n, 3, 3):
+        raise ValueError(f"C_turntable_from_body must be (3, 3) and C_body_from_geo ({n}, 3, 3);"
+                         f" got {L3.shape} and {C.shape}")
+    lv = np.asarray(los, dtype=float)
+    if lv.shape == (3,):
+        lv = np.ascontiguousarray(np.broadcast_to(lv, (n, 3)))
+    elif lv.shape != (n, 3):
+        raise ValueError(f"los must be (3,) or ({n}, 3); got {lv.shape}")
+    else:
+        lv = np.ascontiguousarray(lv)
+    out = np.empty(n)
+    _kernels.los_error_batch(az, el, L3, C, lv, out)
+    return out

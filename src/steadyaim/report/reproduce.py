@@ -287,8 +287,28 @@ overviews and the pointing-error plot):
     return txt
 
 
-def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True) -> dict[str, list[str]]:
-    """Write ``table2.json``, ``table2.csv``, ``pointing.json``, ``report.md`` and the PNGs."""
+def _figure_job(job) -> str:
+    """Render one PNG of :func:`write_outputs` (a task: runs on a worker); its file name."""
+    from steadyaim.report.sim_figures import paper_figures, plot_flight, plot_pointing
+
+    kind, *args = job
+    if kind == "pointing":
+        pointing, single, flights, out, labels = args
+        return plot_pointing(pointing, single, flights, out / "pointing_error.png",
+                             labels=labels).name
+    if kind == "paper":
+        single, num, out = args
+        return paper_figures(single, out, numbers=(num,))[0].name
+    fl, w, out = args
+    return plot_flight(fl, out / f"flight_{w}.png").name
+
+
+def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True,
+                  scheduler="none") -> dict[str, list[str]]:
+    """Write ``table2.json``, ``table2.csv``, ``pointing.json``, ``report.md`` and the PNGs.
+
+    ``scheduler`` ("none", or the Client of :func:`steadyaim.analysis._dask.scheduler_session`)
+    is where the PNGs are rendered; the files are the same either way."""
     import csv
     import json
 
@@ -304,21 +324,24 @@ def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True) -> dict[s
     (out / "pointing.json").write_text(json.dumps(rep.pointing, indent=2))
     figs: list[str] = []
     if figures:
-        from steadyaim.report.sim_figures import paper_figures, plot_flight, plot_pointing
+        from steadyaim.analysis._dask import TaskFailed, run_tasks
+        from steadyaim.report.sim_figures import FIGURES
 
-        figs += [p.name for p in paper_figures(rep.single, out)]
-        for w, fl in rep.flights.items():
-            figs.append(plot_flight(fl, out / f"flight_{w}.png").name)
+        # one task per PNG, the slowest first: on a cluster (``scheduler``, as the
+        # simulation's) the figures render in parallel, as ``none`` they render here
         labels = dict(rep.meta["pipelines"])
-        figs.append(
-            plot_pointing(
-                rep.pointing,
-                rep.pointing_single,
-                rep.flights,
-                out / "pointing_error.png",
-                labels=labels,
-            ).name
-        )
+        jobs: list[tuple] = [("pointing", rep.pointing, rep.pointing_single, rep.flights, out,
+                              labels)]
+        jobs += [("paper", {w: rep.single[w]}, num, out)
+                 for num, (w, *_rest) in FIGURES.items() if w in rep.single]
+        jobs += [("flight", fl, w, out) for w, fl in rep.flights.items()]
+        done = run_tasks(_figure_job, jobs, scheduler=scheduler, desc="figures", unit="figure",
+                         key_prefix="reproduce-figure")
+        for job, res in zip(jobs, done):
+            if isinstance(res, TaskFailed):
+                raise RuntimeError(f"figure {job[0]} failed: {res.error}")
+        # the report lists them in the paper's order, then the flights, then pointing
+        figs = [*done[1:], done[0]]
     (out / "report.md").write_text(render_report(rep, figs))
     files = ["table2.json", "table2.csv", "pointing.json", "report.md", *figs]
     return {"dir": [str(out)], "files": files}

@@ -34,7 +34,8 @@ _KIND_TEXT = {
 }
 
 
-def paper_figures(single: dict, out_dir, *, paper_dev: float = 0.002) -> list[Path]:
+def paper_figures(single: dict, out_dir, *, paper_dev: float = 0.002,
+                  numbers=None) -> list[Path]:
     """Figs. 2-17: optimal estimates and deviation estimates, one PNG each.
 
     Parameters
@@ -42,6 +43,8 @@ def paper_figures(single: dict, out_dir, *, paper_dev: float = 0.002) -> list[Pa
     single : dict
         wind -> :class:`~steadyaim.analysis.reproduce.Table2Run` of the seeded run.
     out_dir : path
+    numbers : iterable of int, optional
+        Only these figure numbers (default all of :data:`FIGURES`).
 
     Returns
     -------
@@ -52,7 +55,7 @@ def paper_figures(single: dict, out_dir, *, paper_dev: float = 0.002) -> list[Pa
     out = Path(out_dir)
     files = []
     for num, (wind, kind, ang, what) in FIGURES.items():
-        if wind not in single:
+        if wind not in single or (numbers is not None and num not in numbers):
             continue
         tr = single[wind]
         j = 0 if ang == "azimuth" else 1
