@@ -40,10 +40,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from steadyaim.control.controller import ControllerParams
-from steadyaim.control.plant import GimbalParams, GimbalPlant, boresight_turntable
+from steadyaim.control.plant import GimbalParams, GimbalPlant
 from steadyaim.control.stepper import StabilizationStepper
 from steadyaim.geometry.aiming import aim, los_vector
-from steadyaim.geometry.rotations import angle_between
+from steadyaim.geometry.aiming import los_error as _los_error
 
 __all__ = [
     "PipelineResult",
@@ -219,15 +219,12 @@ def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
 
     With ``follow`` the target azimuth is relative to the true heading.
     """
-    b_T = boresight_turntable(azimuth, pitch)
-    L3 = flight.C_turntable_from_body
-    b_body = b_T @ L3  # L3^T b_T, row vectors
-    b_geo = np.einsum("nji,nj->ni", flight.C_body_from_geo_true, b_body)
     if follow:
         los = los_vector(flight.target_azimuth + flight.attitude_true[:, 0], flight.target_pitch)
     else:
         los = _target_los(flight)
-    return angle_between(b_geo, los)
+    return _los_error(azimuth, pitch, flight.C_turntable_from_body, flight.C_body_from_geo_true,
+                      los)
 
 
 def assumed_mount(flight, mount=None) -> np.ndarray:
