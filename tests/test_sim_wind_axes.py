@@ -101,3 +101,17 @@ def test_rotational_p_gust_variance_closed_form_and_linear_gusts_untouched():
     var_q = quad(lambda om: (om / V) ** 2 / (1 + (tau * om) ** 2) * phi_w(om), 0,
                  math.pi / base.dt, limit=200)[0]
     assert r1[:, 0].std() == pytest.approx(math.sqrt(var_q), rel=0.1)  # q_g about body x
+
+
+@pytest.mark.parametrize("b1,b0,a1,a0,fs", [(1 / 25.0, 0.0, 4 * 1.2 / (math.pi * 25), 1.0, 100.0),
+                                           (-1 / 30.0, 0.0, 3 * 2.0 / (math.pi * 30), 1.0, 500.0),
+                                           (0.5, 2.0, 3.0, 1.0, 50.0)])
+def test_closed_form_bilinear_equals_scipy(b1, b0, a1, a0, fs):
+    from scipy.signal import bilinear
+
+    from steadyaim.sim.wind import bilinear_first_order
+
+    b, a = bilinear_first_order(b1, b0, a1, a0, fs)
+    bs, as_ = bilinear([b1, b0], [a1, a0], fs=fs)
+    np.testing.assert_allclose(b, bs, rtol=1e-13, atol=1e-16)
+    np.testing.assert_allclose(a, as_, rtol=1e-13, atol=1e-16)

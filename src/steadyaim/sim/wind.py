@@ -309,6 +309,19 @@ def one_minus_cosine_gust(
     return shape[:, None] * np.asarray(amplitude, dtype=float)[None, :]
 
 
+def bilinear_first_order(b1: float, b0: float, a1: float, a0: float, fs: float):
+    """Bilinear (Tustin) transform of ``(b1 s + b0) / (a1 s + a0)`` at sample rate ``fs``.
+
+    ``s = 2 fs (z - 1)/(z + 1)`` in closed form: what :func:`scipy.signal.bilinear` gives for
+    a first-order filter (the same ``(b, a)`` in powers of z⁻¹, ``a[0] = 1``) without its
+    general polynomial machinery, which cost more than the filtering here.
+    """
+    k = 2.0 * fs
+    d0 = k * a1 + a0
+    return (np.array([(k * b1 + b0) / d0, (b0 - k * b1) / d0]),
+            np.array([1.0, (a0 - k * a1) / d0]))
+
+
 def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
                       rng: np.random.Generator) -> np.ndarray:
     """MIL-F-8785C rotational turbulence (p_g, q_g, r_g), rad/s, shape (n, 3).
@@ -321,7 +334,7 @@ def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
 
     ``L_w``, ``σ_w`` and ``V`` from ``params`` (8785C lengths), ``span`` = b, m.
     """
-    from scipy.signal import bilinear, lfilter
+    from scipy.signal import lfilter
 
     V = params.airspeed
     sw = params.sigma[2]
@@ -335,8 +348,8 @@ def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
     x = xi * sp * math.sqrt(1 - a * a)
     x[0] = sp * xi[0]
     p = lfilter([1.0], [1.0, -a], x)
-    bq, aq = bilinear([1.0 / V, 0.0], [4 * span / (math.pi * V), 1.0], fs=1.0 / dt)
-    br, ar = bilinear([-1.0 / V, 0.0], [3 * span / (math.pi * V), 1.0], fs=1.0 / dt)
+    bq, aq = bilinear_first_order(1.0 / V, 0.0, 4 * span / (math.pi * V), 1.0, 1.0 / dt)
+    br, ar = bilinear_first_order(-1.0 / V, 0.0, 3 * span / (math.pi * V), 1.0, 1.0 / dt)
     q = lfilter(bq, aq, np.asarray(w_g, dtype=float))
     r = lfilter(br, ar, np.asarray(v_g, dtype=float))
     return np.stack([p, q, r], axis=-1)
