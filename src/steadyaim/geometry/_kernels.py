@@ -27,7 +27,7 @@ def wrap_pi(a):
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def body_los(yaw, pitch, roll, az0, el0, code):
     """``I1 = L1 @ I0`` (eqs. 15-16) applied as three plane rotations.
 
@@ -62,7 +62,7 @@ def body_los(yaw, pitch, roll, az0, el0, code):
     return x, y, z
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def angles_of(x, y, z):
     """Eq. 19 with the quadrant fixed: ``atan2(x, y)``, ``asin(z)``; azimuth in (-π, π]."""
     h = math.sqrt(x * x + y * y)  # |I2| = 1: no overflow, and cheaper than hypot
@@ -75,7 +75,7 @@ def angles_of(x, y, z):
     return az, el, False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def aim_one(yaw, pitch, roll, az0, el0, L3, code):
     """One sample of the aiming chain: turntable (azimuth, pitch, singular)."""
     x1, y1, z1 = body_los(yaw, pitch, roll, az0, el0, code)
@@ -85,7 +85,7 @@ def aim_one(yaw, pitch, roll, az0, el0, L3, code):
     return angles_of(x2, y2, z2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def aim_batch_serial(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     """Loop :func:`aim_one` over 1-D inputs; ``L3`` is (N, 3, 3), possibly a stride-0 view."""
     bad = 0
@@ -97,7 +97,7 @@ def aim_batch_serial(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_s
     return bad
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def aim_batch_parallel(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing):
     """:func:`aim_batch_serial` on all cores."""
     bad = 0
@@ -131,7 +131,7 @@ def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
     return out_az, out_el, out_sing, n_bad
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover - compiled
     """Angle (rad) between the boresight of joint angles ``az``/``el`` and ``los``, per sample.
 

@@ -140,7 +140,7 @@ def damping_coefficients(af: Airframe) -> np.ndarray:
     return qS * lengths**2 * np.abs(np.asarray(af.damping, float))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _err_vec(C, Csp):  # pragma: no cover - compiled
     # E = C_body_from_sp = C @ Csp^T; body rotated by δ from sp: E = exp(-[δ]x)
     e00 = C[0, 0] * Csp[0, 0] + C[0, 1] * Csp[0, 1] + C[0, 2] * Csp[0, 2]
@@ -182,7 +182,7 @@ def attitude_error_body(C_body_from_geo, C_sp_from_geo) -> np.ndarray:
     return np.array(_err_vec(C, S))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _quat_to_C_body_from_geo(q, C, s2):  # pragma: no cover - compiled
     # s2 = 1 / |q|^2 normalises on the fly
     r = math.sqrt(s2)
@@ -199,7 +199,7 @@ def _quat_to_C_body_from_geo(q, C, s2):  # pragma: no cover - compiled
     C[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _deriv(q, om, Csp, J, kp, kd, D, Mg, dq, dom, C):  # pragma: no cover - compiled
     n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     qn0, qn1, qn2, qn3 = q[0] / n, q[1] / n, q[2] / n, q[3] / n
@@ -222,7 +222,10 @@ def _deriv(q, om, Csp, J, kp, kd, D, Mg, dq, dom, C):  # pragma: no cover - comp
         dom[i] = (Map + Mg[i] - D[i] * om[i] - g[i]) / J[i]
 
 
-@njit(cache=True)
+# error_model="numpy": a division is the IEEE one, with no Python ZeroDivisionError check
+# around it; no divisor here can be zero (|q| > 0, J > 0, nsub >= 1), so the results are
+# bit for bit those of the checked build, in half the time (the RK4 loop divides often)
+@njit(cache=True, error_model="numpy")
 def _simulate(q0, om0, Csp, J, kp, kd, D, Kg, gust, dt, nsub):  # pragma: no cover - compiled
     N = gust.shape[0]
     Cs = np.empty((N, 3, 3))

@@ -218,7 +218,7 @@ def _discretise(num, den, dt: float) -> _Discrete:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run_filter(Phi, L_Qd, C, x0, xi):  # pragma: no cover - compiled
     n = Phi.shape[0]
     N = xi.shape[0]
