@@ -1,7 +1,8 @@
 """Sweeps and fleets on Dask: ``--scheduler local`` (2 worker processes) against ``none``.
 
 * sweep: 200 closed-loop runs (4 cells x 50 seeds of the strong-wind scenario, a
-  ``duration_s`` window after its 15 s lead-in) through ``run_sweep``, serially
+  ``duration_s`` window after its 15 s lead-in: 20 s as in the issue's example SPEC,
+  2 s with ``--quick``) through ``run_sweep``, serially
   in-process and on a fresh LocalCluster (its start and the workers' imports are
   inside the timed region: that is what a user waits for). Goal: >= 1.7x.
 * fleet: 200 logs (hard links to the shared logs of every format, cycled, in a
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -134,6 +136,31 @@ def _bench_cpu(tmp: Path, runs: int, duration: float) -> list[dict]:
              "cluster_start_s": t_start}]
 
 
+def _bench_reproduce(tmp: Path, repeat: int) -> list[dict]:
+    """``steadyaim reproduce`` with its defaults (200 Monte-Carlo runs per wind case, the
+    19 figures), as a user runs it: a fresh process each, serial and ``--scheduler local``
+    interleaved. Goal: local <= 12 s on this 2-core machine."""
+    import statistics
+    import subprocess
+
+    exe = [sys.executable, "-m", "steadyaim"]
+    times: dict[str, list[float]] = {"none": [], "local": []}
+    for k in range(repeat):
+        for sched in ("none", "local"):
+            t0 = time.perf_counter()
+            subprocess.run([*exe, "reproduce", "--out", str(tmp / f"rep_{sched}{k}"),
+                            "--scheduler", sched, "--json"], check=True,
+                           stdout=subprocess.DEVNULL)
+            times[sched].append(time.perf_counter() - t0)
+    t_none, t_local = statistics.median(times["none"]), statistics.median(times["local"])
+    print(f"  steadyaim reproduce: none {[round(t, 1) for t in times['none']]} s, local "
+          f"{[round(t, 1) for t in times['local']]} s; local {t_local:.1f} s (goal <= 12 s), "
+          f"{t_none / t_local:.2f}x")
+    return [row("steadyaim reproduce (defaults, figures), none", t_none, per="command"),
+            row("steadyaim reproduce (defaults, figures), --scheduler local", t_local,
+                per="command", ratio_vs_none=t_none / t_local)]
+
+
 def _bench_fleet(tmp: Path, n_logs: int) -> list[dict]:
     from steadyaim.analysis.fleet import run_fleet
 
@@ -193,8 +220,11 @@ def run(quick: bool = False) -> list[dict]:
     tmp = Path(tempfile.mkdtemp(prefix="steadyaim-bench-sweep-"))
     try:
         out = _bench_overhead()
-        out += _bench_sweep(tmp, 200, 2.0 if quick else 10.0, 1 if quick else 3)
-        out += _bench_cpu(tmp, 200, 2.0 if quick else 10.0)
+        # full: the issue's example SPEC window (duration_s = 20, after the 15 s lead-in);
+        # --quick: a 2 s window, a smoke run of the same code (cluster start weighs more)
+        out += _bench_sweep(tmp, 200, 2.0 if quick else 20.0, 1 if quick else 2)
+        out += _bench_cpu(tmp, 200 if quick else 100, 2.0 if quick else 20.0)
+        out += _bench_reproduce(tmp, 1 if quick else 2)
         out += _bench_fleet(tmp, 200)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
