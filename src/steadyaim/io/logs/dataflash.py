@@ -1,7 +1,22 @@
-"""ArduPilot DataFlash log reader: binary ``.bin`` and text ``.log`` (pymavlink ``DFReader``).
+"""ArduPilot DataFlash log reader: binary ``.bin`` and text ``.log``.
 
 Record reading (:func:`read_dataflash`) returns the needed message types as
 arrays; :func:`~steadyaim.io.logs._assemble.assemble` makes the ``FlightLog``.
+
+Two record readers, one result (``reader=``, or the environment variable
+``STEADYAIM_DATAFLASH_READER``; default ``"auto"``):
+
+* ``"fast"``: :func:`steadyaim.io.logs.dataflash_fast.read_records`, one compiled
+  pass over the bytes and numpy views of whole message types (binary logs only);
+* ``"pymavlink"``: pymavlink's ``DFReader``, one Python object per record (reads
+  the text form too);
+* ``"auto"``: the fast reader for a binary log; pymavlink for the text form and for
+  a binary log the fast reader refuses (a format it cannot lay out, a needed field
+  missing, no FMT records).
+
+Both give the same records, time base, sessions and warnings (tested array for
+array in ``tests/test_dataflash_reader.py``): the fast reader reports the bytes it
+skips in the words pymavlink prints (``bad header ...``), summarised the same way.
 
 * **time base, per message type, from its FMT definition** (the log says which
   fields it has, whatever the firmware generation):
@@ -44,9 +59,11 @@ arrays; :func:`~steadyaim.io.logs._assemble.assemble` makes the ``FlightLog``.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 from collections import Counter, defaultdict
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -65,13 +82,19 @@ from steadyaim.io.logs._assemble import (
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
-__all__ = ["load_dataflash", "read_dataflash"]
+__all__ = ["load_dataflash", "read_dataflash", "READERS", "READER_ENV"]
 
 _TYPES = [
     "ATT", "XKQ", "XKQ1", "XKQ2", "XKQ3", "NKQ", "NKQ1", "NKQ2", "XKF4", "NKF4",
     "GPS", "IMU", "POS", "MNT", "PARM", "VER", "MSG",
 ]
 _GPS_EPOCH_WEEK_S = 604800.0
+#: Values of ``reader=``.
+READERS = ("auto", "fast", "pymavlink")
+#: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
+READER_ENV = "STEADYAIM_DATAFLASH_READER"
+#: pymavlink is quiet about skipped bytes in a file's last 528 bytes (end-of-log garbage)
+_QUIET_TAIL = 528
 
 
 def _time_getter(fmt):
@@ -96,21 +119,27 @@ def _gps_time(msg) -> float:
     return float("nan")
 
 
-def _damage_binary(m) -> list[str]:
-    """Truncation / unread tail of a binary log, from pymavlink's index of record offsets."""
-    end = 0
-    for tnum, offs in enumerate(m.offsets):
-        if offs and tnum in m.formats:
-            end = max(end, offs[-1] + m.formats[tnum].len)
-    rest = m.data_len - end
-    if end > m.data_len:
+def _gps_times(cols: dict, n: int) -> np.ndarray:
+    """:func:`_gps_time` of every record of a GPS column dict, with the same arithmetic."""
+    out = np.full(n, np.nan)
+    for wk, ms in (("Week", "TimeMS"), ("GWk", "GMS")):  # the first pair found wins: last here
+        if wk in cols and ms in cols:
+            w, t = cols[wk], cols[ms]
+            ok = w > 0
+            out[ok] = w[ok].astype(np.float64) * _GPS_EPOCH_WEEK_S + t[ok].astype(np.float64) / 1e3
+    return out
+
+
+def _damage_words(end: int, data_len: int, head: bytes) -> list[str]:
+    """Truncation / unread tail of a binary log: ``end`` is just past the last record that
+    starts in the file, ``head`` the two bytes there."""
+    rest = data_len - end
+    if end > data_len:
         return [
-            f"log truncated: the last record runs {end - m.data_len} byte(s) past the end of "
-            f"the file ({m.data_len} bytes); it is ignored"
+            f"log truncated: the last record runs {end - data_len} byte(s) past the end of "
+            f"the file ({data_len} bytes); it is ignored"
         ]
-    if 0 < rest < 3 or (
-        rest >= 3 and bytes(m.data_map[end : end + 2]) == b"\xa3\x95" and rest < 512
-    ):
+    if 0 < rest < 3 or (rest >= 3 and head == b"\xa3\x95" and rest < 512):
         return [
             f"log ends mid-record: {rest} byte(s) after the last complete record "
             "(truncated file); the partial record is ignored"
@@ -123,27 +152,70 @@ def _damage_binary(m) -> list[str]:
     return []
 
 
-def summarize_pymavlink(lines: list[str]) -> list[str]:
-    """What pymavlink's prints (``bad header``, ``Skipped N bad bytes``, ``unknown msg
-    type``) say about the file, as warnings (the lines themselves are added too)."""
+def _damage_binary(m) -> list[str]:
+    """:func:`_damage_words` from pymavlink's index of record offsets."""
+    end = 0
+    for tnum, offs in enumerate(m.offsets):
+        if offs and tnum in m.formats:
+            end = max(end, offs[-1] + m.formats[tnum].len)
+    return _damage_words(end, m.data_len, bytes(m.data_map[end : end + 2]))
+
+
+def _summary_words(n_bad: int, lo: int, hi: int, skipped: list[str], unknown: str | None):
     out = []
-    bad = [int(m.group(1)) for ln in lines if (m := re.search(r"bad header .* at (\d+)", ln))]
-    if bad:
+    if n_bad:
         out.append(
-            f"corrupted log: {len(bad)} byte(s) that do not start a DataFlash record skipped "
-            f"between offsets {min(bad)} and {max(bad)}"
+            f"corrupted log: {n_bad} byte(s) that do not start a DataFlash record skipped "
+            f"between offsets {lo} and {hi}"
         )
-    skipped = [ln for ln in lines if ln.startswith("Skipped ")]
     if skipped:
         n = sum(int(s.split()[1]) for s in skipped if s.split()[1].isdigit())
         out.append(
             f"corrupted log: {n} bad byte(s) skipped while reading ({len(skipped)} place(s))"
         )
-    unk = [ln for ln in lines if "unknown msg type" in ln]
-    if unk:
+    if unknown:
         out.append(
-            f"corrupted log: {unk[0]}; pymavlink stops reading there, the rest of the file is lost"
+            f"corrupted log: {unknown}; reading stops there, the rest of the file is lost"
         )
+    return out
+
+
+def summarize_pymavlink(lines: list[str]) -> list[str]:
+    """What pymavlink's prints (``bad header``, ``Skipped N bad bytes``, ``unknown msg
+    type``) say about the file, as warnings (the lines themselves are added too)."""
+    bad = [int(m.group(1)) for ln in lines if (m := re.search(r"bad header .* at (\d+)", ln))]
+    unk = [ln for ln in lines if "unknown msg type" in ln]
+    return _summary_words(len(bad), min(bad, default=0), max(bad, default=0),
+                          [ln for ln in lines if ln.startswith("Skipped ")],
+                          unk[0] if unk else None)
+
+
+def _fast_printed_words(r, limit: int = 20) -> list[str]:
+    """The warnings a pymavlink read of the same file gets from its prints
+    (:func:`summarize_pymavlink`, then ``read_log``'s grouping of the printed lines), from
+    what the fast reader counted: pymavlink's indexer prints ``bad header 0x<byte><next
+    byte> at <offset>`` for each skipped byte outside the last 528 bytes, and ``unknown
+    msg type`` where it stops."""
+    bb = r.bad_bytes
+    unk = None
+    if r.stopped_at is not None:
+        t, ofs = r.stopped_at
+        if r.data_len - ofs >= _QUIET_TAIL or r.data_len < _QUIET_TAIL:
+            unk = f"unknown msg type 0x{t:02x} ({t}) at {ofs}"
+    out = _summary_words(bb.get("count", 0), bb.get("first", 0), bb.get("last", 0), [], unk)
+    # as group_printed: lines alike but for their numbers are one group, in order of appearance
+    groups: dict[str, list] = {}
+    for code, (count, first) in sorted(bb.get("pairs", {}).items(), key=lambda kv: kv[1][1]):
+        line = f"bad header 0x{code:04x} at {first}"
+        g = groups.setdefault(re.sub(r"\d+", "#", line), [line, 0])
+        g[1] += count
+    if unk:
+        groups[re.sub(r"\d+", "#", unk)] = [unk, 1]
+    for k, (first, count) in enumerate(groups.values()):
+        if k == limit:
+            out.append(f"parser: {len(groups) - limit} more kind(s) of message not shown")
+            break
+        out.append(f"parser: {first}" + (f" (and {count - 1} similar)" if count > 1 else ""))
     return out
 
 
@@ -153,104 +225,329 @@ def _is_text(path: str) -> bool:
     return head != b"\xa3\x95"
 
 
-def read_dataflash(path, *, progress=None) -> LogRecords:
-    """Record reader: the needed DataFlash messages of ``path`` (binary or text) as arrays."""
+@dataclass
+class _Collected:
+    """The needed records of one log, as either record reader collects them.
+
+    ``rec``: name -> (n, 2 + k) float64 rows ``seq, boot s (NaN: untimed), payload...``,
+    ``seq`` the record's rank among the needed types in file order (1, 2, ...);
+    ``quat``: (family, core) -> rows ``seq, boot, Q1..Q4``; ``seq_boot``: (m, 3) rows
+    ``seq, boot, GPS time`` of every timed record; the Counters in order of first appearance.
+    """
+
+    rec: dict
+    seq_boot: np.ndarray
+    quat: dict
+    primary: Counter
+    aekf: Counter
+    params: dict
+    meta: dict
+    getters: dict
+    untimed: set
+    warns: list
+    printed: list = field(default_factory=list)
+
+
+def _first_counter(items) -> Counter:
+    """Counter of ``(first offset, key, count)`` items, keys inserted in order of first
+    appearance (ties of ``most_common`` go to the key seen first, as counting record by
+    record does)."""
+    c: Counter = Counter()
+    for _, key, n in sorted(items, key=lambda x: x[0]):
+        c[key] += n
+    return c
+
+
+def _by_value(offsets: np.ndarray, values: np.ndarray) -> list:
+    """``(first offset, value, count)`` of each distinct value."""
+    u, first, cnt = np.unique(values, return_index=True, return_counts=True)
+    return [(int(offsets[f]), int(v), int(c)) for v, f, c in zip(u, first, cnt)]
+
+
+def _collect_fast(p: str, progress) -> _Collected:
+    """The needed records through :func:`~steadyaim.io.logs.dataflash_fast.read_records`:
+    whole message types as numpy columns, then the rows the pymavlink loop builds."""
+    from steadyaim.io.logs.dataflash_fast import decode, read_records
+
+    if progress:
+        progress(0.0)
+    r = read_records(p, _TYPES)
+    if progress:
+        progress(0.7)
+    warns = _damage_words(r.last_end, r.data_len, r.after_last)
+    msgs, offsets = r.messages, r.offsets
+    present = [t for t in _TYPES if t in msgs]
+    # seq: each record's rank among the needed types in file order, as the loop counts it
+    seq: dict[str, np.ndarray] = {}
+    if present:
+        allo = np.concatenate([offsets[t] for t in present])
+        rank = np.empty(allo.shape[0], dtype=np.float64)
+        rank[np.argsort(allo, kind="stable")] = np.arange(1, allo.shape[0] + 1)
+        k = 0
+        for t in present:
+            seq[t] = rank[k : k + offsets[t].shape[0]]
+            k += offsets[t].shape[0]
+    getters: dict[str, object] = {}
+    untimed: set[str] = set()
+    boot: dict[str, np.ndarray] = {}
+    sb_parts = []
+    for t in present:
+        cols, n = msgs[t], seq[t].shape[0]
+        g = getters[t] = _time_getter(r.formats[t])
+        if g is None:
+            boot[t] = np.full(n, np.nan)
+            if t not in ("PARM", "VER", "MSG"):
+                untimed.add(t)
+            continue
+        boot[t] = cols[g[0]].astype(np.float64) * g[1]
+        gt = _gps_times(cols, n) if t == "GPS" else np.full(n, np.nan)
+        sb_parts.append(np.column_stack([seq[t], boot[t], gt]))
+    sb = np.concatenate(sb_parts) if sb_parts else np.empty((0, 3))
+    sb = sb[np.argsort(sb[:, 0], kind="stable")]
+
+    def rows(t: str, sel, names) -> np.ndarray:
+        """``seq, boot, fields...`` rows of type ``t`` (a None field: NaN), ``sel`` of them."""
+        cols = msgs[t]
+        a = np.column_stack([seq[t], boot[t]] + [
+            cols[c].astype(np.float64) if c is not None else np.full(seq[t].shape, np.nan)
+            for c in names
+        ])
+        return a if sel is None else a[sel]
+
+    def inst(t: str, name: str = "I") -> np.ndarray:
+        c = msgs[t].get(name)
+        return np.zeros(seq[t].shape[0], dtype=np.int64) if c is None else c.astype(np.int64)
+
+    rec: dict[str, np.ndarray] = {}
+    quat_parts: dict[tuple[str, int], list] = defaultdict(list)
+    aekf: Counter = Counter()
+    prim_items: list = []
+    qcols = ("Q1", "Q2", "Q3", "Q4")
+    for t in present:
+        cols = msgs[t]
+        if t == "ATT":
+            rec["ATT"] = rows(t, None, ("Roll", "Pitch", "Yaw"))
+            if "AEKF" in cols:
+                aekf = _first_counter(_by_value(offsets[t], inst(t, "AEKF")))
+        elif t in ("XKQ", "NKQ"):
+            core = inst(t, "C")
+            for c in np.unique(core).tolist():
+                quat_parts[(t, c)].append(rows(t, core == c, qcols))
+        elif t[:3] in ("XKQ", "NKQ"):
+            quat_parts[(t[:3], int(t[3]) - 1)].append(rows(t, None, qcols))
+        elif t in ("XKF4", "NKF4"):
+            if "PI" in cols:
+                pis = _by_value(offsets[t], inst(t, "PI"))
+                prim_items += [(o, (t[0], v), n) for o, v, n in pis]
+        elif t == "GPS":
+            rec["GPS"] = rows(t, inst(t) == 0, ("Lat", "Lng", "Alt", "Status", "NSats"))
+        elif t == "IMU":
+            rec["IMU"] = rows(t, inst(t) == 0, ("GyrX", "GyrY", "GyrZ"))
+        elif t == "POS":
+            rec["POS"] = rows(t, None, ("Lat", "Lng", "Alt"))
+        elif t == "MNT":
+            mi = inst(t)
+            if "YawE" in cols or "YawB" in cols:
+                names: tuple = ("Roll", "Pitch", "YawE" if "YawE" in cols else None,
+                                "YawB" if "YawB" in cols else None)
+                key = "MNT"
+            elif "MY" in cols:
+                names, key = ("MR", "MP", "MY", None), "MNTu"
+            else:
+                continue
+            for i in np.unique(mi).tolist():
+                rec[f"{key}{i}"] = rows(t, mi == i, names)
+    rec = {k: v for k, v in rec.items() if v.shape[0]}
+    quat = {}
+    for qk, parts in quat_parts.items():
+        a = np.concatenate(parts)
+        quat[qk] = a[np.argsort(a[:, 0], kind="stable")]
+    params: dict[str, float] = {}
+    if "PARM" in msgs:
+        for name, value in zip(msgs["PARM"]["Name"].tolist(), msgs["PARM"]["Value"].tolist()):
+            params[decode(name)] = float(value)
+    meta: dict = {"dataflash_form": "binary"}
+    # VER and MSG in file order: VER's FWS wins, else the first MSG naming the firmware
+    texts = []
+    for t, name in (("VER", "FWS"), ("MSG", "Message")):
+        if t in msgs:
+            vals = msgs[t][name].tolist() if name in msgs[t] else [b""] * seq[t].shape[0]
+            texts += [(o, t, v) for o, v in zip(offsets[t].tolist(), vals)]
+    for _, t, v in sorted(texts, key=lambda x: x[0]):
+        if t == "VER":
+            meta["firmware"] = decode(v) or meta.get("firmware", "")
+        elif "firmware" not in meta:
+            txt = decode(v)
+            if txt.startswith(("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")):
+                meta["firmware"] = txt
+    return _Collected(
+        rec=rec, seq_boot=sb, quat=quat, primary=_first_counter(prim_items), aekf=aekf,
+        params=params, meta=meta, getters=getters, untimed=untimed, warns=warns,
+        printed=_fast_printed_words(r),
+    )
+
+
+def _choice(reader) -> str:
+    how = reader if reader is not None else (os.environ.get(READER_ENV) or "auto")
+    if how not in READERS:
+        src = "reader=" if reader is not None else f"${READER_ENV}"
+        raise ValueError(f"DataFlash reader {how!r} ({src}): choose one of {', '.join(READERS)}")
+    return how
+
+
+def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
+    """Record reader: the needed DataFlash messages of ``path`` (binary or text) as arrays.
+
+    Parameters
+    ----------
+    path : str or path-like
+    progress : callable(float) or None
+    reader : {"auto", "fast", "pymavlink"} or None
+        Which record reader (module doc); None: ``$STEADYAIM_DATAFLASH_READER``, else
+        ``"auto"``. With ``"pymavlink"`` its prints about skipped bytes go to stderr and
+        become warnings in :func:`load_dataflash`; the fast reader puts the same
+        warnings in the returned records.
+
+    Raises
+    ------
+    LogFormatError
+        No attitude, no boot clock; with ``reader="fast"``: a text log, or a binary one
+        the fast reader cannot read.
+    ValueError
+        An unknown ``reader``.
+    """
+    p = os.fspath(path)
+    how = _choice(reader)
+    text = _is_text(p)
+    col = None
+    if how == "fast" and text:
+        raise LogFormatError(
+            f"{p}: the fast DataFlash reader reads binary logs only (this one is text); "
+            "use reader='auto' or 'pymavlink'"
+        )
+    if how != "pymavlink" and not text:
+        try:
+            col = _collect_fast(p, progress)
+        except (LogFormatError, KeyError) as e:  # refused: pymavlink reads it (auto)
+            if how == "fast":
+                if isinstance(e, KeyError):
+                    raise LogFormatError(f"{p}: a needed DataFlash field is missing: {e}") from None
+                raise
+    if col is None:
+        col = _collect_pymavlink(p, text, progress)
+    out = _finish(p, col, progress)
+    out.warnings.extend(col.printed)
+    return out
+
+
+def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
+    """The needed records through pymavlink's ``DFReader``, message by message."""
     from pymavlink import DFReader
 
-    p = os.fspath(path)
-    text = _is_text(p)
     cb = (lambda pct: progress(0.3 * pct / 100.0)) if progress else None
     if text:
         m = DFReader.DFReader_text(p, zero_time_base=False, progress_callback=cb)
     else:
         m = DFReader.DFReader_binary(p, zero_time_base=False, progress_callback=cb)
-    warns: list[str] = [] if text else _damage_binary(m)
-    if text:
-        with open(p, "rb") as fh:
-            fh.seek(max(m.data_len - 1, 0))
-            ends_nl = fh.read(1) in (b"\n", b"")
-        if not ends_nl:
-            warns.append(
-                "text log ends mid-line (truncated file); the partial last line is ignored"
-            )
+    with m:  # closes the file (else a ResourceWarning turns up in a later load)
+        warns: list[str] = [] if text else _damage_binary(m)
+        if text:
+            with open(p, "rb") as fh:
+                fh.seek(max(m.data_len - 1, 0))
+                ends_nl = fh.read(1) in (b"\n", b"")
+            if not ends_nl:
+                warns.append(
+                    "text log ends mid-line (truncated file); the partial last line is ignored"
+                )
 
-    # one row per needed record: (seq, type, boot s or nan, payload)
-    rec: dict[str, list] = defaultdict(list)
-    seq_boot: list[tuple[int, float, float]] = []  # (seq, boot, gps time)
-    quat: dict[tuple[str, int], list] = defaultdict(list)
-    primary: Counter = Counter()
-    aekf: Counter = Counter()
-    params: dict[str, float] = {}
-    meta: dict = {"dataflash_form": "text" if text else "binary"}
-    getters: dict[str, object] = {}
-    untimed: set[str] = set()
-    seq = 0
-    msg = None
-    while True:
-        try:
-            msg = m.recv_match(type=_TYPES)
-        except Exception as e:  # a corrupt record in the middle
-            warns.append(f"parse stopped at offset {m.offset}: {type(e).__name__}: {e}")
-            break
-        if msg is None:
-            break
-        if text and m.offset > m.data_len and warns and "mid-line" in warns[-1]:
-            break  # the partial last line of a truncated text log
-        seq += 1
-        if progress and seq % 4096 == 0:
-            progress(0.3 + 0.7 * m.offset / max(m.data_len, 1))
-        typ = msg.get_type()
-        if typ not in getters:
-            getters[typ] = _time_getter(msg.fmt)
-        g = getters[typ]
-        boot = float(getattr(msg, g[0])) * g[1] if g else float("nan")  # type: ignore[index]
-        if g is None and typ not in ("PARM", "VER", "MSG"):
-            untimed.add(typ)
-        if g is not None:
-            seq_boot.append((seq, boot, _gps_time(msg) if typ == "GPS" else float("nan")))
-        if typ == "ATT":
-            rec["ATT"].append((seq, boot, msg.Roll, msg.Pitch, msg.Yaw))
-            if hasattr(msg, "AEKF"):
-                aekf[int(msg.AEKF)] += 1
-        elif typ in ("XKQ", "NKQ"):
-            quat[(typ, int(getattr(msg, "C", 0)))].append(
-                (seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4)
-            )
-        elif typ[:3] in ("XKQ", "NKQ"):
-            quat[(typ[:3], int(typ[3]) - 1)].append((seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4))
-        elif typ in ("XKF4", "NKF4"):
-            if hasattr(msg, "PI"):
-                primary[(typ[0], int(msg.PI))] += 1
-        elif typ == "GPS":
-            if int(getattr(msg, "I", 0)) != 0:
-                continue
-            rec["GPS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt, msg.Status, msg.NSats))
-        elif typ == "IMU":
-            if int(getattr(msg, "I", 0)) != 0:
-                continue
-            rec["IMU"].append((seq, boot, msg.GyrX, msg.GyrY, msg.GyrZ))
-        elif typ == "POS":
-            rec["POS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt))
-        elif typ == "MNT":
-            mi = int(getattr(msg, "I", 0))
-            if hasattr(msg, "YawE") or hasattr(msg, "YawB"):
-                ye, yb = getattr(msg, "YawE", float("nan")), getattr(msg, "YawB", float("nan"))
-                rec[f"MNT{mi}"].append((seq, boot, msg.Roll, msg.Pitch, ye, yb))
-            elif hasattr(msg, "MY"):
-                rec[f"MNTu{mi}"].append((seq, boot, msg.MR, msg.MP, msg.MY, float("nan")))
-        elif typ == "PARM":
-            params[msg.Name] = float(msg.Value)
-        elif typ == "VER":
-            meta["firmware"] = getattr(msg, "FWS", "") or meta.get("firmware", "")
-        elif typ == "MSG" and "firmware" not in meta:
-            txt = str(getattr(msg, "Message", ""))
-            if txt.startswith(("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")):
-                meta["firmware"] = txt
-    if not rec["ATT"] and not quat:
-        raise LogFormatError(f"{p}: DataFlash log has no attitude (ATT/XKQ/NKQ) records")
+        # one row per needed record: (seq, type, boot s or nan, payload)
+        rec: dict[str, list] = defaultdict(list)
+        seq_boot: list[tuple[int, float, float]] = []  # (seq, boot, gps time)
+        quat: dict[tuple[str, int], list] = defaultdict(list)
+        primary: Counter = Counter()
+        aekf: Counter = Counter()
+        params: dict[str, float] = {}
+        meta: dict = {"dataflash_form": "text" if text else "binary"}
+        getters: dict[str, object] = {}
+        untimed: set[str] = set()
+        seq = 0
+        msg = None
+        while True:
+            try:
+                msg = m.recv_match(type=_TYPES)
+            except Exception as e:  # a corrupt record in the middle
+                warns.append(f"parse stopped at offset {m.offset}: {type(e).__name__}: {e}")
+                break
+            if msg is None:
+                break
+            if text and m.offset > m.data_len and warns and "mid-line" in warns[-1]:
+                break  # the partial last line of a truncated text log
+            seq += 1
+            if progress and seq % 4096 == 0:
+                progress(0.3 + 0.7 * m.offset / max(m.data_len, 1))
+            typ = msg.get_type()
+            if typ not in getters:
+                getters[typ] = _time_getter(msg.fmt)
+            g = getters[typ]
+            boot = float(getattr(msg, g[0])) * g[1] if g else float("nan")  # type: ignore[index]
+            if g is None and typ not in ("PARM", "VER", "MSG"):
+                untimed.add(typ)
+            if g is not None:
+                seq_boot.append((seq, boot, _gps_time(msg) if typ == "GPS" else float("nan")))
+            if typ == "ATT":
+                rec["ATT"].append((seq, boot, msg.Roll, msg.Pitch, msg.Yaw))
+                if hasattr(msg, "AEKF"):
+                    aekf[int(msg.AEKF)] += 1
+            elif typ in ("XKQ", "NKQ"):
+                quat[(typ, int(getattr(msg, "C", 0)))].append(
+                    (seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4)
+                )
+            elif typ[:3] in ("XKQ", "NKQ"):
+                quat[(typ[:3], int(typ[3]) - 1)].append((seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4))
+            elif typ in ("XKF4", "NKF4"):
+                if hasattr(msg, "PI"):
+                    primary[(typ[0], int(msg.PI))] += 1
+            elif typ == "GPS":
+                if int(getattr(msg, "I", 0)) != 0:
+                    continue
+                rec["GPS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt, msg.Status, msg.NSats))
+            elif typ == "IMU":
+                if int(getattr(msg, "I", 0)) != 0:
+                    continue
+                rec["IMU"].append((seq, boot, msg.GyrX, msg.GyrY, msg.GyrZ))
+            elif typ == "POS":
+                rec["POS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt))
+            elif typ == "MNT":
+                mi = int(getattr(msg, "I", 0))
+                if hasattr(msg, "YawE") or hasattr(msg, "YawB"):
+                    ye, yb = getattr(msg, "YawE", float("nan")), getattr(msg, "YawB", float("nan"))
+                    rec[f"MNT{mi}"].append((seq, boot, msg.Roll, msg.Pitch, ye, yb))
+                elif hasattr(msg, "MY"):
+                    rec[f"MNTu{mi}"].append((seq, boot, msg.MR, msg.MP, msg.MY, float("nan")))
+            elif typ == "PARM":
+                params[msg.Name] = float(msg.Value)
+            elif typ == "VER":
+                meta["firmware"] = getattr(msg, "FWS", "") or meta.get("firmware", "")
+            elif typ == "MSG" and "firmware" not in meta:
+                txt = str(getattr(msg, "Message", ""))
+                if txt.startswith(("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")):
+                    meta["firmware"] = txt
+        return _Collected(
+            rec={k: np.array(v, dtype=np.float64) for k, v in rec.items() if v},
+            seq_boot=np.array(seq_boot, dtype=np.float64).reshape(-1, 3),
+            quat={k: np.array(v, dtype=np.float64) for k, v in quat.items()},
+            primary=primary, aekf=aekf, params=params, meta=meta, getters=getters,
+            untimed=untimed, warns=warns,
+        )
 
+
+def _finish(p: str, col: _Collected, progress) -> LogRecords:
+    """Time base, sessions, attitude choice and streams of the collected records."""
     # -- time base: untimed records by record order between timed ones; boot sessions
-    sb = np.array(seq_boot, dtype=np.float64).reshape(-1, 3)
+    rec, quat, params, meta, warns = col.rec, col.quat, col.params, col.meta, col.warns
+    if "ATT" not in rec and not quat:
+        raise LogFormatError(f"{p}: DataFlash log has no attitude (ATT/XKQ/NKQ) records")
+    sb = col.seq_boot
     if sb.shape[0] == 0:
         raise LogFormatError(
             f"{p}: no record of this DataFlash log has a boot-clock time field (TimeUS, "
@@ -260,16 +557,16 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
     sess_all = boot_sessions(sb[:, 1])
     sessions = place_sessions(sess_all, sb[:, 1], sb[:, 2])
     tl_all = shift_times(sb[:, 1], sess_all, sessions)
-    if untimed:
+    if col.untimed:
         warns.append(
-            f"{', '.join(sorted(untimed))} record(s) have no time field (ArduCopter 3.0/3.1 "
+            f"{', '.join(sorted(col.untimed))} record(s) have no time field (ArduCopter 3.0/3.1 "
             "format): their times are interpolated by record order between the log's timed "
             "records"
         )
 
-    def on_timeline(rows: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(timeline time, session, payload columns) of rows whose first two items are seq, boot."""
-        a = np.array(rows, dtype=np.float64)
+    def on_timeline(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(timeline time, session, payload columns) of rows whose first two columns are seq,
+        boot."""
         sq, boot = a[:, 0], a[:, 1]
         t = np.interp(sq, sb[:, 0], tl_all)
         s = sess_all[np.clip(np.searchsorted(sb[:, 0], sq, side="right") - 1, 0, None)]
@@ -279,7 +576,7 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
         return t, s, a[:, 2:]
 
     # -- which attitude
-    active = aekf.most_common(1)[0][0] if aekf else None
+    active = col.aekf.most_common(1)[0][0] if col.aekf else None
     fam = {3: "XKQ", 2: "NKQ"}.get(active) if active is not None else None
     if fam is None and active is None:
         fam = "XKQ" if any(k[0] == "XKQ" for k in quat) else ("NKQ" if quat else None)
@@ -288,7 +585,7 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
     t = C = s_att = None
     if cores:
         assert fam is not None
-        pri = [c for (f, c), _ in primary.most_common() if f == fam[0]]
+        pri = [c for (f, c), _ in col.primary.most_common() if f == fam[0]]
         par = params.get("EK3_PRIMARY" if fam == "XKQ" else "EK2_PRIMARY")
         core = pri[0] if pri else (int(par) if par is not None else 0)
         if core not in cores:
@@ -312,7 +609,7 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
                 f" with AHRS_TRIM_X={tx:.5f}, AHRS_TRIM_Y={ty:.5f} rad" if tx or ty else ""
             )
     if t is None:
-        if not rec["ATT"]:
+        if "ATT" not in rec:
             raise LogFormatError(f"{p}: DataFlash log has no usable attitude records")
         t, s_att, a = on_timeline(rec["ATT"])
         C = attitude_matrix(a[:, 2], a[:, 1], a[:, 0], sequence="ned-zyx", degrees=True)
@@ -328,20 +625,20 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
             )
 
     gps_raw = None
-    if rec["GPS"]:
+    if "GPS" in rec:
         tg, _, g = on_timeline(rec["GPS"])
         gps_raw = dict(
             time=tg, lat_deg=g[:, 0], lon_deg=g[:, 1], alt_m=g[:, 2],
             fix_type=g[:, 3].astype(int), n_sats=g[:, 4].astype(int), source="GPS[0]",
         )
-        if getters.get("GPS") and getters["GPS"][0] == "T":  # type: ignore[index]
+        if col.getters.get("GPS") and col.getters["GPS"][0] == "T":  # type: ignore[index]
             meta["gps_time_base"] = "GPS.T (boot ms); GPS.TimeMS is GPS time of week"
     fused = None
-    if rec["POS"]:
+    if "POS" in rec:
         tp, _, fp = on_timeline(rec["POS"])
         fused = dict(time=tp, lat_deg=fp[:, 0], lon_deg=fp[:, 1], alt_m=fp[:, 2], source="POS")
     gyro_raw = None
-    if rec["IMU"]:
+    if "IMU" in rec:
         tw, _, w = on_timeline(rec["IMU"])
         gyro_raw = dict(time=tw, rates_body=w @ C_RFU_FROM_FRD.T, source="IMU[0] GyrX/Y/Z")
     gimbals = []
@@ -392,7 +689,7 @@ def read_dataflash(path, *, progress=None) -> LogRecords:
     )
 
 
-def load_dataflash(path, *, progress=None) -> FlightLog:
+def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
     """Load an ArduPilot DataFlash log (binary ``.bin`` or text ``.log``) into a ``FlightLog``.
 
     Parameters
@@ -400,7 +697,11 @@ def load_dataflash(path, *, progress=None) -> FlightLog:
     path : str or path-like
     progress : callable(float) or None
         Called with the fraction done (0..1).
+    reader : {"auto", "fast", "pymavlink"} or None
+        The record reader (see :func:`read_dataflash`); the result is the same.
     """
+    _choice(reader)  # an unknown reader is the caller's error, not a damaged log
     return read_log(
-        path, "DataFlash log", read_dataflash, progress=progress, summarize=summarize_pymavlink
+        path, "DataFlash log", functools.partial(read_dataflash, reader=reader),
+        progress=progress, summarize=summarize_pymavlink,
     )

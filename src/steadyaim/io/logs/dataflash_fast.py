@@ -37,6 +37,9 @@ REPLAY_TYPES = ("ATT", "XKQ", "XKQ1", "XKQ2", "XKQ3", "NKQ", "NKQ1", "NKQ2", "XK
                 "GPS", "IMU", "POS", "MNT", "PARM", "VER", "MSG")
 
 HEAD1, HEAD2, FMT_TYPE, FMT_LEN = 0xA3, 0x95, 0x80, 89
+#: Skipped bytes in the last this many bytes of a file are end-of-log garbage (pymavlink:
+#: "528 bytes has been used consistently"), not reported as corruption.
+QUIET_TAIL = 528
 
 # format char -> (numpy dtype, divisor or None); pymavlink's FORMAT_TO_STRUCT
 _CHARS = {
@@ -50,26 +53,44 @@ _CHARS = {
 
 
 @njit(cache=True)
-def _scan(data, fmt_len):  # pragma: no cover - compiled
-    """(offsets, types, n, end, skipped): every record start, the end of the last complete
-    record, and the bytes skipped between records."""
+def _scan(data, fmt_len, quiet_tail):  # pragma: no cover - compiled
+    """(offsets, types, end, skipped, stop, bad): every record start, the end of the last
+    complete record, the bytes skipped between records, the offset of an undefined message
+    type where the scan stopped (-1: none), and for the skipped bytes outside the last
+    ``quiet_tail`` bytes of the file, the count and first offset of each (byte, next byte)
+    pair (``bad[0, code]``, ``bad[1, code]``, code = 256 * byte + next byte) and in
+    ``bad[2, :3]`` their number, first and last offset."""
     n = data.shape[0]
     lengths = np.full(256, -1, dtype=np.int64)
     lengths[0x80] = fmt_len
     offs = np.empty(n // 4 + 1, dtype=np.int64)
     typ = np.empty(n // 4 + 1, dtype=np.uint8)
+    bad = np.zeros((3, 65536), dtype=np.int64)
+    bad[1, :] = -1
+    bad[2, 1] = -1
     k = 0
     ofs = 0
     skipped = 0
     end = 0
+    stop = -1
     while ofs + 3 < n:
         if data[ofs] != 0xA3 or data[ofs + 1] != 0x95:
+            if n - ofs >= quiet_tail or n < quiet_tail:
+                code = np.int64(data[ofs]) * 256 + np.int64(data[ofs + 1])
+                bad[0, code] += 1
+                if bad[1, code] < 0:
+                    bad[1, code] = ofs
+                bad[2, 0] += 1
+                if bad[2, 1] < 0:
+                    bad[2, 1] = ofs
+                bad[2, 2] = ofs
             ofs += 1
             skipped += 1
             continue
         t = data[ofs + 2]
         ln = lengths[t]
         if ln == -1:  # a type no FMT defined (yet): pymavlink's indexer stops here
+            stop = ofs
             break
         if ln < 3:
             ofs += 1
@@ -85,7 +106,7 @@ def _scan(data, fmt_len):  # pragma: no cover - compiled
         if ofs + ln <= n:
             end = ofs + ln
         ofs += ln
-    return offs[:k], typ[:k], end, skipped
+    return offs[:k], typ[:k], end, skipped, stop, bad
 
 
 @njit(cache=True)
@@ -135,6 +156,20 @@ class DataFlashRecords:
         strings, (n, 32) int16 for ``a`` arrays).
     offsets : dict of str -> ndarray
         File offset of each returned record (to interleave types in file order).
+    last_end : int
+        Offset just past the last record that *starts* in the file (with the length
+        its type's last ``FMT`` gives): ``> data_len`` when the last record is cut.
+    after_last : bytes
+        The (at most 2) bytes at ``last_end``: ``b"\\xa3\\x95"`` where a record starts
+        that the scan did not take (in the file's last 3 bytes).
+    stopped_at : tuple of (int, int) or None
+        ``(type, offset)`` of a record of a type no ``FMT`` defined, where reading
+        stopped (as pymavlink's indexer does); None if it read to the end.
+    bad_bytes : dict
+        The skipped bytes outside the file's last :data:`QUIET_TAIL` bytes (those
+        pymavlink reports as ``bad header``; it is quiet about trailing garbage):
+        ``count``, ``first``, ``last`` (offsets) and ``pairs`` {256 * byte + next
+        byte: (count, first offset)}.
     """
 
     path: str
@@ -145,6 +180,10 @@ class DataFlashRecords:
     counts: dict = field(default_factory=dict)
     messages: dict = field(default_factory=dict)
     offsets: dict = field(default_factory=dict)
+    last_end: int = 0
+    after_last: bytes = b""
+    stopped_at: tuple | None = None
+    bad_bytes: dict = field(default_factory=dict)
 
 
 def decode(b: bytes) -> str:
@@ -227,7 +266,7 @@ def read_records(path, types=REPLAY_TYPES) -> DataFlashRecords:
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise LogFormatError(f"{p}: empty file")
-    offs, typ, end, skipped = _scan(data, FMT_LEN)
+    offs, typ, end, skipped, stop, bad = _scan(data, FMT_LEN, QUIET_TAIL)
     fmts = _fmt_records(data, offs[typ == FMT_TYPE])
     if not fmts:
         raise LogFormatError(f"{p}: no DataFlash FMT records")
@@ -240,6 +279,14 @@ def read_records(path, types=REPLAY_TYPES) -> DataFlashRecords:
     lens = np.zeros(256, dtype=np.int64)
     for t, f in by_type.items():
         lens[t] = f.length
+    lens[FMT_TYPE] = by_type[FMT_TYPE].length if FMT_TYPE in by_type else FMT_LEN
+    out.last_end = int((offs + lens[typ]).max()) if offs.size else 0
+    out.after_last = data[out.last_end:out.last_end + 2].tobytes()
+    out.stopped_at = (int(data[stop + 2]), int(stop)) if stop >= 0 else None
+    codes = np.flatnonzero(bad[0])
+    out.bad_bytes = {"count": int(bad[2, 0]), "first": int(bad[2, 1]), "last": int(bad[2, 2]),
+                     "pairs": dict(zip(codes.tolist(), zip(bad[0, codes].tolist(),
+                                                           bad[1, codes].tolist())))}
     lens[FMT_TYPE] = FMT_LEN
     complete = offs + lens[typ] <= data.size
     offs, typ = offs[complete], typ[complete]
