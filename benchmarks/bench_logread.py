@@ -1,11 +1,20 @@
-"""DataFlash record reading: ``steadyaim.io.logs.dataflash_fast.read_records`` against pymavlink.
+"""DataFlash reading: ``steadyaim.io.logs.dataflash_fast.read_records`` and the whole
+loader ``load_dataflash`` against pymavlink.
 
-Both read the message types replay needs (``REPLAY_TYPES``) from every shared
-ArduPilot ``.bin`` log. pymavlink: ``DFReader_binary`` (with its Cython indexer)
-and a ``recv_match(type=REPLAY_TYPES)`` loop — once with no field access (its
-floor) and once reading every field (``to_dict``, what a loader needs). The fast
-reader returns every field of those types as numpy columns. Throughput is MB of
-log file per second; the ratio is fast / pymavlink (goal >= 10x, issue 14).
+Records: both read the message types replay needs (``REPLAY_TYPES``) from every
+shared ArduPilot ``.bin`` log. pymavlink: ``DFReader_binary`` (with its Cython
+indexer) and a ``recv_match(type=REPLAY_TYPES)`` loop — once with no field access
+(its floor) and once reading every field (``to_dict``, what a loader needs). The
+fast reader returns every field of those types as numpy columns.
+
+Loader: ``load_dataflash(p, reader="fast")`` (the default for a binary log, what
+``replay``, ``info`` and ``fleet`` call) against ``reader="pymavlink"`` (the
+loader before issue 14): the whole ``FlightLog`` — records, time base, sessions,
+GPS screening, positions on the attitude times — identical either way
+(tests/test_dataflash_reader.py).
+
+Throughput is MB of log file per second; the ratio is fast / pymavlink (goal for
+the record reader >= 10x, issue 14).
 """
 
 from __future__ import annotations
@@ -73,6 +82,38 @@ def run(quick: bool = False) -> list[dict]:
     ]
     print(f"  fast reader: {t_pm / t_fast:.1f}x pymavlink's throughput "
           f"({t_pmf / t_fast:.1f}x with the fields read); goal >= 10x")
+    out += _loader(files, mb, rep)
+    return out
+
+
+def _loader(files: list[Path], mb: float, rep: int) -> list[dict]:
+    """The whole DataFlash loader on each reader, interleaved repeats (a change of the
+    machine's load hits both)."""
+    import statistics
+    import time
+
+    from steadyaim.io.logs.dataflash import load_dataflash
+
+    def load_all(reader: str) -> float:
+        t0 = time.perf_counter()
+        for p in files:
+            load_dataflash(p, reader=reader)
+        return time.perf_counter() - t0
+
+    load_all("fast")  # warm: compiled kernels, imports
+    times: dict[str, list[float]] = {"fast": [], "pymavlink": []}
+    for _ in range(max(3, rep // 2)):
+        for reader in ("pymavlink", "fast"):
+            times[reader].append(load_all(reader))
+    t_pm, t_fast = statistics.median(times["pymavlink"]), statistics.median(times["fast"])
+    out = [
+        row("load_dataflash(reader='pymavlink') (whole loader)", t_pm, per="all logs",
+            mb_per_s=mb / t_pm),
+        row("load_dataflash(reader='fast') (whole loader, default)", t_fast, per="all logs",
+            mb_per_s=mb / t_fast, ratio_vs_pymavlink=t_pm / t_fast),
+    ]
+    print(f"  loader: {t_pm / t_fast:.1f}x with the fast reader "
+          f"(pymavlink {mb / t_pm:.0f} MB/s, fast {mb / t_fast:.0f} MB/s)")
     return out
 
 

@@ -296,6 +296,11 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
     m = b.shape[0]
     out = np.zeros(m, dtype=np.int64)
     fin = np.flatnonzero(np.isfinite(b))
+    bf = b[fin]
+    if bf.shape[0] < 2 or not np.any(bf[1:] < np.maximum.accumulate(bf)[:-1] - min_drop_s):
+        # no stamp falls min_drop_s below every earlier one: one session (the loop below
+        # would find none: its running top is this running maximum until a session starts)
+        return out
     k, top = 0, -np.inf
     for j, i in enumerate(fin.tolist()):
         t = b[i]

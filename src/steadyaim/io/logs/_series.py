@@ -437,9 +437,23 @@ def flag_gps(
     bad |= (lo < -180) | (lo >= 360)
     flag[(flag == GPS_OK) & bad] = GPS_RANGE  # "latitude 999" is out of range, not zero
     flag[(flag == GPS_OK) & (la == 0) & (lo == 0)] = GPS_ZERO
+    ok = np.flatnonzero(flag == GPS_OK)
+    start = 0
+    if ok.shape[0] > 1:
+        # each fix against the one before, all at once: up to the first step that is not
+        # plausible with room to spare (1e-9 relative: the array arithmetic may round
+        # differently from the scalar one below in the last bit), the loop would accept
+        # every fix, each becoming the anchor; it starts there
+        i0, i1 = ok[:-1], ok[1:]
+        dt = np.maximum(t[i1] - t[i0], 1e-3)
+        h, v = _enu_step(la[i0], lo[i0], al[i0], la[i1], lo[i1], al[i1])
+        fine = (h / dt <= max_speed * (1 - 1e-9)) & (v / dt <= max_climb * (1 - 1e-9))
+        if fine.all():
+            return flag
+        start = int(np.argmin(fine))  # the first step that is not
     anchor = -1
     pending: list[int] = []
-    for i in np.flatnonzero(flag == GPS_OK).tolist():
+    for i in ok[start:].tolist():
         if anchor < 0:
             anchor = i
             continue
