@@ -6,7 +6,9 @@
   inside the timed region: that is what a user waits for). Goal: >= 1.7x.
 * fleet: 200 logs (hard links to the shared logs of every format, cycled, in a
   temporary folder made here) through ``run_fleet``: logs/s and MB/s, serial
-  and local.
+  and local; and serially once more with the DataFlash logs read by pymavlink
+  (``STEADYAIM_DATAFLASH_READER=pymavlink``, the loader before issue 14's fast
+  reader) to show what the fast reader does for a fleet.
 * per task: the scheduler's overhead per task (no-op tasks on a running
   cluster) and the memory of one sweep run (worker RSS growth over its first run).
 
@@ -160,6 +162,24 @@ def _bench_fleet(tmp: Path, n_logs: int) -> list[dict]:
         out.append(row(f"fleet {r['logs']} logs ({mb:.0f} MB), {sched}", t, per="fleet",
                        n=r["logs"], logs_per_s=r["logs"] / t, mb_per_s=mb / t,
                        **({"ratio_vs_none": res["none"] / t} if sched == "local" else {})))
+    from steadyaim.io.logs.dataflash import READER_ENV
+
+    n_df = sum(p.suffix == ".bin" for p in d.iterdir())
+    old = os.environ.get(READER_ENV)
+    os.environ[READER_ENV] = "pymavlink"
+    try:
+        t0 = time.perf_counter()
+        r = run_fleet([d], tmp / "fo_pymavlink", target=target, scheduler="none")
+        t = time.perf_counter() - t0
+    finally:
+        if old is None:
+            os.environ.pop(READER_ENV, None)
+        else:
+            os.environ[READER_ENV] = old
+    mb = r["bytes"] / 1e6
+    out.append(row(f"fleet {r['logs']} logs, none, its {n_df} DataFlash logs by pymavlink", t,
+                   per="fleet", n=r["logs"], logs_per_s=r["logs"] / t, mb_per_s=mb / t,
+                   fast_reader_speedup=t / res["none"]))
     return out
 
 
