@@ -445,9 +445,9 @@ def flag_gps(
         # differently from the scalar one below in the last bit), the loop would accept
         # every fix, each becoming the anchor; it starts there
         i0, i1 = ok[:-1], ok[1:]
-        dt = np.maximum(t[i1] - t[i0], 1e-3)
-        h, v = _enu_step(la[i0], lo[i0], al[i0], la[i1], lo[i1], al[i1])
-        fine = (h / dt <= max_speed * (1 - 1e-9)) & (v / dt <= max_climb * (1 - 1e-9))
+        dts = np.maximum(t[i1] - t[i0], 1e-3)
+        hs, vs = _enu_step(la[i0], lo[i0], al[i0], la[i1], lo[i1], al[i1])
+        fine = (hs / dts <= max_speed * (1 - 1e-9)) & (vs / dts <= max_climb * (1 - 1e-9))
         if fine.all():
             return flag
         start = int(np.argmin(fine))  # the first step that is not

@@ -214,7 +214,10 @@ def _fmt_records(data: np.ndarray, offs: np.ndarray) -> list[FmtInfo]:
 
 
 def _dtype(f: FmtInfo):
-    names, formats, offsets, scale = [], [], [], {}
+    names: list[str] = []
+    formats: list[str] = []
+    offsets: list[int] = []
+    scale: dict[str, float] = {}
     pos = 0
     seen: set[str] = set()
     for i, ch in enumerate(f.format):
@@ -237,7 +240,7 @@ def _dtype(f: FmtInfo):
 
 def _columns(rec: np.ndarray, scale: dict) -> dict:
     out = {}
-    for name in rec.dtype.names:
+    for name in rec.dtype.names or ():
         if name.startswith("_dup"):
             continue
         v = rec[name]
