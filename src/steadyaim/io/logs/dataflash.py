@@ -52,9 +52,10 @@ skips in the words pymavlink prints (``bad header ...``), summarised the same wa
   ``YawE`` earth-frame yaw, else ``YawB`` yaw relative to the vehicle), degrees;
   the older ``MR/MP/MY`` form is read with an unknown frame.
 * damage: a last record running past the end of the file (truncation), bytes
-  that are not records (corruption: pymavlink's ``bad header`` prints are captured
-  and counted) and a text log ending mid-line give warnings; everything readable
-  is used.
+  that are not records (corruption: counted by the fast reader and reported as
+  pymavlink's ``bad header`` prints; with pymavlink those prints, captured and
+  counted), an undefined message type (reading stops there, as pymavlink's does)
+  and a text log ending mid-line give warnings; everything readable is used.
 """
 
 from __future__ import annotations
