@@ -342,6 +342,21 @@ def test_a_missing_needed_field_is_the_same_error(tmp_path):
         load_dataflash(p, reader="fast")
 
 
+def test_a_failure_of_the_fast_reader_falls_back_to_pymavlink_and_says_so(monkeypatch):
+    def broken(*a, **k):
+        raise IndexError("index 9 is out of bounds")
+
+    monkeypatch.setattr("steadyaim.io.logs.dataflash_fast.read_records", broken)
+    ref = load_dataflash(SMALL, reader="pymavlink")
+    got = load_dataflash(SMALL)
+    assert sum(w.startswith("the fast DataFlash reader failed (IndexError: index 9")
+               for w in got.warnings) == 1
+    got.warnings = [w for w in got.warnings if "fast DataFlash reader failed" not in w]
+    assert_same(got, ref)
+    with pytest.raises(LogFormatError, match="IndexError"):  # via read_log's one-line error
+        load_dataflash(SMALL, reader="fast")
+
+
 def test_progress_is_reported_up_to_one():
     seen: list[float] = []
     load_dataflash(UOB, reader="fast", progress=seen.append)

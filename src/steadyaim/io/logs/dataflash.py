@@ -426,6 +426,7 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
             f"{p}: the fast DataFlash reader reads binary logs only (this one is text); "
             "use reader='auto' or 'pymavlink'"
         )
+    failed = None
     if how != "pymavlink" and not text:
         try:
             col = _collect_fast(p, progress)
@@ -434,8 +435,14 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
                 if isinstance(e, KeyError):
                     raise LogFormatError(f"{p}: a needed DataFlash field is missing: {e}") from None
                 raise
+        except Exception as e:  # a failure of the fast reader itself: say so, read it anyway
+            if how == "fast":
+                raise
+            failed = f"{type(e).__name__}: {e}"
     if col is None:
         col = _collect_pymavlink(p, text, progress)
+        if failed:
+            col.warns.append(f"the fast DataFlash reader failed ({failed}); read with pymavlink")
     out = _finish(p, col, progress)
     out.warnings.extend(col.printed)
     return out
