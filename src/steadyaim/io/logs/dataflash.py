@@ -12,7 +12,7 @@ Two record readers, one result (``reader=``, or the environment variable
   the text form too);
 * ``"auto"``: the fast reader for a binary log; pymavlink for the text form and for
   a binary log the fast reader refuses (a format it cannot lay out, a needed field
-  missing, no FMT records).
+  missing, no FMT records; an error of the fast reader itself too, with a warning).
 
 Both give the same records, time base, sessions and warnings (tested array for
 array in ``tests/test_dataflash_reader.py``): the fast reader reports the bytes it
