@@ -26,6 +26,14 @@ def warm() -> None:
     for pipeline, filt in (("closed_loop", "paper"), ("closed_loop", "none"),
                            ("open_loop", "cv"), ("open_loop", "adaptive")):
         sweep.run_one(sweep.RunTask(data, pipeline, 0, {"filter": filt}, 0))
+    # the fast DataFlash reader's compiled scan and gather (a fleet task's first log)
+    import numpy as np
+
+    from steadyaim.io.logs import dataflash_fast as dff
+
+    raw = np.zeros(600, dtype=np.uint8)
+    offs = dff._scan(raw, dff.FMT_LEN, dff.QUIET_TAIL)[0]
+    dff._gather(raw, offs, dff.FMT_LEN - 3)
 
 
 if os.environ.get("STEADYAIM_WARM_FORKSERVER") == "1":
