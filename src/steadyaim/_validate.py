@@ -253,12 +253,15 @@ def check_geodetic_arrays(name: str, lat, lon, alt, *, degrees: bool = True,
                           finite: bool = True) -> None:
     """InputError if latitude/longitude (arrays) leave their ranges, or (``finite``) are NaN."""
     f = 1.0 if degrees else _math.pi / 180.0
-    for what, a, lo_, hi_ in (("latitude", lat, -90.0, 90.0), ("longitude", lon, -180.0, 360.0),
-                              ("altitude", alt, None, None)):
+    bounds: tuple[tuple[str, object, tuple[float, float] | None], ...] = (
+        ("latitude", lat, (-90.0, 90.0)), ("longitude", lon, (-180.0, 360.0)),
+        ("altitude", alt, None))
+    for what, a, rng in bounds:
         arr = np.asarray(a, dtype=np.float64)
         if finite and not np.all(np.isfinite(arr)):
             raise InputError(f"{name} {what} must be finite (no NaN or inf)")
-        if lo_ is not None:
+        if rng is not None:
+            lo_, hi_ = rng
             fin = arr[np.isfinite(arr)]
             # longitude 360 itself is excluded from "0..360", but never worth an error in rad
             if np.any(fin < lo_ * f) or np.any(fin > hi_ * f):

@@ -275,7 +275,7 @@ def _aim_series(flight, attitude, mount=None) -> tuple[np.ndarray, np.ndarray]:
     n = attitude.shape[0]
     taz, tel = known_target(flight)
     if np.ndim(taz):
-        taz, tel = taz[:n], tel[:n]
+        taz, tel = np.asarray(taz)[:n], np.asarray(tel)[:n]
     res = aim(attitude[:, 0], attitude[:, 1], attitude[:, 2], taz, tel,
               mount=assumed_mount(flight, mount), sequence="zxy")
     return np.asarray(res[0]), np.asarray(res[1])
@@ -449,7 +449,7 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     q_log = np.empty((n, 2))
     tau_log = np.empty((n * m, 2))
     sat_log = np.empty(n * m, dtype=bool)
-    taz_k, tel_k = known_target(flight)
+    taz_k, tel_k = (np.asarray(v) for v in known_target(flight))
     per_sample_target = bool(np.ndim(taz_k))
     target = (flight.target_azimuth, flight.target_pitch)
     att = flight.attitude_ins

@@ -590,19 +590,19 @@ class StabilizationStepper:
             if deg:
                 m *= math.pi / 180.0
             comp = lat > 0.0 and self.latency_compensation
-            gz = self._gyro
+            w_z = self._gyro
             if comp and has_gyro:  # the filter fuses angles and rates valid at the same time
                 _history_at(self._hist_t, self._hist_w, self._hist_meta, t - lat, self._gyro_at)
-                gz = self._gyro_at
+                w_z = self._gyro_at
             if self._kparams is None:
                 self._att[:] = m
             else:
-                ra = m
+                ang_rates_from = m
                 if self._kf is not None and self.euler_rates_from == "prediction":
                     # the filter's prediction for this sample (known before it arrives):
                     # the INS angle error then does not leak into the rate channel
-                    ra = (self._kparams.Phi @ self._kf.x)[self._angle_idx]
-                _fill_z(self._z, m, gz, has_gyro, ra)
+                    ang_rates_from = (self._kparams.Phi @ self._kf.x)[self._angle_idx]
+                _fill_z(self._z, m, w_z, has_gyro, ang_rates_from)
                 if self._kf is None:
                     self._init_filter()
                     assert self._kf is not None  # _init_filter sets it
@@ -615,7 +615,8 @@ class StabilizationStepper:
                 if has_gyro and self._code == 0:
                     _predict_history(self._att, self._hist_t, self._hist_w, self._hist_meta,
                                      t - lat, t)
-                elif self._kparams is not None and self._rate_idx is not None:
+                elif self._kf is not None and self._rate_idx is not None:
+                    # (the filter exists here exactly when _kparams is set: made above)
                     self._att += self._kf.x[self._rate_idx] * lat
             self._started = True
         elif not self._started:

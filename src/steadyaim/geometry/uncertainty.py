@@ -194,9 +194,10 @@ def pointing_covariance(attitude, *, target, mount=(0.0, 0.0, 0.0), mount_sequen
     C = attitude_matrix(a[:, 0], a[:, 1], a[:, 2])  # body_from_geo
     J = np.swapaxes(E, -1, -2) @ _cross_matrix(los) @ np.swapaxes(C, -1, -2)  # (N, 2, 3)
     S_phi = np.zeros((n, 3, 3))
-    B = None
-    if attitude_cov is not None or (attitude_rates is not None and latency_std):
-        B = body_rotation_jacobian(a)
+    # body rotation per attitude-angle error; only needed (and computed) for these terms
+    B = (body_rotation_jacobian(a)
+         if attitude_cov is not None or (attitude_rates is not None and latency_std)
+         else np.zeros((0, 3, 3)))
     if attitude_cov is not None:
         P = np.broadcast_to(np.asarray(attitude_cov, dtype=float), (n, 3, 3))
         S_phi += B @ P @ np.swapaxes(B, -1, -2)

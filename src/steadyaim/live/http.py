@@ -199,7 +199,10 @@ class StatusServer:
 
         self.httpd = ThreadingHTTPServer((host, port), Handler)
         self.httpd.daemon_threads = True
-        self.host, self.port = self.httpd.server_address[:2]
+        bound_host, self.port = self.httpd.server_address[:2]
+        # an AF_INET server's address is (str, int); typeshed also allows bytes (AF_UNIX)
+        assert isinstance(bound_host, str)
+        self.host = bound_host
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="steadyaim-http",
                                         kwargs={"poll_interval": 0.2}, daemon=True)
         self._thread.start()

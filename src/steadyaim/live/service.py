@@ -234,7 +234,7 @@ class Service:
         if now - self._last_status >= 1.0:
             self._status(now)
         if self.http is not None:
-            self._page_commands(now)
+            self._page_commands(self.http, now)
             if now >= self._next_publish:
                 self._next_publish = now + 1.0 / PUBLISH_HZ
                 self.http.publish(self.page_snapshot(now))
@@ -259,8 +259,9 @@ class Service:
             self.close()
 
     def close(self) -> None:
-        if getattr(self, "http", None) is not None:
-            self.http.close()
+        http = getattr(self, "http", None)
+        if http is not None:
+            http.close()
             self.http = None
         for ln in self.links:
             ln.close()
@@ -348,11 +349,11 @@ class Service:
         st["rejected_page_requests"] = self.http.rejected_posts if self.http else 0
         return st
 
-    def _page_commands(self, now: float) -> None:
+    def _page_commands(self, http: StatusServer, now: float) -> None:
         """Apply targets set on the live page (token already checked by the server)."""
         from .manager import Target
 
-        for cmd, reply in self.http.commands():
+        for cmd, reply in http.commands():
             m = self.manager
             if m.primary != (0, 0):
                 reply(409, f"refused: system {m.primary[0]} component {m.primary[1]} is the "

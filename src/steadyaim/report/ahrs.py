@@ -36,7 +36,7 @@ def plot_orientation(path, rec, res, summary) -> None:
     for k, name in enumerate(("roll", "pitch", "yaw")):
         ax = axes[k]
         ax.plot(t, eul[:, k], lw=0.8, label=f"{summary['method']}")
-        if has_ref:
+        if ref is not None:  # has_ref
             ax.plot(t, ref[:, k], lw=0.8, ls="--", label=rec.ref_name)
         ax.set_ylabel(f"{name} (deg)")
         ax.grid(alpha=0.3)

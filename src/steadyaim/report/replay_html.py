@@ -89,7 +89,7 @@ def _header_rows(log, result) -> list[tuple[str, str]]:
         rows.append(("stream rates", ", ".join(rates)))
     sessions = getattr(log, "sessions", None) or []
     if sessions:
-        parts = []
+        parts: list[str] = []
         for ses in sessions:
             parts.append(f"#{ses.get('index', len(parts))}: {ses.get('start_s', float('nan')):.1f}–"
                          f"{ses.get('end_s', float('nan')):.1f} s, "
@@ -162,7 +162,7 @@ def _figures(log, result, max_points: int):
                 row=row, col=1,
             )
     row = 4
-    if has_gimbal:
+    if rec_err is not None:  # has_gimbal
         fig.add_trace(
             go.Scatter(x=ts, y=_finite_or_none(deg(rec_err[sl])),
                          name="recorded gimbal vs target", line={"width": 1.2}),
@@ -205,7 +205,7 @@ def _figures(log, result, max_points: int):
 
     # track in local ENU
     v = np.asarray(result.valid, bool) & np.isfinite(result.lat_deg)
-    track = {"e": [], "n": [], "u": [], "te": [], "tn": [], "tu": []}
+    track: dict[str, list] = {"e": [], "n": [], "u": [], "te": [], "tn": [], "tu": []}
     fig_t = go.Figure()
     if v.any():
         i0 = int(np.flatnonzero(v)[0])

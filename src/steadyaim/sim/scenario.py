@@ -335,7 +335,8 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
     altitude = r.num("wind.altitude_m", lo=10 * 0.3048, hi=1000 * 0.3048)
     w20 = r.num("wind.w20_mps", lo=0.0, hi=50.0)
     turbulence = r.flag("wind.turbulence")
-    wind_tab = data.get("wind") if isinstance(data.get("wind"), dict) else {}
+    wind_raw = data.get("wind")
+    wind_tab = wind_raw if isinstance(wind_raw, dict) else {}
     taxes = "body"
     wfrom = 0.0
     if "turbulence_axes" in wind_tab:

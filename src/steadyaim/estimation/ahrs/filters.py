@@ -331,8 +331,11 @@ class AhrsFilter:
             self._q = self._w[_steps.CW_Q:]
             self._q0_pending = q0 is None
             if self._q0_pending:
-                self.step = self._step_classic_first
-                self.step_unchecked = self._step_unchecked_first
+                # per-instance overrides of the class's methods, popped from __dict__ again
+                # by _step_classic_first once initialised (written there, not as attributes:
+                # a method is not a settable attribute to a type checker)
+                self.__dict__["step"] = self._step_classic_first
+                self.__dict__["step_unchecked"] = self._step_unchecked_first
             if q0 is not None:
                 q = np.asarray(q0, dtype=np.float64)
                 if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
@@ -581,10 +584,10 @@ def check_inputs(gyr, acc, mag=None, *, rate_hz: float):
             warnings.warn(msg, stacklevel=3)
             notes.append(msg)
         elif n > 2:
-            msg = _deg_per_s_suspected(gyr, acc, rate_hz)
-            if msg:
-                warnings.warn(msg, stacklevel=3)
-                notes.append(msg)
+            suspected = _deg_per_s_suspected(gyr, acc, rate_hz)
+            if suspected:
+                warnings.warn(suspected, stacklevel=3)
+                notes.append(suspected)
     if mag is not None and n:
         finite = np.all(np.isfinite(mag), axis=1)
         if not finite.any() or not np.any(mag[finite]):

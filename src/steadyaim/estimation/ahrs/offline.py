@@ -72,6 +72,7 @@ def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> A
     rb = bw._run(g_rev, np.ascontiguousarray(acc[::-1]),
                  (np.ascontiguousarray(mag[::-1]) if use_mag else None), True, [])
     qf, qb = rf.q, rb.q[::-1]
+    assert rf.attitude_cov is not None and rb.attitude_cov is not None  # _run(keep_cov=True)
     Pf, Pb = rf.attitude_cov, rb.attitude_cov[::-1]
     d = _log(_qmul(qb, qf * np.array([1.0, -1.0, -1.0, -1.0])))
     S = Pf + Pb + 1e-15 * np.eye(3)

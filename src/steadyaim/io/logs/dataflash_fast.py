@@ -175,7 +175,8 @@ def _fmt_records(data: np.ndarray, offs: np.ndarray) -> list[FmtInfo]:
 
 
 def _dtype(f: FmtInfo):
-    names, formats, offsets, scale = [], [], [], {}
+    names: list[str] = []
+    formats, offsets, scale = [], [], {}
     pos = 0
     seen: set[str] = set()
     for i, ch in enumerate(f.format):
@@ -198,7 +199,7 @@ def _dtype(f: FmtInfo):
 
 def _columns(rec: np.ndarray, scale: dict) -> dict:
     out = {}
-    for name in rec.dtype.names:
+    for name in rec.dtype.names or ():  # a structured record: names is never None
         if name.startswith("_dup"):
             continue
         v = rec[name]
