@@ -152,3 +152,61 @@ def check_contract(r: Result, *, names=None) -> None:
             raise AssertionError(f"--json output does not parse ({e})\n{where}") from None
         assert isinstance(obj, dict), where
         _finite_floats(obj)
+
+
+@contextlib.contextmanager
+def unreadable(name: str, content: bytes = b"", *, directory: bool = False):
+    """A file (or, ``directory=True``, a directory holding one file of ``content``) that the
+    block cannot read: yields its path.
+
+    Mode 000 is enough for an ordinary user. Root reads any file whatever its mode, so as
+    root the block also runs with the effective uid of ``nobody`` (the real uid stays 0,
+    and the effective one is restored after the block). Everything the block needs must
+    then be imported before it: the interpreter and the numba cache are not readable or
+    writable by ``nobody``. The path lies in a fresh directory under the system temporary
+    directory that everyone may search (pytest's ``tmp_path`` is private to its owner), so
+    ``stat`` still works and only opening (listing) fails. Skips when the file turns out
+    readable all the same (a platform without these permissions).
+    """
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    base = Path(tempfile.mkdtemp(prefix="steadyaim-unreadable-"))
+    p = base / name
+    try:
+        base.chmod(0o755)
+        if directory:
+            p.mkdir()
+            (p / "log.bin").write_bytes(content)
+        else:
+            p.write_bytes(content)
+        p.chmod(0)
+        drop = os.geteuid() == 0
+        if drop:
+            import pwd
+
+            try:
+                nobody = pwd.getpwnam("nobody").pw_uid
+            except KeyError:
+                nobody = 65534
+            os.seteuid(nobody)
+        try:
+            try:
+                if directory:
+                    os.listdir(p)
+                else:
+                    open(p, "rb").close()
+            except PermissionError:
+                pass
+            else:
+                import pytest
+
+                pytest.skip("cannot make a file unreadable here")
+            yield p
+        finally:
+            if drop:
+                os.seteuid(0)
+    finally:
+        p.chmod(0o700)
+        shutil.rmtree(base, ignore_errors=True)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
 import numpy as np
@@ -139,3 +140,48 @@ def test_bad_arguments_exit_2(fleet_dir, tmp_path, capsys):
     assert main(["fleet", str(fleet_dir), "--target", "45,8,0", "--out", o, "--scheduler",
                  "none", "--workers", "2"]) == 2
     assert "--workers applies to --scheduler local only" in capsys.readouterr().err
+
+
+def test_non_regular_entries_of_a_folder_are_rows_not_hangs(tmp_path, data_dir):
+    """A FIFO and a dangling link inside a fleet folder are listed and become rows with
+    their error (the loaders refuse them before reading: a FIFO would block forever)."""
+    from _fuzz import watchdog
+
+    root = tmp_path / "fleet"
+    root.mkdir()
+    shutil.copy(data_dir / "ardupilot" / "fs-batt.tlog", root / "a.tlog")
+    os.mkfifo(root / "pipe")
+    (root / "gone.bin").symlink_to(tmp_path / "nowhere.bin")
+    with watchdog(30):
+        res = fl.run_fleet([root], tmp_path / "o", target=TARGET, scheduler="none")
+    rows = {os.path.basename(r["file"]): r for r in res["rows"]}
+    assert set(rows) == {"a.tlog", "pipe", "gone.bin"}
+    assert rows["a.tlog"]["error"] is None and rows["a.tlog"]["format"] == "tlog"
+    assert "not a regular file" in rows["pipe"]["error"]
+    assert "no such file" in rows["gone.bin"]["error"]
+
+
+def test_unreadable_log_is_a_row_and_unlistable_folder_an_error(data_dir):
+    """Permission denied (mode 000; as root, checked as ``nobody``): a log that cannot be
+    opened is a row with that error; a folder that cannot be listed is refused by name
+    (os.walk would skip it silently)."""
+    from _fuzz import unreadable
+
+    blob = (data_dir / "ardupilot" / "fs-batt.tlog").read_bytes()
+    fl.replay_one(fl.FleetTask("missing.tlog", TARGET))  # imports, before the block
+    with unreadable("flight.tlog", blob) as p:
+        row = fl.replay_one(fl.FleetTask(str(p), TARGET))
+    assert row["file"] == str(p) and row["size_bytes"] == len(blob)
+    assert "permission denied" in row["error"].lower()
+    with unreadable("logs", blob, directory=True) as d:
+        with pytest.raises(ValueError, match=f"PATH {d}: the directory cannot be listed"):
+            fl.find_logs([d])
+
+
+def test_empty_folder_warns(tmp_path, capsys):
+    (tmp_path / "logs").mkdir()
+    assert main(["fleet", str(tmp_path / "logs"), "--target", "45,8,0", "--out",
+                 str(tmp_path / "o"), "--scheduler", "none", "--json"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["logs"] == 0
+    assert cap.err == f"steadyaim: warning: no files under {tmp_path / 'logs'}\n"

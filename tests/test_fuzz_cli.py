@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _fuzz import check_contract, fuzz_settings, run_cli
+from _fuzz import check_contract, fuzz_settings, run_cli, unreadable
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -237,6 +237,78 @@ def test_non_regular_paths_are_refused_at_once(tmp_path, command, bad):
     r = run_cli(argv, timeout=15)  # /dev/zero and a FIFO would block or read forever
     check_contract(r, names=[path, os.path.basename(path), "path"] if path else ["path", "empty"])
     assert r.rc == 2
+
+
+def _non_regular(tmp_path, bad) -> str:
+    if bad == "DIR":
+        return str(tmp_path)
+    if bad == "FIFO":
+        path = str(tmp_path / "fifo")
+        os.mkfifo(path)
+        return path
+    if bad == "MISSING":
+        return str(tmp_path / "missing.csv")
+    return bad
+
+
+@pytest.mark.parametrize("bad", ["/dev/zero", "/dev/null", "FIFO", "", "MISSING"])
+def test_fleet_path_that_is_no_file_or_directory(tmp_path, bad):
+    """``fleet PATH``: a directory is walked, so only the others are errors; a device or
+    a FIFO is named as such (it exists: never "no such file")."""
+    path = _non_regular(tmp_path, bad)
+    r = run_cli(["fleet", path, "--target", "1,2,3", "--out", tmp_path / "out", "--scheduler",
+                 "none"], timeout=15)
+    check_contract(r, names=[path, os.path.basename(path)] if path else ["PATH", "empty"])
+    assert r.rc == 2
+    if bad in ("/dev/zero", "/dev/null", "FIFO"):
+        kind = "a FIFO" if bad == "FIFO" else "a device"
+        assert f"{kind}, not a regular file" in r.err and "no such file" not in r.err, r.err
+    assert not (tmp_path / "out" / "fleet.parquet").exists()
+
+
+@pytest.mark.parametrize("bad", ["/dev/zero", "/dev/null", "DIR", "FIFO", "", "MISSING"])
+def test_fleet_targets_must_be_a_regular_file(tmp_path, bad):
+    """``fleet --targets FILE``: read through the shared layer (bounded, regular): /dev/zero
+    used to be read to the end of memory, a FIFO blocked."""
+    path = _non_regular(tmp_path, bad)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    r = run_cli(["fleet", logs, "--targets", path, "--out", tmp_path / "out", "--scheduler",
+                 "none"], timeout=15)
+    check_contract(r, names=["--targets", path] if path else ["--targets"])
+    assert r.rc == 2 and "--targets" in r.err
+
+
+@pytest.mark.parametrize("command", [
+    ["filter", "{}.csv"],
+    ["calibrate", "{}.csv", "--kind", "paired"],
+    ["simulate", "{}.toml"],
+    ["info", "{}.tlog"],
+    ["replay", "{}.bin", "--target", "1,2,3"],
+    ["aim", "--attitude", "0,0,0", "--target", "1,2", "--mount-file", "{}.toml"],
+    ["stabilize", "--scenario", "{}.toml"],
+    ["ahrs", "{}.csv"],
+    ["budget", "{}.toml"],
+    ["sweep", "{}.toml", "--out", "OUTDIR"],
+    ["fleet", "LOGDIR", "--targets", "{}.csv", "--out", "OUTDIR", "--scheduler", "none"],
+])
+def test_unreadable_files_are_one_line(tmp_path, command):
+    """A file that exists but may not be read (mode 000; as root, read by ``nobody``):
+    exit 2 with one line naming it and saying why, never an internal error."""
+    ext = next(a for a in command if "{}" in a).split(".")[-1]
+    (tmp_path / "logs").mkdir()
+
+    def argv(path):
+        return [a.replace("{}." + ext, str(path)).replace("OUTDIR", str(tmp_path / "out"))
+                .replace("LOGDIR", str(tmp_path / "logs")) for a in command]
+
+    # a missing file first, as the user running the tests: imports every module the
+    # command loads before it opens its input (the block below may not read them)
+    check_contract(run_cli(argv(tmp_path / f"missing.{ext}"), timeout=60))
+    with unreadable(f"input.{ext}", b"time,a\n0,1\n") as path:
+        r = run_cli(argv(path), timeout=15)
+    check_contract(r, names=[str(path), path.name])
+    assert r.rc == 2 and "permission denied" in r.err.lower(), r.err
 
 
 # ---------------------------------------------------------------- real processes

@@ -27,11 +27,14 @@ from __future__ import annotations
 import csv
 import math
 import os
+import stat
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from steadyaim._validate import MAX_TEXT_BYTES, InputError, read_text, regular_file
 
 __all__ = ["COLUMNS", "FleetTask", "find_logs", "read_targets", "replay_one", "run_fleet"]
 
@@ -64,19 +67,42 @@ class FleetTask:
 
 
 def find_logs(paths) -> list[str]:
-    """Every regular file under ``paths`` (files themselves, directories recursively),
-    sorted within each directory; ValueError naming a path that does not exist."""
+    """Every file under ``paths`` (files themselves, directories recursively), sorted
+    within each directory.
+
+    A path given by name must be a regular file or a directory: ValueError (an
+    :class:`~steadyaim._validate.InputError`) naming it when it does not exist, is a
+    device (``/dev/zero``), a FIFO or a socket, cannot be stat'ed, or is a directory
+    that cannot be listed. Inside a directory every entry but a subdirectory is listed,
+    FIFOs and dangling links included: :func:`replay_one` makes each a row with its error
+    (the loaders refuse a non-regular file before reading it, so nothing blocks).
+    """
     out: list[str] = []
+
+    def unlistable(e: OSError):
+        raise InputError(f"PATH {e.filename}: the directory cannot be listed "
+                         f"({e.strerror or e})") from None
+
     for p in paths:
         p = os.fspath(p)
-        if os.path.isfile(p):
-            out.append(p)
-        elif os.path.isdir(p):
-            for root, dirs, files in os.walk(p):
+        if str(p).strip() == "":
+            raise InputError("PATH: empty path")
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            raise InputError(f"no such file or directory: {p}") from None
+        except PermissionError:  # a parent directory that cannot be searched
+            raise InputError(f"PATH {p}: permission denied") from None
+        except (OSError, ValueError) as e:  # EACCES on a parent, ELOOP, a NUL in the path...
+            raise InputError(f"PATH {p}: cannot be read ({getattr(e, 'strerror', None) or e})"
+                             ) from None
+        if stat.S_ISDIR(st.st_mode):
+            for root, dirs, files in os.walk(p, onerror=unlistable):
                 dirs.sort()
                 out.extend(os.path.join(root, f) for f in sorted(files))
         else:
-            raise ValueError(f"no such file or directory: {p}")
+            regular_file(p, "PATH")  # a device, FIFO or socket: says which, never reads it
+            out.append(p)
     return out
 
 
@@ -85,12 +111,8 @@ def read_targets(path) -> dict[str, tuple[float, float, float]]:
     path as listed, a path relative to a PATH argument, or a base name; ``*`` = every other
     log). ValueError naming the file, line and column of a bad value."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ValueError(f"--targets {p}: file not found") from None
-    except (IsADirectoryError, UnicodeDecodeError):
-        raise ValueError(f"--targets {p}: not a CSV text file") from None
+    # a regular, bounded UTF-8 file (never /dev/zero, a FIFO or a directory): errors name it
+    text = read_text(path, "--targets", max_bytes=MAX_TEXT_BYTES, kind="CSV text file")
     rows = list(csv.reader(text.splitlines()))
     if not rows or [c.strip().lower() for c in rows[0]] != ["file", "lat", "lon", "alt"]:
         raise ValueError(f"--targets {p}: the first line must be the header file,lat,lon,alt")
@@ -266,7 +288,14 @@ def run_fleet(paths, out_dir, *, target=None, targets: dict | None = None,
     if (target is None) == (targets is None):
         raise ValueError("give exactly one of target= and targets=")
     files = find_logs(paths)
-    tasks = [FleetTask(f, tuple(target) if target is not None else target_for(f, paths, targets),
+
+    def target_of(f):
+        if target is not None:
+            return tuple(target)
+        assert targets is not None  # exactly one of the two, checked above
+        return target_for(f, paths, targets)
+
+    tasks = [FleetTask(f, target_of(f),
                        tuple(float(x) for x in np.asarray(mount, dtype=float).ravel()[:3]),
                        filter,
                        None if html_dir is None else

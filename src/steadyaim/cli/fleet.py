@@ -77,6 +77,9 @@ def run(args) -> int:
                     filter=args.filter, scheduler=args.scheduler, workers=args.workers,
                     progress=progress, **html_kw)
     rows = res.pop("rows")
+    if not rows:  # an empty folder (or a typo'd one): say so, not just "0 files"
+        print(f"steadyaim: warning: no files under {', '.join(map(str, args.paths))}",
+              file=sys.stderr)
     if args.html:
         from steadyaim.report.fleet_html import write_fleet_index
 
