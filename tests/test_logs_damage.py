@@ -8,7 +8,10 @@ level (``capfd``): pymavlink's compiled indexer writes to fd 2 directly.
 
 from __future__ import annotations
 
+import gc
 import json
+import os
+import warnings
 
 import numpy as np
 import pytest
@@ -169,3 +172,61 @@ def test_info_json_stays_pure_json_on_corrupted_ulogs(data_dir, tmp_path, capfd,
         assert d["attitude_samples"] > 0
     else:
         assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+
+
+# ---------------------------------------------------------------- no file left open
+
+DJI = "dji/phantom4pro_flight_part1.csv"
+
+
+def _fds_open_on(path) -> list[str]:
+    """This process's descriptors open on ``path`` (an unclosed memory map holds one too)."""
+    target = os.path.realpath(path)
+    out = []
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            if os.readlink(f"/proc/self/fd/{fd}") == target:
+                out.append(fd)
+        except OSError:  # closed since the listing (the listing's own descriptor)
+            pass
+    return out
+
+
+def _damage_variants(raw: bytes):
+    """(name, bytes): the file itself, cut at several lengths, overwritten with seeded junk
+    at several offsets, and a run of zeros."""
+    yield "intact", raw
+    for n in (11, 20, 40, 100, 1000, len(raw) // 2, len(raw) - 3):
+        yield f"cut{n}", raw[:n]
+    for at in (0, 9, 200, len(raw) // 3):
+        b = bytearray(raw)
+        b[at : at + 32] = np.random.default_rng(at).integers(0, 256, 32, dtype=np.uint8).tobytes()
+        yield f"junk{at}", bytes(b)
+    yield "zeros", raw[:16] + bytes(min(4096, len(raw) - 16)) + raw[16 + 4096 :]
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux /proc")
+@pytest.mark.parametrize("src", [TLOG, ULOG, DJI])
+def test_loaders_leave_no_file_open_on_damaged_logs(data_dir, tmp_path, src):
+    """Whatever the damage (the load succeeds with warnings or fails with LogFormatError),
+    the loader has closed the file when it returns: no descriptor on it, and no
+    ResourceWarning ("unclosed file") once the garbage is collected. The tlog loader used
+    to leave pymavlink's reader open: after a failed index (a 40-byte cut) and after
+    every successful read, as pymavlink keeps the last reader referenced."""
+    raw = (data_dir / src).read_bytes()
+    outcomes = set()
+    for name, data in _damage_variants(raw):
+        p = tmp_path / f"{name}{os.path.splitext(src)[1]}"
+        p.write_bytes(data)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ResourceWarning)
+            try:
+                load_log(p)
+                outcomes.add("loaded")
+            except ValueError:  # LogFormatError, or a bad value the loader names
+                outcomes.add("refused")
+            open_fds = _fds_open_on(p)
+            gc.collect()
+        leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
+        assert open_fds == [] and leaks == [], (name, open_fds, leaks)
+    assert outcomes == {"loaded", "refused"}  # both paths were taken

@@ -112,22 +112,72 @@ def walk_tlog(data: bytes) -> dict:
     skip_from = None
     while off + 9 < n:
         size = _packet_size(data, off + 8)
-        ok = size is not None and 0 < struct.unpack_from(">Q", data, off)[0] < 4.2e15
-        if ok and off + 8 + size <= n:  # type: ignore[operator]
+        if size is not None and 0 < struct.unpack_from(">Q", data, off)[0] < 4.2e15:
+            if off + 8 + size > n:  # a well-formed start whose packet runs past the end
+                break  # truncated
             if skip_from is not None:
                 corrupt.append((skip_from, off - skip_from))
                 skip_from = None
-            off += 8 + size  # type: ignore[operator]
+            off += 8 + size
             packets += 1
             continue
-        if ok:  # a well-formed start whose packet runs past the end: truncated
-            break
         if skip_from is None:
             skip_from = off
         off += 1
     if skip_from is not None:
         corrupt.append((skip_from, off - skip_from))
     return {"packets": packets, "end": off, "truncated": n - off, "corrupt": corrupt}
+
+
+def _open_mmaplog(mavutil, p: str):
+    """pymavlink's ``mavmmaplog(p)``; when its constructor fails on a damaged file, the
+    file and the memory map it had opened by then are closed before the error goes on (it
+    keeps no reference the caller could close; ``mavutil.mavfile_global`` holds it on)."""
+
+    class _MmapLog(mavutil.mavmmaplog):
+        def __init__(self, filename):
+            try:
+                super().__init__(filename)
+            except BaseException:
+                data_map = getattr(self, "data_map", None)
+                if data_map is not None:
+                    data_map.close()
+                f = getattr(self, "f", None)
+                if f is not None:
+                    f.close()
+                raise
+
+    return _MmapLog(p)
+
+
+def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
+    """The :data:`_TYPES` messages of an open ``mavmmaplog``, as rows ``(type, sysid,
+    compid, wall s, boot s or nan, msg)``, and how many were read (reading stops at the
+    first message pymavlink cannot decode)."""
+    rows: list[tuple] = []
+    n = 0
+    while True:
+        try:
+            msg = m.recv_match(type=_TYPES)
+        except Exception:
+            break
+        if msg is None:
+            break
+        n += 1
+        if progress and n % 2048 == 0:
+            progress(min(0.95, getattr(m, "offset", 0) / size))
+        boot = getattr(msg, "time_boot_ms", None)
+        rows.append(
+            (
+                msg.get_type(),
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                float(getattr(msg, "_timestamp", math.nan)),
+                boot / 1e3 if boot is not None else math.nan,
+                msg,
+            )
+        )
+    return rows, n
 
 
 def read_tlog(path, *, progress=None) -> LogRecords:
@@ -156,36 +206,16 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             "(the file was cut); ignored"
         )
     try:
-        m = mavutil.mavmmaplog(p)
+        m = _open_mmaplog(mavutil, p)
     except (AttributeError, IndexError, struct.error):  # pymavlink internals on damage
         raise LogFormatError(
             f"{p}: telemetry log too short or damaged: pymavlink cannot index its "
             f"{walk['packets']} complete packet(s) in {len(data)} byte(s)"
         ) from None
-    size = max(len(data), 1)
-    rows: list[tuple] = []  # (type, sysid, compid, wall, boot or nan, msg)
-    n = 0
-    while True:
-        try:
-            msg = m.recv_match(type=_TYPES)
-        except Exception:
-            break
-        if msg is None:
-            break
-        n += 1
-        if progress and n % 2048 == 0:
-            progress(min(0.95, getattr(m, "offset", 0) / size))
-        boot = getattr(msg, "time_boot_ms", None)
-        rows.append(
-            (
-                msg.get_type(),
-                msg.get_srcSystem(),
-                msg.get_srcComponent(),
-                float(getattr(msg, "_timestamp", math.nan)),
-                boot / 1e3 if boot is not None else math.nan,
-                msg,
-            )
-        )
+    try:  # the messages are decoded copies: nothing below needs the file or its map
+        rows, n = _messages(m, max(len(data), 1), progress)
+    finally:
+        m.close()
     counts = Counter(r[1] for r in rows if r[0] in _ATT)
     if not counts:
         raise LogFormatError(f"{p}: telemetry log has no ATTITUDE / ATTITUDE_QUATERNION messages")

@@ -84,10 +84,12 @@ def read_ulog(path, *, progress=None) -> LogRecords:
 
     p = os.fspath(path)
     warns: list[str] = []
-    try:
-        u = ULog(p, message_name_filter_list=_TOPICS, disable_str_exceptions=True)
-    except Exception as e:  # pyulog raises bare Exceptions on corrupt headers
-        raise LogFormatError(f"{p}: cannot parse ULog: {e}") from None
+    # our own handle: pyulog opens a path itself and leaves it open when it raises
+    with open(p, "rb") as fh:
+        try:
+            u = ULog(fh, message_name_filter_list=_TOPICS, disable_str_exceptions=True)
+        except Exception as e:  # pyulog raises bare Exceptions on corrupt headers
+            raise LogFormatError(f"{p}: cannot parse ULog: {e}") from None
     if progress:
         progress(0.7)
     if getattr(u, "file_corruption", False):
