@@ -300,7 +300,8 @@ class _Reader:
 
 
 def _rad3(v) -> tuple[float, float, float]:
-    return tuple(math.radians(x) for x in v)  # type: ignore[return-value]
+    a, b, c = (math.radians(x) for x in v)
+    return a, b, c
 
 
 def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
@@ -394,7 +395,7 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
         turbulence=turbulence,
         gust_onset=onset,
         gust_length=length,
-        gust_amplitude=amp,  # type: ignore[arg-type]
+        gust_amplitude=amp,
         ins_noise_std=_rad3(noise),
         ins_error_std=_D(err),
         ins_error_tau=tau,

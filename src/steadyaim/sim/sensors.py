@@ -246,9 +246,10 @@ def legacy_sensor_model(scenario) -> SensorModel:
     so it is not bit-identical to the legacy flight.
     """
     tau = float(scenario.ins_error_tau)
+    wx, wy, wz = (float(x) for x in scenario.ins_noise_std)
     return SensorModel(
         name="ins_table",
-        attitude_white_std=tuple(float(x) for x in scenario.ins_noise_std),  # type: ignore[arg-type]
+        attitude_white_std=(wx, wy, wz),
         attitude_gm_std=(scenario.ins_error_std,) * 3,
         attitude_gm_tau=(tau, tau, tau),
         gyro_noise_density=scenario.gyro_noise_std / math.sqrt(scenario.rate),
