@@ -131,6 +131,21 @@ def test_signing_key_from_passphrase_and_file(tmp_path):
     assert load_signing_key(str(tmp_path / "k.hex")) == raw
 
 
+def test_signing_key_path_that_is_no_regular_file_is_refused(tmp_path):
+    """A path that exists but is no regular file is an error naming it, not a passphrase
+    made of its name (``--signing-key /dev/zero`` used to sign with sha256(b"/dev/zero"))."""
+    from _fuzz import unreadable
+
+    os.mkfifo(tmp_path / "fifo")
+    for path, kind in (("/dev/zero", "a device"), (str(tmp_path), "a directory"),
+                       (str(tmp_path / "fifo"), "a FIFO")):
+        with pytest.raises(ValueError, match=f"--signing-key {path} is {kind}, not a"):
+            load_signing_key(path)
+    with unreadable("k.bin", os.urandom(32)) as p:
+        with pytest.raises(ValueError, match=f"--signing-key {p}: permission denied"):
+            load_signing_key(str(p))
+
+
 def test_signed_link_accepts_signed_drops_and_counts_the_rest(rig):
     proc, veh, dev, good, g1, g2, status, ap = rig
     ack = good.command(512, 280)

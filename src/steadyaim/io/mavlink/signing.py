@@ -27,10 +27,12 @@ def load_signing_key(spec: str) -> bytes:
 
     ``spec`` naming an existing file reads the file: 32 bytes are the key; 64 hex digits
     (whitespace around them ignored) are decoded; any other content is a passphrase (its
-    stripped text is hashed). A ``spec`` that is not a file is itself the passphrase.
-    ``ValueError`` for an empty passphrase or an unreadable file.
+    stripped text is hashed). A ``spec`` that names nothing in the file system is itself
+    the passphrase. ``ValueError`` for an empty passphrase, an unreadable file, and a
+    path that exists but is no regular file (a directory, ``/dev/zero``, a FIFO: never
+    taken as a passphrase that happens to be its name).
     """
-    if os.path.isfile(spec):
+    if os.path.exists(spec):
         # the shared input rules (issue 11): a regular file, at most 1 MiB read
         data = read_bytes(spec, "--signing-key", max_bytes=MAX_CONFIG_BYTES)
         if len(data) == 32:
