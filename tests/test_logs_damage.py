@@ -218,6 +218,7 @@ def test_loaders_leave_no_file_open_on_damaged_logs(data_dir, tmp_path, src):
     for name, data in _damage_variants(raw):
         p = tmp_path / f"{name}{os.path.splitext(src)[1]}"
         p.write_bytes(data)
+        gc.collect()  # what earlier tests left unclosed is theirs: collected before recording
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ResourceWarning)
             try:
@@ -227,6 +228,7 @@ def test_loaders_leave_no_file_open_on_damaged_logs(data_dir, tmp_path, src):
                 outcomes.add("refused")
             open_fds = _fds_open_on(p)
             gc.collect()
-        leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
+        leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)
+                 and str(tmp_path) in str(w.message)]  # this test's files only
         assert open_fds == [] and leaks == [], (name, open_fds, leaks)
     assert outcomes == {"loaded", "refused"}  # both paths were taken
