@@ -176,7 +176,9 @@ def _fmt_records(data: np.ndarray, offs: np.ndarray) -> list[FmtInfo]:
 
 def _dtype(f: FmtInfo):
     names: list[str] = []
-    formats, offsets, scale = [], [], {}
+    formats: list[str] = []
+    offsets: list[int] = []
+    scale: dict[str, float] = {}
     pos = 0
     seen: set[str] = set()
     for i, ch in enumerate(f.format):
@@ -199,7 +201,7 @@ def _dtype(f: FmtInfo):
 
 def _columns(rec: np.ndarray, scale: dict) -> dict:
     out = {}
-    for name in rec.dtype.names or ():  # a structured record: names is never None
+    for name in rec.dtype.names or ():
         if name.startswith("_dup"):
             continue
         v = rec[name]
