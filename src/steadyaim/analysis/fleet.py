@@ -93,7 +93,7 @@ def find_logs(paths) -> list[str]:
             raise InputError(f"no such file or directory: {p}") from None
         except PermissionError:  # a parent directory that cannot be searched
             raise InputError(f"PATH {p}: permission denied") from None
-        except (OSError, ValueError) as e:  # EACCES on a parent, ELOOP, a NUL in the path...
+        except (OSError, ValueError) as e:  # ELOOP, ENAMETOOLONG, a NUL in the path...
             raise InputError(f"PATH {p}: cannot be read ({getattr(e, 'strerror', None) or e})"
                              ) from None
         if stat.S_ISDIR(st.st_mode):
