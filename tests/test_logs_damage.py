@@ -206,13 +206,20 @@ def _damage_variants(raw: bytes):
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux /proc")
-@pytest.mark.parametrize("src", [TLOG, ULOG, DJI])
-def test_loaders_leave_no_file_open_on_damaged_logs(data_dir, tmp_path, src):
+@pytest.mark.parametrize("src,reader", [(TLOG, None), (ULOG, None), (DJI, None),
+                                        ("ardupilot/pilot_0004.bin", "fast"),
+                                        ("ardupilot/pilot_0004.bin", "pymavlink"),
+                                        ("ardupilot/ac311_nan_first671.log", None)])
+def test_loaders_leave_no_file_open_on_damaged_logs(data_dir, tmp_path, src, reader,
+                                                    monkeypatch):
     """Whatever the damage (the load succeeds with warnings or fails with LogFormatError),
     the loader has closed the file when it returns: no descriptor on it, and no
     ResourceWarning ("unclosed file") once the garbage is collected. The tlog loader used
     to leave pymavlink's reader open: after a failed index (a 40-byte cut) and after
-    every successful read, as pymavlink keeps the last reader referenced."""
+    every successful read, as pymavlink keeps the last reader referenced; the DataFlash
+    loader on the text form left it open when pymavlink's constructor raised (junk at 200)."""
+    if reader is not None:  # the DataFlash reader the loader uses (both for .bin)
+        monkeypatch.setenv("STEADYAIM_DATAFLASH_READER", reader)
     raw = (data_dir / src).read_bytes()
     outcomes = set()
     for name, data in _damage_variants(raw):
