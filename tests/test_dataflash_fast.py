@@ -32,11 +32,12 @@ def _pymavlink(path, types) -> dict:
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         m = DFReader.DFReader_binary(str(path), zero_time_base=False)
         out: dict = {}
-        while True:
-            msg = m.recv_match(type=list(types))
-            if msg is None:
-                break
-            out.setdefault(msg.get_type(), []).append(msg)
+        with m:  # closed here: an open reader's ResourceWarning would land in a later test
+            while True:
+                msg = m.recv_match(type=list(types))
+                if msg is None:
+                    break
+                out.setdefault(msg.get_type(), []).append(msg)
     return out
 
 

@@ -210,6 +210,10 @@ def captured_output(source: str, sink: list, *, fds: bool = False):
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("default")
+                # an unclosed file the garbage collector finds meanwhile is whatever object
+                # it was, not what the parser says about this input (the loaders' own files
+                # are checked closed in tests/test_logs_damage.py)
+                warnings.simplefilter("ignore", ResourceWarning)
                 yield sink
         finally:
             sys.stdout, sys.stderr = old_out, old_err
