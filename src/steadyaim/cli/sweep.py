@@ -60,11 +60,15 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    check_scheduler_args(args)
+    regular_file(args.spec, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # no /dev/zero, FIFO
+    if args.scheduler == "local":  # its workers warm up while this process imports
+        from steadyaim.analysis._dask import prestart_local
+
+        prestart_local()
     from steadyaim.analysis.sweep import load_sweep_spec, run_sweep
     from steadyaim.report.sweep import plot_sweep, write_summary_csv
 
-    check_scheduler_args(args)
-    regular_file(args.spec, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # no /dev/zero, FIFO
     spec = load_sweep_spec(args.spec)
     out = output_dir(args.out)
     progress = not args.json and sys.stderr.isatty()
