@@ -58,8 +58,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from steadyaim.analysis.reproduce import run_reproduction
-    from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
+    from steadyaim.analysis._dask import prestart_local, scheduler_session
 
     if args.runs < 2:
         raise CLIError(f"--runs must be >= 2; got {args.runs}")
@@ -70,14 +69,20 @@ def run(args) -> int:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
     check_scheduler_args(args)
     output_dir(args.out)  # now, not after a minute of simulation
+    if args.scheduler == "local":  # its workers warm up while this process imports
+        prestart_local(figures=not args.no_figures)
+    from steadyaim.analysis.reproduce import run_reproduction
+    from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
+
     t0 = time.perf_counter()
     progress = not args.json and sys.stderr.isatty()
     if args.runs > 10 * DEFAULT_RUNS and not progress:  # long and no bar: say so at once
         print(f"steadyaim: warning: --runs {args.runs} is {args.runs / DEFAULT_RUNS:.0f} times "
               "the default; this takes correspondingly long", file=sys.stderr)
-    rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
-                           scheduler=args.scheduler, workers=args.workers)
-    written = write_outputs(rep, args.out, figures=not args.no_figures)
+    with scheduler_session(args.scheduler, args.workers) as sched:  # one cluster for both
+        rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
+                               scheduler=sched, workers=args.workers)
+        written = write_outputs(rep, args.out, figures=not args.no_figures, scheduler=sched)
     elapsed = time.perf_counter() - t0
     if args.json:
         print_json(

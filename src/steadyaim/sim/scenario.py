@@ -300,7 +300,8 @@ class _Reader:
 
 
 def _rad3(v) -> tuple[float, float, float]:
-    return tuple(math.radians(x) for x in v)  # type: ignore[return-value]
+    a, b, c = (math.radians(x) for x in v)
+    return a, b, c
 
 
 def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
@@ -335,7 +336,8 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
     altitude = r.num("wind.altitude_m", lo=10 * 0.3048, hi=1000 * 0.3048)
     w20 = r.num("wind.w20_mps", lo=0.0, hi=50.0)
     turbulence = r.flag("wind.turbulence")
-    wind_tab = data.get("wind") if isinstance(data.get("wind"), dict) else {}
+    wind_raw = data.get("wind")
+    wind_tab = wind_raw if isinstance(wind_raw, dict) else {}
     taxes = "body"
     wfrom = 0.0
     if "turbulence_axes" in wind_tab:
@@ -393,7 +395,7 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
         turbulence=turbulence,
         gust_onset=onset,
         gust_length=length,
-        gust_amplitude=amp,  # type: ignore[arg-type]
+        gust_amplitude=amp,
         ins_noise_std=_rad3(noise),
         ins_error_std=_D(err),
         ins_error_tau=tau,
