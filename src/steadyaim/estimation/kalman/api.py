@@ -150,7 +150,8 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     out : ndarray, optional
         C-contiguous float64 array of the estimates' shape to write them into
         (and return); it may be ``z`` itself (each row is read before its
-        estimates are written) to filter in place without a new array.
+        estimates are written) to filter in place without a new array, but
+        not another view overlapping ``z``. On an error its content is undefined.
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
