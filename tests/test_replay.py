@@ -172,6 +172,14 @@ def test_filter_stage_with_no_defined_azimuth_filters_the_pitch_only():
     assert np.isnan(azf[~v]).all() and np.isnan(elf[~v]).all()
 
 
+def test_filter_params_may_not_override_what_replay_sets():
+    z = np.zeros(5)
+    with pytest.raises(ValueError, match="^filter_params: unwrap set by replay itself"):
+        replay_angles(z, z, z, z, z, filter="paper", filter_params={"unwrap": True})
+    with pytest.raises(ValueError, match="unknown parameter"):
+        replay_angles(z, z, z, z, z, filter="paper", filter_params={"bogus": 1.0})
+
+
 def test_replay_angles_rejects_unknown_filter():
     with pytest.raises(ValueError, match="filter must be one of"):
         replay_angles(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), filter="ukf")

@@ -220,6 +220,11 @@ def replay_angles(
     return az, el, azf, elf, sing
 
 
+#: filter_angles keywords the filter stage sets itself (not for ``filter_params``).
+_STAGE_OWN = frozenset({"model", "dt", "t", "x0", "degrees", "return_std", "smooth", "unwrap",
+                        "wrap", "out"})
+
+
 def _filter_stage(az, el, sing, valid, filter: str, *, dt=None, t=None, filter_params=None):
     """The filter stage of :func:`replay_angles`: filtered turntable (azimuth, pitch), rad.
 
@@ -231,6 +236,10 @@ def _filter_stage(az, el, sing, valid, filter: str, *, dt=None, t=None, filter_p
     """
     from steadyaim.estimation.kalman import filter_angles
 
+    own = set(filter_params or {}) & _STAGE_OWN
+    if own:
+        raise ValueError(f"filter_params: {', '.join(sorted(own))} set by replay itself; only "
+                         "the model's parameters (q, r, p0, gate, ...) go there")
     n = az.shape[0]
     # The azimuth goes in wrapped, as aimed: every model of FILTERS has angle states whose
     # innovations the kernel wraps into (-π, π] (tests/test_replay.py checks it against the
