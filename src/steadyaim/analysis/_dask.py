@@ -70,20 +70,22 @@ def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
 _BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def prestart_local(*, figures: bool = False) -> None:
+def prestart_local(*, figures: bool = False, kind: str = "all") -> None:
     """Start the local cluster's fork server now, so that it imports and warms
     (:mod:`steadyaim.analysis._warm`, with ``figures`` also matplotlib:
     :mod:`steadyaim.analysis._warm_figures`) on another core while this process goes on
     importing and reading its inputs; the cluster started later forks its workers from
-    it. Without effect if the fork server already runs or Dask is set to another method."""
+    it. ``kind="reproduce"`` loads only what reproduce's flights use (a shorter warm-up:
+    the workers are ready sooner). Without effect if the fork server already runs or Dask
+    is set to another method."""
     import dask
     import distributed  # noqa: F401 - its config defaults first: set() below restores them
 
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
-        _warm_fork_server(figures=figures)
+        _warm_fork_server(figures=figures, kind=kind)
 
 
-def _warm_fork_server(*, figures: bool = False) -> None:
+def _warm_fork_server(*, figures: bool = False, kind: str = "all") -> None:
     """Start worker processes from a fork server that has imported steadyaim and loaded its
     kernels (:mod:`steadyaim.analysis._warm`): a worker then starts in well under a second
     instead of importing everything itself (spawn, Dask's default). Only when Dask's
@@ -111,6 +113,8 @@ def _warm_fork_server(*, figures: bool = False) -> None:
     try:  # one BLAS / OpenMP thread per worker process, as Dask sets for spawned workers
         for k in env:
             os.environ[k] = "1"
+        if kind == "reproduce":
+            os.environ["STEADYAIM_WARM_FORKSERVER"] = "reproduce"
         multiprocessing.forkserver.ensure_running()
     finally:
         for k, v in old.items():

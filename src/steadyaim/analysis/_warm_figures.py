@@ -27,7 +27,7 @@ def warm() -> None:
     plt.close(fig)
 
 
-if os.environ.get("STEADYAIM_WARM_FORKSERVER") == "1":
+if os.environ.get("STEADYAIM_WARM_FORKSERVER") in ("1", "reproduce"):
     try:
         warm()
     except Exception:  # noqa: BLE001 - a cold worker is slower, never wrong

@@ -70,7 +70,7 @@ def run(args) -> int:
     check_scheduler_args(args)
     output_dir(args.out)  # now, not after a minute of simulation
     if args.scheduler == "local":  # its workers warm up while this process imports
-        prestart_local(figures=not args.no_figures)
+        prestart_local(figures=not args.no_figures, kind="reproduce")
     from steadyaim.analysis.reproduce import run_reproduction
     from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
 

@@ -42,9 +42,9 @@ def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Gen
     xi = rng.standard_normal((n, k)) * sigma * math.sqrt(1.0 - phi * phi)
     xi[0] = e0
     # e[k] = phi e[k-1] + xi[k]: a first-order IIR filter along time
-    from scipy.signal import lfilter
+    from steadyaim.sim._iir import lfilter1
 
-    return lfilter([1.0], [1.0, -phi], xi, axis=0)
+    return lfilter1([1.0], [1.0, -phi], xi)
 
 
 def ins_attitude(attitude_true, dt: float, *, noise_std, error_std: float, error_tau: float, rng):

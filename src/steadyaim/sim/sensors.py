@@ -294,9 +294,9 @@ def gauss_markov_axes(n: int, dt: float, sigma, tau, rng: np.random.Generator) -
             phi = math.exp(-dt / t)
             x = xi[:, j] * (s * math.sqrt(1.0 - phi * phi))
             x[0] = s * xi[0, j]
-            from scipy.signal import lfilter
+            from steadyaim.sim._iir import lfilter1
 
-            out[:, j] = lfilter([1.0], [1.0, -phi], x)
+            out[:, j] = lfilter1([1.0], [1.0, -phi], x)
     return out
 
 

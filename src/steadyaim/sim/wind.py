@@ -60,7 +60,8 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.signal import tf2ss
+
+from steadyaim.sim._iir import lfilter1, tf2ss_strictly_proper
 
 __all__ = [
     "FT",
@@ -193,7 +194,7 @@ def _discretise_cached(num: tuple, den: tuple, dt: float) -> _Discrete:
 
 def _discretise(num, den, dt: float) -> _Discrete:
     """Exact zero-mean-noise discretisation (Van Loan) of a strictly proper SISO filter."""
-    A, B, C, D = tf2ss(num, den)
+    A, B, C, D = tf2ss_strictly_proper(num, den)
     if np.any(np.abs(D) > 0):  # pragma: no cover - the Dryden filters are strictly proper
         raise ValueError("shaping filter must be strictly proper")
     n = A.shape[0]
@@ -334,8 +335,6 @@ def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
 
     ``L_w``, ``σ_w`` and ``V`` from ``params`` (8785C lengths), ``span`` = b, m.
     """
-    from scipy.signal import lfilter
-
     V = params.airspeed
     sw = params.sigma[2]
     Lw = params.length[2]
@@ -347,9 +346,9 @@ def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
     a = math.exp(-dt / tau)
     x = xi * sp * math.sqrt(1 - a * a)
     x[0] = sp * xi[0]
-    p = lfilter([1.0], [1.0, -a], x)
+    p = lfilter1([1.0], [1.0, -a], x)
     bq, aq = bilinear_first_order(1.0 / V, 0.0, 4 * span / (math.pi * V), 1.0, 1.0 / dt)
     br, ar = bilinear_first_order(-1.0 / V, 0.0, 3 * span / (math.pi * V), 1.0, 1.0 / dt)
-    q = lfilter(bq, aq, np.asarray(w_g, dtype=float))
-    r = lfilter(br, ar, np.asarray(v_g, dtype=float))
+    q = lfilter1(bq, aq, np.asarray(w_g, dtype=float))
+    r = lfilter1(br, ar, np.asarray(v_g, dtype=float))
     return np.stack([p, q, r], axis=-1)
