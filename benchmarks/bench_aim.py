@@ -19,7 +19,7 @@ import steadyaim as sa
 MOUNT = (0.01, -0.02, 0.015)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # as steadyaim's aim kernels: like for like
 def fused_reference(yaw, pitch, roll, az0, el0, L3, out_az, out_el):
     for i in range(yaw.shape[0]):
         ca, sa_ = math.cos(yaw[i]), math.sin(yaw[i])

@@ -58,7 +58,9 @@ def _raw_read(p: Path) -> None:
         from pymavlink import DFReader
 
         with redirect_stdout(sink), redirect_stderr(sink):
-            m = DFReader.DFReader_binary(str(p))
+            # the text form (.log) has its own reader; the binary one reads it as junk
+            cls = DFReader.DFReader_text if p.suffix.lower() == ".log" else DFReader.DFReader_binary
+            m = cls(str(p))
             while m.recv_match() is not None:
                 pass
     elif fmt == "tlog":
