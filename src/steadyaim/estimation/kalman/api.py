@@ -44,7 +44,7 @@ class AngleDiagnostics:
 
 
 def time_steps(t, N: int, dt0: float | None = None, *, check_only: bool = False
-               ) -> tuple[np.ndarray, float]:
+               ) -> tuple[np.ndarray, float | None]:
     """``(intervals (N,), dt0)`` of time stamps ``t``: the interval before each row.
 
     The first row's interval is ``dt0`` (default the median positive interval):

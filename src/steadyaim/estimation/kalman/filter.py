@@ -383,8 +383,7 @@ class KalmanFilter:
                                      lay.local_of[cols], last, self._wf,
                                      self._wi, self._rej, est, std, nis, rej, scale)
         check_status(st, done, "z")
-        if not want_std:
-            std = None
+        std_out = std if want_std else None
         if not diagnostics:
-            return est, std, None, None, None
-        return est, std, nis, rej, scale
+            return est, std_out, None, None, None
+        return est, std_out, nis, rej, scale
