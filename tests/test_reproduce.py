@@ -348,3 +348,24 @@ def test_figures_on_a_local_cluster_equal_the_serial_ones(rep, tmp_path):
     assert par["files"] == serial["files"] and len(serial["files"]) == 4 + 19
     for f in serial["files"]:
         assert (tmp_path / "local" / f).read_bytes() == (tmp_path / "none" / f).read_bytes(), f
+
+
+def test_cli_reproduce_on_a_local_cluster_equals_serial(tmp_path):
+    """`steadyaim reproduce --scheduler local` as a user runs it (a fresh process: its fork
+    server starts before the imports and warms only reproduce's kernels and matplotlib)
+    gives the serial run's Table 2, pointing statistics and byte-identical PNGs."""
+    import subprocess
+    import sys
+
+    out = {}
+    for sched in ("none", "local"):
+        r = subprocess.run([sys.executable, "-m", "steadyaim", "reproduce", "--runs", "2",
+                            "--seed", "3", "--out", str(tmp_path / sched), "--scheduler", sched,
+                            "--json"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        out[sched] = json.loads(r.stdout)
+    a, b = out["none"], out["local"]
+    assert a["table2"] == b["table2"] and a["pointing"] == b["pointing"]
+    assert a["files"] == b["files"] and sum(f.endswith(".png") for f in a["files"]) == 19
+    for f in a["files"]:
+        assert (tmp_path / "none" / f).read_bytes() == (tmp_path / "local" / f).read_bytes(), f
