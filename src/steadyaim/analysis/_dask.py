@@ -139,28 +139,22 @@ LOCAL_CLUSTER_CONFIG = {
 
 def _local_cluster(workers: int):
     import dask
-    import distributed  # noqa: F401 - its config defaults first: set() below restores them
+    from distributed import LocalCluster  # distributed's config defaults before set() below
 
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         _warm_fork_server()
-        return _new_local_cluster(workers)
-
-
-def _new_local_cluster(workers: int):
-    from distributed import LocalCluster
-
-    return LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        scheduler_port=0,
-        # the scheduler's small HTTP server (health, metrics) on a free loopback port, not
-        # on 8787 of every interface
-        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_port=0,
+            # the scheduler's small HTTP server (health, metrics) on a free loopback port, not
+            # on 8787 of every interface
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+        )
 
 
 @contextlib.contextmanager
