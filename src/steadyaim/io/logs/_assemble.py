@@ -262,6 +262,12 @@ def group_printed(lines: list[str], source: str = "parser", limit: int = 20) -> 
     for line in lines:
         g = groups.setdefault(re.sub(r"\d+", "#", line), [line, 0])
         g[1] += 1
+    return format_groups(groups, source, limit)
+
+
+def format_groups(groups: dict[str, list], source: str = "parser", limit: int = 20) -> list[str]:
+    """The warnings of :func:`group_printed` from its groups, ``{key: [first line, count]}``
+    in order of appearance (the fast DataFlash reader builds them from counts)."""
     out = []
     for k, (first, count) in enumerate(groups.values()):
         if k == limit:

@@ -77,6 +77,7 @@ from steadyaim.geometry.rotations import (
 from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
+    format_groups,
     place_sessions,
     read_log,
     shift_times,
@@ -212,12 +213,7 @@ def _fast_printed_words(r, limit: int = 20) -> list[str]:
         g[1] += count
     if unk:
         groups[re.sub(r"\d+", "#", unk)] = [unk, 1]
-    for k, (first, count) in enumerate(groups.values()):
-        if k == limit:
-            out.append(f"parser: {len(groups) - limit} more kind(s) of message not shown")
-            break
-        out.append(f"parser: {first}" + (f" (and {count - 1} similar)" if count > 1 else ""))
-    return out
+    return out + format_groups(groups, "parser", limit)
 
 
 def _is_text(path: str) -> bool:
