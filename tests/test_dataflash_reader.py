@@ -397,3 +397,14 @@ def test_info_and_replay_print_the_same_on_either_reader(tmp_path, monkeypatch, 
                 assert_same(a, b, f"{p.name} {what}")
             assert a == b, (p.name, what)
         assert out["fast"][1]["valid_rows"] > 0
+
+
+def test_public_load_dataflash_takes_the_reader_too():
+    """``steadyaim.load_dataflash`` (the re-export users call) passes ``reader`` on: the
+    pymavlink reading equals the module's, and a bad name is refused by name."""
+    import steadyaim as sa
+
+    assert_same(sa.load_dataflash(SMALL, reader="pymavlink"),
+                load_dataflash(SMALL, reader="pymavlink"))
+    with pytest.raises(ValueError, match="reader"):
+        sa.load_dataflash(SMALL, reader="bogus")

@@ -81,9 +81,10 @@ def load_ulog(path, *, progress=None) -> FlightLog:
     return f(path, progress=progress)
 
 
-def load_dataflash(path, *, progress=None) -> FlightLog:
+def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
     """ArduPilot DataFlash ``.bin`` or text ``.log`` -> :class:`FlightLog` (see
-    :mod:`steadyaim.io.logs.dataflash`).
+    :mod:`steadyaim.io.logs.dataflash`; ``reader`` "auto", "fast" or "pymavlink", default
+    ``$STEADYAIM_DATAFLASH_READER`` else "auto").
 
     Examples
     --------
@@ -108,7 +109,7 @@ def load_dataflash(path, *, progress=None) -> FlightLog:
     """
     from steadyaim.io.logs.dataflash import load_dataflash as f
 
-    return f(path, progress=progress)
+    return f(path, progress=progress, reader=reader)
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:
