@@ -303,3 +303,15 @@ def test_reproduce_and_stabilize_on_the_cluster_equal_serial(client, tmp_path, c
                 ["stabilize", "--duration", "1"]):
         assert main([*cmd, "--scheduler", "tcp//nowhere"]) == 2
         assert "--scheduler must be 'none', 'local' or tcp://HOST:PORT" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("base", ["/dev/zero", "."])
+def test_base_and_spec_paths_follow_the_shared_input_rules(tmp_path, base):
+    """A base scenario that is a device or a folder is refused by name before it is read
+    (``/dev/zero`` was read until memory ran out), and so is a spec path that is one."""
+    p = tmp_path / "s.toml"
+    p.write_text(f'base = "{base}"\nseeds = 1\n[axes]\nfilter = ["cv"]\n')
+    with pytest.raises(ValueError, match="base scenario .*(device|directory)"):
+        sw.load_sweep_spec(p)
+    with pytest.raises(ValueError, match="sweep spec .*(device|directory)"):
+        sw.load_sweep_spec("/dev/zero" if base == "/dev/zero" else tmp_path)

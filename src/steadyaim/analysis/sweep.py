@@ -51,6 +51,7 @@ else:  # pragma: no cover
 
 import numpy as np
 
+from steadyaim._validate import MAX_CONFIG_BYTES, read_toml
 from steadyaim.sim.scenario import PRESETS, parse_scenario
 
 __all__ = ["SweepSpec", "load_sweep_spec", "parse_sweep_spec", "run_one", "run_sweep",
@@ -130,15 +131,11 @@ def _base_data(base: str, where: str, spec_dir: Path | None) -> tuple[str, dict]
     p = Path(base)
     if not p.is_absolute() and spec_dir is not None:
         p = spec_dir / p
-    try:
-        text = p.read_text()
-    except (FileNotFoundError, IsADirectoryError):
+    if not p.exists():
         raise ValueError(f"{where}: base must be {' or '.join(map(repr, PRESETS))} or a "
-                         f"scenario file; {p} not found") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{where}: base scenario {p} is not valid TOML: {e}") from None
+                         f"scenario file; {p} not found")
+    # regular, bounded, UTF-8 TOML, as a scenario file given to any command
+    data = read_toml(p, f"{where}: base scenario", max_bytes=MAX_CONFIG_BYTES)
     parse_scenario(data, where=f"{where}: base scenario {p.name}")
     return str(p), data
 
@@ -251,18 +248,7 @@ def parse_sweep_spec(data: dict, *, where: str = "sweep spec",
 def load_sweep_spec(path) -> SweepSpec:
     """Read and validate a sweep SPEC file (ValueError naming the file and the field)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ValueError(f"sweep spec not found: {p}") from None
-    except IsADirectoryError:
-        raise ValueError(f"sweep spec is a directory: {p}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"sweep spec {p} is not a text (TOML) file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"sweep spec {p} is not valid TOML: {e}") from None
+    data = read_toml(p, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # the shared input rules
     return parse_sweep_spec(data, where=f"sweep spec {p.name}", spec_dir=p.parent)
 
 
