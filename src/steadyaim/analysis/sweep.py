@@ -247,8 +247,8 @@ def parse_sweep_spec(data: dict, *, where: str = "sweep spec",
 
 def load_sweep_spec(path) -> SweepSpec:
     """Read and validate a sweep SPEC file (ValueError naming the file and the field)."""
+    data = read_toml(path, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # the shared input rules
     p = Path(path)
-    data = read_toml(p, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # the shared input rules
     return parse_sweep_spec(data, where=f"sweep spec {p.name}", spec_dir=p.parent)
 
 

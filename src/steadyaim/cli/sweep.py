@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-from steadyaim._validate import MAX_CONFIG_BYTES, regular_file
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_path
 from steadyaim.cli.simulate import output_dir
@@ -61,15 +60,10 @@ def register(sub) -> None:
 
 def run(args) -> int:
     check_scheduler_args(args)
-    regular_file(args.spec, "sweep spec", max_bytes=MAX_CONFIG_BYTES)  # no /dev/zero, FIFO
-    if args.scheduler == "local":  # its workers warm up while this process imports
-        from steadyaim.analysis._dask import prestart_local
-
-        prestart_local()
     from steadyaim.analysis.sweep import load_sweep_spec, run_sweep
     from steadyaim.report.sweep import plot_sweep, write_summary_csv
 
-    spec = load_sweep_spec(args.spec)
+    spec = load_sweep_spec(args.spec)  # regular, bounded TOML (the shared input rules)
     out = output_dir(args.out)
     progress = not args.json and sys.stderr.isatty()
     res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
