@@ -351,9 +351,9 @@ def test_figures_on_a_local_cluster_equal_the_serial_ones(rep, tmp_path):
 
 
 def test_cli_reproduce_on_a_local_cluster_equals_serial(tmp_path):
-    """`steadyaim reproduce --scheduler local` as a user runs it (a fresh process: its fork
-    server starts before the imports and warms only reproduce's kernels and matplotlib)
-    gives the serial run's Table 2, pointing statistics and byte-identical PNGs."""
+    """`steadyaim reproduce --scheduler local` as a user runs it (a fresh process, its own
+    LocalCluster for the flights and then the figures) gives the serial run's Table 2,
+    pointing statistics and byte-identical PNGs."""
     import subprocess
     import sys
 

@@ -70,22 +70,7 @@ def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
 _BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def prestart_local(*, figures: bool = False, kind: str = "all") -> None:
-    """Start the local cluster's fork server now, so that it imports and warms
-    (:mod:`steadyaim.analysis._warm`, with ``figures`` also matplotlib:
-    :mod:`steadyaim.analysis._warm_figures`) on another core while this process goes on
-    importing and reading its inputs; the cluster started later forks its workers from
-    it. ``kind="reproduce"`` loads only what reproduce's flights use (a shorter warm-up:
-    the workers are ready sooner). Without effect if the fork server already runs or Dask
-    is set to another method."""
-    import dask
-    import distributed  # noqa: F401 - its config defaults first: set() below restores them
-
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
-        _warm_fork_server(figures=figures, kind=kind)
-
-
-def _warm_fork_server(*, figures: bool = False, kind: str = "all") -> None:
+def _warm_fork_server() -> None:
     """Start worker processes from a fork server that has imported steadyaim and loaded its
     kernels (:mod:`steadyaim.analysis._warm`): a worker then starts in well under a second
     instead of importing everything itself (spawn, Dask's default). Only when Dask's
@@ -104,17 +89,13 @@ def _warm_fork_server(*, figures: bool = False, kind: str = "all") -> None:
     dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"})
     ctx = get_mp_context()  # Dask's own preload list first
     preload = list(getattr(multiprocessing.forkserver._forkserver, "_preload_modules", []))
-    ours = ["steadyaim.analysis._warm"] + (["steadyaim.analysis._warm_figures"] if figures
-                                           else [])
-    if any(m not in preload for m in ours):
-        ctx.set_forkserver_preload([*preload, *(m for m in ours if m not in preload)])
+    if "steadyaim.analysis._warm" not in preload:
+        ctx.set_forkserver_preload([*preload, "steadyaim.analysis._warm"])
     env = (*_BLAS_ENV, "STEADYAIM_WARM_FORKSERVER")
     old = {k: os.environ.get(k) for k in env}
     try:  # one BLAS / OpenMP thread per worker process, as Dask sets for spawned workers
         for k in env:
             os.environ[k] = "1"
-        if kind == "reproduce":
-            os.environ["STEADYAIM_WARM_FORKSERVER"] = "reproduce"
         multiprocessing.forkserver.ensure_running()
     finally:
         for k, v in old.items():

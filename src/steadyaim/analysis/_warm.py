@@ -3,28 +3,23 @@ modules and compiled kernels the tasks use once, so each worker process forks wa
 instead of importing and loading its kernels again. Tiny inputs only: no thread pool
 of a parallel kernel may be running when the server forks. Anywhere else (a doctest
 collection, a plain import) importing it does nothing: the fork server is started
-with ``STEADYAIM_WARM_FORKSERVER=1`` (or ``=reproduce``: only what reproduce's flights use)."""
+with ``STEADYAIM_WARM_FORKSERVER=1``."""
 
 from __future__ import annotations
 
 import os
 
 
-def warm(kind: str = "all") -> None:
-    """Load what the tasks of ``kind`` use ("reproduce": its flights only; else all)."""
-    from steadyaim.analysis import reproduce
+def warm() -> None:
+    from steadyaim.analysis import fleet, reproduce, sweep  # noqa: F401
+    from steadyaim.analysis.closed_loop import compare_pipelines
     from steadyaim.sim import preset_scenario, simulate_flight
 
     sc = preset_scenario("strong").replace(lead_in=0.3, duration=0.2)
     fl = simulate_flight(sc, seed=0)
+    compare_pipelines(fl, control_rate_hz=500.0)
     reproduce.pointing_errors(fl, static_flight=fl)
     reproduce.table2_run(fl)
-    if kind == "reproduce":
-        return
-    from steadyaim.analysis import fleet, sweep  # noqa: F401
-    from steadyaim.analysis.closed_loop import compare_pipelines
-
-    compare_pipelines(fl, control_rate_hz=500.0)
     data = sweep.parse_sweep_spec({"base": "strong", "seeds": 1,
                                    "axes": {"filter": ["paper"]}}).base_data
     data["simulation"].update(lead_in_s=0.3, duration_s=0.2)
@@ -41,9 +36,8 @@ def warm(kind: str = "all") -> None:
     dff._gather(raw, offs, dff.FMT_LEN - 3)
 
 
-# "1": everything; "reproduce": what reproduce's flights use (prestart_local(kind=...))
-if os.environ.get("STEADYAIM_WARM_FORKSERVER") in ("1", "reproduce"):
+if os.environ.get("STEADYAIM_WARM_FORKSERVER") == "1":
     try:
-        warm("reproduce" if os.environ["STEADYAIM_WARM_FORKSERVER"] == "reproduce" else "all")
+        warm()
     except Exception:  # noqa: BLE001 - a cold worker is slower, never wrong
         pass

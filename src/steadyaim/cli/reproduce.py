@@ -58,7 +58,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from steadyaim.analysis._dask import prestart_local, scheduler_session
+    from steadyaim.analysis._dask import scheduler_session
 
     if args.runs < 2:
         raise CLIError(f"--runs must be >= 2; got {args.runs}")
@@ -69,8 +69,6 @@ def run(args) -> int:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
     check_scheduler_args(args)
     output_dir(args.out)  # now, not after a minute of simulation
-    if args.scheduler == "local":  # its workers warm up while this process imports
-        prestart_local(figures=not args.no_figures, kind="reproduce")
     from steadyaim.analysis.reproduce import run_reproduction
     from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
 
