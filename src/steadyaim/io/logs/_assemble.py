@@ -254,6 +254,35 @@ def read_log(
     return assemble(rec)
 
 
+def construct_closing(cls, *args, **kwargs):
+    """``cls(*args, **kwargs)`` for a pymavlink reader class; when its constructor fails on
+    a damaged file, the file and memory map it had opened by then (``data_map``,
+    ``filehandle`` / ``f``) are closed before the error goes on: the caller never gets an
+    object it could close, and pymavlink keeps a reference to it. The traceback's
+    pymavlink frames are cleared first: their locals (numpy views of the map, from
+    DFReader's fast indexer) would keep the map from closing."""
+
+    class _Closing(cls):
+        def __init__(self, *a, **k):
+            try:
+                super().__init__(*a, **k)
+            except BaseException as e:
+                import traceback
+
+                traceback.clear_frames(e.__traceback__.tb_next if e.__traceback__ else None)
+                for name in ("data_map", "filehandle", "f"):
+                    obj = getattr(self, name, None)
+                    if obj is not None:
+                        try:
+                            obj.close()
+                        except BufferError:  # still exported elsewhere: garbage collection
+                            pass
+                raise
+
+    _Closing.__name__ = _Closing.__qualname__ = cls.__name__
+    return _Closing(*args, **kwargs)
+
+
 def group_printed(lines: list[str], source: str = "parser", limit: int = 20) -> list[str]:
     """Printed lines as warnings ``"<source>: <line>"``: lines alike but for their numbers
     are one warning (the first, with ``(and N similar)``), at most ``limit`` kinds — the

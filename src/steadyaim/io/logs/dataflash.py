@@ -77,6 +77,7 @@ from steadyaim.geometry.rotations import (
 from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
+    construct_closing,
     format_groups,
     place_sessions,
     read_log,
@@ -444,38 +445,13 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
     return out
 
 
-def _open_dfreader(cls, p: str, cb):
-    """``cls(p)`` (pymavlink's ``DFReader_text`` / ``DFReader_binary``); when its constructor
-    fails on a damaged file, the file and the memory map it had opened by then are closed
-    before the error goes on (the caller never gets an object it could close)."""
-
-    class _Reader(cls):
-        def __init__(self, filename):
-            try:
-                super().__init__(filename, zero_time_base=False, progress_callback=cb)
-            except BaseException as e:
-                # pymavlink's frames in the traceback hold numpy views of the map (its fast
-                # indexer): clear their locals first, else the map cannot be closed
-                import traceback
-
-                traceback.clear_frames(e.__traceback__.tb_next if e.__traceback__ else None)
-                for obj in (getattr(self, "data_map", None), getattr(self, "filehandle", None)):
-                    if obj is not None:
-                        try:
-                            obj.close()
-                        except BufferError:  # still exported elsewhere: garbage collection
-                            pass
-                raise
-
-    return _Reader(p)
-
-
 def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
     """The needed records through pymavlink's ``DFReader``, message by message."""
     from pymavlink import DFReader
 
     cb = (lambda pct: progress(0.3 * pct / 100.0)) if progress else None
-    m = _open_dfreader(DFReader.DFReader_text if text else DFReader.DFReader_binary, p, cb)
+    m = construct_closing(DFReader.DFReader_text if text else DFReader.DFReader_binary, p,
+                          zero_time_base=False, progress_callback=cb)
     with m:  # closes the file (else a ResourceWarning turns up in a later load)
         warns: list[str] = [] if text else _damage_binary(m)
         if text:

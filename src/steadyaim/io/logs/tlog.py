@@ -54,7 +54,13 @@ from steadyaim.geometry.rotations import (
     c_body_from_geo_from_q_ned_from_frd,
     euler_from_matrix,
 )
-from steadyaim.io.logs._assemble import LogRecords, boot_sessions, place_sessions, read_log
+from steadyaim.io.logs._assemble import (
+    LogRecords,
+    boot_sessions,
+    construct_closing,
+    place_sessions,
+    read_log,
+)
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
 __all__ = ["load_tlog", "read_tlog", "walk_tlog"]
@@ -129,27 +135,6 @@ def walk_tlog(data: bytes) -> dict:
     return {"packets": packets, "end": off, "truncated": n - off, "corrupt": corrupt}
 
 
-def _open_mmaplog(mavutil, p: str):
-    """pymavlink's ``mavmmaplog(p)``; when its constructor fails on a damaged file, the
-    file and the memory map it had opened by then are closed before the error goes on (it
-    keeps no reference the caller could close; ``mavutil.mavfile_global`` holds it on)."""
-
-    class _MmapLog(mavutil.mavmmaplog):
-        def __init__(self, filename):
-            try:
-                super().__init__(filename)
-            except BaseException:
-                data_map = getattr(self, "data_map", None)
-                if data_map is not None:
-                    data_map.close()
-                f = getattr(self, "f", None)
-                if f is not None:
-                    f.close()
-                raise
-
-    return _MmapLog(p)
-
-
 def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
     """The :data:`_TYPES` messages of an open ``mavmmaplog``, as rows ``(type, sysid,
     compid, wall s, boot s or nan, msg)``, and how many were read (reading stops at the
@@ -206,7 +191,7 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             "(the file was cut); ignored"
         )
     try:
-        m = _open_mmaplog(mavutil, p)
+        m = construct_closing(mavutil.mavmmaplog, p)
     except (AttributeError, IndexError, struct.error):  # pymavlink internals on damage
         raise LogFormatError(
             f"{p}: telemetry log too short or damaged: pymavlink cannot index its "
