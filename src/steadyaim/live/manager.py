@@ -273,11 +273,15 @@ class GimbalManager:
         return f
 
     def _is_allowed(self, msg) -> bool:
-        """Only the primary controller may move the gimbal (anyone while nobody is)."""
+        """Only the primary controller may move the gimbal (anyone while nobody is); a
+        message from anyone else is counted in ``denied``."""
         if self.primary == (0, 0):
             return True
         hdr = msg._header
-        return (hdr.srcSystem, hdr.srcComponent) == self.primary
+        if (hdr.srcSystem, hdr.srcComponent) == self.primary:
+            return True
+        self.denied += 1
+        return False
 
     def _device_id_ok(self, v) -> bool:
         try:
@@ -432,11 +436,7 @@ class GimbalManager:
         self.device_status_time = now
 
     def _on_GIMBAL_MANAGER_SET_ATTITUDE(self, msg, now, out):
-        if not (msg.target_system in (0, self.cfg.sysid)
-                and msg.target_component in (0, self.cfg.compid)):
-            return
-        if not self._is_allowed(msg):
-            self.denied += 1
+        if not (self._for_me(msg) and self._is_allowed(msg)):
             return
         q = msg.q
         lock = bool(msg.flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
@@ -454,11 +454,7 @@ class GimbalManager:
             self._set_rates(wp, wy, lock, msg.flags, now)
 
     def _on_GIMBAL_MANAGER_SET_PITCHYAW(self, msg, now, out):
-        if not (msg.target_system in (0, self.cfg.sysid)
-                and msg.target_component in (0, self.cfg.compid)):
-            return
-        if not self._is_allowed(msg):
-            self.denied += 1
+        if not (self._for_me(msg) and self._is_allowed(msg)):
             return
         lock = bool(msg.flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
         if math.isfinite(msg.pitch) and math.isfinite(msg.yaw):
@@ -533,7 +529,6 @@ class GimbalManager:
                     self._text(f"gimbal: no gimbal device {dev:g}", out)
                 return
             if not self._is_allowed(msg):
-                self.denied += 1
                 self._ack(msg, DENIED, out)
                 return
             if cmd == CMD_PITCHYAW:
