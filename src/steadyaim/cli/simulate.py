@@ -16,6 +16,19 @@ from steadyaim.cli._common import (
 from steadyaim.cli._inputs import check_option, out_path, parse_geodetic
 
 
+def simulate_flight_option(scenario, seed: int, duration: float | None):
+    """:func:`steadyaim.sim.simulate_flight`, a duration too short or too long for the
+    scenario being a :class:`CLIError` naming ``--duration`` (one line, exit 2)."""
+    from steadyaim.sim import simulate_flight
+
+    try:
+        return simulate_flight(scenario, seed=seed, duration=duration)
+    except ValueError as e:
+        if duration is not None and str(e).startswith("duration"):
+            raise CLIError(f"--{e}") from None
+        raise
+
+
 def output_dir(path: str, option: str = "--out") -> Path:
     """Create the output directory ``path`` now, before any long computation.
 
@@ -81,7 +94,6 @@ def _load(arg: str):
 
 def run(args) -> int:
     from steadyaim.analysis.reproduce import pointing_errors
-    from steadyaim.sim import simulate_flight
 
     if args.seed < 0:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
@@ -89,12 +101,7 @@ def run(args) -> int:
     scn = _load(args.scenario)
     L3_assumed = assumed_mount_matrix(args)  # None: the aiming assumes the true mount
     d = output_dir(args.out) if args.out else None
-    try:
-        fl = simulate_flight(scn, seed=args.seed, duration=args.duration)
-    except ValueError as e:  # duration too short/long for the scenario: name the option
-        if args.duration is not None and str(e).startswith("duration"):
-            raise CLIError(f"--{e}") from None
-        raise
+    fl = simulate_flight_option(scn, args.seed, args.duration)
     if args.mavlink:
         from ..live.vehicle import player_from_flight
         from .replay import play_mavlink

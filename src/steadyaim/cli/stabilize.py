@@ -13,7 +13,7 @@ from steadyaim.cli._common import (
     print_json,
 )
 from steadyaim.cli._inputs import check_option, number, out_path
-from steadyaim.cli.simulate import output_dir
+from steadyaim.cli.simulate import output_dir, simulate_flight_option
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
 
 
@@ -90,7 +90,7 @@ def _check_control_rate(rate_hz: float, ins_dt: float) -> str | None:
 def run(args) -> int:
     from steadyaim.analysis.closed_loop import compare_pipelines, compare_pipelines_on
     from steadyaim.report.closed_loop import plot_pipelines
-    from steadyaim.sim import load_scenario, preset_scenario, simulate_flight
+    from steadyaim.sim import load_scenario, preset_scenario
 
     if args.seed < 0:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
@@ -127,12 +127,7 @@ def run(args) -> int:
                        "--sensors or --latency")
     if args.ins != "table1" and args.scheduler != "none":
         raise CLIError(f"--ins {args.ins} runs with --scheduler none only")
-    try:
-        flight = simulate_flight(scenario, seed=args.seed, duration=args.duration)
-    except ValueError as e:  # duration too short/long for the scenario: name the option
-        if args.duration is not None and str(e).startswith("duration"):
-            raise CLIError(f"--{e}") from None
-        raise
+    flight = simulate_flight_option(scenario, args.seed, args.duration)
     ins_info = None
     if args.ins != "table1":
         from steadyaim.sim.imu import ahrs_flight
