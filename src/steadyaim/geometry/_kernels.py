@@ -138,8 +138,9 @@ def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover 
     ``b_geo = C_body_from_geo[i]ᵀ L3ᵀ [sin az cos el, cos az cos el, sin el]`` (the turntable
     sits on the true mount ``L3`` = ``C_turntable_from_body``), and the angle is
     ``atan2(|b × l|, b · l)`` as :func:`steadyaim.geometry.rotations.angle_between`.
-    ``los`` is (N, 3) (a stride-0 view for one line of sight).
+    ``los`` is (N, 3), or (1, 3) for one line of sight for every sample.
     """
+    one = los.shape[0] == 1
     for i in range(az.shape[0]):
         ce = math.cos(el[i])
         t0, t1, t2 = math.sin(az[i]) * ce, math.cos(az[i]) * ce, math.sin(el[i])
@@ -150,7 +151,8 @@ def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover 
         g0 = b0 * C[0, 0] + b1 * C[1, 0] + b2 * C[2, 0]
         g1 = b0 * C[0, 1] + b1 * C[1, 1] + b2 * C[2, 1]
         g2 = b0 * C[0, 2] + b1 * C[1, 2] + b2 * C[2, 2]
-        l0, l1, l2 = los[i, 0], los[i, 1], los[i, 2]
+        j = 0 if one else i
+        l0, l1, l2 = los[j, 0], los[j, 1], los[j, 2]
         c0 = g1 * l2 - g2 * l1
         c1 = g2 * l0 - g0 * l2
         c2 = g0 * l1 - g1 * l0

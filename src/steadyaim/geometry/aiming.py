@@ -599,12 +599,9 @@ def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np
         raise ValueError(f"C_turntable_from_body must be (3, 3) and C_body_from_geo ({n}, 3, 3);"
                          f" got {L3.shape} and {C.shape}")
     lv = np.asarray(los, dtype=float)
-    if lv.shape == (3,):
-        lv = np.ascontiguousarray(np.broadcast_to(lv, (n, 3)))
-    elif lv.shape != (n, 3):
+    if lv.shape not in ((3,), (n, 3)):
         raise ValueError(f"los must be (3,) or ({n}, 3); got {lv.shape}")
-    else:
-        lv = np.ascontiguousarray(lv)
+    lv = np.ascontiguousarray(lv.reshape(-1, 3))  # (1, 3): one line of sight for all
     out = np.empty(n)
     _kernels.los_error_batch(az, el, L3, C, lv, out)
     return out
