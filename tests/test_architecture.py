@@ -8,13 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from steadyaim._compat import ALIASES
-
 PKG = Path(__file__).resolve().parents[1] / "src" / "steadyaim"
 
 # top-level unit of steadyaim -> rank (docs/architecture.md, "Layers")
 RANK = {
-    "_validate": -1, "_jitcache": -1, "_compat": -1, "conventions": -1,  # foundation
+    "_validate": -1, "_jitcache": -1, "conventions": -1,  # foundation
     "geometry": 0,
     "estimation": 1,
     "io": 2, "control": 2,          # readers build the maths layers' records; control is apart
@@ -23,7 +21,7 @@ RANK = {
     "report": 5,
     "cli": 6,
     "__init__": 7, "__main__": 7,   # the package's public face may import anything
-    "servo": 7, "ahrs": 7,          # compatibility / public re-export modules
+    "ahrs": 7,                      # public re-export module
 }
 # units of equal rank that are independent of each other
 SIBLINGS_ALLOWED: set[tuple[str, str]] = set()  # io and control never import each other
@@ -106,23 +104,3 @@ def test_the_checker_sees_a_violation():
         probe.unlink()
     assert found == ["steadyaim.cli", "steadyaim.analysis", "steadyaim.report"]
     assert all(RANK[_unit(t)] > RANK["geometry"] for t in found)
-
-
-@pytest.mark.parametrize("old", sorted(ALIASES))
-def test_old_paths_are_the_new_modules(old):
-    """Each 0.1 path is the very module object of its new path (no second copy)."""
-    import importlib
-
-    assert importlib.import_module(old) is importlib.import_module(ALIASES[old])
-
-
-def test_old_package_submodules_resolve_to_new_ones():
-    import importlib
-
-    assert importlib.import_module("steadyaim.logs.ulog") is importlib.import_module(
-        "steadyaim.io.logs.ulog"
-    )
-    from steadyaim.control import StabilizationStepper
-    from steadyaim.servo import StabilizationStepper as old  # noqa: F401
-
-    assert old is StabilizationStepper

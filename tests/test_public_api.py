@@ -1,6 +1,8 @@
 """Meta-tests: every exported name resolves and is documented; every command has help."""
 
+import importlib
 import inspect
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +15,43 @@ def test_exported_name_resolves_and_is_documented(name):
     obj = getattr(steadyaim, name)
     if inspect.isfunction(obj) or inspect.isclass(obj):
         assert inspect.getdoc(obj), f"steadyaim.{name} has no docstring"
+
+
+@pytest.mark.parametrize("name", sorted(steadyaim._LAZY))
+def test_lazy_name_is_the_object_defined_in_its_home_module(name):
+    """``_LAZY`` points at real modules (no alias: the module's own name and file are that
+    path) which define the name, or at the package around the module that does."""
+    home = steadyaim._LAZY[name]
+    mod = importlib.import_module(home)
+    assert mod.__name__ == home
+    rel = Path(mod.__file__).relative_to(Path(steadyaim.__file__).parent.parent)
+    assert ".".join(rel.with_suffix("").parts).removesuffix(".__init__") == home
+    obj = getattr(steadyaim, name)
+    assert obj is getattr(mod, name)
+    defined_in = getattr(obj, "__module__", None)
+    if defined_in is not None:  # functions and classes say where they are defined
+        assert defined_in == home or defined_in.startswith(home + "."), (name, defined_in)
+
+
+def test_steadyaim_ahrs_is_the_estimation_ahrs_package():
+    """``steadyaim.ahrs`` is the public name of :mod:`steadyaim.estimation.ahrs`: the same
+    objects under the same ``__all__``, not copies."""
+    import steadyaim.ahrs as public
+    import steadyaim.estimation.ahrs as home
+
+    assert public.__all__ == home.__all__
+    for name in home.__all__:
+        assert getattr(public, name) is getattr(home, name), name
+
+
+def test_importing_steadyaim_leaves_the_import_system_alone():
+    """One path per module: steadyaim installs no import hook that would make a second
+    name for a module (the pre-layout aliases were removed before any release)."""
+    import sys
+
+    hooks = [f for f in sys.meta_path + sys.path_hooks
+             if getattr(f, "__module__", type(f).__module__).startswith("steadyaim")]
+    assert hooks == []
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import importlib
 
-from steadyaim import _compat
 from steadyaim._jitcache import purge_stale_cache
 
 purge_stale_cache()  # before any kernel module is imported
-_compat.install()  # steadyaim.kalman, steadyaim.logs, ... as aliases of the new paths
 
 from steadyaim.geometry.aiming import (  # noqa: E402
     Aimer,
@@ -40,11 +38,11 @@ from steadyaim.geometry.rotations import (  # noqa: E402
 
 __version__ = "0.1.0"
 
-# name -> module, imported lazily (PEP 562)
+# name -> the module (or the package around it) that defines it, imported lazily (PEP 562)
 _LAZY: dict[str, str] = {
     "load_mount_file": "steadyaim.io.mountfile",
     "write_mount_file": "steadyaim.io.mountfile",
-    "MountSpec": "steadyaim.io.mountfile",
+    "MountSpec": "steadyaim.geometry.mount_spec",
     "Scenario": "steadyaim.sim",
     "load_scenario": "steadyaim.sim",
     "preset_scenario": "steadyaim.sim",

@@ -1,4 +1,7 @@
-"""Public alias: ``steadyaim.ahrs`` is :mod:`steadyaim.estimation.ahrs` (IMU orientation)."""
+"""``steadyaim.ahrs``, the public name of :mod:`steadyaim.estimation.ahrs` (IMU orientation).
 
-from .estimation.ahrs import *  # noqa: F403
-from .estimation.ahrs import __all__  # noqa: F401
+The same objects under the same ``__all__``, not copies.
+"""
+
+from steadyaim.estimation.ahrs import *  # noqa: F403
+from steadyaim.estimation.ahrs import __all__  # noqa: F401
