@@ -77,21 +77,22 @@ def test_rate_of_alternating_intervals_is_the_mean_not_the_median():
     # over the log, which the median interval (12 ms) reported as 83.3 Hz
     from steadyaim.analysis.replay import replay
     from steadyaim.geometry.rotations import attitude_matrix
-    from steadyaim.io.logs._series import build_flight_log, clean_times
+    from steadyaim.io.logs._assemble import LogRecords, assemble
+    from steadyaim.io.logs._series import clean_times
 
     t = 100.0 + np.cumsum(np.tile([0.008, 0.012], 200))
     keep, st = clean_times("vehicle_attitude", t)
     assert keep.all() and st.gaps == ()
     assert st.rate_hz == pytest.approx(100.0, rel=1e-3)
     n = t.shape[0]
-    log = build_flight_log(
+    log = assemble(LogRecords(
         path="synthetic",
         fmt="ulog",
         att_time=t,
         C_body_from_geo=attitude_matrix(np.zeros(n), np.zeros(n), np.zeros(n)),
         attitude_source="synthetic",
         att_name="vehicle_attitude",
-    )
+    ))
     assert log.streams["attitude"].rate_hz == pytest.approx(100.0, rel=1e-3)
     s = replay(log, (47.001, 8.0, 400.0), position=(47.0, 8.0, 450.0)).summary()
     assert s["sample_rate_hz"] == pytest.approx(100.0, rel=1e-3)

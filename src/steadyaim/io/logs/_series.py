@@ -1,9 +1,11 @@
 """The common time series every loader returns, and the clean-up shared by all loaders.
 
-A loader reads one log format and hands raw arrays to :func:`build_flight_log`,
-which cleans the time stamps of each stream, flags unusable GPS fixes,
-interpolates the usable positions onto the attitude times and records what it
-did (``FlightLog.streams``, ``FlightLog.warnings``). Nothing is dropped silently.
+A loader reads one log format and hands raw arrays to
+:func:`~steadyaim.io.logs._assemble.assemble`, which cleans the time stamps of
+each stream with :func:`clean_times`, flags unusable GPS fixes with
+:func:`flag_gps`, interpolates the usable positions onto the attitude times with
+:func:`interpolate_positions` and records what it did (``FlightLog.streams``,
+``FlightLog.warnings``). Nothing is dropped silently.
 
 Frames follow :mod:`steadyaim.conventions`: body attitude as
 ``C_body_from_geo`` (geo = ENU, body = x right / y forward / z up) and as
@@ -510,48 +512,3 @@ def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
     lon = np.where(valid, wrap_angle(lon, degrees=True), np.nan)
     alt = np.where(valid, np.interp(tq, tg, gps.alt_m[u]), np.nan)
     return lat, lon, alt, valid
-
-
-# ---------------------------------------------------------------------------
-# assembly (kept here for old callers; the code is in _assemble)
-
-
-def build_flight_log(
-    *,
-    path: str,
-    fmt: str,
-    att_time,
-    C_body_from_geo,
-    attitude_source: str,
-    att_name: str,
-    gps_raw: dict | None = None,
-    position_same_record: bool = False,
-    gyro_raw: dict | None = None,
-    gimbal_raw: dict | None = None,
-    dropouts=(),
-    warnings=(),
-    meta: dict | None = None,
-    max_position_gap: float | None = None,
-) -> FlightLog:
-    """Assemble a :class:`FlightLog` from raw arrays: :func:`~steadyaim.io.logs._assemble.assemble`
-    of the equivalent :class:`~steadyaim.io.logs._assemble.LogRecords`."""
-    from steadyaim.io.logs._assemble import LogRecords, assemble
-
-    return assemble(
-        LogRecords(
-            path=str(path),
-            fmt=fmt,
-            att_time=att_time,
-            C_body_from_geo=C_body_from_geo,
-            attitude_source=attitude_source,
-            att_name=att_name,
-            gps=gps_raw,
-            position_same_record=position_same_record,
-            gyro=gyro_raw,
-            gimbals=[gimbal_raw] if gimbal_raw is not None else [],
-            dropouts=list(dropouts),
-            warnings=list(warnings),
-            meta=dict(meta or {}),
-            max_position_gap=max_position_gap,
-        )
-    )
