@@ -5,6 +5,7 @@ Quaternions are **wxyz**, ``q_geo_from_sensor`` with geo = **ENU**:
 ``v_enu = q ⊗ v_sensor ⊗ q⁻¹``. See ``docs/ahrs.md``.
 """
 
+from .api import estimate, run
 from .broad import (
     BroadTrial,
     broad_rmse,
@@ -23,8 +24,6 @@ from .filters import (
     MahonyParams,
     MekfParams,
     check_inputs,
-    estimate,
-    run,
 )
 from .offline import smooth
 

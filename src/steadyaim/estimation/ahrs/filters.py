@@ -1,4 +1,7 @@
-"""Public AHRS filters: parameters, state, batch run and one-sample stepper.
+"""Public AHRS filters: parameters, state, the filter (batch and one-sample stepper) and
+the input checks. The batch entry points :func:`~steadyaim.estimation.ahrs.api.run` and
+:func:`~steadyaim.estimation.ahrs.api.estimate` are in :mod:`steadyaim.estimation.ahrs.api`,
+above this module and the offline smoother (:mod:`steadyaim.estimation.ahrs.offline`).
 
 Quaternions leaving this module are **wxyz**, ``q_geo_from_sensor`` with the
 geographic frame **ENU** (x East, y North, z Up): ``v_geo = q ⊗ v_sensor ⊗ q⁻¹``.
@@ -12,7 +15,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -27,8 +30,7 @@ __all__ = [
     "AhrsState",
     "AhrsResult",
     "AhrsFilter",
-    "estimate",
-    "run",
+    "check_inputs",
 ]
 
 METHODS: tuple[str, ...] = ("mekf", "mekf_offline", "madgwick", "mahony")
@@ -617,38 +619,3 @@ def _deg_per_s_suspected(gyr: np.ndarray, acc: np.ndarray, rate_hz: float) -> st
         return (f"gyr looks like deg/s: it integrates {np.rad2deg(rot):.0f}° of rotation while "
                 f"the accelerometer tilted by {np.rad2deg(tilt):.0f}°; pass rad/s")
     return None
-
-
-def run(gyr, acc, mag=None, *, rate_hz: float, method: str = "mekf", params=None,
-        keep_cov: bool = False, **overrides) -> AhrsResult:
-    """Batch estimate with flags (see :class:`AhrsResult`). ``method="mekf_offline"``
-    runs the MEKF forward and backward in time and fuses the two by their covariances
-    (a two-filter smoother); it needs the whole recording."""
-    check_method(method)
-    if method == "mekf_offline":
-        from .offline import smooth
-
-        return smooth(gyr, acc, mag, rate_hz=rate_hz, params=params, **overrides)
-    gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=rate_hz)
-    use_mag = mag is not None
-    if use_mag:
-        finite = np.all(np.isfinite(mag), axis=1)
-        use_mag = bool(finite.any() and np.any(mag[finite]))
-    f = AhrsFilter(method, rate_hz=rate_hz, params=params, use_mag=use_mag, **overrides)
-    return f._run(gyr, acc, mag if use_mag else None, keep_cov, notes)
-
-
-def estimate(gyr, acc, mag=None, *, rate_hz: float, method: str = "mekf", params=None,
-             **overrides) -> np.ndarray:
-    """Orientation of the sensor in ENU, (N, 4) wxyz ``q_geo_from_sensor``.
-
-    ``gyr`` (N, 3) rad/s, ``acc`` (N, 3) m/s², ``mag`` (N, 3) any unit or None (6D:
-    the heading is then free, relative to the start). NaN samples are dropouts.
-    ``method``: "mekf" (default), "mekf_offline", "madgwick", "mahony"; keyword
-    parameters override the method's Params fields.
-    """
-    return run(gyr, acc, mag, rate_hz=rate_hz, method=method, params=params, **overrides).q
-
-
-def params_dict(params) -> dict:
-    return asdict(params)
