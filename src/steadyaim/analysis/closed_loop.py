@@ -14,9 +14,9 @@ line-of-sight error):
     INS angles, eqs. 14-19, sent straight to an ideal servo (the joints are at
     the commanded angles at every sample).
 ``closed_loop``
-    :class:`~steadyaim.servo.stepper.StabilizationStepper` (constant-velocity
+    :class:`~steadyaim.control.stepper.StabilizationStepper` (constant-velocity
     Kalman filter fusing the INS angles and the gyro, aiming, cascaded
-    controller with gyro feed-forward) driving :class:`~steadyaim.servo.plant.GimbalPlant`
+    controller with gyro feed-forward) driving :class:`~steadyaim.control.plant.GimbalPlant`
     at ``control_rate_hz``; the plant sees the true base motion (body rates
     interpolated linearly between the flight's samples), the stepper sees the
     INS attitude at the flight's rate and the gyro held between its samples.
@@ -28,7 +28,7 @@ line-of-sight error):
     always use the true mount (they are the sensors' limits).
 
 The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
-(:func:`steadyaim.servo.plant.boresight_turntable`) and the target line of
+(:func:`steadyaim.control.plant.boresight_turntable`) and the target line of
 sight (eq. 15), over the aiming window of the flight.
 """
 
@@ -118,7 +118,7 @@ class PipelineResult:
 def body_rates_zxy(attitude, attitude_rates) -> np.ndarray:
     r"""Body rates (rad/s, x right, y forward, z up) from ``"zxy"`` Euler angles and their rates.
 
-    The inverse of :func:`steadyaim.servo.stepper.euler_rates_zxy`:
+    The inverse of :func:`steadyaim.control.stepper.euler_rates_zxy`:
     ``ω_x = sin γ cos β α̇ + cos γ β̇``, ``ω_y = −sin β α̇ + γ̇``,
     ``ω_z = −cos γ cos β α̇ + sin γ β̇``.
 

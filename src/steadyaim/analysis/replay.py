@@ -1,11 +1,11 @@
 """Replay a flight log: the turntable angles that would have kept a ground point in view.
 
-For every attitude sample of a :class:`~steadyaim.logs.FlightLog` with a usable
+For every attitude sample of a :class:`~steadyaim.io.logs.FlightLog` with a usable
 position, the line of sight to the target is formed in the local ENU frame at
 the aircraft (WGS-84), turned into azimuth/pitch (eq. 15) and carried through
 the body attitude and the mount into turntable azimuth and pitch
-(eqs. 16-19, :func:`steadyaim.aiming.aim`). Optionally the angles are then
-smoothed with :func:`steadyaim.kalman.filter_angles` (eqs. 20-30).
+(eqs. 16-19, :func:`steadyaim.geometry.aiming.aim`). Optionally the angles are then
+smoothed with :func:`steadyaim.estimation.kalman.filter_angles` (eqs. 20-30).
 
 For logs with a recorded gimbal attitude (ArduPilot ``MNT``, MAVLink
 ``GIMBAL_DEVICE_ATTITUDE_STATUS`` / ``MOUNT_STATUS``, PX4
@@ -49,7 +49,7 @@ __all__ = [
     "describe_log",
 ]
 
-#: ``filter=`` choices of :func:`replay` (``"none"`` or a :mod:`steadyaim.kalman` model).
+#: ``filter=`` choices of :func:`replay` (``"none"`` or a :mod:`steadyaim.estimation.kalman` model).
 FILTERS = ("none", "paper", "cv", "adaptive")
 
 _A = 6378137.0
@@ -100,7 +100,7 @@ PARALLEL_MIN = 20_000
 def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m):
     """Azimuth, pitch (rad) and range (m) from platform positions to targets (WGS-84, ENU).
 
-    The same quantity as :func:`steadyaim.aiming.target_direction_geodetic`
+    The same quantity as :func:`steadyaim.geometry.aiming.target_direction_geodetic`
     (pymap3d) in one compiled pass, about 10x faster on long logs; the tests
     check the two agree.
 
@@ -443,7 +443,7 @@ def replay(
     mount : (3,) or (3, 3)
         ``C_turntable_from_body`` as zxy angles (rad) or a matrix.
     filter : {"none", "paper", "cv", "adaptive"}
-        :func:`steadyaim.kalman.filter_angles` model for the filtered columns.
+        :func:`steadyaim.estimation.kalman.filter_angles` model for the filtered columns.
     position : (lat_deg, lon_deg, alt_m), optional
         A fixed platform position instead of the log's (bench logs without GPS).
 

@@ -14,7 +14,7 @@ coordinate transformation), over the 60 s aiming window of a simulated flight:
   mount L3) from the INS attitude; the filter starts from Table 1's initial
   estimate ((120.2°, 60.1°) weak, (120.5°, 60.4°) strong).
 * filter: the paper's (eqs. 24-30, Table 1: P0 = 1, Q = 1e-4, R = 0.09 deg²),
-  :func:`steadyaim.kalman.filter_angles` with ``model="paper"``, one step per
+  :func:`steadyaim.estimation.kalman.filter_angles` with ``model="paper"``, one step per
   INS sample.
 * **error compensation** ``ε = x̂_0 − x̂_N``: the filter's initial estimate minus
   its final optimal estimate (the amount by which the filter corrected its

@@ -3,23 +3,23 @@ r"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint comm
 One call of :meth:`StabilizationStepper.step` is one control period:
 
 1. **Filter** (when an INS attitude sample arrives): a
-   :class:`steadyaim.kalman.KalmanFilter` on (yaw, pitch, roll) — any model
+   :class:`steadyaim.estimation.kalman.KalmanFilter` on (yaw, pitch, roll) — any model
    whose measurement is the three angles (``k = 3``, e.g. the paper's
-   :func:`~steadyaim.kalman.paper_params` or :func:`~steadyaim.kalman.cv_params`)
+   :func:`~steadyaim.estimation.kalman.paper_params` or ``cv_params``)
    or the three angles and their rates (``k = 6``, ``cv_params(..., gyro_r=...)``;
    the stepper turns the body-axis gyro into Euler-angle rates for it).
    Between INS samples the filtered attitude is propagated with the gyro
    (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
-2. **Aim**: the compiled eq. 14-19 kernel :func:`steadyaim._kernels.aim_one`
+2. **Aim**: the compiled eq. 14-19 kernel :func:`steadyaim.geometry._kernels.aim_one`
    with the held mount matrix ``C_turntable_from_body`` (L3).
-3. **Control**: the cascaded controller of :mod:`steadyaim.servo.controller`
+3. **Control**: the cascaded controller of :mod:`steadyaim.control.controller`
    with the gyro rate, rotated into turntable axes, as feed-forward.
 
 Steps 2-3 run in one compiled call; the stepper allocates nothing per call
 except inside the Kalman step. It does no I/O and is deterministic: the same
 inputs from the same state give the same outputs bit for bit; :attr:`state` /
 :meth:`restore` snapshot and resume it. The batch simulation
-(:func:`steadyaim.servo.stabilize.simulate_closed_loop`) calls this class, so
+(:func:`steadyaim.analysis.closed_loop.simulate_closed_loop`) calls this class, so
 batch and real time share the code.
 """
 
@@ -248,7 +248,7 @@ class StepperState:
 
     Attributes
     ----------
-    kalman : steadyaim.kalman.KalmanState or None
+    kalman : steadyaim.estimation.kalman.KalmanState or None
     attitude : ndarray, shape (3,)
         Current attitude estimate (yaw, pitch, roll), rad.
     controller : ndarray, shape (11,)
@@ -284,12 +284,12 @@ class StabilizationStepper:
     dt : float
         Nominal control period, s (gains are derived for it; the actual period of
         each call is the difference of successive ``t``).
-    kalman : steadyaim.kalman.KalmanParams, optional
+    kalman : steadyaim.estimation.kalman.KalmanParams, optional
         Attitude filter with ``k = 3`` or ``k = 6`` measurement components (see
         the module docstring), built for the INS sample interval (one filter
         step per INS sample, whatever the control rate). ``None``: the INS
         angles are used as they come.
-    kalman_state : steadyaim.kalman.KalmanState, optional
+    kalman_state : steadyaim.estimation.kalman.KalmanState, optional
         Initial filter state; by default it is initialised from the first sample
         (angles and, with ``k = 6``, Euler rates from the gyro, with their
         measurement variances; unobserved states 1 rad² or (rad/s)²).

@@ -30,8 +30,9 @@ Two estimators, both returning a :class:`MountCalibration`:
 
 **Landmark sightings** (:func:`calibrate_landmarks`)
     Each row holds the platform attitude ``L1_i``, the ENU line of sight ``I0_i``
-    to a surveyed landmark (from positions, :func:`~steadyaim.aiming.target_direction_geodetic`)
-    and the gimbal joint angles at the moment the camera was centred on it. The
+    to a surveyed landmark (from positions,
+    :func:`~steadyaim.geometry.aiming.target_direction_geodetic`) and the gimbal
+    joint angles at the moment the camera was centred on it. The
     measurement model is eqs. 15-19: the predicted turntable direction is
     ``I2 = L3 L1 I0`` (eq. 18) and the joints read its azimuth and pitch (eq. 19)
     plus, optionally, a constant zero offset of the pitch encoder. The residual
@@ -51,7 +52,7 @@ Covariance, honestly
 * The 1σ is scaled by the measured residual variance, so it is right for the
   noise actually present, not for a nominal one.
 * The angles come from the covariance of ``δ`` through the Jacobian of
-  :func:`~steadyaim.rotations.euler_from_matrix` (central differences). Near
+  :func:`~steadyaim.geometry.rotations.euler_from_matrix` (central differences). Near
   ``mount pitch = ±90°`` (gimbal lock of the sequence) yaw and roll are not
   separable; their σ grows accordingly and a warning says so.
 * Rows of a time series are rarely independent. If the lag-1 autocorrelation
@@ -156,7 +157,7 @@ class MountCalibration:
     ----------
     kind : {"paired", "landmarks"}
     sequence : str
-        Euler sequence of ``mount`` (as :func:`~steadyaim.rotations.attitude_matrix`).
+        Euler sequence of ``mount`` (as :func:`~steadyaim.geometry.rotations.attitude_matrix`).
     mount : tuple of 3 float
         (yaw, pitch, roll) of the turntable relative to the body, radians.
     std : tuple of 3 float

@@ -8,7 +8,7 @@ x right, y forward, z up (:mod:`steadyaim.conventions`). With the permutation
 matrix that takes FRD components to NED components.
 
 These are one-sample helpers without validation (the batch, checked versions are in
-:mod:`steadyaim.rotations`; ``tests/test_live_math.py`` checks these against them).
+:mod:`steadyaim.geometry.rotations`; ``tests/test_live_math.py`` checks these against them).
 """
 
 from __future__ import annotations

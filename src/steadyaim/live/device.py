@@ -2,8 +2,8 @@
 
 :class:`SimGimbalDevice` is I/O-free like the manager: :meth:`~SimGimbalDevice.handle`
 takes messages, :meth:`~SimGimbalDevice.update` advances the two-joint plant
-(:class:`steadyaim.servo.GimbalPlant`) with the cascaded controller
-(:mod:`steadyaim.servo.controller`) at 1 kHz up to the given time and returns what is due.
+(:class:`steadyaim.control.GimbalPlant`) with the cascaded controller
+(:mod:`steadyaim.control.controller`) at 1 kHz up to the given time and returns what is due.
 
 The device is a turntable with encoders and no camera IMU: it learns the vehicle's
 attitude from the autopilot's ATTITUDE_QUATERNION (or the manager's

@@ -832,7 +832,7 @@ def _lx(b):
 
 
 class _AttitudeFilter:
-    """Optional Kalman filter (steadyaim.kalman) on the vehicle's (yaw, pitch, roll) samples.
+    """Optional Kalman filter (steadyaim.estimation.kalman) on the vehicle's yaw, pitch, roll.
 
     ``paper``: the paper's random-walk model (Table 1); ``cv``: constant velocity per
     axis with the sample time measured from the first 10 samples (unfiltered until then).

@@ -181,7 +181,7 @@ def _velocity_ned(t, lat, lon, alt):
 
 
 def player_from_log(log, *, sysid: int = 1) -> VehiclePlayer:
-    """:class:`VehiclePlayer` of a :class:`steadyaim.logs.FlightLog`."""
+    """:class:`VehiclePlayer` of a :class:`steadyaim.io.logs.FlightLog`."""
     rates = None
     if log.gyro is not None:
         g = log.gyro

@@ -196,7 +196,7 @@ run, see `flight_*.png`).
   filter starts from Table 1's initial estimate ((120.2°, 60.1°) weak, (120.5°, 60.4°)
   strong).
 * **Filter**: the paper's (eqs. 24–30; Table 1 P0 = 1, Q = 1e-4, R = 0.09, in deg²),
-  `steadyaim.kalman.filter_angles(model="paper")`, one step per INS sample.
+  `steadyaim.estimation.kalman.filter_angles(model="paper")`, one step per INS sample.
 * **Error compensation** (the paper's term is ambiguous; this is our reading):
   `ε = x̂₀ − x̂_N`, the filter's **initial estimate minus its final optimal estimate**,
   i.e. how far the filter moved its starting value. The **ideal compensation** is

@@ -60,7 +60,7 @@ __all__ = [
 
 
 def load_ulog(path, *, progress=None) -> FlightLog:
-    """PX4 ULog -> :class:`FlightLog` (see :mod:`steadyaim.logs.ulog`).
+    """PX4 ULog -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.ulog`).
 
     Examples
     --------
@@ -113,7 +113,7 @@ def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:
-    """MAVLink ``.tlog`` -> :class:`FlightLog` (see :mod:`steadyaim.logs.tlog`).
+    """MAVLink ``.tlog`` -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.tlog`).
 
     Examples
     --------
@@ -136,7 +136,7 @@ def load_tlog(path, *, progress=None) -> FlightLog:
 
 
 def load_dji_csv(path, *, progress=None) -> FlightLog:
-    """DJI flight-record CSV -> :class:`FlightLog` (see :mod:`steadyaim.logs.dji`).
+    """DJI flight-record CSV -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.dji`).
 
     Examples
     --------

@@ -3,7 +3,7 @@
 * time: ``timestamp`` / 1e6 (s, since boot).
 * attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
   ``wxyz`` order, converted with
-  :func:`steadyaim.rotations.c_body_from_geo_from_q_ned_from_frd`.
+  :func:`steadyaim.geometry.rotations.c_body_from_geo_from_q_ned_from_frd`.
 * position: ``vehicle_gps_position`` (else ``sensor_gps``, else
   ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
   mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
