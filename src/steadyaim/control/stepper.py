@@ -2,25 +2,29 @@ r"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint comm
 
 One call of :meth:`StabilizationStepper.step` is one control period:
 
-1. **Filter** (when an INS attitude sample arrives): a
-   :class:`steadyaim.kalman.KalmanFilter` on (yaw, pitch, roll) — any model
-   whose measurement is the three angles (``k = 3``, e.g. the paper's
-   :func:`~steadyaim.kalman.paper_params` or :func:`~steadyaim.kalman.cv_params`)
-   or the three angles and their rates (``k = 6``, ``cv_params(..., gyro_r=...)``;
-   the stepper turns the body-axis gyro into Euler-angle rates for it).
-   Between INS samples the filtered attitude is propagated with the gyro
-   (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
-2. **Aim**: the compiled eq. 14-19 kernel :func:`steadyaim._kernels.aim_one`
-   with the held mount matrix ``C_turntable_from_body`` (L3).
-3. **Control**: the cascaded controller of :mod:`steadyaim.servo.controller`
+1. **Filter the attitude** (when an INS attitude sample arrives), in the one
+   attitude filter of the package, :class:`steadyaim.estimation.attitude.AttitudeFilter`:
+   a :class:`steadyaim.estimation.kalman.KalmanFilter` on (yaw, pitch, roll) — any
+   model whose measurement is the three angles (``k = 3``, e.g. the paper's
+   :func:`~steadyaim.estimation.kalman.paper_params` or
+   :func:`~steadyaim.estimation.kalman.cv_params`) or the three angles and their rates
+   (``k = 6``, ``cv_params(..., gyro_r=...)``; the body-axis gyro is turned into
+   Euler-angle rates for it); a late sample is predicted to ``t`` (latency
+   compensation). Between INS samples the filtered attitude is propagated with the
+   gyro (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
+2. **Aim** with the filtered attitude: the compiled eq. 14-19 kernel
+   :func:`steadyaim.geometry._kernels.aim_one` with the held mount matrix
+   ``C_turntable_from_body`` (L3).
+3. **Control**: the cascaded controller of :mod:`steadyaim.control.controller`
    with the gyro rate, rotated into turntable axes, as feed-forward.
 
 Steps 2-3 run in one compiled call; the stepper allocates nothing per call
 except inside the Kalman step. It does no I/O and is deterministic: the same
 inputs from the same state give the same outputs bit for bit; :attr:`state` /
 :meth:`restore` snapshot and resume it. The batch simulation
-(:func:`steadyaim.servo.stabilize.simulate_closed_loop`) calls this class, so
-batch and real time share the code.
+(:func:`steadyaim.analysis.closed_loop.simulate_closed_loop`) calls this class, so
+batch and real time share the code; the log replay filters the attitude with the same
+filter (:func:`steadyaim.estimation.attitude.filter_attitude`, its batch form).
 """
 
 from __future__ import annotations
@@ -41,9 +45,14 @@ from steadyaim.control.controller import (
 )
 from steadyaim.control.plant import GimbalParams
 from steadyaim.conventions import sequence_code
+from steadyaim.estimation.attitude import (
+    AttitudeFilter,
+    AttitudeFilterParams,
+    AttitudeFilterState,
+    euler_rates_zxy,
+)
 from steadyaim.geometry import _kernels
-from steadyaim.geometry import latency as _latency
-from steadyaim.geometry.aiming import _resolve_mount
+from steadyaim.geometry.rotations import mount_matrix
 
 if TYPE_CHECKING:
     from steadyaim.estimation.kalman import KalmanState
@@ -56,7 +65,6 @@ OUT_FIELDS = ("azimuth_ref", "pitch_ref", "azimuth_rate_cmd", "pitch_rate_cmd",
               "azimuth_torque", "pitch_torque", "azimuth_rate_ff", "pitch_rate_ff",
               "torque_saturated", "rate_saturated")
 
-_COS_MIN = 1e-6
 
 
 class JointCommand(NamedTuple):
@@ -72,134 +80,6 @@ class JointCommand(NamedTuple):
     pitch_rate_ff: float
     torque_saturated: bool
     rate_saturated: bool
-
-
-@njit(cache=True, inline="always")
-def _euler_rates(pitch, roll, wx, wy, wz):
-    """zxy Euler-angle rates (yaw, pitch, roll) from body rates (x right, y fwd, z up)."""
-    sg = math.sin(roll)
-    cg = math.cos(roll)
-    sb = math.sin(pitch)
-    cb = math.cos(pitch)
-    if abs(cb) < _COS_MIN:
-        cb = _COS_MIN if cb >= 0.0 else -_COS_MIN
-    ad = (sg * wx - cg * wz) / cb
-    return ad, cg * wx + sg * wz, wy + sb * ad
-
-
-def euler_rates_zxy(attitude, rates_body) -> np.ndarray:
-    r"""Yaw, pitch and roll rates of the ``"zxy"`` sequence from body rates.
-
-    With ``C_body_from_geo = Ly(γ) Lx(β) Lz(α)`` and ``dC/dt = -[ω×] C``:
-
-    .. math:: \dot\alpha = (\sin\gamma\,\omega_x - \cos\gamma\,\omega_z)/\cos\beta,\quad
-              \dot\beta = \cos\gamma\,\omega_x + \sin\gamma\,\omega_z,\quad
-              \dot\gamma = \omega_y + \sin\beta\,\dot\alpha
-
-    Parameters
-    ----------
-    attitude : array_like, shape (..., 3)
-        (yaw, pitch, roll), rad.
-    rates_body : array_like, shape (..., 3)
-        Body rates, rad/s (x right, y forward, z up).
-
-    Returns
-    -------
-    ndarray, shape (..., 3)
-        rad/s; singular at pitch ±90° (``cos β`` is bounded at 1e-6).
-    """
-    a = np.asarray(attitude, dtype=float)
-    w = np.asarray(rates_body, dtype=float)
-    sg, cg = np.sin(a[..., 2]), np.cos(a[..., 2])
-    sb, cb = np.sin(a[..., 1]), np.cos(a[..., 1])
-    cb = np.where(np.abs(cb) < _COS_MIN, np.where(cb >= 0, _COS_MIN, -_COS_MIN), cb)
-    ad = (sg * w[..., 0] - cg * w[..., 2]) / cb
-    return np.stack([ad, cg * w[..., 0] + sg * w[..., 2], w[..., 1] + sb * ad], axis=-1)
-
-
-@njit(cache=True)
-def _propagate(att, gyro, dt):
-    """Advance (yaw, pitch, roll) in place by the gyro over ``dt`` (zxy kinematics)."""
-    ad, bd, gd = _euler_rates(att[1], att[2], gyro[0], gyro[1], gyro[2])
-    att[0] += ad * dt
-    att[1] += bd * dt
-    att[2] += gd * dt
-
-
-@njit(cache=True)
-def _fill_z(z, att_meas, gyro, has_gyro, rate_att):
-    z[0] = att_meas[0]
-    z[1] = att_meas[1]
-    z[2] = att_meas[2]
-    if z.shape[0] == 6:
-        if has_gyro:
-            ad, bd, gd = _euler_rates(rate_att[1], rate_att[2], gyro[0], gyro[1], gyro[2])
-            z[3] = ad
-            z[4] = bd
-            z[5] = gd
-        else:
-            z[3] = math.nan
-            z[4] = math.nan
-            z[5] = math.nan
-
-
-#: Gyro samples the stepper remembers for latency compensation (a ring buffer).
-HISTORY = 512
-
-
-@njit(cache=True)
-def _history_push(buf_t, buf_w, meta, t, wx, wy, wz):
-    """Append (t, ω) to the ring buffer; meta = [head, count]."""
-    n = buf_t.shape[0]
-    h = (meta[0] + 1) % n
-    buf_t[h] = t
-    buf_w[h, 0] = wx
-    buf_w[h, 1] = wy
-    buf_w[h, 2] = wz
-    meta[0] = h
-    if meta[1] < n:
-        meta[1] += 1
-
-
-@njit(cache=True)
-def _history_at(buf_t, buf_w, meta, ts, out):
-    """The gyro sample valid at ``ts`` (the latest with time <= ts, else the oldest)."""
-    n = buf_t.shape[0]
-    h = meta[0]
-    for i in range(meta[1]):
-        j = (h - i) % n
-        out[0] = buf_w[j, 0]
-        out[1] = buf_w[j, 1]
-        out[2] = buf_w[j, 2]
-        if buf_t[j] <= ts:
-            return
-
-
-@njit(cache=True)
-def _predict_history(att, buf_t, buf_w, meta, ts, t):
-    """Advance ``att`` (zxy, in place) from ``ts`` to ``t`` with the remembered gyro:
-    each sample's rate held from its time to the next one's (constant-rate Rodrigues
-    steps, :func:`steadyaim.geometry.latency.predict_one`)."""
-    n = buf_t.shape[0]
-    h = meta[0]
-    cnt = meta[1]
-    # oldest sample that is still needed: the latest with time <= ts
-    k = 0
-    while k < cnt - 1 and buf_t[(h - k) % n] > ts:
-        k += 1
-    t0 = ts
-    for i in range(k, -1, -1):
-        j = (h - i) % n
-        t1 = t if i == 0 else buf_t[(h - i + 1) % n]
-        if t1 > t:
-            t1 = t
-        if t1 > t0:
-            a, b, g = _latency.predict_one(att[0], att[1], att[2], buf_w[j, 0], buf_w[j, 1],
-                                           buf_w[j, 2], t1 - t0)
-            att[0] = a
-            att[1] = b
-            att[2] = g
-            t0 = t1
 
 
 @njit(cache=True)
@@ -329,87 +209,50 @@ class StabilizationStepper:
         self._code = sequence_code(sequence)
         self.sequence = sequence
         self.degrees = bool(degrees)
-        L3 = _resolve_mount(mount, sequence, degrees, False)
+        L3 = mount_matrix(mount, sequence=sequence, degrees=degrees)
         if L3.ndim != 2:
             raise ValueError("mount must be a single mount for a stepper")
         self.C_turntable_from_body = np.array(L3, dtype=np.float64)
         self._mode = mode_code(self.controller.mode)
         self._use_ff = bool(self.controller.rate_feedforward)
-        self._kparams = kalman
-        self._kf = None
-        if kalman is not None:
-            from steadyaim.estimation.kalman import KalmanFilter, KalmanParams
-
-            if not isinstance(kalman, KalmanParams):
-                raise ValueError(f"kalman must be a KalmanParams; got {type(kalman).__name__}")
-            if kalman.k not in (3, 6):
-                raise ValueError(
-                    f"kalman must measure 3 angles or 3 angles + 3 rates; k = {kalman.k}")
-            self._angle_idx = np.array(
-                [int(np.flatnonzero(kalman.H[i])[0]) for i in range(3)], dtype=np.int64)
-            if kalman_state is not None:
-                self._kf = KalmanFilter(kalman, kalman_state)
+        # the attitude is filtered, propagated and predicted in the one attitude filter
+        self._filter_params = AttitudeFilterParams(
+            kalman, sequence=sequence, latency_compensation=latency_compensation,
+            euler_rates_from=euler_rates_from)
+        self._af = AttitudeFilter(self._filter_params, kalman_state)
+        self._att = self._af.estimate  # the live estimate (the filter writes it in place)
         self._cst = np.zeros(N_CTRL_STATE)
-        self._att = np.zeros(3)
         self._meas = np.zeros(3)
         self._gyro = np.zeros(3)
-        self._z = np.zeros(kalman.k if kalman is not None else 3)
         self._out = np.zeros(N_CTRL_OUT)
         self._t_last = math.nan
         self._started = False
-        self.latency_compensation = bool(latency_compensation)
-        if euler_rates_from not in ("measurement", "prediction"):
-            raise ValueError(f"euler_rates_from must be 'measurement' or 'prediction'; got "
-                             f"{euler_rates_from!r}")
+        self.latency_compensation = self._filter_params.latency_compensation
         self.euler_rates_from = euler_rates_from
-        self._rate_idx = None
-        if kalman is not None:
-            # Euler-rate state of each angle state (constant-velocity models): the state
-            # the angle's row of Phi couples to
-            idx = []
-            for a in self._angle_idx:
-                cand = [j for j in np.flatnonzero(kalman.Phi[a]) if j != a]
-                idx.append(int(cand[0]) if len(cand) == 1 else -1)
-            if all(i >= 0 for i in idx):
-                self._rate_idx = np.array(idx, dtype=np.int64)
-        self._last_latency = 0.0
-        self._hist_t = np.zeros(HISTORY)
-        self._hist_w = np.zeros((HISTORY, 3))
-        self._hist_meta = np.zeros(2, dtype=np.int64)
-        self._gyro_at = np.zeros(3)
 
     # -- state --------------------------------------------------------------------------
 
     @property
     def state(self) -> StepperState:
         """A snapshot copy of everything that evolves."""
-        return StepperState(None if self._kf is None else self._kf.state, self._att.copy(),
-                            self._cst.copy(), self._t_last, self._started,
-                            (self._hist_t.copy(), self._hist_w.copy(), self._hist_meta.copy(),
-                             self._last_latency))
+        f = self._af.state
+        return StepperState(f.kalman, f.attitude, self._cst.copy(), self._t_last,
+                            self._started, f.history + (f.last_latency,))
 
     def restore(self, state: StepperState) -> None:
         """Continue from a :attr:`state` snapshot (copied)."""
         if not isinstance(state, StepperState):
             raise ValueError(f"state must be a StepperState; got {type(state).__name__}")
-        if state.kalman is not None:
-            from steadyaim.estimation.kalman import KalmanFilter
-
-            if self._kf is None:
-                self._kf = KalmanFilter(self._kparams, state.kalman)
-            else:
-                self._kf.restore(state.kalman)
-        elif self._kparams is not None:
-            self._kf = None
-        self._att[:] = state.attitude
+        hist = state.history
+        if hist is None:  # a snapshot without a gyro history keeps the remembered gyro
+            cur = self._af.state
+            hist = cur.history + (cur.last_latency,)
+        self._af.restore(AttitudeFilterState(state.kalman, np.array(state.attitude, dtype=float),
+                                             bool(state.started), tuple(hist[:3]),
+                                             float(hist[3])))
         self._cst[:] = state.controller
         self._t_last = float(state.t_last)
         self._started = bool(state.started)
-        if state.history is not None:
-            self._hist_t[:] = state.history[0]
-            self._hist_w[:] = state.history[1]
-            self._hist_meta[:] = state.history[2]
-            self._last_latency = float(state.history[3])
 
     @property
     def attitude(self) -> np.ndarray:
@@ -449,13 +292,10 @@ class StabilizationStepper:
             taz, tel = math.radians(taz), math.radians(tel)
         if self._mode == 1:
             taz += self._att[0]
-        P = np.zeros((3, 3))
-        rates = None
-        if self._kf is not None:
-            st = self._kf.state
-            P = np.asarray(st.P)[np.ix_(self._angle_idx, self._angle_idx)].copy()
-            if self._rate_idx is not None:
-                rates = np.asarray(st.x)[self._rate_idx][None, :]
+        P = self._af.angle_covariance()
+        rates = self._af.angle_rates()
+        if rates is not None:
+            rates = rates[None, :]
         if attitude_excess_cov is not None:
             P = P + np.asarray(attitude_excess_cov, dtype=float)
         mount = self.C_turntable_from_body if mount_angles is None else mount_angles
@@ -467,24 +307,10 @@ class StabilizationStepper:
 
     # -- the door -----------------------------------------------------------------------
 
-    def _init_filter(self):
-        from steadyaim.estimation.kalman import KalmanFilter, KalmanState
-
-        p = self._kparams
-        Hp = np.linalg.pinv(p.H)
-        z = np.nan_to_num(self._z, nan=0.0)
-        x0 = Hp @ z
-        P0 = Hp @ p.R @ Hp.T
-        observed = np.abs(p.H[np.isfinite(self._z)]).sum(axis=0) > 0
-        P0[~observed, :] = 0.0
-        P0[:, ~observed] = 0.0
-        P0[np.diag_indices_from(P0)] += np.where(observed, 0.0, 1.0)
-        self._kf = KalmanFilter(p, KalmanState(x0, P0))
-
     @property
     def last_latency(self) -> float:
         """Age of the last INS sample at the step it arrived, s (``t − attitude_time``)."""
-        return self._last_latency
+        return self._af.last_latency
 
     def step(self, t, yaw=None, pitch=None, roll=None, gyro=None, target=(0.0, 0.0),
              encoders=None, attitude_time=None, gyro_time=None) -> np.ndarray:
@@ -578,9 +404,7 @@ class StabilizationStepper:
                 tg = t if gyro_time is None else float(gyro_time)
                 if not math.isfinite(tg):
                     raise ValueError(f"gyro_time must be finite; got {gyro_time!r}")
-                if self._hist_meta[1] == 0 or tg > self._hist_t[self._hist_meta[0]]:
-                    _history_push(self._hist_t, self._hist_w, self._hist_meta, tg,
-                                  g[0], g[1], g[2])
+                self._af.remember_gyro(tg, g)
         dtc = self.dt if not self._started else t - self._t_last
         if has_att:
             m = self._meas
@@ -589,40 +413,13 @@ class StabilizationStepper:
             m[2] = ra
             if deg:
                 m *= math.pi / 180.0
-            comp = lat > 0.0 and self.latency_compensation
-            w_z = self._gyro
-            if comp and has_gyro:  # the filter fuses angles and rates valid at the same time
-                _history_at(self._hist_t, self._hist_w, self._hist_meta, t - lat, self._gyro_at)
-                w_z = self._gyro_at
-            if self._kparams is None:
-                self._att[:] = m
-            else:
-                ang_rates_from = m
-                if self._kf is not None and self.euler_rates_from == "prediction":
-                    # the filter's prediction for this sample (known before it arrives):
-                    # the INS angle error then does not leak into the rate channel
-                    ang_rates_from = (self._kparams.Phi @ self._kf.x)[self._angle_idx]
-                _fill_z(self._z, m, w_z, has_gyro, ang_rates_from)
-                if self._kf is None:
-                    self._init_filter()
-                    assert self._kf is not None  # _init_filter sets it
-                    x = self._kf.x
-                else:
-                    x = self._kf.step(self._z)
-                self._att[:] = x[self._angle_idx]
-            self._last_latency = lat
-            if comp:
-                if has_gyro and self._code == 0:
-                    _predict_history(self._att, self._hist_t, self._hist_w, self._hist_meta,
-                                     t - lat, t)
-                elif self._kf is not None and self._rate_idx is not None:
-                    # (the filter exists here exactly when _kparams is set: made above)
-                    self._att += self._kf.x[self._rate_idx] * lat
+            # filter (+ predict a late sample to t): writes the live estimate self._att
+            self._af.update(m, self._gyro if has_gyro else None, latency=lat, t=t)
             self._started = True
         elif not self._started:
             raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
-        elif has_gyro and self._code == 0:
-            _propagate(self._att, self._gyro, dtc)
+        elif has_gyro:
+            self._af.propagate(self._gyro, dtc)
         if encoders is None:
             qa = self._cst[4] if self._cst[10] else math.nan
             qe = self._cst[9] if self._cst[10] else math.nan
