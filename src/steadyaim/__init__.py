@@ -40,7 +40,7 @@ from steadyaim.geometry.rotations import (  # noqa: E402
 
 __version__ = "0.1.0"
 
-# name -> module, imported lazily (PEP 562)
+# name -> module (or "module:attribute" when the name differs), imported lazily (PEP 562)
 _LAZY: dict[str, str] = {
     "load_mount_file": "steadyaim.io.mountfile",
     "write_mount_file": "steadyaim.io.mountfile",
@@ -78,7 +78,7 @@ _LAZY: dict[str, str] = {
     "load_dataflash": "steadyaim.io.logs",
     "load_tlog": "steadyaim.io.logs",
     "load_dji_csv": "steadyaim.io.logs",
-    "replay_log": "steadyaim.analysis.replay",
+    "replay_log": "steadyaim.analysis.replay:replay",  # the module's name is replay
     "ReplayResult": "steadyaim.analysis.replay",
     "gimbal_look_points": "steadyaim.analysis.replay",
     "recorded_gimbal_error": "steadyaim.analysis.replay",
@@ -124,7 +124,8 @@ def __getattr__(name: str):
     mod = _LAZY.get(name)
     if mod is None:
         raise AttributeError(f"module 'steadyaim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod), name)
+    mod, _, attr = mod.partition(":")
+    value = getattr(importlib.import_module(mod), attr or name)
     globals()[name] = value
     return value
 

@@ -4,8 +4,20 @@ For every attitude sample of a :class:`~steadyaim.logs.FlightLog` with a usable
 position, the line of sight to the target is formed in the local ENU frame at
 the aircraft (WGS-84), turned into azimuth/pitch (eq. 15) and carried through
 the body attitude and the mount into turntable azimuth and pitch
-(eqs. 16-19, :func:`steadyaim.aiming.aim`). Optionally the angles are then
-smoothed with :func:`steadyaim.kalman.filter_angles` (eqs. 20-30).
+(eqs. 16-19, :func:`steadyaim.geometry.aiming.aim`).
+
+Where replay filters, and why: with ``filter=`` the **body attitude** is filtered
+before aiming, and the filtered columns are the aim of the filtered attitude along
+the same (unfiltered) line of sight. The Kalman model (eqs. 20-30, Table 1) is a
+model of the INS angle noise, so it runs on the INS angles, the same chain as the
+real-time stepper: :func:`steadyaim.estimation.attitude.filter_attitude` is the batch
+form of the stepper's :class:`~steadyaim.estimation.attitude.AttitudeFilter`, on the
+same compiled Kalman step. Filtering the turntable angles after aiming (what replay
+did before) also smooths the motion of the line of sight from the GPS track and
+the target, which is not noise: on the shared PX4, ArduPilot and DJI logs the
+attitude-first chain is as close or closer to an RTS-smoothed reference and to the
+DJI gimbal's own record, with less lag (numbers and the command that measures them in
+docs/replay.md, "Where the filter runs").
 
 For logs with a recorded gimbal attitude (ArduPilot ``MNT``, MAVLink
 ``GIMBAL_DEVICE_ATTITUDE_STATUS`` / ``MOUNT_STATUS``, PX4
@@ -40,7 +52,6 @@ __all__ = [
     "FILTERS",
     "ReplayResult",
     "replay",
-    "replay_log",
     "replay_angles",
     "geodetic_los",
     "gimbal_look_points",
@@ -165,14 +176,21 @@ def replay_angles(
 ):
     """Turntable angles for a batch of attitudes and target directions, raw and filtered.
 
-    The work of :func:`replay` after parsing (what the benchmark times).
+    The work of :func:`replay` after parsing (what the benchmark times). The filtered
+    angles are the aim of the **filtered attitude**: the attitude (yaw, pitch, roll) of
+    every row is filtered first (:func:`_filter_stage`, the batch form of the stepper's
+    :class:`~steadyaim.estimation.attitude.AttitudeFilter`), then aimed along the same
+    line of sight as the raw angles (eqs. 15-19). The line of sight itself (from the
+    logged positions) is not filtered.
 
     Parameters
     ----------
     yaw, pitch, roll : ndarray, shape (N,)
         Body attitude in ``sequence`` (a ``FlightLog``'s ``euler_sequence``), rad.
+        NaN rows are dropouts of the filter (and must not be valid rows).
     target_azimuth, target_pitch : ndarray, shape (N,)
-        ENU line of sight to the target, rad. NaN rows are not aimed (invalid).
+        ENU line of sight to the target, rad. NaN rows are not aimed (invalid); the
+        filter still takes their attitude.
     mount : (3,) angles (rad, zxy) or (3, 3) ``C_turntable_from_body``
     filter : {"none", "paper", "cv", "adaptive"}
     dt : float, optional
@@ -181,98 +199,78 @@ def replay_angles(
         Sample times, s, strictly increasing: the filter takes time-stamped input
         (the ``"cv"`` model steps by each interval, Φ(dt), Q(dt); ``"paper"`` and
         ``"adaptive"`` are per step by definition, Table 1). Overrides ``dt``.
+    filter_params : dict, optional
+        The model's parameters in radians (``q``, ``r``, ``p0``, ``gate``,
+        ``accel_psd``, ...), of the attitude angles.
 
     Returns
     -------
     azimuth, pitch_tt, azimuth_filtered, pitch_filtered : ndarray, shape (N,)
         rad; NaN on invalid rows. Azimuth in ``(-π, π]``.
     singular : ndarray, shape (N,), bool
-        Line of sight along the turntable z axis (azimuth undefined, reported 0).
+        Line of sight along the turntable z axis (azimuth undefined, reported 0), for
+        the raw attitude.
     """
     if filter not in FILTERS:
         raise ValueError(f"filter must be one of {', '.join(FILTERS)}; got {filter!r}")
     ta = np.asarray(target_azimuth, dtype=np.float64)
+    tp = np.asarray(target_pitch, dtype=np.float64)
+    valid = np.isfinite(ta) & np.isfinite(tp)
+    az, el, sing = _aim_rows(yaw, pitch, roll, ta, tp, valid, mount, sequence)
+    if filter == "none" or not valid.any():
+        return az, el, az.copy(), el.copy(), sing
+    att = _filter_stage(yaw, pitch, roll, filter, dt=dt, t=t, filter_params=filter_params,
+                        sequence=sequence)
+    azf, elf, _ = _aim_rows(att[:, 0], att[:, 1], att[:, 2], ta, tp, valid, mount, sequence)
+    return az, el, azf, elf, sing
+
+
+def _aim_rows(yaw, pitch, roll, ta, tp, valid, mount, sequence):
+    """(azimuth, pitch, singular) of eqs. 15-19 on the ``valid`` rows (NaN elsewhere)."""
     n = ta.shape[0]
-    valid = np.isfinite(ta) & np.isfinite(target_pitch)
+    if valid.all():
+        res = aim(yaw, pitch, roll, ta, tp, mount=mount, sequence=sequence)
+        return np.asarray(res[0]), np.asarray(res[1]), np.asarray(res.singular)
     az = np.full(n, np.nan)
     el = np.full(n, np.nan)
     sing = np.zeros(n, dtype=bool)
-    all_valid = bool(valid.all())
-    if all_valid:
-        res = aim(yaw, pitch, roll, ta, target_pitch, mount=mount, sequence=sequence)
-        az[:], el[:] = res[0], res[1]
-        sing[:] = res.singular
-    elif valid.any():
-        res = aim(
-            yaw[valid],
-            pitch[valid],
-            roll[valid],
-            ta[valid],
-            np.asarray(target_pitch)[valid],
-            mount=mount,
-            sequence=sequence,
-        )
+    if valid.any():
+        res = aim(np.asarray(yaw)[valid], np.asarray(pitch)[valid], np.asarray(roll)[valid],
+                  ta[valid], tp[valid], mount=mount, sequence=sequence)
         az[valid], el[valid], sing[valid] = res[0], res[1], res.singular
-    if filter == "none" or not valid.any():
-        return az, el, az.copy(), el.copy(), sing
-    azf, elf = _filter_stage(az, el, sing, None if all_valid else valid, filter, dt=dt, t=t,
-                             filter_params=filter_params)
-    return az, el, azf, elf, sing
+    return az, el, sing
 
 
 #: filter_angles keywords the filter stage sets itself (not for ``filter_params``).
 _STAGE_OWN = frozenset({"model", "dt", "t", "x0", "degrees", "return_std", "smooth", "unwrap",
-                        "wrap", "out"})
+                        "wrap", "out", "rates", "gyro", "gyro_r", "sequence"})
 
 
-def _filter_stage(az, el, sing, valid, filter: str, *, dt=None, t=None, filter_params=None):
-    """The filter stage of :func:`replay_angles`: filtered turntable (azimuth, pitch), rad.
+def _filter_stage(yaw, pitch, roll, filter: str, *, dt=None, t=None, filter_params=None,
+                  sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
+    """The filter stage of :func:`replay_angles`: the filtered attitude, (N, 3) rad.
 
-    ``az``, ``el`` (N,) as aimed (azimuth wrapped into (-π, π]; NaN on invalid rows),
-    ``sing`` (N,) bool, ``valid`` (N,) bool or None (every row valid); ``filter`` one of
-    the models of :data:`FILTERS` (not ``"none"``). Returns ``(azimuth_filtered,
-    pitch_filtered)``, views of one (N, 2) array, NaN on invalid rows, the azimuth in
-    (-π, π]. Separate so that the benchmark times exactly this.
+    ``yaw``, ``pitch``, ``roll`` (N,) in ``sequence`` (NaN: a dropout); ``filter`` one of
+    the models of :data:`FILTERS` (not ``"none"``). Returns (N, 3) (yaw, pitch, roll),
+    each wrapped into (-π, π], from
+    :func:`steadyaim.estimation.attitude.filter_attitude` (the filter writes its
+    estimates into the one (N, 3) array it reads). Separate so that the benchmark times
+    exactly this.
     """
-    from steadyaim.estimation.kalman import filter_angles
+    from steadyaim.estimation.attitude import filter_attitude
 
     own = set(filter_params or {}) & _STAGE_OWN
     if own:
         raise ValueError(f"filter_params: {', '.join(sorted(own))} set by replay itself; only "
                          "the model's parameters (q, r, p0, gate, ...) go there")
-    n = az.shape[0]
-    # The azimuth goes in wrapped, as aimed: every model of FILTERS has angle states whose
-    # innovations the kernel wraps into (-π, π] (tests/test_replay.py checks it against the
-    # filter of the unwrapped azimuth), and the estimates come out wrapped (wrap=True), in
-    # the compiled loop, into z itself (out=z: no second (N, 2) array). A singular row's
-    # azimuth is a dropout.
-    z = np.empty((n, 2))
-    if not _filter_input(az, el, sing, z):
-        z[:, 0] = 0.0  # no defined azimuth at all: filter the pitch only
-    kw = dict(model=filter, degrees=False, wrap=True, out=z, **(filter_params or {}))
+    z = np.empty((np.shape(yaw)[0], 3))
+    z[:, 0] = yaw
+    z[:, 1] = pitch
+    z[:, 2] = roll
+    kw = dict(model=filter, sequence=sequence, out=z, **(filter_params or {}))
     if t is not None:
-        filter_angles(z, t=t, **kw)
-    else:
-        filter_angles(z, dt=dt, **kw)
-    azf, elf = z[:, 0], z[:, 1]
-    if valid is not None:
-        azf[~valid] = np.nan
-        elf[~valid] = np.nan
-    return azf, elf
-
-
-@njit(cache=True)
-def _filter_input(az, el, sing, z):
-    """``z`` (N, 2) = (azimuth, pitch), the azimuth NaN on singular rows, in one pass;
-    True if any azimuth is finite."""
-    found = False
-    for i in range(az.shape[0]):
-        a = math.nan if sing[i] else az[i]
-        if math.isfinite(a):
-            found = True
-        z[i, 0] = a
-        z[i, 1] = el[i]
-    return found
+        return filter_attitude(z, t=t, **kw)
+    return filter_attitude(z, dt=dt, **kw)
 
 
 @dataclass
@@ -443,7 +441,11 @@ def replay(
     mount : (3,) or (3, 3)
         ``C_turntable_from_body`` as zxy angles (rad) or a matrix.
     filter : {"none", "paper", "cv", "adaptive"}
-        :func:`steadyaim.kalman.filter_angles` model for the filtered columns.
+        :func:`steadyaim.estimation.kalman.filter_angles` model of the attitude filter:
+        the filtered columns aim the filtered attitude (module docstring).
+    filter_params : dict, optional
+        The model's parameters (radians: ``q``, ``r``, ``p0``, ``gate``,
+        ``accel_psd``, ...) for the attitude angles.
     position : (lat_deg, lon_deg, alt_m), optional
         A fixed platform position instead of the log's (bench logs without GPS).
 
@@ -573,10 +575,6 @@ def replay(
                 res.recorded_gimbal_source = g.source
         res.recorded_gimbal_devices = per
     return res
-
-
-#: ``steadyaim.replay_log``: :func:`replay` under a name that does not collide with this module.
-replay_log = replay
 
 
 def _gimbal_on_attitude_times(log: FlightLog, gimbal=None, *, geo: bool = False):
