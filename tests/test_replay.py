@@ -14,8 +14,7 @@ from steadyaim.analysis.replay import (
     replay_angles,
 )
 from steadyaim.cli import main
-from steadyaim.estimation.kalman import filter_angles
-from steadyaim.geometry.aiming import Aimer, los_vector, target_direction_geodetic
+from steadyaim.geometry.aiming import Aimer, aim, los_vector, target_direction_geodetic
 from steadyaim.geometry.rotations import angle_between, attitude_matrix, mount_matrix
 from steadyaim.io.logs import load_log
 
@@ -99,21 +98,25 @@ def test_fixed_target_replay_points_at_the_target_through_scipy(dji):
     assert res.range_m.min() > 20 and res.range_m.max() < 80
 
 
-@pytest.mark.parametrize("model", ["paper", "cv", "adaptive"])
-def test_filtered_columns_are_filter_angles_of_the_unwrapped_azimuth(dji, model):
+def _wrapped_diff(a, b):
+    return np.angle(np.exp(1j * (a - b)))
+
+
+@pytest.mark.parametrize("model", ["paper", "cv"])
+def test_filtered_columns_aim_the_filterpy_filtered_attitude(dji, model):
+    # the filter runs on the attitude (FilterPy over every row, time-stamped for cv), the
+    # filtered columns are eqs. 15-19 of that attitude along the unfiltered line of sight
+    from _filterpy_attitude import filterpy_attitude
+
     lat, lon, alt, ok = gimbal_look_points(dji)  # this replay's azimuth crosses ±180°
     res = replay(dji, (lat, lon, alt), filter=model)
     v = res.valid
-    assert np.isfinite(res.azimuth_filtered[v]).all() and np.isfinite(res.pitch_filtered[v]).all()
-    assert np.isnan(res.azimuth_filtered[~v]).all()
-    crossings = np.abs(np.diff(res.azimuth[v])) > np.pi
-    assert crossings.any()
-    z = np.c_[np.where(v, res.azimuth, np.nan), np.where(v, res.pitch, np.nan)]
-    z[v, 0] = np.unwrap(z[v, 0])
-    est = filter_angles(z, model=model, t=dji.time)  # replay's filter is time-stamped
-    d = res.azimuth_filtered[v] - est[v, 0]
-    np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0, atol=1e-12)
-    np.testing.assert_allclose(res.pitch_filtered[v], est[v, 1], atol=1e-12)
+    assert (~v).any() and np.isnan(res.azimuth_filtered[~v]).all()
+    assert np.abs(np.diff(res.azimuth[v])).max() > np.pi
+    att = filterpy_attitude(np.c_[dji.yaw, dji.pitch, dji.roll], model, t=dji.time)
+    ref = aim(att[v, 0], att[v, 1], att[v, 2], res.target_azimuth[v], res.target_pitch[v])
+    np.testing.assert_allclose(_wrapped_diff(res.azimuth_filtered[v], ref[0]), 0, atol=1e-9)
+    np.testing.assert_allclose(res.pitch_filtered[v], ref[1], atol=1e-9)
     assert np.all(res.azimuth_filtered[v] > -np.pi) and np.all(res.azimuth_filtered[v] <= np.pi)
 
 
@@ -133,43 +136,42 @@ def test_filters_trade_smoothness_for_lag_on_the_real_flight(dji):
 
 
 @pytest.mark.parametrize("model", ["paper", "cv", "adaptive"])
-def test_filter_stage_masks_invalid_rows_and_drops_singular_azimuths(model):
+def test_filter_stage_filters_the_attitude_of_every_row_through_yaw_wraps(model):
+    from _filterpy_attitude import filterpy_attitude
+
     N = 400
     t = np.arange(N) * 0.05
-    yaw = 0.9 * t  # the turntable azimuth turns through ±180° three times
-    zero = np.zeros(N)
+    yaw = np.angle(np.exp(1j * 0.9 * t))  # the attitude's yaw wraps through ±180° 3 times
+    pitch = 0.1 * np.sin(0.7 * t)
+    roll = 0.05 * np.cos(1.3 * t)
     taz = np.full(N, 0.3)
     tel = np.full(N, -0.2)
-    taz[50:61] = np.nan  # no target direction: invalid rows
-    tel[100:106] = np.pi / 2  # straight up the turntable z axis: azimuth undefined
-    az, el, azf, elf, sing = replay_angles(yaw, zero, zero, taz, tel, filter=model, t=t)
+    taz[50:61] = np.nan  # no target direction: invalid rows (their attitude is still filtered)
+    az, el, azf, elf, sing = replay_angles(yaw, pitch, roll, taz, tel, filter=model, t=t)
     valid = np.isfinite(taz)
-    assert sing[100:106].all() and sing.sum() == 6
     assert np.isnan(azf[~valid]).all() and np.isnan(elf[~valid]).all()
     assert np.isfinite(azf[valid]).all() and np.isfinite(elf[valid]).all()
-    # oracle: the filter of the unwrapped azimuth with dropouts where undefined
-    z = np.c_[np.where(sing | ~valid, np.nan, az), el]
-    ok = np.isfinite(z[:, 0])
-    assert np.abs(np.diff(z[ok, 0])).max() > np.pi
-    z[ok, 0] = np.unwrap(z[ok, 0])
-    est = filter_angles(z, model=model, t=t)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (azf[valid] - est[valid, 0]))), 0,
-                               atol=1e-9)
-    np.testing.assert_allclose(elf[valid], est[valid, 1], atol=1e-12)
     assert np.all(azf[valid] > -np.pi) and np.all(azf[valid] <= np.pi)
+    if model == "adaptive":  # no FilterPy form; its innovations never trigger here
+        return
+    att = filterpy_attitude(np.c_[yaw, pitch, roll], model, t=t)
+    ref = aim(att[valid, 0], att[valid, 1], att[valid, 2], taz[valid], tel[valid])
+    np.testing.assert_allclose(_wrapped_diff(azf[valid], ref[0]), 0, atol=1e-9)
+    np.testing.assert_allclose(elf[valid], ref[1], atol=1e-9)
 
 
-def test_filter_stage_with_no_defined_azimuth_filters_the_pitch_only():
-    N = 50
-    zero = np.zeros(N)
-    tel = np.full(N, np.pi / 2)
-    tel[::7] = np.nan  # some invalid rows as well
-    _, el, azf, elf, sing = replay_angles(zero, zero, zero, zero, tel, filter="paper")
-    v = np.isfinite(tel)
-    assert sing[v].all()
-    np.testing.assert_array_equal(azf[v], 0.0)  # a filter of zeros from x0 = 0 stays at 0
-    np.testing.assert_allclose(elf[v], np.pi / 2, atol=1e-12)
-    assert np.isnan(azf[~v]).all() and np.isnan(elf[~v]).all()
+def test_filtering_the_attitude_keeps_a_still_platform_on_a_moving_line_of_sight():
+    # a closed form of the placement: with a constant attitude the filtered attitude is
+    # that attitude, so the filtered command follows the line of sight without lag (the
+    # old filter on the turntable angles lagged the target's motion)
+    N = 300
+    t = np.arange(N) * 0.1
+    att = np.full(N, 0.4), np.full(N, 0.05), np.full(N, -0.03)
+    taz = 0.02 * t  # the target sweeps 0.02 rad/s in azimuth
+    tel = np.full(N, -0.3)
+    az, el, azf, elf, _ = replay_angles(*att, taz, tel, filter="paper", t=t)
+    np.testing.assert_allclose(_wrapped_diff(azf, az), 0, atol=1e-12)
+    np.testing.assert_allclose(elf, el, atol=1e-12)
 
 
 def test_filter_params_may_not_override_what_replay_sets():

@@ -1,4 +1,4 @@
-"""Replay's filter stage takes the log's time stamps (the time-stamped Kalman filter of
+"""Replay's attitude filter takes the log's time stamps (the time-stamped Kalman filter of
 issue 16.3): a gap is stepped by its length, not by one median interval.
 
 Real DJI flight (10 Hz) with 3 s of rows removed, as a logger dropout does; the oracle
@@ -12,7 +12,7 @@ import csv
 import numpy as np
 
 from steadyaim.analysis.replay import replay, replay_angles
-from steadyaim.estimation.kalman import filter_angles
+from steadyaim.geometry.aiming import aim
 from steadyaim.io.logs import load_log
 from steadyaim.io.logs._series import sample_interval
 
@@ -32,12 +32,19 @@ def _cut_log(data_dir, tmp_path):
     return load_log(p)
 
 
-def test_replay_filter_is_the_time_stamped_filter_of_the_rows(data_dir, tmp_path):
+def test_replay_filter_is_the_time_stamped_filter_of_the_attitude(data_dir, tmp_path):
+    # oracle: FilterPy's cv filter on the attitude, Φ(dt), Q(dt) of each interval (the gap
+    # too), aimed along the replay's line of sight
+    from _filterpy_attitude import filterpy_attitude
+
     log = _cut_log(data_dir, tmp_path)
     assert any(abs(g[1] - 3.1) < 0.05 for g in log.streams["attitude"].gaps)
     res = replay(log, TARGET, filter="cv")
-    est = filter_angles(np.c_[np.unwrap(res.azimuth), res.pitch], model="cv", t=log.time)
-    np.testing.assert_allclose(res.pitch_filtered, est[:, 1], atol=1e-12)
+    att = filterpy_attitude(np.c_[log.yaw, log.pitch, log.roll], "cv", t=log.time)
+    ref = aim(att[:, 0], att[:, 1], att[:, 2], res.target_azimuth, res.target_pitch)
+    np.testing.assert_allclose(res.pitch_filtered, ref[1], atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (res.azimuth_filtered - ref[0]))), 0,
+                               atol=1e-9)
 
 
 def test_a_gap_is_stepped_by_its_length(data_dir, tmp_path):

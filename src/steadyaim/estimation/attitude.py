@@ -26,7 +26,8 @@ named sequence (:data:`steadyaim.conventions.SEQUENCES`; ``"zxy"`` is
 x right, y forward, z up. Quaternions do not enter here: a wxyz quaternion is turned
 into angles first (:func:`steadyaim.geometry.rotations.quaternion_to_matrix`, then
 :func:`~steadyaim.geometry.rotations.euler_from_matrix`). Gyro propagation and latency
-prediction use the ``"zxy"`` kinematics (with another sequence the estimate is held).
+prediction use the ``"zxy"`` kinematics (``"ned-zyx"`` names the same angles; with
+``"paper"`` the estimate is held).
 Yaw is never unwrapped by hand: the filter wraps the innovations of angle states into
 (-π, π], so a yaw crossing ±180° makes no 360° jump; the state itself is continuous.
 """
@@ -482,7 +483,7 @@ class AttitudeFilter:
 
     def propagate(self, gyro: np.ndarray, dt: float) -> np.ndarray:
         """Advance the estimate by the body rate ``gyro`` (3,) rad/s over ``dt`` s between
-        samples (``"zxy"`` kinematics; held for other sequences); returns :attr:`estimate`."""
+        samples (``"zxy"`` kinematics; held for ``"paper"``); returns :attr:`estimate`."""
         if self._code == 0:
             _propagate(self._att, gyro, dt)
         return self._att
@@ -517,7 +518,7 @@ def filter_attitude(attitude, *, model: str = "paper", t=None, dt=None, gyro=Non
     gyro : array_like, shape (N, 3), optional
         Body rates (x right, y forward, z up), rad/s, on the attitude rows, fused as
         ``"zxy"`` Euler rates (:func:`euler_rates_zxy` of the measured angles) with
-        variance ``gyro_r`` (rad/s)²; cv model and ``sequence="zxy"`` only.
+        variance ``gyro_r`` (rad/s)²; cv model and ``"zxy"`` angles only.
     smooth : bool
         RTS-smoothed estimates (offline) instead of the filtered ones.
     out : ndarray, shape (N, 3), optional
@@ -552,7 +553,7 @@ def filter_attitude(attitude, *, model: str = "paper", t=None, dt=None, gyro=Non
     sequence_code(sequence)
     kw = dict(params)
     if gyro is not None:
-        if sequence != "zxy":
+        if sequence_code(sequence) != 0:
             raise ValueError(f"gyro rates are fused as zxy Euler rates; sequence is "
                              f"{sequence!r}")
         if model != "cv":
