@@ -6,19 +6,22 @@ library loop a user would write (``pyulog.ULog`` on all topics; pymavlink
 log in the repository's ``tests/data`` (so a fresh clone runs the same files).
 
 After parsing, per attitude sample: target line of sight from the WGS-84
-positions, eqs. 15-19 with a mount, then the Kalman filter over (azimuth,
-pitch) — ``steadyaim.analysis.replay.geodetic_los`` + ``replay_angles`` — against the
-same chain written with pymap3d, scipy ``Rotation`` and filterpy's
-``KalmanFilter`` (a per-sample Python loop), both at the same N: 10^3 and 10^6
-samples (10^3 and 10^4 with ``--quick``), the DJI flight tiled. The alternative's
-10^6 run takes tens of seconds, so it is timed once (``repeats`` in the row).
+positions, the Kalman filter over the attitude (yaw, pitch, roll), eqs. 15-19 with a
+mount for the raw and the filtered attitude — ``steadyaim.analysis.replay.geodetic_los``
++ ``replay_angles`` — against the same chain written with pymap3d, scipy ``Rotation``
+and filterpy's ``KalmanFilter`` (a per-sample Python loop), both at the same N: 10^3
+and 10^6 samples (10^3 and 10^4 with ``--quick``), the DJI flight tiled. The
+alternative's 10^6 run takes tens of seconds, so it is timed once (``repeats`` in the
+row).
 
-Issue 16.6, replay's filter stage (the paper model on the aimed (azimuth, pitch)
-of 10^5 samples; goal >= 500x FilterPy, <= 1.5x the bare kernel): the stage
-function ``replay_angles`` calls, with ``dt`` and with the time stamps ``replay``
-passes, in rounds interleaved with the bare kernel on the same angles; FilterPy's
-predict()+update() loop on the same angles; and, as a cross-check,
-``replay_angles`` with filter="paper" minus filter="none".
+Issue 16.6, replay's filter stage (the paper model on the attitude (yaw, pitch, roll)
+of 10^5 samples; goal >= 500x FilterPy, <= 1.5x the bare kernel): the stage function
+``replay_angles`` calls (``_filter_stage``: the attitude into one (N, 3) array and
+``steadyaim.estimation.attitude.filter_attitude`` on it), with ``dt`` and with the time
+stamps ``replay`` passes, in rounds interleaved with the bare kernel on the same
+attitudes; FilterPy's predict()+update() loop on the same attitudes; and, as a
+cross-check, ``replay_angles`` with filter="paper" minus filter="none" (the filter plus
+the second aim, of the filtered attitude).
 """
 
 from __future__ import annotations
@@ -77,7 +80,8 @@ def _raw_read(p: Path) -> None:
 
 
 def _filterpy_chain(lat, lon, alt, yaw, pitch, roll, L3, dt):
-    """pymap3d LOS + scipy rotations + a filterpy CV Kalman filter per sample."""
+    """pymap3d LOS + a filterpy CV Kalman filter on the attitude per sample + scipy
+    rotations for the raw and the filtered attitude (what replay_angles does)."""
     import pymap3d
     from filterpy.kalman import KalmanFilter
     from scipy.spatial.transform import Rotation
@@ -86,28 +90,32 @@ def _filterpy_chain(lat, lon, alt, yaw, pitch, roll, L3, dt):
     az0 = np.arctan2(e, n)
     el0 = np.arctan2(u, np.hypot(e, n))
     I0 = np.stack([np.sin(az0) * np.cos(el0), np.cos(az0) * np.cos(el0), np.sin(el0)], -1)
-    body_to_geo = Rotation.from_euler("ZXY", np.stack([-yaw, pitch, roll], axis=-1))
-    v = (Rotation.from_matrix(L3) * body_to_geo.inv()).apply(I0)
-    az = np.unwrap(np.arctan2(v[:, 0], v[:, 1]))
-    el = np.arcsin(np.clip(v[:, 2], -1, 1))
-    kf = KalmanFilter(dim_x=4, dim_z=2)
+    kf = KalmanFilter(dim_x=6, dim_z=3)
     f1 = np.array([[1.0, dt], [0.0, 1.0]])
-    kf.F = np.kron(np.eye(2), f1)
-    kf.H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    kf.F = np.kron(np.eye(3), f1)
+    kf.H = np.zeros((3, 6))
+    kf.H[[0, 1, 2], [0, 2, 4]] = 1.0
     q = np.deg2rad(np.sqrt(1e3)) ** 2
-    kf.Q = np.kron(np.eye(2), q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]))
-    kf.R = np.eye(2) * np.deg2rad(0.3) ** 2
-    kf.x = np.array([az[0], 0.0, el[0], 0.0])
-    out = np.empty((az.shape[0], 2))
-    for i in range(az.shape[0]):
+    kf.Q = np.kron(np.eye(3), q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]))
+    kf.R = np.eye(3) * np.deg2rad(0.3) ** 2
+    z = np.stack([np.unwrap(yaw), pitch, roll], axis=-1)
+    kf.x = np.array([z[0, 0], 0.0, z[0, 1], 0.0, z[0, 2], 0.0])
+    att = np.empty((z.shape[0], 3))
+    for i in range(z.shape[0]):
         kf.predict()
-        kf.update(np.array([az[i], el[i]]))
-        out[i] = kf.x[0], kf.x[2]
+        kf.update(z[i])
+        att[i] = kf.x[0], kf.x[2], kf.x[4]
+    out = []
+    for a in (np.stack([yaw, pitch, roll], -1), att):
+        body_to_geo = Rotation.from_euler("ZXY", np.stack([-a[:, 0], a[:, 1], a[:, 2]], -1))
+        v = (Rotation.from_matrix(L3) * body_to_geo.inv()).apply(I0)
+        out.append((np.arctan2(v[:, 0], v[:, 1]), np.arcsin(np.clip(v[:, 2], -1, 1))))
     return out
 
 
 def _chain(lat, lon, alt, yaw, pitch, roll, L3, dt, filt):
-    """What replay() does after parsing: LOS from positions, eqs. 15-19, the filter."""
+    """What replay() does after parsing: LOS from positions, the attitude filter, eqs.
+    15-19 of the raw and the filtered attitude."""
     taz, tel, _ = geodetic_los(lat, lon, alt, *TARGET)
     return replay_angles(yaw, pitch, roll, taz, tel, mount=L3, filter=filt, dt=dt)
 
@@ -172,11 +180,12 @@ def run(quick: bool) -> list[dict]:
 
 def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     """Issue 16.6 for replay: the filter stage of ``replay_angles`` (its function
-    ``_filter_stage``, the exact code replay runs after aiming) against FilterPy and the
-    bare kernel on the same (n, 2) angles, all at the same n, in interleaved rounds (the
-    ratio is the median of the per-round ratios); with ``dt`` and with the time stamps
+    ``_filter_stage``, the exact code replay runs: the attitude filter) against FilterPy and
+    the bare kernel on the same (n, 3) attitudes, all at the same n, in interleaved rounds
+    (the ratio is the median of the per-round ratios); with ``dt`` and with the time stamps
     ``t`` that ``replay()`` passes. Cross-check: replay_angles with filter="paper" minus
-    filter="none" (a difference of two times dominated by the aiming, so noisier)."""
+    filter="none" (the filter and the aim of the filtered attitude; a difference of two
+    times, so noisier)."""
     from bench_kalman import _bare, _fp_loop, _rounds
 
     from steadyaim.analysis.replay import _filter_stage as stage_fn
@@ -190,13 +199,12 @@ def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     tel = np.full(n, np.radians(-20.0))
     ts = np.arange(n) * dt
     repeat = 5 if quick else 31
-    az, el, _, _, sing = replay_angles(*cols, taz, tel, mount=L3, filter="none", dt=dt)
-    z = np.ascontiguousarray(np.stack([az, el], axis=1))
-    params, state = paper_params(2), paper_state(z[0])  # what filter_angles(model="paper") uses
+    z = np.ascontiguousarray(np.stack(cols, axis=1))
+    params, state = paper_params(3), paper_state(z[0])  # what filter_angles(model="paper") uses
     t_fp = median_time(partial(_fp_loop, params, state, z), repeat=1, warmup=0)
     r = _rounds({
-        "dt": partial(stage_fn, az, el, sing, None, "paper", dt=dt),
-        "t": partial(stage_fn, az, el, sing, None, "paper", t=ts),
+        "dt": partial(stage_fn, *cols, "paper", dt=dt),
+        "t": partial(stage_fn, *cols, "paper", t=ts),
         "bare": _bare(params, state, z),
         "none": partial(replay_angles, *cols, taz, tel, mount=L3, filter="none", t=ts),
         "paper": partial(replay_angles, *cols, taz, tel, mount=L3, filter="paper", t=ts),
@@ -206,16 +214,16 @@ def _filter_stage(base, L3, dt, quick: bool) -> list[dict]:
     for label in ("dt", "t"):
         stage = float(np.median(r[label]))
         q25, ratio, q75 = (float(q) for q in np.percentile(r[label] / r["bare"], [25, 50, 75]))
-        print(f"  replay filter stage (paper, {label}=), n={n}: {stage / n * 1e9:.1f} ns/sample, "
-              f"{t_fp / stage:.0f}x FilterPy, {ratio:.2f}x the bare kernel "
-              f"(quartiles {q25:.2f}-{q75:.2f}; {t_bare / n * 1e9:.1f} ns/sample in the same "
-              f"rounds)")
-        out.append(row(f"replay filter stage (paper, {label}=) n={n}", stage, n=n,
+        print(f"  replay filter stage (paper attitude, {label}=), n={n}: "
+              f"{stage / n * 1e9:.1f} ns/sample, {t_fp / stage:.0f}x FilterPy, {ratio:.2f}x the "
+              f"bare kernel (quartiles {q25:.2f}-{q75:.2f}; {t_bare / n * 1e9:.1f} ns/sample in "
+              f"the same rounds)")
+        out.append(row(f"replay filter stage (paper attitude, {label}=) n={n}", stage, n=n,
                        x_filterpy=t_fp / stage, x_bare_kernel=ratio, x_bare_kernel_q25=q25,
                        x_bare_kernel_q75=q75))
     diff = float(np.median(r["paper"] - r["none"]))
     out.append(row(f"replay_angles paper minus none (t=) n={n}", max(diff, 1e-12), n=n,
                    x_filterpy=t_fp / max(diff, 1e-12),
                    x_bare_kernel=float(np.median((r["paper"] - r["none"]) / r["bare"]))))
-    return out + [row(f"bare kernel paper (n, 2) n={n}", t_bare, n=n),
-                  row(f"FilterPy predict()+update() paper (n, 2) n={n}", t_fp, n=n)]
+    return out + [row(f"bare kernel paper (n, 3) n={n}", t_bare, n=n),
+                  row(f"FilterPy predict()+update() paper (n, 3) n={n}", t_fp, n=n)]
