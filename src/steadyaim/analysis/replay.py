@@ -14,10 +14,14 @@ real-time stepper: :func:`steadyaim.estimation.attitude.filter_attitude` is the 
 form of the stepper's :class:`~steadyaim.estimation.attitude.AttitudeFilter`, on the
 same compiled Kalman step. Filtering the turntable angles after aiming (what replay
 did before) also smooths the motion of the line of sight from the GPS track and
-the target, which is not noise: on the shared PX4, ArduPilot and DJI logs the
-attitude-first chain is as close or closer to an RTS-smoothed reference and to the
-DJI gimbal's own record, with less lag (numbers and the command that measures them in
-docs/replay.md, "Where the filter runs").
+the target, which is not angle noise. Measured on the shared PX4, ArduPilot and DJI
+logs (``benchmarks/replay_filter_placement.py``; numbers in docs/replay.md, "Where the
+filter runs"): filtering the attitude is as close or closer to the unfiltered command
+and to the DJI gimbal's own record in every case (DJI look points, paper model: 6.9°
+rms against 17.0°), and with the paper model lags less (0-1.2 s against 0.14-1.9 s);
+with the cv model the two placements differ by at most 0.12°. Filtering after aiming
+only gave a smoother command where the line of sight itself jitters (the GPS track),
+at 1.3-1.9 s of lag: not a reason to filter there.
 
 For logs with a recorded gimbal attitude (ArduPilot ``MNT``, MAVLink
 ``GIMBAL_DEVICE_ATTITUDE_STATUS`` / ``MOUNT_STATUS``, PX4
