@@ -158,17 +158,17 @@ def test_kalman_refuses_measurements_whose_square_overflows():
     assert np.all(np.isfinite(x))
 
 
-def test_replay_log_refuses_nan_target_and_position():
+def test_replay_refuses_nan_target_and_position():
     from steadyaim.io.logs import load_log
 
     log = load_log(os.path.join(os.path.dirname(__file__), "data", "ardupilot", "fs-batt.tlog"))
     with pytest.raises(ValueError, match="target latitude must be finite"):
-        sa.replay_log(log, (math.nan, 8.0, 400.0), position=(47.0, 8.0, 450.0))
+        sa.replay(log, (math.nan, 8.0, 400.0), position=(47.0, 8.0, 450.0))
     with pytest.raises(ValueError, match="position altitude must be finite"):
-        sa.replay_log(log, (47.0, 8.0, 400.0), position=(47.0, 8.0, math.nan))
+        sa.replay(log, (47.0, 8.0, 400.0), position=(47.0, 8.0, math.nan))
     with pytest.raises(ValueError, match="target longitude out of range"):
-        sa.replay_log(log, (47.0, 500.0, 400.0), position=(47.0, 8.0, 450.0))
-    res = sa.replay_log(log, (47.0, 8.0, 400.0), position=(47.0005, 8.0, 450.0))
+        sa.replay(log, (47.0, 500.0, 400.0), position=(47.0, 8.0, 450.0))
+    res = sa.replay(log, (47.0, 8.0, 400.0), position=(47.0005, 8.0, 450.0))
     assert res.valid.all() and np.all(np.isfinite(res.azimuth[res.valid]))
 
 

@@ -76,7 +76,7 @@ _LAZY: dict[str, str] = {
     "load_dataflash": "steadyaim.io.logs",
     "load_tlog": "steadyaim.io.logs",
     "load_dji_csv": "steadyaim.io.logs",
-    "replay_log": "steadyaim.analysis.replay",
+    "replay": "steadyaim.analysis.replay",
     "ReplayResult": "steadyaim.analysis.replay",
     "gimbal_look_points": "steadyaim.analysis.replay",
     "recorded_gimbal_error": "steadyaim.analysis.replay",

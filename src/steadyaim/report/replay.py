@@ -50,7 +50,7 @@ def write_replay_csv(result, path, *, uncertainty=None) -> None:
     >>> import steadyaim as sa
     >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
     >>> log = sa.load_log(data / "dji" / "phantom4pro_flight_part1.csv")
-    >>> res = sa.replay_log(log, (55.5073, 10.7178, 21.17))
+    >>> res = sa.replay(log, (55.5073, 10.7178, 21.17))
     >>> import csv
     >>> with tempfile.TemporaryDirectory() as d:
     ...     sa.write_replay_csv(res, Path(d) / "replay.csv")
@@ -132,7 +132,7 @@ def plot_replay(result, path, *, title: str = ""):
     >>> import steadyaim as sa
     >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
     >>> log = sa.load_log(data / "dji" / "phantom4pro_flight_part1.csv")
-    >>> res = sa.replay_log(log, (55.5073, 10.7178, 21.17))
+    >>> res = sa.replay(log, (55.5073, 10.7178, 21.17))
     >>> with tempfile.TemporaryDirectory() as d:
     ...     fig = sa.plot_replay(res, Path(d) / "replay.png")
     >>> fig.axes[0].get_ylabel(), fig.axes[0].get_xlabel()
