@@ -42,7 +42,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from steadyaim.conventions import DEFAULT_SEQUENCE
-from steadyaim.geometry.rotations import euler_from_matrix, wrap_angle
+from steadyaim.geometry.rotations import (
+    c_body_from_geo_from_q_ned_from_frd,
+    euler_from_matrix,
+    wrap_angle,
+)
 from steadyaim.io.logs._series import (
     GPS_FLAG_NAMES,
     GPS_OK,
@@ -65,6 +69,7 @@ __all__ = [
     "captured_output",
     "boot_sessions",
     "place_sessions",
+    "gimbal_device_record",
     "FUSED_ALT_TOLERANCE_M",
     "ALT_SOURCES",
 ]
@@ -110,6 +115,9 @@ class LogRecords:
         One per gimbal device: ``time, yaw, pitch, roll, frame, source, device``
         and optionally ``delta_yaw`` (earth yaw minus vehicle-frame yaw, rad),
         ``same_record`` (logged in the attitude records).
+    att_name : str
+        The attitude stream's name in warnings and stream statistics; default: the
+        first word of ``attitude_source``.
     alt_label : str
         :data:`ALT_SOURCES` key for the GPS altitudes (``"gps_msl"``; DJI: its datum).
     """
@@ -119,7 +127,7 @@ class LogRecords:
     att_time: np.ndarray
     C_body_from_geo: np.ndarray
     attitude_source: str
-    att_name: str
+    att_name: str = ""
     att_session: np.ndarray | None = None
     sessions: list = field(default_factory=list)
     gps: dict | None = None
@@ -132,6 +140,10 @@ class LogRecords:
     meta: dict = field(default_factory=dict)
     max_position_gap: float | None = None
     alt_label: str = "gps_msl"
+
+    def __post_init__(self):
+        if not self.att_name:
+            self.att_name = self.attitude_source.split(" ")[0]
 
 
 # ---------------------------------------------------------------------------
@@ -231,6 +243,9 @@ def read_log(
 ) -> FlightLog:
     """The shared preamble: run ``reader(path, progress=...)`` and :func:`assemble` its records.
 
+    ``progress(1.0)`` is called here when the reader is done (readers report their
+    fractions on the way).
+
     Third-party prints during the read are captured and turned into warnings: the
     lines themselves, grouped (:func:`group_printed`), and what ``summarize`` reads
     from them (e.g. 300 ``bad header`` lines: the corrupted byte range); any
@@ -243,6 +258,8 @@ def read_log(
     try:
         with captured_output() as printed:
             rec = reader(p, progress=progress)
+            if progress:
+                progress(1.0)
     except LogFormatError:
         raise
     except Exception as e:  # the libraries raise anything on damaged input
@@ -304,6 +321,46 @@ def format_groups(groups: dict[str, list], source: str = "parser", limit: int = 
             break
         out.append(f"{source}: {first}" + (f" (and {count - 1} similar)" if count > 1 else ""))
     return out
+
+
+# ---------------------------------------------------------------------------
+# gimbal devices: MAVLink GIMBAL_DEVICE_ATTITUDE_STATUS (tlog) and its PX4 topic (ULog)
+
+_YAW_LOCK = 16  # GIMBAL_DEVICE_FLAGS_YAW_LOCK
+_YAW_IN_VEHICLE_FRAME = 32  # GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+_YAW_IN_EARTH_FRAME = 64  # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+
+
+def _gimbal_device_earth_frame(flags) -> np.ndarray:
+    """Per ``GIMBAL_DEVICE_ATTITUDE_STATUS``: is the quaternion's yaw relative to North?
+
+    The explicit frame flags win; ``YAW_LOCK`` decides only when neither is set
+    (a yaw-locked gimbal may still report its attitude in the vehicle frame).
+    """
+    f = np.asarray(flags, dtype=np.int64)
+    explicit = (f & (_YAW_IN_VEHICLE_FRAME | _YAW_IN_EARTH_FRAME)) != 0
+    return np.where(explicit, (f & _YAW_IN_EARTH_FRAME) != 0, (f & _YAW_LOCK) != 0)
+
+
+def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source: str) -> dict:
+    """One gimbal device's ``GIMBAL_DEVICE_ATTITUDE_STATUS`` samples as a
+    :attr:`LogRecords.gimbals` entry.
+
+    ``q_wxyz`` (M, 4) rotates the camera's FRD axes into NED (earth frame) or into the
+    vehicle-heading frame, as ``flags`` say (:func:`_gimbal_device_earth_frame`): the
+    frame is ``"earth"`` or ``"body"`` when every sample agrees, else ``"unknown"``.
+    ``delta_yaw`` (M,) rad or None is kept for a body-frame device (it turns the yaw to
+    the earth frame in :func:`assemble`).
+    """
+    y, pt, rl = euler_from_matrix(
+        c_body_from_geo_from_q_ned_from_frd(q_wxyz, order="wxyz"), sequence=DEFAULT_SEQUENCE
+    )
+    earth = _gimbal_device_earth_frame(flags)
+    frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")
+    return dict(
+        time=time, yaw=y, pitch=pt, roll=rl, frame=frame, device=device,
+        delta_yaw=delta_yaw if frame == "body" else None, source=source,
+    )
 
 
 # ---------------------------------------------------------------------------

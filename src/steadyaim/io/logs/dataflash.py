@@ -440,7 +440,7 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
         col = _collect_pymavlink(p, text, progress)
         if failed:
             col.warns.append(f"the fast DataFlash reader failed ({failed}); read with pymavlink")
-    out = _finish(p, col, progress)
+    out = _finish(p, col)
     out.warnings.extend(col.printed)
     return out
 
@@ -544,7 +544,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         )
 
 
-def _finish(p: str, col: _Collected, progress) -> LogRecords:
+def _finish(p: str, col: _Collected) -> LogRecords:
     """Time base, sessions, attitude choice and streams of the collected records."""
     # -- time base: untimed records by record order between timed ones; boot sessions
     rec, quat, params, meta, warns = col.rec, col.quat, col.params, col.meta, col.warns
@@ -671,8 +671,6 @@ def _finish(p: str, col: _Collected, progress) -> LogRecords:
         meta["active_estimator"] = {0: "DCM", 2: "EKF2", 3: "EKF3", 10: "SIM", 11: "external"}.get(
             active, str(active)
         )
-    if progress:
-        progress(1.0)
     assert t is not None and C is not None
     return LogRecords(
         path=p,
@@ -680,7 +678,6 @@ def _finish(p: str, col: _Collected, progress) -> LogRecords:
         att_time=t,
         C_body_from_geo=C,
         attitude_source=source,
-        att_name=source.split(" ")[0],
         att_session=s_att,
         sessions=sessions,
         gps=gps_raw,

@@ -174,8 +174,6 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
             same_record=True,
             device="GIMBAL",
         )
-    if progress:
-        progress(1.0)
     return LogRecords(
         path=p,
         fmt="dji-csv",

@@ -48,16 +48,13 @@ from collections import Counter, defaultdict
 
 import numpy as np
 
-from steadyaim.conventions import C_RFU_FROM_FRD, DEFAULT_SEQUENCE
-from steadyaim.geometry.rotations import (
-    attitude_matrix,
-    c_body_from_geo_from_q_ned_from_frd,
-    euler_from_matrix,
-)
+from steadyaim.conventions import C_RFU_FROM_FRD
+from steadyaim.geometry.rotations import attitude_matrix, c_body_from_geo_from_q_ned_from_frd
 from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
     construct_closing,
+    gimbal_device_record,
     place_sessions,
     read_log,
 )
@@ -76,21 +73,7 @@ _TYPES = [
     "HEARTBEAT",
 ]
 _ATT = ("ATTITUDE", "ATTITUDE_QUATERNION")
-_YAW_LOCK = 16  # GIMBAL_DEVICE_FLAGS_YAW_LOCK
-_YAW_IN_VEHICLE_FRAME = 32  # GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
-_YAW_IN_EARTH_FRAME = 64  # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-
-
-def _gimbal_device_earth_frame(flags) -> np.ndarray:
-    """Per ``GIMBAL_DEVICE_ATTITUDE_STATUS``: is the quaternion's yaw relative to North?
-
-    The explicit frame flags win; ``YAW_LOCK`` decides only when neither is set
-    (a yaw-locked gimbal may still report its attitude in the vehicle frame).
-    """
-    f = np.asarray(flags, dtype=np.int64)
-    explicit = (f & (_YAW_IN_VEHICLE_FRAME | _YAW_IN_EARTH_FRAME)) != 0
-    return np.where(explicit, (f & _YAW_IN_EARTH_FRAME) != 0, (f & _YAW_LOCK) != 0)
 
 
 def _packet_size(data: bytes, off: int) -> int | None:
@@ -166,12 +149,53 @@ def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
 
 
 def read_tlog(path, *, progress=None) -> LogRecords:
-    """Record reader: the vehicle's needed MAVLink messages of a tlog, on one timeline."""
-    from pymavlink import mavutil
+    """Record reader: the vehicle's needed MAVLink messages of a tlog, on one timeline.
 
+    The stages, in order: check the stamp + packet sequence (:func:`_check_packets`),
+    decode the messages (:func:`_decode`), keep the vehicle's (:func:`_vehicle_rows`),
+    put every row on one timeline (:func:`_timeline`), then the streams from the rows
+    of each type (:func:`_attitude`, :func:`_gyro`, :func:`_positions`,
+    :func:`_gimbal_devices`, :func:`_mounts`).
+    """
     p = os.fspath(path)
     with open(p, "rb") as f:
         data = f.read()
+    walk, warns = _check_packets(p, data)
+    rows, n = _decode(p, data, walk, progress)
+    rows, sysid, compid = _vehicle_rows(p, rows, warns)
+    time, session, sessions = _timeline(p, rows, compid)
+    meta: dict = {"system_id": int(sysid), "component_id": int(compid), "messages_read": n,
+                  "tlog_packets": walk["packets"]}
+    by: dict[str, list[int]] = defaultdict(list)
+    for i, r in enumerate(rows):
+        by[r[0]].append(i)
+    idx, C, source = _attitude(rows, by)
+    gps_raw, fused = _positions(rows, by, time, compid)
+    hb = [rows[i][5] for i in by.get("HEARTBEAT", []) if rows[i][2] == compid]
+    if hb:
+        meta["mav_type"] = int(hb[0].type)
+        meta["autopilot"] = int(hb[0].autopilot)
+    ardupilot = meta.get("autopilot") == _MAV_AUTOPILOT_ARDUPILOTMEGA
+    return LogRecords(
+        path=p,
+        fmt="tlog",
+        att_time=time[idx],
+        C_body_from_geo=C,
+        attitude_source=source,
+        att_session=session[idx],
+        sessions=sessions,
+        gps=gps_raw,
+        fused=fused,
+        gyro=_gyro(rows, by, time),
+        gimbals=_gimbal_devices(rows, by, time) + _mounts(rows, by, time, ardupilot),
+        warnings=warns,
+        meta=meta,
+    )
+
+
+def _check_packets(p: str, data: bytes) -> tuple[dict, list[str]]:
+    """:func:`walk_tlog` of the file's bytes and the warnings it gives (truncation,
+    corruption); :class:`LogFormatError` if not one packet is complete."""
     walk = walk_tlog(data)
     if walk["packets"] == 0:
         raise LogFormatError(
@@ -190,6 +214,14 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             f"log truncated: the last {walk['truncated']} byte(s) are an incomplete packet "
             "(the file was cut); ignored"
         )
+    return walk, warns
+
+
+def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[list[tuple], int]:
+    """The :data:`_TYPES` rows of the file through pymavlink's ``mavmmaplog`` (see
+    :func:`_messages`); the map is closed before this returns."""
+    from pymavlink import mavutil
+
     try:
         m = construct_closing(mavutil.mavmmaplog, p)
     except (AttributeError, IndexError, struct.error):  # pymavlink internals on damage
@@ -198,9 +230,15 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             f"{walk['packets']} complete packet(s) in {len(data)} byte(s)"
         ) from None
     try:  # the messages are decoded copies: nothing below needs the file or its map
-        rows, n = _messages(m, max(len(data), 1), progress)
+        return _messages(m, max(len(data), 1), progress)
     finally:
         m.close()
+
+
+def _vehicle_rows(p: str, rows: list[tuple], warns: list[str]) -> tuple[list[tuple], int, int]:
+    """The rows of the vehicle (the system that sent most attitude messages) and its
+    system and attitude component ids; attitude rows of its other components (a gimbal
+    controller's own ``ATTITUDE``) are dropped, with a warning."""
     counts = Counter(r[1] for r in rows if r[0] in _ATT)
     if not counts:
         raise LogFormatError(f"{p}: telemetry log has no ATTITUDE / ATTITUDE_QUATERNION messages")
@@ -217,8 +255,12 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             f"{sum(comps[c] for c in other)} ATTITUDE message(s) of component(s) {other} ignored"
         )
         rows = [r for r in rows if r[0] not in _ATT or r[2] == compid]
+    return rows, sysid, compid
 
-    # -- one timeline: the autopilot's boot clock, sessions placed by the wall clock
+
+def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.ndarray, list]:
+    """``(time, session, sessions)`` of every row: the autopilot's boot clock, boot
+    sessions placed by the receive wall clock (module doc)."""
     wall = np.array([r[3] for r in rows])
     boot = np.array([r[4] if r[2] == compid else math.nan for r in rows])
     ap = np.flatnonzero(np.isfinite(boot) & np.isfinite(wall))
@@ -247,94 +289,97 @@ def read_tlog(path, *, progress=None) -> LogRecords:
     )
     before = np.arange(len(rows)) < ap[0]  # rows before the first autopilot time
     time[before] = tl_ap[0] + (wall[before] - wall[ap[0]])
-    meta: dict = {"system_id": int(sysid), "component_id": int(compid), "messages_read": n,
-                  "tlog_packets": walk["packets"]}
+    return time, session, sessions
 
-    by: dict[str, list[int]] = defaultdict(list)
-    for i, r in enumerate(rows):
-        by[r[0]].append(i)
 
-    gyro_raw = None
+def _attitude(rows: list[tuple], by: dict) -> tuple[np.ndarray, np.ndarray, str]:
+    """``(row indices, C_body_from_geo, source)``: ``ATTITUDE_QUATERNION`` (non-degenerate
+    quaternions) if the log has it, else ``ATTITUDE``."""
     if by.get("ATTITUDE_QUATERNION"):
         idx = np.array(by["ATTITUDE_QUATERNION"])
         q = np.array([[rows[i][5].q1, rows[i][5].q2, rows[i][5].q3, rows[i][5].q4] for i in idx])
         good = np.linalg.norm(q, axis=-1) > 0.5
         idx, q = idx[good], q[good]
         C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
-        source = "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
-    else:
-        idx = np.array(by["ATTITUDE"])
-        ypr = np.array([[rows[i][5].yaw, rows[i][5].pitch, rows[i][5].roll] for i in idx])
-        C = attitude_matrix(ypr[:, 0], ypr[:, 1], ypr[:, 2], sequence="ned-zyx")
-        source = "ATTITUDE roll/pitch/yaw (radians, aerospace ZYX)"
-    t_att, s_att = time[idx], session[idx]
-    if by.get("ATTITUDE"):
-        ia = np.array(by["ATTITUDE"])
-        w = np.array(
-            [[rows[i][5].rollspeed, rows[i][5].pitchspeed, rows[i][5].yawspeed] for i in ia]
-        )
-        gyro_raw = dict(
-            time=time[ia], rates_body=w @ C_RFU_FROM_FRD.T,
-            source="ATTITUDE rollspeed/pitchspeed/yawspeed",
-        )
+        return idx, C, "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
+    idx = np.array(by["ATTITUDE"])
+    ypr = np.array([[rows[i][5].yaw, rows[i][5].pitch, rows[i][5].roll] for i in idx])
+    C = attitude_matrix(ypr[:, 0], ypr[:, 1], ypr[:, 2], sequence="ned-zyx")
+    return idx, C, "ATTITUDE roll/pitch/yaw (radians, aerospace ZYX)"
 
+
+def _gyro(rows: list[tuple], by: dict, time: np.ndarray) -> dict | None:
+    """``ATTITUDE`` body rates (FRD) turned to x right / y forward / z up."""
+    if not by.get("ATTITUDE"):
+        return None
+    ia = np.array(by["ATTITUDE"])
+    w = np.array([[rows[i][5].rollspeed, rows[i][5].pitchspeed, rows[i][5].yawspeed] for i in ia])
+    return dict(
+        time=time[ia], rates_body=w @ C_RFU_FROM_FRD.T,
+        source="ATTITUDE rollspeed/pitchspeed/yawspeed",
+    )
+
+
+def _position(msgs: list, time: np.ndarray, source: str) -> dict:
+    """``lat``/``lon`` (1e-7 deg) and ``alt`` (mm MSL) of ``GPS_RAW_INT`` or
+    ``GLOBAL_POSITION_INT`` messages, in degrees and metres."""
+    return dict(
+        time=time,
+        lat_deg=np.array([x.lat for x in msgs]) * 1e-7,
+        lon_deg=np.array([x.lon for x in msgs]) * 1e-7,
+        alt_m=np.array([x.alt for x in msgs]) * 1e-3,
+        source=source,
+    )
+
+
+def _positions(rows: list[tuple], by: dict, time: np.ndarray, compid: int):
+    """``(gps, fused)``: the ``GPS_RAW_INT`` fixes with their fix type and satellites, and
+    the autopilot's ``GLOBAL_POSITION_INT`` (None where the log has none)."""
     gps_raw = None
     if by.get("GPS_RAW_INT"):
         ig = np.array(by["GPS_RAW_INT"])
         g = [rows[i][5] for i in ig]
-        gps_raw = dict(
-            time=time[ig],
-            lat_deg=np.array([x.lat for x in g]) * 1e-7,
-            lon_deg=np.array([x.lon for x in g]) * 1e-7,
-            alt_m=np.array([x.alt for x in g]) * 1e-3,
-            fix_type=np.array([x.fix_type for x in g], dtype=int),
-            n_sats=np.array([x.satellites_visible for x in g], dtype=int),
-            source="GPS_RAW_INT",
-        )
+        gps_raw = _position(g, time[ig], "GPS_RAW_INT")
+        gps_raw["fix_type"] = np.array([x.fix_type for x in g], dtype=int)
+        gps_raw["n_sats"] = np.array([x.satellites_visible for x in g], dtype=int)
     fused = None
     gp = [i for i in by.get("GLOBAL_POSITION_INT", []) if rows[i][2] == compid]
     if gp:
-        g = [rows[i][5] for i in gp]
-        fused = dict(
-            time=time[gp],
-            lat_deg=np.array([x.lat for x in g]) * 1e-7,
-            lon_deg=np.array([x.lon for x in g]) * 1e-7,
-            alt_m=np.array([x.alt for x in g]) * 1e-3,
-            source="GLOBAL_POSITION_INT",
-        )
+        fused = _position([rows[i][5] for i in gp], time[gp], "GLOBAL_POSITION_INT")
+    return gps_raw, fused
 
-    hb = [rows[i][5] for i in by.get("HEARTBEAT", []) if rows[i][2] == compid]
-    if hb:
-        meta["mav_type"] = int(hb[0].type)
-        meta["autopilot"] = int(hb[0].autopilot)
-    gimbals = []
+
+def _gimbal_devices(rows: list[tuple], by: dict, time: np.ndarray) -> list[dict]:
+    """One gimbal record per device (source component, ``gimbal_device_id``) of the
+    ``GIMBAL_DEVICE_ATTITUDE_STATUS`` rows."""
     dev: dict[tuple, list[int]] = defaultdict(list)
     for i in by.get("GIMBAL_DEVICE_ATTITUDE_STATUS", []):
         dev[(rows[i][2], int(getattr(rows[i][5], "gimbal_device_id", 0) or 0))].append(i)
+    out = []
     for (comp, gid), ii in sorted(dev.items()):
         g = [rows[i][5] for i in ii]
-        q = np.array([list(x.q) for x in g], dtype=np.float64)
-        # q rotates camera FRD into NED (earth frame) or into the vehicle-heading frame
-        y, pt, rl = euler_from_matrix(
-            c_body_from_geo_from_q_ned_from_frd(q, order="wxyz"), sequence=DEFAULT_SEQUENCE
-        )
-        earth = _gimbal_device_earth_frame([int(x.flags) for x in g])
-        frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")
-        dy = np.array([float(getattr(x, "delta_yaw", math.nan)) for x in g])
         name = f"component {comp}" + (f" gimbal {gid}" if gid else "")
-        gimbals.append(dict(
-            time=time[ii], yaw=y, pitch=pt, roll=rl, frame=frame, device=name,
-            delta_yaw=dy if frame == "body" else None,
-            source=f"GIMBAL_DEVICE_ATTITUDE_STATUS q ({name})",
+        out.append(gimbal_device_record(
+            time[ii],
+            np.array([list(x.q) for x in g], dtype=np.float64),
+            [int(x.flags) for x in g],
+            np.array([float(getattr(x, "delta_yaw", math.nan)) for x in g]),
+            device=name, source=f"GIMBAL_DEVICE_ATTITUDE_STATUS q ({name})",
         ))
+    return out
+
+
+def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> list[dict]:
+    """One gimbal record per (source component, ``mount_id``) of the ``MOUNT_STATUS``
+    rows: body frame from an ArduPilot vehicle, else unknown (module doc)."""
     mnt: dict[tuple, list[int]] = defaultdict(list)
     for i in by.get("MOUNT_STATUS", []):
         mnt[(rows[i][2], int(getattr(rows[i][5], "mount_id", 0) or 0))].append(i)
-    ardupilot = meta.get("autopilot") == _MAV_AUTOPILOT_ARDUPILOTMEGA
+    out = []
     for (comp, mid), ii in sorted(mnt.items()):
         g = [rows[i][5] for i in ii]
         name = f"component {comp} mount {mid}"
-        gimbals.append(dict(
+        out.append(dict(
             time=time[ii],
             pitch=np.deg2rad([x.pointing_a / 100.0 for x in g]),
             roll=np.deg2rad([x.pointing_b / 100.0 for x in g]),
@@ -343,24 +388,7 @@ def read_tlog(path, *, progress=None) -> LogRecords:
             source="MOUNT_STATUS pointing_a/b/c (pitch/roll/yaw, cdeg"
             + (", ArduPilot: yaw relative to the vehicle)" if ardupilot else ")"),
         ))
-    if progress:
-        progress(1.0)
-    return LogRecords(
-        path=p,
-        fmt="tlog",
-        att_time=t_att,
-        C_body_from_geo=C,
-        attitude_source=source,
-        att_name=source.split(" ")[0],
-        att_session=s_att,
-        sessions=sessions,
-        gps=gps_raw,
-        fused=fused,
-        gyro=gyro_raw,
-        gimbals=gimbals,
-        warnings=warns,
-        meta=meta,
-    )
+    return out
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:

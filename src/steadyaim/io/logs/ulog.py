@@ -28,9 +28,9 @@ import struct
 
 import numpy as np
 
-from steadyaim.conventions import C_RFU_FROM_FRD, DEFAULT_SEQUENCE
-from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd, euler_from_matrix
-from steadyaim.io.logs._assemble import LogRecords, read_log
+from steadyaim.conventions import C_RFU_FROM_FRD
+from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd
+from steadyaim.io.logs._assemble import LogRecords, gimbal_device_record, read_log
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
 __all__ = ["load_ulog", "read_ulog"]
@@ -161,8 +161,6 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         break
 
     gimbals = []
-    from steadyaim.io.logs.tlog import _gimbal_device_earth_frame
-
     for d in _datasets(u, "gimbal_device_attitude_status"):
         g = d.data
         if len(g["timestamp"]) == 0 or "q[0]" not in g:
@@ -170,19 +168,13 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         ids = g["gimbal_device_id"] if "gimbal_device_id" in g else np.zeros(len(g["timestamp"]))
         for gid in np.unique(ids):
             sel = ids == gid
-            qg = np.stack([g[f"q[{i}]"][sel] for i in range(4)], axis=-1).astype(np.float64)
-            y, pt, rl = euler_from_matrix(
-                c_body_from_geo_from_q_ned_from_frd(qg, order="wxyz"), sequence=DEFAULT_SEQUENCE
-            )
-            flags = g["device_flags"][sel] if "device_flags" in g else np.zeros(int(sel.sum()))
-            earth = _gimbal_device_earth_frame(flags)
-            frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")
             name = f"instance {d.multi_id} gimbal {int(gid)}"
-            dy = g["delta_yaw"][sel].astype(float) if "delta_yaw" in g else None
-            gimbals.append(dict(
-                time=g["timestamp"][sel] / 1e6, yaw=y, pitch=pt, roll=rl, frame=frame,
-                device=name, delta_yaw=dy if frame == "body" else None,
-                source=f"gimbal_device_attitude_status.q ({name})",
+            gimbals.append(gimbal_device_record(
+                g["timestamp"][sel] / 1e6,
+                np.stack([g[f"q[{i}]"][sel] for i in range(4)], axis=-1).astype(np.float64),
+                g["device_flags"][sel] if "device_flags" in g else np.zeros(int(sel.sum())),
+                g["delta_yaw"][sel].astype(float) if "delta_yaw" in g else None,
+                device=name, source=f"gimbal_device_attitude_status.q ({name})",
             ))
 
     dropouts = [(d.timestamp / 1e6, d.duration / 1e3) for d in u.dropouts]
@@ -191,8 +183,6 @@ def read_ulog(path, *, progress=None) -> LogRecords:
     info = u.msg_info_dict
     meta = {k: info[k] for k in ("sys_name", "ver_hw", "ver_sw", "sys_os_name") if k in info}
     meta["start_time_s"] = u.start_timestamp / 1e6
-    if progress:
-        progress(1.0)
     return LogRecords(
         path=p,
         fmt="ulog",
