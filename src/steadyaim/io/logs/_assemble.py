@@ -544,22 +544,91 @@ def _gimbal_series(g: dict, att_t, att_yaw, streams, warns, key, same_keep) -> G
 
 
 def assemble(rec: LogRecords) -> FlightLog:
-    """Clean the records of one log and assemble its :class:`FlightLog` (see the module doc)."""
-    path = rec.path
+    """Clean the records of one log and assemble its :class:`FlightLog` (see the module doc).
+
+    The stages, in order (each adds its warnings and stream statistics, in this order):
+    the attitude (:func:`_attitude`), its boot sessions (:func:`_sessions`), positions
+    from GPS (:func:`_gps_positions`), the fused position where GPS has none
+    (:func:`_fill_from_fused`), gyro (:func:`_gyro`), gimbals (:func:`_gimbals`).
+    """
     warns = list(rec.warnings)
+    streams: dict[str, StreamStats] = {}
+    t, C, keep = _attitude(rec, warns, streams)
+    yaw, pitch, roll = euler_from_matrix(C, sequence=DEFAULT_SEQUENCE)
+    sess, sessions = _sessions(rec, t, keep, warns)
+    gps, pos = _gps_positions(rec, t, keep, warns, streams)
+    fused_info = _fill_from_fused(rec, t, gps, pos, warns, streams)
+    if not pos.valid.any():
+        warns.append(
+            "no usable position: every replay row will be invalid (give --position for a bench log)"
+        )
+    gyro = _gyro(rec, warns, streams)
+    gimbals = _gimbals(rec, t, yaw, keep, warns, streams)
+    meta = dict(rec.meta or {})
+    if fused_info is not None:
+        meta["fused_position"] = fused_info
+    return FlightLog(
+        path=str(rec.path),
+        format=rec.fmt,
+        time=t,
+        C_body_from_geo=C,
+        yaw=yaw,
+        pitch=pitch,
+        roll=roll,
+        attitude_source=rec.attitude_source,
+        lat_deg=pos.lat,
+        lon_deg=pos.lon,
+        alt_m=pos.alt,
+        position_valid=pos.valid,
+        gps=gps,
+        gyro=gyro,
+        gimbal=gimbals[0] if gimbals else None,
+        gimbals=gimbals,
+        streams=streams,
+        dropouts=list(rec.dropouts),
+        warnings=warns,
+        meta=meta,
+        session=sess,
+        sessions=sessions,
+        alt_source=pos.src.astype(str),
+        euler_sequence=DEFAULT_SEQUENCE,
+    )
+
+
+@dataclass
+class _Positions:
+    """Positions on the attitude times: NaN and ``src`` ``"none"`` where not ``valid``."""
+
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    valid: np.ndarray
+    src: np.ndarray
+
+    @classmethod
+    def none(cls, n: int) -> _Positions:
+        nan = np.full(n, np.nan)
+        return cls(nan, nan, nan, np.zeros(n, dtype=bool), np.full(n, "none", dtype=object))
+
+
+def _attitude(rec: LogRecords, warns, streams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(time, C_body_from_geo, keep)``: the attitude samples whose time stamps
+    :func:`clean_times` keeps (``keep`` indexes the records)."""
     t = np.asarray(rec.att_time, dtype=np.float64)
     C = np.asarray(rec.C_body_from_geo, dtype=np.float64)
     if t.shape[0] == 0:
-        raise LogFormatError(f"{path}: no attitude samples ({rec.att_name})")
+        raise LogFormatError(f"{rec.path}: no attitude samples ({rec.att_name})")
     keep, st_att = clean_times(rec.att_name, t)
     warns += _time_warning("attitude", st_att)
-    streams: dict[str, StreamStats] = {"attitude": st_att}
-    t = t[keep]
-    C = C[keep]
-    yaw, pitch, roll = euler_from_matrix(C, sequence=DEFAULT_SEQUENCE)
-    n = t.shape[0]
+    streams["attitude"] = st_att
+    return t[keep], C[keep], keep
+
+
+def _sessions(rec: LogRecords, t, keep, warns) -> tuple[np.ndarray, list[dict]]:
+    """Boot session of each kept attitude sample and, per session with samples, its
+    placement (from the reader) with its sample count and span on the timeline."""
     sess = (
-        np.zeros(n, dtype=np.int64)
+        np.zeros(t.shape[0], dtype=np.int64)
         if rec.att_session is None
         else np.asarray(rec.att_session, dtype=np.int64)[keep]
     )
@@ -582,108 +651,122 @@ def assemble(rec: LogRecords) -> FlightLog:
             "samples; later sessions placed on the first one's clock "
             + "; ".join(f"#{d['index']} by {d['placed_by']}" for d in sessions[1:])
         )
+    return sess, sessions
 
-    gps = None
-    lat = lon = alt = np.full(n, np.nan)
-    valid = np.zeros(n, dtype=bool)
-    src = np.full(n, "none", dtype=object)
+
+def _gps_positions(rec: LogRecords, t, keep, warns, streams) -> tuple[GpsFixes | None, _Positions]:
+    """The GPS fixes, screened by :func:`flag_gps`, and the usable ones on the attitude
+    times: the fix of the same record (DJI) or interpolated between fixes."""
+    pos = _Positions.none(t.shape[0])
     gps_raw = rec.gps
-    if gps_raw is not None and len(gps_raw["time"]):
-        gt = np.asarray(gps_raw["time"], dtype=np.float64)
-        if rec.position_same_record:
-            gkeep = keep
-            st_gps = replace(st_att, name=gps_raw.get("source", "gps"), raw_count=int(gt.shape[0]))
-        else:
-            gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
-            warns += _time_warning("GPS", st_gps)
-        streams["gps"] = st_gps
-        arr = {
-            k: np.asarray(gps_raw[k], dtype=np.float64)[gkeep]
-            for k in ("time", "lat_deg", "lon_deg", "alt_m")
-        }
-        ft = np.asarray(gps_raw["fix_type"]).astype(np.int64)[gkeep]
-        ns = np.asarray(gps_raw["n_sats"]).astype(np.int64)[gkeep]
-        flag = flag_gps(arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft)
-        gps = GpsFixes(
-            arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft, ns, flag,
-            gps_raw.get("source", "gps"),
-        )
-        nf = {k: int((flag == v).sum()) for v, k in GPS_FLAG_NAMES.items() if v != GPS_OK}
-        if any(nf.values()):
-            warns.append(
-                "GPS: not used: "
-                + ", ".join(f"{c} fix(es) {k.replace('_', ' ')}" for k, c in nf.items() if c)
-                + f" (of {flag.shape[0]})"
-            )
-        if rec.position_same_record:
-            u = gps.usable
-            lat = np.where(u, gps.lat_deg, np.nan)
-            lon = np.where(u, gps.lon_deg, np.nan)
-            alt = np.where(u, gps.alt_m, np.nan)
-            valid = u.copy()
-        else:
-            mg = rec.max_position_gap
-            if mg is None:
-                med = np.median(np.diff(gps.time)) if gps.time.shape[0] > 1 else 1.0
-                mg = max(2.0, 5.0 * float(med))
-            lat, lon, alt, valid = interpolate_positions(t, gps, max_gap=mg)
-        src[valid] = rec.alt_label
-
-    fused_info = None
-    if rec.fused is not None and len(rec.fused["time"]):
-        fr = rec.fused
-        fkeep, st_f = clean_times(fr.get("source", "fused"), fr["time"])
-        warns += _time_warning("fused position", st_f)
-        streams["fused"] = st_f
-        fa = {k: np.asarray(fr[k], dtype=np.float64)[fkeep]
-              for k in ("time", "lat_deg", "lon_deg", "alt_m")}
-        m = fa["time"].shape[0]
-        fflag = flag_gps(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"], np.full(m, -1))
-        ffix = GpsFixes(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"],
-                        np.full(m, -1), np.full(m, -1), fflag, fr.get("source", "fused"))
-        med = np.median(np.diff(ffix.time)) if m > 1 else 1.0
-        flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=max(2.0, 5 * float(med)))
-        both = fvalid & valid
-        fused_info = {"source": ffix.source, "samples": int(m), "used_rows": 0}
-        accept = True
-        if both.any():
-            d = falt[both] - alt[both]
-            fused_info["minus_gps_alt_m"] = {
-                "median": float(np.median(d)),
-                "max_abs": float(np.max(np.abs(d))),
-                "rows": int(both.sum()),
-            }
-            if abs(float(np.median(d))) > FUSED_ALT_TOLERANCE_M:
-                accept = False
-                warns.append(
-                    f"fused altitude ({ffix.source}) differs from GPS by {np.median(d):+.1f} m "
-                    f"(median over {int(both.sum())} rows): not MSL, not used"
-                )
-        fill = fvalid & ~valid
-        if accept and fill.any():
-            if not (gps is not None and gps.usable.any()):
-                warns.append(
-                    f"positions from the fused estimate ({ffix.source}) without GPS to check "
-                    "its altitude datum"
-                )
-            lat = np.where(fill, flat, lat)
-            lon = np.where(fill, flon, lon)
-            alt = np.where(fill, falt, alt)
-            valid = valid | fill
-            src[fill] = "fused_msl"
-            fused_info["used_rows"] = int(fill.sum())
-        fused_info["accepted"] = accept
-    if not valid.any():
+    if gps_raw is None or not len(gps_raw["time"]):
+        return None, pos
+    gt = np.asarray(gps_raw["time"], dtype=np.float64)
+    if rec.position_same_record:
+        gkeep = keep
+        st_gps = replace(streams["attitude"], name=gps_raw.get("source", "gps"),
+                         raw_count=int(gt.shape[0]))
+    else:
+        gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
+        warns += _time_warning("GPS", st_gps)
+    streams["gps"] = st_gps
+    arr = {
+        k: np.asarray(gps_raw[k], dtype=np.float64)[gkeep]
+        for k in ("time", "lat_deg", "lon_deg", "alt_m")
+    }
+    ft = np.asarray(gps_raw["fix_type"]).astype(np.int64)[gkeep]
+    ns = np.asarray(gps_raw["n_sats"]).astype(np.int64)[gkeep]
+    flag = flag_gps(arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft)
+    gps = GpsFixes(
+        arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft, ns, flag,
+        gps_raw.get("source", "gps"),
+    )
+    nf = {k: int((flag == v).sum()) for v, k in GPS_FLAG_NAMES.items() if v != GPS_OK}
+    if any(nf.values()):
         warns.append(
-            "no usable position: every replay row will be invalid (give --position for a bench log)"
+            "GPS: not used: "
+            + ", ".join(f"{c} fix(es) {k.replace('_', ' ')}" for k, c in nf.items() if c)
+            + f" (of {flag.shape[0]})"
         )
+    if rec.position_same_record:
+        u = gps.usable
+        pos.lat = np.where(u, gps.lat_deg, np.nan)
+        pos.lon = np.where(u, gps.lon_deg, np.nan)
+        pos.alt = np.where(u, gps.alt_m, np.nan)
+        pos.valid = u.copy()
+    else:
+        mg = rec.max_position_gap
+        if mg is None:
+            med = np.median(np.diff(gps.time)) if gps.time.shape[0] > 1 else 1.0
+            mg = max(2.0, 5.0 * float(med))
+        pos.lat, pos.lon, pos.alt, pos.valid = interpolate_positions(t, gps, max_gap=mg)
+    pos.src[pos.valid] = rec.alt_label
+    return gps, pos
 
-    gyro = None
-    if rec.gyro is not None and len(rec.gyro["time"]):
-        _, g = _clean_stream("gyro", rec.gyro, ("time", "rates_body"), warns, streams, "gyro")
-        gyro = RateSeries(g["time"].astype(float), g["rates_body"].astype(float),
-                          rec.gyro.get("source", ""))
 
+def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -> dict | None:
+    """Fill the samples without a GPS position from the fused estimate, if its altitude
+    agrees with GPS (the altitude rule of the module doc); ``pos`` is updated. Returns
+    what was found (``meta["fused_position"]``), None without a fused stream."""
+    if rec.fused is None or not len(rec.fused["time"]):
+        return None
+    fr = rec.fused
+    fkeep, st_f = clean_times(fr.get("source", "fused"), fr["time"])
+    warns += _time_warning("fused position", st_f)
+    streams["fused"] = st_f
+    fa = {k: np.asarray(fr[k], dtype=np.float64)[fkeep]
+          for k in ("time", "lat_deg", "lon_deg", "alt_m")}
+    m = fa["time"].shape[0]
+    fflag = flag_gps(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"], np.full(m, -1))
+    ffix = GpsFixes(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"],
+                    np.full(m, -1), np.full(m, -1), fflag, fr.get("source", "fused"))
+    med = np.median(np.diff(ffix.time)) if m > 1 else 1.0
+    flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=max(2.0, 5 * float(med)))
+    both = fvalid & pos.valid
+    fused_info: dict = {"source": ffix.source, "samples": int(m), "used_rows": 0}
+    accept = True
+    if both.any():
+        d = falt[both] - pos.alt[both]
+        fused_info["minus_gps_alt_m"] = {
+            "median": float(np.median(d)),
+            "max_abs": float(np.max(np.abs(d))),
+            "rows": int(both.sum()),
+        }
+        if abs(float(np.median(d))) > FUSED_ALT_TOLERANCE_M:
+            accept = False
+            warns.append(
+                f"fused altitude ({ffix.source}) differs from GPS by {np.median(d):+.1f} m "
+                f"(median over {int(both.sum())} rows): not MSL, not used"
+            )
+    fill = fvalid & ~pos.valid
+    if accept and fill.any():
+        if not (gps is not None and gps.usable.any()):
+            warns.append(
+                f"positions from the fused estimate ({ffix.source}) without GPS to check "
+                "its altitude datum"
+            )
+        pos.lat = np.where(fill, flat, pos.lat)
+        pos.lon = np.where(fill, flon, pos.lon)
+        pos.alt = np.where(fill, falt, pos.alt)
+        pos.valid = pos.valid | fill
+        pos.src[fill] = "fused_msl"
+        fused_info["used_rows"] = int(fill.sum())
+    fused_info["accepted"] = accept
+    return fused_info
+
+
+def _gyro(rec: LogRecords, warns, streams) -> RateSeries | None:
+    """The gyro rates at the time stamps :func:`clean_times` keeps."""
+    if rec.gyro is None or not len(rec.gyro["time"]):
+        return None
+    _, g = _clean_stream("gyro", rec.gyro, ("time", "rates_body"), warns, streams, "gyro")
+    return RateSeries(g["time"].astype(float), g["rates_body"].astype(float),
+                      rec.gyro.get("source", ""))
+
+
+def _gimbals(rec: LogRecords, t, yaw, keep, warns, streams) -> list[GimbalSeries]:
+    """Every gimbal device's series (:func:`_gimbal_series`: in the geographic frame where
+    its frame is known; a warning names those of unknown frame)."""
     gimbals = []
     raws = [g for g in rec.gimbals if g is not None and len(g["time"])]
     for i, g in enumerate(raws):
@@ -696,32 +779,4 @@ def assemble(rec: LogRecords) -> FlightLog:
             + ", ".join(g.source for g in unknown)
             + "): reported, not converted to the geographic frame"
         )
-    meta = dict(rec.meta or {})
-    if fused_info is not None:
-        meta["fused_position"] = fused_info
-    return FlightLog(
-        path=str(path),
-        format=rec.fmt,
-        time=t,
-        C_body_from_geo=C,
-        yaw=yaw,
-        pitch=pitch,
-        roll=roll,
-        attitude_source=rec.attitude_source,
-        lat_deg=lat,
-        lon_deg=lon,
-        alt_m=alt,
-        position_valid=valid,
-        gps=gps,
-        gyro=gyro,
-        gimbal=gimbals[0] if gimbals else None,
-        gimbals=gimbals,
-        streams=streams,
-        dropouts=list(rec.dropouts),
-        warnings=warns,
-        meta=meta,
-        session=sess,
-        sessions=sessions,
-        alt_source=src.astype(str),
-        euler_sequence=DEFAULT_SEQUENCE,
-    )
+    return gimbals
