@@ -47,6 +47,7 @@ __all__ = [
     "gimbal_error",
     "recorded_gimbal_error",
     "describe_log",
+    "replay_warnings",
 ]
 
 #: ``filter=`` choices of :func:`replay` (``"none"`` or a :mod:`steadyaim.kalman` model).
@@ -670,6 +671,30 @@ def gimbal_look_points(
     lat, lon, alt = pymap3d.enu2geodetic(e, nn, u, log.lat_deg, log.lon_deg, log.alt_m, deg=True)
     nanv = np.where(ok, 1.0, np.nan)
     return np.asarray(lat) * nanv, np.asarray(lon) * nanv, np.asarray(alt) * nanv, ok
+
+
+def replay_warnings(log: FlightLog, result: ReplayResult, *, position=None) -> list[str]:
+    """What to warn about after :func:`replay` of ``log``: the log's warnings that still
+    hold, then the replay's own. With a fixed ``position`` (a bench log) the log's "no
+    usable position" no longer does.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import steadyaim as sa
+    >>> from steadyaim.analysis.replay import replay, replay_warnings
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> log = sa.load_log(data / "ardupilot" / "fs-batt.tlog")  # a bench log: no GPS fix
+    >>> any(w.startswith("no usable position") for w in log.warnings)
+    True
+    >>> here = (47.0005, 8.0, 450.0)
+    >>> res = replay(log, (47.0, 8.0, 400.0), position=here)
+    >>> any(w.startswith("no usable position") for w in replay_warnings(log, res, position=here))
+    False
+    """
+    own = [w for w in log.warnings
+           if not (position is not None and w.startswith("no usable position"))]
+    return own + list(result.warnings)
 
 
 def gimbal_error(log: FlightLog, result: ReplayResult, *, mount=(0.0, 0.0, 0.0)) -> np.ndarray:

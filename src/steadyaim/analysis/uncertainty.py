@@ -37,7 +37,8 @@ from steadyaim.geometry.uncertainty import (
 )
 
 __all__ = ["error_terms", "open_loop_uncertainty", "filter_inputs", "replay_uncertainty",
-           "process_calibration", "uncertainty_summary", "closed_loop_uncertainty"]
+           "process_calibration", "uncertainty_summary", "closed_loop_uncertainty",
+           "uncertainty_mount"]
 
 
 _TERMS_CACHE: dict = {}
@@ -347,6 +348,35 @@ def uncertainty_summary(u: PointingUncertainty) -> dict:
                    ("major_mrad", u.major), ("minor_mrad", u.minor)):
         out[key] = float(np.sqrt(np.mean((x[ok] * 1e3) ** 2)))
     return out
+
+
+def uncertainty_mount(spec):
+    """``(mount, mount_std)`` of a MOUNT.toml record as :func:`replay_uncertainty` takes them.
+
+    ``spec`` is a :class:`~steadyaim.geometry.mount_spec.MountSpec`. Its angles (rad) when
+    its sequence is ``"zxy"`` or ``"ned-zyx"`` (the same numbers), else its
+    ``C_turntable_from_body`` matrix; its 1σ (rad, or None), which
+    :func:`replay_uncertainty` reads as zxy angles: a 1σ given in another sequence is a
+    ``ValueError``.
+
+    Examples
+    --------
+    >>> from steadyaim.geometry.mount_spec import MountSpec
+    >>> m, sd = uncertainty_mount(MountSpec(0.01, -0.02, 0.0, sequence="ned-zyx", std=(1e-3,) * 3))
+    >>> m.tolist(), sd
+    ([0.01, -0.02, 0.0], (0.001, 0.001, 0.001))
+    >>> uncertainty_mount(MountSpec(0.01, -0.02, 0.0, sequence="paper"))[0].shape
+    (3, 3)
+    """
+    from steadyaim.conventions import sequence_code
+    from steadyaim.geometry.rotations import mount_matrix
+
+    zxy = sequence_code(spec.sequence) == sequence_code("zxy")
+    if spec.std is not None and not zxy:
+        raise ValueError(f"its std is in sequence {spec.sequence}; the uncertainty needs zxy")
+    mount = (np.asarray(spec.angles, dtype=float) if zxy
+             else mount_matrix(spec.angles, sequence=spec.sequence))
+    return mount, None if spec.std is None else tuple(float(x) for x in spec.std)
 
 
 def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "calibrated",

@@ -146,6 +146,6 @@ def pitch_encoder_zero_deg(args) -> float | None:
     if not getattr(args, "mount_file", None):
         return None
     from steadyaim.io.mountfile import load_mount_file
+    from steadyaim.io.mountfile import pitch_encoder_zero_deg as zero_of
 
-    off = load_mount_file(args.mount_file).meta.get("joint_pitch_offset_deg")
-    return float(off) if isinstance(off, (int, float)) and off else None
+    return zero_of(load_mount_file(args.mount_file))

@@ -7,13 +7,7 @@ import time
 
 import numpy as np
 
-from steadyaim.cli._common import (
-    CLIError,
-    add_mount_args,
-    pitch_encoder_zero_deg,
-    print_json,
-    resolve_mount_args,
-)
+from steadyaim.cli._common import CLIError, add_mount_args, print_json, resolve_mount_args
 from steadyaim.cli._inputs import check_option, out_path, parse_geodetic
 
 
@@ -70,10 +64,28 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _uncertainty_options(args, mount, mseq):
-    """Parsed --attitude-std / --position-std / --latency-std and the mount, or None."""
+def _mount(args):
+    """``(spec, C_turntable_from_body, angles)`` from ``--mount-file`` (read here, once:
+    ``spec`` is its record, ``angles`` None) or ``--mount`` (``spec`` None, ``angles`` its
+    zxy angles in radians, zero without the option)."""
+    from steadyaim.geometry.rotations import mount_matrix
+
+    if args.mount_file is not None:  # "" too: an empty path is an error
+        from steadyaim.io.mountfile import load_mount_file
+
+        spec = load_mount_file(args.mount_file)
+        return spec, mount_matrix(spec.angles, sequence=spec.sequence), None
+    angles, _ = resolve_mount_args(args, "zxy")
+    rad = np.deg2rad(np.asarray(angles, dtype=float))
+    return None, mount_matrix(rad, sequence="zxy"), rad
+
+
+def _uncertainty_options(args, spec, angles):
+    """Parsed --attitude-std / --position-std / --latency-std and the mount as
+    :func:`~steadyaim.analysis.uncertainty.replay_uncertainty` takes it, or None."""
     if not (args.attitude_std or args.position_std or args.latency_std is not None):
         return None
+    from steadyaim.analysis.uncertainty import uncertainty_mount
     from steadyaim.cli._inputs import parse_triple
 
     if not args.attitude_std:
@@ -90,20 +102,13 @@ def _uncertainty_options(args, mount, mseq):
         out[key] = v
     out["latency_std"] = check_option(args.latency_std, "--latency-std", lo=0, hi=1000,
                                       unit="ms") or 0.0
-    out["mount_std"] = None
-    if getattr(args, "mount_file", None):
-        from steadyaim.io.mountfile import load_mount_file
-
-        spec = load_mount_file(args.mount_file)
-        if spec.std is not None:
-            if spec.sequence not in ("zxy", "ned-zyx"):
-                raise CLIError(f"--attitude-std with {args.mount_file}: its std is in sequence "
-                               f"{spec.sequence}; the uncertainty needs zxy")
-            out["mount_std"] = tuple(float(x) for x in spec.std)
-    if isinstance(mount, np.ndarray):
-        out["mount"] = mount
-    else:
-        out["mount"] = np.deg2rad(np.asarray(mount, dtype=float))
+    if spec is None:
+        out["mount"], out["mount_std"] = angles, None
+        return out
+    try:
+        out["mount"], out["mount_std"] = uncertainty_mount(spec)
+    except ValueError as e:
+        raise CLIError(f"--attitude-std with {args.mount_file}: {e}") from None
     return out
 
 
@@ -149,9 +154,9 @@ def play_mavlink(player, args) -> int:
 
 
 def run(args) -> int:
-    from steadyaim.analysis.replay import gimbal_look_points, replay
+    from steadyaim.analysis.replay import gimbal_look_points, replay, replay_warnings
     from steadyaim.cli.info import finite_json, load_with_progress
-    from steadyaim.geometry.rotations import mount_matrix
+    from steadyaim.io.mountfile import pitch_encoder_zero_deg
 
     if args.mavlink:
         from ..live.vehicle import player_from_log
@@ -170,40 +175,31 @@ def run(args) -> int:
     else:
         target = None
     check_option(args.ground_alt, "--ground-alt", lo=-12000, hi=1e5, unit="m")
-    mount, mseq = resolve_mount_args(args, "zxy")
-    unc_opts = _uncertainty_options(args, mount, mseq)
-    if isinstance(mount, np.ndarray):
-        mount_arg = mount
-    else:
-        mount_arg = mount_matrix(np.deg2rad(mount), sequence=mseq or "zxy")
+    spec, mount, angles = _mount(args)
+    unc_opts = _uncertainty_options(args, spec, angles)
 
     log, parse_s = load_with_progress(args.log, args.json)
     if target is None:
-        if log.gimbal is None or log.gimbal.frame != "earth":
-            raise CLIError(
-                f"--target gimbal needs an earth-frame gimbal record (DJI GIMBAL.*); "
-                f"{args.log} has {'none' if log.gimbal is None else log.gimbal.frame}"
-            )
-        la, lo, al, ok = gimbal_look_points(log, ground_alt_m=args.ground_alt)
+        try:
+            la, lo, al, _ = gimbal_look_points(log, ground_alt_m=args.ground_alt)
+        except ValueError as e:
+            raise CLIError(f"--target gimbal: {args.log}: {e}") from None
         target = (la, lo, al)
     t0 = time.perf_counter()
-    res = replay(log, target, mount=mount_arg, filter=args.filter, position=position)
+    res = replay(log, target, mount=mount, filter=args.filter, position=position)
     compute_s = time.perf_counter() - t0
     unc = None
     if unc_opts is not None:
         from steadyaim.analysis.uncertainty import replay_uncertainty
 
-        seq = getattr(log, "euler_sequence", "zxy")
-        if seq not in ("zxy", "ned-zyx"):
-            raise CLIError(f"--attitude-std: {args.log} has attitude in sequence {seq}; the "
-                           f"uncertainty needs zxy or ned-zyx")
-        d = np.pi / 180
-        unc = replay_uncertainty(
-            res, attitude_std=np.asarray(unc_opts["attitude_std"]) * d,
-            mount=unc_opts["mount"],
-            mount_std=None if unc_opts["mount_std"] is None else np.asarray(unc_opts["mount_std"]),
-            position_std=unc_opts["position_std"], latency_std=unc_opts["latency_std"] * 1e-3,
-            sequence=seq)
+        try:
+            unc = replay_uncertainty(
+                res, attitude_std=np.asarray(unc_opts["attitude_std"]) * (np.pi / 180),
+                mount=unc_opts["mount"],
+                mount_std=unc_opts["mount_std"], position_std=unc_opts["position_std"],
+                latency_std=unc_opts["latency_std"] * 1e-3, sequence=log.euler_sequence)
+        except ValueError as e:
+            raise CLIError(f"--attitude-std: {args.log}: {e}") from None
     if args.out or args.plot:
         from steadyaim.report.replay import plot_replay, write_replay_csv
 
@@ -222,8 +218,7 @@ def run(args) -> int:
         attitude_source=log.attitude_source,
         parse_time_s=parse_s,
         compute_time_s=compute_s,
-        warnings=[w for w in log.warnings if not (position and w.startswith("no usable position"))]
-        + res.warnings,
+        warnings=replay_warnings(log, res, position=position),
     )
     if unc is not None:
         from steadyaim.analysis.uncertainty import uncertainty_summary
@@ -236,7 +231,7 @@ def run(args) -> int:
             mount_std_deg=None if unc_opts["mount_std"] is None
             else [float(np.rad2deg(x)) for x in unc_opts["mount_std"]],
             applies_to="azimuth_deg, pitch_deg (the unfiltered command)")
-    off = pitch_encoder_zero_deg(args)
+    off = None if spec is None else pitch_encoder_zero_deg(spec)
     if off is not None:
         s["warnings"].append(
             f"{args.mount_file} holds a pitch-encoder zero of {off:+.4f} deg, not applied: "

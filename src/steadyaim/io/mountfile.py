@@ -35,7 +35,7 @@ from steadyaim._validate import (
 from steadyaim.conventions import SEQUENCES, sequence_code
 from steadyaim.geometry.mount_spec import MountSpec
 
-__all__ = ["MountSpec", "load_mount_file", "write_mount_file"]
+__all__ = ["MountSpec", "load_mount_file", "write_mount_file", "pitch_encoder_zero_deg"]
 
 
 #: Keys of the ``[mount]`` table; anything else is refused (a misspelt key would be ignored).
@@ -136,3 +136,20 @@ def write_mount_file(path, spec: MountSpec) -> None:
     if spec.meta:
         m["meta"] = spec.meta
     Path(path).write_text(tomli_w.dumps({"mount": m}))
+
+
+def pitch_encoder_zero_deg(spec: MountSpec) -> float | None:
+    """The pitch-encoder zero, degrees, that ``steadyaim calibrate --joint-pitch-offset``
+    stores in the file's ``[mount.meta]`` (``joint_pitch_offset_deg``); None if there is
+    none or it is zero. Measured encoder = true pitch + zero.
+
+    Examples
+    --------
+    >>> from steadyaim.geometry.mount_spec import MountSpec
+    >>> pitch_encoder_zero_deg(MountSpec(0.0, 0.0, 0.0, meta={"joint_pitch_offset_deg": 0.29}))
+    0.29
+    >>> pitch_encoder_zero_deg(MountSpec(0.0, 0.0, 0.0)) is None
+    True
+    """
+    off = spec.meta.get("joint_pitch_offset_deg")
+    return float(off) if isinstance(off, (int, float)) and off else None
