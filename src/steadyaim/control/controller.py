@@ -48,15 +48,18 @@ from numba import njit
 from steadyaim.control.plant import GimbalParams
 from steadyaim.geometry._kernels import wrap_pi
 
-__all__ = ["ControllerParams", "MODES", "mode_code", "N_CTRL_STATE", "N_CTRL_OUT"]
+__all__ = ["ControllerParams", "MODES", "mode_code", "N_CTRL_STATE", "N_CTRL_OUT", "N_CTRL_COEF",
+           "COEF_QMIN", "COEF_QMAX", "select_reference"]
 
 #: Controller modes: "lock" holds the line of sight in the geographic frame;
 #: "follow" holds pitch and roll in the geographic frame but turns with the body's
 #: heading (the target azimuth is then relative to the body heading).
 MODES = ("lock", "follow")
 
-# per-joint coefficient columns
-(_KPA, _KIA, _KPV, _KIV, _JN, _CN, _FN, _TMAX, _RLIM, _ALPHA, _QMIN, _QMAX, _FFF, _VEPS) = range(14)
+# per-joint coefficient columns; the joint limits' two are public: a caller that only needs
+# :func:`select_reference` (the live manager) fills a (2, N_CTRL_COEF) array with them alone
+(_KPA, _KIA, _KPV, _KIV, _JN, _CN, _FN, _TMAX, _RLIM, _ALPHA, COEF_QMIN, COEF_QMAX, _FFF,
+ _VEPS) = range(14)
 N_CTRL_COEF = 14
 # state: per joint [I_angle, I_rate, v_est, q_prev, ref] at 5*j + ..., then initialised flag
 N_CTRL_STATE = 11
@@ -150,10 +153,10 @@ def _fit_azimuth(a, ref, lo, hi):
 @njit(cache=True, inline="always")
 def select_reference(coef, a, e, singular, ref_a, ref_e):
     """Joint reference (az, el) for the aim solution ``(a, e)`` nearest ``(ref_a, ref_e)``."""
-    alo = coef[0, _QMIN]
-    ahi = coef[0, _QMAX]
-    elo = coef[1, _QMIN]
-    ehi = coef[1, _QMAX]
+    alo = coef[0, COEF_QMIN]
+    ahi = coef[0, COEF_QMAX]
+    elo = coef[1, COEF_QMIN]
+    ehi = coef[1, COEF_QMAX]
     if singular:
         a = ref_a
     # branch 0: (a, e); branch 1: flipped through the nadir/zenith
@@ -215,8 +218,8 @@ def _joint_control(coef, st, j, ref, q, ff, dt, out):
     rlim = coef[j, _RLIM]
     rhi = rlim
     rlo = -rlim
-    qhi = coef[j, _QMAX]
-    qlo = coef[j, _QMIN]
+    qhi = coef[j, COEF_QMAX]
+    qlo = coef[j, COEF_QMIN]
     if math.isfinite(qhi):
         m = kpa * (qhi - q)
         if m < rhi:

@@ -103,6 +103,7 @@ __all__ = [
     "PAIRED_COLUMNS",
     "LANDMARK_COLUMNS",
     "KINDS",
+    "calibration_columns",
 ]
 
 KINDS = ("paired", "landmarks")
@@ -861,7 +862,8 @@ def _join(names: list[str]) -> str:
 # --------------------------------------------------------------------------- tables and files
 
 
-def _columns(kind: str) -> tuple[str, ...]:
+def calibration_columns(kind: str) -> tuple[str, ...]:
+    """The columns a calibration table of ``kind`` ("paired" or "landmarks") needs."""
     try:
         return _COLUMNS[kind]
     except (KeyError, TypeError):
@@ -934,7 +936,7 @@ def calibrate_mount(
     .. [1] "Development of Steady Aiming System Based on Kalman Filter and
        Coordinate Transformation", IEEE Access, eqs. 9-10 (``L3 = L2 L1^-1``).
     """
-    cols = _columns(kind)
+    cols = calibration_columns(kind)
     sequence_code(sequence)
     if isinstance(table, (str, bytes, os.PathLike)):
         raise ValueError(

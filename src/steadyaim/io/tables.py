@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 
 from steadyaim._validate import InputError, read_csv
-from steadyaim.estimation.mount import CalibrationWarning, _columns
+from steadyaim.estimation.mount import CalibrationWarning, calibration_columns
 
 __all__ = ["read_calibration_csv"]
 
@@ -30,7 +30,7 @@ def read_calibration_csv(path, kind: str) -> dict[str, np.ndarray]:
     kind : {"paired", "landmarks"}
         Selects the required columns (:data:`PAIRED_COLUMNS`, :data:`LANDMARK_COLUMNS`).
     """
-    cols = _columns(kind)
+    cols = calibration_columns(kind)
     # the shared rules: a regular, bounded UTF-8 file; no duplicate header; short rows
     # padded and warned about; inf and text cells are errors naming line and column
     tab = read_csv(path, "calibration file")

@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.controller import _QMAX as _CQMAX
-from ..control.controller import _QMIN as _CQMIN
+from ..control.controller import COEF_QMAX as _CQMAX
+from ..control.controller import COEF_QMIN as _CQMIN
 from ..control.controller import N_CTRL_COEF, select_reference
 from ..geometry.aiming import Aimer
 from ..io.mavlink.codec import mavlink2 as M
