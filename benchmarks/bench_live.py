@@ -35,6 +35,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 from _timing import row  # noqa: E402
 
+from steadyaim.cli.serve import listening_ports  # noqa: E402
 from steadyaim.io.mavlink import Router, parse_frames  # noqa: E402
 from steadyaim.io.mavlink.codec import mavlink2 as M  # noqa: E402
 from steadyaim.io.mavlink.codec import new_encoder  # noqa: E402
@@ -44,8 +45,9 @@ _FORWARDER = r"""
 import os, socket, sys
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as M
-a, g = int(sys.argv[1]), int(sys.argv[2])
-s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", a))
+g = int(sys.argv[1])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)  # bound: the port it listens on
 o = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 mav = M.MAVLink(None); mav.robust_parsing = True
 while True:
@@ -53,14 +55,6 @@ while True:
     for m in mav.parse_buffer(data) or ():
         o.sendto(m.get_msgbuf(), ("127.0.0.1", g))
 """
-
-
-def _port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def _cpu_s(pid: int) -> float:
@@ -108,26 +102,15 @@ def _drive(ap_port, dev_sock, seconds, rate_hz, want_msgid=284, heartbeat=True):
     return lat
 
 
-def _serve(ap, extra, status=None):
-    cmd = [sys.executable, "-m", "steadyaim", "serve", "--autopilot", f"udpin:127.0.0.1:{ap}",
+def _serve(extra, status=None):
+    """``steadyaim serve`` with its autopilot link on a port of the system's choice:
+    (process, that port), once it is bound."""
+    cmd = [sys.executable, "-m", "steadyaim", "serve", "--autopilot", "udpin:127.0.0.1:0",
            "--quiet", "--duration", "120", *extra]
     if status:
         cmd += ["--status-json", status]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def _wait_bound(port, proc):
-    for _ in range(400):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return
-        finally:
-            s.close()
-        if proc.poll() is not None:
-            raise RuntimeError("serve exited")
-        time.sleep(0.05)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return proc, listening_ports(proc.stderr.fileno(), 1)["autopilot"]
 
 
 def _serve_latency(secs, extra):
@@ -137,13 +120,11 @@ def _serve_latency(secs, extra):
 
     dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.bind(("127.0.0.1", 0))
-    ap = _port()
     status = os.path.join(tempfile.mkdtemp(), "status.json")
     # --rate 1000: every attitude sample causes a set-point (more samples for the p99)
-    proc = _serve(ap, ["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", "--rate", "1000",
+    proc, ap = _serve(["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", "--rate", "1000",
                        *extra], status)
     try:
-        _wait_bound(ap, proc)
         _drive(ap, dev, 1.0, 1000.0)  # warm up
         lat = np.array(_drive(ap, dev, secs, 1000.0))
     finally:
@@ -172,10 +153,10 @@ def _latency(quick):
     # pymavlink bare forwarder: every attitude comes back (msgid 31)
     dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.bind(("127.0.0.1", 0))
-    ap = _port()
-    fw = subprocess.Popen([sys.executable, "-c", _FORWARDER, str(ap), str(dev.getsockname()[1])])
+    fw = subprocess.Popen([sys.executable, "-c", _FORWARDER, str(dev.getsockname()[1])],
+                          stdout=subprocess.PIPE)
     try:
-        _wait_bound(ap, fw)
+        ap = int(fw.stdout.readline())  # printed once bound
         _drive(ap, dev, 1.0, 1000.0, want_msgid=31, heartbeat=False)
         ref = np.array(_drive(ap, dev, secs, 1000.0, want_msgid=31, heartbeat=False))
     finally:
@@ -298,11 +279,9 @@ def _cpu(quick):
     for label, extra in cases:
         dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         dev.bind(("127.0.0.1", 0))
-        ap = _port()
         args = extra or ["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}"]
-        proc = _serve(ap, args)
+        proc, ap = _serve(args)
         try:
-            _wait_bound(ap, proc)
             _drive(ap, dev, 1.0, 100.0)
             c0 = _cpu_s(proc.pid)
             t0 = time.perf_counter()

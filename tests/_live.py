@@ -1,7 +1,8 @@
 """Helpers of the tests/test_live_*.py files: free ports, the serve process, a fake vehicle.
 
-Everything runs on 127.0.0.1 with ports picked free at run time; every process and
-thread started here is ended by the caller's ``with`` block.
+Everything runs on 127.0.0.1 on ports of the system's choice (port 0), held by whoever
+bound them for as long as they are used; every process and thread started here is ended
+by the caller's ``with`` block.
 """
 
 from __future__ import annotations
@@ -21,33 +22,38 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
+from steadyaim.cli.serve import listening_ports  # noqa: E402
+
 #: steadyaim's GIMBAL_MANAGER_STATUS bit for "no vehicle attitude" (docs/live.md)
 FLAG_NO_ATTITUDE = 1 << 16
 
 
-def free_udp_port() -> int:
+def bound_udp_socket() -> socket.socket:
+    """A UDP socket bound to a free port of 127.0.0.1 (port 0: the system's choice), kept
+    open by the caller for as long as the port is used: no other process can take it."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
+    return s
 
 
 @contextlib.contextmanager
 def serve(*extra, duration=60.0, gcs=1, env=None):
-    """Run ``steadyaim serve`` with udpin autopilot/gcs links; yields (proc, ap_port, gcs_ports)."""
-    ap = free_udp_port()
-    gports = [free_udp_port() for _ in range(gcs)]
-    cmd = [sys.executable, "-m", "steadyaim", "serve", "--autopilot", f"udpin:127.0.0.1:{ap}",
+    """Run ``steadyaim serve`` with udpin autopilot/gcs links; yields (proc, ap_port, gcs_ports).
+
+    Every udpin/tcpin link given as ``...:0`` (the autopilot's and the gcs links always
+    are; ``extra`` may add ``--gimbal udpin:127.0.0.1:0``) binds a port of the system's
+    choice, which serve prints at start-up; ``proc.ports`` maps link names to them.
+    """
+    cmd = [sys.executable, "-m", "steadyaim", "serve", "--autopilot", "udpin:127.0.0.1:0",
            "--quiet", "--duration", str(duration)]
-    for g in gports:
-        cmd += ["--gcs", f"udpin:127.0.0.1:{g}"]
+    cmd += ["--gcs", "udpin:127.0.0.1:0"] * gcs
     cmd += list(extra)
+    listeners = sum(a.startswith(("udpin:", "tcpin:")) and a.endswith(":0") for a in cmd)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, **(env or {})})
     try:
-        _wait_bound(gports[-1] if gports else ap, proc)
-        yield proc, ap, gports
+        proc.ports = listening_ports(proc.stderr.fileno(), listeners)
+        yield proc, proc.ports["autopilot"], [proc.ports[f"gcs{i}"] for i in range(gcs)]
     finally:
         if proc.poll() is None:
             proc.terminate()
@@ -56,22 +62,6 @@ def serve(*extra, duration=60.0, gcs=1, env=None):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-
-
-def _wait_bound(port, proc, timeout=60.0):
-    """Until the service has bound ``port`` (it is up and serving)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and proc.poll() is None:
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return
-        finally:
-            s.close()
-        time.sleep(0.05)
-    raise RuntimeError(f"steadyaim serve did not start: {proc.stderr.read().decode()[-2000:]}"
-                       if proc.poll() is not None else "steadyaim serve did not start")
 
 
 def q_ned_from_frd(yaw, pitch, roll):

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from _live import FLAG_NO_ATTITUDE, FakeVehicle, Gcs, M, free_udp_port, serve
+from _live import FLAG_NO_ATTITUDE, FakeVehicle, Gcs, M, serve
 from scipy.spatial.transform import Rotation
 
 NAN = float("nan")
@@ -28,9 +28,9 @@ def _attitude(t):
 
 @pytest.fixture(scope="module")
 def rig():
-    gport = free_udp_port()
-    with serve("--gimbal", f"udpin:127.0.0.1:{gport}", "--rate", "100", duration=40.0) as (
+    with serve("--gimbal", "udpin:127.0.0.1:0", "--rate", "100", duration=40.0) as (
             proc, ap, (g1,)):
+        gport = proc.ports["gimbal"]
         with FakeVehicle(ap, _attitude, rate=100.0) as veh:
             dev = Gcs(gport, 1, 154)
             gcs = Gcs(g1)

@@ -20,7 +20,7 @@ import sys
 import time
 
 import pytest
-from _live import FakeVehicle, Gcs, M, free_udp_port, serve
+from _live import FakeVehicle, Gcs, M, serve
 
 from steadyaim.io.mavlink import Router, load_signing_key, parse_frames
 from steadyaim.io.mavlink.codec import new_encoder
@@ -96,14 +96,13 @@ class RawDevice:
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
     d = tmp_path_factory.mktemp("faults")
-    gport = free_udp_port()
     status = d / "status.json"
-    with serve("--gimbal", f"udpin:127.0.0.1:{gport}", "--signing-key", PASS,
+    with serve("--gimbal", "udpin:127.0.0.1:0", "--signing-key", PASS,
                "--require-signing", "gcs", "--status-json", str(status),
                "--record", str(d / "rec"), duration=60.0,
                gcs=2) as (proc, ap, (g1, g2)):
         with FakeVehicle(ap, lambda t: (0.5, 0.02, -0.01), rate=100.0) as veh:
-            dev = RawDevice(gport)
+            dev = RawDevice(proc.ports["gimbal"])
             good = Gcs(g1, 245, 190, key=KEY)
             try:
                 assert good.wait(lambda m: m.get_type() == "GIMBAL_MANAGER_STATUS", 5.0)

@@ -3,23 +3,14 @@
 from __future__ import annotations
 
 import os
-import socket
 import time
 
 import numpy as np
 import pytest
-from _live import M, free_udp_port
+from _live import M, bound_udp_socket
 
 from steadyaim.io.mavlink import Link, Router, parse_url
 from steadyaim.io.mavlink.codec import new_encoder
-
-
-def _free_tcp_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def _hb(sysid=7, compid=1):
@@ -54,15 +45,15 @@ def _pair(a, b):
 
 
 def test_udp_link_pair():
-    p = free_udp_port()
-    srv = Link(f"udpin:127.0.0.1:{p}", "srv")
-    _pair(Link(f"udpout:127.0.0.1:{p}", "cli"), srv)
+    srv = Link("udpin:127.0.0.1:0", "srv")  # port 0: the system's choice, held by srv
+    assert srv.port > 0
+    _pair(Link(f"udpout:127.0.0.1:{srv.port}", "cli"), srv)
 
 
 def test_tcp_link_pair():
-    p = _free_tcp_port()
-    srv = Link(f"tcpin:127.0.0.1:{p}", "srv")
-    cli = Link(f"tcp:127.0.0.1:{p}", "cli")
+    srv = Link("tcpin:127.0.0.1:0", "srv")
+    assert srv.port > 0
+    cli = Link(f"tcp:127.0.0.1:{srv.port}", "cli")
     time.sleep(0.1)
     srv.read()  # accept
     _pair(cli, srv)
@@ -84,8 +75,9 @@ def test_serial_link_through_a_pty():
         os.close(slave)
 
 
-@pytest.mark.parametrize("url", ["udpin:127.0.0.1", "udpin:127.0.0.1:0", "foo:1:2",
-                                 "udpout:host:x", "/dev/ttyS0:fast", "tcp::14550"])
+@pytest.mark.parametrize("url", ["udpin:127.0.0.1", "udpout:127.0.0.1:0", "tcp:127.0.0.1:0",
+                                 "udpin:127.0.0.1:65536", "foo:1:2", "udpout:host:x",
+                                 "/dev/ttyS0:fast", "tcp::14550"])
 def test_bad_urls_are_named(url):
     with pytest.raises(ValueError, match="link"):
         parse_url(url)
@@ -135,9 +127,8 @@ def test_replay_loop_restarts_with_increasing_boot_time():
     C = np.repeat(np.eye(3)[None], 3, axis=0)
     nan = np.full(3, np.nan)
     p = VehiclePlayer([0.0, 0.02, 0.04], C, nan, nan, nan)
-    port = free_udp_port()
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", port))
+    s = bound_udp_socket()
+    port = s.getsockname()[1]
     s.settimeout(0.1)
     try:
         play(p, f"udpout:127.0.0.1:{port}", loop=True, duration=0.35)

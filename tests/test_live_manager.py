@@ -127,13 +127,11 @@ def test_roi_relative_to_home_without_home_fails_with_a_reason_and_asks_for_it()
 def test_status_line_and_json(tmp_path, capsys):
     import json
 
-    from _live import free_udp_port
-
     from steadyaim.live import Service, ServiceConfig
 
     st = tmp_path / "s.json"
-    svc = Service(ServiceConfig(autopilot=f"udpin:127.0.0.1:{free_udp_port()}",
-                                gcs=[f"udpin:127.0.0.1:{free_udp_port()}"], gimbal="sim",
+    svc = Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=["udpin:127.0.0.1:0"],
+                                gimbal="sim",
                                 status_json=str(st), status_line=True))
     try:
         svc.step(0.0)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import socket
 import subprocess
 import sys
 import time
@@ -24,14 +23,6 @@ from _browser import ARTIFACTS, headless_chromium
 from _live import serve
 
 LOG = Path(__file__).parent / "data" / "ardupilot" / "uob_2023-07-06_10-12-18_first1200k.bin"
-
-
-def _free_tcp_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def _get(url, timeout=5.0):
@@ -49,8 +40,8 @@ def _post(url, body: dict, timeout=5.0):
         return e.code, json.loads(e.read())
 
 
-def _token(proc, timeout=20.0) -> str:
-    """The token the service prints at start-up (stderr)."""
+def _page(proc, timeout=20.0) -> tuple[str, str]:
+    """The live page's URL and token, as the service prints them at start-up (stderr)."""
     os.set_blocking(proc.stderr.fileno(), False)
     buf = b""
     end = time.monotonic() + timeout
@@ -60,21 +51,20 @@ def _token(proc, timeout=20.0) -> str:
             buf += chunk
             m = re.search(rb"live page (http://\S+) \(token (\S+)\)", buf)
             if m:
-                return m.group(2).decode()
+                return m.group(1).decode().rstrip("/"), m.group(2).decode()
         time.sleep(0.05)
     raise AssertionError(f"no token printed: {buf[-500:]!r}")
 
 
 @pytest.fixture(scope="module")
 def running():
-    port = _free_tcp_port()
-    with serve("--http", f"127.0.0.1:{port}", duration=60.0) as (proc, ap, _gcs):
-        token = _token(proc)
+    # port 0: the service binds a free port and prints the page's URL with it
+    with serve("--http", "127.0.0.1:0", duration=60.0) as (proc, ap, _gcs):
+        base, token = _page(proc)
         veh = subprocess.Popen([sys.executable, "-m", "steadyaim", "replay", str(LOG),
                                 "--mavlink", f"udpout:127.0.0.1:{ap}"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            base = f"http://127.0.0.1:{port}"
             end = time.monotonic() + 20.0
             while time.monotonic() < end:  # until the vehicle's attitude has arrived
                 st = json.loads(_get(base + "/status.json")[1] or b"{}")

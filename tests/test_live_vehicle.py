@@ -3,13 +3,12 @@ quaternion helpers, against independent references (scipy, the log's own record)
 
 from __future__ import annotations
 
-import math
 import socket
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _live import M, free_udp_port
+from _live import M, bound_udp_socket
 from scipy.spatial.transform import Rotation
 
 from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd
@@ -89,9 +88,8 @@ def test_simulate_mavlink_plays_the_simulated_flight(capsys, tmp_path):
     assert "lead_in_s = 1.0" in text
     scn_file = tmp_path / "short.toml"
     scn_file.write_text(text)
-    port = free_udp_port()
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", port))
+    s = bound_udp_socket()
+    port = s.getsockname()[1]
     s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     try:
         assert main(["simulate", str(scn_file), "--duration", "1", "--mavlink",
@@ -122,6 +120,5 @@ def test_mavlink_option_errors_are_one_line_exit_2(capsys):
     assert main(["serve", "--autopilot", "udpin:127.0.0.1:14550", "--require-signing",
                  "gcs"]) == 2
     assert "--signing-key" in capsys.readouterr().err
-    assert math.isfinite(1.0)
     with pytest.raises(SystemExit):
         main(["serve"])

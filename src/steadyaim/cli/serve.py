@@ -4,10 +4,44 @@ from __future__ import annotations
 
 import math
 import os
+import re
+import select
 import signal
 import sys
+import time
 
 from ._common import CLIError, add_mount_args, assumed_mount_matrix
+
+#: Printed on stderr at start-up for each listening link whose URL asked for port 0.
+LISTENING = "steadyaim serve: {name} listening on {kind}:{host}:{port}"
+_LISTENING_RE = re.compile(rb"steadyaim serve: (\S+) listening on \w+:\S+:(\d+)$")
+
+
+def listening_ports(fd: int, count: int, timeout: float = 60.0) -> dict[str, int]:
+    """``{link name: port}`` from the :data:`LISTENING` lines of a starting ``steadyaim
+    serve`` (``fd``: its stderr), once ``count`` links have said where they listen; they
+    are all bound then. For whoever starts serve with ``udpin:HOST:0`` links (tests,
+    benchmarks). Reads one byte at a time, so nothing after those lines is taken from the
+    pipe; ``RuntimeError`` if serve exits or ``timeout`` s pass first.
+    """
+    ports: dict[str, int] = {}
+    said = bytearray()  # everything read, for the error
+    line = b""
+    end = time.monotonic() + timeout
+    while len(ports) < count:
+        left = end - time.monotonic()
+        b = os.read(fd, 1) if left > 0 and select.select([fd], [], [], left)[0] else None
+        if not b:
+            why = "exited" if b == b"" else f"did not start in {timeout:g} s"
+            raise RuntimeError(f"steadyaim serve {why}: {said.decode(errors='replace')[-2000:]}")
+        said += b
+        line += b
+        if b == b"\n":
+            m = _LISTENING_RE.match(line.strip())
+            if m:
+                ports[m.group(1).decode()] = int(m.group(2))
+            line = b""
+    return ports
 
 
 def register(sub) -> None:
@@ -132,6 +166,10 @@ def run(args) -> int:
         svc = Service(cfg)
     except OSError as e:
         raise CLIError(f"cannot open a link or the --http port: {e}") from None
+    for link in svc.links:  # a listener asked for port 0: say which one it got
+        if link.kind in ("udpin", "tcpin") and parse_url(link.url)[2] == 0:
+            print(LISTENING.format(name=link.name, kind=link.kind, host=link.host,
+                                   port=link.port), file=sys.stderr, flush=True)
     if svc.http is not None:
         print(f"steadyaim serve: live page {svc.http.url} (token {svc.http.token})",
               file=sys.stderr, flush=True)

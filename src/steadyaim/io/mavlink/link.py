@@ -4,6 +4,8 @@ URL forms (pymavlink's):
 
 ``udpin:HOST:PORT`` (also ``udp:``)
     bind and listen; replies go to every peer heard (at most :data:`MAX_UDP_PEERS`).
+    Port 0 (also for ``tcpin``): the system picks a free port; :attr:`Link.port` is the
+    one bound (``steadyaim serve`` prints it), so no port has to be guessed free.
 ``udpout:HOST:PORT``
     send to HOST:PORT from an ephemeral port; replies are read from it.
 ``tcp:HOST:PORT``
@@ -61,8 +63,9 @@ def parse_url(url: str) -> tuple[str, str, int]:
         p = int(port)
     except ValueError:
         raise ValueError(f"link {url!r}: port must be an integer; got {port!r}") from None
-    if not 0 < p < 65536:
-        raise ValueError(f"link {url!r}: port must be in 1..65535; got {p}")
+    lo = 0 if kind in ("udpin", "tcpin") else 1  # a listener may ask for any free port
+    if not lo <= p < 65536:
+        raise ValueError(f"link {url!r}: port must be in {lo}..65535; got {p}")
     return kind, host, p
 
 
@@ -173,6 +176,12 @@ class Link:
         Signing key: incoming signatures are checked with it.
     require_signing : bool
         Drop (and count) unsigned or wrongly signed messages on this link.
+
+    Attributes
+    ----------
+    kind, host, port
+        Of the URL; for ``udpin`` / ``tcpin`` ``port`` is the port bound (the system's
+        choice where the URL asked for port 0).
     """
 
     def __init__(self, url: str, name: str, *, key: bytes | None = None,
@@ -206,6 +215,7 @@ class Link:
                 except OSError as e:
                     s.close()
                     raise ValueError(f"link {self.url!r}: cannot bind: {e.strerror}") from None
+                self.port = s.getsockname()[1]  # the one the system picked for port 0
             else:
                 self._peers = [(socket.gethostbyname(self.host), self.port)]
             s.setblocking(False)
@@ -218,6 +228,7 @@ class Link:
             except OSError as e:
                 s.close()
                 raise ValueError(f"link {self.url!r}: cannot bind: {e.strerror}") from None
+            self.port = s.getsockname()[1]
             s.listen(8)
             s.setblocking(False)
             self._sock = s
