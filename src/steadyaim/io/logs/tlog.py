@@ -349,14 +349,21 @@ def _positions(rows: list[tuple], by: dict, time: np.ndarray, compid: int):
     return gps_raw, fused
 
 
+def _per_device(rows: list[tuple], by: dict, typ: str, id_field: str) -> list:
+    """The ``typ`` rows per device, ``[((component, device id), row indices), ...]`` in
+    order of the pair; a message without ``id_field`` (an older dialect) is device 0."""
+    dev: dict[tuple, list[int]] = defaultdict(list)
+    for i in by.get(typ, []):
+        dev[(rows[i][2], int(getattr(rows[i][5], id_field, 0) or 0))].append(i)
+    return sorted(dev.items())
+
+
 def _gimbal_devices(rows: list[tuple], by: dict, time: np.ndarray) -> list[dict]:
     """One gimbal record per device (source component, ``gimbal_device_id``) of the
     ``GIMBAL_DEVICE_ATTITUDE_STATUS`` rows."""
-    dev: dict[tuple, list[int]] = defaultdict(list)
-    for i in by.get("GIMBAL_DEVICE_ATTITUDE_STATUS", []):
-        dev[(rows[i][2], int(getattr(rows[i][5], "gimbal_device_id", 0) or 0))].append(i)
     out = []
-    for (comp, gid), ii in sorted(dev.items()):
+    devices = _per_device(rows, by, "GIMBAL_DEVICE_ATTITUDE_STATUS", "gimbal_device_id")
+    for (comp, gid), ii in devices:
         g = [rows[i][5] for i in ii]
         name = f"component {comp}" + (f" gimbal {gid}" if gid else "")
         out.append(gimbal_device_record(
@@ -372,11 +379,8 @@ def _gimbal_devices(rows: list[tuple], by: dict, time: np.ndarray) -> list[dict]
 def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> list[dict]:
     """One gimbal record per (source component, ``mount_id``) of the ``MOUNT_STATUS``
     rows: body frame from an ArduPilot vehicle, else unknown (module doc)."""
-    mnt: dict[tuple, list[int]] = defaultdict(list)
-    for i in by.get("MOUNT_STATUS", []):
-        mnt[(rows[i][2], int(getattr(rows[i][5], "mount_id", 0) or 0))].append(i)
     out = []
-    for (comp, mid), ii in sorted(mnt.items()):
+    for (comp, mid), ii in _per_device(rows, by, "MOUNT_STATUS", "mount_id"):
         g = [rows[i][5] for i in ii]
         name = f"component {comp} mount {mid}"
         out.append(dict(
