@@ -111,3 +111,41 @@ def test_replay_cli_uncertainty_bad_options(capsys, argv, needle):
     err = capsys.readouterr().err
     assert rc == 2
     assert needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_replay_cli_reads_the_mount_file_once(tmp_path, capsys, monkeypatch):
+    """Its angles (the command), its 1σ (the uncertainty) and its pitch-encoder zero (a
+    warning) all come from one read of ``--mount-file``."""
+    import steadyaim.io.mountfile as mountfile
+
+    mf = tmp_path / "MOUNT.toml"
+    write_mount_file(mf, MountSpec(0.4 * D, -0.2 * D, 0.1 * D, std=(0.05 * D,) * 3,
+                                   meta={"joint_pitch_offset_deg": 0.25}))
+    reads = []
+    real = mountfile.load_mount_file
+    monkeypatch.setattr(mountfile, "load_mount_file", lambda p: reads.append(p) or real(p))
+    rc = main(["replay", str(LOG), "--target", TARGET, "--mount-file", str(mf),
+               "--attitude-std", "0.5,0.3,0.3", "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and reads == [str(mf)]
+    assert s["pointing_uncertainty"]["mount_std_deg"] == pytest.approx([0.05] * 3)
+    assert any("pitch-encoder zero of +0.2500" in w for w in s["warnings"])
+
+
+def test_replay_cli_refuses_a_mount_std_in_another_sequence_before_reading_the_log(
+        tmp_path, capsys, monkeypatch):
+    import steadyaim.cli.info as info
+
+    mf = tmp_path / "MOUNT.toml"
+    write_mount_file(mf, MountSpec(0.4 * D, -0.2 * D, 0.1 * D, sequence="paper",
+                                   std=(0.05 * D,) * 3))
+
+    def no_log(*a, **k):
+        raise AssertionError("the log was read before the options were checked")
+
+    monkeypatch.setattr(info, "load_with_progress", no_log)
+    rc = main(["replay", str(LOG), "--target", TARGET, "--mount-file", str(mf),
+               "--attitude-std", "0.5,0.3,0.3"])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"--attitude-std with {mf}: its std is in sequence paper" in err
