@@ -76,11 +76,10 @@ def _bare(params, state, Z, decompose=True):
     lay = kf.layout
     N = Z.shape[0]
     X = np.empty((N, params.n))
-    Pb = np.empty((N, lay.nb, lay.b, lay.b))
+    Pb = np.empty((N, lay.nb * lay.b * lay.b))
     nis = np.empty(N)
     e, r0 = np.zeros(0), np.zeros((0, params.k), dtype=bool)
-    args = (lay.cf, lay.ci, kf._xb, kf._Pb, kf._window, np.ascontiguousarray(Z), e, kf._wf,
-            kf._wi, kf._rej, X, Pb, nis, r0, e)
+    args = (lay.cf, lay.ci, kf._sf, kf._si, np.ascontiguousarray(Z), e, (X, Pb, nis, r0, e))
     return lambda: lay.run_kernel(*args)
 
 

@@ -5,32 +5,45 @@ independent blocks of ``b`` states and ``c`` measurement components (exactly,
 when Φ, ΓQΓᵀ, H, R and P have no coupling between blocks; a model with no such
 structure is one block with ``b = n``, ``c = k``).
 
-Every kernel takes the model as one coefficient record :class:`Coef` (built
-once per block layout by :mod:`steadyaim.estimation.kalman.params`), the state
-arrays ``x`` (nb, b), ``P`` (nb, b, b) and ``window`` (M, 2), and one scratch
-record :class:`Work`:
+A kernel sees four flat buffers: the layout's coefficient record ``cf``
+(float64) and ``ci`` (int64), built once per block layout by
+:class:`steadyaim.estimation.kalman.params.Layout` (:func:`pack_coef`), and one
+filter's state and scratch ``sf`` (float64) and ``si`` (int64)
+(:func:`buffer_sizes`). :func:`coef` and :func:`work` make typed views of them
+(records :class:`Coef` and :class:`Work`):
 
 =========  =================  ================================================
 ``Phi``    (nb, b, b)         state transition Φ per block (eq. 24)
 ``Qd``     (nb, b, b)         process noise ΓQΓᵀ per block (eq. 27)
 ``H``      (nb, c, b)         measurement matrix (eq. 25)
 ``R``      (nb, c, c)         measurement noise covariance
-``wrap``   (nb, c) bool       innovation wrapped into (-π, π] (angle states)
-``sidx``   (nb, b) int64      full-state index of each block state
-``midx``   (nb, c) int64      full-measurement index of each block component
-``cvi``    (p, 3) int64       constant-velocity pairs (block, angle, rate) whose
+``wrap``   (nb, c)            1: innovation wrapped into (-π, π] (angle states)
+``sidx``   (nb, b)            full-state index of each block state
+``midx``   (nb, c)            full-measurement index of each block component
+``cvi``    (p, 3)             constant-velocity pairs (block, angle, rate) whose
                               Φ(dt), Q(dt) are recomputed for time-stamped input
 ``cvq``    (p,)               their acceleration spectral density q
+``x, P``   (nb, b), (nb, b, b)  the state (in ``sf``), ``window`` (M, 2) the
+                              adaptive window, ``rej`` (k,) 1 = rejected by the gate
 =========  =================  ================================================
+
+Few arrays cross the Python → numba boundary (each costs a type check and an
+unboxing per call: a namedtuple of the ~14 coefficient arrays measured 15 µs
+per call, a structref 2 µs more than two arrays). The views are *borrowed*
+(the buffers are arguments of the running kernel) and made with block sizes
+that are compile-time constants where the structure fixes them.
 
 The block structure (:class:`Structure`) selects the step: independent scalar
 filters (the paper's Φ = H = I model), two-state blocks seen by one or two
 components (the cv model, with or without gyro rates), or the general
-predict/update with dropouts, gating and adaptation. The three entry points
-:func:`run` (a batch with histories), :func:`run_angles` (the batch behind
-``filter_angles``: estimates on the measurement's branch and their 1σ, in the
-caller's unit) and :func:`step` (one step in place) call the same inline
-:func:`_step`, so batch and step-by-step results are identical bit for bit.
+predict/update with dropouts, gating and adaptation. Every structure has three
+entry points, made from one template each by :func:`_entries` with the
+structure a constant (a run-time switch in one loop measured 3-4x slower for
+the scalar filter): ``RUN[s]`` (a batch with x, P histories), ``RUN_ANGLES[s]``
+(the batch behind ``filter_angles``: estimates on the measurement's branch and
+their 1σ, in the caller's unit) and ``STEP[s]`` (one step in place). All call
+the same inline :func:`_step`, so batch and step-by-step results are identical
+bit for bit.
 
 Status codes: 0 ok, -1 an innovation covariance is not positive definite, -2 a
 measurement is infinite, -3 beyond ±Z_MAX (the callers raise).
@@ -47,8 +60,6 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from steadyaim.geometry._kernels import wrap_pi
-
-TWO_PI = 2.0 * math.pi
 
 OK = 0
 NOT_SPD = -1
@@ -78,41 +89,54 @@ class Structure(IntEnum):
 _SCALAR, _SCALAR_GATED, _TWO, _TWO2 = (int(Structure.SCALAR), int(Structure.SCALAR_GATED),
                                        int(Structure.TWO), int(Structure.TWO2))
 
+#: Block sizes (b, c) each structure fixes at compile time (-1: read from the record).
+SIZES = {Structure.SCALAR: (1, 1), Structure.SCALAR_GATED: (1, 1), Structure.TWO: (2, 1),
+         Structure.TWO2: (2, 2), Structure.GENERAL: (-1, -1)}
 
-#: The coefficient record as the kernels see it: views into the two flat buffers
-#: ``cf`` (float64) and ``ci`` (int64) of one block layout (built once per layout by
-#: :class:`steadyaim.estimation.kalman.params.Layout`; :func:`coef` makes the views).
-#: Two flat arrays cross the Python → numba boundary in one fast type check each;
-#: a namedtuple or structref of the same ~14 arrays costs microseconds per call
-#: (measured: 15 µs and +2 µs). The views are *borrowed* (no reference count: the
-#: buffers are arguments of the running kernel) and the hot loops read them through
-#: local variables: an attribute read of a record inside a loop costs a reference
-#: count round trip per read (measured 20-30x slower for the scalar filter).
-Coef = namedtuple("Coef", ["kind", "nb", "b", "c", "adapt", "Phi", "Qd", "H", "R", "wrap",
-                           "sidx", "midx", "gate_thr", "adapt_thr", "adapt_max", "cvi", "cvq"])
+# --------------------------------------------------------------------------------------
+# the records: coefficients (per layout) and state + scratch (per filter)
 
-#: Scratch arrays of one layout (views into ``wf``/``wi`` of :func:`work_sizes`, and the
-#: (k,) bool ``rej``).
-Work = namedtuple("Work", ["Phi", "Qd", "av", "y", "w", "HP", "S", "L", "K", "tb", "tbb",
-                           "tbb2", "dd", "z", "rej"])
+Coef = namedtuple("Coef", ["nb", "b", "c", "k", "M", "adapt", "Phi", "Qd", "H", "R", "wrap", "sidx",
+                           "midx", "gate_thr", "adapt_thr", "adapt_max", "cvi", "cvq"])
+Work = namedtuple("Work", ["x", "P", "window", "Phi", "Qd", "y", "w", "HP", "S", "L", "K", "tb",
+                           "tbb", "tbb2", "dd", "z", "av", "rej"])
 
 #: Length of the int header of ``ci``: kind, nb, b, c, k, adapt, number of cv pairs,
-#: length of the adaptive-threshold table.
-HEADER = 8
+#: length of the adaptive-threshold table, rows M of the adaptive window.
+HEADER = 9
 
 
 def pack_coef(kind, Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt, adapt_thr, adapt_max,
-              cvi, cvq):
+              cvi, cvq, M):
     """The flat ``(cf, ci)`` buffers of a layout (arrays in the module table's shapes)."""
     nb, c, b = H.shape
     k = gate_thr.shape[0] - 1
-    head = np.array([int(kind), nb, b, c, k, int(adapt), cvi.shape[0], adapt_thr.shape[0]],
-                    dtype=np.int64)
-    ci = np.concatenate([head, sidx.ravel(), midx.ravel(), wrap.astype(np.int64).ravel(),
-                         cvi.astype(np.int64).ravel()]).astype(np.int64)
+    head = [int(kind), nb, b, c, k, int(adapt), cvi.shape[0], adapt_thr.shape[0], M]
+    ci = np.concatenate([head, sidx.ravel(), midx.ravel(), wrap.ravel(), cvi.ravel()])
     cf = np.concatenate([Phi.ravel(), Qd.ravel(), H.ravel(), R.ravel(), gate_thr.ravel(),
-                         adapt_thr.ravel(), [float(adapt_max)], cvq.ravel()]).astype(np.float64)
-    return np.ascontiguousarray(cf), np.ascontiguousarray(ci)
+                         adapt_thr.ravel(), [float(adapt_max)], cvq.ravel()])
+    return np.ascontiguousarray(cf, dtype=np.float64), np.ascontiguousarray(ci, dtype=np.int64)
+
+
+def _float_fields(nb, b, c, k, M):
+    """Shapes of the fields of ``sf``, in order (as :func:`work` reads them)."""
+    return [(nb, b), (nb, b, b), (M, 2), (nb, b, b), (nb, b, b), (nb, c), (nb, c), (nb, c, b),
+            (nb, c, c), (nb, c, c), (nb, b, c), (1, max(b, c)), (b, b), (b, b), (nb, 3), (k,)]
+
+
+def buffer_sizes(nb, b, c, k, M):
+    """Lengths of one filter's float and int buffers ``sf``, ``si``."""
+    return sum(math.prod(s) for s in _float_fields(nb, b, c, k, M)), nb * (c + 1) + k
+
+
+def state_views(sf, si, nb, b, c, k, M):
+    """numpy views ``(x, P, window, Phi, Qd, rej)`` of a filter's buffers (the first
+    fields of ``sf``: Φ and ΓQΓᵀ are the copies time-stamped steps overwrite)."""
+    out, o = [], 0
+    for s in _float_fields(nb, b, c, k, M)[:5]:
+        out.append(sf[o:o + math.prod(s)].reshape(s))
+        o += math.prod(s)
+    return (*out, si[nb * (c + 1):])
 
 
 @intrinsic
@@ -128,79 +152,57 @@ def _at(typingctx, arr, off):
 
 
 @njit(cache=True, inline="always")
-def coef(cf, ci):
-    """The :class:`Coef` views of the flat buffers (borrowed, no copies)."""
-    kind, nb, b, c, k, adapt, ncv, nat = ci[0], ci[1], ci[2], ci[3], ci[4], ci[5], ci[6], ci[7]
-    o = HEADER
-    sidx = carray(_at(ci, o), (nb, b))
-    o += nb * b
-    midx = carray(_at(ci, o), (nb, c))
-    o += nb * c
-    wrap = carray(_at(ci, o), (nb, c))
-    o += nb * c
-    cvi = carray(_at(ci, o), (ncv, 3))
-    o = 0
-    Phi = carray(_at(cf, o), (nb, b, b))
-    o += nb * b * b
-    Qd = carray(_at(cf, o), (nb, b, b))
-    o += nb * b * b
-    H = carray(_at(cf, o), (nb, c, b))
-    o += nb * c * b
-    R = carray(_at(cf, o), (nb, c, c))
-    o += nb * c * c
-    gate_thr = carray(_at(cf, o), (k + 1,))
-    o += k + 1
-    adapt_thr = carray(_at(cf, o), (nat,))
-    o += nat
-    adapt_max = cf[o]
-    o += 1
-    cvq = carray(_at(cf, o), (ncv,))
-    return Coef(kind, nb, b, c, adapt, Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt_thr,
-                adapt_max, cvi, cvq)
-
-
-def work_sizes(nb, b, c, k):
-    """Lengths of the float and int scratch buffers ``wf``, ``wi`` of a layout."""
-    t = max(b, c)
-    nf = 2 * nb * b * b + 2 * nb * c + 2 * nb * c * b + 2 * nb * c * c + t + 2 * b * b \
-        + 3 * nb + k
-    return nf, nb * (c + 1)
+def _take(buf, o, shape):
+    """``(view of buf[o:] with shape, offset after it)``."""
+    v = carray(_at(buf, o), shape)
+    return v, o + v.size
 
 
 @njit(cache=True, inline="always")
-def work(c, wf, wi, rej):
-    """The :class:`Work` views of the scratch buffers (the first 2·nb·b·b floats hold
-    Φ and ΓQΓᵀ for time-stamped steps, initialised by the caller from the model)."""
+def coef(cf, ci, B, C):
+    """The :class:`Coef` views of a layout's buffers; ``B``, ``C`` the block sizes when
+    the structure fixes them (constants: the index arithmetic folds), else -1."""
+    nb, k, adapt, ncv, nat, M = ci[1], ci[4], ci[5], ci[6], ci[7], ci[8]
+    b = ci[2] if B < 0 else B
+    c = ci[3] if C < 0 else C
+    sidx, o = _take(ci, HEADER, (nb, b))
+    midx, o = _take(ci, o, (nb, c))
+    wrap, o = _take(ci, o, (nb, c))
+    cvi, o = _take(ci, o, (ncv, 3))
+    Phi, o = _take(cf, 0, (nb, b, b))
+    Qd, o = _take(cf, o, (nb, b, b))
+    H, o = _take(cf, o, (nb, c, b))
+    R, o = _take(cf, o, (nb, c, c))
+    gate_thr, o = _take(cf, o, (k + 1,))
+    adapt_thr, o = _take(cf, o, (nat,))
+    cvq, _ = _take(cf, o + 1, (ncv,))
+    return Coef(nb, b, c, k, M, adapt, Phi, Qd, H, R, wrap, sidx, midx, gate_thr, adapt_thr,
+                cf[o], cvi, cvq)
+
+
+@njit(cache=True, inline="always")
+def work(c, sf, si):
+    """The :class:`Work` views of a filter's buffers (fields as :func:`_float_fields`)."""
     nb, b, cc = c.nb, c.b, c.c
-    o = 0
-    Phi = carray(_at(wf, o), (nb, b, b))
-    o += nb * b * b
-    Qd = carray(_at(wf, o), (nb, b, b))
-    o += nb * b * b
-    y = carray(_at(wf, o), (nb, cc))
-    o += nb * cc
-    w = carray(_at(wf, o), (nb, cc))
-    o += nb * cc
-    HP = carray(_at(wf, o), (nb, cc, b))
-    o += nb * cc * b
-    S = carray(_at(wf, o), (nb, cc, cc))
-    o += nb * cc * cc
-    L = carray(_at(wf, o), (nb, cc, cc))
-    o += nb * cc * cc
-    K = carray(_at(wf, o), (nb, b, cc))
-    o += nb * b * cc
-    t = max(b, cc)
-    tb = carray(_at(wf, o), (1, t))
-    o += t
-    tbb = carray(_at(wf, o), (b, b))
-    o += b * b
-    tbb2 = carray(_at(wf, o), (b, b))
-    o += b * b
-    dd = carray(_at(wf, o), (nb, 3))
-    o += 3 * nb
-    z = carray(_at(wf, o), (rej.shape[0],))
-    av = carray(_at(wi, 0), (nb, cc + 1))
-    return Work(Phi, Qd, av, y, w, HP, S, L, K, tb, tbb, tbb2, dd, z, rej)
+    x, o = _take(sf, 0, (nb, b))
+    P, o = _take(sf, o, (nb, b, b))
+    window, o = _take(sf, o, (c.M, 2))
+    Phi, o = _take(sf, o, (nb, b, b))
+    Qd, o = _take(sf, o, (nb, b, b))
+    y, o = _take(sf, o, (nb, cc))
+    w, o = _take(sf, o, (nb, cc))
+    HP, o = _take(sf, o, (nb, cc, b))
+    S, o = _take(sf, o, (nb, cc, cc))
+    L, o = _take(sf, o, (nb, cc, cc))
+    K, o = _take(sf, o, (nb, b, cc))
+    tb, o = _take(sf, o, (1, max(b, cc)))
+    tbb, o = _take(sf, o, (b, b))
+    tbb2, o = _take(sf, o, (b, b))
+    dd, o = _take(sf, o, (nb, 3))
+    z, _ = _take(sf, o, (c.k,))
+    av, o = _take(si, 0, (nb, cc + 1))
+    rej, _ = _take(si, o, (c.k,))
+    return Work(x, P, window, Phi, Qd, y, w, HP, S, L, K, tb, tbb, tbb2, dd, z, av, rej)
 
 
 # --------------------------------------------------------------------------------------
@@ -247,17 +249,6 @@ def _discretise(cvi, cvq, dt, Phi, Qd):
 
 
 @njit(cache=True, inline="always")
-def _write_back(sidx, x, P, t, X_out, P_out):
-    """Posterior of row ``t`` into the histories: full-state x, block-packed P."""
-    nb, b = x.shape
-    for q in range(nb):
-        for i in range(b):
-            X_out[t, sidx[q, i]] = x[q, i]
-            for j in range(b):
-                P_out[t, q, i, j] = P[q, i, j]
-
-
-@njit(cache=True, inline="always")
 def _read_row(Z, t, ui, z):
     """Row ``t`` of ``Z`` times ``ui`` (1 / the caller's unit) into ``z``; a status (an
     inf, or |Z| > Z_MAX). A product, not a quotient: exact for radians (``ui`` = 1), and
@@ -296,63 +287,53 @@ def _scalar_correct(h, r, xq, pq, hp, dn, kq):
 
 
 @njit(cache=True, inline="always")
-def _scalar_step(phi, qd, h1, r1, wrap, midx, x, p, z):
-    """One step of independent scalar filters (b = c = 1; 1-D views); returns the NIS."""
-    nis = 0.0
-    m = 0
-    for q in range(x.shape[0]):
-        xq, pq = _scalar_predict(phi[q], qd[q], x[q], p[q])
-        zq = z[midx[q]]
-        if math.isfinite(zq):
-            h = h1[q]
-            r = r1[q]
-            d = _innov(zq, h * xq, wrap[q])
-            hp, inv = _scalar_gain(h, r, pq)
-            dn = d * inv
-            xq, pq = _scalar_correct(h, r, xq, pq, hp, dn, hp * inv)
-            nis += d * dn
-            m += 1
-        x[q] = xq
-        p[q] = pq
-    return nis if m > 0 else math.nan
+def _scalar_step(gated, Phi, Qd, H, R, wrap, midx, gate_thr, x, P, z, rej, dd):
+    """One step of independent scalar filters (b = c = 1); returns the NIS.
 
-
-@njit(cache=True, inline="always")
-def _scalar_step_gated(phi, qd, h1, r1, wrap, midx, gate_thr, x, p, z, rej, dd):
-    """As :func:`_scalar_step`, but the NIS over the present components decides first."""
+    Ungated, each filter is corrected as soon as its innovation is known. Gated, the
+    NIS over the present components decides first (the pieces wait in ``dd``).
+    """
     nb = x.shape[0]
     nis = 0.0
     m = 0
-    for q in range(rej.shape[0]):
-        rej[q] = False
+    if gated:
+        for i in range(rej.shape[0]):
+            rej[i] = 0
     for q in range(nb):
-        xq, pq = _scalar_predict(phi[q], qd[q], x[q], p[q])
-        x[q] = xq
-        p[q] = pq
-        dd[q, 0] = 0.0
-        zq = z[midx[q]]
+        xq, pq = _scalar_predict(Phi[q, 0, 0], Qd[q, 0, 0], x[q, 0], P[q, 0, 0])
+        if gated:
+            dd[q, 0] = 0.0
+        zq = z[midx[q, 0]]
         if math.isfinite(zq):
-            h = h1[q]
-            d = _innov(zq, h * xq, wrap[q])
-            hp, inv = _scalar_gain(h, r1[q], pq)
+            h = H[q, 0, 0]
+            r = R[q, 0, 0]
+            d = _innov(zq, h * xq, wrap[q, 0])
+            hp, inv = _scalar_gain(h, r, pq)
             dn = d * inv
+            if gated:
+                dd[q, 0] = 1.0
+                dd[q, 1] = dn
+                dd[q, 2] = hp * inv
+            else:
+                xq, pq = _scalar_correct(h, r, xq, pq, hp, dn, hp * inv)
             nis += d * dn
             m += 1
-            dd[q, 0] = 1.0
-            dd[q, 1] = dn
-            dd[q, 2] = hp * inv
+        x[q, 0] = xq
+        P[q, 0, 0] = pq
     if m == 0:
         return math.nan
-    if nis > gate_thr[m]:
+    if gated:
+        if nis > gate_thr[m]:
+            for q in range(nb):
+                if dd[q, 0] != 0.0:
+                    rej[midx[q, 0]] = 1
+            return nis
         for q in range(nb):
             if dd[q, 0] != 0.0:
-                rej[midx[q]] = True
-        return nis
-    for q in range(nb):
-        if dd[q, 0] != 0.0:
-            h = h1[q]
-            pq = p[q]
-            x[q], p[q] = _scalar_correct(h, r1[q], x[q], pq, h * pq, dd[q, 1], dd[q, 2])
+                h = H[q, 0, 0]
+                pq = P[q, 0, 0]
+                x[q, 0], P[q, 0, 0] = _scalar_correct(h, R[q, 0, 0], x[q, 0], pq, h * pq,
+                                                      dd[q, 1], dd[q, 2])
     return nis
 
 
@@ -595,7 +576,7 @@ def _present(midx, z, av, rej):
     """
     nb, cc = midx.shape
     for i in range(z.shape[0]):
-        rej[i] = False
+        rej[i] = 0
     mtot = 0
     for q in range(nb):
         m = 0
@@ -784,7 +765,7 @@ def _correct(H, R, x, P, av, w, HP, L, K, rs, tb, tbb, tbb2):
 
 
 @njit(cache=True)
-def _update(c, x, P, window, z, Qd, wk):
+def _update(c, wk, z, Qd):
     """Eqs. 28-30 (Joseph form) for all blocks, with dropouts, gating and adaptation.
 
     Returns ``(status, nis, scale)``: ``nis`` over the present components (NaN if
@@ -792,6 +773,7 @@ def _update(c, x, P, window, z, Qd, wk):
     """
     H, R, wrap, midx, gate_thr, adapt = c.H, c.R, c.wrap, c.midx, c.gate_thr, c.adapt
     av, y, w, HP, S, L, rej = wk.av, wk.y, wk.w, wk.HP, wk.S, wk.L, wk.rej
+    x, P, window = wk.x, wk.P, wk.window
     cc = midx.shape[1]
     mtot = _present(midx, z, av, rej)
     if mtot == 0:
@@ -809,155 +791,27 @@ def _update(c, x, P, window, z, Qd, wk):
     if nis > gate_thr[mtot]:
         for q in range(av.shape[0]):
             for a in range(av[q, cc]):
-                rej[midx[q, av[q, a]]] = True
+                rej[midx[q, av[q, a]]] = 1
         return OK, nis, scale
     _correct(H, R, x, P, av, w, HP, L, wk.K, scale if adapt == 2 else 1.0, wk.tb, wk.tbb,
              wk.tbb2)
     return OK, nis, scale
 
-
 # --------------------------------------------------------------------------------------
-# one step of any structure, and the entry points. Each entry point unpacks the record
-# once into local arrays, which the inline steps read (see Coef).
+# the templates: one step of any structure, a batch of rows, and the entry points
 
 
 @njit(cache=True, inline="always")
-def _flat(c, x, P):
-    """1-D views of a b = c = 1 layout: (Φ, ΓQΓᵀ, H, R, wrap, sidx, midx, x, P)."""
-    nb = c.nb
-    return (c.Phi.reshape(nb), c.Qd.reshape(nb), c.H.reshape(nb), c.R.reshape(nb),
-            c.wrap.reshape(nb), c.sidx.reshape(nb), c.midx.reshape(nb), x.reshape(nb),
-            P.reshape(nb))
-
-
-@njit(cache=True, inline="always")
-def _scalar_any(gated, phi, qd, h, r, wrap, midx, gate_thr, x, p, z, rej, dd):
-    """One step of the scalar filters, gated or not; returns the NIS."""
-    if gated:
-        return _scalar_step_gated(phi, qd, h, r, wrap, midx, gate_thr, x, p, z, rej, dd)
-    return _scalar_step(phi, qd, h, r, wrap, midx, x, p, z)
-
-
-@njit(cache=True, inline="always")
-def _write_back_scalar(sidx, x, p, t, X_out, p_out):
-    """:func:`_write_back` for 1-D views (``p_out`` (N, nb))."""
-    for q in range(x.shape[0]):
-        X_out[t, sidx[q]] = x[q]
-        p_out[t, q] = p[q]
-
-
-@njit(cache=True, inline="always")
-def _write_back_two(sidx, x, P, t, X_out, P_out):
-    """:func:`_write_back` for b = 2, unrolled."""
-    for q in range(x.shape[0]):
-        X_out[t, sidx[q, 0]] = x[q, 0]
-        X_out[t, sidx[q, 1]] = x[q, 1]
-        P_out[t, q, 0, 0] = P[q, 0, 0]
-        P_out[t, q, 0, 1] = P[q, 0, 1]
-        P_out[t, q, 1, 0] = P[q, 1, 0]
-        P_out[t, q, 1, 1] = P[q, 1, 1]
-
-
-@njit(cache=True, inline="always")
-def _step(c, wk, kind, Phi, Qd, H, R, wrap, midx, gate_thr, x, P, window, z, rej, dd):
-    """Predict with (Φ, ΓQΓᵀ) and update with ``z``; returns ``(status, nis, scale)``.
-
-    (The scalar structures run through :func:`_scalar_any` on 1-D views instead.)
-    """
-    if kind == _TWO or kind == _TWO2:
-        st, nis = _two_step(Phi, Qd, H, R, wrap, midx, x, P, z, kind == _TWO2)
-        return st, nis, 1.0
-    _predict(Phi, Qd, x, P, wk.tb[0], wk.tbb)
-    return _update(c, x, P, window, z, Qd, wk)
-
-
-@njit(cache=True, inline="always")
-def _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out, scale_out,
-         kind):
-    """Predict + update over every row of ``Z`` (N, k); histories into the outputs.
-
-    ``cf``, ``ci``: the layout's coefficient record; ``wf``, ``wi``, ``rej``: its
-    scratch (``wf`` starts with a copy of Φ and ΓQΓᵀ). ``dts`` (N,) per-row
-    intervals for the cv pairs (length 0: constant Φ, Q). ``X_out`` (N, n) full
-    state, ``P_out`` (N, nb, b, b), ``nis_out`` (N,); ``rej_out`` (N, k) and
-    ``scale_out`` (N,) are written when they have N rows. ``x``, ``P``, ``window``
-    advance in place. Returns (status, rows done).
-    """
-    c = coef(cf, ci)
-    wk = work(c, wf, wi, rej)
-    H, R, wrap, sidx, midx, gate_thr = c.H, c.R, c.wrap, c.sidx, c.midx, c.gate_thr
-    cvi, cvq, dd = c.cvi, c.cvq, wk.dd
-    N = Z.shape[0]
-    k = Z.shape[1]
-    want_rej = rej_out.shape[0] == N
-    if kind == _SCALAR or kind == _SCALAR_GATED:  # never timed (no cv pairs)
-        phi, qd, h1, r1, wrap1, sidx1, midx1, x1, p1 = _flat(c, x, P)
-        p_out = P_out.reshape((N, c.nb))
-        for t in range(N):
-            nis_out[t] = _scalar_any(kind == _SCALAR_GATED, phi, qd, h1, r1, wrap1, midx1,
-                                     gate_thr, x1, p1, Z[t], rej, dd)
-            _write_back_scalar(sidx1, x1, p1, t, X_out, p_out)
-            if want_rej:
-                for i in range(k):
-                    rej_out[t, i] = rej[i]
-        return OK, N
-    timed = dts.shape[0] > 0
-    Phi, Qd = (wk.Phi, wk.Qd) if timed else (c.Phi, c.Qd)
-    want_scale = scale_out.shape[0] == N
-    for t in range(N):
-        if timed:
-            _discretise(cvi, cvq, dts[t], Phi, Qd)
-        st, nis, sc = _step(c, wk, kind, Phi, Qd, H, R, wrap, midx, gate_thr, x, P, window, Z[t],
-                            rej, dd)
-        if st != OK:
-            return st, t
-        if kind == _TWO or kind == _TWO2:
-            _write_back_two(sidx, x, P, t, X_out, P_out)
-        else:
-            _write_back(sidx, x, P, t, X_out, P_out)
-        nis_out[t] = nis
-        if want_rej:
-            for i in range(k):
-                rej_out[t, i] = rej[i]
-        if want_scale:
-            scale_out[t] = sc
-    return OK, N
-
-
-@njit(cache=True, inline="always")
-def _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, kind):
-    """One predict + update in place (``dt`` NaN: constant Φ, Q); (status, nis, scale)."""
-    c = coef(cf, ci)
-    wk = work(c, wf, wi, rej)
+def _step(c, wk, kind, Phi, Qd, z):
+    """Predict with (Φ, ΓQΓᵀ) and update with ``z``; returns ``(status, nis, scale)``."""
     if kind == _SCALAR or kind == _SCALAR_GATED:
-        phi, qd, h1, r1, wrap1, sidx1, midx1, x1, p1 = _flat(c, x, P)
-        return OK, _scalar_any(kind == _SCALAR_GATED, phi, qd, h1, r1, wrap1, midx1, c.gate_thr,
-                               x1, p1, z, rej, wk.dd), 1.0
-    Phi, Qd = c.Phi, c.Qd
-    if not math.isnan(dt):
-        Phi, Qd = wk.Phi, wk.Qd
-        _discretise(c.cvi, c.cvq, dt, Phi, Qd)
-    return _step(c, wk, kind, Phi, Qd, c.H, c.R, c.wrap, c.midx, c.gate_thr, x, P, window, z,
-                 rej, wk.dd)
-
-
-@njit(cache=True)
-def predict(cf, ci, x, P, dt, wf, wi, rej):
-    """Eqs. 26-27 in place (``dt`` NaN: constant Φ, Q)."""
-    c = coef(cf, ci)
-    wk = work(c, wf, wi, rej)
-    if math.isnan(dt):
-        _predict(c.Phi, c.Qd, x, P, wk.tb[0], wk.tbb)
-    else:
-        _discretise(c.cvi, c.cvq, dt, wk.Phi, wk.Qd)
-        _predict(wk.Phi, wk.Qd, x, P, wk.tb[0], wk.tbb)
-
-
-@njit(cache=True)
-def update(cf, ci, x, P, window, z, wf, wi, rej):
-    """Eqs. 28-30 in place (the general update, exact for every structure)."""
-    c = coef(cf, ci)
-    return _update(c, x, P, window, z, c.Qd, work(c, wf, wi, rej))
+        return OK, _scalar_step(kind == _SCALAR_GATED, Phi, Qd, c.H, c.R, c.wrap, c.midx,
+                                c.gate_thr, wk.x, wk.P, z, wk.rej, wk.dd), 1.0
+    if kind == _TWO or kind == _TWO2:
+        st, nis = _two_step(Phi, Qd, c.H, c.R, c.wrap, c.midx, wk.x, wk.P, z, kind == _TWO2)
+        return st, nis, 1.0
+    _predict(Phi, Qd, wk.x, wk.P, wk.tb[0], wk.tbb)
+    return _update(c, wk, z, Qd)
 
 
 @njit(cache=True, inline="always")
@@ -984,202 +838,130 @@ def _emit(t, est, var, zj, last, j, u, est_out, std_out, ts):
 
 
 @njit(cache=True, inline="always")
-def _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej, est_out,
-                std_out, nis_out, rej_out, scale_out, kind):
-    """The batch behind ``filter_angles``: filter ``Z / u`` and emit angles in unit ``u``.
+def _rows(cf, ci, sf, si, Z, dts, spec, out, kind, B, C, angles):
+    """Predict + update over every row of ``Z`` (N, k); returns (status, rows done).
 
-    ``Z`` (N, k) in the caller's unit (``u`` per radian); output column j is state
-    ``(oq[j], oi[j])`` of the packed layout, its measurement column j of Z; ``keep``
-    and ``last`` (len(oq),) (the reference of each column, updated in place) choose
-    the output branch, see :func:`_emit`. ``est_out`` (N, len(oq)) may be ``Z``
-    itself (each row is read before its estimates are written); ``std_out`` has N
-    rows, or one (no 1σ wanted).
-    ``est_out``, ``std_out`` (N, len(oq)); ``nis_out``, ``rej_out``, ``scale_out``
-    are written when they have N rows. Returns (status, rows done).
+    ``dts`` (N,) per-row intervals for the cv pairs (length 0: constant Φ, Q).
+    ``out`` = ``(A, B, nis, rejected, scale)``; the last three are written when they
+    have N rows. Histories (``angles`` False): ``A`` (N, n) the full state, ``B``
+    (N, nb·b·b) the block-packed P. Angles (the batch behind ``filter_angles``):
+    ``Z`` is in the caller's unit, ``spec`` = ``(u, keep, oq, oi, last)`` with ``u``
+    the unit per radian; output column j is state ``(oq[j], oi[j])`` of the packed
+    layout, its measurement column j of Z, into ``A`` (N, len(oq)) (may be ``Z``
+    itself: each row is read before its estimates are written) and its 1σ into
+    ``B`` (N rows, or one when no 1σ is wanted); ``keep`` and ``last`` choose the
+    branch (see :func:`_emit`; ``last`` is updated in place).
     """
-    c = coef(cf, ci)
-    wk = work(c, wf, wi, rej)
-    H, R, wrap, midx, gate_thr = c.H, c.R, c.wrap, c.midx, c.gate_thr
-    cvi, cvq, dd, z = c.cvi, c.cvq, wk.dd, wk.z
+    c = coef(cf, ci, B, C)
+    wk = work(c, sf, si)
+    u, keep, oq, oi, last = spec
+    A, Bo, nis_out, rej_out, scale_out = out
+    x, P, rej, z, sidx, b = wk.x, wk.P, wk.rej, wk.z, c.sidx, c.b
     ui = 1.0 / u
-    timed = dts.shape[0] > 0
+    timed = B != 1 and dts.shape[0] > 0  # b = 1: no cv pairs
     Phi, Qd = (wk.Phi, wk.Qd) if timed else (c.Phi, c.Qd)
-    N = Z.shape[0]
-    k = Z.shape[1]
-    no = oq.shape[0]
-    want_nis = nis_out.shape[0] == N
-    want_rej = rej_out.shape[0] == N
+    N, k = Z.shape
+    ts = 1 if Bo.shape[0] == N else 0
+    want_nis, want_rej = nis_out.shape[0] == N, rej_out.shape[0] == N
     want_scale = scale_out.shape[0] == N
-    ts = 1 if std_out.shape[0] == N else 0
-    if kind == _SCALAR or kind == _SCALAR_GATED:
-        phi, qd, h1, r1, wrap1, sidx1, midx1, x1, p1 = _flat(c, x, P)
-        for t in range(N):
+    for t in range(N):
+        if angles:
             rs = _read_row(Z, t, ui, z)
             if rs != OK:
                 return rs, t
-            nis = _scalar_any(kind == _SCALAR_GATED, phi, qd, h1, r1, wrap1, midx1, gate_thr,
-                              x1, p1, z, rej, dd)
-            for j in range(no):
-                q = oq[j]
-                _emit(t, x1[q], p1[q], z[j] * keep, last, j, u, est_out, std_out, ts)
-            if want_nis:
-                nis_out[t] = nis
-            if want_rej:
-                for i in range(k):
-                    rej_out[t, i] = rej[i]
-            if want_scale:
-                scale_out[t] = 1.0
-        return OK, N
-    for t in range(N):
-        rs = _read_row(Z, t, ui, z)
-        if rs != OK:
-            return rs, t
+            zt = z
+        else:
+            zt = Z[t]
         if timed:
-            _discretise(cvi, cvq, dts[t], Phi, Qd)
-        st, nis, sc = _step(c, wk, kind, Phi, Qd, H, R, wrap, midx, gate_thr, x, P, window, z,
-                            rej, dd)
+            _discretise(c.cvi, c.cvq, dts[t], Phi, Qd)
+        st, nis, sc = _step(c, wk, kind, Phi, Qd, zt)
         if st != OK:
             return st, t
-        for j in range(no):
-            q = oq[j]
-            i = oi[j]
-            _emit(t, x[q, i], P[q, i, i], z[j] * keep, last, j, u, est_out, std_out, ts)
+        if angles:
+            for j in range(oq.shape[0]):
+                q = oq[j]
+                i = 0 if B == 1 else oi[j]
+                _emit(t, x[q, i], P[q, i, i], z[j] * keep, last, j, u, A, Bo, ts)
+        else:
+            for q in range(x.shape[0]):
+                for i in range(b):
+                    A[t, sidx[q, i]] = x[q, i]
+                    for j in range(b):
+                        Bo[t, (q * b + i) * b + j] = P[q, i, j]
         if want_nis:
             nis_out[t] = nis
         if want_rej:
             for i in range(k):
-                rej_out[t, i] = rej[i]
+                rej_out[t, i] = rej[i] != 0
         if want_scale:
             scale_out[t] = sc
     return OK, N
 
 
-# One compiled entry per structure: the structure is a constant in each, so the
-# compiled loop holds only its own step (a run-time switch in one loop measured 3-4x
-# slower for the scalar filter). Python picks them by Structure: RUN[s], STEP[s], ...
+@njit(cache=True, inline="always")
+def _step1(cf, ci, sf, si, z, dt, kind, B, C):
+    """One predict + update in place (``dt`` NaN: constant Φ, Q); (status, nis, scale)."""
+    c = coef(cf, ci, B, C)
+    wk = work(c, sf, si)
+    Phi, Qd = c.Phi, c.Qd
+    if B != 1 and not math.isnan(dt):
+        Phi, Qd = wk.Phi, wk.Qd
+        _discretise(c.cvi, c.cvq, dt, Phi, Qd)
+    return _step(c, wk, kind, Phi, Qd, z)
 
 
-@njit(cache=True)
-def run_scalar(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-              scale_out):
-    """:func:`_run` for Structure.SCALAR."""
-    return _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                scale_out, 0)
+def _entries(kind):
+    """The compiled entry points of one :class:`Structure` (its value and block sizes
+    are constants of the compiled code; numba caches each closure by their values)."""
+    kind = int(kind)
+    B, C = SIZES[kind]
 
+    @njit(cache=True)
+    def run(cf, ci, sf, si, Z, dts, out):
+        """Histories of a batch (``out``: see :func:`_rows`)."""
+        return _rows(cf, ci, sf, si, Z, dts, (1.0, 1.0, ci[:0], ci[:0], cf[:0]), out, kind,
+                     B, C, False)
 
-@njit(cache=True)
-def step_scalar(cf, ci, x, P, window, z, dt, wf, wi, rej):
-    """:func:`_step1` for Structure.SCALAR."""
-    return _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, 0)
+    @njit(cache=True)
+    def run_angles(cf, ci, sf, si, Z, dts, spec, out):
+        """The batch of ``filter_angles`` (``spec``, ``out``: see :func:`_rows`)."""
+        return _rows(cf, ci, sf, si, Z, dts, spec, out, kind, B, C, True)
 
+    @njit(cache=True)
+    def step(cf, ci, sf, si, z, dt):
+        """One step in place (``dt`` NaN: constant Φ, Q); (status, nis, scale)."""
+        return _step1(cf, ci, sf, si, z, dt, kind, B, C)
 
-@njit(cache=True)
-def run_angles_scalar(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                     est_out, std_out, nis_out, rej_out, scale_out):
-    """:func:`_run_angles` for Structure.SCALAR."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                       est_out, std_out, nis_out, rej_out, scale_out, 0)
-
-
-@njit(cache=True)
-def run_scalar_gated(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                    scale_out):
-    """:func:`_run` for Structure.SCALAR_GATED."""
-    return _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                scale_out, 1)
-
-
-@njit(cache=True)
-def step_scalar_gated(cf, ci, x, P, window, z, dt, wf, wi, rej):
-    """:func:`_step1` for Structure.SCALAR_GATED."""
-    return _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, 1)
-
-
-@njit(cache=True)
-def run_angles_scalar_gated(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                           est_out, std_out, nis_out, rej_out, scale_out):
-    """:func:`_run_angles` for Structure.SCALAR_GATED."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                       est_out, std_out, nis_out, rej_out, scale_out, 1)
-
-
-@njit(cache=True)
-def run_two(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-           scale_out):
-    """:func:`_run` for Structure.TWO."""
-    return _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                scale_out, 2)
-
-
-@njit(cache=True)
-def step_two(cf, ci, x, P, window, z, dt, wf, wi, rej):
-    """:func:`_step1` for Structure.TWO."""
-    return _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, 2)
-
-
-@njit(cache=True)
-def run_angles_two(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                  est_out, std_out, nis_out, rej_out, scale_out):
-    """:func:`_run_angles` for Structure.TWO."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                       est_out, std_out, nis_out, rej_out, scale_out, 2)
-
-
-@njit(cache=True)
-def run_two2(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-            scale_out):
-    """:func:`_run` for Structure.TWO2."""
-    return _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                scale_out, 3)
-
-
-@njit(cache=True)
-def step_two2(cf, ci, x, P, window, z, dt, wf, wi, rej):
-    """:func:`_step1` for Structure.TWO2."""
-    return _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, 3)
-
-
-@njit(cache=True)
-def run_angles_two2(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                   est_out, std_out, nis_out, rej_out, scale_out):
-    """:func:`_run_angles` for Structure.TWO2."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                       est_out, std_out, nis_out, rej_out, scale_out, 3)
-
-
-@njit(cache=True)
-def run_general(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-               scale_out):
-    """:func:`_run` for Structure.GENERAL."""
-    return _run(cf, ci, x, P, window, Z, dts, wf, wi, rej, X_out, P_out, nis_out, rej_out,
-                scale_out, 4)
-
-
-@njit(cache=True)
-def step_general(cf, ci, x, P, window, z, dt, wf, wi, rej):
-    """:func:`_step1` for Structure.GENERAL."""
-    return _step1(cf, ci, x, P, window, z, dt, wf, wi, rej, 4)
-
-
-@njit(cache=True)
-def run_angles_general(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                      est_out, std_out, nis_out, rej_out, scale_out):
-    """:func:`_run_angles` for Structure.GENERAL."""
-    return _run_angles(cf, ci, x, P, window, Z, dts, u, keep, oq, oi, last, wf, wi, rej,
-                       est_out, std_out, nis_out, rej_out, scale_out, 4)
+    return run, run_angles, step
 
 
 #: Entry points by :class:`Structure` value.
-RUN = (run_scalar, run_scalar_gated, run_two, run_two2, run_general)
-STEP = (step_scalar, step_scalar_gated, step_two, step_two2, step_general)
-RUN_ANGLES = (run_angles_scalar, run_angles_scalar_gated, run_angles_two, run_angles_two2,
-              run_angles_general)
+RUN, RUN_ANGLES, STEP = zip(*(_entries(s) for s in Structure))
+
+
+@njit(cache=True)
+def predict(cf, ci, sf, si, dt):
+    """Eqs. 26-27 in place (``dt`` NaN: constant Φ, Q)."""
+    c = coef(cf, ci, -1, -1)
+    wk = work(c, sf, si)
+    if math.isnan(dt):
+        _predict(c.Phi, c.Qd, wk.x, wk.P, wk.tb[0], wk.tbb)
+    else:
+        _discretise(c.cvi, c.cvq, dt, wk.Phi, wk.Qd)
+        _predict(wk.Phi, wk.Qd, wk.x, wk.P, wk.tb[0], wk.tbb)
+
+
+@njit(cache=True)
+def update(cf, ci, sf, si, z):
+    """Eqs. 28-30 in place (the general update, exact for every structure)."""
+    c = coef(cf, ci, -1, -1)
+    return _update(c, work(c, sf, si), z, c.Qd)
 
 
 @njit(cache=True)
 def emit_angles(X, var, Z, u, keep, last, cols, est_out, std_out):
     """:func:`_emit` over histories (smoothed ``X`` (N, n), variances ``var`` (N, n));
-    ``keep``, ``last`` as for :func:`_run_angles`."""
+    ``keep``, ``last`` as for :func:`_rows`."""
     no = cols.shape[0]
     for t in range(X.shape[0]):
         for j in range(no):

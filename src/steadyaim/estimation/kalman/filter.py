@@ -223,13 +223,10 @@ class KalmanFilter:
             raise ValueError(f"state.window must have shape ({M}, 2); got {state.window.shape}")
         if lay is not getattr(self, "_layout", None):
             self._layout = lay
-            self._wf, self._wi, self._rej = lay.new_work()
-        self._xb, self._Pb = lay.pack(state.x, state.P)
-        self._xflat = self._xb.reshape(-1)  # the full state when the layout is the identity
-        if state.window is None or p.adapt is None:
-            self._window = np.zeros((M, 2))
-        else:
-            self._window = np.array(state.window)
+            self._sf, self._si, (self._xb, self._Pb, self._window, self._rej) = lay.new_buffers()
+            self._xflat = self._xb.reshape(-1)  # the full state when the layout is the identity
+        lay.pack(state.x, state.P, self._xb, self._Pb)
+        self._window[...] = 0.0 if state.window is None or p.adapt is None else state.window
 
     @property
     def x(self) -> np.ndarray:
@@ -265,8 +262,7 @@ class KalmanFilter:
     def predict(self, dt=None) -> None:
         """One-step prediction, eqs. 26-27 (nominal Q); ``dt`` s for a timed model."""
         lay = self.layout
-        kk.predict(lay.cf, lay.ci, self._xb, self._Pb, self._dt(dt), self._wf, self._wi,
-                   self._rej)
+        kk.predict(lay.cf, lay.ci, self._sf, self._si, self._dt(dt))
 
     def update(self, z) -> None:
         """Measurement update, eqs. 28-30 (Joseph form); NaN components are skipped.
@@ -279,8 +275,7 @@ class KalmanFilter:
         """
         z = self._z(z)
         lay = self.layout
-        st, nis, sc = kk.update(lay.cf, lay.ci, self._xb, self._Pb, self._window, z, self._wf,
-                                self._wi, self._rej)
+        st, nis, sc = kk.update(lay.cf, lay.ci, self._sf, self._si, z)
         check_status(st)
         self.last_nis, self.last_scale = nis, sc
 
@@ -292,9 +287,8 @@ class KalmanFilter:
         """
         z = self._z(z)
         lay = self._layout
-        st, nis, sc = lay.step_kernel(lay.cf, lay.ci, self._xb, self._Pb, self._window, z,
-                                      math.nan if dt is None else self._dt(dt), self._wf,
-                                      self._wi, self._rej)
+        st, nis, sc = lay.step_kernel(lay.cf, lay.ci, self._sf, self._si, z,
+                                      math.nan if dt is None else self._dt(dt))
         if st:
             check_status(st)
         self.last_nis, self.last_scale = nis, sc
@@ -305,7 +299,7 @@ class KalmanFilter:
     @property
     def last_rejected(self) -> np.ndarray:
         """(k,) bool: components rejected by the gate at the last update (copy)."""
-        return self._rej.copy()
+        return self._rej != 0
 
     def run(self, Z, dt=None) -> KalmanResult:
         """Filter every row of ``Z`` (N, k) (predict + update each); the state advances.
@@ -344,9 +338,9 @@ class KalmanFilter:
         gated = lay.structure in (Structure.SCALAR_GATED, Structure.GENERAL)
         rej = np.empty((N, p.k), dtype=bool) if gated else np.zeros((N, p.k), dtype=bool)
         scale = np.empty(N) if p.adapt is not None else None
-        st, done = lay.run_kernel(lay.cf, lay.ci, self._xb, self._Pb, self._window, Z, dts,
-                                  self._wf, self._wi, self._rej, X, Pb, nis,
-                                  rej if gated else rej[:0], _EMPTY if scale is None else scale)
+        out = (X, Pb.reshape(N, lay.nb * lay.b * lay.b), nis, rej if gated else rej[:0],
+               _EMPTY if scale is None else scale)
+        st, done = lay.run_kernel(lay.cf, lay.ci, self._sf, self._si, Z, dts, out)
         check_status(st, done)
         if N:
             self.last_nis = float(nis[-1])
@@ -378,10 +372,9 @@ class KalmanFilter:
         rej = np.zeros((N, p.k), dtype=bool) if diagnostics else np.zeros((0, p.k), dtype=bool)
         scale = np.empty(N) if diagnostics else _EMPTY
         keep, last = branch_reference(len(cols), unwrap, wrap)
-        st, done = lay.angles_kernel(lay.cf, lay.ci, self._xb, self._Pb, self._window, Z, dts,
-                                     float(unit), keep, lay.block_of[cols],
-                                     lay.local_of[cols], last, self._wf,
-                                     self._wi, self._rej, est, std, nis, rej, scale)
+        spec = (float(unit), keep, lay.block_of[cols], lay.local_of[cols], last)
+        st, done = lay.angles_kernel(lay.cf, lay.ci, self._sf, self._si, Z, dts, spec,
+                                     (est, std, nis, rej, scale))
         check_status(st, done, "z")
         std_out = std if want_std else None
         if not diagnostics:

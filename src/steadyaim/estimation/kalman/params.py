@@ -474,6 +474,8 @@ class Layout:
         The kernel's coefficient record (:func:`steadyaim.estimation.kalman._kernels.coef`
         makes its typed views): blocks of Φ, ΓQΓᵀ, H, R, wrap flags, index maps,
         thresholds and the constant-velocity pairs.
+    run_kernel, angles_kernel, step_kernel
+        The compiled entry points of the structure (``_kernels.RUN`` etc.).
     """
 
     def __init__(self, coefficients: Coefficients, blocks):
@@ -524,28 +526,30 @@ class Layout:
                 rows.append((qa, ia, ir))
             cvi = np.array(rows, dtype=np.int64).reshape(-1, 3)
             cvq = np.array(p.accel_psd, dtype=np.float64)
-        self.cf, self.ci = kk.pack_coef(st, Phi, Qd, H, R, wrap, S, M,
+        self.M = p.adapt_window
+        self.cf, self.ci = kk.pack_coef(st, Phi, Qd, H, R, wrap.astype(np.int64), S, M,
                                         np.array(coefficients.gate_thresholds),
                                         coefficients.adapt_code,
                                         np.array(coefficients.adapt_thresholds), p.adapt_max,
-                                        cvi, cvq)
+                                        cvi, cvq, self.M)
         self._Phi, self._Qd = Phi, Qd
-        self.work_sizes = kk.work_sizes(self.nb, self.b, self.c, self.k)
 
-    def new_work(self):
-        """Fresh scratch buffers ``(wf, wi, rej)`` for one filter of this layout."""
-        nf, ni = self.work_sizes
-        wf = np.zeros(nf)
-        m = self.nb * self.b * self.b
-        wf[:m] = self._Phi.ravel()  # Φ and ΓQΓᵀ, overwritten per time-stamped step
-        wf[m:2 * m] = self._Qd.ravel()
-        return wf, np.zeros(ni, dtype=np.int64), np.zeros(self.k, dtype=bool)
+    def new_buffers(self):
+        """One filter's state and scratch ``(sf, si)`` (see ``_kernels.buffer_sizes``) and
+        its views ``(x (nb, b), P (nb, b, b), window (M, 2), rejected (k,))``."""
+        dims = (self.nb, self.b, self.c, self.k, self.M)
+        nf, ni = kk.buffer_sizes(*dims)
+        sf, si = np.zeros(nf), np.zeros(ni, dtype=np.int64)
+        x, P, window, Phi, Qd, rej = kk.state_views(sf, si, *dims)
+        Phi[...] = self._Phi  # overwritten per time-stamped step
+        Qd[...] = self._Qd
+        return sf, si, (x, P, window, rej)
 
-    def pack(self, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Full ``x`` (n,), ``P`` (n, n) → block-packed (nb, b), (nb, b, b) copies."""
+    def pack(self, x: np.ndarray, P: np.ndarray, xb: np.ndarray, Pb: np.ndarray) -> None:
+        """Full ``x`` (n,), ``P`` (n, n) → block-packed ``xb`` (nb, b), ``Pb`` (nb, b, b)."""
         S = self.sidx
-        return (np.ascontiguousarray(x[S]),
-                np.ascontiguousarray(P[S[:, :, None], S[:, None, :]]))
+        xb[...] = x[S]
+        Pb[...] = P[S[:, :, None], S[:, None, :]]
 
     def unpack_x(self, xb: np.ndarray) -> np.ndarray:
         """Block-packed (nb, b) → full (n,) copy."""
