@@ -79,7 +79,8 @@ class Structure(IntEnum):
     SCALAR_GATED = 1
     #: b = 2, c = 1, no gate or adaptation (angle + rate seen by the angle)
     TWO = 2
-    #: b = 2, c = 2, no gate or adaptation (angle + rate seen by angle and gyro)
+    #: b = 2, c = 2, no gate or adaptation, R diagonal per block (angle + rate seen by
+    #: angle and gyro)
     TWO2 = 3
     #: anything else: full block algebra with dropouts, gating and adaptation
     GENERAL = 4
@@ -395,110 +396,29 @@ def _two_update_one(h0, h1, r, wrap_it, zq, x0, x1, p00, p01, p11):
 
 
 @njit(cache=True, inline="always")
-def _two_update_two(H, R, wrap, q, za, zb, x0, x1, p00, p01, p11):
-    """Eqs. 28-30 (Joseph form) for a two-state block seeing two components.
-
-    Returns ``(ok, x0, x1, p00, p01, p11, nis)``; ok is False when S is not SPD.
-    """
-    ha0 = H[q, 0, 0]
-    ha1 = H[q, 0, 1]
-    hb0 = H[q, 1, 0]
-    hb1 = H[q, 1, 1]
-    da = _innov(za, ha0 * x0 + ha1 * x1, wrap[q, 0])
-    db = _innov(zb, hb0 * x0 + hb1 * x1, wrap[q, 1])
-    # HP (2×2) and S = HP Hᵀ + R (eq. 28)
-    ga0 = ha0 * p00 + ha1 * p01
-    ga1 = ha0 * p01 + ha1 * p11
-    gb0 = hb0 * p00 + hb1 * p01
-    gb1 = hb0 * p01 + hb1 * p11
-    saa = (ga0 * ha0 + ga1 * ha1) + R[q, 0, 0]
-    sba = (gb0 * ha0 + gb1 * ha1) + R[q, 1, 0]
-    sbb = (gb0 * hb0 + gb1 * hb1) + R[q, 1, 1]
-    # Cholesky S = L Lᵀ
-    if not (saa > 0.0):
-        return False, x0, x1, p00, p01, p11, 0.0
-    i00 = 1.0 / math.sqrt(saa)  # reciprocals of the diagonal of L
-    l10 = sba * i00
-    e = sbb - l10 * l10
-    if not (e > 0.0):
-        return False, x0, x1, p00, p01, p11, 0.0
-    i11 = 1.0 / math.sqrt(e)
-    # w = S⁻¹ y
-    u0 = da * i00
-    u1 = (db - l10 * u0) * i11
-    w1 = u1 * i11
-    w0 = (u0 - l10 * w1) * i00
-    nis = da * w0 + db * w1
-    # x ← x + (HP)ᵀ w  (eq. 29)
-    x0 += ga0 * w0 + gb0 * w1
-    x1 += ga1 * w0 + gb1 * w1
-    # Kᵀ = S⁻¹ HP, column j = (ga_j, gb_j)
-    v0 = ga0 * i00
-    v1 = (gb0 - l10 * v0) * i11
-    kb0 = v1 * i11
-    ka0 = (v0 - l10 * kb0) * i00
-    v0 = ga1 * i00
-    v1 = (gb1 - l10 * v0) * i11
-    kb1 = v1 * i11
-    ka1 = (v0 - l10 * kb1) * i00
-    # K[j, a]: K[0] = (ka0, kb0), K[1] = (ka1, kb1); Joseph form (eq. 30)
-    j00, j01, j11 = _two_joseph(1.0 - (ka0 * ha0 + kb0 * hb0), -(ka0 * ha1 + kb0 * hb1),
-                                -(ka1 * ha0 + kb1 * hb0), 1.0 - (ka1 * ha1 + kb1 * hb1),
-                                p00, p01, p11)
-    raa = R[q, 0, 0]
-    rab = R[q, 0, 1]
-    rbb = R[q, 1, 1]
-    kr00 = ka0 * raa + kb0 * rab
-    kr01 = ka0 * rab + kb0 * rbb
-    kr10 = ka1 * raa + kb1 * rab
-    kr11 = ka1 * rab + kb1 * rbb
-    p00 = j00 + (kr00 * ka0 + kr01 * kb0)
-    p01 = j01 + (kr00 * ka1 + kr01 * kb1)
-    p11 = j11 + (kr10 * ka1 + kr11 * kb1)
-    return True, x0, x1, p00, p01, p11, nis
-
-
-@njit(cache=True, inline="always")
-def _two_step(Phi, Qd, H, R, wrap, midx, x, P, z, two):
-    """One step of b = 2 blocks seeing one (``two`` False) or two components.
-
-    With two components and only one present, the single-component update runs.
-    Returns ``(status, nis)``.
-    """
+def _two_step(Phi, Qd, H, R, wrap, midx, x, P, z):
+    """One step of b = 2 blocks seeing ``c`` (1 or 2) components with a diagonal R
+    block, one present component after the other (exact: sequential processing,
+    Bierman 1977); returns the NIS, the sum of the components' terms."""
     nis = 0.0
     m = 0
     for q in range(x.shape[0]):
         x0, x1, p00, p01, p11 = _two_predict(Phi, Qd, q, x[q, 0], x[q, 1], P[q, 0, 0],
                                              P[q, 0, 1], P[q, 1, 1])
-        za = z[midx[q, 0]]
-        oka = math.isfinite(za)
-        okb = False
-        zb = math.nan
-        if two:
-            zb = z[midx[q, 1]]
-            okb = math.isfinite(zb)
-        if oka and okb:
-            ok, x0, x1, p00, p01, p11, dnis = _two_update_two(H, R, wrap, q, za, zb,
-                                                              x0, x1, p00, p01, p11)
-            if not ok:
-                return NOT_SPD, math.nan
-            nis += dnis
-            m += 2
-        elif oka or okb:
-            a = 0 if oka else 1
-            x0, x1, p00, p01, p11, dnis = _two_update_one(
-                H[q, a, 0], H[q, a, 1], R[q, a, a], wrap[q, a], za if oka else zb,
-                x0, x1, p00, p01, p11
-            )
-            nis += dnis
-            m += 1
+        for a in range(midx.shape[1]):
+            za = z[midx[q, a]]
+            if math.isfinite(za):
+                x0, x1, p00, p01, p11, dnis = _two_update_one(
+                    H[q, a, 0], H[q, a, 1], R[q, a, a], wrap[q, a], za, x0, x1, p00, p01, p11)
+                nis += dnis
+                m += 1
         x[q, 0] = x0
         x[q, 1] = x1
         P[q, 0, 0] = p00
         P[q, 0, 1] = p01
         P[q, 1, 0] = p01
         P[q, 1, 1] = p11
-    return OK, (nis if m > 0 else math.nan)
+    return nis if m > 0 else math.nan
 
 
 # --------------------------------------------------------------------------------------
@@ -797,6 +717,7 @@ def _update(c, wk, z, Qd):
              wk.tbb2)
     return OK, nis, scale
 
+
 # --------------------------------------------------------------------------------------
 # the templates: one step of any structure, a batch of rows, and the entry points
 
@@ -808,8 +729,7 @@ def _step(c, wk, kind, Phi, Qd, z):
         return OK, _scalar_step(kind == _SCALAR_GATED, Phi, Qd, c.H, c.R, c.wrap, c.midx,
                                 c.gate_thr, wk.x, wk.P, z, wk.rej, wk.dd), 1.0
     if kind == _TWO or kind == _TWO2:
-        st, nis = _two_step(Phi, Qd, c.H, c.R, c.wrap, c.midx, wk.x, wk.P, z, kind == _TWO2)
-        return st, nis, 1.0
+        return OK, _two_step(Phi, Qd, c.H, c.R, c.wrap, c.midx, wk.x, wk.P, z), 1.0
     _predict(Phi, Qd, wk.x, wk.P, wk.tb[0], wk.tbb)
     return _update(c, wk, z, Qd)
 

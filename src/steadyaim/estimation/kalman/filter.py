@@ -144,9 +144,10 @@ class KalmanFilter:
     runs the blocks separately — the same arithmetic, because every skipped
     term is an exact zero. The block layout's :attr:`structure` selects the
     step: one-state blocks (the paper's preset, with or without a gate),
-    two-state blocks observed by one or two components (the cv model, with or
-    without gyro rates; no gate), or the general step (adaptation and
-    everything else). ``update`` and ``step`` write the state in place; no
+    two-state blocks observed by one or two components with independent noise
+    (the cv model, with or without gyro rates; no gate; the components are
+    fused one after the other), or the general step (adaptation and everything
+    else). ``update`` and ``step`` write the state in place; no
     arrays are allocated in ``step`` beyond the returned copy.
 
     Time-stamped input (``dt=`` of :meth:`predict`, :meth:`step`, :meth:`run`)

@@ -504,7 +504,7 @@ class Layout:
         plain = p.gate is None and p.adapt is None
         if p.adapt is None and self.b == 1 and self.c == 1:
             st = Structure.SCALAR if p.gate is None else Structure.SCALAR_GATED
-        elif plain and self.b == 2 and self.c in (1, 2):
+        elif plain and self.b == 2 and (self.c == 1 or (self.c == 2 and not np.any(R[:, 0, 1]))):
             st = Structure.TWO if self.c == 1 else Structure.TWO2
         else:
             st = Structure.GENERAL
