@@ -20,8 +20,9 @@ from _fuzz import check_contract, fuzz_settings, run_cli
 from hypothesis import given
 from hypothesis import strategies as st
 
-from steadyaim._validate import InputError, read_csv
+from steadyaim._validate import InputError
 from steadyaim.estimation.mount import PAIRED_COLUMNS, calibrate_mount
+from steadyaim.io.files import read_csv
 from steadyaim.io.mountfile import load_mount_file
 from steadyaim.io.tables import read_calibration_csv
 

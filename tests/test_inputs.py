@@ -18,10 +18,10 @@ from steadyaim._validate import (
     InputError,
     finite_number,
     geodetic_point,
-    read_text,
     reduce_degrees,
     regular_file,
 )
+from steadyaim.io.files import read_text
 
 # ---------------------------------------------------------------- exact angle reduction
 

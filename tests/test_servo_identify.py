@@ -9,12 +9,11 @@ import pytest
 
 from steadyaim.control.identify import (
     BenchPlantModel,
-    BenchRecording,
     bench_plant_preset,
     identify_bench_plant,
-    load_bench_recording,
     simulate_bench_plant,
 )
+from steadyaim.io.bench import BenchRecording, load_bench_recording
 from steadyaim.report.identification import plot_identification
 
 DATA = Path(__file__).parent / "data" / "gimbal_bench" / "closed_loop_step_response.txt"
@@ -200,9 +199,9 @@ def test_firmware_closed_loop_rerun_on_the_model(rec, fit):
 def test_bench_report_cli(rec, fit, tmp_path, capsys, saved_figures):
     import json
 
-    from steadyaim.cli.bench import main
+    from steadyaim.cli import main
 
-    assert main([str(DATA), "--out", str(tmp_path), "--json"]) == 0
+    assert main(["bench", str(DATA), "--out", str(tmp_path), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     # the command reports the fit of the recording, and the closed-loop re-run's error is
     # of the order of the open-loop one (see test_firmware_closed_loop_rerun_on_the_model)

@@ -72,8 +72,9 @@ def test_non_finite_time_rejected():
 
 @pytest.mark.parametrize("kind", ["missing", "directory", "empty", "out_is_file"])
 def test_bench_cli_bad_input_one_line_exit_2(tmp_path, capsys, kind):
-    """``python -m steadyaim.control`` used to end in a traceback on a bad path."""
-    from steadyaim.cli.bench import main
+    """``steadyaim bench`` (once ``python -m steadyaim.control``) used to end in a traceback
+    on a bad path."""
+    from steadyaim.cli import main
 
     f = tmp_path / "empty.txt"
     f.write_text("")
@@ -83,9 +84,9 @@ def test_bench_cli_bad_input_one_line_exit_2(tmp_path, capsys, kind):
         "empty": [str(f)],
         "out_is_file": ["--out", str(f)],
     }[kind]
-    assert main(argv) == 2
+    assert main(["bench", *argv]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("python -m steadyaim.control: error:") and "\n" not in err, err
+    assert err.startswith("steadyaim: error:") and "\n" not in err, err
     assert {"missing": "nope.txt", "directory": "directory", "empty": "too few samples",
             "out_is_file": "--out"}[kind] in err
 

@@ -26,6 +26,8 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
+from steadyaim.analysis._progress import Progress, check_progress
+
 __all__ = ["SCHEDULERS", "check_scheduler", "run_tasks", "TaskFailed", "default_workers",
            "describe_error", "scheduler_session"]
 
@@ -174,9 +176,8 @@ def _connect(scheduler: str, workers: int | None):
 
 
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
-              on_result: Callable[[int, object], None] | None = None, progress: bool = False,
-              desc: str = "runs", unit: str = "run",
-              key_prefix: str = "steadyaim") -> list:
+              on_result: Callable[[int, object], None] | None = None,
+              progress: Progress | None = None, key_prefix: str = "steadyaim") -> list:
     """``[fn(item) for item in items]``, on the given scheduler, results in item order.
 
     Parameters
@@ -191,8 +192,9 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         Worker processes of ``"local"`` (default :func:`default_workers`).
     on_result : callable(index, result), optional
         Called in this thread as each result arrives (completion order).
-    progress : bool
-        tqdm progress bar (on stderr).
+    progress : callable(done, total), optional
+        Called in this thread after each result (:data:`steadyaim.analysis.Progress`;
+        the command line draws it).
 
     A task whose worker dies mid-run is re-run on another worker by the scheduler
     (Dask's ``distributed.scheduler.allowed-failures``, default 3, before it gives
@@ -201,35 +203,30 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
     check_scheduler(scheduler)
     items = list(items)
     out: list = [None] * len(items)
-    bar = None
-    if progress and items:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(items), desc=desc, unit=unit, file=sys.stderr)
+    progress = check_progress(progress)
+    n_done = 0
 
     def done(i, r):
+        nonlocal n_done
         out[i] = r
         if on_result is not None:
             on_result(i, r)
-        if bar is not None:
-            bar.update(1)
+        n_done += 1
+        if progress is not None:
+            progress(n_done, len(items))
 
-    try:
-        if not items:
-            return out
-        if scheduler == "none":
-            for i, it in enumerate(items):
-                try:
-                    r = fn(it)
-                except Exception as e:  # noqa: BLE001 - one bad task must not stop the rest
-                    r = TaskFailed(describe_error(e))
-                done(i, r)
-            return out
-        _run_dask(fn, items, scheduler, workers, done, key_prefix)
+    if not items:
         return out
-    finally:
-        if bar is not None:
-            bar.close()
+    if scheduler == "none":
+        for i, it in enumerate(items):
+            try:
+                r = fn(it)
+            except Exception as e:  # noqa: BLE001 - one bad task must not stop the rest
+                r = TaskFailed(describe_error(e))
+            done(i, r)
+        return out
+    _run_dask(fn, items, scheduler, workers, done, key_prefix)
+    return out
 
 
 def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:

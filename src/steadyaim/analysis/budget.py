@@ -32,6 +32,8 @@ import math
 
 import numpy as np
 
+from steadyaim.analysis._progress import Progress, check_progress
+
 __all__ = ["CONTRIBUTIONS", "error_budget", "switch_off", "latency_table", "pipeline_error"]
 
 CONTRIBUTIONS = ("attitude_noise", "attitude_bias", "gyro", "mount", "latency", "position",
@@ -129,7 +131,7 @@ def _rms(errs) -> float:
 
 def error_budget(scenario, *, seeds=(0, 1, 2), duration: float | None = None,
                  pipeline: str = "closed_loop", latency_compensation: bool = True,
-                 control_rate_hz: float = 1000.0, progress: bool = False) -> dict:
+                 control_rate_hz: float = 1000.0, progress: Progress | None = None) -> dict:
     """RMS pointing error and its breakdown (see the module docstring).
 
     Returns
@@ -148,28 +150,22 @@ def error_budget(scenario, *, seeds=(0, 1, 2), duration: float | None = None,
     cases = [("all", ())] + [(c, (c,)) for c in CONTRIBUTIONS] + [("none", CONTRIBUTIONS)]
     if pipeline == "open_loop":
         cases = [c for c in cases if c[0] != "servo"]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(cases) * len(seeds), desc="budget (flights)", unit="flight")
+    progress = check_progress(progress)
+    total_flights, flights_done = len(cases) * len(seeds), 0
     rms: dict[str, float] = {}
-    try:
-        for name, off in cases:
-            scn, ideal = switch_off(scenario, off)
-            errs = []
-            for sd in seeds:
-                fl = simulate_flight(scn, seed=sd, duration=duration)
-                e = pipeline_error(fl, pipeline=pipeline, ideal_servo=ideal,
-                                   latency_compensation=latency_compensation,
-                                   control_rate_hz=control_rate_hz)
-                errs.append(e[fl.window])
-                if bar is not None:
-                    bar.update(1)
-            rms[name] = _rms(errs) * 1e3
-    finally:
-        if bar is not None:
-            bar.close()
+    for name, off in cases:
+        scn, ideal = switch_off(scenario, off)
+        errs = []
+        for sd in seeds:
+            fl = simulate_flight(scn, seed=sd, duration=duration)
+            e = pipeline_error(fl, pipeline=pipeline, ideal_servo=ideal,
+                               latency_compensation=latency_compensation,
+                               control_rate_hz=control_rate_hz)
+            errs.append(e[fl.window])
+            flights_done += 1
+            if progress is not None:
+                progress(flights_done, total_flights)
+        rms[name] = _rms(errs) * 1e3
     total = rms["all"]
     var = {c: total**2 - rms[c] ** 2 for c in CONTRIBUTIONS if c in rms}
     contrib = {c: math.copysign(math.sqrt(abs(v)), v) for c, v in var.items()}
@@ -192,7 +188,7 @@ def error_budget(scenario, *, seeds=(0, 1, 2), duration: float | None = None,
 
 
 def latency_table(scenario, latencies_ms, *, seeds=(0, 1, 2), duration: float | None = None,
-                  control_rate_hz: float = 1000.0, progress: bool = False) -> dict:
+                  control_rate_hz: float = 1000.0, progress: Progress | None = None) -> dict:
     """Pointing RMS (mrad) of ``closed_loop`` and ``paper_open_loop`` with and without
     latency compensation, for each attitude latency (ms; the model's jitter kept).
 
@@ -204,38 +200,32 @@ def latency_table(scenario, latencies_ms, *, seeds=(0, 1, 2), duration: float | 
 
     base = scenario.error_model
     rows = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(latencies_ms) * len(seeds), desc="latency sweep", unit="flight")
-    try:
-        for L in latencies_ms:
-            scn = scenario.with_sensors(base.replace(attitude_latency=float(L) * 1e-3))
-            acc: dict[str, list] = {k: [] for k in ("closed_loop_on", "closed_loop_off",
-                                                    "paper_open_loop_on", "paper_open_loop_off",
-                                                    "sensor_floor")}
-            for sd in seeds:
-                fl = simulate_flight(scn, seed=int(sd), duration=duration)
-                w = fl.window
-                for comp in (True, False):
-                    sfx = "on" if comp else "off"
-                    acc[f"closed_loop_{sfx}"].append(simulate_closed_loop(
-                        fl, control_rate_hz=control_rate_hz,
-                        latency_compensation=comp).los_error[w])
-                    acc[f"paper_open_loop_{sfx}"].append(
-                        paper_open_loop(fl, latency_compensation=comp).los_error[w])
-                fl_raw = sensor_floor(fl)["sensor_floor"]["los_error_rms_mrad"]
-                acc["sensor_floor"].append(np.array([fl_raw * 1e-3]))
-                if bar is not None:
-                    bar.update(1)
-            row = {"latency_ms": float(L)}
-            for k, v in acc.items():
-                row[k] = _rms(v) * 1e3
-            rows.append(row)
-    finally:
-        if bar is not None:
-            bar.close()
+    progress = check_progress(progress)
+    total_flights, flights_done = len(latencies_ms) * len(seeds), 0
+    for L in latencies_ms:
+        scn = scenario.with_sensors(base.replace(attitude_latency=float(L) * 1e-3))
+        acc: dict[str, list] = {k: [] for k in ("closed_loop_on", "closed_loop_off",
+                                                "paper_open_loop_on", "paper_open_loop_off",
+                                                "sensor_floor")}
+        for sd in seeds:
+            fl = simulate_flight(scn, seed=int(sd), duration=duration)
+            w = fl.window
+            for comp in (True, False):
+                sfx = "on" if comp else "off"
+                acc[f"closed_loop_{sfx}"].append(simulate_closed_loop(
+                    fl, control_rate_hz=control_rate_hz,
+                    latency_compensation=comp).los_error[w])
+                acc[f"paper_open_loop_{sfx}"].append(
+                    paper_open_loop(fl, latency_compensation=comp).los_error[w])
+            fl_raw = sensor_floor(fl)["sensor_floor"]["los_error_rms_mrad"]
+            acc["sensor_floor"].append(np.array([fl_raw * 1e-3]))
+            flights_done += 1
+            if progress is not None:
+                progress(flights_done, total_flights)
+        row = {"latency_ms": float(L)}
+        for k, v in acc.items():
+            row[k] = _rms(v) * 1e3
+        rows.append(row)
     return {"scenario": scenario.name, "error_model": base.name, "seeds": [int(s) for s in seeds],
             "duration_s": scenario.duration if duration is None else float(duration),
             "jitter_ms": base.attitude_latency_jitter * 1e3, "rows": rows}

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from steadyaim.analysis._progress import Progress, check_progress
 from steadyaim.control.controller import ControllerParams
 from steadyaim.control.plant import GimbalParams, GimbalPlant
 from steadyaim.control.stepper import StabilizationStepper
@@ -51,6 +52,7 @@ __all__ = [
     "assumed_mount",
     "no_stabilization",
     "paper_open_loop",
+    "ideal_servo_pipeline",
     "sensor_floor",
     "default_kalman",
     "simulate_closed_loop",
@@ -278,7 +280,12 @@ def _aim_series(flight, attitude, mount=None) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(res[0]), np.asarray(res[1])
 
 
-def _ideal(name, flight, attitude, mount=None) -> PipelineResult:
+def ideal_servo_pipeline(name, flight, attitude, mount=None) -> PipelineResult:
+    """The pipeline ``name`` that aims from ``attitude`` ((N, 3) zxy angles, rad) with an
+    ideal servo: the turntable is at eqs. 14-19's angles at every sample.
+
+    ``mount``: the L3 the aiming assumes (:func:`assumed_mount`); default the true one.
+    """
     az, el = _aim_series(flight, attitude, mount)
     return PipelineResult(name, flight.t, az, el, los_error(flight, az, el), flight.window)
 
@@ -313,14 +320,14 @@ def paper_open_loop(flight, *, mount=None, latency_compensation: bool = True) ->
     st = type(st)(st.x, sc.kalman_P0 * deg2 * np.eye(3))
     x = KalmanFilter(p, st).run(flight.attitude_ins).x
     x = compensated_attitude(flight, x, latency_compensation=latency_compensation)
-    return _ideal("paper_open_loop", flight, x, mount)
+    return ideal_servo_pipeline("paper_open_loop", flight, x, mount)
 
 
 def sensor_floor(flight) -> dict:
     """LOS error of an ideal servo on the raw INS angles, and on truth + white INS noise only."""
-    raw = _ideal("sensor_floor", flight, flight.attitude_ins).metrics()
+    raw = ideal_servo_pipeline("sensor_floor", flight, flight.attitude_ins).metrics()
     white = flight.attitude_ins - flight.ins_error
-    wn = _ideal("white_noise_floor", flight, white).metrics()
+    wn = ideal_servo_pipeline("white_noise_floor", flight, white).metrics()
     return {"sensor_floor": raw, "white_noise_floor": wn}
 
 
@@ -352,7 +359,7 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                          plant: GimbalParams | None = None,
                          controller: ControllerParams | None = None, kalman="default",
                          control_rate_hz: float = 1000.0, use_gyro: bool = True,
-                         progress: bool = False, mount=None,
+                         progress: Progress | None = None, mount=None,
                          latency_compensation: bool = True, on_sample=None,
                          euler_rates_from: str = "measurement") -> PipelineResult:
     """Run the stepper and the plant in closed loop over ``flight``.
@@ -372,8 +379,8 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
         flight's rate.
     use_gyro : bool
         Give the gyro to the stepper (feed-forward and propagation).
-    progress : bool
-        tqdm progress bar over the flight samples.
+    progress : callable(done, total), optional
+        Called after each flight sample (:data:`steadyaim.analysis.Progress`).
     mount : array_like, shape (3,) or (3, 3), optional
         The L3 the stepper assumes (its mount matrix, hence its aim and the
         body-to-turntable rotation of its gyro feed-forward) and the start
@@ -454,13 +461,9 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     t_gyro = getattr(flight, "gyro_time", None)
     gyro = flight.gyro_body
     w_end = np.empty(3)
-    it = range(n)
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(it, desc="closed loop", unit="sample", leave=False)
+    progress = check_progress(progress)
     j = 0
-    for k in it:
+    for k in range(n):
         q_log[k] = pl.q
         if on_sample is not None and k:
             on_sample(k, stepper, q_log[k])
@@ -488,6 +491,8 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
             sat_log[j] = (out[8] != 0.0 or abs(applied[0]) < abs(out[4]) - 1e-12
                           or abs(applied[1]) < abs(out[5]) - 1e-12)
             j += 1
+        if progress is not None:
+            progress(k + 1, n)
     az, el = q_log[:, 0], q_log[:, 1]
     res = PipelineResult("closed_loop", flight.t, az, el, los_error(flight, az, el, follow=follow),
                          flight.window, torque=tau_log, torque_saturated=sat_log,
@@ -496,14 +501,15 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     return res
 
 
-def compare_pipelines(flight, *, progress: bool = False, mount=None,
+def compare_pipelines(flight, *, progress: Progress | None = None, mount=None,
                       latency_compensation: bool = True, **closed_loop_kw) -> dict:
     """Every pipeline of :data:`PIPELINES` on ``flight`` plus the sensor floors.
 
     Parameters
     ----------
     flight : steadyaim.sim.Flight
-    progress : bool
+    progress : callable(done, total), optional
+        The closed loop's (:func:`simulate_closed_loop`).
     mount : array_like, shape (3,) or (3, 3), optional
         The L3 every pipeline's command assumes (:func:`assumed_mount`); default
         the flight's true mount. The floors use the true mount.

@@ -6,7 +6,9 @@ file of any name is tried). :func:`replay_one` loads and replays one log against
 its target and returns its row; a file that cannot be read, is not a log, or
 has no usable attitude becomes a row with ``error`` set — never an exception.
 :func:`run_fleet` maps it over the logs on a scheduler
-(:mod:`steadyaim.analysis._dask`) and writes ``fleet.parquet``.
+(:mod:`steadyaim.analysis._dask`); its rows go to ``fleet.parquet`` through
+:func:`steadyaim.io.results.write_parquet`. The per-log targets file is read by
+:func:`steadyaim.io.targets.read_targets`.
 
 Columns of ``fleet.parquet`` (:data:`COLUMNS`): ``file``, ``size_bytes``, ``format``,
 ``sessions`` (boot sessions the loader found in the log),
@@ -24,7 +26,6 @@ and ``error``.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import stat
@@ -34,9 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from steadyaim._validate import MAX_TEXT_BYTES, InputError, read_text, regular_file
+from steadyaim._validate import InputError, regular_file
+from steadyaim.analysis._progress import Progress
 
-__all__ = ["COLUMNS", "FleetTask", "find_logs", "read_targets", "replay_one", "run_fleet"]
+__all__ = ["COLUMNS", "FleetTask", "find_logs", "replay_one", "run_fleet", "target_for"]
 
 COLUMNS = (
     "file", "size_bytes", "format", "sessions", "duration_s", "attitude_rate_hz",
@@ -106,46 +108,9 @@ def find_logs(paths) -> list[str]:
     return out
 
 
-def read_targets(path) -> dict[str, tuple[float, float, float]]:
-    """``--targets FILE.csv``: columns ``file,lat,lon,alt`` (header required; ``file`` is a
-    path as listed, a path relative to a PATH argument, or a base name; ``*`` = every other
-    log). ValueError naming the file, line and column of a bad value."""
-    p = Path(path)
-    # a regular, bounded UTF-8 file (never /dev/zero, a FIFO or a directory): errors name it
-    text = read_text(path, "--targets", max_bytes=MAX_TEXT_BYTES, kind="CSV text file")
-    rows = list(csv.reader(text.splitlines()))
-    if not rows or [c.strip().lower() for c in rows[0]] != ["file", "lat", "lon", "alt"]:
-        raise ValueError(f"--targets {p}: the first line must be the header file,lat,lon,alt")
-    out: dict[str, tuple[float, float, float]] = {}
-    for n, r in enumerate(rows[1:], start=2):
-        if not r or not "".join(r).strip():
-            continue
-        if len(r) != 4:
-            raise ValueError(f"--targets {p} line {n}: needs 4 columns (file,lat,lon,alt); "
-                             f"got {len(r)}")
-        vals = []
-        for name, v in zip(("lat", "lon", "alt"), r[1:]):
-            try:
-                x = float(v)
-            except ValueError:
-                raise ValueError(f"--targets {p} line {n}: {name} must be a number; "
-                                 f"got {v!r}") from None
-            if not math.isfinite(x):
-                raise ValueError(f"--targets {p} line {n}: {name} must be finite; got {v!r}")
-            vals.append(x)
-        if abs(vals[0]) > 90:
-            raise ValueError(f"--targets {p} line {n}: lat must be within ±90; got {r[1]!r}")
-        key = r[0].strip()
-        if key in out:
-            raise ValueError(f"--targets {p} line {n}: {key!r} is listed twice")
-        out[key] = (vals[0], vals[1], vals[2])
-    if not out:
-        raise ValueError(f"--targets {p}: no targets listed")
-    return out
-
-
 def target_for(path: str, roots, targets: dict) -> tuple | None:
-    """The target of log ``path`` from :func:`read_targets` (exact, relative, base name, *)."""
+    """The target of log ``path`` from :func:`steadyaim.io.targets.read_targets` (exact,
+    relative, base name, *)."""
     if path in targets:
         return targets[path]
     for r in roots:
@@ -238,23 +203,19 @@ def replay_one(task: FleetTask) -> dict:
     return load_and_replay(task)[0]
 
 
-def write_fleet(path, rows: list[dict]) -> None:
-    """``fleet.parquet`` with :data:`COLUMNS` (typed: nulls where a value is missing)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    def typ(c):
-        return pa.float64() if c in _FLOAT else pa.int64() if c in _INT else pa.string()
-
-    table = pa.table({c: pa.array([r.get(c) for r in rows], type=typ(c)) for c in COLUMNS})
-    pq.write_table(table, path)
+def column_types() -> dict[str, str]:
+    """The Arrow type of each column of ``fleet.parquet`` (:data:`COLUMNS`): nulls where a
+    value is missing, so every column keeps its type."""
+    return {c: "float64" if c in _FLOAT else "int64" if c in _INT else "string"
+            for c in COLUMNS}
 
 
 def run_fleet(paths, out_dir, *, target=None, targets: dict | None = None,
               mount=(0.0, 0.0, 0.0), filter: str = "none", scheduler="local",
-              workers: int | None = None, progress: bool = False, html_dir=None,
+              workers: int | None = None, progress: Progress | None = None, html_dir=None,
               task_fn=None) -> dict:
-    """Replay every log under ``paths``; write ``out_dir/fleet.parquet``.
+    """Replay every log under ``paths``; the rows go to ``out_dir/fleet.parquet``
+    (:func:`steadyaim.io.results.write_parquet`).
 
     Parameters
     ----------
@@ -263,13 +224,16 @@ def run_fleet(paths, out_dir, *, target=None, targets: dict | None = None,
     target : (lat_deg, lon_deg, alt_m), optional
         One target for every log.
     targets : dict, optional
-        Per-log targets (:func:`read_targets`); exactly one of ``target`` / ``targets``.
+        Per-log targets (:func:`steadyaim.io.targets.read_targets`); exactly one of
+        ``target`` / ``targets``.
     mount : (3,)
         ``C_turntable_from_body`` as zxy angles, rad.
     filter : str
         :func:`steadyaim.analysis.replay.replay` filter.
-    scheduler, workers, progress
+    scheduler, workers
         As :func:`steadyaim.analysis._dask.run_tasks`.
+    progress : callable(done, total), optional
+        Logs finished (:data:`steadyaim.analysis.Progress`).
     html_dir : path, optional
         Give each task the path of its flight's HTML report there (``FleetTask.html``,
         ``NNNN_<name>.html``); ``task_fn`` writes it.
@@ -284,6 +248,7 @@ def run_fleet(paths, out_dir, *, target=None, targets: dict | None = None,
         ``errors`` (the first 20) and ``rows`` (one dict per log, as written).
     """
     from steadyaim.analysis._dask import TaskFailed, run_tasks
+    from steadyaim.io.results import write_parquet
 
     if (target is None) == (targets is None):
         raise ValueError("give exactly one of target= and targets=")
@@ -301,21 +266,19 @@ def run_fleet(paths, out_dir, *, target=None, targets: dict | None = None,
                        None if html_dir is None else
                        str(Path(html_dir) / f"{i:04d}_{Path(f).name}.html"))
              for i, f in enumerate(files)]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rows = run_tasks(task_fn or replay_one, tasks, scheduler=scheduler, workers=workers,
-                     progress=progress, desc="fleet", unit="log", key_prefix="fleet")
+                     progress=progress, key_prefix="fleet")
     elapsed = time.perf_counter() - t0
     for i, r in enumerate(rows):
         if isinstance(r, TaskFailed):
             rows[i] = {**_blank(tasks[i]), "error": r.error}
-    write_fleet(out / "fleet.parquet", rows)
+    path = write_parquet(Path(out_dir) / "fleet.parquet", rows, COLUMNS, column_types())
     nbytes = sum(r.get("size_bytes") or 0 for r in rows)
     failed = sum(1 for r in rows if r.get("error"))
     return {"logs": len(rows), "failed": failed, "bytes": nbytes, "elapsed_s": elapsed,
             "logs_per_s": len(rows) / elapsed if elapsed > 0 else math.nan,
             "mb_per_s": nbytes / 1e6 / elapsed if elapsed > 0 else math.nan,
-            "file": str(out / "fleet.parquet"),
+            "file": str(path),
             "errors": [f"{r['file']}: {r['error']}" for r in rows if r.get("error")][:20],
             "rows": rows}

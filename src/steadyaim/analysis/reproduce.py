@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from steadyaim.analysis._progress import Progress, check_progress
 from steadyaim.estimation.kalman import filter_angles
 from steadyaim.geometry.aiming import aim, los_error, los_vector, turntable_angles
 from steadyaim.geometry.rotations import mount_matrix, wrap_angle
@@ -316,7 +317,8 @@ def _flight_batch(tasks) -> list:
 
 
 def run_reproduction(
-    *, runs: int = 100, seed: int = 0, progress: bool = False, winds=("weak", "strong"),
+    *, runs: int = 100, seed: int = 0, progress: Progress | None = None,
+    winds=("weak", "strong"),
     scheduler="none", workers: int | None = None,
 ) -> Reproduction:
     """Run Table 2 and the pointing errors: one seeded run plus ``runs`` Monte-Carlo runs.
@@ -329,8 +331,9 @@ def run_reproduction(
     runs : int
         Monte-Carlo runs per wind case (>= 2).
     seed : int
-    progress : bool
-        Show a tqdm progress bar.
+    progress : callable(done, total), optional
+        Called as flights finish (:data:`steadyaim.analysis.Progress`: flights done out
+        of ``2 (runs + 1)`` for the two winds).
     scheduler : "none", "local", "tcp://HOST:PORT" or a distributed.Client
         Where the flights run (:func:`steadyaim.analysis._dask.run_tasks`); every
         flight is a function of its wind case and seed alone and the results are
@@ -357,10 +360,17 @@ def run_reproduction(
     else:  # a few flights per task: the per-task overhead stays small against the work
         k = 8
         batches = [tasks[j:j + k] for j in range(0, len(tasks), k)]
+    progress = check_progress(progress)
+    flights_done = 0
+
+    def got(i, res):
+        nonlocal flights_done
+        flights_done += len(batches[i])
+        if progress is not None:
+            progress(flights_done, len(tasks))
+
     results = run_tasks(_flight_batch, batches, scheduler=scheduler, workers=workers,
-                        progress=progress, desc="reproduce (Monte-Carlo flights)",
-                        unit="batch" if scheduler != "none" else "flight",
-                        key_prefix="reproduce")
+                        on_result=got, key_prefix="reproduce")
     for b, res in zip(batches, results):
         if isinstance(res, TaskFailed):
             raise RuntimeError(f"flights {b[0][:2]}..{b[-1][:2]} failed: {res.error}")

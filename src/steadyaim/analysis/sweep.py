@@ -25,10 +25,10 @@ plus this), ``control_rate_hz``, ``use_gyro`` (closed loop), ``accel_psd_deg2s3`
 (the constant-velocity filter's angular-acceleration density).
 
 :func:`run_sweep` runs every (cell, seed) on a scheduler (:mod:`steadyaim.analysis._dask`),
-saving finished rows as they arrive, and writes ``results.parquet`` into the output
-directory (``summary.csv`` and ``sweep.png`` come from :mod:`steadyaim.report.sweep`);
-re-running into the same directory skips the rows that finished (rows that raised
-are run again).
+handing finished rows as they arrive to a :class:`steadyaim.io.results.SweepStore`,
+which keeps them in the output directory (``results.parquet``; ``summary.csv`` and
+``sweep.png`` come from :mod:`steadyaim.report.sweep`); re-running into the same
+directory skips the rows that finished (rows that raised are run again).
 """
 
 from __future__ import annotations
@@ -51,7 +51,9 @@ else:  # pragma: no cover
 
 import numpy as np
 
-from steadyaim._validate import MAX_CONFIG_BYTES, read_toml
+from steadyaim._validate import MAX_CONFIG_BYTES
+from steadyaim.analysis._progress import Progress, check_progress
+from steadyaim.io.files import read_toml
 from steadyaim.sim.scenario import PRESETS, parse_scenario
 
 __all__ = ["SweepSpec", "load_sweep_spec", "parse_sweep_spec", "run_one", "run_sweep",
@@ -276,7 +278,7 @@ def _scenario(base_data: dict, cell: dict):
 
 
 def _open_loop(flight, filt: str, mount, accel_psd):
-    from steadyaim.analysis.closed_loop import _ideal, paper_open_loop
+    from steadyaim.analysis.closed_loop import ideal_servo_pipeline, paper_open_loop
     from steadyaim.estimation.kalman import filter_angles
 
     if filt == "paper":
@@ -285,12 +287,12 @@ def _open_loop(flight, filt: str, mount, accel_psd):
         x = filter_angles(flight.attitude_ins, model="cv", dt=flight.dt, accel_psd=accel_psd,
                           r=float(np.mean(np.asarray(flight.scenario.ins_noise_std) ** 2)
                                   + flight.scenario.ins_error_std ** 2))
-        r = _ideal("open_loop", flight, x, mount)
+        r = ideal_servo_pipeline("open_loop", flight, x, mount)
     elif filt == "adaptive":
-        r = _ideal("open_loop", flight, filter_angles(flight.attitude_ins, model="adaptive"),
-                   mount)
+        r = ideal_servo_pipeline("open_loop", flight,
+                                 filter_angles(flight.attitude_ins, model="adaptive"), mount)
     else:
-        r = _ideal("open_loop", flight, flight.attitude_ins, mount)
+        r = ideal_servo_pipeline("open_loop", flight, flight.attitude_ins, mount)
     return r.metrics()
 
 
@@ -373,41 +375,30 @@ def _row_key(row: dict, names) -> str:
     return json.dumps([canonical(row[n]) for n in names] + [int(row["seed"])])
 
 
-def _read_rows(path: Path) -> list[dict]:
-    import pyarrow.parquet as pq
-
-    try:
-        return pq.read_table(path).to_pylist()
-    except Exception:  # noqa: BLE001 - a part cut short by a crash: its rows are re-run
-        return []
+def columns(names) -> list[str]:
+    """The columns of a sweep's tables: ``cell``, the axes, ``seed``, :data:`METRICS`,
+    ``runtime_s`` and ``error``."""
+    return ["cell", *names, "seed", *METRICS, "runtime_s", "error"]
 
 
-def _write_rows(path: Path, rows: list[dict], names) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    cols = ["cell", *names, "seed", *METRICS, "runtime_s", "error"]
-    table = pa.table({c: [r.get(c) for r in rows] for c in cols})
-    tmp = path.with_suffix(".tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(path)
-
-
-def run_sweep(spec: SweepSpec, out_dir, *, scheduler="local", workers: int | None = None,
-              progress: bool = False, on_row=None) -> dict:
-    """Run every (cell, seed) of ``spec`` not yet finished in ``out_dir``; write the outputs.
+def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = None,
+              progress: Progress | None = None, on_row=None) -> dict:
+    """Run every (cell, seed) of ``spec`` not yet finished in ``out``; save the rows there.
 
     Parameters
     ----------
     spec : SweepSpec
-    out_dir : path
-        Created if needed. Holds ``sweep.json`` (the spec), ``parts/`` (rows saved
-        as they finish) and ``results.parquet`` (the report, :mod:`steadyaim.report.sweep`,
-        adds ``summary.csv`` and ``sweep.png``).
+    out : path or steadyaim.io.results.SweepStore
+        Where the rows are kept (a path is the directory of a
+        :class:`~steadyaim.io.results.SweepStore`): ``sweep.json`` (the spec),
+        ``parts/`` (rows saved as they finish) and ``results.parquet`` (the report,
+        :mod:`steadyaim.report.sweep`, adds ``summary.csv`` and ``sweep.png``). Rows
+        the store already holds without an error are not run again.
     scheduler : "none", "local", "tcp://HOST:PORT" or a distributed.Client
     workers : int, optional
         Local cluster size (default one per core).
-    progress : bool
+    progress : callable(done, total), optional
+        Runs finished out of the runs to do (:data:`steadyaim.analysis.Progress`).
     on_row : callable(dict), optional
         Called with every new row as it arrives (in this process).
 
@@ -418,31 +409,18 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler="local", workers: int | Non
         ``errors`` (up to 10 distinct), ``summary`` (:func:`summarize`).
     """
     from steadyaim.analysis._dask import TaskFailed, check_scheduler, run_tasks
+    from steadyaim.io.results import SweepStore
 
     check_scheduler(scheduler)
-    out = Path(out_dir)
-    parts = out / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
-    meta_path = out / "sweep.json"
-    fp = spec.fingerprint()
-    if meta_path.exists():
-        old = json.loads(meta_path.read_text())
-        for k, v in fp.items():
-            if old.get("fingerprint", {}).get(k) != v:
-                raise ValueError(
-                    f"{out} holds a sweep with another {k} ({old.get('fingerprint', {}).get(k)!r}"
-                    f", this spec: {v!r}); use another --out")
-    meta_path.write_text(json.dumps({"fingerprint": fp, "axes": spec.axes,
-                                     "seeds": spec.seeds}, indent=2))
+    progress = check_progress(progress)
+    store = out if isinstance(out, SweepStore) else SweepStore(out)
+    store.begin(spec.fingerprint(), spec.axes, spec.seeds)
     names = list(spec.axes)
+    cols = columns(names)
     done: dict[str, dict] = {}
-    sources = sorted(parts.glob("part-*.parquet"))
-    if (out / "results.parquet").exists():
-        sources.insert(0, out / "results.parquet")
-    for src in sources:
-        for r in _read_rows(src):
-            if all(n in r for n in names) and r.get("error") is None:
-                done[_row_key(r, names)] = r
+    for r in store.finished_rows():
+        if all(n in r for n in names) and r.get("error") is None:
+            done[_row_key(r, names)] = r
     todo, keep = [], []
     for ci, cell, seed in spec.runs():
         key = _row_key({**cell, "seed": seed}, names)
@@ -457,12 +435,10 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler="local", workers: int | Non
     new: list[dict] = []
     buf: list[dict] = []
     last = [time.monotonic()]
-    n_part = [len(list(parts.glob("part-*.parquet")))]
 
     def flush():
         if buf:
-            _write_rows(parts / f"part-{n_part[0]:06d}.parquet", buf, names)
-            n_part[0] += 1
+            store.save_part(buf, cols)
             buf.clear()
         last[0] = time.monotonic()
 
@@ -481,21 +457,19 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler="local", workers: int | Non
             buf.append(r)
             if on_row is not None:
                 on_row(r)
+        if progress is not None:
+            progress(len(new), len(todo))
         if len(buf) >= 256 or time.monotonic() - last[0] > 2.0:
             flush()
 
     try:
         run_tasks(run_batch, batches, scheduler=scheduler, workers=workers, on_result=got,
-                  progress=progress, desc="sweep", unit="run" if k == 1 else f"{k} runs",
                   key_prefix="sweep")
     finally:
         flush()
     elapsed = time.perf_counter() - t0
     rows = sorted(keep + new, key=lambda r: (r["cell"], r["seed"]))
-    _write_rows(out / "results.parquet", rows, names)
-    for p in parts.glob("part-*.parquet"):
-        p.unlink()
-    files = [str(out / "results.parquet")]
+    files = [str(store.write_results(rows, cols))]
     summary = summarize(rows, names)
     failed = sum(1 for r in rows if r.get("error") is not None)
     return {"runs": len(rows), "ran": len(new), "skipped": len(keep), "failed": failed,

@@ -30,7 +30,7 @@ _NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 COMMANDS: tuple[str, ...] = (
     "aim", "calibrate", "replay", "info", "simulate", "reproduce", "stabilize", "filter",
     "sweep", "fleet", "ahrs",
-    "budget",
+    "budget", "bench",
     "serve",
 )
 

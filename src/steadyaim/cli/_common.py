@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -73,6 +74,40 @@ def print_json(obj) -> None:
         raise RuntimeError(f"non-finite number in the JSON output at "
                            f"{_first_non_finite(obj)}") from None
     sys.stdout.write(text + "\n")
+
+
+@contextmanager
+def counting_bar(enabled: bool, desc: str, unit: str, *, leave: bool = True):
+    """A ``progress(done, total)`` callback (:data:`steadyaim.analysis.Progress`) that draws
+    a tqdm bar on stderr, or None when not ``enabled`` (``--json``, stderr not a terminal).
+
+    The bar is made at the first call (when the total is known) and closed on leaving
+    the ``with`` block::
+
+        with counting_bar(not args.json and sys.stderr.isatty(), "sweep", "run") as progress:
+            run_sweep(spec, out, progress=progress)
+    """
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, desc=desc, unit=unit, leave=leave, file=sys.stderr)
+        elif bar.total != total:
+            bar.total = total
+        if done > bar.n:
+            bar.update(done - bar.n)
+
+    try:
+        yield progress
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def add_mount_args(parser, *, mount_angles: bool = True) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-from steadyaim.cli._common import CLIError, print_json
+from steadyaim.cli._common import CLIError, counting_bar, print_json
 from steadyaim.cli._inputs import integer, number, out_path
 
 
@@ -100,19 +100,21 @@ def run(args) -> int:
                            f"{pp / 'budget.png'})")
         output_dir(str(pp.parent), "--plot")
     scn = _scenario(args)
-    progress = not args.json and sys.stderr.isatty()
+    bar = not args.json and sys.stderr.isatty()
     seeds = range(args.seeds)
     if sweep is not None:
-        t = latency_table(scn, sweep, seeds=seeds, duration=args.duration,
-                          control_rate_hz=args.control_rate, progress=progress)
+        with counting_bar(bar, "latency sweep", "flight") as progress:
+            t = latency_table(scn, sweep, seeds=seeds, duration=args.duration,
+                              control_rate_hz=args.control_rate, progress=progress)
         if args.json:
             print_json(t)
         else:
             print(format_latency_table(t))
         return 0
-    b = error_budget(scn, seeds=seeds, duration=args.duration, pipeline=args.pipeline,
-                     latency_compensation=not args.no_compensation,
-                     control_rate_hz=args.control_rate, progress=progress)
+    with counting_bar(bar, "budget (flights)", "flight") as progress:
+        b = error_budget(scn, seeds=seeds, duration=args.duration, pipeline=args.pipeline,
+                         latency_compensation=not args.no_compensation,
+                         control_rate_hz=args.control_rate, progress=progress)
     if args.plot:
         b["plot"] = str(plot_budget(b, args.plot))
     if args.json:

@@ -16,9 +16,9 @@ import warnings as _warnings
 
 import numpy as np
 
-from steadyaim._validate import read_csv
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_path
+from steadyaim.io.files import read_csv
 
 #: Relative spread of the sample interval above which the per-sample models (paper,
 #: adaptive) warn; the cv model follows the time stamps.
@@ -68,7 +68,7 @@ def register(sub) -> None:
 def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | None = None):
     """``(names, t (N,), angles (N, k) deg)`` from a CSV; empty / ``nan`` cells are NaN.
 
-    The file goes through the shared rules (:func:`steadyaim._validate.read_csv`:
+    The file goes through the shared rules (:func:`steadyaim.io.files.read_csv`:
     a regular, bounded UTF-8 file, no duplicate header, short rows warned about);
     an angle beyond ±1e6° is refused (no float that large is a meaningful angle
     in degrees: its fraction of a turn is gone).

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from steadyaim.cli._common import CLIError, add_mount_args, print_json
+from steadyaim.cli._common import CLIError, add_mount_args, counting_bar, print_json
 from steadyaim.cli._inputs import out_path, parse_geodetic
 from steadyaim.cli.simulate import output_dir
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
@@ -46,9 +46,10 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from steadyaim.analysis.fleet import read_targets, run_fleet
+    from steadyaim.analysis.fleet import run_fleet
     from steadyaim.cli._common import resolve_mount_args
     from steadyaim.geometry.rotations import euler_from_matrix, mount_matrix
+    from steadyaim.io.targets import read_targets
 
     check_scheduler_args(args)
     target = targets = None
@@ -61,7 +62,6 @@ def run(args) -> int:
         np.deg2rad(mount), sequence=mseq or "zxy")
     mount_zxy = tuple(float(a) for a in euler_from_matrix(L3, sequence="zxy"))
     output_dir(args.out)
-    progress = not args.json and sys.stderr.isatty()
     html_kw = {}
     if args.html:
         from pathlib import Path
@@ -73,9 +73,10 @@ def run(args) -> int:
             raise CLIError(f"--html {args.html}: is a directory; give the index file's name")
         html_kw = {"html_dir": index.with_name(index.stem + "_flights"),
                    "task_fn": replay_one_with_report}
-    res = run_fleet(args.paths, args.out, target=target, targets=targets, mount=mount_zxy,
-                    filter=args.filter, scheduler=args.scheduler, workers=args.workers,
-                    progress=progress, **html_kw)
+    with counting_bar(not args.json and sys.stderr.isatty(), "fleet", "log") as progress:
+        res = run_fleet(args.paths, args.out, target=target, targets=targets, mount=mount_zxy,
+                        filter=args.filter, scheduler=args.scheduler, workers=args.workers,
+                        progress=progress, **html_kw)
     rows = res.pop("rows")
     if not rows:  # an empty folder (or a typo'd one): say so, not just "0 files"
         print(f"steadyaim: warning: no files under {', '.join(map(str, args.paths))}",

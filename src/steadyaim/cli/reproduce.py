@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from steadyaim.cli._common import CLIError, print_json
+from steadyaim.cli._common import CLIError, counting_bar, print_json
 from steadyaim.cli._inputs import out_path
 from steadyaim.cli.simulate import output_dir
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
@@ -73,13 +73,14 @@ def run(args) -> int:
     from steadyaim.report.reproduce import format_pointing, format_table2, write_outputs
 
     t0 = time.perf_counter()
-    progress = not args.json and sys.stderr.isatty()
-    if args.runs > 10 * DEFAULT_RUNS and not progress:  # long and no bar: say so at once
+    bar = not args.json and sys.stderr.isatty()
+    if args.runs > 10 * DEFAULT_RUNS and not bar:  # long and no bar: say so at once
         print(f"steadyaim: warning: --runs {args.runs} is {args.runs / DEFAULT_RUNS:.0f} times "
               "the default; this takes correspondingly long", file=sys.stderr)
     with scheduler_session(args.scheduler, args.workers) as sched:  # one cluster for both
-        rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
-                               scheduler=sched, workers=args.workers)
+        with counting_bar(bar, "reproduce (Monte-Carlo flights)", "flight") as progress:
+            rep = run_reproduction(runs=args.runs, seed=args.seed, progress=progress,
+                                   scheduler=sched, workers=args.workers)
         written = write_outputs(rep, args.out, figures=not args.no_figures, scheduler=sched)
     elapsed = time.perf_counter() - t0
     if args.json:

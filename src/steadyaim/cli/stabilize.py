@@ -9,6 +9,7 @@ from steadyaim.cli._common import (
     CLIError,
     add_mount_args,
     assumed_mount_matrix,
+    counting_bar,
     mount_report,
     print_json,
 )
@@ -134,9 +135,10 @@ def run(args) -> int:
 
         flight, ins_info = ahrs_flight(flight, use_mag=args.ins == "imu")
     if args.scheduler == "none":
-        progress = not args.json and sys.stderr.isatty()
-        cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
-                                mount=L3_assumed, latency_compensation=compensate)
+        with counting_bar(not args.json and sys.stderr.isatty(), "closed loop", "sample",
+                          leave=False) as progress:
+            cmp = compare_pipelines(flight, progress=progress, control_rate_hz=args.control_rate,
+                                    mount=L3_assumed, latency_compensation=compensate)
     else:  # the pipelines side by side on Dask workers
         cmp = compare_pipelines_on(scenario, seed=args.seed, duration=args.duration,
                                    mount=L3_assumed, scheduler=args.scheduler,

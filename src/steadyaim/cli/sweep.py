@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from steadyaim.cli._common import CLIError, print_json
+from steadyaim.cli._common import CLIError, counting_bar, print_json
 from steadyaim.cli._inputs import out_path
 from steadyaim.cli.simulate import output_dir
 
@@ -65,9 +65,9 @@ def run(args) -> int:
 
     spec = load_sweep_spec(args.spec)  # regular, bounded TOML (the shared input rules)
     out = output_dir(args.out)
-    progress = not args.json and sys.stderr.isatty()
-    res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
-                    progress=progress)
+    with counting_bar(not args.json and sys.stderr.isatty(), "sweep", "run") as progress:
+        res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
+                        progress=progress)
     summary = res.pop("summary")
     res["files"].append(str(write_summary_csv(out / "summary.csv", summary)))
     if not args.no_figures:

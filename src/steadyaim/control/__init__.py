@@ -12,7 +12,8 @@ controller
 stepper
     :class:`StabilizationStepper`: the I/O-free real-time class (filter + aim + control).
 identify
-    One-axis plant identification from the real bench recording; the shipped preset.
+    One-axis plant identification from the real bench recording (read by
+    :mod:`steadyaim.io.bench`); the shipped preset.
 
 The closed-loop simulation on a flight lives in :mod:`steadyaim.analysis.closed_loop`.
 See ``docs/stabilization.md``.
@@ -23,11 +24,9 @@ from __future__ import annotations
 from steadyaim.control.controller import MODES, ControllerParams
 from steadyaim.control.identify import (
     BenchPlantModel,
-    BenchRecording,
     IdentificationResult,
     bench_plant_preset,
     identify_bench_plant,
-    load_bench_recording,
     simulate_bench_plant,
 )
 from steadyaim.control.plant import (
@@ -49,11 +48,9 @@ __all__ = [
     "MODES",
     "ControllerParams",
     "BenchPlantModel",
-    "BenchRecording",
     "IdentificationResult",
     "bench_plant_preset",
     "identify_bench_plant",
-    "load_bench_recording",
     "simulate_bench_plant",
     "GimbalParams",
     "GimbalPlant",

@@ -1,5 +1,9 @@
 r"""Identification of a one-axis gimbal plant from a real bench recording.
 
+The recording is read by :func:`steadyaim.io.bench.load_bench_recording` (and an
+identified preset written by :func:`steadyaim.io.bench.write_bench_preset`); this
+module computes on it and touches no file but the shipped preset.
+
 The recording (``tests/data/gimbal_bench``, mmorub/gimbal2022 @faf7948) is a
 GB2208 gimbal motor driven in field-angle mode: the command ``u`` is the
 mechanical angle, in degrees, at which the driver puts the stator field, so the
@@ -36,13 +40,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import least_squares
-
-from steadyaim._validate import read_text
 
 try:
     import tomllib
@@ -50,20 +51,16 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 __all__ = [
-    "BenchRecording",
     "BenchPlantModel",
     "IdentificationResult",
-    "load_bench_recording",
     "simulate_bench_plant",
     "identify_bench_plant",
     "bench_plant_preset",
-    "write_bench_preset",
     "PARAM_NAMES",
     "NUISANCE_NAMES",
     "FIRMWARE_GAINS",
     "bench_reference",
     "simulate_bench_closed_loop",
-    "bench_report",
     "run_bench_identification",
 ]
 
@@ -71,64 +68,6 @@ __all__ = [
 PARAM_NAMES = ("gain", "omega_n", "zeta", "delay_s", "command_offset_deg")
 #: The nuisance parameter fitted with them (last Jacobian column).
 NUISANCE_NAMES = ("gyro_drift_dps",)
-
-
-@dataclass(frozen=True)
-class BenchRecording:
-    """A bench step-response recording.
-
-    Attributes
-    ----------
-    t : ndarray, shape (N,)
-        Time in seconds.
-    angle_deg, rate_dps, integrator, command_deg : ndarray, shape (N,)
-        Payload angle (deg, integrated gyro), rate (deg/s, gyro), the controller's
-        integrator state and the motor command (deg of field angle).
-    """
-
-    t: np.ndarray
-    angle_deg: np.ndarray
-    rate_dps: np.ndarray
-    integrator: np.ndarray
-    command_deg: np.ndarray
-
-    @property
-    def dt(self) -> float:
-        """Median sample interval in seconds."""
-        return float(np.median(np.diff(self.t)))
-
-
-def load_bench_recording(path) -> BenchRecording:
-    """Read the text dump ``time_us, angle, rate, integrator, command`` (one sample a line).
-
-    Raises
-    ------
-    ValueError
-        If a line does not have five numeric fields or time does not increase.
-    """
-    path = Path(path)
-    rows = []
-    # the shared rules: a regular, bounded UTF-8 file (no /dev/zero), errors name it
-    text = read_text(path, "bench recording")
-    for lineno, line in enumerate(text.splitlines(), 1):
-        line = line.strip()
-        if not line:
-            continue
-        parts = line.split(",")
-        if len(parts) != 5:
-            raise ValueError(
-                f"{path}:{lineno}: expected 5 comma-separated fields, got {len(parts)}")
-        try:
-            rows.append([float(p) for p in parts])
-        except ValueError:
-            raise ValueError(f"{path}:{lineno}: non-numeric field in {line!r}") from None
-    if len(rows) < 10:
-        raise ValueError(f"{path}: too few samples ({len(rows)})")
-    d = np.asarray(rows)
-    t = d[:, 0] * 1e-6
-    if np.any(np.diff(t) <= 0):
-        raise ValueError(f"{path}: time does not increase")
-    return BenchRecording(t - t[0], d[:, 1], d[:, 2], d[:, 3], d[:, 4])
 
 
 @dataclass(frozen=True)
@@ -273,12 +212,14 @@ class IdentificationResult:
         }
 
 
-def identify_bench_plant(rec: BenchRecording, *, x0=None) -> IdentificationResult:
+def identify_bench_plant(rec, *, x0=None) -> IdentificationResult:
     """Fit :class:`BenchPlantModel` to a recording by output-error least squares.
 
     Parameters
     ----------
-    rec : BenchRecording
+    rec : steadyaim.io.bench.BenchRecording
+        Or any record with the same arrays (``t``, ``angle_deg``, ``rate_dps``,
+        ``command_deg``) and ``dt``.
     x0 : sequence of 6 floats, optional
         Starting guess in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES`; by
         default a guess from the steady states of the recording.
@@ -292,8 +233,9 @@ def identify_bench_plant(rec: BenchRecording, *, x0=None) -> IdentificationResul
     Data simulated from a known model are fitted back to it:
 
     >>> import numpy as np
-    >>> from steadyaim.control.identify import (BenchPlantModel, BenchRecording,
-    ...                                         identify_bench_plant, simulate_bench_plant)
+    >>> from steadyaim.control.identify import (BenchPlantModel, identify_bench_plant,
+    ...                                         simulate_bench_plant)
+    >>> from steadyaim.io.bench import BenchRecording
     >>> t = np.arange(200) * 0.005
     >>> u = np.where((t % 0.5) < 0.25, 12.0, 7.0)  # steps of the command, deg
     >>> true = BenchPlantModel(gain=0.9, omega_n=80.0, zeta=0.3, delay_s=0.0,
@@ -380,32 +322,6 @@ def bench_plant_preset() -> tuple[BenchPlantModel, dict]:
     return BenchPlantModel(**{k: float(p[k]) for k in (*PARAM_NAMES, "dt")}), doc.get("fit", {})
 
 
-def write_bench_preset(result: IdentificationResult, path, *, source: str) -> None:
-    """Write an identification result in the preset's TOML format."""
-    import tomli_w
-
-    s = result.summary()
-    doc = {
-        "model": {**s["parameters"], "dt": s["dt"]},
-        "fit": {
-            "source": source,
-            "method": "output-error least squares (scipy.optimize.least_squares), "
-                      "stderr from the Jacobian",
-            "gyro_drift_dps": s["gyro_drift_dps"],
-            "rms_error_deg": s["rms_error_deg"],
-            "max_error_deg": s["max_error_deg"],
-            "n_samples": s["n_samples"],
-            "stderr": s["stderr"],
-        },
-    }
-    header = (
-        "# One-axis bench gimbal plant identified by steadyaim.control.identify\n"
-        "# angle'' + 2 zeta omega_n angle' + omega_n^2 angle = gain omega_n^2 (u(t - delay) - u0)\n"
-        "# units: gain deg/deg, omega_n rad/s, delay_s s, command_offset_deg deg, dt s\n"
-    )
-    Path(path).write_text(header + tomli_w.dumps(doc))
-
-
 #: The bench firmware's state feedback ``u = -k0 phi - k1 omega - k2 w`` (closed-loop poles at
 #: -101, -100, -102 rad/s), from ``record_closed_loop_data_for_matlab.ino`` of the recording.
 FIRMWARE_GAINS = (1.473058724086584, 0.021489161153940, -0.354896359596025)
@@ -471,17 +387,16 @@ def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integra
     return {"angle_deg": out_phi, "rate_dps": out_om, "command_deg": out_u}
 
 
-def run_bench_identification(path=None):
+def run_bench_identification(rec):
     """Identify the bench plant and re-run the firmware loop on it.
 
     Parameters
     ----------
-    path : path-like, optional
-        The recording; default ``tests/data/gimbal_bench`` of a source checkout.
+    rec : steadyaim.io.bench.BenchRecording
+        The recording (:func:`steadyaim.io.bench.load_bench_recording`).
 
     Returns
     -------
-    rec : BenchRecording
     result : IdentificationResult
     closed_loop_deg : ndarray, shape (N,)
         The firmware loop re-simulated on the identified model.
@@ -489,10 +404,6 @@ def run_bench_identification(path=None):
         :meth:`IdentificationResult.summary` plus ``closed_loop_rms_error_deg`` and
         ``closed_loop_max_error_deg`` of the firmware re-run.
     """
-    if path is None:
-        path = (Path(__file__).resolve().parents[3] / "tests" / "data" / "gimbal_bench"
-                / "closed_loop_step_response.txt")
-    rec = load_bench_recording(path)
     res = identify_bench_plant(rec)
     ref = bench_reference(rec.t)
     cl = simulate_bench_closed_loop(res.model, ref,
@@ -502,9 +413,4 @@ def run_bench_identification(path=None):
     out = res.summary()
     out["closed_loop_rms_error_deg"] = float(np.sqrt(np.mean(e * e)))
     out["closed_loop_max_error_deg"] = float(np.max(np.abs(e)))
-    return rec, res, cl["angle_deg"], out
-
-
-def bench_report(path=None) -> dict:
-    """The summary of :func:`run_bench_identification` (a JSON-ready dict)."""
-    return run_bench_identification(path)[3]
+    return res, cl["angle_deg"], out

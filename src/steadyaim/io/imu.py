@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from steadyaim.estimation.ahrs.broad import load_broad
+from steadyaim.estimation.ahrs.broad import BroadTrial
 
-__all__ = ["ImuRecording", "load_imu", "load_imu_csv", "load_imu_ulog", "load_imu_dataflash"]
+__all__ = ["ImuRecording", "load_broad", "load_imu", "load_imu_csv", "load_imu_ulog",
+           "load_imu_dataflash"]
 
 # q_enu_from_ned: 180° about (x + y)/√2
 _Q_ENU_FROM_NED = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
@@ -86,6 +87,67 @@ def _place(t_src, v_src, t):
     ok = idx < len(t)
     out[idx[ok]] = v_src[ok]
     return out
+
+
+def load_broad(path) -> BroadTrial:
+    """Read a BROAD trial from its ``.hdf5`` or ``.mat`` file.
+
+    Raises ``ValueError`` naming the file and the missing field if it is not a
+    BROAD trial.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    fields = ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement")
+    suffix = path.suffix.lower()
+    if suffix in (".hdf5", ".h5"):
+        import h5py
+
+        try:
+            f = h5py.File(path, "r")
+        except OSError as e:
+            raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
+        with f:
+            missing = [k for k in fields if k not in f]
+            if missing or "sampling_rate" not in f.attrs:
+                if "sampling_rate" not in f.attrs:
+                    missing.append("sampling_rate")
+                what = ", ".join(missing)
+                raise ValueError(f"{path}: not a BROAD trial (missing {what})")
+            data = {k: np.asarray(f[k][()]) for k in fields}
+            rate = float(np.asarray(f.attrs["sampling_rate"]).squeeze())
+    elif suffix == ".mat":
+        import scipy.io as spio
+
+        try:
+            m = spio.loadmat(path)
+        except Exception as e:  # scipy raises several types for a non-.mat file
+            raise ValueError(f"{path}: not a readable .mat file ({e})") from None
+        missing = [k for k in (*fields, "sampling_rate") if k not in m]
+        if missing:
+            raise ValueError(f"{path}: not a BROAD trial (missing {', '.join(missing)})")
+        data = {k: np.asarray(m[k]) for k in fields}
+        rate = float(np.asarray(m["sampling_rate"]).squeeze())
+    else:
+        raise ValueError(f"{path}: a BROAD trial is a .hdf5 or .mat file")
+    n = data["imu_gyr"].shape[0]
+    for k in ("imu_gyr", "imu_acc", "imu_mag"):
+        if data[k].shape != (n, 3):
+            raise ValueError(f"{path}: {k} has shape {data[k].shape}, expected ({n}, 3)")
+    if data["opt_quat"].shape != (n, 4):
+        raise ValueError(f"{path}: opt_quat has shape {data['opt_quat'].shape}, expected ({n}, 4)")
+    movement = data["movement"].reshape(-1).astype(bool)
+    if movement.shape != (n,):
+        raise ValueError(f"{path}: movement has {movement.size} samples, expected {n}")
+    return BroadTrial(
+        name=path.stem,
+        rate_hz=rate,
+        gyr=np.ascontiguousarray(data["imu_gyr"], dtype=np.float64),
+        acc=np.ascontiguousarray(data["imu_acc"], dtype=np.float64),
+        mag=np.ascontiguousarray(data["imu_mag"], dtype=np.float64),
+        opt_quat=np.ascontiguousarray(data["opt_quat"], dtype=np.float64),
+        movement=movement,
+    )
 
 
 def load_imu_csv(path) -> ImuRecording:

@@ -29,11 +29,11 @@ from steadyaim._validate import (
     MAX_CONFIG_BYTES,
     InputError,
     check_keys,
-    read_toml,
     reduce_degrees,
 )
 from steadyaim.conventions import SEQUENCES, sequence_code
 from steadyaim.geometry.mount_spec import MountSpec
+from steadyaim.io.files import read_toml
 
 __all__ = ["MountSpec", "load_mount_file", "write_mount_file"]
 

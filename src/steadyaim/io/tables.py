@@ -11,8 +11,9 @@ import warnings
 
 import numpy as np
 
-from steadyaim._validate import InputError, read_csv
+from steadyaim._validate import InputError
 from steadyaim.estimation.mount import CalibrationWarning, _columns
+from steadyaim.io.files import read_csv
 
 __all__ = ["read_calibration_csv"]
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from steadyaim.control.identify import BenchRecording, IdentificationResult
+from steadyaim.control.identify import IdentificationResult
+from steadyaim.io.bench import BenchRecording
 
 __all__ = ["plot_identification"]
 

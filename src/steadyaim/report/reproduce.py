@@ -335,8 +335,7 @@ def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True,
         jobs += [("paper", {w: rep.single[w]}, num, out)
                  for num, (w, *_rest) in FIGURES.items() if w in rep.single]
         jobs += [("flight", fl, w, out) for w, fl in rep.flights.items()]
-        done = run_tasks(_figure_job, jobs, scheduler=scheduler, desc="figures", unit="figure",
-                         key_prefix="reproduce-figure")
+        done = run_tasks(_figure_job, jobs, scheduler=scheduler, key_prefix="reproduce-figure")
         for job, res in zip(jobs, done):
             if isinstance(res, TaskFailed):
                 raise RuntimeError(f"figure {job[0]} failed: {res.error}")

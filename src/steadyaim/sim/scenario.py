@@ -22,8 +22,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from steadyaim._validate import MAX_CONFIG_BYTES, read_toml
+from steadyaim._validate import MAX_CONFIG_BYTES
 from steadyaim.conventions import SEQUENCES
+from steadyaim.io.files import read_toml
 from steadyaim.sim.sensors import SensorModel, legacy_sensor_model, parse_sensors
 from steadyaim.sim.uav import MAX_STEP_TIMES_RATE, Airframe, Autopilot, fastest_mode
 

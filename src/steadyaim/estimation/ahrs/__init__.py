@@ -12,7 +12,6 @@ from .broad import (
     broad_start_quaternion,
     error_angles,
     error_quaternion,
-    load_broad,
     quat_from_acc_mag,
 )
 from .filters import (
@@ -41,7 +40,6 @@ __all__ = [
     "error_angles",
     "error_quaternion",
     "estimate",
-    "load_broad",
     "quat_from_acc_mag",
     "broad_start_quaternion",
     "run",

@@ -12,7 +12,8 @@ import hashlib
 import os
 import time
 
-from steadyaim._validate import MAX_CONFIG_BYTES, read_bytes
+from steadyaim._validate import MAX_CONFIG_BYTES
+from steadyaim.io.files import read_bytes
 
 __all__ = ["load_signing_key", "key_from_passphrase", "signing_timestamp"]
 

@@ -1,0 +1,183 @@
+"""Reading input files through the shared rules (docs/errors.md): the one place a
+user's file is opened for reading.
+
+:func:`read_bytes` and :func:`read_text` read a regular, bounded file (checked by
+:func:`steadyaim._validate.regular_file` first, so ``/dev/zero``, a FIFO or a
+directory is an :class:`~steadyaim._validate.InputError` naming it, never a hang);
+:func:`read_csv` and :func:`read_toml` parse it, every error naming the file (and the
+line and column).
+"""
+
+from __future__ import annotations
+
+import csv as _csv
+import io as _io
+import math as _math
+from pathlib import Path as _Path
+
+import numpy as np
+
+from steadyaim._validate import (
+    MAX_CONFIG_BYTES,
+    MAX_TEXT_BYTES,
+    InputError,
+    regular_file,
+)
+
+__all__ = ["CsvTable", "read_bytes", "read_csv", "read_text", "read_toml"]
+
+
+def read_bytes(path, what: str = "input file", *, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
+    """The content of a regular file of at most ``max_bytes`` (checked by :func:`regular_file`)."""
+    p = regular_file(path, what, max_bytes=max_bytes)
+    try:
+        with p.open("rb") as f:
+            data = f.read(max_bytes + 1)  # a file that grew since the stat is still bounded
+    except PermissionError:
+        raise InputError(f"{what} {p}: permission denied") from None
+    except OSError as e:
+        raise InputError(f"{what} {p}: cannot be read ({e.strerror or e})") from None
+    if len(data) > max_bytes:
+        raise InputError(f"{what} {p} is larger than the limit of {max_bytes} bytes")
+    return data
+
+
+def read_text(path, what: str = "input file", *, max_bytes: int = MAX_TEXT_BYTES,
+              kind: str = "text file") -> str:
+    """A UTF-8 text file (an Excel byte-order mark is dropped) of at most ``max_bytes``.
+
+    A file that is not UTF-8 text, or holds NUL bytes (binary data), is an
+    :class:`InputError` naming the file and the offset of the first bad byte.
+    """
+    data = read_bytes(path, what, max_bytes=max_bytes)
+    p = _Path(path)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{what} {p} is not a {kind} (byte 0x{data[e.start]:02x} at offset "
+                         f"{e.start} is not UTF-8); is it the right file?") from None
+    nul = text.find("\x00")
+    if nul >= 0:
+        raise InputError(f"{what} {p} is not a {kind} (a NUL byte at character {nul}: "
+                         "binary data)")
+    return text
+
+
+# ----------------------------------------------------------------- numbers, angles, positions
+
+
+
+class CsvTable:
+    """A CSV file read by :func:`read_csv`: ``header`` (stripped names), ``rows``
+    (lists of stripped cells, each as long as the header), ``lines`` (1-based line of
+    each row in the file), ``warnings`` (ragged rows) and ``path``."""
+
+    def __init__(self, path, what, header, rows, lines, warnings):
+        self.path, self.what = path, what
+        self.header, self.rows, self.lines, self.warnings = header, rows, lines, warnings
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def index(self, name: str, *, case: bool = True) -> int:
+        if case:
+            return self.header.index(name)
+        return [h.lower() for h in self.header].index(name.lower())
+
+    def column(self, name: str, *, case: bool = True) -> np.ndarray:
+        """Column ``name`` as float64: empty / ``nan`` cells are NaN (dropouts); ``inf``
+        or text is an InputError naming the file, the line and the column."""
+        return self.numeric([self.index(name, case=case)])[:, 0]
+
+    def numeric(self, idx) -> np.ndarray:
+        """Columns ``idx`` (positions) as an (N, len(idx)) float64 array (see :meth:`column`)."""
+        out = np.empty((len(self.rows), len(idx)))
+        for r, row in enumerate(self.rows):
+            for j, i in enumerate(idx):
+                cell = row[i]
+                if cell == "" or cell.lower() == "nan":
+                    out[r, j] = np.nan
+                    continue
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise InputError(f"{self.path} line {self.lines[r]}: column "
+                                     f"{self.header[i]} is not a number: {cell[:40]!r}"
+                                     ) from None
+                if not _math.isfinite(v):  # "inf", "-Infinity", "1e999"; "nan" handled above
+                    raise InputError(f"{self.path} line {self.lines[r]}: column "
+                                     f"{self.header[i]} is infinite ({cell[:40]!r}); leave the "
+                                     "cell empty for a missing value")
+                out[r, j] = v
+        return out
+
+
+def read_csv(path, what: str = "CSV file", *, max_bytes: int = MAX_TEXT_BYTES) -> CsvTable:
+    """Read a CSV file with a header line through the shared rules.
+
+    - a regular, bounded, UTF-8 file (:func:`read_text`); a byte-order mark is dropped;
+    - the header: at least one name; a name given twice is an error;
+    - blank lines are skipped; a row with FEWER cells than the header is padded with
+      empty cells (dropouts) and counted in ``warnings`` (the first line named); a
+      row with MORE non-empty cells than the header is an error (data under no name);
+    - a malformed CSV (e.g. a field too large) is an error naming the line.
+    """
+    text = read_text(path, what, max_bytes=max_bytes, kind="text CSV file")
+    p = _Path(path)
+    reader = _csv.reader(_io.StringIO(text, newline=""))
+    try:
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise InputError(f"{what} {p}: empty file (no header line)") from None
+        if not any(header):
+            raise InputError(f"{what} {p}: the header line (line 1) has no column names")
+        seen: dict[str, int] = {}
+        for k, h in enumerate(header):
+            if h and h in seen:
+                raise InputError(f"{what} {p}: column {h!r} appears twice in the header "
+                                 f"(columns {seen[h] + 1} and {k + 1})")
+            seen[h] = k
+        width = len(header)
+        rows, lines = [], []
+        short, first_short = 0, None
+        for row in reader:
+            if not row or all(not c.strip() for c in row):
+                continue
+            cells = [c.strip() for c in row]
+            if len(cells) > width:
+                extra = cells[width:]
+                if any(extra):
+                    raise InputError(
+                        f"{what} {p} line {reader.line_num}: {len(cells)} cells, but the header "
+                        f"has {width} columns")
+                cells = cells[:width]
+            elif len(cells) < width:
+                short += 1
+                first_short = first_short or reader.line_num
+                cells += [""] * (width - len(cells))
+            rows.append(cells)
+            lines.append(reader.line_num)
+    except _csv.Error as e:
+        raise InputError(f"{what} {p} line {reader.line_num}: not a valid CSV ({e})") from None
+    warns = []
+    if short:
+        warns.append(f"{p}: {short} row(s) with fewer cells than the header's {width} (first: "
+                     f"line {first_short}); the missing cells are treated as dropouts")
+    return CsvTable(p, what, header, rows, lines, warns)
+
+
+def read_toml(path, what: str = "TOML file", *, max_bytes: int = MAX_CONFIG_BYTES) -> dict:
+    """A TOML file as a dict: regular, bounded, UTF-8, valid TOML; errors name the file."""
+    import sys as _sys
+
+    if _sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    text = read_text(path, what, max_bytes=max_bytes, kind="text TOML file")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{what} {_Path(path)} is not valid TOML: {e}") from None
