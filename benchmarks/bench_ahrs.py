@@ -20,6 +20,7 @@ import numpy as np
 from _timing import median_time, row
 
 import steadyaim.ahrs as sa
+from steadyaim.io.imu import load_broad
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "broad"
 H = np.sqrt(0.5)
@@ -70,7 +71,7 @@ def _ahrs_pkg(t, which, n=None):
 def run(quick: bool) -> list[dict]:
     import vqf
 
-    trials = [sa.load_broad(p) for p in sorted(DATA.glob("*.hdf5"))]
+    trials = [load_broad(p) for p in sorted(DATA.glob("*.hdf5"))]
     methods = {
         "steadyaim mekf (default)": lambda t: sa.estimate(t.gyr, t.acc, t.mag, rate_hz=t.rate_hz),
         "steadyaim mekf_offline": lambda t: sa.estimate(t.gyr, t.acc, t.mag, rate_hz=t.rate_hz,
@@ -224,7 +225,7 @@ def count_instructions(k: int = 20000, names=("step", "unchecked", "madgwick", "
 
 
 def _count_child(name: str, k: int) -> None:
-    t = sa.load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
+    t = load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
     warm = _step_calls(t, 200)
     for fn in warm.values():
         fn()
@@ -238,7 +239,7 @@ if __name__ == "__main__":
     if sys.argv[1:2] == ["--count-child"]:
         _count_child(sys.argv[2], int(sys.argv[3]))
     elif sys.argv[1:2] == ["--steps"]:  # the one-sample calls only (seconds, not minutes)
-        trial = sa.load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
+        trial = load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
         tt = {n: median_time(fn, repeat=9) / 20000
               for n, fn in _step_calls(trial, 20000).items()}
         for n, x in tt.items():

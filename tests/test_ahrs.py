@@ -10,6 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import steadyaim.ahrs as ahrs
+from steadyaim.io.imu import load_broad
 
 RATE = 200.0
 G = 9.81
@@ -92,7 +93,7 @@ def test_constant_rate_rotation_closed_form(axis):
 
 
 def _broad_slice(data_dir, n=6000):
-    t = ahrs.load_broad(data_dir / "broad" / "07_undisturbed_fast_rotation_B.hdf5")
+    t = load_broad(data_dir / "broad" / "07_undisturbed_fast_rotation_B.hdf5")
     gyr, acc, mag = t.gyr[:n].copy(), t.acc[:n].copy(), t.mag[:n].copy()
     gyr[1000:1010] = np.nan  # dropouts of each kind
     acc[2000:2030] = np.nan

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import steadyaim.ahrs as ahrs
+from steadyaim.io.imu import load_broad
 
 TRIALS = (
     "02_undisturbed_slow_rotation_B",
@@ -23,7 +24,7 @@ METRICS = ("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg")
 def trials(request):
     from conftest import DATA
 
-    return {n: ahrs.load_broad(DATA / "broad" / f"{n}.hdf5") for n in TRIALS}
+    return {n: load_broad(DATA / "broad" / f"{n}.hdf5") for n in TRIALS}
 
 
 @pytest.fixture(scope="module")
@@ -131,17 +132,17 @@ def test_broad_start_quaternion_closed_form():
 
 def test_load_broad_errors(tmp_path):
     with pytest.raises(FileNotFoundError):
-        ahrs.load_broad(tmp_path / "nope.hdf5")
+        load_broad(tmp_path / "nope.hdf5")
     p = tmp_path / "x.hdf5"
     p.write_bytes(b"not hdf5")
     with pytest.raises(ValueError, match="x.hdf5"):
-        ahrs.load_broad(p)
+        load_broad(p)
     import h5py
 
     with h5py.File(tmp_path / "y.hdf5", "w") as f:
         f["imu_gyr"] = np.zeros((3, 3))
     with pytest.raises(ValueError, match="missing imu_acc"):
-        ahrs.load_broad(tmp_path / "y.hdf5")
+        load_broad(tmp_path / "y.hdf5")
 
 
 def _scores(trials, fn):
@@ -205,7 +206,7 @@ def test_load_broad_mat_matches_hdf5(trials, tmp_path):
     spio.savemat(tmp_path / "25.mat", {
         "imu_gyr": t.gyr, "imu_acc": t.acc, "imu_mag": t.mag, "opt_quat": t.opt_quat,
         "movement": t.movement.reshape(-1, 1), "sampling_rate": t.rate_hz})
-    m = ahrs.load_broad(tmp_path / "25.mat")
+    m = load_broad(tmp_path / "25.mat")
     assert m.rate_hz == t.rate_hz and np.array_equal(m.movement, t.movement)
     for k in ("gyr", "acc", "mag"):
         assert np.array_equal(getattr(m, k), getattr(t, k))

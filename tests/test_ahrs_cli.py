@@ -10,6 +10,7 @@ import pytest
 
 import steadyaim.ahrs as ahrs
 from steadyaim.cli import main
+from steadyaim.io.imu import load_broad
 
 
 def _json(capsys, argv):
@@ -21,7 +22,7 @@ def test_broad_trial_scores_as_the_library(data_dir, capsys, tmp_path, saved_fig
     f = data_dir / "broad" / "25_disturbed_tapping_B.hdf5"
     out, png = tmp_path / "q.csv", tmp_path / "q.png"
     s = _json(capsys, ["ahrs", str(f), "--json", "--out", str(out), "--plot", str(png)])
-    t = ahrs.load_broad(f)
+    t = load_broad(f)
     want = ahrs.broad_rmse(ahrs.estimate(t.gyr, t.acc, t.mag, rate_hz=t.rate_hz),
                            t.opt_quat, t.movement)
     for k, v in want.items():
