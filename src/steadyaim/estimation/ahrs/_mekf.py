@@ -40,7 +40,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._quat import qexp, qmul, qnormalize, qrot
+from steadyaim.geometry._quat import qexp, qmul, qnormalize, qrot
 
 # ---- parameter vector layout -------------------------------------------------------
 P_DT = 0  # sample period (s)

@@ -1,4 +1,11 @@
-"""Inline quaternion helpers for the compiled AHRS kernels (wxyz, Hamilton product)."""
+"""Compiled (numba) inline forms of the rotation core for kernels: wxyz, Hamilton product.
+
+The same conventions as :mod:`steadyaim.geometry.rotations` (``qmul`` is
+:func:`~steadyaim.geometry.rotations.quat_multiply`, ``qexp`` is
+:func:`~steadyaim.geometry.rotations.quat_from_rotvec`, ``qrot(q, v)`` is
+``matrix_from_quat(q) @ v``); ``tests/test_rotations.py`` checks each against scipy.
+Scalars in, tuples out, inlined into the caller (the AHRS kernels).
+"""
 
 from __future__ import annotations
 
@@ -47,9 +54,3 @@ def qrot(q0, q1, q2, q3, x, y, z):
         y + q0 * ty + (q3 * tx - q1 * tz),
         z + q0 * tz + (q1 * ty - q2 * tx),
     )
-
-
-@njit(cache=True, inline="always")
-def qrot_inv(q0, q1, q2, q3, x, y, z):
-    """q* v q : coordinates of a reference-frame vector v in the rotated frame."""
-    return qrot(q0, -q1, -q2, -q3, x, y, z)
