@@ -42,7 +42,7 @@ __all__ = [
 SINGULAR_AZIMUTH = 0.0
 
 
-def los_vector(azimuth, pitch, *, degrees: bool = False) -> np.ndarray:
+def los_vector(azimuth, pitch, *, degrees: bool = False, check: bool = True) -> np.ndarray:
     r"""Eq. 15: unit line-of-sight vector ``I0`` in ENU.
 
     .. math:: I_0 = [\sin\alpha_0\cos\beta_0,\ \cos\alpha_0\cos\beta_0,\ \sin\beta_0]^T
@@ -54,6 +54,9 @@ def los_vector(azimuth, pitch, *, degrees: bool = False) -> np.ndarray:
     pitch : array_like
         Elevation above the horizontal, positive up.
     degrees : bool
+    check : bool
+        ``False``: no validation, and two Python floats are computed with scalar
+        math (the one-sample fast path of the live service).
 
     Returns
     -------
@@ -74,8 +77,12 @@ def los_vector(azimuth, pitch, *, degrees: bool = False) -> np.ndarray:
     .. [1] "Development of Steady Aiming System Based on Kalman Filter and
        Coordinate Transformation", IEEE Access, eq. 15.
     """
-    a = as_float_array("azimuth", azimuth)
-    b = as_float_array("pitch", pitch)
+    if not check and isinstance(azimuth, float) and isinstance(pitch, float):
+        a, b = (math.radians(azimuth), math.radians(pitch)) if degrees else (azimuth, pitch)
+        cb = math.cos(b)
+        return np.array([math.sin(a) * cb, math.cos(a) * cb, math.sin(b)])
+    a = as_float_array("azimuth", azimuth) if check else np.asarray(azimuth, dtype=np.float64)
+    b = as_float_array("pitch", pitch) if check else np.asarray(pitch, dtype=np.float64)
     if degrees:
         a, b = np.deg2rad(a), np.deg2rad(b)
     cb = np.cos(b)

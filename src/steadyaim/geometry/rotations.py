@@ -1,8 +1,24 @@
-"""Rotation matrices of the paper (eqs. 1-4, 13-14), attitude sequences and conversions.
+"""The rotation core: the paper's matrices (eqs. 1-4, 13-14) and every conversion.
 
 All matrices are passive direction cosine matrices (see :mod:`steadyaim.conventions`):
-``v_body = C_body_from_geo @ v_geo``. Every function broadcasts over leading
-dimensions.
+``v_body = C_body_from_geo @ v_geo``. A quaternion ``q_a_from_b`` means the same as
+``C_a_from_b`` (``C = R(q)``, Hamilton product, ``q_a_from_c = q_a_from_b ⊗ q_b_from_c``).
+
+Names follow one rule (``docs/conventions.md``): a conversion is
+``<result kind>_from_<argument kind>`` with the kinds ``matrix``, ``quat``, ``euler``,
+``rotvec``, ``rotation`` (scipy) and ``attitude`` (steadyaim's ``C_body_from_geo``,
+ENU / RFU, next to the autopilots' NED / FRD ``C_ned_from_frd``); frames are written in
+argument names, never in function names. The paper's own matrices keep the paper's
+names (``Lz``, ``Lx``, ``Ly``, ``attitude_matrix`` = L1, ``mount_matrix`` = L3,
+``mounting_matrix`` = eq. 10).
+
+Every function validates its input and broadcasts over leading dimensions. With
+``check=False`` it skips the validation (the caller guarantees finite float input of
+the right shape, rotation matrices orthonormal, quaternions non-zero), and a single
+sample (a float angle, one ``(3, 3)`` matrix, one quaternion) is computed with scalar
+``math`` instead of numpy broadcasting: the fast path of the live service's
+one-message-at-a-time loop. The compiled (numba) forms for kernels are in
+:mod:`steadyaim.geometry._quat`.
 
 References
 ----------
@@ -12,11 +28,13 @@ References
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from steadyaim._validate import as_float_array, as_vectors, check_rotation_matrix
-from steadyaim.conventions import C_ENU_FROM_NED, C_RFU_FROM_FRD, check_quat_order, sequence_code
+from steadyaim.conventions import check_quat_order, sequence_code
 
 __all__ = [
     "Lz",
@@ -26,36 +44,53 @@ __all__ = [
     "euler_from_matrix",
     "mount_matrix",
     "mounting_matrix",
-    "matrix_to_quaternion",
-    "quaternion_to_matrix",
-    "matrix_to_rotation",
-    "rotation_to_matrix",
-    "c_body_from_geo_from_q_ned_from_frd",
+    "quat_from_matrix",
+    "matrix_from_quat",
+    "attitude_from_matrix",
+    "matrix_from_attitude",
+    "attitude_from_quat",
+    "quat_from_attitude",
+    "quat_multiply",
+    "quat_from_rotvec",
+    "rotvec_from_quat",
+    "matrix_from_rotvec",
+    "rotvec_from_matrix",
+    "rotation_from_matrix",
+    "matrix_from_rotation",
     "angle_between",
     "wrap_angle",
 ]
 
+#: Rows of the elementary matrices of eqs. 2-4 from (cos, sin, one, zero).
+_ELEMENTARY = {
+    "z": lambda c, s, o, z: ((c, -s, z), (s, c, z), (z, z, o)),
+    "x": lambda c, s, o, z: ((o, z, z), (z, c, s), (z, -s, c)),
+    "y": lambda c, s, o, z: ((c, z, -s), (z, o, z), (s, z, c)),
+}
 
-def _angle(name: str, x, degrees: bool) -> np.ndarray:
-    a = as_float_array(name, x)
-    return np.deg2rad(a) if degrees else a
+
+def _elementary(axis: str, name: str, angle, degrees: bool, check: bool) -> np.ndarray:
+    rows = _ELEMENTARY[axis]
+    if not check and isinstance(angle, float):  # one sample: plain math, one allocation
+        a = math.radians(angle) if degrees else angle
+        return np.array(rows(math.cos(a), math.sin(a), 1.0, 0.0))
+    a = as_float_array(name, angle) if check else np.asarray(angle, dtype=np.float64)
+    if degrees:
+        a = np.deg2rad(a)
+    c, s = np.cos(a), np.sin(a)
+    m = rows(c, s, np.ones_like(a), np.zeros_like(a))
+    return np.stack([np.stack(r, -1) for r in m], -2)
 
 
-def Lz(alpha, *, degrees: bool = False) -> np.ndarray:
+def Lz(alpha, *, degrees: bool = False, check: bool = True) -> np.ndarray:
     r"""Eq. 2: passive rotation by ``alpha`` about z (heading, clockwise from North).
 
     .. math:: L(\alpha) = \begin{bmatrix}\cos\alpha & -\sin\alpha & 0\\
               \sin\alpha & \cos\alpha & 0\\ 0 & 0 & 1\end{bmatrix}
 
-    Parameters
-    ----------
-    alpha : array_like, shape (...)
-        Radians, or degrees with ``degrees=True``.
-    degrees : bool
-
-    Returns
-    -------
-    ndarray, shape (..., 3, 3)
+    ``alpha`` (shape ``(...)``) is in radians, or degrees with ``degrees=True``;
+    the result has shape ``(..., 3, 3)``. ``check=False``: no validation, and a
+    Python float is computed with scalar math (the one-sample fast path).
 
     Examples
     --------
@@ -70,29 +105,16 @@ def Lz(alpha, *, degrees: bool = False) -> np.ndarray:
     .. [1] "Development of Steady Aiming System Based on Kalman Filter and
        Coordinate Transformation", IEEE Access, eq. 2.
     """
-    a = _angle("alpha", alpha, degrees)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack(
-        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
-    )
+    return _elementary("z", "alpha", alpha, degrees, check)
 
 
-def Lx(beta, *, degrees: bool = False) -> np.ndarray:
+def Lx(beta, *, degrees: bool = False, check: bool = True) -> np.ndarray:
     r"""Eq. 3: passive rotation by ``beta`` about x (pitch, nose up positive).
 
     .. math:: L(\beta) = \begin{bmatrix}1 & 0 & 0\\ 0 & \cos\beta & \sin\beta\\
               0 & -\sin\beta & \cos\beta\end{bmatrix}
 
-    Parameters
-    ----------
-    beta : array_like, shape (...)
-        Radians, or degrees with ``degrees=True``.
-    degrees : bool
-
-    Returns
-    -------
-    ndarray, shape (..., 3, 3)
+    Arguments and result as :func:`Lz`.
 
     Examples
     --------
@@ -104,32 +126,18 @@ def Lx(beta, *, degrees: bool = False) -> np.ndarray:
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 3.
+    .. [1] IEEE Access paper, eq. 3.
     """
-    b = _angle("beta", beta, degrees)
-    c, s = np.cos(b), np.sin(b)
-    o, z = np.ones_like(b), np.zeros_like(b)
-    return np.stack(
-        [np.stack([o, z, z], -1), np.stack([z, c, s], -1), np.stack([z, -s, c], -1)], -2
-    )
+    return _elementary("x", "beta", beta, degrees, check)
 
 
-def Ly(gamma, *, degrees: bool = False) -> np.ndarray:
+def Ly(gamma, *, degrees: bool = False, check: bool = True) -> np.ndarray:
     r"""Eq. 4: passive rotation by ``gamma`` about y (roll, right wing down positive).
 
     .. math:: L(\gamma) = \begin{bmatrix}\cos\gamma & 0 & -\sin\gamma\\ 0 & 1 & 0\\
               \sin\gamma & 0 & \cos\gamma\end{bmatrix}
 
-    Parameters
-    ----------
-    gamma : array_like, shape (...)
-        Radians, or degrees with ``degrees=True``.
-    degrees : bool
-
-    Returns
-    -------
-    ndarray, shape (..., 3, 3)
+    Arguments and result as :func:`Lz`.
 
     Examples
     --------
@@ -141,19 +149,14 @@ def Ly(gamma, *, degrees: bool = False) -> np.ndarray:
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 4.
+    .. [1] IEEE Access paper, eq. 4.
     """
-    g = _angle("gamma", gamma, degrees)
-    c, s = np.cos(g), np.sin(g)
-    o, z = np.ones_like(g), np.zeros_like(g)
-    return np.stack(
-        [np.stack([c, z, -s], -1), np.stack([z, o, z], -1), np.stack([s, z, c], -1)], -2
-    )
+    return _elementary("y", "gamma", gamma, degrees, check)
 
 
 def attitude_matrix(
-    yaw, pitch, roll, *, sequence: str = "zxy", degrees: bool = False
+    yaw, pitch, roll, *, sequence: str = "zxy", degrees: bool = False,
+    check: bool = True
 ) -> np.ndarray:
     """Attitude matrix ``C_body_from_geo`` (the paper's L1) from yaw, pitch and roll.
 
@@ -169,6 +172,8 @@ def attitude_matrix(
         ``Lz(yaw) @ Lx(pitch) @ Ly(roll)``.
     degrees : bool
         Angles in degrees instead of radians.
+    check : bool
+        ``False``: no validation; three floats take the scalar fast path.
 
     Returns
     -------
@@ -191,18 +196,22 @@ def attitude_matrix(
        Coordinate Transformation", IEEE Access, eqs. 1 and 13-14.
     """
     code = sequence_code(sequence)
-    A, B, G = Lz(yaw, degrees=degrees), Lx(pitch, degrees=degrees), Ly(roll, degrees=degrees)
+    A = Lz(yaw, degrees=degrees, check=check)
+    B = Lx(pitch, degrees=degrees, check=check)
+    G = Ly(roll, degrees=degrees, check=check)
     return G @ B @ A if code == 0 else A @ B @ G
 
 
 def euler_from_matrix(
-    C_body_from_geo, *, sequence: str = "zxy", degrees: bool = False
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    C_body_from_geo, *, sequence: str = "zxy", degrees: bool = False, check: bool = True
+):
     """Inverse of :func:`attitude_matrix`: (yaw, pitch, roll) of ``C_body_from_geo``.
 
     yaw and roll are in ``(-π, π]``, pitch in ``[-π/2, π/2]``. At pitch ±90° (gimbal
     lock) yaw and roll are not separable; the result is still a valid triple that
-    rebuilds the matrix.
+    rebuilds the matrix (everything in yaw, roll = 0). ``check=False``: no
+    validation, and one ``(3, 3)`` matrix returns three Python floats computed with
+    scalar math (the fast path); otherwise three arrays of shape ``(...)``.
 
     Examples
     --------
@@ -212,28 +221,49 @@ def euler_from_matrix(
     [30.0, 10.0, -5.0]
     """
     code = sequence_code(sequence)
-    C = check_rotation_matrix("C_body_from_geo", C_body_from_geo)
-    if code == 0:
-        # row 1 = nose in geo = (cβ sα, cβ cα, sβ); column 2 = up in body = (-sγ cβ, sβ, cγ cβ)
-        pitch = np.arcsin(np.clip(C[..., 1, 2], -1.0, 1.0))
-        yaw = np.arctan2(C[..., 1, 0], C[..., 1, 1])
-        roll = np.arctan2(-C[..., 0, 2], C[..., 2, 2])
-        lock = np.hypot(C[..., 1, 0], C[..., 1, 1]) < 1e-9
-        if np.any(lock):  # yaw+/-roll only: put everything in yaw, roll = 0
-            yaw = np.where(lock, np.arctan2(-C[..., 0, 1], C[..., 0, 0]), yaw)
-            roll = np.where(lock, 0.0, roll)
+    if check:
+        C = check_rotation_matrix("C_body_from_geo", C_body_from_geo)
     else:
-        # row 2 = (cβ sγ, -sβ, cβ cγ); column 1 = (-sα cβ, cα cβ, -sβ)
-        pitch = np.arcsin(np.clip(-C[..., 2, 1], -1.0, 1.0))
-        roll = np.arctan2(C[..., 2, 0], C[..., 2, 2])
-        yaw = np.arctan2(-C[..., 0, 1], C[..., 1, 1])
-        lock = np.hypot(C[..., 2, 0], C[..., 2, 2]) < 1e-9
-        if np.any(lock):
-            yaw = np.where(lock, np.arctan2(C[..., 1, 0], C[..., 0, 0]), yaw)
-            roll = np.where(lock, 0.0, roll)
+        C = C_body_from_geo
+        if C.shape == (3, 3):
+            return _euler_one(C.tolist(), code, degrees)
+    # zxy: row 1 = nose in geo = (cβ sα, cβ cα, sβ); column 2 = up in body = (-sγ cβ, sβ, cγ cβ)
+    # paper: row 2 = (cβ sγ, -sβ, cβ cγ); column 1 = (-sα cβ, cα cβ, -sβ)
+    if code == 0:
+        sp, ys, yc, rs, rc = C[..., 1, 2], C[..., 1, 0], C[..., 1, 1], -C[..., 0, 2], C[..., 2, 2]
+        ls, lc, cp = -C[..., 0, 1], C[..., 0, 0], np.hypot(ys, yc)
+    else:
+        sp, ys, yc, rs, rc = -C[..., 2, 1], -C[..., 0, 1], C[..., 1, 1], C[..., 2, 0], C[..., 2, 2]
+        ls, lc, cp = C[..., 1, 0], C[..., 0, 0], np.hypot(rs, rc)
+    pitch = np.arctan2(sp, cp)  # not arcsin(sp): that is off by up to 1.5e-8 rad at ±90°
+    yaw, roll = np.arctan2(ys, yc), np.arctan2(rs, rc)
+    lock = cp < 1e-9  # cos(pitch) = 0: only yaw ± roll is defined
+    if np.any(lock):
+        yaw = np.where(lock, np.arctan2(ls, lc), yaw)
+        roll = np.where(lock, 0.0, roll)
     yaw, roll = wrap_angle(yaw), wrap_angle(roll)
     if degrees:
         return np.rad2deg(yaw), np.rad2deg(pitch), np.rad2deg(roll)
+    return yaw, pitch, roll
+
+
+def _euler_one(c, code: int, degrees: bool) -> tuple[float, float, float]:
+    """:func:`euler_from_matrix` of one matrix given as nested lists (the fast path)."""
+    if code == 0:
+        sp, ys, yc, rs, rc, ls, lc = c[1][2], c[1][0], c[1][1], -c[0][2], c[2][2], -c[0][1], c[0][0]
+        cp = math.hypot(ys, yc)
+    else:
+        sp, ys, yc, rs, rc, ls, lc = -c[2][1], -c[0][1], c[1][1], c[2][0], c[2][2], c[1][0], c[0][0]
+        cp = math.hypot(rs, rc)
+    pitch = math.atan2(sp, cp)
+    if cp < 1e-9:
+        yaw, roll = math.atan2(ls, lc), 0.0
+    else:
+        yaw, roll = math.atan2(ys, yc), math.atan2(rs, rc)
+    yaw = math.pi if yaw == -math.pi else yaw
+    roll = math.pi if roll == -math.pi else roll
+    if degrees:
+        return math.degrees(yaw), math.degrees(pitch), math.degrees(roll)
     return yaw, pitch, roll
 
 
@@ -318,11 +348,80 @@ def mounting_matrix(
     return L2 @ np.swapaxes(L1, -1, -2)
 
 
-def matrix_to_quaternion(C_a_from_b, *, order: str) -> np.ndarray:
+def _quat_array(name: str, q) -> np.ndarray:
+    q = as_float_array(name, q)
+    if q.ndim == 0 or q.shape[-1] != 4:
+        raise ValueError(f"{name} must have shape (..., 4); got {q.shape}")
+    if np.any(np.linalg.norm(q, axis=-1) < 1e-12):
+        raise ValueError(f"{name} has a zero-norm quaternion")
+    return q
+
+
+def _wxyz(q: np.ndarray, order: str) -> np.ndarray:
+    return q if order == "wxyz" else q[..., [3, 0, 1, 2]]
+
+
+def _ordered(q_wxyz: np.ndarray, order: str) -> np.ndarray:
+    return q_wxyz if order == "wxyz" else q_wxyz[..., [1, 2, 3, 0]]
+
+
+def _one_quat(q, order: str):
+    """``(w, x, y, z)`` floats of one quaternion, or ``None`` for a batch (the fast path)."""
+    if isinstance(q, np.ndarray):
+        if q.shape != (4,):
+            return None
+    elif len(q) != 4 or hasattr(q[0], "__len__"):
+        return None
+    if order == "wxyz":
+        return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    return float(q[3]), float(q[0]), float(q[1]), float(q[2])
+
+
+def _r_of_q(w: float, x: float, y: float, z: float):
+    """Rows of ``R(q)`` of one quaternion (wxyz, normalised here): the scalar fast path.
+
+    Even unchecked it raises ``ValueError`` for a zero or non-finite norm (it has to
+    divide by it, and the live service relies on the error for a bad message).
+    """
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 1e-9 or not math.isfinite(n):
+        raise ValueError("quaternion has zero norm or is not finite")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def _q_of_r(m) -> tuple[float, float, float, float]:
+    """wxyz quaternion (w >= 0, unit) of one rotation matrix as nested lists (Shepperd)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return w / n, x / n, y / n, z / n
+
+
+def quat_from_matrix(C_a_from_b, *, order: str, check: bool = True) -> np.ndarray:
     """Quaternion ``q_a_from_b`` of a passive matrix ``C_a_from_b`` (same meaning).
 
     ``order`` is required: ``"wxyz"`` (scalar first) or ``"xyzw"`` (scalar last).
-    The sign is chosen with a non-negative scalar part.
+    The sign is chosen with a non-negative scalar part. ``check=False``: no
+    validation; one ``(3, 3)`` matrix takes the scalar fast path.
 
     Examples
     --------
@@ -330,62 +429,224 @@ def matrix_to_quaternion(C_a_from_b, *, order: str) -> np.ndarray:
 
     >>> import numpy as np
     >>> import steadyaim as sa
-    >>> sa.matrix_to_quaternion(sa.Lz(np.pi / 2), order="wxyz").round(12) + 0.0
+    >>> sa.quat_from_matrix(sa.Lz(np.pi / 2), order="wxyz").round(12) + 0.0
     array([0.70710678, 0.        , 0.        , 0.70710678])
-    >>> sa.matrix_to_quaternion(np.eye(3), order="xyzw") + 0.0
+    >>> sa.quat_from_matrix(np.eye(3), order="xyzw") + 0.0
     array([0., 0., 0., 1.])
     """
-    check_quat_order(order)
-    C = check_rotation_matrix("C_a_from_b", C_a_from_b)
+    if check:
+        check_quat_order(order)
+        C = check_rotation_matrix("C_a_from_b", C_a_from_b)
+    else:
+        C = C_a_from_b
+        if C.shape == (3, 3):
+            return _ordered(np.array(_q_of_r(C.tolist())), order)
     q = Rotation.from_matrix(C.reshape(-1, 3, 3)).as_quat()  # xyzw
     q = np.where(q[:, 3:4] < 0, -q, q).reshape(C.shape[:-2] + (4,))
     return q if order == "xyzw" else q[..., [3, 0, 1, 2]]
 
 
-def quaternion_to_matrix(q_a_from_b, *, order: str) -> np.ndarray:
+def matrix_from_quat(q_a_from_b, *, order: str, check: bool = True) -> np.ndarray:
     """Passive matrix ``C_a_from_b`` of a quaternion ``q_a_from_b`` (normalised first).
+
+    ``check=False``: no validation; one quaternion (a sequence of 4 numbers) takes
+    the scalar fast path.
 
     Examples
     --------
     >>> import numpy as np
     >>> import steadyaim as sa
     >>> q = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # wxyz
-    >>> bool(np.allclose(sa.quaternion_to_matrix(q, order="wxyz"), sa.Lz(np.pi / 2)))
+    >>> bool(np.allclose(sa.matrix_from_quat(q, order="wxyz"), sa.Lz(np.pi / 2)))
     True
     """
-    check_quat_order(order)
-    q = as_float_array("q_a_from_b", q_a_from_b)
-    if q.ndim == 0 or q.shape[-1] != 4:
-        raise ValueError(f"q_a_from_b must have shape (..., 4); got {q.shape}")
-    n = np.linalg.norm(q, axis=-1)
-    if np.any(n < 1e-12):
-        raise ValueError("q_a_from_b has a zero-norm quaternion")
+    if check:
+        check_quat_order(order)
+        q = _quat_array("q_a_from_b", q_a_from_b)
+    else:
+        one = _one_quat(q_a_from_b, order)
+        if one is not None:
+            return np.array(_r_of_q(*one))
+        q = np.asarray(q_a_from_b, dtype=np.float64)
     xyzw = q if order == "xyzw" else q[..., [1, 2, 3, 0]]
     return Rotation.from_quat(xyzw.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
 
-def matrix_to_rotation(C_a_from_b) -> Rotation:
+#: ``C_body_from_geo = P C_ned_from_frdᵀ P`` with ``P = C_ENU_FROM_NED = C_RFU_FROM_FRD``
+#: (symmetric, its own inverse): ``C[i, j] = s_i s_j M[π(j), π(i)]``.
+_PI = [1, 0, 2]
+_SS = np.outer([1.0, 1.0, -1.0], [1.0, 1.0, -1.0])
+
+
+def _ned_enu_flip(M: np.ndarray) -> np.ndarray:
+    """``P Mᵀ P``: the involution between ``C_ned_from_frd`` and ``C_body_from_geo``."""
+    return np.swapaxes(M[..., _PI, :][..., :, _PI], -1, -2) * _SS
+
+
+def attitude_from_matrix(C_ned_from_frd, *, check: bool = True) -> np.ndarray:
+    """``C_body_from_geo`` (ENU / RFU) of an autopilot's ``C_ned_from_frd`` (NED / FRD).
+
+    ``C_ned_from_frd`` takes body FRD coordinates to NED ones (the matrix of the
+    autopilot's attitude quaternion); the result is steadyaim's passive attitude
+    (:mod:`steadyaim.conventions`), the same physical attitude.
+
+    Examples
+    --------
+    Level, nose East: FRD forward = NED East, so in steadyaim the heading is 90°:
+
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> C_ned_from_frd = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> bool(np.allclose(sa.attitude_from_matrix(C_ned_from_frd), sa.Lz(np.pi / 2)))
+    True
+    """
+    M = check_rotation_matrix("C_ned_from_frd", C_ned_from_frd) if check else C_ned_from_frd
+    return _ned_enu_flip(M)
+
+
+def matrix_from_attitude(C_body_from_geo, *, check: bool = True) -> np.ndarray:
+    """Inverse of :func:`attitude_from_matrix`: ``C_ned_from_frd`` of ``C_body_from_geo``."""
+    C = check_rotation_matrix("C_body_from_geo", C_body_from_geo) if check else C_body_from_geo
+    return _ned_enu_flip(C)
+
+
+def attitude_from_quat(q_ned_from_frd, *, order: str = "wxyz", check: bool = True) -> np.ndarray:
+    """``C_body_from_geo`` (ENU / RFU) of an autopilot quaternion ``q_ned_from_frd``.
+
+    PX4 ``vehicle_attitude.q``, ArduPilot ``XKQ`` and MAVLink
+    ``ATTITUDE_QUATERNION`` / the gimbal messages are ``q_ned_from_frd`` in
+    ``order="wxyz"``. ``check=False``: no validation; one quaternion takes the scalar
+    fast path (one allocation; the live service runs it for every message).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> q = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # FRD yawed 90° right of NED
+    >>> bool(np.allclose(sa.attitude_from_quat(q), sa.Lz(np.pi / 2)))
+    True
+    """
+    if check:
+        check_quat_order(order)
+        q = _quat_array("q_ned_from_frd", q_ned_from_frd)
+    else:
+        one = _one_quat(q_ned_from_frd, order)
+        if one is not None:  # _ned_enu_flip written out: one allocation
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _r_of_q(*one)
+            return np.array([[r11, r01, -r21], [r10, r00, -r20], [-r12, -r02, r22]])
+        q = np.asarray(q_ned_from_frd, dtype=np.float64)
+    return _ned_enu_flip(matrix_from_quat(q, order=order, check=False))
+
+
+def quat_from_attitude(C_body_from_geo, *, order: str = "wxyz", check: bool = True) -> np.ndarray:
+    """Inverse of :func:`attitude_from_quat`: ``q_ned_from_frd`` (w >= 0) of ``C_body_from_geo``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> sa.quat_from_attitude(sa.Lz(np.pi / 2)).round(12) + 0.0
+    array([0.70710678, 0.        , 0.        , 0.70710678])
+    """
+    if check:
+        check_quat_order(order)
+        C = check_rotation_matrix("C_body_from_geo", C_body_from_geo)
+    else:
+        C = C_body_from_geo
+        if C.shape == (3, 3):  # _ned_enu_flip written out on the nested lists
+            c = C.tolist()
+            m = ((c[1][1], c[0][1], -c[2][1]), (c[1][0], c[0][0], -c[2][0]),
+                 (-c[1][2], -c[0][2], c[2][2]))
+            return _ordered(np.array(_q_of_r(m)), order)
+    return quat_from_matrix(_ned_enu_flip(C), order=order, check=False)
+
+
+def quat_multiply(p, q, *, order: str = "wxyz") -> np.ndarray:
+    """Hamilton product ``p ⊗ q`` (broadcasting): ``q_a_from_c = q_a_from_b ⊗ q_b_from_c``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> p = sa.quat_from_matrix(sa.Lz(0.3), order="wxyz")
+    >>> q = sa.quat_from_matrix(sa.Lx(0.2), order="wxyz")
+    >>> bool(np.allclose(sa.matrix_from_quat(sa.quat_multiply(p, q), order="wxyz"),
+    ...                  sa.Lz(0.3) @ sa.Lx(0.2)))
+    True
+    """
+    check_quat_order(order)
+    a = _wxyz(np.asarray(p, dtype=np.float64), order)
+    b = _wxyz(np.asarray(q, dtype=np.float64), order)
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    out = np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                    aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx,
+                    aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    return _ordered(out, order)
+
+
+def quat_from_rotvec(rotvec, *, order: str = "wxyz") -> np.ndarray:
+    """Unit quaternion ``exp(rotvec / 2)`` of rotation vectors (axis × angle, rad), (..., 3).
+
+    ``matrix_from_quat(quat_from_rotvec(r))`` is :func:`matrix_from_rotvec` ``(r)``.
+    """
+    check_quat_order(order)
+    r = np.asarray(rotvec, dtype=np.float64)
+    a = np.linalg.norm(r, axis=-1)
+    big = a > 1e-12
+    k = np.where(big, np.sin(a / 2) / np.where(big, a, 1.0), 0.5)
+    return _ordered(np.concatenate([np.cos(a / 2)[..., None], r * k[..., None]], axis=-1), order)
+
+
+def rotvec_from_quat(q, *, order: str = "wxyz") -> np.ndarray:
+    """Rotation vector (rad, angle in ``[0, π]``) of quaternions; inverse of
+    :func:`quat_from_rotvec` (``q`` and ``-q`` give the same vector)."""
+    check_quat_order(order)
+    q = _wxyz(np.asarray(q, dtype=np.float64), order)
+    q = q * np.where(q[..., :1] < 0, -1.0, 1.0)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    ang = 2.0 * np.arctan2(s, q[..., 0])
+    big = s > 1e-12
+    k = np.where(big, ang / np.where(big, s, 1.0), 2.0)
+    return v * k[..., None]
+
+
+def matrix_from_rotvec(rotvec, *, check: bool = True) -> np.ndarray:
+    """``exp([rotvec ×])`` of rotation vectors (..., 3): the matrix of :func:`quat_from_rotvec`.
+
+    A frame turned by ``rotvec`` (in its own axes) has ``C_new_from_old`` equal to the
+    transpose.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> bool(np.allclose(sa.matrix_from_rotvec([0.0, 0.0, -0.3]), sa.Lz(0.3)))
+    True
+    """
+    r = as_vectors("rotvec", rotvec) if check else np.asarray(rotvec, dtype=np.float64)
+    return Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix().reshape(r.shape + (3,))
+
+
+def rotvec_from_matrix(C_a_from_b, *, check: bool = True) -> np.ndarray:
+    """Inverse of :func:`matrix_from_rotvec` (angle in ``[0, π]``)."""
+    C = check_rotation_matrix("C_a_from_b", C_a_from_b) if check else np.asarray(C_a_from_b)
+    return Rotation.from_matrix(C.reshape(-1, 3, 3)).as_rotvec().reshape(C.shape[:-1])
+
+
+def rotation_from_matrix(C_a_from_b) -> Rotation:
     """scipy ``Rotation`` whose ``apply(v_b)`` gives ``v_a`` (shape ``(N,)`` or single)."""
     C = check_rotation_matrix("C_a_from_b", C_a_from_b)
     return Rotation.from_matrix(C)
 
 
-def rotation_to_matrix(rotation: Rotation) -> np.ndarray:
+def matrix_from_rotation(rotation: Rotation) -> np.ndarray:
     """``C_a_from_b`` of a scipy ``Rotation`` that maps ``b`` coordinates to ``a``."""
     if not isinstance(rotation, Rotation):
         raise ValueError(f"rotation must be a scipy Rotation; got {type(rotation).__name__}")
     return rotation.as_matrix()
-
-
-def c_body_from_geo_from_q_ned_from_frd(q_ned_from_frd, *, order: str = "wxyz") -> np.ndarray:
-    """``C_body_from_geo`` (ENU/RFU) from an autopilot quaternion ``q_ned_from_frd``.
-
-    PX4 ``vehicle_attitude.q``, ArduPilot ``XKQ`` and MAVLink
-    ``ATTITUDE_QUATERNION`` are ``q_ned_from_frd`` in ``order="wxyz"``.
-    """
-    C_ned_from_frd = quaternion_to_matrix(q_ned_from_frd, order=order)
-    C_enu_from_rfu = C_ENU_FROM_NED @ C_ned_from_frd @ C_RFU_FROM_FRD.T
-    return np.swapaxes(C_enu_from_rfu, -1, -2)
 
 
 def angle_between(u, v) -> np.ndarray:

@@ -37,7 +37,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from steadyaim.geometry.rotations import attitude_matrix, euler_from_matrix, matrix_to_quaternion
+from steadyaim.geometry.rotations import (
+    attitude_matrix,
+    euler_from_matrix,
+    matrix_from_rotvec,
+    quat_from_matrix,
+)
 
 __all__ = [
     "Airframe",
@@ -314,7 +319,7 @@ def simulate_attitude(
     sp = a0 if setpoint is None else np.asarray(setpoint, dtype=float)
     C0 = attitude_matrix(*a0)
     Csp = np.ascontiguousarray(attitude_matrix(*sp))
-    q0 = matrix_to_quaternion(C0.T, order="wxyz")  # q_geo_from_body
+    q0 = quat_from_matrix(C0.T, order="wxyz")  # q_geo_from_body
     gust = np.ascontiguousarray(gust_body, dtype=float)
     Kg = gust_moment_matrix(airframe)
     if gust_rates_body is not None:
@@ -364,9 +369,7 @@ def steady_state_gust(
     w[cols] = w_sub
     # the deviation this gust gives: solve J Kp δ = K w for the attitude
     d_eq = K @ w / (np.asarray(airframe.inertia) * autopilot.kp)
-    from scipy.spatial.transform import Rotation
-
     # body rotated by δ (body axes) from the set point: C = exp(-[δ]x) Csp
-    C_eq = Rotation.from_rotvec(d_eq).as_matrix().T @ Csp
+    C_eq = matrix_from_rotvec(d_eq).T @ Csp
     got = np.array(euler_from_matrix(C_eq))
     return w, got - target

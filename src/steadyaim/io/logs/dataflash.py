@@ -70,8 +70,8 @@ import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD, DEFAULT_SEQUENCE
 from steadyaim.geometry.rotations import (
+    attitude_from_quat,
     attitude_matrix,
-    c_body_from_geo_from_q_ned_from_frd,
     euler_from_matrix,
 )
 from steadyaim.io.logs._assemble import (
@@ -603,7 +603,7 @@ def _finish(p: str, col: _Collected, progress) -> LogRecords:
         if (~ident).any():
             t, s_att, q = tq[~ident], sq_[~ident], q[~ident]
             tx, ty = params.get("AHRS_TRIM_X", 0.0), params.get("AHRS_TRIM_Y", 0.0)
-            C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+            C = attitude_from_quat(q, order="wxyz")
             if tx or ty:
                 # ArduPilot reports ATT = EKF Euler angles minus the trim (roll, pitch)
                 y, pt, r = euler_from_matrix(C, sequence=DEFAULT_SEQUENCE)

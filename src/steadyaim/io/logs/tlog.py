@@ -50,8 +50,8 @@ import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD, DEFAULT_SEQUENCE
 from steadyaim.geometry.rotations import (
+    attitude_from_quat,
     attitude_matrix,
-    c_body_from_geo_from_q_ned_from_frd,
     euler_from_matrix,
 )
 from steadyaim.io.logs._assemble import (
@@ -260,7 +260,7 @@ def read_tlog(path, *, progress=None) -> LogRecords:
         q = np.array([[rows[i][5].q1, rows[i][5].q2, rows[i][5].q3, rows[i][5].q4] for i in idx])
         good = np.linalg.norm(q, axis=-1) > 0.5
         idx, q = idx[good], q[good]
-        C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+        C = attitude_from_quat(q, order="wxyz")
         source = "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
     else:
         idx = np.array(by["ATTITUDE"])
@@ -316,7 +316,7 @@ def read_tlog(path, *, progress=None) -> LogRecords:
         q = np.array([list(x.q) for x in g], dtype=np.float64)
         # q rotates camera FRD into NED (earth frame) or into the vehicle-heading frame
         y, pt, rl = euler_from_matrix(
-            c_body_from_geo_from_q_ned_from_frd(q, order="wxyz"), sequence=DEFAULT_SEQUENCE
+            attitude_from_quat(q, order="wxyz"), sequence=DEFAULT_SEQUENCE
         )
         earth = _gimbal_device_earth_frame([int(x.flags) for x in g])
         frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")

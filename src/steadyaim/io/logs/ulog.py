@@ -3,7 +3,7 @@
 * time: ``timestamp`` / 1e6 (s, since boot).
 * attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
   ``wxyz`` order, converted with
-  :func:`steadyaim.rotations.c_body_from_geo_from_q_ned_from_frd`.
+  :func:`steadyaim.geometry.rotations.attitude_from_quat`.
 * position: ``vehicle_gps_position`` (else ``sensor_gps``, else
   ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
   mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
@@ -29,7 +29,7 @@ import struct
 import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD, DEFAULT_SEQUENCE
-from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd, euler_from_matrix
+from steadyaim.geometry.rotations import attitude_from_quat, euler_from_matrix
 from steadyaim.io.logs._assemble import LogRecords, read_log
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -111,7 +111,7 @@ def read_ulog(path, *, progress=None) -> LogRecords:
     if not good.all():
         warns.append(f"attitude: {int((~good).sum())} invalid quaternion(s) dropped")
         t, q = t[good], q[good]
-    C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+    C = attitude_from_quat(q, order="wxyz")
 
     def position(name, g):
         if "latitude_deg" in g:
@@ -172,7 +172,7 @@ def read_ulog(path, *, progress=None) -> LogRecords:
             sel = ids == gid
             qg = np.stack([g[f"q[{i}]"][sel] for i in range(4)], axis=-1).astype(np.float64)
             y, pt, rl = euler_from_matrix(
-                c_body_from_geo_from_q_ned_from_frd(qg, order="wxyz"), sequence=DEFAULT_SEQUENCE
+                attitude_from_quat(qg, order="wxyz"), sequence=DEFAULT_SEQUENCE
             )
             flags = g["device_flags"][sel] if "device_flags" in g else np.zeros(int(sel.sum()))
             earth = _gimbal_device_earth_frame(flags)
