@@ -12,25 +12,32 @@ import pytest
 from _live import M, free_udp_port
 from scipy.spatial.transform import Rotation
 
-from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd
+from steadyaim.conventions import C_ENU_FROM_NED
+from steadyaim.geometry.rotations import attitude_from_quat, quat_from_attitude
 from steadyaim.io.logs import load_log
 from steadyaim.io.mavlink.codec import new_encoder
 from steadyaim.io.mavlink.link import new_parser, parse_frames
-from steadyaim.live._math import c_body_from_geo_of_q, q_of_c_body_from_geo
 from steadyaim.live.vehicle import player_from_log
 
 LOG = Path(__file__).parent / "data" / "px4" / "sample_log_small.ulg"
 
 
-def test_quaternion_helpers_match_the_library_and_scipy():
-    rng = np.random.default_rng(3)
+def test_the_live_fast_quaternion_paths_match_scipy():
+    """The one-message paths the manager and the device call (check=False), against
+    scipy: C_body_from_geo = P R(q)ᵀ P with P = C_ENU_FROM_NED, R(q) = C_ned_from_frd."""
+    P = np.asarray(C_ENU_FROM_NED)
     for q in Rotation.random(200, random_state=4).as_quat():  # xyzw
-        wxyz = np.array([q[3], q[0], q[1], q[2]])
-        C = c_body_from_geo_of_q(wxyz)
-        np.testing.assert_allclose(C, c_body_from_geo_from_q_ned_from_frd(wxyz), atol=1e-12)
-        back = np.array(q_of_c_body_from_geo(C))
+        wxyz = (float(q[3]), float(q[0]), float(q[1]), float(q[2]))  # as MAVLink hands it
+        want = P @ Rotation.from_quat(q).as_matrix().T @ P
+        C = attitude_from_quat(wxyz, check=False)
+        np.testing.assert_allclose(C, want, atol=1e-12)
+        back = quat_from_attitude(C, check=False)
         assert min(np.abs(back - wxyz).max(), np.abs(back + wxyz).max()) < 1e-12
-    assert rng is not None
+        assert back[0] >= 0.0
+    with pytest.raises(ValueError):
+        attitude_from_quat((0.0, 0.0, 0.0, 0.0), check=False)
+    with pytest.raises(ValueError):
+        attitude_from_quat((float("nan"), 0.0, 0.0, 1.0), check=False)
 
 
 def test_player_messages_carry_the_log_attitude_and_positions():

@@ -24,16 +24,9 @@ import numpy as np
 
 from ..control.controller import N_CTRL_OUT, N_CTRL_STATE, ControllerParams, control_step
 from ..control.plant import GimbalParams, GimbalPlant
-from ..geometry.aiming import Aimer
+from ..geometry.aiming import Aimer, los_vector
+from ..geometry.rotations import Lx, Lz, attitude_from_quat, euler_from_matrix, quat_from_attitude
 from ..io.mavlink.codec import mavlink2 as M
-from ._math import (
-    boresight_enu_of_q,
-    c_body_from_geo_of_q,
-    los_enu,
-    q_of_c_body_from_geo,
-    yaw_of_c_body_from_geo,
-)
-from .manager import _lx, _lz
 
 __all__ = ["SimGimbalDevice"]
 
@@ -118,7 +111,7 @@ class SimGimbalDevice:
         try:
             if t == "ATTITUDE_QUATERNION" and hdr.srcSystem == self.sysid and \
                     hdr.srcComponent == 1:
-                C = c_body_from_geo_of_q((msg.q1, msg.q2, msg.q3, msg.q4))
+                C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
                 if np.all(np.isfinite(C)):
                     self.C_vehicle = C
                     r = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)
@@ -128,7 +121,7 @@ class SimGimbalDevice:
             elif t == "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE" and now - self._last_quat > 1.0 \
                     and msg.target_component in (0, self.compid):
                 if all(math.isfinite(x) for x in msg.q):
-                    self.C_vehicle = c_body_from_geo_of_q(msg.q)
+                    self.C_vehicle = attitude_from_quat(msg.q, check=False)
                     self.rates = (0.0, 0.0, 0.0)
                     self.t_sample = now - msg.q_estimated_delay_us * 1e-6
             elif t == "GIMBAL_DEVICE_SET_ATTITUDE" and msg.target_component in (0, self.compid) \
@@ -185,12 +178,12 @@ class SimGimbalDevice:
         if f & (M.GIMBAL_DEVICE_FLAGS_NEUTRAL | M.GIMBAL_DEVICE_FLAGS_RETRACT) or \
                 self.q_target is None:
             return 0.0, 0.0, False
-        b = boresight_enu_of_q(self.q_target)
+        b = attitude_from_quat(self.q_target, check=False)[1]  # forward axis y, ENU
         if f & M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME or not (
                 f & (M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME | M.GIMBAL_DEVICE_FLAGS_YAW_LOCK)):
-            h = yaw_of_c_body_from_geo(C)
+            h = euler_from_matrix(C, check=False)[0]
             az = math.atan2(b[0], b[1]) + h
-            b = los_enu(az, math.atan2(b[2], math.hypot(b[0], b[1])))
+            b = los_vector(az, math.atan2(b[2], math.hypot(b[0], b[1])), check=False)
         return self.aimer.step_vector(C, b)
 
     def update(self, now: float) -> list:
@@ -232,18 +225,18 @@ class SimGimbalDevice:
         """``C_camera_from_geo`` (camera x right, y boresight, z up) of the true joints."""
         C = self._vehicle_at(self.t if t is None else t)
         q = self.plant.q
-        return _lx(q[1]) @ _lz(q[0]) @ self.L3 @ C
+        return Lx(q[1], check=False) @ Lz(q[0], check=False) @ self.L3 @ C
 
     def status_message(self, now):
         C_cam = self.camera_attitude()
-        q = q_of_c_body_from_geo(C_cam)
+        q = quat_from_attitude(C_cam, check=False)
         f = self.flags_target & (M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_NEUTRAL
                                  | M.GIMBAL_DEVICE_FLAGS_RETRACT)
         f |= (M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
               | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
         fwd = C_cam[1]
         yaw_cam = math.atan2(fwd[0], fwd[1])
-        dyaw = math.remainder(yaw_cam - yaw_of_c_body_from_geo(self._vehicle_at(self.t)),
+        dyaw = math.remainder(yaw_cam - euler_from_matrix(self._vehicle_at(self.t), check=False)[0],
                               2 * math.pi)
         return M.MAVLink_gimbal_device_attitude_status_message(
             0, 0, self._boot_ms(now), f, q, _NAN, _NAN, _NAN, 0, dyaw, _NAN, 0)

@@ -35,15 +35,9 @@ import numpy as np
 from ..control.controller import _QMAX as _CQMAX
 from ..control.controller import _QMIN as _CQMIN
 from ..control.controller import N_CTRL_COEF, select_reference
-from ..geometry.aiming import Aimer
+from ..geometry.aiming import Aimer, los_vector
+from ..geometry.rotations import Lx, Lz, attitude_from_quat, euler_from_matrix, quat_from_attitude
 from ..io.mavlink.codec import mavlink2 as M
-from ._math import (
-    boresight_enu_of_q,
-    c_body_from_geo_of_q,
-    los_enu,
-    q_of_c_body_from_geo,
-    yaw_of_c_body_from_geo,
-)
 
 __all__ = ["ManagerConfig", "GimbalManager", "FLAG_NO_ATTITUDE", "Target"]
 
@@ -368,7 +362,8 @@ class GimbalManager:
     def _on_ATTITUDE_QUATERNION(self, msg, now, out):
         if not self._from_vehicle(msg):
             return
-        C = c_body_from_geo_of_q((msg.q1, msg.q2, msg.q3, msg.q4))  # ValueError if not finite
+        # ValueError if not finite
+        C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
         rates = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)  # FRD -> RFU
         if not all(math.isfinite(r) for r in rates):
             rates = (0.0, 0.0, 0.0)
@@ -441,7 +436,7 @@ class GimbalManager:
         q = msg.q
         lock = bool(msg.flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
         if all(math.isfinite(x) for x in q):
-            C = c_body_from_geo_of_q(q)  # the camera's attitude (roll ignored: 2 axes)
+            C = attitude_from_quat(q, check=False)  # the camera's attitude (roll ignored: 2 axes)
             fwd = C[1]
             pitch = math.atan2(fwd[2], math.hypot(fwd[0], fwd[1]))
             yaw = math.atan2(fwd[0], fwd[1])
@@ -472,7 +467,7 @@ class GimbalManager:
         pitch = math.atan2(los[2], math.hypot(los[0], los[1]))
         yaw = math.atan2(los[0], los[1])
         if not lock and self.vehicle.C is not None:
-            yaw -= yaw_of_c_body_from_geo(self.vehicle.C)
+            yaw -= euler_from_matrix(self.vehicle.C, check=False)[0]
         return pitch, math.remainder(yaw, 2 * math.pi)
 
     def _set_angles(self, pitch, yaw, lock, flags, now):
@@ -679,8 +674,8 @@ class GimbalManager:
             t.yaw = math.remainder(t.yaw + t.yaw_rate * dt, 2 * math.pi)
         self._last_tick = now
         if t.kind in ("angles", "rates"):
-            az = t.yaw if t.yaw_lock else t.yaw + yaw_of_c_body_from_geo(C)
-            return los_enu(az, t.pitch)
+            az = t.yaw if t.yaw_lock else t.yaw + euler_from_matrix(C, check=False)[0]
+            return los_vector(az, t.pitch, check=False)
         if t.kind == "location":
             return self._los_to(t.lat, t.lon, t.alt, now)
         if t.kind == "sysid":
@@ -734,10 +729,11 @@ class GimbalManager:
             az, el = select_reference(self._limits, a, e, sing, *self.last_joint)
             self.last_joint = (az, el)
             if self.cfg.setpoint == "turntable":
-                C_cam = _lx(el) @ _lz(az) @ C  # the joints on a perfectly installed gimbal
-            else:
-                C_cam = _lx(el) @ _lz(az) @ self.L3 @ C  # the camera attitude itself
-            q = q_of_c_body_from_geo(C_cam)
+                # the joints on a perfectly installed gimbal
+                C_cam = Lx(el, check=False) @ Lz(az, check=False) @ C
+            else:  # the camera attitude itself
+                C_cam = Lx(el, check=False) @ Lz(az, check=False) @ self.L3 @ C
+            q = quat_from_attitude(C_cam, check=False)
             self.last_q = q
         self.last_flags = (flags & ~F_NEUTRAL) | F_YAW_IN_EARTH
         self.setpoints_sent += 1
@@ -749,7 +745,7 @@ class GimbalManager:
 
     def autopilot_state_message(self, now):
         v = self.vehicle
-        q = q_of_c_body_from_geo(v.C) if v.C is not None else (_NAN,) * 4
+        q = quat_from_attitude(v.C, check=False) if v.C is not None else (_NAN,) * 4
         t_boot_us = int(max(v.t_sample - v.boot_offset, 0.0) * 1e6) if v.C is not None else 0
         delay = v.delay if math.isfinite(v.delay) else 0.0
         vn, ve, vd = v.vel_ned
@@ -807,28 +803,18 @@ class GimbalManager:
         if s is None or self.last_los is None:
             return _NAN
         try:
-            b = boresight_enu_of_q(s.q)
+            b = attitude_from_quat(s.q, check=False)[1]  # the camera's forward axis y, ENU
         except ValueError:
             return _NAN
         if not (s.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME or s.flags & F_YAW_LOCK):
             # yaw relative to the vehicle: rotate by the heading
             if self.vehicle.C is None:
                 return _NAN
-            h = yaw_of_c_body_from_geo(self.vehicle.C)
+            h = euler_from_matrix(self.vehicle.C, check=False)[0]
             c, sn = math.cos(h), math.sin(h)
             b = np.array([c * b[0] + sn * b[1], -sn * b[0] + c * b[1], b[2]])
         d = float(np.clip(np.dot(b, self.last_los), -1.0, 1.0))
         return math.acos(d)
-
-
-def _lz(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _lx(b):
-    c, s = math.cos(b), math.sin(b)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
 
 
 class _AttitudeFilter:

@@ -20,6 +20,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from ..geometry.rotations import attitude_from_quat, euler_from_matrix
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
@@ -332,9 +333,7 @@ class Service:
         rep = None
         ds = m.device_status
         if ds is not None and all(math.isfinite(x) for x in ds.q):
-            w, x, y, z = (float(c) for c in ds.q)
-            pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-            yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+            yaw, pitch, _ = euler_from_matrix(attitude_from_quat(ds.q, check=False), check=False)
             earth = bool(ds.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
             rep = {"pitch": math.degrees(pitch), "yaw": math.degrees(yaw),
                    "yaw_frame": "earth" if earth else "vehicle",

@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
+from ..geometry.rotations import quat_from_attitude
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
-from ._math import q_of_c_body_from_geo
 
 __all__ = ["VehiclePlayer", "play", "player_from_log", "player_from_flight"]
 
@@ -43,7 +43,7 @@ class VehiclePlayer:
         n = self.t.shape[0]
         if n < 2:
             raise ValueError("a vehicle needs at least two attitude samples")
-        self.q = [q_of_c_body_from_geo(C) for C in np.asarray(C_body_from_geo)]
+        self.q = quat_from_attitude(np.asarray(C_body_from_geo, dtype=float), check=False)
         C = np.asarray(C_body_from_geo)
         from ..geometry.rotations import euler_from_matrix
 
