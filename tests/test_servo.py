@@ -17,7 +17,6 @@ from steadyaim.control.plant import (
     GimbalPlant,
     JointParams,
     PlantState,
-    boresight_turntable,
 )
 from steadyaim.control.stepper import euler_rates_zxy
 from steadyaim.geometry.aiming import aim
@@ -194,12 +193,21 @@ def test_reference_continuity_through_nadir_and_azimuth_turns():
     assert (ra, re) == (0.5, 0.3)
 
 
-def test_boresight_matches_eq15():
+def test_boresight_of_the_joints_is_eq15():
+    """The camera boresight (the y axis of C_E_from_T = Lx(el) Lz(az)) in turntable axes is
+    eq. 15 of the joint angles; oracle: scipy turning the y axis clockwise by az about z,
+    then up by el about the new x (intrinsic)."""
+    from scipy.spatial.transform import Rotation
+
     from steadyaim.geometry.aiming import los_vector
 
-    a = np.array([0.3, -2.0, 3.1])
-    e = np.array([0.1, -1.2, 0.9])
-    assert np.allclose(boresight_turntable(a, e), los_vector(a, e))
+    rng = np.random.default_rng(3)
+    a = np.concatenate([rng.uniform(-np.pi, np.pi, 200), [np.pi, -np.pi, 0.0]])
+    e = np.concatenate([rng.uniform(-np.pi / 2, np.pi / 2, 200), [np.pi / 2, -np.pi / 2, 0.0]])
+    want = Rotation.from_euler("ZX", np.column_stack([-a, e])).apply([0.0, 1.0, 0.0])
+    np.testing.assert_allclose(los_vector(a, e), want, atol=1e-12)
+    C_E_from_T = Lx(e) @ Lz(a)
+    np.testing.assert_allclose(np.swapaxes(C_E_from_T, -1, -2)[..., 1], want, atol=1e-12)
 
 
 @settings(derandomize=True, max_examples=30, deadline=None)

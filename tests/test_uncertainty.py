@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from steadyaim.analysis.uncertainty import open_loop_uncertainty
-from steadyaim.control.plant import boresight_turntable
 from steadyaim.geometry.aiming import aim
 from steadyaim.geometry.rotations import attitude_matrix, mount_matrix
 from steadyaim.geometry.uncertainty import (
@@ -64,7 +63,7 @@ def test_linear_covariance_matches_monte_carlo_of_the_exact_chain():
     b = np.empty((n, 3))
     for i in range(n):
         a, e = aim(*(att + de[i]), taz[i], tel[i], mount=mount_matrix(m + dm[i]))[:2]
-        b[i] = C.T @ (L3.T @ boresight_turntable(float(a), float(e)))
+        b[i] = C.T @ (L3.T @ los_vector(float(a), float(e)))
     e = pointing_error_vector(b, tgt)
     u = pointing_covariance(att, target=tgt, mount=m, attitude_cov=P, mount_cov=Pm,
                             position_cov=Pp, target_range=rng_)
@@ -157,7 +156,7 @@ def test_replay_uncertainty_matches_monte_carlo_of_perturbed_attitudes():
         b = np.empty((m, 3))
         for i in range(m):
             a, e = aim(*(att + de[i]), taz[i], tel[i])[:2]
-            b[i] = C.T @ boresight_turntable(float(a), float(e))
+            b[i] = C.T @ los_vector(float(a), float(e))
         emp = np.cov(pointing_error_vector(b, tgt).T)
         assert np.allclose(np.diag(emp), np.diag(u.cov[k]), rtol=0.12), (k, emp, u.cov[k])
     assert np.all(np.isnan(u.sigma[~res.valid]))

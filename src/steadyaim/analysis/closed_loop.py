@@ -28,7 +28,7 @@ line-of-sight error):
     always use the true mount (they are the sensors' limits).
 
 The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
-(:func:`steadyaim.servo.plant.boresight_turntable`) and the target line of
+(eq. 15 in turntable axes, :func:`steadyaim.geometry.aiming.los_vector`) and the target line of
 sight (eq. 15), over the aiming window of the flight.
 """
 

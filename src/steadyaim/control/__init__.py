@@ -35,7 +35,6 @@ from steadyaim.control.plant import (
     GimbalPlant,
     JointParams,
     PlantState,
-    boresight_turntable,
 )
 from steadyaim.control.stepper import (
     OUT_FIELDS,
@@ -59,7 +58,6 @@ __all__ = [
     "GimbalPlant",
     "JointParams",
     "PlantState",
-    "boresight_turntable",
     "OUT_FIELDS",
     "JointCommand",
     "StabilizationStepper",

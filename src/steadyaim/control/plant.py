@@ -8,8 +8,9 @@ seen from above, like a heading) and the pitch stage E is
 
 .. math:: b_T = (\sin q_{az}\cos q_{el},\ \cos q_{az}\cos q_{el},\ \sin q_{el})
 
-which is eq. 15 with the joint angles in place of the target angles, so a joint
-state ``(q_az, q_el)`` equal to the eq. 19 angles points the camera at the target.
+which is eq. 15 (:func:`steadyaim.geometry.aiming.los_vector`) with the joint angles
+in place of the target angles, so a joint state ``(q_az, q_el)`` equal to the eq. 19
+angles points the camera at the target.
 
 Dynamics
 --------
@@ -54,7 +55,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["JointParams", "GimbalParams", "PlantState", "GimbalPlant", "boresight_turntable"]
+__all__ = ["JointParams", "GimbalParams", "PlantState", "GimbalPlant"]
 
 # per-joint coefficient columns
 _J, _C, _F, _TMAX, _VMAX, _QMIN, _QMAX, _RES = range(8)
@@ -272,14 +273,6 @@ def quantise(q, res):
 def plant_encoders(coef, state, out):
     out[0] = quantise(state[0], coef[0, _RES])
     out[1] = quantise(state[1], coef[1, _RES])
-
-
-def boresight_turntable(q_az, q_el) -> np.ndarray:
-    """Camera boresight in turntable axes for joint angles (rad), shape (..., 3)."""
-    q_az = np.asarray(q_az, dtype=float)
-    q_el = np.asarray(q_el, dtype=float)
-    ce = np.cos(q_el)
-    return np.stack([np.sin(q_az) * ce, np.cos(q_az) * ce, np.sin(q_el)], axis=-1)
 
 
 class GimbalPlant:
