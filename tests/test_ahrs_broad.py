@@ -48,7 +48,7 @@ def test_error_angles_closed_form():
     rng = np.random.default_rng(3)
     q_ref = rng.normal(size=(50, 4))
     q_ref /= np.linalg.norm(q_ref, axis=1, keepdims=True)
-    from steadyaim.estimation.ahrs.broad import _qmul
+    from steadyaim.geometry.rotations import quat_multiply as _qmul
 
     q_est = _qmul(np.broadcast_to(qz[0], q_ref.shape), q_ref)
     r = ahrs.broad_rmse(q_est, q_ref, np.ones(50, bool))
@@ -107,7 +107,7 @@ def test_broad_start_quaternion_closed_form():
     """A level sensor at heading psi (North-West-Up, the filters' frame): BROAD's start is
     the heading 180 deg - psi (ENU: the sensor's orientation is +90 deg + psi about z, the
     start 270 deg - psi); the two agree at psi = +-90 deg only."""
-    from steadyaim.estimation.ahrs.broad import _qmul
+    from steadyaim.geometry.rotations import quat_multiply as _qmul
 
     def rz(deg):
         a = np.deg2rad(deg) / 2

@@ -80,7 +80,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 from scipy.stats import f as f_dist
 
@@ -91,7 +90,13 @@ from steadyaim._validate import (
     project_to_rotation,
 )
 from steadyaim.conventions import sequence_code
-from steadyaim.geometry.rotations import attitude_matrix, euler_from_matrix, wrap_angle
+from steadyaim.geometry.rotations import (
+    attitude_matrix,
+    euler_from_matrix,
+    matrix_from_rotvec,
+    rotvec_from_matrix,
+    wrap_angle,
+)
 
 __all__ = [
     "MountCalibration",
@@ -283,11 +288,11 @@ class MountCalibration:
 
 def _log(C: np.ndarray) -> np.ndarray:
     """Rotation vector (axis·angle) of rotation matrices ``(n, 3, 3)`` -> ``(n, 3)``."""
-    return Rotation.from_matrix(C).as_rotvec()
+    return rotvec_from_matrix(C, check=False)
 
 
 def _exp(v: np.ndarray) -> np.ndarray:
-    return Rotation.from_rotvec(v).as_matrix()
+    return matrix_from_rotvec(v, check=False)
 
 
 def _euler(C: np.ndarray, sequence: str) -> np.ndarray:

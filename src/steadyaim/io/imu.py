@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from steadyaim.estimation.ahrs.broad import load_broad
+from steadyaim.geometry.rotations import attitude_matrix, quat_from_attitude, quat_multiply
 
 __all__ = ["ImuRecording", "load_imu", "load_imu_csv", "load_imu_ulog", "load_imu_dataflash"]
 
@@ -44,15 +45,6 @@ class ImuRecording:
     movement: np.ndarray | None = None  #: (N,) bool: samples to score (BROAD)
     frame: str = "sensor"
     source: str = ""
-
-
-def _qmul(a, b):
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
 
 
 def _rate(t: np.ndarray, what: str) -> float:
@@ -165,7 +157,7 @@ def load_imu_ulog(path) -> ImuRecording:
     if "vehicle_attitude" in ds:
         a = ds["vehicle_attitude"]
         q_ned = np.column_stack([a[f"q[{i}]"] for i in range(4)]).astype(float)
-        ref = _interp_q(a["timestamp"] * 1e-6, _qmul(_Q_ENU_FROM_NED, q_ned), t)
+        ref = _interp_q(a["timestamp"] * 1e-6, quat_multiply(_Q_ENU_FROM_NED, q_ned), t)
     return ImuRecording(t, gyr, acc, mag, _rate(t, p), ref, "vehicle_attitude (PX4 EKF)", None,
                         "FRD body", f"PX4 ULog {Path(p).name}")
 
@@ -174,7 +166,6 @@ def load_imu_dataflash(path) -> ImuRecording:
     """ArduPilot DataFlash ``.bin``: ``IMU`` instance 0 (gyro, accelerometer, FRD),
     ``MAG`` instance 0, reference ``ATT`` roll/pitch/yaw (degrees, NED from FRD)."""
     from pymavlink import DFReader
-    from scipy.spatial.transform import Rotation
 
     p = os.fspath(path)
     err = io.StringIO()
@@ -223,10 +214,10 @@ def load_imu_dataflash(path) -> ImuRecording:
     ref = None
     if att:
         aa = np.array(att, dtype=float)
-        r = Rotation.from_euler("ZYX", aa[:, [3, 2, 1]], degrees=True)  # NED from FRD
-        x = r.as_quat()
-        q_ned = np.column_stack([x[:, 3], x[:, :3]])
-        ref = _interp_q(aa[:, 0], _qmul(_Q_ENU_FROM_NED, q_ned), t)
+        # aerospace ZYX (NED from FRD) = steadyaim's zxy, same angles
+        C = attitude_matrix(aa[:, 3], aa[:, 2], aa[:, 1], sequence="ned-zyx", degrees=True)
+        q_ned = quat_from_attitude(C)  # q_ned_from_frd, wxyz
+        ref = _interp_q(aa[:, 0], quat_multiply(_Q_ENU_FROM_NED, q_ned), t)
     return ImuRecording(t, a[:, 1:4].copy(), a[:, 4:7].copy(), magv, _rate(t, p), ref,
                         "ATT (ArduPilot EKF)", None, "FRD body", f"DataFlash {Path(p).name}")
 

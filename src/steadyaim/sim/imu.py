@@ -93,10 +93,13 @@ def ahrs_flight(flight, model: ImuModel | None = None, *, method: str = "mekf",
     heading, inclination RMS over the aiming window, degrees) and the fractions of
     samples flagged magnetically disturbed and at rest.
     """
-    from scipy.spatial.transform import Rotation
-
     from steadyaim.estimation import ahrs
-    from steadyaim.geometry.rotations import euler_from_matrix
+    from steadyaim.geometry.rotations import (
+        euler_from_matrix,
+        matrix_from_quat,
+        quat_from_matrix,
+        quat_multiply,
+    )
 
     seq = "zxy"  # Flight.attitude_true's sequence
     rng = np.random.default_rng([int(flight.seed if seed is None else seed), 0x1A4B])
@@ -104,8 +107,7 @@ def ahrs_flight(flight, model: ImuModel | None = None, *, method: str = "mekf",
     gyr, acc, mag, _ = simulate_imu(C, flight.rates_body_true, flight.dt, model, rng=rng)
     f = ahrs.AhrsFilter(method, rate_hz=1.0 / flight.dt, use_mag=use_mag)
     res = f.run(gyr, acc, mag if use_mag else None)
-    xt = Rotation.from_matrix(np.swapaxes(C, -1, -2)).as_quat()
-    q_true = np.column_stack([xt[:, 3:], xt[:, :3]])
+    q_true = quat_from_matrix(np.swapaxes(C, -1, -2), order="wxyz", check=False)  # q_geo_from_body
     q = res.q
     if not use_mag:
         # 6D: the heading is aligned once, at the first sample, to the true one (as to
@@ -113,12 +115,9 @@ def ahrs_flight(flight, model: ImuModel | None = None, *, method: str = "mekf",
         e = ahrs.error_quaternion(q_true[:1], q[:1])[0]
         psi = 2.0 * math.atan2(e[3], e[0])
         rot = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
-        w_, x_, y_, z_ = q.T
-        q = np.column_stack([rot[0] * w_ - rot[3] * z_, rot[0] * x_ - rot[3] * y_,
-                             rot[0] * y_ + rot[3] * x_, rot[0] * z_ + rot[3] * w_])
+        q = quat_multiply(rot, q)
     # wxyz q_enu_from_body -> C_body_from_geo
-    xyzw = np.column_stack([q[:, 1:], q[:, :1]])
-    C_est = np.swapaxes(Rotation.from_quat(xyzw).as_matrix(), -1, -2)
+    C_est = np.swapaxes(matrix_from_quat(q, order="wxyz", check=False), -1, -2)
     yaw, pitch, roll = euler_from_matrix(C_est, sequence=seq)
     att = np.column_stack([yaw, pitch, roll])
     att = _unwrap_like(att, flight.attitude_true)

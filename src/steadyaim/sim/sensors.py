@@ -302,9 +302,9 @@ def gauss_markov_axes(n: int, dt: float, sigma, tau, rng: np.random.Generator) -
 
 def _small_rotation(rotvec) -> np.ndarray:
     """Passive matrix ``C_new_from_old`` of a frame rotated by ``rotvec`` (rad): exp(−[r×])."""
-    from scipy.spatial.transform import Rotation
+    from steadyaim.geometry.rotations import matrix_from_rotvec
 
-    return Rotation.from_rotvec(np.asarray(rotvec, dtype=float)).as_matrix().T
+    return matrix_from_rotvec(np.asarray(rotvec, dtype=float)).T
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,10 +342,11 @@ def draw_sensor_errors(model: SensorModel, n: int, dt: float, seed: int) -> Sens
 
 
 def _euler_zxy(C: np.ndarray, yaw_ref: float) -> np.ndarray:
-    pitch = np.arcsin(np.clip(C[:, 1, 2], -1.0, 1.0))
-    yaw = np.unwrap(np.arctan2(C[:, 1, 0], C[:, 1, 1]))
+    from steadyaim.geometry.rotations import euler_from_matrix
+
+    yaw, pitch, roll = euler_from_matrix(C, check=False)  # rotations by construction
+    yaw = np.unwrap(yaw)
     yaw = yaw + 2 * np.pi * np.round((yaw_ref - yaw[0]) / (2 * np.pi))
-    roll = np.arctan2(-C[:, 0, 2], C[:, 2, 2])
     return np.stack([yaw, pitch, roll], axis=-1)
 
 

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from steadyaim.geometry.rotations import quat_from_matrix, quat_multiply
+
 __all__ = [
     "BroadTrial",
     "load_broad",
@@ -117,20 +119,6 @@ def load_broad(path) -> BroadTrial:
     )
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        -1,
-    )
-
-
 def error_quaternion(q_est, q_ref) -> np.ndarray:
     """q_est ⊗ q_ref⁻¹ (wxyz), both normalised first: the error in the global frame."""
     q_est = np.asarray(q_est, dtype=np.float64)
@@ -142,7 +130,7 @@ def error_quaternion(q_est, q_ref) -> np.ndarray:
     q_est = q_est / np.linalg.norm(q_est, axis=-1, keepdims=True)
     q_ref = q_ref / np.linalg.norm(q_ref, axis=-1, keepdims=True)
     q_ref_inv = q_ref * np.array([1.0, -1.0, -1.0, -1.0])
-    out = _qmul(q_est, q_ref_inv)
+    out = quat_multiply(q_est, q_ref_inv)
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
@@ -172,7 +160,7 @@ def _remove_heading_offset(q_est: np.ndarray, q_ref: np.ndarray, mask: np.ndarra
     ang = 2.0 * np.arctan2(e[:, 3] * np.sign(e[:, 0] + (e[:, 0] == 0)), np.abs(e[:, 0]))
     mean = np.arctan2(np.mean(np.sin(ang)), np.mean(np.cos(ang)))
     rot = np.array([np.cos(-mean / 2), 0.0, 0.0, np.sin(-mean / 2)])
-    return _qmul(np.broadcast_to(rot, q_est.shape), q_est)
+    return quat_multiply(np.broadcast_to(rot, q_est.shape), q_est)
 
 
 def broad_rmse(q_est, q_ref, movement, *, heading_free: bool = False) -> dict[str, float]:
@@ -218,7 +206,7 @@ def quat_from_acc_mag(acc, mag) -> np.ndarray:
     # rows of C_sensor_from_enu... columns: sensor coordinates of E, N, U
     C_sensor_from_enu = np.stack([e, n, z], axis=-1)
     C_enu_from_sensor = np.swapaxes(C_sensor_from_enu, -1, -2)
-    return _quat_from_matrix(C_enu_from_sensor)
+    return quat_from_matrix(C_enu_from_sensor, order="wxyz", check=False)
 
 
 def broad_start_quaternion(acc, mag) -> np.ndarray:
@@ -250,17 +238,7 @@ def broad_start_quaternion(acc, mag) -> np.ndarray:
     y = np.cross(a, x)
     M = np.stack([x / np.linalg.norm(x), y / np.linalg.norm(y), a / np.linalg.norm(a)],
                  axis=-1)
-    w, qx, qy, qz = _quat_from_matrix(M)  # the filters' NWU-frame state
+    w, qx, qy, qz = quat_from_matrix(M, order="wxyz")  # the filters' NWU-frame state
     h = np.sqrt(0.5)  # q_enu_from_nwu = +90° about z
     return np.array([h * (w - qz), h * (qx - qy), h * (qy + qx), h * (qz + w)])
 
-
-def _quat_from_matrix(C: np.ndarray) -> np.ndarray:
-    """wxyz quaternion of rotation matrices (..., 3, 3) with w >= 0 (Shepperd's method)."""
-    from scipy.spatial.transform import Rotation
-
-    shape = C.shape[:-2]
-    xyzw = Rotation.from_matrix(C.reshape(-1, 3, 3)).as_quat()
-    q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    return q.reshape(*shape, 4)

@@ -12,34 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from steadyaim.geometry.rotations import quat_from_rotvec, quat_multiply, rotvec_from_quat
+
 from . import _mekf
 from .filters import AhrsFilter, AhrsResult, check_inputs
 
 __all__ = ["smooth"]
-
-
-def _qmul(a, b):
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=1)
-
-
-def _log(q):
-    q = q * np.where(q[:, :1] < 0, -1.0, 1.0)
-    v = q[:, 1:]
-    s = np.linalg.norm(v, axis=1)
-    ang = 2.0 * np.arctan2(s, q[:, 0])
-    k = np.where(s > 1e-12, ang / np.where(s > 1e-12, s, 1.0), 2.0)
-    return v * k[:, None]
-
-
-def _exp(r):
-    a = np.linalg.norm(r, axis=1)
-    k = np.where(a > 1e-12, np.sin(a / 2) / np.where(a > 1e-12, a, 1.0), 0.5)
-    return np.concatenate([np.cos(a / 2)[:, None], r * k[:, None]], axis=1)
 
 
 def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> AhrsResult:
@@ -74,11 +52,11 @@ def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> A
     qf, qb = rf.q, rb.q[::-1]
     assert rf.attitude_cov is not None and rb.attitude_cov is not None  # _run(keep_cov=True)
     Pf, Pb = rf.attitude_cov, rb.attitude_cov[::-1]
-    d = _log(_qmul(qb, qf * np.array([1.0, -1.0, -1.0, -1.0])))
+    d = rotvec_from_quat(quat_multiply(qb, qf * np.array([1.0, -1.0, -1.0, -1.0])))
     S = Pf + Pb + 1e-15 * np.eye(3)
     K = Pf @ np.linalg.inv(S)
     corr = np.einsum("nij,nj->ni", K, d)
-    q = _qmul(_exp(corr), qf)
+    q = quat_multiply(quat_from_rotvec(corr), qf)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     Ps = Pf - K @ Pf
     return AhrsResult(
