@@ -32,6 +32,8 @@ def test_the_live_fast_quaternion_paths_match_scipy():
         C = attitude_from_quat(wxyz, check=False)
         np.testing.assert_allclose(C, want, atol=1e-12)
         back = quat_from_attitude(C, check=False)
+        assert type(back) is tuple and len(back) == 4
+        back = np.array(back)
         assert min(np.abs(back - wxyz).max(), np.abs(back + wxyz).max()) < 1e-12
         assert back[0] >= 0.0
     with pytest.raises(ValueError):

@@ -16,7 +16,8 @@ Every function validates its input and broadcasts over leading dimensions. With
 ``check=False`` it skips the validation (the caller guarantees finite float input of
 the right shape, rotation matrices orthonormal, quaternions non-zero), and a single
 sample (a float angle, one ``(3, 3)`` matrix, one quaternion) is computed with scalar
-``math`` instead of numpy broadcasting: the fast path of the live service's
+``math`` instead of numpy broadcasting (quaternions then come back as a tuple of four
+floats, Euler angles as three floats): the fast path of the live service's
 one-message-at-a-time loop. The compiled (numba) forms for kernels are in
 :mod:`steadyaim.geometry._quat`.
 
@@ -226,7 +227,7 @@ def euler_from_matrix(
     else:
         C = C_body_from_geo
         if C.shape == (3, 3):
-            return _euler_one(C.tolist(), code, degrees)
+            return _euler_one(*C.tolist(), code, degrees)
     # zxy: row 1 = nose in geo = (cβ sα, cβ cα, sβ); column 2 = up in body = (-sγ cβ, sβ, cγ cβ)
     # paper: row 2 = (cβ sγ, -sβ, cβ cγ); column 1 = (-sα cβ, cα cβ, -sβ)
     if code == 0:
@@ -247,13 +248,13 @@ def euler_from_matrix(
     return yaw, pitch, roll
 
 
-def _euler_one(c, code: int, degrees: bool) -> tuple[float, float, float]:
-    """:func:`euler_from_matrix` of one matrix given as nested lists (the fast path)."""
+def _euler_one(r0, r1, r2, code: int, degrees: bool) -> tuple[float, float, float]:
+    """:func:`euler_from_matrix` of one matrix given as three row lists (the fast path)."""
     if code == 0:
-        sp, ys, yc, rs, rc, ls, lc = c[1][2], c[1][0], c[1][1], -c[0][2], c[2][2], -c[0][1], c[0][0]
+        sp, ys, yc, rs, rc, ls, lc = r1[2], r1[0], r1[1], -r0[2], r2[2], -r0[1], r0[0]
         cp = math.hypot(ys, yc)
     else:
-        sp, ys, yc, rs, rc, ls, lc = -c[2][1], -c[0][1], c[1][1], c[2][0], c[2][2], c[1][0], c[0][0]
+        sp, ys, yc, rs, rc, ls, lc = -r2[1], -r0[1], r1[1], r2[0], r2[2], r1[0], r0[0]
         cp = math.hypot(rs, rc)
     pitch = math.atan2(sp, cp)
     if cp < 1e-9:
@@ -366,19 +367,19 @@ def _ordered(q_wxyz: np.ndarray, order: str) -> np.ndarray:
 
 
 def _one_quat(q, order: str):
-    """``(w, x, y, z)`` floats of one quaternion, or ``None`` for a batch (the fast path)."""
-    if isinstance(q, np.ndarray):
+    """``(w, x, y, z)`` of one quaternion (a sequence of 4 numbers), ``None`` for a batch."""
+    if type(q) is np.ndarray:
         if q.shape != (4,):
             return None
+        q = q.tolist()
     elif len(q) != 4 or hasattr(q[0], "__len__"):
         return None
-    if order == "wxyz":
-        return float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    return float(q[3]), float(q[0]), float(q[1]), float(q[2])
+    a, b, c, d = q
+    return (a, b, c, d) if order == "wxyz" else (d, a, b, c)
 
 
 def _r_of_q(w: float, x: float, y: float, z: float):
-    """Rows of ``R(q)`` of one quaternion (wxyz, normalised here): the scalar fast path.
+    """``R(q)`` row by row (9 floats) of one quaternion (wxyz, normalised here): the fast path.
 
     Even unchecked it raises ``ValueError`` for a zero or non-finite norm (it has to
     divide by it, and the live service relies on the error for a bad message).
@@ -387,16 +388,13 @@ def _r_of_q(w: float, x: float, y: float, z: float):
     if not n > 1e-9 or not math.isfinite(n):
         raise ValueError("quaternion has zero norm or is not finite")
     w, x, y, z = w / n, x / n, y / n, z / n
-    return (
-        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-def _q_of_r(m) -> tuple[float, float, float, float]:
-    """wxyz quaternion (w >= 0, unit) of one rotation matrix as nested lists (Shepperd)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+def _q_of_r(m00, m01, m02, m10, m11, m12, m20, m21, m22) -> tuple[float, float, float, float]:
+    """wxyz quaternion (w >= 0, unit) of one rotation matrix given row by row (Shepperd)."""
     tr = m00 + m11 + m22
     if tr > 0:
         s = 2.0 * math.sqrt(tr + 1.0)
@@ -416,12 +414,13 @@ def _q_of_r(m) -> tuple[float, float, float, float]:
     return w / n, x / n, y / n, z / n
 
 
-def quat_from_matrix(C_a_from_b, *, order: str, check: bool = True) -> np.ndarray:
+def quat_from_matrix(C_a_from_b, *, order: str, check: bool = True):
     """Quaternion ``q_a_from_b`` of a passive matrix ``C_a_from_b`` (same meaning).
 
     ``order`` is required: ``"wxyz"`` (scalar first) or ``"xyzw"`` (scalar last).
     The sign is chosen with a non-negative scalar part. ``check=False``: no
-    validation; one ``(3, 3)`` matrix takes the scalar fast path.
+    validation, and one ``(3, 3)`` matrix takes the scalar fast path and returns a
+    tuple of four floats (what a MAVLink message takes).
 
     Examples
     --------
@@ -440,7 +439,9 @@ def quat_from_matrix(C_a_from_b, *, order: str, check: bool = True) -> np.ndarra
     else:
         C = C_a_from_b
         if C.shape == (3, 3):
-            return _ordered(np.array(_q_of_r(C.tolist())), order)
+            (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = C.tolist()
+            w, x, y, z = _q_of_r(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+            return (w, x, y, z) if order == "wxyz" else (x, y, z, w)
     q = Rotation.from_matrix(C.reshape(-1, 3, 3)).as_quat()  # xyzw
     q = np.where(q[:, 3:4] < 0, -q, q).reshape(C.shape[:-2] + (4,))
     return q if order == "xyzw" else q[..., [3, 0, 1, 2]]
@@ -466,7 +467,8 @@ def matrix_from_quat(q_a_from_b, *, order: str, check: bool = True) -> np.ndarra
     else:
         one = _one_quat(q_a_from_b, order)
         if one is not None:
-            return np.array(_r_of_q(*one))
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _r_of_q(*one)
+            return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
         q = np.asarray(q_a_from_b, dtype=np.float64)
     xyzw = q if order == "xyzw" else q[..., [1, 2, 3, 0]]
     return Rotation.from_quat(xyzw.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
@@ -532,14 +534,17 @@ def attitude_from_quat(q_ned_from_frd, *, order: str = "wxyz", check: bool = Tru
     else:
         one = _one_quat(q_ned_from_frd, order)
         if one is not None:  # _ned_enu_flip written out: one allocation
-            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _r_of_q(*one)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _r_of_q(*one)
             return np.array([[r11, r01, -r21], [r10, r00, -r20], [-r12, -r02, r22]])
         q = np.asarray(q_ned_from_frd, dtype=np.float64)
     return _ned_enu_flip(matrix_from_quat(q, order=order, check=False))
 
 
-def quat_from_attitude(C_body_from_geo, *, order: str = "wxyz", check: bool = True) -> np.ndarray:
+def quat_from_attitude(C_body_from_geo, *, order: str = "wxyz", check: bool = True):
     """Inverse of :func:`attitude_from_quat`: ``q_ned_from_frd`` (w >= 0) of ``C_body_from_geo``.
+
+    An array ``(..., 4)``; with ``check=False`` one matrix gives a tuple of four floats
+    (the scalar fast path, as :func:`quat_from_matrix`).
 
     Examples
     --------
@@ -554,10 +559,9 @@ def quat_from_attitude(C_body_from_geo, *, order: str = "wxyz", check: bool = Tr
     else:
         C = C_body_from_geo
         if C.shape == (3, 3):  # _ned_enu_flip written out on the nested lists
-            c = C.tolist()
-            m = ((c[1][1], c[0][1], -c[2][1]), (c[1][0], c[0][0], -c[2][0]),
-                 (-c[1][2], -c[0][2], c[2][2]))
-            return _ordered(np.array(_q_of_r(m)), order)
+            (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = C.tolist()
+            w, x, y, z = _q_of_r(c11, c01, -c21, c10, c00, -c20, -c12, -c02, c22)
+            return (w, x, y, z) if order == "wxyz" else (x, y, z, w)
     return quat_from_matrix(_ned_enu_flip(C), order=order, check=False)
 
 
