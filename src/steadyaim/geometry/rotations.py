@@ -38,27 +38,27 @@ from steadyaim._validate import as_float_array, as_vectors, check_rotation_matri
 from steadyaim.conventions import check_quat_order, sequence_code
 
 __all__ = [
-    "Lz",
-    "Lx",
-    "Ly",
+    "angle_between",
+    "attitude_from_matrix",
+    "attitude_from_quat",
     "attitude_matrix",
     "euler_from_matrix",
+    "Lx",
+    "Ly",
+    "Lz",
+    "matrix_from_attitude",
+    "matrix_from_quat",
+    "matrix_from_rotation",
+    "matrix_from_rotvec",
     "mount_matrix",
     "mounting_matrix",
-    "quat_from_matrix",
-    "matrix_from_quat",
-    "attitude_from_matrix",
-    "matrix_from_attitude",
-    "attitude_from_quat",
     "quat_from_attitude",
-    "quat_multiply",
+    "quat_from_matrix",
     "quat_from_rotvec",
-    "rotvec_from_quat",
-    "matrix_from_rotvec",
-    "rotvec_from_matrix",
+    "quat_multiply",
     "rotation_from_matrix",
-    "matrix_from_rotation",
-    "angle_between",
+    "rotvec_from_matrix",
+    "rotvec_from_quat",
     "wrap_angle",
 ]
 
@@ -378,6 +378,17 @@ def _one_quat(q, order: str):
     return (a, b, c, d) if order == "wxyz" else (d, a, b, c)
 
 
+def _quat_in(name: str, q, order: str, check: bool):
+    """``(R(q) row by row, None)`` for one unchecked quaternion, else ``(None, q array)``."""
+    if check:
+        check_quat_order(order)
+        return None, _quat_array(name, q)
+    one = _one_quat(q, order)
+    if one is not None:
+        return _r_of_q(*one), None
+    return None, np.asarray(q, dtype=np.float64)
+
+
 def _r_of_q(w: float, x: float, y: float, z: float):
     """``R(q)`` row by row (9 floats) of one quaternion (wxyz, normalised here): the fast path.
 
@@ -461,15 +472,10 @@ def matrix_from_quat(q_a_from_b, *, order: str, check: bool = True) -> np.ndarra
     >>> bool(np.allclose(sa.matrix_from_quat(q, order="wxyz"), sa.Lz(np.pi / 2)))
     True
     """
-    if check:
-        check_quat_order(order)
-        q = _quat_array("q_a_from_b", q_a_from_b)
-    else:
-        one = _one_quat(q_a_from_b, order)
-        if one is not None:
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _r_of_q(*one)
-            return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
-        q = np.asarray(q_a_from_b, dtype=np.float64)
+    r, q = _quat_in("q_a_from_b", q_a_from_b, order, check)
+    if r is not None:
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
     xyzw = q if order == "xyzw" else q[..., [1, 2, 3, 0]]
     return Rotation.from_quat(xyzw.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
@@ -498,8 +504,9 @@ def attitude_from_matrix(C_ned_from_frd, *, check: bool = True) -> np.ndarray:
 
     >>> import numpy as np
     >>> import steadyaim as sa
+    >>> from steadyaim.geometry.rotations import attitude_from_matrix
     >>> C_ned_from_frd = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    >>> bool(np.allclose(sa.attitude_from_matrix(C_ned_from_frd), sa.Lz(np.pi / 2)))
+    >>> bool(np.allclose(attitude_from_matrix(C_ned_from_frd), sa.Lz(np.pi / 2)))
     True
     """
     M = check_rotation_matrix("C_ned_from_frd", C_ned_from_frd) if check else C_ned_from_frd
@@ -522,21 +529,18 @@ def attitude_from_quat(q_ned_from_frd, *, order: str = "wxyz", check: bool = Tru
 
     Examples
     --------
+    FRD yawed 90° right of NED is a heading of 90° (East):
+
     >>> import numpy as np
     >>> import steadyaim as sa
-    >>> q = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # FRD yawed 90° right of NED
-    >>> bool(np.allclose(sa.attitude_from_quat(q), sa.Lz(np.pi / 2)))
-    True
+    >>> C = sa.attitude_from_quat([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+    >>> round(float(sa.euler_from_matrix(C, degrees=True)[0]), 9)
+    90.0
     """
-    if check:
-        check_quat_order(order)
-        q = _quat_array("q_ned_from_frd", q_ned_from_frd)
-    else:
-        one = _one_quat(q_ned_from_frd, order)
-        if one is not None:  # _ned_enu_flip written out: one allocation
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _r_of_q(*one)
-            return np.array([[r11, r01, -r21], [r10, r00, -r20], [-r12, -r02, r22]])
-        q = np.asarray(q_ned_from_frd, dtype=np.float64)
+    r, q = _quat_in("q_ned_from_frd", q_ned_from_frd, order, check)
+    if r is not None:  # _ned_enu_flip written out: one allocation
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        return np.array([[r11, r01, -r21], [r10, r00, -r20], [-r12, -r02, r22]])
     return _ned_enu_flip(matrix_from_quat(q, order=order, check=False))
 
 
@@ -550,8 +554,10 @@ def quat_from_attitude(C_body_from_geo, *, order: str = "wxyz", check: bool = Tr
     --------
     >>> import numpy as np
     >>> import steadyaim as sa
-    >>> sa.quat_from_attitude(sa.Lz(np.pi / 2)).round(12) + 0.0
-    array([0.70710678, 0.        , 0.        , 0.70710678])
+    >>> C_body_from_geo = sa.attitude_matrix(0.3, -0.2, 0.1)
+    >>> q_ned_from_frd = sa.quat_from_attitude(C_body_from_geo)
+    >>> bool(np.allclose(sa.attitude_from_quat(q_ned_from_frd), C_body_from_geo))
+    True
     """
     if check:
         check_quat_order(order)
@@ -572,9 +578,10 @@ def quat_multiply(p, q, *, order: str = "wxyz") -> np.ndarray:
     --------
     >>> import numpy as np
     >>> import steadyaim as sa
+    >>> from steadyaim.geometry.rotations import quat_multiply
     >>> p = sa.quat_from_matrix(sa.Lz(0.3), order="wxyz")
     >>> q = sa.quat_from_matrix(sa.Lx(0.2), order="wxyz")
-    >>> bool(np.allclose(sa.matrix_from_quat(sa.quat_multiply(p, q), order="wxyz"),
+    >>> bool(np.allclose(sa.matrix_from_quat(quat_multiply(p, q), order="wxyz"),
     ...                  sa.Lz(0.3) @ sa.Lx(0.2)))
     True
     """
@@ -627,7 +634,8 @@ def matrix_from_rotvec(rotvec, *, check: bool = True) -> np.ndarray:
     --------
     >>> import numpy as np
     >>> import steadyaim as sa
-    >>> bool(np.allclose(sa.matrix_from_rotvec([0.0, 0.0, -0.3]), sa.Lz(0.3)))
+    >>> from steadyaim.geometry.rotations import matrix_from_rotvec
+    >>> bool(np.allclose(matrix_from_rotvec([0.0, 0.0, 0.3]), sa.Lz(0.3)))  # eq. 2 = active Rz
     True
     """
     r = as_vectors("rotvec", rotvec) if check else np.asarray(rotvec, dtype=np.float64)
