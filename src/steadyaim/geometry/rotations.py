@@ -366,27 +366,19 @@ def _ordered(q_wxyz: np.ndarray, order: str) -> np.ndarray:
     return q_wxyz if order == "wxyz" else q_wxyz[..., [1, 2, 3, 0]]
 
 
-def _one_quat(q, order: str):
-    """``(w, x, y, z)`` of one quaternion (a sequence of 4 numbers), ``None`` for a batch."""
-    if type(q) is np.ndarray:
-        if q.shape != (4,):
-            return None
-        q = q.tolist()
-    elif len(q) != 4 or hasattr(q[0], "__len__"):
-        return None
-    a, b, c, d = q
-    return (a, b, c, d) if order == "wxyz" else (d, a, b, c)
-
-
 def _quat_in(name: str, q, order: str, check: bool):
     """``(R(q) row by row, None)`` for one unchecked quaternion, else ``(None, q array)``."""
     if check:
         check_quat_order(order)
         return None, _quat_array(name, q)
-    one = _one_quat(q, order)
-    if one is not None:
-        return _r_of_q(*one), None
-    return None, np.asarray(q, dtype=np.float64)
+    if type(q) is np.ndarray:
+        if q.shape != (4,):
+            return None, q
+        q = q.tolist()
+    elif len(q) != 4 or isinstance(q[0], (list, tuple, np.ndarray)):
+        return None, np.asarray(q, dtype=np.float64)
+    a, b, c, d = q  # one quaternion: the scalar path
+    return (_r_of_q(a, b, c, d) if order == "wxyz" else _r_of_q(d, a, b, c)), None
 
 
 def _r_of_q(w: float, x: float, y: float, z: float):
