@@ -24,7 +24,7 @@ Where data enters: attitudes are **Euler angles (yaw, pitch, roll) in radians** 
 named sequence (:data:`steadyaim.conventions.SEQUENCES`; ``"zxy"`` is
 ``C_body_from_geo = Ly(roll) Lx(pitch) Lz(yaw)``); body rates are rad/s about body
 x right, y forward, z up. Quaternions do not enter here: a wxyz quaternion is turned
-into angles first (:func:`steadyaim.geometry.rotations.quaternion_to_matrix`, then
+into angles first (:func:`steadyaim.geometry.rotations.attitude_from_quat`, then
 :func:`~steadyaim.geometry.rotations.euler_from_matrix`). Gyro propagation and latency
 prediction use the ``"zxy"`` kinematics (``"ned-zyx"`` names the same angles; with
 ``"paper"`` the estimate is held).

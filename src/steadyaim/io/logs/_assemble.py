@@ -43,7 +43,7 @@ import numpy as np
 
 from steadyaim.conventions import DEFAULT_SEQUENCE
 from steadyaim.geometry.rotations import (
-    c_body_from_geo_from_q_ned_from_frd,
+    attitude_from_quat,
     euler_from_matrix,
     wrap_angle,
 )
@@ -353,7 +353,7 @@ def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source:
     the earth frame in :func:`assemble`).
     """
     y, pt, rl = euler_from_matrix(
-        c_body_from_geo_from_q_ned_from_frd(q_wxyz, order="wxyz"), sequence=DEFAULT_SEQUENCE
+        attitude_from_quat(q_wxyz, order="wxyz"), sequence=DEFAULT_SEQUENCE
     )
     earth = _gimbal_device_earth_frame(flags)
     frame = "earth" if earth.all() else ("body" if not earth.any() else "unknown")

@@ -49,7 +49,7 @@ from collections import Counter, defaultdict
 import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD
-from steadyaim.geometry.rotations import attitude_matrix, c_body_from_geo_from_q_ned_from_frd
+from steadyaim.geometry.rotations import attitude_matrix, attitude_from_quat
 from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
@@ -300,7 +300,7 @@ def _attitude(rows: list[tuple], by: dict) -> tuple[np.ndarray, np.ndarray, str]
         q = np.array([[rows[i][5].q1, rows[i][5].q2, rows[i][5].q3, rows[i][5].q4] for i in idx])
         good = np.linalg.norm(q, axis=-1) > 0.5
         idx, q = idx[good], q[good]
-        C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+        C = attitude_from_quat(q, order="wxyz")
         return idx, C, "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
     idx = np.array(by["ATTITUDE"])
     ypr = np.array([[rows[i][5].yaw, rows[i][5].pitch, rows[i][5].roll] for i in idx])

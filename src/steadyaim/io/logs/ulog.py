@@ -3,7 +3,7 @@
 * time: ``timestamp`` / 1e6 (s, since boot).
 * attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
   ``wxyz`` order, converted with
-  :func:`steadyaim.geometry.rotations.c_body_from_geo_from_q_ned_from_frd`.
+  :func:`steadyaim.geometry.rotations.attitude_from_quat`.
 * position: ``vehicle_gps_position`` (else ``sensor_gps``, else
   ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
   mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
@@ -29,7 +29,7 @@ import struct
 import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD
-from steadyaim.geometry.rotations import c_body_from_geo_from_q_ned_from_frd
+from steadyaim.geometry.rotations import attitude_from_quat
 from steadyaim.io.logs._assemble import LogRecords, gimbal_device_record, read_log
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -111,7 +111,7 @@ def read_ulog(path, *, progress=None) -> LogRecords:
     if not good.all():
         warns.append(f"attitude: {int((~good).sum())} invalid quaternion(s) dropped")
         t, q = t[good], q[good]
-    C = c_body_from_geo_from_q_ned_from_frd(q, order="wxyz")
+    C = attitude_from_quat(q, order="wxyz")
 
     def position(name, g):
         if "latitude_deg" in g:
