@@ -27,13 +27,35 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def nan3(x, y, z):
+    """True if any of the three components is NaN (a dropout)."""
+    return (x != x) or (y != y) or (z != z)
+
+
+@njit(cache=True, inline="always")
 def _bad3(x, y, z):
-    return (x != x) or (y != y) or (z != z) or (x == 0.0 and y == 0.0 and z == 0.0)
+    return nan3(x, y, z) or (x == 0.0 and y == 0.0 and z == 0.0)
+
+
+@njit(cache=True, inline="always")
+def _unit3(x, y, z):
+    r = 1.0 / math.sqrt(x * x + y * y + z * z)
+    return x * r, y * r, z * r
+
+
+@njit(cache=True, inline="always")
+def _store_unit4(s, q0, q1, q2, q3):
+    """``s[0:4]`` = (q0, q1, q2, q3) normalised (as the reference code: times 1/√n²)."""
+    r = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    s[0] = q0 * r
+    s[1] = q1 * r
+    s[2] = q2 * r
+    s[3] = q3 * r
 
 
 @njit(cache=True, inline="always")
 def madgwick_step(s, beta, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
-    if (gx != gx) or (gy != gy) or (gz != gz):
+    if nan3(gx, gy, gz):
         return
     q0, q1, q2, q3 = s[0], s[1], s[2], s[3]
     qDot1 = 0.5 * (-q1 * gx - q2 * gy - q3 * gz)
@@ -41,15 +63,9 @@ def madgwick_step(s, beta, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
     qDot3 = 0.5 * (q0 * gy - q1 * gz + q3 * gx)
     qDot4 = 0.5 * (q0 * gz + q1 * gy - q2 * gx)
     if not _bad3(ax, ay, az):
-        r = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
-        ax *= r
-        ay *= r
-        az *= r
+        ax, ay, az = _unit3(ax, ay, az)
         if not _bad3(mx, my, mz):
-            r = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
-            mx *= r
-            my *= r
-            mz *= r
+            mx, my, mz = _unit3(mx, my, mz)
             _2q0mx = 2.0 * q0 * mx
             _2q0my = 2.0 * q0 * my
             _2q0mz = 2.0 * q0 * mz
@@ -124,28 +140,18 @@ def madgwick_step(s, beta, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
     q1 += qDot2 * dt
     q2 += qDot3 * dt
     q3 += qDot4 * dt
-    r = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    s[0] = q0 * r
-    s[1] = q1 * r
-    s[2] = q2 * r
-    s[3] = q3 * r
+    _store_unit4(s, q0, q1, q2, q3)
 
 
 @njit(cache=True, inline="always")
 def mahony_step(s, two_kp, two_ki, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
-    if (gx != gx) or (gy != gy) or (gz != gz):
+    if nan3(gx, gy, gz):
         return
     q0, q1, q2, q3 = s[0], s[1], s[2], s[3]
     if not _bad3(ax, ay, az):
-        r = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
-        ax *= r
-        ay *= r
-        az *= r
+        ax, ay, az = _unit3(ax, ay, az)
         if not _bad3(mx, my, mz):
-            r = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
-            mx *= r
-            my *= r
-            mz *= r
+            mx, my, mz = _unit3(mx, my, mz)
             q0q0 = q0 * q0
             q0q1 = q0 * q1
             q0q2 = q0 * q2
@@ -198,24 +204,23 @@ def mahony_step(s, two_kp, two_ki, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
     q1 += qa * gx + qc * gz - q3 * gy
     q2 += qa * gy - qb * gz + q3 * gx
     q3 += qa * gz + qb * gy - qc * gx
-    r = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    s[0] = q0 * r
-    s[1] = q1 * r
-    s[2] = q2 * r
-    s[3] = q3 * r
+    _store_unit4(s, q0, q1, q2, q3)
 
 
 _H = math.sqrt(0.5)  # q_enu_from_nwu = rotation by +90° about z
 
 
 @njit(cache=True, inline="always")
-def _out_enu(s, out, i):
-    # q_enu = [c, 0, 0, c] ⊗ q_nwu
+def q_enu(s):
+    """The state's ``s[0:4]`` (q_nwu_from_sensor) as q_enu_from_sensor, wxyz:
+    [c, 0, 0, c] ⊗ q_nwu."""
     q0, q1, q2, q3 = s[0], s[1], s[2], s[3]
-    out[i, 0] = _H * (q0 - q3)
-    out[i, 1] = _H * (q1 - q2)
-    out[i, 2] = _H * (q2 + q1)
-    out[i, 3] = _H * (q3 + q0)
+    return _H * (q0 - q3), _H * (q1 - q2), _H * (q2 + q1), _H * (q3 + q0)
+
+
+@njit(cache=True, inline="always")
+def _out_enu(s, out, i):
+    out[i, 0], out[i, 1], out[i, 2], out[i, 3] = q_enu(s)
 
 
 @njit(cache=True)

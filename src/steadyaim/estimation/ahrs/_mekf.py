@@ -125,15 +125,16 @@ def _rotmat(q0, q1, q2, q3, C):
 
 
 @njit(cache=True, inline="always")
+def _set_unit_q(s, q):
+    """``s[0:4]`` = the 4-tuple ``q`` normalised."""
+    s[0], s[1], s[2], s[3] = qnormalize(q[0], q[1], q[2], q[3])
+
+
+@njit(cache=True, inline="always")
 def _apply_rot_left(s, dx, dy, dz):
     """q ← exp(δθ) ⊗ q (global-frame correction)."""
     e0, e1, e2, e3 = qexp(dx, dy, dz)
-    r0, r1, r2, r3 = qmul(e0, e1, e2, e3, s[0], s[1], s[2], s[3])
-    r0, r1, r2, r3 = qnormalize(r0, r1, r2, r3)
-    s[0] = r0
-    s[1] = r1
-    s[2] = r2
-    s[3] = r3
+    _set_unit_q(s, qmul(e0, e1, e2, e3, s[0], s[1], s[2], s[3]))
 
 
 @njit(cache=True, inline="always")
@@ -169,6 +170,16 @@ def dip_norm(s, mx, my, mz):
 
 
 @njit(cache=True, inline="always")
+def _new_mag_ref(s, n, dip):
+    """The field's norm ``n`` and dip become the magnetic reference (and the candidate)."""
+    s[S_REFN] = n
+    s[S_REFD] = dip
+    s[S_REFOK] = 1.0
+    s[S_CANDN] = n
+    s[S_CANDD] = dip
+
+
+@njit(cache=True, inline="always")
 def _first_heading(s, p, mx, my, mz):
     """Turn the estimate about the vertical so the field points North; the field's
     norm and dip become the reference."""
@@ -176,11 +187,7 @@ def _first_heading(s, p, mx, my, mz):
     if n > 0.0 and math.sqrt(ex * ex + ey * ey) > 1e-3 * n:
         _apply_rot_left(s, 0.0, 0.0, math.atan2(ex, ey))
         s[S_HEADOK] = 1.0
-        s[S_REFN] = n
-        s[S_REFD] = dip
-        s[S_REFOK] = 1.0
-        s[S_CANDN] = n
-        s[S_CANDD] = dip
+        _new_mag_ref(s, n, dip)
 
 
 @njit(cache=True)
@@ -318,11 +325,7 @@ def _update(s, p):
         h = math.sqrt(ex * ex + ey * ey)
         if n > 0.0 and h > 1e-3 * n:
             if s[S_REFOK] < 0.5:
-                s[S_REFN] = n
-                s[S_REFD] = dip
-                s[S_REFOK] = 1.0
-                s[S_CANDN] = n
-                s[S_CANDD] = dip
+                _new_mag_ref(s, n, dip)
             ok = (abs(n - s[S_REFN]) < p[P_MNORM] * s[S_REFN]
                   and abs(dip - s[S_REFD]) < p[P_MDIP])
             if ok:
@@ -434,18 +437,13 @@ def mekf_step(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
     s[S_QTH] += (p[P_QG] + p[P_SCALE] * p[P_SCALE] * w2 * p[P_TAUS]) * dt + extra
     # strapdown: q ← q ⊗ exp(ω dt)
     e0, e1, e2, e3 = qexp(wx * dt, wy * dt, wz * dt)
-    r0, r1, r2, r3 = qmul(s[0], s[1], s[2], s[3], e0, e1, e2, e3)
-    r0, r1, r2, r3 = qnormalize(r0, r1, r2, r3)
-    s[0] = r0
-    s[1] = r1
-    s[2] = r2
-    s[3] = r3
+    _set_unit_q(s, qmul(s[0], s[1], s[2], s[3], e0, e1, e2, e3))
     # leaky velocity
     ew = 1.0 - dt / p[P_TAUW]
     s[S_W] *= ew
     s[S_W + 1] *= ew
     if acc_ok:
-        fx, fy, fz = qrot(r0, r1, r2, r3, ax, ay, az)
+        fx, fy, fz = qrot(s[0], s[1], s[2], s[3], ax, ay, az)
         s[S_W] += fx * dt
         s[S_W + 1] += fy * dt
         # δẇ = −[f]×₁₂ δθ : rows (0, fz, −fy) and (−fz, 0, fx)

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from ._classic import _H, madgwick_step, mahony_step
+from ._classic import madgwick_step, mahony_step, q_enu
 from ._mekf import N_PARAMS, N_STATE, S_SCRATCH, mekf_step
 
 MW_P = N_STATE
@@ -69,11 +69,7 @@ def mekf_one(w, g, a, m):
 
 @njit(cache=True, inline="always")
 def _enu(w):
-    q0, q1, q2, q3 = w[0], w[1], w[2], w[3]
-    w[CW_Q] = _H * (q0 - q3)
-    w[CW_Q + 1] = _H * (q1 - q2)
-    w[CW_Q + 2] = _H * (q2 + q1)
-    w[CW_Q + 3] = _H * (q3 + q0)
+    w[CW_Q], w[CW_Q + 1], w[CW_Q + 2], w[CW_Q + 3] = q_enu(w)
 
 
 @njit(cache=True)
