@@ -104,6 +104,14 @@ def parse_triple(text: str, name: str) -> tuple[float, float, float]:
     return a, b, c
 
 
+def parse_std_triple(text: str, name: str) -> tuple[float, float, float]:
+    """``"a,b,c"`` as three finite 1-sigma values, each >= 0 (``--attitude-std``...)."""
+    v = parse_triple(text, name)
+    if min(v) < 0:
+        raise InputError(f"{name} must be >= 0; got {text!r}")
+    return v
+
+
 def parse_attitude(text: str, name: str = "--attitude") -> tuple[float, float, float]:
     """``"yaw,pitch,roll"`` in degrees: yaw and roll reduced exactly into (-180, 180],
     pitch within ±90° (the same rule as a target's pitch)."""
@@ -224,6 +232,12 @@ def captured_output(source: str, sink: list, *, fds: bool = False):
             sink.extend(group_printed(lines, source))
 
 
+def _damaged(path, what: str, e: BaseException) -> InputError:
+    """The error for a parser's internal failure ``e`` on the file ``path``."""
+    detail = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+    return InputError(f"{path}: {what}, damaged or not a supported format ({detail[:200]})")
+
+
 def load_log_checked(path: str, *, progress=None):
     """:func:`steadyaim.io.logs.load_log` behind the CLI's rules.
 
@@ -247,9 +261,7 @@ def load_log_checked(path: str, *, progress=None):
     except Exception as e:  # a parser's internal failure on a damaged file
         if os.environ.get(DEBUG_ENV):
             raise
-        detail = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-        raise InputError(f"{path}: cannot read the log, damaged or not a supported format "
-                         f"({detail[:200]})") from None
+        raise _damaged(path, "cannot read the log", e) from None
     if chatter:
         log.warnings.extend(chatter)
     return log
@@ -306,7 +318,5 @@ def call_quietly(fn, *args, path=None, what: str = "input file", **kw):
     except Exception as e:
         if path is None or os.environ.get(DEBUG_ENV):
             raise
-        detail = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-        raise InputError(f"{path}: cannot be read, damaged or not a supported format "
-                         f"({detail[:200]})") from None
+        raise _damaged(path, "cannot be read", e) from None
     return res, chatter

@@ -13,7 +13,13 @@ from steadyaim.cli._common import (
     print_json,
     resolve_mount_args,
 )
-from steadyaim.cli._inputs import parse_attitude, parse_direction, parse_geodetic, parse_triple
+from steadyaim.cli._inputs import (
+    parse_attitude,
+    parse_direction,
+    parse_geodetic,
+    parse_std_triple,
+    parse_triple,
+)
 from steadyaim.conventions import SEQUENCES
 from steadyaim.geometry.aiming import aim, target_direction_geodetic
 
@@ -66,17 +72,13 @@ def _uncertainty(args, yaw, pitch, roll, taz, tel, mount, mseq, range_m) -> dict
     d = math.pi / 180
     att_cov = None
     if args.attitude_std is not None:  # "" too: parsed, and refused
-        sd = parse_triple(args.attitude_std, "--attitude-std")
-        if min(sd) < 0:
-            raise CLIError(f"--attitude-std must be >= 0; got {args.attitude_std!r}")
+        sd = parse_std_triple(args.attitude_std, "--attitude-std")
         att_cov = np.diag(np.square(np.array(sd) * d))
     pos_cov = None
     if args.position_std is not None:
         if range_m is None:
             raise CLIError("--position-std goes with --target-geodetic (it needs the range)")
-        ps = parse_triple(args.position_std, "--position-std")
-        if min(ps) < 0:
-            raise CLIError(f"--position-std must be >= 0; got {args.position_std!r}")
+        ps = parse_std_triple(args.position_std, "--position-std")
         pos_cov = np.diag(np.square(ps))
     mount_cov = None
     m_arg = mount

@@ -339,6 +339,12 @@ def _inlier_ar1(w, order, inl, enabled: bool) -> tuple[float, float]:
     return _ar1_factor(w, sub_order)
 
 
+def _median_s2(d2: np.ndarray, k: int) -> float:
+    """Robust variance of k-component residual rows from their squared norms ``d2``:
+    the median over the χ²ₖ median (floored at 1e-30)."""
+    return max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
+
+
 def _time_order(time, n: int) -> np.ndarray | None:
     if time is None:
         return None
@@ -396,7 +402,7 @@ def _robust_fit(
     p = len(x0)
     x = np.asarray(x0, dtype=float)
     r0 = resid(x)
-    scale0 = math.sqrt(max(np.median(np.sum(r0 * r0, axis=1)) / _MEDIAN_CHI2[k], 1e-30))
+    scale0 = math.sqrt(_median_s2(np.sum(r0 * r0, axis=1), k))
     if reject_outliers:
         x = least_squares(
             lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0,
@@ -527,7 +533,6 @@ def calibrate_paired(
     ang, G, cov = _finish_angles(L3_0, delta, cov_delta, sequence, warn)
     r_all = resid(delta)
     res_angle = np.linalg.norm(r_all, axis=1)  # rotation angle: the same in any frame
-    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     if n_in < 6:
         warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
     cn = float(np.linalg.cond(G))
@@ -537,11 +542,10 @@ def calibrate_paired(
         ang,
         cov,
         L3_0 @ _exp(delta),
-        rms,
         n,
         inl,
         res_angle,
-        n_effective=n_in / factor,
+        factor=factor,
         rho=rho,
         cond=cn,
         warn=warn,
@@ -565,8 +569,7 @@ def _gate_mahalanobis(r: np.ndarray, alpha: float) -> np.ndarray:
     """
     k = r.shape[1]
     d2 = np.sum(r * r, axis=1)
-    s2 = max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
-    inl = d2 / s2 <= chi2.ppf(1 - alpha, k)
+    inl = d2 / _median_s2(d2, k) <= chi2.ppf(1 - alpha, k)
     for _ in range(20):
         m = int(inl.sum())
         if m < k + 2:
@@ -591,12 +594,11 @@ def _make_result(
     ang,
     cov,
     L3,
-    rms,
     n,
     inl,
     res_angle,
     *,
-    n_effective,
+    factor,
     rho,
     cond,
     warn,
@@ -606,7 +608,10 @@ def _make_result(
     index=None,
     nan_rows=(),
 ):
+    """The :class:`MountCalibration` of a fit; ``res_angle`` (n,) are the rows' residual
+    angles, ``inl`` the inliers, ``factor`` the autocorrelation's variance inflation."""
     std = tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3))
+    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     idx = np.arange(n) if index is None else np.asarray(index)
     total = n if n_rows is None else n_rows
     residuals = np.full(total, np.nan)
@@ -641,7 +646,7 @@ def _make_result(
         residuals=residuals,
         joint_pitch_offset=offset,
         joint_pitch_offset_std=offset_std,
-        n_effective=float(n_effective),
+        n_effective=float(int(inl.sum()) / factor),
         autocorrelation=float(rho),
         condition_number=float(cond),
         warnings=tuple(warn),
@@ -746,8 +751,7 @@ def calibrate_landmarks(
 
     def gate(r):
         d2 = np.sum(r * r, 1)
-        s2 = max(np.median(d2) / _MEDIAN_CHI2[2], 1e-30)
-        new = d2 / s2 <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
+        new = d2 / _median_s2(d2, 2) <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
         for _ in range(20):
             dof = 2 * int(new.sum()) - p
             if dof <= 0:
@@ -789,7 +793,6 @@ def calibrate_landmarks(
     cov[:3, :3] = cov3
     r_all = resid(x)
     res_angle = np.hypot(r_all[:, 0], r_all[:, 1])
-    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     off = off_std = None
     if p == 4:
         off, off_std = float(x[3]), float(math.sqrt(cov[3, 3]))
@@ -799,11 +802,10 @@ def calibrate_landmarks(
         ang,
         cov,
         L3_0 @ _exp(x[:3]),
-        rms,
         n,
         inl,
         res_angle,
-        n_effective=n_in / factor,
+        factor=factor,
         rho=rho,
         cond=cn,
         warn=warn,

@@ -9,7 +9,7 @@ import numpy as np
 from steadyaim.geometry.rotations import attitude_matrix, mount_matrix
 from steadyaim.sim.ins import gyro_rates, ins_attitude
 from steadyaim.sim.scenario import MAX_DURATION_S, Scenario, check_integration_step
-from steadyaim.sim.sensors import apply_sensor_model
+from steadyaim.sim.sensors import apply_sensor_model, euler_zxy_series
 from steadyaim.sim.uav import simulate_attitude
 from steadyaim.sim.wind import dryden_low_altitude, dryden_turbulence, one_minus_cosine_gust
 
@@ -250,14 +250,7 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
         raise ValueError(
             f"{scenario.source or scenario.name}: the attitude integration diverged; raise "
             "simulation.substeps or lower the autopilot gains / the wind")
-    # zxy Euler angles (as rotations.euler_from_matrix, without its validation: C is
-    # a rotation by construction)
-    pitch = np.arcsin(np.clip(C[:, 1, 2], -1.0, 1.0))
-    yaw = np.arctan2(C[:, 1, 0], C[:, 1, 1])
-    roll = np.arctan2(-C[:, 0, 2], C[:, 2, 2])
-    yaw = np.unwrap(yaw)
-    yaw = yaw + 2 * np.pi * np.round((scenario.attitude[0] - yaw[0]) / (2 * np.pi))
-    att = np.stack([yaw, pitch, roll], axis=-1)
+    att = euler_zxy_series(C, scenario.attitude[0])
     L3 = mount_matrix(np.asarray(scenario.mount), sequence=scenario.mount_sequence)
     t = np.arange(n) * dt
     extra: dict = {}

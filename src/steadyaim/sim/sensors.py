@@ -52,6 +52,8 @@ __all__ = ["SensorModel", "SENSOR_PRESETS", "sensor_preset", "component_streams"
 
 _D = math.pi / 180.0
 _DPH = _D / 3600.0  # deg/h in rad/s
+#: the fields that may be infinite (a constant error, a target at infinity)
+_INF_OK = ("attitude_gm_tau", "gyro_bias_tau", "position_tau", "target_range")
 
 
 @dataclass(frozen=True)
@@ -93,8 +95,7 @@ class SensorModel:
                     raise ValueError(f"{f.name} must be numbers; got {v!r}")
                 if x < 0:
                     raise ValueError(f"{f.name} must be >= 0; got {v!r}")
-                if math.isinf(x) and f.name not in ("attitude_gm_tau", "gyro_bias_tau",
-                                                     "position_tau", "target_range"):
+                if math.isinf(x) and f.name not in _INF_OK:
                     raise ValueError(f"{f.name} must be finite; got {v!r}")
         if not self.target_range > 0:
             raise ValueError(f"target_range must be > 0; got {self.target_range!r}")
@@ -341,7 +342,13 @@ def draw_sensor_errors(model: SensorModel, n: int, dt: float, seed: int) -> Sens
     return SensorDraw(white, gm, mis, gnoise, gbias, gscale, pos, mk, adel, gdel)
 
 
-def _euler_zxy(C: np.ndarray, yaw_ref: float) -> np.ndarray:
+def euler_zxy_series(C: np.ndarray, yaw_ref: float) -> np.ndarray:
+    """(N, 3) zxy Euler angles (yaw, pitch, roll), rad, of (N, 3, 3) rotation matrices
+    ``C_body_from_geo``, yaw unwrapped and starting within π of ``yaw_ref``.
+
+    As :func:`steadyaim.geometry.rotations.euler_from_matrix` without its validation:
+    the simulator's matrices are rotations by construction.
+    """
     pitch = np.arcsin(np.clip(C[:, 1, 2], -1.0, 1.0))
     yaw = np.unwrap(np.arctan2(C[:, 1, 0], C[:, 1, 1]))
     yaw = yaw + 2 * np.pi * np.round((yaw_ref - yaw[0]) / (2 * np.pi))
@@ -374,7 +381,7 @@ def apply_sensor_model(model: SensorModel, t: np.ndarray, C_body_from_geo: np.nd
     d = draw_sensor_errors(model, n, dt, seed)
     if np.any(d.misalignment):
         C_ins = _small_rotation(d.misalignment) @ C_body_from_geo
-        att_mis = _euler_zxy(C_ins, float(attitude_true[0, 0]))
+        att_mis = euler_zxy_series(C_ins, float(attitude_true[0, 0]))
     else:
         att_mis = attitude_true
     att_at = _delayed(t, att_mis, d.attitude_delay)
@@ -413,7 +420,7 @@ def parse_sensors(r, *, where: str) -> SensorModel:
             continue
         scale = _FILE_SCALE[unit]
         hi = _FILE_HI[unit]
-        inf_ok = attr in ("attitude_gm_tau", "gyro_bias_tau", "position_tau", "target_range")
+        inf_ok = attr in _INF_OK
         if isinstance(getattr(SensorModel, attr), tuple):
             v = r.vec(full, lo=0.0, hi=hi, allow_inf=inf_ok)
             changes[attr] = tuple(x * scale for x in v)
