@@ -278,6 +278,12 @@ def error_line(e: BaseException) -> str:
     return msg or type(e).__name__
 
 
+def print_warnings(messages) -> None:
+    """Each message as one ``steadyaim: warning: ...`` line on stderr."""
+    for m in messages:
+        print(f"steadyaim: warning: {m}", file=sys.stderr)
+
+
 def internal_error_line(e: BaseException) -> str:
     detail = " ".join(str(e).split())[:300]
     return (f"internal error: {type(e).__name__}{': ' + detail if detail else ''} (a bug in "

@@ -46,14 +46,13 @@ def register(sub) -> None:
 
 def run(args) -> int:
     import steadyaim.estimation.ahrs as ahrs
-    from steadyaim.cli._inputs import call_quietly
+    from steadyaim.cli._inputs import call_quietly, print_warnings
     from steadyaim.io.imu import load_imu
 
     t0 = time.perf_counter()
     # a regular file; what the log parsers print becomes warnings (stdout stays ours)
     rec, chatter = call_quietly(load_imu, args.input, path=args.input, what="input file")
-    for w in chatter:
-        print(f"steadyaim: warning: {w}", file=sys.stderr)
+    print_warnings(chatter)
     rate = rec.rate_hz if args.rate is None else args.rate
     if args.rate is not None and not (np.isfinite(args.rate) and args.rate > 0):
         raise CLIError(f"--rate must be a positive number of Hz; got {args.rate}")

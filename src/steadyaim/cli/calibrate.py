@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import math
-import sys
 import warnings
 
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import out_path, print_warnings
 from steadyaim.conventions import SEQUENCES
 
 
@@ -82,8 +81,7 @@ def run(args) -> int:
         meta = {"source": f"steadyaim calibrate --kind {args.kind} {args.file}"}
         write_mount_file(args.out, res.to_mount_spec(meta))
         out["mount_file"] = str(args.out)
-    for msg in res.warnings:
-        print(f"steadyaim: warning: {msg}", file=sys.stderr)
+    print_warnings(res.warnings)
     if args.json:
         print_json(out)
         return 0

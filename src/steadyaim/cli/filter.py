@@ -18,7 +18,7 @@ import numpy as np
 
 from steadyaim._validate import read_csv
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import out_path, print_warnings
 
 #: Relative spread of the sample interval above which the per-sample models (paper,
 #: adaptive) warn; the cv model follows the time stamps.
@@ -195,8 +195,7 @@ def run(args) -> int:
                        "noise parameters too extreme for a float)")
     rejected = res.rejected
     nrej = int(rejected.any(axis=1).sum())
-    for w in warnings:
-        print(f"steadyaim: warning: {w}", file=sys.stderr)
+    print_warnings(warnings)
     header = [tname, *names, *[f"{n}_std" for n in names]]
     table = np.column_stack([t, est, std])
     if args.out:
@@ -252,10 +251,9 @@ def plot_filter(path, t, z, est, std, names, *, model="paper", smooth=False) -> 
     The residual panel shows ``measured − estimate`` with the ±1σ band of the
     estimate around zero, where the band is visible at any angle scale.
     """
-    import matplotlib
+    from steadyaim.report._figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k = len(names)
     fig, axes = plt.subplots(2 * k, 1, figsize=(10, 3.3 * k + 0.6), sharex=True, squeeze=False,
@@ -280,5 +278,4 @@ def plot_filter(path, t, z, est, std, names, *, model="paper", smooth=False) -> 
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(f"steadyaim filter: {model} model, measured vs {label} ±1σ")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)

@@ -970,10 +970,12 @@ def calibrate_mount(
             f"{n_rows} ({nan_rows.size} with NaN skipped)"
         )
     g = {c: a[idx] for c, a in arrs.items()}
+    L1 = attitude_matrix(
+        g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
+    )
+    kw = dict(sequence=sequence, time=g["time"], reject_outliers=reject_outliers,
+              time_correlation=time_correlation)
     if kind == "paired":
-        L1 = attitude_matrix(
-            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
-        )
         L2 = attitude_matrix(
             g["turntable_yaw"],
             g["turntable_pitch"],
@@ -981,22 +983,10 @@ def calibrate_mount(
             sequence=sequence,
             degrees=degrees,
         )
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_paired(
-                L1,
-                L2,
-                sequence=sequence,
-                time=g["time"],
-                reject_outliers=reject_outliers,
-                time_correlation=time_correlation,
-            )
+        fit, rows = calibrate_paired, (L1, L2)
     else:
         from steadyaim.geometry.aiming import target_direction_geodetic
 
-        L1 = attitude_matrix(
-            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
-        )
         td = target_direction_geodetic(
             g["lat"],
             g["lon"],
@@ -1009,19 +999,11 @@ def calibrate_mount(
         az, el = g["joint_azimuth"], g["joint_pitch"]
         if degrees:
             az, el = np.deg2rad(az), np.deg2rad(el)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_landmarks(
-                L1,
-                td.los_enu,
-                az,
-                el,
-                sequence=sequence,
-                joint_pitch_offset=joint_pitch_offset,
-                time=g["time"],
-                reject_outliers=reject_outliers,
-                time_correlation=time_correlation,
-            )
+        fit, rows = calibrate_landmarks, (L1, td.los_enu, az, el)
+        kw["joint_pitch_offset"] = joint_pitch_offset
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationWarning)
+        res = fit(*rows, **kw)
     residuals = np.full(n_rows, np.nan)
     residuals[idx] = res.residuals
     extra = []

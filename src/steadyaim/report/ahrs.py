@@ -21,12 +21,10 @@ def euler_deg(q: np.ndarray) -> np.ndarray:
 def plot_orientation(path, rec, res, summary) -> None:
     """Roll/pitch/yaw of the estimate (and of the reference) and the heading and
     inclination errors over time, written to ``path`` (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from steadyaim.estimation import ahrs
+    from steadyaim.report._figures import pyplot, save_figure
+
+    plt = pyplot()
 
     t = rec.time - rec.time[0]
     eul = euler_deg(res.q)
@@ -58,7 +56,4 @@ def plot_orientation(path, rec, res, summary) -> None:
                   f"incl. {summary['inclination_rmse_deg']:.2f}°")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=110)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, 110)

@@ -58,10 +58,9 @@ def format_latency_table(t: dict) -> str:
 
 def plot_budget(b: dict, path) -> Path:
     """Stacked bar of the variance contributions (mrad²), with the total and the floor."""
-    import matplotlib
+    from steadyaim.report._figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -90,6 +89,5 @@ def plot_budget(b: dict, path) -> Path:
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)
     return path

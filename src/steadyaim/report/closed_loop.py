@@ -11,10 +11,9 @@ def plot_pipelines(results: dict, out_dir, *, title: str = "") -> list:
     """PNG plots: LOS error over time, and joint angles over time. Returns the paths."""
     from pathlib import Path
 
-    import matplotlib
+    from steadyaim.report._figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -30,8 +29,7 @@ def plot_pipelines(results: dict, out_dir, *, title: str = "") -> list:
     ax.legend()
     fig.tight_layout()
     p = out_dir / "los_error.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    save_figure(fig, p, 120)
     paths.append(p)
 
     fig, ax = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
@@ -48,7 +46,6 @@ def plot_pipelines(results: dict, out_dir, *, title: str = "") -> list:
     ax[0].legend()
     fig.tight_layout()
     p = out_dir / "joint_angles.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    save_figure(fig, p, 120)
     paths.append(p)
     return paths

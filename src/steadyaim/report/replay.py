@@ -138,10 +138,9 @@ def plot_replay(result, path, *, title: str = ""):
     >>> fig.axes[0].get_ylabel(), fig.axes[0].get_xlabel()
     ('turntable angle (deg)', 'time (s)')
     """
-    import matplotlib
+    from steadyaim.report._figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     r = result
     has_g = r.gimbal_error is not None and np.isfinite(r.gimbal_error).any()
@@ -215,6 +214,5 @@ def plot_replay(result, path, *, title: str = ""):
         ax.legend(fontsize=8, loc="best")
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)
     return fig

@@ -6,16 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from steadyaim.report._figures import pyplot as _plt
+from steadyaim.report._figures import save_figure
+
 __all__ = ["paper_figures", "plot_flight", "plot_pointing", "FIGURES"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 #: Paper figure number -> (wind, kind, angle, what).
@@ -130,8 +124,7 @@ def paper_figures(single: dict, out_dir, *, paper_dev: float = 0.002,
             left=0.13, right=0.98, top=0.92, bottom=0.12 if what == "estimate" else 0.1
         )
         f = out / f"fig{num:02d}_{wind}_{kind}_{ang}_{what}.png"
-        fig.savefig(f, dpi=100)
-        plt.close(fig)
+        save_figure(fig, f, 100)
         files.append(f)
     return files
 
@@ -174,8 +167,7 @@ def plot_flight(flight, path, *, title: str | None = None) -> Path:
         fontsize=9,
     )
     fig.subplots_adjust(left=0.1, right=0.98, top=0.95, bottom=0.07, hspace=0.12)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, 100)
     return Path(path)
 
 
@@ -222,6 +214,5 @@ def plot_pointing(pointing: dict, single: dict, flights: dict, path, *, labels: 
         ax.legend(fontsize=7, ncol=3)
         ax.grid(alpha=0.3)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.35)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, 100)
     return Path(path)

@@ -460,9 +460,7 @@ def preset_scenario(name: str) -> Scenario:
     .. [1] "Development of Steady Aiming System Based on Kalman Filter and
        Coordinate Transformation", IEEE Access, Sec. IV.A and Table 1.
     """
-    if name not in PRESETS:
-        raise ValueError(f"name must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
-    text = resources.files("steadyaim").joinpath("scenarios").joinpath(f"{name}.toml").read_text()
+    text = preset_path(name).read_text()
     return parse_scenario(tomllib.loads(text), where=f"scenario {name}.toml")
 
 

@@ -222,6 +222,15 @@ def _deriv(q, om, Csp, J, kp, kd, D, Mg, dq, dom, C):  # pragma: no cover - comp
         dom[i] = (Map + Mg[i] - D[i] * om[i] - g[i]) / J[i]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _rk4_stage(q, om, c, kq, kw, qt, wt):  # pragma: no cover - compiled
+    """The RK4 stage's state ``(qt, wt) = (q, om) + c (kq, kw)``."""
+    for i in range(4):
+        qt[i] = q[i] + c * kq[i]
+    for i in range(3):
+        wt[i] = om[i] + c * kw[i]
+
+
 # error_model="numpy": a division is the IEEE one, with no Python ZeroDivisionError check
 # around it; no divisor here can be zero (|q| > 0, J > 0, nsub >= 1), so the results are
 # bit for bit those of the checked build, in half the time (the RK4 loop divides often)
@@ -253,20 +262,11 @@ def _simulate(q0, om0, Csp, J, kp, kd, D, Kg, gust, dt, nsub):  # pragma: no cov
                 Mg[i] += Kg[i, j] * gust[k, j]
         for _ in range(nsub):
             _deriv(q, om, Csp, J, kp, kd, D, Mg, k1q, k1w, C)
-            for i in range(4):
-                qt[i] = q[i] + 0.5 * h * k1q[i]
-            for i in range(3):
-                wt[i] = om[i] + 0.5 * h * k1w[i]
+            _rk4_stage(q, om, 0.5 * h, k1q, k1w, qt, wt)
             _deriv(qt, wt, Csp, J, kp, kd, D, Mg, k2q, k2w, C)
-            for i in range(4):
-                qt[i] = q[i] + 0.5 * h * k2q[i]
-            for i in range(3):
-                wt[i] = om[i] + 0.5 * h * k2w[i]
+            _rk4_stage(q, om, 0.5 * h, k2q, k2w, qt, wt)
             _deriv(qt, wt, Csp, J, kp, kd, D, Mg, k3q, k3w, C)
-            for i in range(4):
-                qt[i] = q[i] + h * k3q[i]
-            for i in range(3):
-                wt[i] = om[i] + h * k3w[i]
+            _rk4_stage(q, om, h, k3q, k3w, qt, wt)
             _deriv(qt, wt, Csp, J, kp, kd, D, Mg, k4q, k4w, C)
             for i in range(4):
                 q[i] += h / 6.0 * (k1q[i] + 2 * k2q[i] + 2 * k3q[i] + k4q[i])
