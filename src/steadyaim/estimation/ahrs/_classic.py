@@ -44,6 +44,13 @@ def _unit3(x, y, z):
 
 
 @njit(cache=True, inline="always")
+def _products(q0, q1, q2, q3):
+    """The ten products q_i q_j (i <= j) of the reference code, in its order."""
+    return (q0 * q0, q0 * q1, q0 * q2, q0 * q3, q1 * q1, q1 * q2, q1 * q3, q2 * q2, q2 * q3,
+            q3 * q3)
+
+
+@njit(cache=True, inline="always")
 def _store_unit4(s, q0, q1, q2, q3):
     """``s[0:4]`` = (q0, q1, q2, q3) normalised (as the reference code: times 1/√n²)."""
     r = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
@@ -76,16 +83,7 @@ def madgwick_step(s, beta, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
             _2q3 = 2.0 * q3
             _2q0q2 = 2.0 * q0 * q2
             _2q2q3 = 2.0 * q2 * q3
-            q0q0 = q0 * q0
-            q0q1 = q0 * q1
-            q0q2 = q0 * q2
-            q0q3 = q0 * q3
-            q1q1 = q1 * q1
-            q1q2 = q1 * q2
-            q1q3 = q1 * q3
-            q2q2 = q2 * q2
-            q2q3 = q2 * q3
-            q3q3 = q3 * q3
+            q0q0, q0q1, q0q2, q0q3, q1q1, q1q2, q1q3, q2q2, q2q3, q3q3 = _products(q0, q1, q2, q3)
             hx = (mx * q0q0 - _2q0my * q3 + _2q0mz * q2 + mx * q1q1 + _2q1 * my * q2
                   + _2q1 * mz * q3 - mx * q2q2 - mx * q3q3)
             hy = (_2q0mx * q3 + my * q0q0 - _2q0mz * q1 + _2q1mx * q2 - my * q1q1
@@ -152,16 +150,7 @@ def mahony_step(s, two_kp, two_ki, dt, gx, gy, gz, ax, ay, az, mx, my, mz):
         ax, ay, az = _unit3(ax, ay, az)
         if not _bad3(mx, my, mz):
             mx, my, mz = _unit3(mx, my, mz)
-            q0q0 = q0 * q0
-            q0q1 = q0 * q1
-            q0q2 = q0 * q2
-            q0q3 = q0 * q3
-            q1q1 = q1 * q1
-            q1q2 = q1 * q2
-            q1q3 = q1 * q3
-            q2q2 = q2 * q2
-            q2q3 = q2 * q3
-            q3q3 = q3 * q3
+            q0q0, q0q1, q0q2, q0q3, q1q1, q1q2, q1q3, q2q2, q2q3, q3q3 = _products(q0, q1, q2, q3)
             hx = 2.0 * (mx * (0.5 - q2q2 - q3q3) + my * (q1q2 - q0q3) + mz * (q1q3 + q0q2))
             hy = 2.0 * (mx * (q1q2 + q0q3) + my * (0.5 - q1q1 - q3q3) + mz * (q2q3 - q0q1))
             bx = math.sqrt(hx * hx + hy * hy)
