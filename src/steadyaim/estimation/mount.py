@@ -345,6 +345,12 @@ def _inlier_ar1(w, order, inl, enabled: bool) -> tuple[float, float]:
     return _ar1_factor(w, sub_order)
 
 
+def _median_s2(d2: np.ndarray, k: int) -> float:
+    """Robust variance of k-component residual rows from their squared norms ``d2``:
+    the median over the χ²ₖ median (floored at 1e-30)."""
+    return max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
+
+
 def _time_order(time, n: int) -> np.ndarray | None:
     if time is None:
         return None
@@ -402,7 +408,7 @@ def _robust_fit(
     p = len(x0)
     x = np.asarray(x0, dtype=float)
     r0 = resid(x)
-    scale0 = math.sqrt(max(np.median(np.sum(r0 * r0, axis=1)) / _MEDIAN_CHI2[k], 1e-30))
+    scale0 = math.sqrt(_median_s2(np.sum(r0 * r0, axis=1), k))
     if reject_outliers:
         x = least_squares(
             lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0,
@@ -533,7 +539,6 @@ def calibrate_paired(
     ang, G, cov = _finish_angles(L3_0, delta, cov_delta, sequence, warn)
     r_all = resid(delta)
     res_angle = np.linalg.norm(r_all, axis=1)  # rotation angle: the same in any frame
-    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     if n_in < 6:
         warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
     cn = float(np.linalg.cond(G))
@@ -543,11 +548,10 @@ def calibrate_paired(
         ang,
         cov,
         L3_0 @ _exp(delta),
-        rms,
         n,
         inl,
         res_angle,
-        n_effective=n_in / factor,
+        factor=factor,
         rho=rho,
         cond=cn,
         warn=warn,
@@ -571,8 +575,7 @@ def _gate_mahalanobis(r: np.ndarray, alpha: float) -> np.ndarray:
     """
     k = r.shape[1]
     d2 = np.sum(r * r, axis=1)
-    s2 = max(np.median(d2) / _MEDIAN_CHI2[k], 1e-30)
-    inl = d2 / s2 <= chi2.ppf(1 - alpha, k)
+    inl = d2 / _median_s2(d2, k) <= chi2.ppf(1 - alpha, k)
     for _ in range(20):
         m = int(inl.sum())
         if m < k + 2:
@@ -597,12 +600,11 @@ def _make_result(
     ang,
     cov,
     L3,
-    rms,
     n,
     inl,
     res_angle,
     *,
-    n_effective,
+    factor,
     rho,
     cond,
     warn,
@@ -612,7 +614,10 @@ def _make_result(
     index=None,
     nan_rows=(),
 ):
+    """The :class:`MountCalibration` of a fit; ``res_angle`` (n,) are the rows' residual
+    angles, ``inl`` the inliers, ``factor`` the autocorrelation's variance inflation."""
     std = tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3))
+    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     idx = np.arange(n) if index is None else np.asarray(index)
     total = n if n_rows is None else n_rows
     residuals = np.full(total, np.nan)
@@ -647,7 +652,7 @@ def _make_result(
         residuals=residuals,
         joint_pitch_offset=offset,
         joint_pitch_offset_std=offset_std,
-        n_effective=float(n_effective),
+        n_effective=float(int(inl.sum()) / factor),
         autocorrelation=float(rho),
         condition_number=float(cond),
         warnings=tuple(warn),
@@ -752,8 +757,7 @@ def calibrate_landmarks(
 
     def gate(r):
         d2 = np.sum(r * r, 1)
-        s2 = max(np.median(d2) / _MEDIAN_CHI2[2], 1e-30)
-        new = d2 / s2 <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
+        new = d2 / _median_s2(d2, 2) <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
         for _ in range(20):
             dof = 2 * int(new.sum()) - p
             if dof <= 0:
@@ -795,7 +799,6 @@ def calibrate_landmarks(
     cov[:3, :3] = cov3
     r_all = resid(x)
     res_angle = np.hypot(r_all[:, 0], r_all[:, 1])
-    rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
     off = off_std = None
     if p == 4:
         off, off_std = float(x[3]), float(math.sqrt(cov[3, 3]))
@@ -805,11 +808,10 @@ def calibrate_landmarks(
         ang,
         cov,
         L3_0 @ _exp(x[:3]),
-        rms,
         n,
         inl,
         res_angle,
-        n_effective=n_in / factor,
+        factor=factor,
         rho=rho,
         cond=cn,
         warn=warn,
@@ -975,10 +977,12 @@ def calibrate_mount(
             f"{n_rows} ({nan_rows.size} with NaN skipped)"
         )
     g = {c: a[idx] for c, a in arrs.items()}
+    L1 = attitude_matrix(
+        g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
+    )
+    kw = dict(sequence=sequence, time=g["time"], reject_outliers=reject_outliers,
+              time_correlation=time_correlation)
     if kind == "paired":
-        L1 = attitude_matrix(
-            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
-        )
         L2 = attitude_matrix(
             g["turntable_yaw"],
             g["turntable_pitch"],
@@ -986,22 +990,10 @@ def calibrate_mount(
             sequence=sequence,
             degrees=degrees,
         )
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_paired(
-                L1,
-                L2,
-                sequence=sequence,
-                time=g["time"],
-                reject_outliers=reject_outliers,
-                time_correlation=time_correlation,
-            )
+        fit, rows = calibrate_paired, (L1, L2)
     else:
         from steadyaim.geometry.aiming import target_direction_geodetic
 
-        L1 = attitude_matrix(
-            g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
-        )
         td = target_direction_geodetic(
             g["lat"],
             g["lon"],
@@ -1014,19 +1006,11 @@ def calibrate_mount(
         az, el = g["joint_azimuth"], g["joint_pitch"]
         if degrees:
             az, el = np.deg2rad(az), np.deg2rad(el)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CalibrationWarning)
-            res = calibrate_landmarks(
-                L1,
-                td.los_enu,
-                az,
-                el,
-                sequence=sequence,
-                joint_pitch_offset=joint_pitch_offset,
-                time=g["time"],
-                reject_outliers=reject_outliers,
-                time_correlation=time_correlation,
-            )
+        fit, rows = calibrate_landmarks, (L1, td.los_enu, az, el)
+        kw["joint_pitch_offset"] = joint_pitch_offset
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationWarning)
+        res = fit(*rows, **kw)
     residuals = np.full(n_rows, np.nan)
     residuals[idx] = res.residuals
     extra = []

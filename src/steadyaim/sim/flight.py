@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from steadyaim.geometry.rotations import attitude_matrix, euler_from_matrix, mount_matrix
+from steadyaim.geometry.rotations import attitude_matrix, mount_matrix
 from steadyaim.sim.ins import gyro_rates, ins_attitude
 from steadyaim.sim.scenario import MAX_DURATION_S, Scenario, check_integration_step
-from steadyaim.sim.sensors import apply_sensor_model
+from steadyaim.sim.sensors import apply_sensor_model, euler_zxy_series
 from steadyaim.sim.uav import simulate_attitude
 from steadyaim.sim.wind import dryden_low_altitude, dryden_turbulence, one_minus_cosine_gust
 
@@ -250,11 +250,7 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
         raise ValueError(
             f"{scenario.source or scenario.name}: the attitude integration diverged; raise "
             "simulation.substeps or lower the autopilot gains / the wind")
-    # zxy Euler angles without the validation: C is a rotation by construction
-    yaw, pitch, roll = euler_from_matrix(C, check=False)
-    yaw = np.unwrap(yaw)
-    yaw = yaw + 2 * np.pi * np.round((scenario.attitude[0] - yaw[0]) / (2 * np.pi))
-    att = np.stack([yaw, pitch, roll], axis=-1)
+    att = euler_zxy_series(C, scenario.attitude[0])
     L3 = mount_matrix(np.asarray(scenario.mount), sequence=scenario.mount_sequence)
     t = np.arange(n) * dt
     extra: dict = {}

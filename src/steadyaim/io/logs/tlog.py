@@ -49,7 +49,7 @@ from collections import Counter, defaultdict
 import numpy as np
 
 from steadyaim.conventions import C_RFU_FROM_FRD
-from steadyaim.geometry.rotations import attitude_matrix, attitude_from_quat
+from steadyaim.geometry.rotations import attitude_from_quat, attitude_matrix
 from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
