@@ -461,12 +461,17 @@ def preset_scenario(name: str) -> Scenario:
     .. [1] "Development of Steady Aiming System Based on Kalman Filter and
        Coordinate Transformation", IEEE Access, Sec. IV.A and Table 1.
     """
-    text = preset_path(name).read_text()
+    text = resources.files("steadyaim").joinpath(_preset_file(name)).read_text()
     return parse_scenario(tomllib.loads(text), where=f"scenario {name}.toml")
+
+
+def _preset_file(name: str) -> str:
+    """``scenarios/<name>.toml``, the package resource of a shipped scenario."""
+    if name not in PRESETS:
+        raise ValueError(f"name must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
+    return f"scenarios/{name}.toml"
 
 
 def preset_path(name: str) -> Path:
     """Filesystem path of a shipped scenario file (for copying and editing)."""
-    if name not in PRESETS:
-        raise ValueError(f"name must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
-    return Path(str(resources.files("steadyaim").joinpath("scenarios").joinpath(f"{name}.toml")))
+    return Path(str(resources.files("steadyaim").joinpath(_preset_file(name))))
