@@ -1,75 +1,13 @@
 r"""Measure the installation error ``L3 = C_turntable_from_body`` from data.
 
-The paper measures L3 "using a micrometer installation" (Sec. II). This module
-estimates it from flight or bench data instead, with an honest 1σ per angle.
-
-Two estimators, both returning a :class:`MountCalibration`:
-
-**Paired attitudes** (:func:`calibrate_paired`)
-    Each row holds the body attitude ``L1_i`` from the INS and an independently
-    measured turntable-base attitude ``L2_i`` (a second IMU, a survey). Every row
-    gives one sample of eq. 10, ``A_i = L2_i L1_i^T``. The estimate is
-
-    1. the chordal mean on SO(3): the rotation nearest (Frobenius) to
-       :math:`\sum_i A_i`, by SVD;
-    2. a robust refinement ``L3 = L3_0 Exp(δ)`` with
-       :func:`scipy.optimize.least_squares` and a ``soft_l1`` loss on the body-frame
-       rotation-vector residuals :math:`r_i = \mathrm{Log}(L_3^T A_i)`;
-    3. outlier rejection by the Mahalanobis distance of :math:`L_{1,i}^T r_i` (the
-       errors in geo axes, where heading and tilt noise keep the same covariance
-       whatever the attitude) under a robustly estimated 3x3 covariance, gated at
-       the 99.9 % quantile of its finite-sample (Hotelling) distribution;
-    4. a final least-squares fit on the inliers, whitened by the 3x3 covariance
-       :math:`\hat\Sigma` of the body-frame residuals. The covariance is
-       :math:`s^2 (J_w^T J_w)^{-1}` with the Jacobian ``J_w`` of the whitened
-       residuals and the residual variance
-       :math:`s^2 = \sum |w_i|^2 / (3 n - 3)`. (With every row's Jacobian equal to
-       ``-I`` this is the mean residual and :math:`\hat\Sigma/(n-1)`: right even
-       when the noise differs between rows, e.g. heading noise leaking into the
-       body x-y axes of a tilted platform.)
-
-**Landmark sightings** (:func:`calibrate_landmarks`)
-    Each row holds the platform attitude ``L1_i``, the ENU line of sight ``I0_i``
-    to a surveyed landmark (from positions,
-    :func:`~steadyaim.geometry.aiming.target_direction_geodetic`) and the gimbal
-    joint angles at the moment the camera was centred on it. The
-    measurement model is eqs. 15-19: the predicted turntable direction is
-    ``I2 = L3 L1 I0`` (eq. 18) and the joints read its azimuth and pitch (eq. 19)
-    plus, optionally, a constant zero offset of the pitch encoder. The residual
-    of a row is the angular error between the predicted direction and the
-    measured one, split along the measured azimuth and pitch directions (radians;
-    ``Δazimuth·cos(pitch)`` and ``Δpitch`` for small errors). Start by Kabsch/SVD,
-    then the same robust -> reject -> final least-squares steps, with
-    :math:`s^2 = \mathrm{RSS} / (2 n - p)`.
-
-    The **azimuth** encoder zero is not estimated separately: a constant offset
-    of the azimuth joint is exactly a rotation of the turntable frame about its
-    own z axis, i.e. it *is* part of L3. The estimated mount absorbs it, and
-    aiming with that mount commands the joint correctly (see ``docs/calibration.md``).
-
-Covariance, honestly
---------------------
-* The 1σ is scaled by the measured residual variance, so it is right for the
-  noise actually present, not for a nominal one.
-* The angles come from the covariance of ``δ`` through the Jacobian of
-  :func:`~steadyaim.geometry.rotations.euler_from_matrix` (central differences). Near
-  ``mount pitch = ±90°`` (gimbal lock of the sequence) yaw and roll are not
-  separable; their σ grows accordingly and a warning says so.
-* Rows of a time series are rarely independent. If the lag-1 autocorrelation
-  ``ρ`` of the (time-ordered) whitened residuals is significant
-  (``ρ > 3/√n``), the covariance is multiplied by ``(1+ρ)/(1-ρ)`` (AR(1)
-  effective sample size) and ``n_effective`` reports it.
-
-Observability
--------------
-For the landmark estimator the Jacobian with respect to a small rotation of the
-mount about the body x, y, z axes (for a small mount: mount pitch, roll and yaw)
-and the encoder zero is analysed (all radians, so the singular values compare
-directly): the condition number and the correlation matrix of the parameters.
-A numerically singular Jacobian raises a ``ValueError`` naming the unobservable
-angle and the rotation axis; a weakly observable one
-(condition number > 30 or |correlation| > 0.95) adds a
-:class:`CalibrationWarning` naming it.
+The paper measures L3 "using a micrometer installation" (Sec. II); this module
+estimates it from flight or bench data, with an honest 1σ per angle, by two
+estimators returning a :class:`MountCalibration`: :func:`calibrate_paired` (body and
+turntable-base attitudes per row, eq. 10) and :func:`calibrate_landmarks` (sightings of
+surveyed landmarks, eqs. 15-19). Both share one robust fit (:func:`_robust_fit`: robust
+start, outlier gate, final least squares) and one covariance treatment (residual
+variance, Euler-angle Jacobian, AR(1) autocorrelation inflation, observability
+warnings). See docs/calibration.md#how-the-estimates-are-made.
 """
 
 from __future__ import annotations
@@ -99,46 +37,19 @@ from steadyaim.geometry.rotations import (
     wrap_angle,
 )
 
-__all__ = [
-    "MountCalibration",
-    "CalibrationWarning",
-    "calibrate_mount",
-    "calibrate_paired",
-    "calibrate_landmarks",
-    "steady_mask",
-    "PAIRED_COLUMNS",
-    "LANDMARK_COLUMNS",
-    "KINDS",
-    "calibration_columns",
-]
+__all__ = ["MountCalibration", "CalibrationWarning", "calibrate_mount", "calibrate_paired",
+           "calibrate_landmarks", "steady_mask", "PAIRED_COLUMNS", "LANDMARK_COLUMNS", "KINDS",
+           "calibration_columns"]
 
 KINDS = ("paired", "landmarks")
 
 #: Columns of the paired-attitude CSV (angles in degrees).
-PAIRED_COLUMNS = (
-    "time",
-    "body_yaw",
-    "body_pitch",
-    "body_roll",
-    "turntable_yaw",
-    "turntable_pitch",
-    "turntable_roll",
-)
+PAIRED_COLUMNS = ("time", "body_yaw", "body_pitch", "body_roll", "turntable_yaw",
+                  "turntable_pitch", "turntable_roll")
 #: Columns of the landmark-sighting CSV (degrees; altitudes in metres above MSL).
-LANDMARK_COLUMNS = (
-    "time",
-    "lat",
-    "lon",
-    "alt",
-    "body_yaw",
-    "body_pitch",
-    "body_roll",
-    "joint_azimuth",
-    "joint_pitch",
-    "landmark_lat",
-    "landmark_lon",
-    "landmark_alt",
-)
+LANDMARK_COLUMNS = ("time", "lat", "lon", "alt", "body_yaw", "body_pitch", "body_roll",
+                    "joint_azimuth", "joint_pitch", "landmark_lat", "landmark_lon",
+                    "landmark_alt")
 _COLUMNS = {"paired": PAIRED_COLUMNS, "landmarks": LANDMARK_COLUMNS}
 
 #: Outlier gate: probability that an inlier row is rejected.
@@ -268,17 +179,11 @@ class MountCalibration:
         """
         from steadyaim.geometry.mount_spec import MountSpec
 
-        m = {
-            "kind": self.kind,
-            "residual_rms_deg": math.degrees(self.residual_rms),
-            "n_used": self.n_used,
-            "n_outliers": self.n_outliers,
-            "n_nan_skipped": self.n_nan,
-        }
+        d = self.to_dict()
+        m = {k: d[k] for k in ("kind", "residual_rms_deg", "n_used", "n_outliers",
+                               "n_nan_skipped", "joint_pitch_offset_deg",
+                               "joint_pitch_offset_std_deg") if k in d}
         if self.joint_pitch_offset is not None:
-            assert self.joint_pitch_offset_std is not None  # set together with the offset
-            m["joint_pitch_offset_deg"] = math.degrees(self.joint_pitch_offset)
-            m["joint_pitch_offset_std_deg"] = math.degrees(self.joint_pitch_offset_std)
             m["joint_pitch_offset_note"] = "encoder = pitch + zero (aim: pitch_encoder_deg)"
         if meta:
             m.update(meta)
@@ -360,21 +265,6 @@ def _time_order(time, n: int) -> np.ndarray | None:
     return np.argsort(t, kind="stable")
 
 
-def _finish_angles(L3_0, delta, cov_delta, sequence, warn):
-    """Euler angles, their covariance and gimbal-lock warning."""
-    ang, G = _euler_jacobian(L3_0, delta, sequence)
-    cov = G @ cov_delta @ G.T
-    lock = abs(abs(ang[1]) - math.pi / 2)
-    if lock < math.radians(10):
-        warn.append(
-            f"mount pitch is {math.degrees(ang[1]):.2f} deg, within {math.degrees(lock):.2f} deg "
-            f"of the gimbal lock of sequence {sequence!r}: mount yaw and mount roll are not "
-            "separable there (their 1 sigma is large); the matrix C_turntable_from_body is "
-            "well determined"
-        )
-    return ang, G, cov
-
-
 # --------------------------------------------------------------------------- robust fit
 
 
@@ -442,16 +332,9 @@ def _robust_fit(
 # --------------------------------------------------------------------------- paired
 
 
-def calibrate_paired(
-    C_body_from_geo,
-    C_turntable_from_geo,
-    *,
-    sequence: str = "zxy",
-    time=None,
-    reject_outliers: bool = True,
-    time_correlation: bool = True,
-    orthonormalize: bool = False,
-) -> MountCalibration:
+def calibrate_paired(C_body_from_geo, C_turntable_from_geo, *, sequence: str = "zxy", time=None,
+                     reject_outliers: bool = True, time_correlation: bool = True,
+                     orthonormalize: bool = False) -> MountCalibration:
     r"""Mount from paired attitudes: robust mean of eq. 10 on SO(3).
 
     Parameters
@@ -518,44 +401,15 @@ def calibrate_paired(
         Sigma = _floor_cov(r_in.T @ r_in / r_in.shape[0])
         return np.linalg.inv(np.linalg.cholesky(Sigma))  # w = W r
 
-    fit = _robust_fit(
-        resid,
-        np.zeros(3),
-        k=3,
-        n=n,
-        reject_outliers=reject_outliers,
-        gate=lambda r: _gate_mahalanobis(geo(r), OUTLIER_ALPHA),
-        whitener=whitener,
-        start_kwargs={"x_scale": 1.0},
-        too_few="paired calibration: fewer than 2 rows agree with each other; the data "
-        "look inconsistent (check that body and turntable use the same sequence)",
-    )
-    delta, inl, J, w, s2 = fit.x, fit.inliers, fit.jac, fit.w, fit.s2
-    n_in = int(inl.sum())
-    cov_delta = s2 * np.linalg.inv(J.T @ J)
-    factor, rho = _inlier_ar1(w, order, inl, time_correlation)
-    cov_delta = cov_delta * factor
-    warn: list[str] = []
-    ang, G, cov = _finish_angles(L3_0, delta, cov_delta, sequence, warn)
-    r_all = resid(delta)
-    res_angle = np.linalg.norm(r_all, axis=1)  # rotation angle: the same in any frame
-    if n_in < 6:
-        warn.append(f"only {n_in} rows used: the 1 sigma rests on few residuals")
-    cn = float(np.linalg.cond(G))
-    return _make_result(
-        "paired",
-        sequence,
-        ang,
-        cov,
-        L3_0 @ _exp(delta),
-        n,
-        inl,
-        res_angle,
-        factor=factor,
-        rho=rho,
-        cond=cn,
-        warn=warn,
-    )
+    fit = _robust_fit(resid, np.zeros(3), k=3, n=n, reject_outliers=reject_outliers,
+                      gate=lambda r: _gate_mahalanobis(geo(r)),
+                      whitener=whitener, start_kwargs={"x_scale": 1.0},
+                      too_few="paired calibration: fewer than 2 rows agree with each other; "
+                      "the data look inconsistent (check that body and turntable use the "
+                      "same sequence)")
+    res_angle = np.linalg.norm(resid(fit.x), axis=1)  # rotation angle: the same in any frame
+    return _make_result("paired", sequence, L3_0, fit, res_angle, order, time_correlation, [],
+                        few_dof=15)
 
 
 def _floor_cov(S: np.ndarray) -> np.ndarray:
@@ -566,95 +420,106 @@ def _floor_cov(S: np.ndarray) -> np.ndarray:
     return (V * np.maximum(ev, floor)) @ V.T
 
 
-def _gate_mahalanobis(r: np.ndarray, alpha: float) -> np.ndarray:
-    """Inliers of (n, k) residuals: robust start, then an iterated Mahalanobis gate.
-
-    The covariance is estimated from the current ``m`` inliers, so the gate is the
-    predictive (Hotelling) quantile ``k (m-1)(m+1) / (m (m-k)) F(k, m-k)`` at ``1 - alpha``
-    rather than χ²ₖ, which would reject good rows too often when ``m`` is small.
-    """
+def _iterated_gate(r: np.ndarray, refine) -> np.ndarray:
+    """Inliers of (n, k) residuals ``r``: the robust χ²ₖ gate of their squared norms (scale
+    from the median), then ``inl = refine(inl, d2)`` until stable (at most 20 passes;
+    ``refine`` returns None to keep the current set)."""
     k = r.shape[1]
     d2 = np.sum(r * r, axis=1)
-    inl = d2 / _median_s2(d2, k) <= chi2.ppf(1 - alpha, k)
+    inl = d2 / _median_s2(d2, k) <= chi2.ppf(1 - OUTLIER_ALPHA, k)
     for _ in range(20):
-        m = int(inl.sum())
-        if m < k + 2:
-            return inl
-        S = _floor_cov(r[inl].T @ r[inl] / m)
-        md = np.einsum("ni,ij,nj->n", r, np.linalg.inv(S), r)
-        gate = k * (m - 1) * (m + 1) / (m * (m - k)) * f_dist.ppf(1 - alpha, k, m - k)
-        new = md <= gate
-        if np.array_equal(new, inl):
+        new = refine(inl, d2)
+        if new is None or np.array_equal(new, inl):
             break
         inl = new
     return inl
+
+
+def _gate_mahalanobis(r: np.ndarray) -> np.ndarray:
+    """Inliers of (n, k) residuals by an iterated Mahalanobis gate (:func:`_iterated_gate`).
+
+    The covariance is estimated from the current ``m`` inliers, so the gate is the
+    predictive (Hotelling) quantile ``k (m-1)(m+1) / (m (m-k)) F(k, m-k)`` at ``1 - OUTLIER_ALPHA``
+    rather than χ²ₖ, which would reject good rows too often when ``m`` is small.
+    """
+    k = r.shape[1]
+
+    def refine(inl, d2):
+        m = int(inl.sum())
+        if m < k + 2:
+            return None
+        S = _floor_cov(r[inl].T @ r[inl] / m)
+        md = np.einsum("ni,ij,nj->n", r, np.linalg.inv(S), r)
+        gate = k * (m - 1) * (m + 1) / (m * (m - k)) * f_dist.ppf(1 - OUTLIER_ALPHA, k, m - k)
+        return md <= gate
+
+    return _iterated_gate(r, refine)
 
 
 #: A residual RMS above this (rad) is no sensor noise: a sign, unit or sequence error.
 _MISFIT_RMS = math.radians(10.0)
 
 
-def _make_result(
-    kind,
-    sequence,
-    ang,
-    cov,
-    L3,
-    n,
-    inl,
-    res_angle,
-    *,
-    factor,
-    rho,
-    cond,
-    warn,
-    offset=None,
-    offset_std=None,
-    n_rows=None,
-    index=None,
-    nan_rows=(),
-):
-    """The :class:`MountCalibration` of a fit; ``res_angle`` (n,) are the rows' residual
-    angles, ``inl`` the inliers, ``factor`` the autocorrelation's variance inflation."""
-    std = tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3))
+def _make_result(kind, sequence, L3_0, fit, res_angle, order, time_correlation, warn, *,
+                 few_dof, cond=None):
+    """The :class:`MountCalibration` of a fit at ``L3 = L3_0 Exp(δ)`` (``δ = fit.x[:3]``,
+    then the encoder zero if fitted): covariance ``s² (JᵀJ)⁻¹``, inflated for a lag-1
+    autocorrelation, through the Euler-angle Jacobian; ``res_angle`` (n,) the rows'
+    residual angles; ``cond`` the condition number (default: of the Euler-angle map);
+    warnings on gimbal lock, fewer than ``few_dof`` degrees of freedom and a poor fit."""
+    x, inl = fit.x, fit.inliers
+    p, n_in = x.size, int(inl.sum())
+    factor, rho = _inlier_ar1(fit.w, order, inl, time_correlation)
+    ang, G = _euler_jacobian(L3_0, x[:3], sequence)
+    T = np.eye(p)  # d(reported parameters)/d(δ[, b])
+    T[:3, :3] = G
+    cov = T @ (fit.s2 * factor * np.linalg.inv(fit.jac.T @ fit.jac)) @ T.T
+    lock = abs(abs(ang[1]) - math.pi / 2)
+    if lock < math.radians(10):
+        warn.append(
+            f"mount pitch is {math.degrees(ang[1]):.2f} deg, within {math.degrees(lock):.2f} deg "
+            f"of the gimbal lock of sequence {sequence!r}: mount yaw and mount roll are not "
+            "separable there (their 1 sigma is large); the matrix C_turntable_from_body is "
+            "well determined"
+        )
+    dof = fit.w.shape[1] * n_in - p
+    if dof < few_dof:
+        warn.append(f"only {n_in} rows used ({dof} degrees of freedom): the 1 sigma rests on "
+                    "few residuals")
     rms = float(np.sqrt(np.mean(res_angle[inl] ** 2)))
-    idx = np.arange(n) if index is None else np.asarray(index)
-    total = n if n_rows is None else n_rows
-    residuals = np.full(total, np.nan)
-    residuals[idx] = res_angle
     if rms > _MISFIT_RMS:
-        warn = [
-            *warn,
+        warn.append(
             f"poor fit: residual RMS {math.degrees(rms):.1f} deg, far above any sensor noise; "
             "the mount is not meaningful: check the angle units (degrees), the Euler sequence"
             + (
                 ", the joint angle signs (azimuth clockwise, pitch up) and the landmark of each row"
                 if kind == "landmarks"
                 else " and that both attitudes of a row are of the same instant"
-            ),
-        ]
+            )
+        )
     for msg in warn:
         warnings.warn(msg, CalibrationWarning, stacklevel=3)
+    offset = float(x[3]) if p == 4 else None
     return MountCalibration(
         kind=kind,
         sequence=sequence,
         mount=tuple(float(a) for a in ang),
-        std=std,
+        std=tuple(float(math.sqrt(max(cov[k, k], 0.0))) for k in range(3)),
         covariance=cov,
-        C_turntable_from_body=L3,
+        C_turntable_from_body=L3_0 @ _exp(x[:3]),
         residual_rms=rms,
-        n_rows=total,
-        n_used=int(inl.sum()),
+        n_rows=inl.size,
+        n_used=n_in,
         n_outliers=int((~inl).sum()),
-        n_nan=len(nan_rows),
-        outlier_rows=tuple(int(i) for i in idx[~inl]),
-        nan_rows=tuple(int(i) for i in nan_rows),
-        residuals=residuals,
+        n_nan=0,
+        outlier_rows=tuple(int(i) for i in np.flatnonzero(~inl)),
+        nan_rows=(),
+        residuals=res_angle,
         joint_pitch_offset=offset,
-        joint_pitch_offset_std=offset_std,
-        n_effective=float(int(inl.sum()) / factor),
+        joint_pitch_offset_std=None if offset is None else float(math.sqrt(cov[3, 3])),
+        n_effective=float(n_in / factor),
         autocorrelation=float(rho),
-        condition_number=float(cond),
+        condition_number=float(np.linalg.cond(G) if cond is None else cond),
         warnings=tuple(warn),
     )
 
@@ -671,19 +536,10 @@ def _tangent_basis(az: np.ndarray, el: np.ndarray):
     return u, e, nn
 
 
-def calibrate_landmarks(
-    C_body_from_geo,
-    los_enu,
-    joint_azimuth,
-    joint_pitch,
-    *,
-    sequence: str = "zxy",
-    joint_pitch_offset: bool = False,
-    time=None,
-    reject_outliers: bool = True,
-    time_correlation: bool = True,
-    orthonormalize: bool = False,
-) -> MountCalibration:
+def calibrate_landmarks(C_body_from_geo, los_enu, joint_azimuth, joint_pitch, *,
+                        sequence: str = "zxy", joint_pitch_offset: bool = False, time=None,
+                        reject_outliers: bool = True, time_correlation: bool = True,
+                        orthonormalize: bool = False) -> MountCalibration:
     r"""Mount (and optionally the pitch-encoder zero) from landmark sightings.
 
     Parameters
@@ -723,11 +579,8 @@ def calibrate_landmarks(
     if L1.ndim != 3:
         raise ValueError(f"C_body_from_geo must have shape (n, 3, 3); got {L1.shape}")
     n = L1.shape[0]
-    for name, arr, shp in (
-        ("los_enu", los, (n, 3)),
-        ("joint_azimuth", az, (n,)),
-        ("joint_pitch", el, (n,)),
-    ):
+    for name, arr, shp in (("los_enu", los, (n, 3)), ("joint_azimuth", az, (n,)),
+                           ("joint_pitch", el, (n,))):
         if arr.shape != shp:
             raise ValueError(f"{name} must have shape {shp}; got {arr.shape}")
     p = 4 if joint_pitch_offset else 3
@@ -755,69 +608,22 @@ def calibrate_landmarks(
             [np.arctan2(np.sum(pred * e, -1), c), np.arctan2(np.sum(pred * nn, -1), c)], -1
         )
 
-    def gate(r):
-        d2 = np.sum(r * r, 1)
-        new = d2 / _median_s2(d2, 2) <= chi2.ppf(1 - OUTLIER_ALPHA, 2)
-        for _ in range(20):
-            dof = 2 * int(new.sum()) - p
-            if dof <= 0:
-                break
-            s2 = max(np.sum(d2[new]) / dof, 1e-30)
-            # |r|²/s² of a row is 2 F(2, dof) when s² comes from the other rows
-            nxt = d2 / s2 <= 2 * f_dist.ppf(1 - OUTLIER_ALPHA, 2, dof)
-            if np.array_equal(nxt, new):
-                break
-            new = nxt
-        return new
+    def refine(inl, d2):
+        dof = 2 * int(inl.sum()) - p
+        if dof <= 0:
+            return None
+        # |r|²/s² of a row is 2 F(2, dof) when s² comes from the other rows
+        s2 = max(np.sum(d2[inl]) / dof, 1e-30)
+        return d2 / s2 <= 2 * f_dist.ppf(1 - OUTLIER_ALPHA, 2, dof)
 
-    fit = _robust_fit(
-        resid,
-        np.zeros(p),
-        k=2,
-        n=n,
-        reject_outliers=reject_outliers,
-        gate=gate,
-        too_few="landmark calibration: too few sightings agree with each other",
-    )
-    x, inl, J, w, s2 = fit.x, fit.inliers, fit.jac, fit.w, fit.s2
-    n_in = int(inl.sum())
-    dof = 2 * n_in - p
+    fit = _robust_fit(resid, np.zeros(p), k=2, n=n, reject_outliers=reject_outliers,
+                      gate=lambda r: _iterated_gate(r, refine),
+                      too_few="landmark calibration: too few sightings agree with each other")
     warn: list[str] = []
-    ang, G = _euler_jacobian(L3_0, x[:3], sequence)
-    T = np.eye(p)  # d(reported parameters)/d(δ, b)
-    T[:3, :3] = G
-    cn = _observability(J, p, warn)
-    if dof < 12:  # as the paired estimator's n < 6 rows (< 15 dof)
-        warn.append(
-            f"only {n_in} rows used ({dof} degrees of freedom): the 1 sigma rests on few residuals"
-        )
-    cov_x = s2 * np.linalg.inv(J.T @ J)
-    factor, rho = _inlier_ar1(w / math.sqrt(max(s2, 1e-300)), order, inl, time_correlation)
-    cov_x = cov_x * factor
-    _, _, cov3 = _finish_angles(L3_0, x[:3], cov_x[:3, :3], sequence, warn)
-    cov = T @ cov_x @ T.T
-    cov[:3, :3] = cov3
-    r_all = resid(x)
-    res_angle = np.hypot(r_all[:, 0], r_all[:, 1])
-    off = off_std = None
-    if p == 4:
-        off, off_std = float(x[3]), float(math.sqrt(cov[3, 3]))
-    return _make_result(
-        "landmarks",
-        sequence,
-        ang,
-        cov,
-        L3_0 @ _exp(x[:3]),
-        n,
-        inl,
-        res_angle,
-        factor=factor,
-        rho=rho,
-        cond=cn,
-        warn=warn,
-        offset=off,
-        offset_std=off_std,
-    )
+    cn = _observability(fit.jac, p, warn)
+    r_all = resid(fit.x)
+    return _make_result("landmarks", sequence, L3_0, fit, np.hypot(r_all[:, 0], r_all[:, 1]),
+                        order, time_correlation, warn, few_dof=12, cond=cn)
 
 
 def _observability(J: np.ndarray, p: int, warn: list[str]) -> float:
@@ -878,16 +684,9 @@ def calibration_columns(kind: str) -> tuple[str, ...]:
         raise ValueError(f"kind must be 'paired' or 'landmarks'; got {kind!r}") from None
 
 
-def calibrate_mount(
-    table,
-    *,
-    kind: str,
-    sequence: str = "zxy",
-    degrees: bool = False,
-    joint_pitch_offset: bool = False,
-    reject_outliers: bool = True,
-    time_correlation: bool = True,
-) -> MountCalibration:
+def calibrate_mount(table, *, kind: str, sequence: str = "zxy", degrees: bool = False,
+                    joint_pitch_offset: bool = False, reject_outliers: bool = True,
+                    time_correlation: bool = True) -> MountCalibration:
     """Estimate the mount ``C_turntable_from_body`` from a table of rows.
 
     Parameters
@@ -977,32 +776,19 @@ def calibrate_mount(
             f"{n_rows} ({nan_rows.size} with NaN skipped)"
         )
     g = {c: a[idx] for c, a in arrs.items()}
-    L1 = attitude_matrix(
-        g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence, degrees=degrees
-    )
+    L1 = attitude_matrix(g["body_yaw"], g["body_pitch"], g["body_roll"], sequence=sequence,
+                         degrees=degrees)
     kw = dict(sequence=sequence, time=g["time"], reject_outliers=reject_outliers,
               time_correlation=time_correlation)
     if kind == "paired":
-        L2 = attitude_matrix(
-            g["turntable_yaw"],
-            g["turntable_pitch"],
-            g["turntable_roll"],
-            sequence=sequence,
-            degrees=degrees,
-        )
+        L2 = attitude_matrix(g["turntable_yaw"], g["turntable_pitch"], g["turntable_roll"],
+                             sequence=sequence, degrees=degrees)
         fit, rows = calibrate_paired, (L1, L2)
     else:
         from steadyaim.geometry.aiming import target_direction_geodetic
 
-        td = target_direction_geodetic(
-            g["lat"],
-            g["lon"],
-            g["alt"],
-            g["landmark_lat"],
-            g["landmark_lon"],
-            g["landmark_alt"],
-            degrees=degrees,
-        )
+        td = target_direction_geodetic(g["lat"], g["lon"], g["alt"], g["landmark_lat"],
+                                       g["landmark_lon"], g["landmark_alt"], degrees=degrees)
         az, el = g["joint_azimuth"], g["joint_pitch"]
         if degrees:
             az, el = np.deg2rad(az), np.deg2rad(el)
