@@ -1,49 +1,14 @@
 """Compiled kernels (numba) for the linear Kalman filter, eqs. 24-30.
 
-The filter state is held *block-packed*: the model is split into ``nb``
-independent blocks of ``b`` states and ``c`` measurement components (exactly,
-when Φ, ΓQΓᵀ, H, R and P have no coupling between blocks; a model with no such
-structure is one block with ``b = n``, ``c = k``).
-
-A kernel sees four flat buffers: the layout's coefficient record ``cf``
-(float64) and ``ci`` (int64), built once per block layout by
-:class:`steadyaim.estimation.kalman.params.Layout` (:func:`pack_coef`), and one
-filter's state and scratch ``sf`` (float64) and ``si`` (int64)
-(:func:`buffer_sizes`). :func:`coef` and :func:`work` make typed views of them
-(records :class:`Coef` and :class:`Work`):
-
-=========  =================  ================================================
-``Phi``    (nb, b, b)         state transition Φ per block (eq. 24)
-``Qd``     (nb, b, b)         process noise ΓQΓᵀ per block (eq. 27)
-``H``      (nb, c, b)         measurement matrix (eq. 25)
-``R``      (nb, c, c)         measurement noise covariance
-``wrap``   (nb, c)            1: innovation wrapped into (-π, π] (angle states)
-``sidx``   (nb, b)            full-state index of each block state
-``midx``   (nb, c)            full-measurement index of each block component
-``cvi``    (p, 3)             constant-velocity pairs (block, angle, rate) whose
-                              Φ(dt), Q(dt) are recomputed for time-stamped input
-``cvq``    (p,)               their acceleration spectral density q
-``x, P``   (nb, b), (nb, b, b)  the state (in ``sf``), ``window`` (M, 2) the
-                              adaptive window, ``rej`` (k,) 1 = rejected by the gate
-=========  =================  ================================================
-
-Few arrays cross the Python → numba boundary (each costs a type check and an
-unboxing per call: a namedtuple of the ~14 coefficient arrays measured 15 µs
-per call, a structref 2 µs more than two arrays). The views are *borrowed*
-(the buffers are arguments of the running kernel) and made with block sizes
-that are compile-time constants where the structure fixes them.
-
-The block structure (:class:`Structure`) selects the step: independent scalar
-filters (the paper's Φ = H = I model), two-state blocks seen by one or two
-components (the cv model, with or without gyro rates), or the general
-predict/update with dropouts, gating and adaptation. Every structure has three
-entry points, made from one template each by :func:`_entries` with the
-structure a constant (a run-time switch in one loop measured 3-4x slower for
-the scalar filter): ``RUN[s]`` (a batch with x, P histories), ``RUN_ANGLES[s]``
-(the batch behind ``filter_angles``: estimates on the measurement's branch and
-their 1σ, in the caller's unit) and ``STEP[s]`` (one step in place). All call
-the same inline :func:`_step`, so batch and step-by-step results are identical
-bit for bit.
+The state is held *block-packed* (``nb`` independent blocks of ``b`` states and ``c``
+components; one block with ``b = n``, ``c = k`` when the model does not split). A
+kernel takes four flat buffers: the layout's coefficients ``cf``/``ci``
+(:func:`pack_coef`) and one filter's state and scratch ``sf``/``si``
+(:func:`buffer_sizes`), of which :func:`coef` and :func:`work` make borrowed typed
+views. Each :class:`Structure` has three entry points made by :func:`_entries`
+(``RUN[s]``, ``RUN_ANGLES[s]``, ``STEP[s]``), all on the one inline :func:`_step`, so
+batch and step-by-step results are identical bit for bit. See
+docs/kalman.md#the-kernels for the record's fields and why it is built this way.
 
 Status codes: 0 ok, -1 an innovation covariance is not positive definite, -2 a
 measurement is infinite, -3 beyond ±Z_MAX (the callers raise).

@@ -1,14 +1,6 @@
-"""Frozen Kalman parameters and the coefficients derived from them once.
-
-* :class:`KalmanParams` — what the user chooses: Φ, H, Q, R, Γ, which states are
-  angles, an optional NIS gate, optional innovation-adaptive scaling, and (for
-  the constant-velocity model) the continuous-time description that lets the
-  filter take time-stamped input.
-* :class:`Coefficients` — everything derived from the parameters, computed once
-  per parameter object (``params.coefficients``): ΓQΓᵀ, which measurement
-  components wrap, the gate threshold per number of present components, the
-  adaptive test thresholds, the model's exact block decomposition and, per
-  block layout, the kernel's coefficient record (:class:`Layout`).
+"""Frozen Kalman parameters (:class:`KalmanParams`) and what is derived from them once:
+:class:`Coefficients` (ΓQΓᵀ, wrap flags, thresholds, the exact block decomposition) and,
+per block layout, the kernel's coefficient record (:class:`Layout`). See docs/kalman.md.
 """
 
 from __future__ import annotations
@@ -77,10 +69,7 @@ def _posint(name, v) -> int:
 
 
 def _posfloat(name, v, *, allow_zero=False) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number; got {v!r}") from None
+    f = _number(name, v)
     if not math.isfinite(f) or f < 0 or (f == 0 and not allow_zero):
         raise ValueError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} "
                          f"finite number; got {v!r}")
@@ -98,19 +87,23 @@ def _per_axis(name, v, k, *, allow_zero=False) -> np.ndarray:
     return a
 
 
-def cv_blocks(dt: float, accel_psd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Φ(dt) and Q(dt) (n = 2k) of per-axis white-noise-acceleration models.
+def cv_blocks(dt, accel_psd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Φ(dt) and Q(dt) (n = 2k) of per-axis white-noise-acceleration models; ``dt`` a
+    float, or (N,) for (N, n, n) (one model per interval).
 
     Per axis ``[θ, ω]``: Φ = [[1, dt], [0, 1]], Q = q [[dt³/3, dt²/2], [dt²/2, dt]].
     """
-    k = accel_psd.shape[0]
-    Phi = np.zeros((2 * k, 2 * k))
-    Q = np.zeros((2 * k, 2 * k))
-    for i in range(k):
-        a = 2 * i
-        Phi[a:a + 2, a:a + 2] = [[1.0, dt], [0.0, 1.0]]
-        Q[a:a + 2, a:a + 2] = accel_psd[i] * np.array([[dt**3 / 3, dt**2 / 2],
-                                                        [dt**2 / 2, dt]])
+    dt = np.asarray(dt, dtype=np.float64)
+    n = 2 * accel_psd.shape[0]
+    Phi = np.zeros(dt.shape + (n, n))
+    Q = np.zeros(dt.shape + (n, n))
+    for i, q in enumerate(accel_psd):
+        a, r = 2 * i, 2 * i + 1
+        Phi[..., a, a] = Phi[..., r, r] = 1.0
+        Phi[..., a, r] = dt
+        Q[..., a, a] = q * (dt**3 / 3)
+        Q[..., a, r] = Q[..., r, a] = q * (dt**2 / 2)
+        Q[..., r, r] = q * dt
     return Phi, Q
 
 
@@ -174,8 +167,8 @@ class KalmanParams:
     Notes
     -----
     Arrays are copied and made read-only. Derived quantities live in
-    :attr:`coefficients` (computed once, on first use); ``Qd``, ``meas_wrap``,
-    ``gate_thresholds`` and ``adapt_thresholds`` read them from there.
+    :attr:`coefficients` (computed once, on first use); ``Qd``, ``meas_wrap`` and
+    ``gate_thresholds`` read them from there.
     """
 
     Phi: np.ndarray
@@ -234,16 +227,10 @@ class KalmanParams:
                 )
         gate = self.gate
         if gate is not None:
-            gate = _number("gate", gate)
-            if not math.isfinite(gate) or gate <= 0:
-                raise ValueError(
-                    f"gate must be a positive finite chi-square threshold; got {self.gate}"
-                )
+            gate = _posfloat("gate", gate)  # a chi-square threshold
         if self.adapt not in ADAPT_CODES:
             raise ValueError(f"adapt must be None, 'Q' or 'R'; got {self.adapt!r}")
-        win = self.adapt_window
-        if isinstance(win, bool) or not isinstance(win, (int, np.integer)) or win < 1:
-            raise ValueError(f"adapt_window must be an integer >= 1; got {win!r}")
+        win = _posint("adapt_window", self.adapt_window)
         if win > MAX_ADAPT_WINDOW:  # (issue 11) its buffer is allocated: 1e9 hung the CLI
             raise ValueError(f"adapt_window must be <= {MAX_ADAPT_WINDOW}; got {win!r}")
         alpha = _number("adapt_alpha", self.adapt_alpha)
@@ -276,7 +263,7 @@ class KalmanParams:
         s(self, "Gamma", _readonly(Gamma))
         s(self, "angle_mask", _readonly(mask))
         s(self, "gate", gate)
-        s(self, "adapt_window", int(win))
+        s(self, "adapt_window", win)
         s(self, "adapt_alpha", alpha)
         s(self, "adapt_max", amax)
         s(self, "dt", dt)
@@ -306,7 +293,6 @@ class KalmanParams:
         """The derived :class:`Coefficients` (computed once per parameter object)."""
         return Coefficients(self)
 
-    # derived quantities, as before: read from the coefficients
     @property
     def Qd(self) -> np.ndarray:
         """ΓQΓᵀ (n, n)."""
@@ -321,11 +307,6 @@ class KalmanParams:
     def gate_thresholds(self) -> np.ndarray:
         """(k + 1,) gate threshold by number of present components (inf: none)."""
         return self.coefficients.gate_thresholds
-
-    @property
-    def adapt_thresholds(self) -> np.ndarray:
-        """Adaptive trigger: mean NIS per component above ``[D]`` for D components."""
-        return self.coefficients.adapt_thresholds
 
 
 # ----------------------------------------------------------------------------------------
@@ -360,10 +341,7 @@ class Coefficients:
         self.params = params
         n, k = params.n, params.k
         H, mask = params.H, np.asarray(params.angle_mask)
-        wrap = np.zeros(k, dtype=bool)
-        for i in range(k):
-            nz = np.flatnonzero(H[i])
-            wrap[i] = bool(np.any(mask[nz]))
+        wrap = np.any((H != 0) & mask, axis=1)
         if params.gate is not None or params.adapt is not None:
             from scipy.stats import chi2  # only needed for thresholds (import is slow)
         if params.gate is not None:
@@ -399,9 +377,7 @@ class Coefficients:
         decomposition of the model together with ``P``). Cached per partition.
         """
         p = self.params
-        if P is None:
-            blocks = None
-        elif self.blocks is None:
+        if P is None or self.blocks is None:
             blocks = None
         else:
             bo = self._block_of
@@ -416,42 +392,24 @@ class Coefficients:
 
 def _components(params: KalmanParams, Qd: np.ndarray, P0: np.ndarray | None):
     """Independent (states, measurements) blocks of the model (and P0), or None."""
-    n, k = params.n, params.k
-    parent = list(range(n))
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    def union(i, j):
-        ri, rj = find(i), find(j)
-        if ri != rj:
-            parent[max(ri, rj)] = min(ri, rj)
-
-    for M in (params.Phi, Qd) if P0 is None else (params.Phi, Qd, P0):
-        ii, jj = np.nonzero(M)
-        for i, j in zip(ii.tolist(), jj.tolist()):
-            union(i, j)
     H, R = params.H, params.R
-    row_state = []
-    for i in range(k):
-        nz = np.flatnonzero(H[i])
-        if len(nz) == 0:
-            return None
-        for j in nz[1:]:
-            union(int(nz[0]), int(j))
-        row_state.append(int(nz[0]))
+    if not np.all(np.any(H != 0, axis=1)):
+        return None
+    row_state = np.argmax(H != 0, axis=1)  # first state of each measurement row
+    C = (params.Phi != 0) | (Qd != 0) | ((H.T != 0) @ (H != 0)) | np.eye(params.n, dtype=bool)
+    if P0 is not None:
+        C |= P0 != 0
     ii, jj = np.nonzero(R)
-    for i, j in zip(ii.tolist(), jj.tolist()):
-        union(row_state[i], row_state[j])
-    roots = sorted({find(i) for i in range(n)})
-    blocks = []
-    for r in roots:
-        st = [i for i in range(n) if find(i) == r]
-        ms = [i for i in range(k) if find(row_state[i]) == r]
-        blocks.append((st, ms))
+    C[row_state[ii], row_state[jj]] = True
+    C |= C.T
+    while True:  # transitive closure: C[i, j] when states i and j are connected
+        C2 = C @ C
+        if np.array_equal(C2, C):
+            break
+        C = C2
+    root = np.argmax(C, axis=1)  # the smallest state of each state's block
+    blocks = [(np.flatnonzero(root == r).tolist(), np.flatnonzero(root[row_state] == r).tolist())
+              for r in np.unique(root)]
     sizes = {(len(s), len(m)) for s, m in blocks}
     if len(sizes) != 1 or next(iter(sizes))[1] == 0:
         return None
@@ -517,14 +475,9 @@ class Layout:
         cvi = np.zeros((0, 3), dtype=np.int64)
         cvq = np.zeros(0)
         if p.accel_psd is not None:
-            where = {int(s): (q, i) for q in range(self.nb) for i, s in enumerate(S[q])}
-            rows = []
-            for ax in range(p.n // 2):
-                qa, ia = where[2 * ax]
-                qr, ir = where[2 * ax + 1]
-                assert qa == qr  # Φ couples them
-                rows.append((qa, ia, ir))
-            cvi = np.array(rows, dtype=np.int64).reshape(-1, 3)
+            a = np.arange(0, p.n, 2)  # the angle states; a + 1 their rates
+            assert np.array_equal(self.block_of[a], self.block_of[a + 1])  # Φ couples them
+            cvi = np.stack([self.block_of[a], self.local_of[a], self.local_of[a + 1]], axis=1)
             cvq = np.array(p.accel_psd, dtype=np.float64)
         self.M = p.adapt_window
         self.cf, self.ci = kk.pack_coef(st, Phi, Qd, H, R, wrap.astype(np.int64), S, M,

@@ -45,37 +45,27 @@ def paper_params(
 ) -> KalmanParams:
     """The paper's filter (eqs. 24-30 with Table 1): k angle states, Φ = H = Γ = I.
 
+    Per step, as in the paper (Table 1's Q has no sample time: no time-stamped input).
+    See docs/kalman.md#the-papers-preset-table-1--units.
+
     Parameters
     ----------
     k : int
         Number of angle states (the paper: 3, ``X = [α β γ]ᵀ``, eq. 21).
     degrees_unit : bool
-        True (default): Table 1's ``Q = 1e-4`` and ``R = 0.09`` are degrees²
-        (R = 0.09 deg² is the 0.3° measurement σ of the same table) and are
-        converted to radians² — the returned filter works in **radians**.
-        False: the numbers are used as they stand (a filter in degrees). The
-        innovation wrap of the kernels is at ±π, so this filter does **not**
-        wrap: feed it angles that do not cross ±180° (or use the default,
-        radians, which wraps).
+        True (default): Table 1's ``Q = 1e-4`` and ``R = 0.09`` are deg², converted to
+        rad² (a filter in **radians**). False: used as they stand (a filter in degrees,
+        which does **not** wrap: the kernels wrap at ±π).
     gate : float, optional
         NIS gate, see :class:`KalmanParams`.
     q, r : float, optional
-        Process and measurement variance per step in the filter's unit (rad²,
-        or deg² with ``degrees_unit=False``) instead of Table 1's.
+        Process and measurement variance per step in the filter's unit (rad², or deg²
+        with ``degrees_unit=False``) instead of Table 1's.
 
     Returns
     -------
     KalmanParams
-        ``Q = 1e-4·I``, ``R = 0.09·I`` in rad² (deg² with ``degrees_unit=False``),
-        all states angles (innovations wrapped into (-π, π]; no wrap with
-        ``degrees_unit=False``). P0 and x0 are state: see :func:`paper_state`.
-
-    Notes
-    -----
-    The preset is **per step**, as in the paper: Table 1's Q is a variance per
-    sample, with no sample time, so time-stamped input does not apply to it
-    (``KalmanFilter.run(Z, dt=...)`` raises; :func:`filter_angles` with ``t=``
-    runs one step per sample). Use :func:`cv_params` for irregular sampling.
+        All states angles; P0 and x0 are state: see :func:`paper_state`.
 
     Examples
     --------
@@ -108,13 +98,12 @@ def paper_state(x0, *, degrees: bool = False, degrees_unit: bool = True) -> Kalm
     Parameters
     ----------
     x0 : (k,) array
-        Initial angle estimate (radians, or degrees with ``degrees=True``; the
-        paper uses (120.2°, 60.1°, 80°)).
+        Initial angle estimate, rad (degrees with ``degrees=True``; the paper: (120.2°,
+        60.1°, 80°)).
     degrees : bool
         ``x0`` is in degrees (converted to radians).
     degrees_unit : bool
-        As in :func:`paper_params`: P0 = 1 deg² converted to rad² (default) or
-        1 in the filter's own unit.
+        As in :func:`paper_params`: P0 in rad² (default) or 1 in the filter's own unit.
 
     Examples
     --------
@@ -144,12 +133,8 @@ def cv_params(dt, *, accel_psd, r, k: int = 3, gyro_r=None, gate: float | None =
               ) -> KalmanParams:
     """Per-axis constant-velocity model: states ``[θ0, ω0, θ1, ω1, ...]``.
 
-    White-noise-acceleration model per axis with sample time ``dt``:
-
-    .. math::
-
-        \\Phi_i = \\begin{bmatrix}1 & dt\\\\ 0 & 1\\end{bmatrix},\\quad
-        Q_i = q \\begin{bmatrix}dt^3/3 & dt^2/2\\\\ dt^2/2 & dt\\end{bmatrix}
+    Per axis Φ = [[1, dt], [0, 1]], Q = q [[dt³/3, dt²/2], [dt²/2, dt]] (white-noise
+    acceleration); see docs/kalman.md#filters-that-track-sudden-changes.
 
     Parameters
     ----------
@@ -171,11 +156,8 @@ def cv_params(dt, *, accel_psd, r, k: int = 3, gyro_r=None, gate: float | None =
     Returns
     -------
     KalmanParams
-        n = 2k states (angles wrapped), Γ = I, measurement k (or 2k) components.
-        A *timed* model (``dt`` and ``accel_psd`` set): ``KalmanFilter.run(Z,
-        dt=...)`` and ``step(z, dt=...)`` take the interval of each step and
-        compute Φ(dt), Q(dt) above in the kernel (exact for any dt, so
-        irregular sampling and gaps need no dropout rows).
+        n = 2k states (angles wrapped), Γ = I, k (or 2k) components; *timed*:
+        ``KalmanFilter.run(Z, dt=...)`` and ``step(z, dt=...)`` take each interval.
 
     Examples
     --------
@@ -219,16 +201,9 @@ def adaptive_params(k: int = 3, *, q=None, r=None, adapt: str = "Q", window: int
                     ) -> KalmanParams:
     """The paper's Φ = H = I model with innovation-adaptive Q (or R).
 
-    Each update computes the nominal NIS ``ν₀ᵀ S₀⁻¹ ν₀`` (with the model's Q
-    and R) and keeps the last ``window`` of them. When their sum fails the
-    chi-square test at false-alarm probability ``alpha`` (mean NIS per
-    component ``e`` above ``χ²₁₋α(D)/D`` for D components in the window), the
-    process noise is inflated by covariance matching, ``ΓQΓᵀ ← s·ΓQΓᵀ`` with
-    ``s = 1 + (e − 1)·tr S₀ / tr(H ΓQΓᵀ Hᵀ)`` (capped at ``adapt_max``), so that
-    the innovation covariance grows by the factor e; with ``adapt="R"``,
-    ``R ← s·R`` with ``s = 1 + (e − 1)·tr S₀ / tr R`` instead. Otherwise the
-    nominal model is used unchanged. The factor applied at each step is
-    reported as ``KalmanResult.scale``.
+    A window chi-square test on the nominal NIS inflates ΓQΓᵀ (or R) by covariance
+    matching; the factor applied is ``KalmanResult.scale``. See
+    docs/kalman.md#filters-that-track-sudden-changes.
 
     Parameters
     ----------
@@ -258,11 +233,7 @@ def adaptive_params(k: int = 3, *, q=None, r=None, adapt: str = "Q", window: int
     .. [2] R. K. Mehra, "On the identification of variances and adaptive Kalman
        filtering", IEEE Transactions on Automatic Control 15(2), 175-184, 1970.
     """
-    k = _posint("k", k)
-    q = PAPER_TABLE1["Q_deg2"] * _DEG2 if q is None else _posfloat("q", q, allow_zero=True)
-    r = PAPER_TABLE1["R_deg2"] * _DEG2 if r is None else _posfloat("r", r)
+    base = paper_params(k, q=q, r=r, gate=gate)
     if adapt not in ("Q", "R"):
         raise ValueError(f"adapt must be 'Q' or 'R'; got {adapt!r}")
-    return KalmanParams(Phi=np.eye(k), H=np.eye(k), Q=q * np.eye(k), R=r * np.eye(k),
-                        angle_mask=np.ones(k, dtype=bool), gate=gate, adapt=adapt,
-                        adapt_window=window, adapt_alpha=alpha, adapt_max=adapt_max)
+    return base.replace(adapt=adapt, adapt_window=window, adapt_alpha=alpha, adapt_max=adapt_max)

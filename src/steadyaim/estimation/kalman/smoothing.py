@@ -8,7 +8,7 @@ import numpy as np
 
 from steadyaim.estimation.kalman import _kernels as kk
 from steadyaim.estimation.kalman.filter import KalmanResult
-from steadyaim.estimation.kalman.params import KalmanParams, _readonly
+from steadyaim.estimation.kalman.params import KalmanParams, _readonly, cv_blocks
 
 __all__ = ["SteadyState", "steady_state", "rts_smooth"]
 
@@ -129,24 +129,10 @@ def rts_smooth(params: KalmanParams, result: KalmanResult) -> tuple[np.ndarray, 
     if result.dt is None:
         Phi, Qd = params.Phi[None], params.Qd[None]
     else:  # time-stamped run: the transition into each row at its own dt
-        Phi, Qd = _timed_models(params, result.dt)
+        Phi, Qd = cv_blocks(result.dt, np.asarray(params.accel_psd))
     st = kk.rts_backward(np.ascontiguousarray(Phi), np.ascontiguousarray(Qd), X, P,
                          np.ascontiguousarray(qs, dtype=np.float64), Xs, Ps)
     if st != 0:
         raise ValueError("rts_smooth: a prior covariance is singular (Q = 0 with P → 0?)")
     return Xs, Ps
 
-
-def _timed_models(params: KalmanParams, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Φ(dt), ΓQ(dt)Γᵀ (N, n, n) of a timed (constant-velocity) model, one per row."""
-    N, n = dt.shape[0], params.n
-    Phi = np.zeros((N, n, n))
-    Qd = np.zeros((N, n, n))
-    for i, q in enumerate(np.asarray(params.accel_psd)):
-        a, r = 2 * i, 2 * i + 1
-        Phi[:, a, a] = Phi[:, r, r] = 1.0
-        Phi[:, a, r] = dt
-        Qd[:, a, a] = q * dt**3 / 3
-        Qd[:, a, r] = Qd[:, r, a] = q * dt**2 / 2
-        Qd[:, r, r] = q * dt
-    return Phi, Qd
