@@ -1,35 +1,13 @@
 r"""The one place where the body attitude is filtered (and propagated) before aiming.
 
-Both the real-time stepper (:class:`steadyaim.control.StabilizationStepper`) and the
-log replay (:func:`steadyaim.analysis.replay.replay`) filter the **attitude** here,
-then aim (eqs. 14-19) with the filtered attitude: the Kalman filter models the
-noise of the INS angles, so it runs on them, not on the turntable angles derived
-from them (docs/replay.md measures both placements on the shared logs).
-
-Two doors onto one kernel (:class:`steadyaim.estimation.kalman.KalmanFilter`'s
-compiled step):
-
-* :class:`AttitudeFilter` — one sample at a time, for real time: the Kalman update
-  of an INS sample (optionally fused with gyro rates), propagation between samples
-  with the gyro, and latency compensation (a late sample predicted to the command
-  time with the gyro rates remembered since its validity time). Parameters in a
-  frozen :class:`AttitudeFilterParams`, everything that evolves in a restorable
-  :class:`AttitudeFilterState`.
-* :func:`filter_attitude` — a whole (N, 3) attitude series at once, uniform
-  (``dt=``) or time-stamped (``t=``, gaps stepped by their length), NaN rows
-  as dropouts: :func:`steadyaim.estimation.kalman.filter_angles` on the three
-  angles, estimates wrapped into (-π, π].
-
-Where data enters: attitudes are **Euler angles (yaw, pitch, roll) in radians** of a
-named sequence (:data:`steadyaim.conventions.SEQUENCES`; ``"zxy"`` is
-``C_body_from_geo = Ly(roll) Lx(pitch) Lz(yaw)``); body rates are rad/s about body
-x right, y forward, z up. Quaternions do not enter here: a wxyz quaternion is turned
-into angles first (:func:`steadyaim.geometry.rotations.attitude_from_quat`, then
-:func:`~steadyaim.geometry.rotations.euler_from_matrix`). Gyro propagation and latency
-prediction use the ``"zxy"`` kinematics (``"ned-zyx"`` names the same angles; with
-``"paper"`` the estimate is held).
-Yaw is never unwrapped by hand: the filter wraps the innovations of angle states into
-(-π, π], so a yaw crossing ±180° makes no 360° jump; the state itself is continuous.
+Two doors onto one compiled Kalman step (:class:`steadyaim.estimation.kalman.KalmanFilter`):
+:class:`AttitudeFilter`, one sample at a time for real time (the stepper's: Kalman
+update of an INS sample, optionally fused with gyro rates; gyro propagation between
+samples; latency compensation with the remembered gyro), and :func:`filter_attitude`, a
+whole (N, 3) series at once (what the log replay runs). Attitudes are Euler angles
+(yaw, pitch, roll), rad, of a named sequence; body rates rad/s about x right, y
+forward, z up; gyro propagation and latency prediction use the ``"zxy"`` kinematics.
+See docs/architecture.md ("How data travels") and docs/stabilization.md.
 """
 
 from __future__ import annotations
@@ -435,9 +413,8 @@ class AttitudeFilter:
             Body rate at the command time, rad/s (the ``k = 6`` rate measurement; with a
             late sample the remembered rate valid at the sample's time is fused instead).
         latency : float
-            Age of the sample, s (>= 0): with compensation the estimate is predicted by
-            it: with the remembered gyro up to ``t`` when this call has a ``gyro`` (and
-            the sequence is ``"zxy"``), else with the filter's Euler-rate states.
+            Age of the sample, s (>= 0), predicted over with compensation (see
+            ``AttitudeFilterParams.latency_compensation``; the gyro needs this call's ``gyro``).
         t : float
             Command time, s (the clock of :meth:`remember_gyro`); needed when
             ``latency > 0`` and a gyro is remembered.
@@ -498,31 +475,20 @@ def filter_attitude(attitude, *, model: str = "paper", t=None, dt=None, gyro=Non
                     **params) -> np.ndarray:
     """Filter a whole attitude series (the batch form of :class:`AttitudeFilter`).
 
-    :func:`steadyaim.estimation.kalman.filter_angles` on the three angles: the same
-    compiled Kalman step as :meth:`AttitudeFilter.update` (started from the state
-    ``filter_angles`` documents: the first finite angles, ``P0 = p0``), each estimate
-    wrapped into (-π, π].
+    :func:`steadyaim.estimation.kalman.filter_angles` on the three angles (the same
+    compiled Kalman step as :meth:`AttitudeFilter.update`), each estimate wrapped into
+    (-π, π].
 
     Parameters
     ----------
     attitude : array_like, shape (N, 3)
-        (yaw, pitch, roll) in ``sequence``, rad. NaN marks a dropout (a NaN row is
-        predicted only; its estimate is still reported).
-    model : {"paper", "cv", "adaptive"}
-        The model of :data:`steadyaim.estimation.kalman.MODELS`.
-    t : array_like, shape (N,), optional
-        Time stamps, s (non-decreasing): the cv model steps by each interval (gaps need
-        no dropout rows); the paper and adaptive models are per sample (Table 1).
-    dt : float, optional
-        Sample time of uniform input, s (cv needs ``dt`` or ``t``).
+        (yaw, pitch, roll) in ``sequence``, rad. NaN marks a dropout.
+    model, t, dt, smooth, out
+        As in ``filter_angles`` (``model`` one of its ``MODELS``; ``t`` (N,) s, ``dt`` s).
     gyro : array_like, shape (N, 3), optional
         Body rates (x right, y forward, z up), rad/s, on the attitude rows, fused as
         ``"zxy"`` Euler rates (:func:`euler_rates_zxy` of the measured angles) with
         variance ``gyro_r`` (rad/s)²; cv model and ``"zxy"`` angles only.
-    smooth : bool
-        RTS-smoothed estimates (offline) instead of the filtered ones.
-    out : ndarray, shape (N, 3), optional
-        C-contiguous float64 array for the estimates; may be ``attitude`` itself.
     **params
         The model's parameters in radians (``q``, ``r``, ``p0``, ``gate``,
         ``accel_psd``, ``p0_rate``, ``adapt``, ...), as in ``filter_angles``.
@@ -565,6 +531,4 @@ def filter_attitude(attitude, *, model: str = "paper", t=None, dt=None, gyro=Non
         kw["gyro_r"] = gyro_r
     elif gyro_r is not None:
         raise ValueError("gyro_r needs gyro (the rates it is the variance of)")
-    if smooth:
-        return filter_angles(Z, model=model, t=t, dt=dt, wrap=True, smooth=True, **kw)
-    return filter_angles(Z, model=model, t=t, dt=dt, wrap=True, out=out, **kw)
+    return filter_angles(Z, model=model, t=t, dt=dt, wrap=True, smooth=smooth, out=out, **kw)

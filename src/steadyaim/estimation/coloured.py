@@ -1,22 +1,11 @@
 r"""What a Kalman filter leaves of measurement errors it does not model exactly.
 
-A filter's covariance ``P`` is the error covariance only if its ``R`` is the true,
-white, measurement noise. In steady state (gain ``K``, ``A = (I − K H) Φ``) the
-posterior error obeys ``e_k = A e_{k−1} + K v_k + (process noise)``, so a measurement
-error ``v`` reaches the state linearly and its contribution can be computed exactly:
-
-* **white** true noise with covariance ``N`` (k × k, correlations between channels
-  allowed): ``X = Σ_j A^j K N Kᵀ A^jᵀ``, the discrete Lyapunov equation
-  ``X = A X Aᵀ + K N Kᵀ``. The filter's own ``P`` contains this term with ``N = R``;
-  :func:`excess_covariance` adds ``X(N) − X(R)``;
-* a first-order **Gauss–Markov** error ``c_{k+1} = φ c_k + ν_k`` with stationary
-  covariance ``G`` (``cov ν = (1 − φ²) G``): the stationary covariance of the augmented
-  system ``[e; c]`` with ``F = [[A, φK], [0, φI]]``, input ``[K; I] ν`` — its ``e`` block.
-  For ``φ = 1`` (a constant) ``e = (I − A)⁻¹ K c``.
-
-Exact for the time-invariant (steady-state) filter, from the public
-:func:`steadyaim.estimation.kalman.steady_state`. ``tests/test_uncertainty.py`` checks
-it against a Monte-Carlo run of the filter.
+In steady state (gain ``K``, ``A = (I − K H) Φ``) a measurement error reaches the state
+linearly, so its covariance contribution is exact: white noise of covariance ``N`` by the
+discrete Lyapunov equation ``X = A X Aᵀ + K N Kᵀ`` (:func:`excess_covariance` adds
+``X(N) − X(R)`` to the filter's ``P``), a first-order Gauss–Markov error by the augmented
+system ``[[A, φK], [0, φI]]`` (``(I − A)⁻¹ K c`` for a constant). See
+docs/simulation.md; ``tests/test_uncertainty.py`` checks it against a Monte-Carlo run.
 """
 
 from __future__ import annotations

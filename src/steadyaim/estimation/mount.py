@@ -12,6 +12,7 @@ warnings). See docs/calibration.md#how-the-estimates-are-made.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -55,7 +56,6 @@ _COLUMNS = {"paired": PAIRED_COLUMNS, "landmarks": LANDMARK_COLUMNS}
 #: Outlier gate: probability that an inlier row is rejected.
 OUTLIER_ALPHA = 1e-3
 _MEDIAN_CHI2 = {2: chi2.median(2), 3: chi2.median(3)}
-_OFFSET_NAME = "joint pitch offset"
 #: Warning thresholds of the observability analysis (landmark Jacobian).
 WEAK_CONDITION = 30.0
 WEAK_CORRELATION = 0.95
@@ -193,11 +193,6 @@ class MountCalibration:
 # --------------------------------------------------------------------------- helpers
 
 
-def _log(C: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis·angle) of rotation matrices ``(n, 3, 3)`` -> ``(n, 3)``."""
-    return rotvec_from_matrix(C, check=False)
-
-
 def _exp(v: np.ndarray) -> np.ndarray:
     return matrix_from_rotvec(v, check=False)
 
@@ -209,28 +204,21 @@ def _euler(C: np.ndarray, sequence: str) -> np.ndarray:
 def _euler_jacobian(L3_0: np.ndarray, delta: np.ndarray, sequence: str, h: float = 1e-6):
     """Angles at ``L3_0 Exp(δ)`` and ``d(yaw, pitch, roll)/dδ`` by central differences."""
     ang = _euler(L3_0 @ _exp(delta), sequence)
-    G = np.empty((3, 3))
-    for k in range(3):
-        dp = delta.copy()
-        dm = delta.copy()
-        dp[k] += h
-        dm[k] -= h
-        diff = _euler(L3_0 @ _exp(dp), sequence) - _euler(L3_0 @ _exp(dm), sequence)
-        G[:, k] = wrap_angle(diff) / (2 * h)
-    return ang, G
+    E = h * np.eye(3)  # row k: a step along δ_k; column k of G: its angles' derivative
+    diff = _euler(L3_0 @ _exp(delta + E), sequence) - _euler(L3_0 @ _exp(delta - E), sequence)
+    return ang, wrap_angle(diff) / (2 * h)
 
 
-def _ar1_factor(w: np.ndarray, order: np.ndarray | None) -> tuple[float, float]:
-    """Variance inflation ``(1+ρ)/(1-ρ)`` for a significant lag-1 autocorrelation.
-
-    ``w`` is (n, k) whitened residuals; ``order`` sorts the rows in time.
-    Returns ``(factor, rho)``; factor 1 when ρ is not significant (``ρ <= 3/√n``).
-    """
+def _inlier_ar1(w, order, inl, enabled: bool) -> tuple[float, float]:
+    """``(factor, ρ)``: the variance inflation ``(1+ρ)/(1-ρ)`` for a significant (``ρ >
+    3/√n``, else 1) lag-1 autocorrelation of the inliers' (n, k) whitened residuals ``w``
+    in time order (``order`` sorts all rows, ``inl`` marks the inliers); ``(1, 0)`` when
+    not ``enabled`` or n < 8."""
     n = w.shape[0]
-    if n < 8:
+    if not enabled or n < 8:
         return 1.0, 0.0
     if order is not None:
-        w = w[order]
+        w = w[np.argsort(np.argsort(order)[inl], kind="stable")]
     wc = w - w.mean(axis=0)
     den = np.sum(wc * wc, axis=0)
     den = np.where(den > 0, den, np.inf)
@@ -239,15 +227,6 @@ def _ar1_factor(w: np.ndarray, order: np.ndarray | None) -> tuple[float, float]:
     if rho <= 3.0 / math.sqrt(n):
         return 1.0, rho
     return (1 + rho) / (1 - rho), rho
-
-
-def _inlier_ar1(w, order, inl, enabled: bool) -> tuple[float, float]:
-    """:func:`_ar1_factor` of the inliers' whitened residuals ``w``, in time order
-    (``order`` sorts all rows, ``inl`` marks the inliers); ``(1, 0)`` when not ``enabled``."""
-    if not enabled:
-        return 1.0, 0.0
-    sub_order = None if order is None else np.argsort(np.argsort(order)[inl], kind="stable")
-    return _ar1_factor(w, sub_order)
 
 
 def _median_s2(d2: np.ndarray, k: int) -> float:
@@ -279,31 +258,21 @@ class _Fit:
     s2: float  # residual variance of the whitened residuals (sum of squares / dof)
 
 
-def _robust_fit(
-    resid, x0, *, k, n, reject_outliers, gate, whitener=None, too_few, start_kwargs=None
-) -> _Fit:
-    """The loop both mount estimators share.
-
-    1. A robust start: ``least_squares`` with a ``soft_l1`` loss scaled by the
-       median residual (skipped without outlier rejection).
-    2. Gate the rows (``gate(r) -> inlier mask``), refit the inliers by plain
-       least squares, whitened by ``whitener(r_inliers) -> W`` if given, and repeat
-       until the inlier set and the parameters are stable (at most 6 passes).
-
-    ``start_kwargs`` go to the robust start's ``least_squares`` call.
-
-    ``resid(x, idx)`` returns the ``(len(idx), k)`` residuals of the rows ``idx``;
-    ``p = len(x0)`` parameters need more than ``p / k`` rows (``ValueError(too_few)``).
-    """
+def _robust_fit(resid, x0, *, k, n, reject_outliers, gate, whitener=None, too_few,
+                start_kwargs=None) -> _Fit:
+    """The loop both mount estimators share: a robust start (``least_squares``, ``soft_l1``
+    loss scaled by the median residual, ``start_kwargs``; skipped without outlier
+    rejection), then gate (``gate(r) -> inlier mask``) and refit the inliers by plain least
+    squares (whitened by ``whitener(r_inliers) -> W`` if given) until stable (at most 6
+    passes). ``resid(x, idx)``: the (len(idx), k) residuals of rows ``idx``; ``len(x0)``
+    parameters need more than ``len(x0) / k`` inliers (else ``ValueError(too_few)``)."""
     p = len(x0)
     x = np.asarray(x0, dtype=float)
     r0 = resid(x)
     scale0 = math.sqrt(_median_s2(np.sum(r0 * r0, axis=1), k))
     if reject_outliers:
-        x = least_squares(
-            lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0,
-            **(start_kwargs or {}),
-        ).x
+        x = least_squares(lambda y: resid(y).ravel(), x, loss="soft_l1", f_scale=2.0 * scale0,
+                          **(start_kwargs or {})).x
     inl = np.ones(n, bool)
     for _ in range(6):
         r = resid(x)
@@ -358,14 +327,9 @@ def calibrate_paired(C_body_from_geo, C_turntable_from_geo, *, sequence: str = "
     Returns
     -------
     MountCalibration
-        ``C_turntable_from_body`` with ``A_i ≈ C_turntable_from_body`` for every inlier.
-
-    Notes
-    -----
-    The residual of row ``i`` is the body-frame rotation vector
-    :math:`r_i = \mathrm{Log}(L_3^T L_{2,i} L_{1,i}^T)` (3 components, radians).
-    The residual covariance :math:`\hat\Sigma` (3x3) is estimated from the
-    inliers, so anisotropic noise (e.g. heading noisier than tilt) is handled.
+        ``C_turntable_from_body`` with ``A_i ≈ C_turntable_from_body`` for every inlier
+        (residual: the body-frame rotation vector ``Log(L3ᵀ L2_i L1_iᵀ)``, rad, whitened by
+        the inliers' 3x3 covariance).
     """
     sequence_code(sequence)
     L1 = check_rotation_matrix("C_body_from_geo", C_body_from_geo, orthonormalize=orthonormalize)
@@ -389,7 +353,7 @@ def calibrate_paired(C_body_from_geo, C_turntable_from_geo, *, sequence: str = "
 
     def resid(delta, idx=slice(None)):
         """Body-frame error Log(Exp(δ)^T L3_0^T A_i), (n, 3)."""
-        return _log(_exp(-delta)[None] @ B[idx])
+        return rotvec_from_matrix(_exp(-delta)[None] @ B[idx], check=False)
 
     def geo(r):
         """The same errors in geo axes (L1^T r): heading noise always lies along geo z and
@@ -627,14 +591,10 @@ def calibrate_landmarks(C_body_from_geo, los_enu, joint_azimuth, joint_pitch, *,
 
 
 def _observability(J: np.ndarray, p: int, warn: list[str]) -> float:
-    """Condition number of the Jacobian; raise or warn on poor observability.
-
-    ``J`` is the Jacobian with respect to ``(δx, δy, δz[, b])``: a small rotation of
-    the mount about the body x, y, z axes (for a small mount these are the mount
-    pitch, roll and yaw of every sequence) and the pitch-encoder zero, all radians,
-    so the singular values compare directly.
-    """
-    names = ["mount pitch", "mount roll", "mount yaw"] + ([_OFFSET_NAME] if p == 4 else [])
+    """Condition number of the Jacobian ``J`` with respect to ``(δx, δy, δz[, b])`` (a small
+    mount rotation about the body axes: mount pitch, roll, yaw; the pitch-encoder zero);
+    raise or warn on poor observability (docs/calibration.md, "Observability")."""
+    names = ["mount pitch", "mount roll", "mount yaw"] + (["joint pitch offset"] if p == 4 else [])
     _, s, Vt = np.linalg.svd(J, full_matrices=False)
     ratio = s[-1] / s[0] if s[0] > 0 else 0.0
     null = Vt[-1]
@@ -764,9 +724,7 @@ def calibrate_mount(table, *, kind: str, sequence: str = "zxy", degrees: bool = 
     for c, a in arrs.items():
         if a.size != n_rows:
             raise ValueError(f"column {c} has {a.size} rows; column {cols[0]} has {n_rows}")
-    ok = np.ones(n_rows, bool)
-    for c in cols[1:]:  # a missing time does not spoil a row
-        ok &= np.isfinite(arrs[c])
+    ok = np.all([np.isfinite(arrs[c]) for c in cols[1:]], axis=0)  # a missing time is fine
     nan_rows = np.flatnonzero(~ok)
     idx = np.flatnonzero(ok)
     need = 2 if kind == "paired" else (3 if joint_pitch_offset else 2)
@@ -811,17 +769,10 @@ def calibrate_mount(table, *, kind: str, sequence: str = "zxy", degrees: bool = 
             f"residual RMS {res.residual_rms:.1e} rad: the rows fit exactly (noise-free or "
             "synthetic data), so the 1 sigma is not a measurement uncertainty"
         )
-    out = MountCalibration(
-        **{
-            **res.__dict__,
-            "n_rows": n_rows,
-            "n_nan": int(nan_rows.size),
-            "nan_rows": tuple(int(i) for i in nan_rows),
-            "outlier_rows": tuple(int(idx[i]) for i in res.outlier_rows),
-            "residuals": residuals,
-            "warnings": (*res.warnings, *extra),
-        }
-    )
+    out = dataclasses.replace(res, n_rows=n_rows, n_nan=int(nan_rows.size),
+                              nan_rows=tuple(int(i) for i in nan_rows),
+                              outlier_rows=tuple(int(idx[i]) for i in res.outlier_rows),
+                              residuals=residuals, warnings=(*res.warnings, *extra))
     for w in caught:
         if not issubclass(w.category, CalibrationWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

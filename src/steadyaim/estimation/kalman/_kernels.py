@@ -196,11 +196,7 @@ def has_inf(z):
 
 @njit(cache=True, inline="always")
 def _discretise(cvi, cvq, dt, Phi, Qd):
-    """Φ(dt), Q(dt) of the constant-velocity pairs into ``Phi``, ``Qd`` (eq. 24 at dt).
-
-    Per pair (angle a, rate r) with spectral density q: Φ = [[1, dt], [0, 1]],
-    Q = q [[dt³/3, dt²/2], [dt²/2, dt]] (white-noise acceleration, exact).
-    """
+    """Φ(dt), Q(dt) of the cv pairs into ``Phi``, ``Qd`` (as ``params.cv_blocks``, eq. 24)."""
     dt2 = dt * dt
     for p in range(cvi.shape[0]):
         q = cvi[p, 0]
@@ -217,8 +213,7 @@ def _discretise(cvi, cvq, dt, Phi, Qd):
 @njit(cache=True, inline="always")
 def _read_row(Z, t, ui, z):
     """Row ``t`` of ``Z`` times ``ui`` (1 / the caller's unit) into ``z``; a status (an
-    inf, or |Z| > Z_MAX). A product, not a quotient: exact for radians (``ui`` = 1), and
-    cheaper (a division per component was a measurable part of the scalar step)."""
+    inf, or |Z| > Z_MAX). A product: exact for radians, and cheaper than a division."""
     for i in range(z.shape[0]):
         v = Z[t, i]
         if abs(v) > Z_MAX:
@@ -254,11 +249,8 @@ def _scalar_correct(h, r, xq, pq, hp, dn, kq):
 
 @njit(cache=True, inline="always")
 def _scalar_step(gated, Phi, Qd, H, R, wrap, midx, gate_thr, x, P, z, rej, dd):
-    """One step of independent scalar filters (b = c = 1); returns the NIS.
-
-    Ungated, each filter is corrected as soon as its innovation is known. Gated, the
-    NIS over the present components decides first (the pieces wait in ``dd``).
-    """
+    """One step of independent scalar filters (b = c = 1); returns the NIS. Gated, the NIS
+    over the present components decides before any correction (the pieces wait in ``dd``)."""
     nb = x.shape[0]
     nis = 0.0
     m = 0
@@ -338,10 +330,8 @@ def _two_joseph(a00, a01, a10, a11, p00, p01, p11):
 
 @njit(cache=True, inline="always")
 def _two_update_one(h0, h1, r, wrap_it, zq, x0, x1, p00, p01, p11):
-    """Eqs. 28-30 (Joseph form) for a two-state block seeing one component ``zq``.
-
-    Returns the updated ``(x0, x1, p00, p01, p11)`` and the NIS term ``d² / S``.
-    """
+    """Eqs. 28-30 (Joseph form) for a two-state block seeing one component ``zq``: the new
+    ``(x0, x1, p00, p01, p11)`` and the NIS term ``d² / S``."""
     d = _innov(zq, h0 * x0 + h1 * x1, wrap_it)
     hp0 = h0 * p00 + h1 * p01
     hp1 = h0 * p01 + h1 * p11
@@ -455,10 +445,8 @@ def _chol_solve(L, q, m, v, qv):
 
 @njit(cache=True, inline="always")
 def _present(midx, z, av, rej):
-    """Per block, the present (finite) components into ``av[q, :m]``, m in ``av[q, c]``.
-
-    Clears ``rej``; returns the total number of present components.
-    """
+    """Per block, the present (finite) components into ``av[q, :m]``, m in ``av[q, c]``;
+    clears ``rej``; returns the total number of present components."""
     nb, cc = midx.shape
     for i in range(z.shape[0]):
         rej[i] = 0
@@ -540,11 +528,8 @@ def _solve_nis(av, y, S, L, w, cc):
 
 @njit(cache=True, inline="always")
 def _adapt(adapt, adapt_thr, adapt_max, H, R, P, Qd, window, mtot, av, y, HP, S, L, w):
-    """Innovation-adaptive scaling: nominal NIS into the window, chi-square test, inflate.
-
-    Returns ``(ok, scale)``; on a trigger ΓQΓᵀ (adapt 1) or R (adapt 2) is scaled in
-    P / HP / S by covariance matching so that tr S grows by the window's mean NIS.
-    """
+    """Innovation-adaptive scaling (nominal NIS into the window, chi-square test, inflate
+    ΓQΓᵀ (adapt 1) or R (adapt 2) in P / HP / S by covariance matching); ``(ok, scale)``."""
     nb, b = P.shape[0], P.shape[1]
     cc = av.shape[1] - 1
     ok, nis0 = _solve_nis(av, y, S, L, w, cc)
@@ -596,10 +581,8 @@ def _adapt(adapt, adapt_thr, adapt_max, H, R, P, Qd, window, mtot, av, y, HP, S,
 
 @njit(cache=True, inline="always")
 def _correct(H, R, x, P, av, w, HP, L, K, rs, tb, tbb, tbb2):
-    """Gain Kᵀ = S⁻¹ H P (eq. 28), x ← x + K y (eq. 29), Joseph-form P (eq. 30).
-
-    ``rs`` scales R in the K R Kᵀ term (the adaptive-R factor, else 1).
-    """
+    """Gain Kᵀ = S⁻¹ H P (eq. 28), x ← x + K y (eq. 29), Joseph-form P (eq. 30); ``rs``
+    scales R in the K R Kᵀ term (the adaptive-R factor, else 1)."""
     nb, b = x.shape
     cc = av.shape[1] - 1
     for q in range(nb):
@@ -651,11 +634,8 @@ def _correct(H, R, x, P, av, w, HP, L, K, rs, tb, tbb, tbb2):
 
 @njit(cache=True)
 def _update(c, wk, z, Qd):
-    """Eqs. 28-30 (Joseph form) for all blocks, with dropouts, gating and adaptation.
-
-    Returns ``(status, nis, scale)``: ``nis`` over the present components (NaN if
-    none), ``scale`` the adaptive factor applied (1.0 without adaptation).
-    """
+    """Eqs. 28-30 (Joseph form) for all blocks, with dropouts, gating and adaptation;
+    ``(status, nis over the present components (NaN if none), adaptive scale)``."""
     H, R, wrap, midx, gate_thr, adapt = c.H, c.R, c.wrap, c.midx, c.gate_thr, c.adapt
     av, y, w, HP, S, L, rej = wk.av, wk.y, wk.w, wk.HP, wk.S, wk.L, wk.rej
     x, P, window = wk.x, wk.P, wk.window
@@ -701,18 +681,12 @@ def _step(c, wk, kind, Phi, Qd, z):
 
 @njit(cache=True, inline="always")
 def _emit(t, est, var, zj, last, j, u, est_out, std_out, ts):
-    """Output column ``j`` of row ``t`` in the caller's unit ``u`` per radian.
-
-    The estimate goes on the 2π branch nearest the reference ``zj`` (the last
-    finite one of the column during a dropout, itself before the first). Callers
-    pick the branch through ``zj`` (``z * keep``) and the initial ``last``, with no
-    run-time branch here (a branch on an ``unwrap`` flag measured 5x slower for
-    the whole scalar loop): ``keep`` 1 and ``last`` NaN, the measurement's
-    branch; ``keep`` NaN (``last`` NaN), the continuous state; ``keep`` 0 and
-    ``last`` 0, the reference is always 0, i.e. the estimate wrapped into (-π, π].
-    The 1σ is ``sqrt(max(var, 0))``, into row ``t * ts`` of ``std_out`` (``ts`` 0: a
-    one-row sink, when the caller wants no 1σ: no (N, k) buffer to allocate and fill).
-    """
+    """Output column ``j`` of row ``t`` in the caller's unit ``u`` per radian, on the 2π
+    branch nearest the reference ``zj`` (the last finite one during a dropout). ``zj =
+    z * keep`` and the initial ``last`` choose the branch (no run-time branch: see
+    docs/kalman.md#the-kernels): ``keep`` 1, ``last`` NaN the measurement's; ``keep``
+    NaN the continuous state; ``keep`` 0, ``last`` 0 wrapped into (-π, π]. The 1σ goes
+    to row ``t * ts`` of ``std_out`` (``ts`` 0: a one-row sink, no 1σ wanted)."""
     if math.isfinite(zj):
         last[j] = zj
     ref = last[j]
@@ -726,16 +700,12 @@ def _emit(t, est, var, zj, last, j, u, est_out, std_out, ts):
 def _rows(cf, ci, sf, si, Z, dts, spec, out, kind, B, C, angles):
     """Predict + update over every row of ``Z`` (N, k); returns (status, rows done).
 
-    ``dts`` (N,) per-row intervals for the cv pairs (length 0: constant Φ, Q).
-    ``out`` = ``(A, B, nis, rejected, scale)``; the last three are written when they
-    have N rows. Histories (``angles`` False): ``A`` (N, n) the full state, ``B``
-    (N, nb·b·b) the block-packed P. Angles (the batch behind ``filter_angles``):
-    ``Z`` is in the caller's unit, ``spec`` = ``(u, keep, oq, oi, last)`` with ``u``
-    the unit per radian; output column j is state ``(oq[j], oi[j])`` of the packed
-    layout, its measurement column j of Z, into ``A`` (N, len(oq)) (may be ``Z``
-    itself: each row is read before its estimates are written) and its 1σ into
-    ``B`` (N rows, or one when no 1σ is wanted); ``keep`` and ``last`` choose the
-    branch (see :func:`_emit`; ``last`` is updated in place).
+    ``dts`` (N,) intervals for the cv pairs (length 0: constant Φ, Q); ``out`` =
+    ``(A, B, nis, rejected, scale)``, the last three written when they have N rows.
+    Histories (``angles`` False): ``A`` (N, n) the state, ``B`` (N, nb·b·b) packed P.
+    Angles (``filter_angles``): ``Z`` in the caller's unit, ``spec = (u, keep, oq, oi,
+    last)``; column j is state ``(oq[j], oi[j])``, measured by column j, into ``A`` (may
+    be ``Z``: a row is read before it is written) and its 1σ into ``B`` (see :func:`_emit`).
     """
     c = coef(cf, ci, B, C)
     wk = work(c, sf, si)
@@ -889,12 +859,10 @@ def first_finite(Z, u):
 
 @njit(cache=True)
 def rts_backward(Phi, Qd, X, P, qscale, Xs, Ps):
-    """RTS backward pass over filtered ``X`` (N, n), ``P`` (N, n, n).
+    """RTS backward pass over filtered ``X`` (N, n), ``P`` (N, n, n) into ``Xs``, ``Ps``.
 
-    ``Phi``, ``Qd`` are (1, n, n) for a constant model or (N, n, n) per row (the
-    transition *into* each row). Prior k+1: ``Φ P_k Φᵀ + s_{k+1} ΓQΓᵀ`` with
-    ``s = qscale``. Results into ``Xs``, ``Ps``. Returns 0, or -1 when a prior
-    covariance is singular.
+    ``Phi``, ``Qd``: (1, n, n), or (N, n, n) the transition *into* each row; prior k+1
+    ``Φ P_k Φᵀ + qscale[k+1] ΓQΓᵀ``. Returns 0, or -1 when a prior is singular.
     """
     N, n = X.shape
     per_row = Phi.shape[0] > 1

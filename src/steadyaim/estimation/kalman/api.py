@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from functools import lru_cache
 
 import numpy as np
 
 from steadyaim._validate import as_float_array
 from steadyaim.estimation.kalman import _kernels as kk
-from steadyaim.estimation.kalman.filter import Z_MAX, KalmanFilter, _too_large, branch_reference
+from steadyaim.estimation.kalman.filter import KalmanFilter, branch_reference, check_values
 from steadyaim.estimation.kalman.params import _posfloat
 from steadyaim.estimation.kalman.presets import (
     _DEG2,
@@ -35,25 +36,17 @@ _KEYS = {
 }
 
 
-class AngleDiagnostics:
-    """Per-row diagnostics of :func:`_filter_angles`: ``nis`` (N,), ``rejected`` (N, k)
-    bool (components rejected by the gate), ``scale`` (N,) (adaptive factor)."""
-
-    def __init__(self, nis, rejected, scale):
-        self.nis, self.rejected, self.scale = nis, rejected, scale
+#: Per-row diagnostics of :func:`_filter_angles`: ``nis`` (N,), ``rejected`` (N, k) bool
+#: (components rejected by the gate), ``scale`` (N,) (adaptive factor).
+AngleDiagnostics = namedtuple("AngleDiagnostics", ["nis", "rejected", "scale"])
 
 
 def time_steps(t, N: int, dt0: float | None = None, *, check_only: bool = False
                ) -> tuple[np.ndarray, float | None]:
-    """``(intervals (N,), dt0)`` of time stamps ``t``: the interval before each row.
-
-    The first row's interval is ``dt0`` (default the median positive interval):
-    the initial state is one nominal sample before ``t[0]``, as with uniform
-    input, so a time-stamped run on a subset of a uniform grid equals the
-    uniform run with dropout rows. ``ValueError`` naming ``t`` unless it is
-    finite, (N,) and non-decreasing. ``check_only``: only the checks (returns
-    ``(empty, dt0)``, for the per-step models).
-    """
+    """``(intervals (N,), dt0)`` of time stamps ``t``: the interval before each row, the
+    first ``dt0`` (default the median positive interval: the initial state is one
+    nominal sample before ``t[0]``). ``ValueError`` naming ``t`` unless it is finite,
+    (N,) and non-decreasing; ``check_only``: only the checks (returns ``(empty, dt0)``)."""
     T = as_float_array("t", t, finite=False)
     if T.shape != (N,):
         as_float_array("t", T)  # a NaN is named first, as everywhere
@@ -123,13 +116,10 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     dt : float, optional
         Sample time, s, of uniformly sampled ``z``; ``"cv"`` needs ``dt`` or ``t``.
     t : (N,) array, optional
-        Time stamps, s (non-decreasing): time-stamped input. The cv model steps
-        by each interval (Φ(dt), Q(dt) computed per step in the kernel: gaps and
-        irregular sampling need no dropout rows); x0 and P0 are the state one
-        interval ``dt`` (default the median interval of ``t``) before ``t[0]``,
-        as with uniform input. The paper and adaptive models are **per step**
-        (Table 1's Q is a variance per sample): ``t`` is checked, but each row
-        is one step.
+        Time stamps, s (non-decreasing). The cv model steps by each interval (x0, P0
+        one interval ``dt``, default the median, before ``t[0]``); the paper and
+        adaptive models are per step: ``t`` is checked, each row is one step. See
+        docs/kalman.md#time-stamped-input-irregular-sampling.
     x0 : (k,) array, optional
         Initial angle estimate; default the first finite value of each column.
     degrees : bool
@@ -140,18 +130,14 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     smooth : bool
         Return the RTS-smoothed estimates (offline) instead of the filtered ones.
     unwrap : bool
-        False (default): each estimate is reported on the 2π branch closest to
-        its measurement (so outputs follow the input's angle convention). True:
-        the continuous filter state.
+        False (default): each estimate on the 2π branch closest to its measurement.
+        True: the continuous filter state.
     wrap : bool
-        Report each estimate wrapped into (-π, π] (±180° with ``degrees``:
-        the wrap is done in radians, then the unit applied), in the compiled
-        loop, whatever branch the input is on. Not with ``unwrap``.
+        Each estimate wrapped into (-π, π] (±180° with ``degrees``). Not with ``unwrap``.
     out : ndarray, optional
-        C-contiguous float64 array of the estimates' shape to write them into
-        (and return); it may be ``z`` itself (each row is read before its
-        estimates are written) to filter in place without a new array, but
-        not another view overlapping ``z``. On an error its content is undefined.
+        C-contiguous float64 array of the estimates' shape to write them into (and
+        return); it may be ``z`` itself, not another view overlapping ``z``. On an
+        error its content is undefined.
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
@@ -165,12 +151,6 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     -------
     estimates : (N, k) array (or (N,) for 1-D ``z``)
     std : same shape, only with ``return_std=True``
-
-    Notes
-    -----
-    Without ``smooth`` the whole pass — unit conversion, filter, 1σ, the
-    nearest-branch choice — runs in one compiled loop (the kernel of
-    :meth:`KalmanFilter.run`, without its P history).
 
     Examples
     --------
@@ -217,12 +197,8 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
                    unwrap=False, diagnostics=False, wrap=False, out=None, want_std=True,
                    **params):
     """:func:`filter_angles` returning ``(estimates, std, info)`` (``std`` None unless
-    ``want_std``, or with ``smooth``).
-
-    ``info``: the :class:`KalmanResult` with ``smooth``, else an
-    :class:`AngleDiagnostics` with ``diagnostics=True``, else None (the
-    :class:`~steadyaim.estimation.kalman.filter.KalmanResult` of the run).
-    """
+    ``want_std`` or ``smooth``); ``info`` the :class:`KalmanResult` with ``smooth``, else
+    an :class:`AngleDiagnostics` with ``diagnostics=True``, else None."""
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}; got {model!r}")
     if unwrap and wrap:
@@ -246,8 +222,7 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
         x0r = kk.first_finite(np.ascontiguousarray(Z), u)
         bad = np.flatnonzero(np.isnan(x0r))
         if len(bad):
-            if np.any(np.isinf(Z[:, bad[0]])):
-                raise ValueError("z must not contain inf (use NaN for dropouts)")
+            check_values(Z[:, bad[0]], "z")
             raise ValueError(f"z column {bad[0]} has no finite value; pass x0")
     else:
         x0r = as_float_array("x0", x0).reshape(-1) / u
@@ -296,8 +271,7 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
                 W = W[:, None]
             if W.shape != Z.shape:
                 raise ValueError(f"rates must have the shape of z {Z.shape}; got {W.shape}")
-            if np.any(np.isinf(W)):
-                raise ValueError("rates must not contain inf (use NaN for dropouts)")
+            check_values(W, "rates")
             Zin = np.concatenate([Z, W], axis=1)
             gyro_r = _posfloat("gyro_r", gyro_r) / u2
         kp = _cached(_cv, dt, accel, r, k, gyro_r, gate)
@@ -310,10 +284,7 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     est = None if out is None else _out_array(out, (N,) if one_d else (N, k))
     info = None
     if smooth:
-        if np.any(np.isinf(Zin)):
-            raise ValueError("z must not contain inf (use NaN for dropouts)")
-        if _too_large(Zin):
-            raise ValueError(f"z must be within ±{Z_MAX:g} (its square must fit a float)")
+        check_values(Zin, "z")
         res = kf.run(Zin / u, dt=dts)
         xs, Ps = rts_smooth(kp, res)
         est = np.empty((N, k)) if est is None else est

@@ -20,9 +20,12 @@ _EMPTY = np.zeros(0)
 Z_MAX = kk.Z_MAX
 
 
-def _too_large(a: np.ndarray) -> bool:
-    """True if a finite element of ``a`` exceeds :data:`Z_MAX` in magnitude (NaN is a dropout)."""
-    return bool(np.any(np.abs(a) > Z_MAX))
+def check_values(a: np.ndarray, what: str = "Z") -> None:
+    """The :func:`check_status` error if ``a`` holds an inf or a value beyond ±:data:`Z_MAX`
+    (NaN is a dropout)."""
+    big = np.abs(a) > Z_MAX
+    if np.any(big):
+        check_status(kk.INFINITE if np.any(np.isinf(a[big])) else kk.TOO_LARGE, what=what)
 
 
 def check_status(status: int, row: int | None = None, what: str = "Z") -> None:
@@ -73,17 +76,15 @@ class KalmanResult:
     x : (N, n) array
         Filtered (posterior) state after each measurement row.
     P : (N, n, n) array
-        Posterior covariance after each row (built on first access from the
-        compact block histories when the model decouples).
+        Posterior covariance after each row (built on first access).
     rejected : (N, k) bool array
         Components that were present but rejected by the NIS gate.
     nis : (N,) array
-        Normalised innovation squared over the present components (NaN when
-        none was present).
+        NIS over the present components (NaN when none was present).
     scale : (N,) array
         Adaptive scale factor applied at each row (1 without adaptation).
     dt : (N,) array or None
-        Time-stamped runs: the interval before each row (Φ(dt), Q(dt)).
+        Time-stamped runs: the interval before each row, s.
     """
 
     def __init__(self, x, P_blocks, layout: Layout, rejected, nis, scale, dt=None):
@@ -131,28 +132,15 @@ class KalmanFilter:
     state : KalmanState
         Initial estimate x0 (n,) and covariance P0 (n, n); copied.
     decompose : bool
-        Split the model into independent blocks when it is exactly separable
-        (default). False always runs one block of the full matrices (the
-        general kernel for n > 2) — the same results to rounding, slower; for
-        testing and diagnosis.
+        Split the model into independent blocks when it is exactly separable (default);
+        False: one block of the full matrices (same results to rounding, slower; tests).
 
     Notes
     -----
-    ``predict``, ``update``, ``step`` and ``run`` share one compiled step. When
-    Φ, ΓQΓᵀ, H, R and P0 split into identical-sized independent blocks (e.g.
-    the paper's Φ = H = I, or per-axis constant-velocity models), the kernel
-    runs the blocks separately — the same arithmetic, because every skipped
-    term is an exact zero. The block layout's :attr:`structure` selects the
-    step: one-state blocks (the paper's preset, with or without a gate),
-    two-state blocks observed by one or two components with independent noise
-    (the cv model, with or without gyro rates; no gate; the components are
-    fused one after the other), or the general step (adaptation and everything
-    else). ``update`` and ``step`` write the state in place; no
-    arrays are allocated in ``step`` beyond the returned copy.
-
-    Time-stamped input (``dt=`` of :meth:`predict`, :meth:`step`, :meth:`run`)
-    needs a model with ``params.timed`` (:func:`cv_params`): Φ(dt) and Q(dt)
-    are computed in the kernel for each step.
+    ``predict``, ``update``, ``step`` and ``run`` share one compiled step, run per
+    independent block when the model splits exactly (the layout's :attr:`structure`
+    selects the step); ``step`` allocates nothing beyond the returned copy. Time-stamped
+    input (``dt=``) needs ``params.timed`` (:func:`cv_params`). See docs/kalman.md.
 
     Examples
     --------
@@ -248,11 +236,7 @@ class KalmanFilter:
             a = a.reshape(1)
         if a.shape != self._zbuf.shape:
             raise ValueError(f"z must have shape ({self._params.k},); got {a.shape}")
-        if np.any(np.isinf(a)):
-            raise ValueError("z must not be infinite (use NaN for a missing component)")
-        if _too_large(a):
-            raise ValueError(f"z must be within ±{Z_MAX:g} (its square must fit a float); got "
-                             f"{a!r}")
+        check_values(a, "z")
         return np.ascontiguousarray(a)
 
     def _dt(self, dt) -> float:
@@ -326,10 +310,7 @@ class KalmanFilter:
             Z = Z[:, None]
         if Z.ndim != 2 or Z.shape[1] != p.k:
             raise ValueError(f"Z must have shape (N, {p.k}); got {Z.shape}")
-        if np.any(np.isinf(Z)):
-            raise ValueError("Z must not contain inf (use NaN for missing measurements)")
-        if _too_large(Z):
-            raise ValueError(f"Z must be within ±{Z_MAX:g} (its square must fit a float)")
+        check_values(Z)
         Z = np.ascontiguousarray(Z)
         N = Z.shape[0]
         dts = check_dt(p, dt, N)
@@ -352,17 +333,9 @@ class KalmanFilter:
     def _run_angles(self, Z, *, unit: float, cols, unwrap: bool, dt=None,
                     diagnostics: bool = False, wrap: bool = False, want_std: bool = True,
                     out=None):
-        """The batch of ``filter_angles``: only the estimates of states ``cols``.
-
-        ``Z`` (N, k) in the caller's unit (``unit`` per radian, divided out in the
-        kernel, which also rejects inf); returns ``(est, std, nis, rejected,
-        scale)`` with ``est``, ``std`` (N, len(cols)) in that unit, each estimate
-        on the 2π branch of its measurement (column j of Z), the continuous
-        state with ``unwrap``, wrapped into (-π, π] (before the unit) with
-        ``wrap``; the other three are None unless ``diagnostics``; ``std`` is None
-        unless ``want_std``. ``out``: a C-contiguous float64 (N, len(cols)) array for
-        ``est`` (may be ``Z``). The state advances.
-        """
+        """The batch of ``filter_angles`` (its options): ``(est, std, nis, rejected, scale)``
+        of states ``cols`` in the caller's unit (``unit`` per radian) from ``Z`` (N, k) in
+        that unit; the last three None unless ``diagnostics``. The state advances."""
         p, lay = self._params, self.layout
         N = Z.shape[0]
         dts = check_dt(p, dt, N)
@@ -377,7 +350,5 @@ class KalmanFilter:
         st, done = lay.angles_kernel(lay.cf, lay.ci, self._sf, self._si, Z, dts, spec,
                                      (est, std, nis, rej, scale))
         check_status(st, done, "z")
-        std_out = std if want_std else None
-        if not diagnostics:
-            return est, std_out, None, None, None
-        return est, std_out, nis, rej, scale
+        extra = (nis, rej, scale) if diagnostics else (None, None, None)
+        return (est, std if want_std else None, *extra)

@@ -132,21 +132,15 @@ class KalmanParams:
     Gamma : (n, m) array, optional
         Noise input matrix Γ (eq. 24); default the identity (then m = n).
     angle_mask : (n,) bool array, optional
-        True for states that are angles (radians, or whatever unit of which a
-        full turn is 2π). A measurement row ``H[i] = e_j`` of an angle state has
-        its innovation wrapped into (-π, π]. A row that mixes an angle state with
-        anything else raises ``ValueError`` (its wrap would be undefined).
-        Default: no angles.
+        True for angle states (a full turn is 2π): a row ``H[i] = e_j`` of one has its
+        innovation wrapped into (-π, π]; a row mixing one with anything else raises
+        ``ValueError``. Default: no angles (docs/kalman.md#angle-wrap).
     gate : float, optional
-        Chi-square threshold on the normalised innovation squared (NIS)
-        ``yᵀ S⁻¹ y`` of the full k-component measurement: a measurement with
-        larger NIS is rejected (predict only) and reported. When only m < k
-        components are present, the threshold at the same chi-square
-        probability with m degrees of freedom is used. ``None``: no gating.
+        Chi-square threshold on the NIS ``yᵀ S⁻¹ y`` of the full k components: a larger
+        NIS rejects the measurement (same probability with m < k components present).
+        ``None``: no gating (docs/kalman.md#innovation-gating).
     adapt : {None, "Q", "R"}
-        Innovation-adaptive scaling (see :func:`adaptive_params`). ``"Q"``
-        inflates ΓQΓᵀ (tracks sudden changes), ``"R"`` inflates R (rides out
-        bursts of bad measurements). ``None``: off.
+        Innovation-adaptive scaling of ΓQΓᵀ or R (see :func:`adaptive_params`); ``None``: off.
     adapt_window : int
         Number of recent innovations in the adaptive window (default 10).
     adapt_alpha : float
@@ -155,14 +149,10 @@ class KalmanParams:
     adapt_max : float
         Upper bound of the adaptive scale factor (default 1e6).
     dt, accel_psd : float and (n/2,) array, optional
-        Set together (by :func:`cv_params`): the model is the per-axis
-        constant-velocity model with states ``[θ0, ω0, θ1, ω1, ...]``, Φ and Q
-        its exact discretisation at the sample time ``dt`` with
-        angular-acceleration spectral densities ``accel_psd`` (Γ = I; checked).
-        This enables time-stamped input (``KalmanFilter.run(Z, dt=...)``,
-        ``step(z, dt=...)``): Φ(dt) and Q(dt) are recomputed per step in the
-        kernel. Without them the model is per step (like the paper's preset)
-        and time-stamped input raises ``ValueError``.
+        Set together (by :func:`cv_params`; checked): the per-axis constant-velocity
+        model at sample time ``dt``, s, with spectral densities ``accel_psd``. Enables
+        time-stamped input (``dt=`` of ``run``/``step``); without them the model is per
+        step and time-stamped input raises ``ValueError``.
 
     Notes
     -----
@@ -193,10 +183,8 @@ class KalmanParams:
             raise ValueError(f"Phi must be a square (n, n) matrix; got shape {Phi.shape}")
         n = Phi.shape[0]
         H = as_float_array("H", self.H)
-        if H.ndim == 1 and n == 1:
+        if H.ndim < 2 and n == 1:
             H = H.reshape(-1, 1)
-        if H.ndim == 0 and n == 1:
-            H = H.reshape(1, 1)
         if H.ndim != 2 or H.shape[1] != n or H.shape[0] == 0:
             raise ValueError(f"H must have shape (k, {n}); got {H.shape}")
         k = H.shape[0]
@@ -321,20 +309,16 @@ class Coefficients:
     Qd : (n, n) array
         ΓQΓᵀ (symmetrised).
     meas_wrap : (k,) bool array
-        Components measuring an angle state (innovation wrapped into (-π, π]).
-    gate_thresholds : (k + 1,) array
-        NIS threshold by number of present components (same chi-square
-        probability as ``gate`` for k components; inf without a gate).
-    adapt_thresholds : (window·k + 1,) array
-        ``χ²₁₋α(D)/D`` for D components in the adaptive window (inf without).
+        Components measuring an angle state (innovation wrapped).
+    gate_thresholds, adapt_thresholds : (k + 1,), (window·k + 1,) arrays
+        NIS threshold by number of present components, and ``χ²₁₋α(D)/D`` for D
+        components in the adaptive window (inf without a gate / adaptation).
     adapt_code : int
         0 none, 1 scale Q, 2 scale R.
     blocks : list of (states, measurements)
-        The model's exact decomposition into independent blocks (from Φ, ΓQΓᵀ,
-        H, R), or None when it has no uniform one.
+        The exact decomposition into independent equal-sized blocks, or None.
 
-    :meth:`layout` gives the kernel's coefficient record for a block layout;
-    layouts are cached, so restoring a state never rebuilds one.
+    :meth:`layout` gives the (cached) :class:`Layout` for a state covariance.
     """
 
     def __init__(self, params: KalmanParams):
@@ -417,24 +401,11 @@ def _components(params: KalmanParams, Qd: np.ndarray, P0: np.ndarray | None):
 
 
 class Layout:
-    """One block layout of a model: index maps, the structure, the kernel record.
-
-    Attributes
-    ----------
-    blocks : list of (states, measurements)
-    nb, b, c : int
-        Number of blocks, states and measurement components per block.
-    sidx, midx : (nb, b), (nb, c) int arrays
-        Full-state / full-measurement index of each block entry.
-    structure : Structure
-        Which compiled step runs (scalar, scalar gated, two-state, general).
-    cf, ci : float64 and int64 arrays
-        The kernel's coefficient record (:func:`steadyaim.estimation.kalman._kernels.coef`
-        makes its typed views): blocks of Φ, ΓQΓᵀ, H, R, wrap flags, index maps,
-        thresholds and the constant-velocity pairs.
-    run_kernel, angles_kernel, step_kernel
-        The compiled entry points of the structure (``_kernels.RUN`` etc.).
-    """
+    """One block layout of a model: ``blocks``; ``nb``, ``b``, ``c`` (blocks, states and
+    components per block); index maps ``sidx`` (nb, b), ``midx`` (nb, c); its
+    ``structure``; the kernel's coefficient record ``cf``, ``ci`` (see
+    docs/kalman.md#the-kernels) and the structure's compiled entry points
+    ``run_kernel``, ``angles_kernel``, ``step_kernel``."""
 
     def __init__(self, coefficients: Coefficients, blocks):
         p = coefficients.params

@@ -180,20 +180,13 @@ def cv_params(dt, *, accel_psd, r, k: int = 3, gyro_r=None, gate: float | None =
     ra = _per_axis("r", r, k)
     n = 2 * k
     Phi, Q = cv_blocks(dt, qa)
-    mask = np.zeros(n, dtype=bool)
-    mask[0::2] = True
-    if gyro_r is None:
-        H = np.zeros((k, n))
-        H[np.arange(k), 2 * np.arange(k)] = 1.0
-        R = np.diag(ra)
+    if gyro_r is None:  # the angles, then (with gyro_r) the rates
+        H, R = np.eye(n)[0::2], np.diag(ra)
     else:
-        ga = _per_axis("gyro_r", gyro_r, k)
-        H = np.zeros((2 * k, n))
-        H[np.arange(k), 2 * np.arange(k)] = 1.0
-        H[k + np.arange(k), 2 * np.arange(k) + 1] = 1.0
-        R = np.diag(np.concatenate([ra, ga]))
-    return KalmanParams(Phi=Phi, H=H, Q=Q, R=R, angle_mask=mask, gate=gate, dt=dt,
-                        accel_psd=qa)
+        H = np.eye(n)[np.r_[0:n:2, 1:n:2]]
+        R = np.diag(np.concatenate([ra, _per_axis("gyro_r", gyro_r, k)]))
+    return KalmanParams(Phi=Phi, H=H, Q=Q, R=R, angle_mask=np.arange(n) % 2 == 0, gate=gate,
+                        dt=dt, accel_psd=qa)
 
 
 def adaptive_params(k: int = 3, *, q=None, r=None, adapt: str = "Q", window: int = 10,

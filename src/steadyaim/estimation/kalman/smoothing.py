@@ -35,13 +35,9 @@ class SteadyState:
 def steady_state(params: KalmanParams) -> SteadyState:
     """Steady-state gain and covariances of a constant model (scipy DARE).
 
-    Solves ``P⁻ = Φ P⁻ Φᵀ − Φ P⁻ Hᵀ (H P⁻ Hᵀ + R)⁻¹ H P⁻ Φᵀ + ΓQΓᵀ`` with
-    :func:`scipy.linalg.solve_discrete_are` (``a = Φᵀ``, ``b = Hᵀ``), then
-    ``K = P⁻ Hᵀ (H P⁻ Hᵀ + R)⁻¹`` and ``P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ``.
-    For the scalar random walk (Φ = H = 1) this is
-    ``P = (−Q + √(Q² + 4QR))/2``. Raises ``ValueError`` when no stabilising
-    solution exists (e.g. an undetectable model). Adaptation and gating are
-    ignored (nominal model).
+    :func:`scipy.linalg.solve_discrete_are` (``a = Φᵀ``, ``b = Hᵀ``) for ``P⁻``, then
+    eqs. 28 and 30 (Joseph form); the nominal model (no adaptation or gating).
+    ``ValueError`` when no stabilising solution exists (docs/kalman.md#offline-tools).
 
     Examples
     --------
@@ -84,10 +80,8 @@ def rts_smooth(params: KalmanParams, result: KalmanResult) -> tuple[np.ndarray, 
     params : KalmanParams
         The model that produced ``result``.
     result : KalmanResult
-        From :meth:`KalmanFilter.run` (posterior ``x`` (N, n), ``P`` (N, n, n)).
-        With adaptive Q, the inflated prior of each step (``result.scale``) is
-        used; gating needs nothing extra (a rejected row's posterior is its prior);
-        a time-stamped run (``result.dt``) uses Φ(dt), Q(dt) of each row.
+        From :meth:`KalmanFilter.run`; with adaptive Q the inflated prior of each step
+        (``result.scale``) is used, with a time-stamped run Φ(dt), Q(dt) of each row.
 
     Returns
     -------

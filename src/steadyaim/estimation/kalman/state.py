@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from steadyaim._validate import as_float_array
-from steadyaim.estimation.kalman.params import _check_spd
+from steadyaim.estimation.kalman.params import _check_spd, _matrix
 
 __all__ = ["KalmanState"]
 
@@ -42,11 +42,7 @@ class KalmanState:
         if x.ndim != 1:
             raise ValueError(f"x must have shape (n,); got {x.shape}")
         n = x.shape[0]
-        P = as_float_array("P", self.P)
-        if P.ndim == 0 and n == 1:
-            P = P.reshape(1, 1)
-        if P.shape != (n, n):
-            raise ValueError(f"P must have shape ({n}, {n}); got {P.shape}")
+        P = _matrix("P", self.P, (n, n))
         _check_spd("P", P, strict=False)
         self.x = np.array(x, dtype=np.float64)
         self.P = np.array(P, dtype=np.float64)
