@@ -359,7 +359,7 @@ def test_a_failure_of_the_fast_reader_falls_back_to_pymavlink_and_says_so(monkey
 
 def test_progress_is_reported_up_to_one():
     seen: list[float] = []
-    load_dataflash(UOB, reader="fast", progress=seen.append)
+    load_dataflash(UOB, reader="fast", progress=lambda done, total: seen.append(done / total))
     assert seen[-1] == 1.0 and seen == sorted(seen) and len(seen) >= 3
 
 

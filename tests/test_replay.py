@@ -359,8 +359,8 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
     cb, close = progress_bar(False, "parsing")  # --json
     assert cb is None
     cb, close = progress_bar(True, "parsing")
-    cb(0.5)
-    cb(1.0)
+    cb(50, 100)
+    cb(100, 100)
     close()
     assert "parsing" in fake.getvalue() and "100" in fake.getvalue()
 

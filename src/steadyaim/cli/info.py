@@ -25,7 +25,7 @@ def register(sub) -> None:
 
 
 def progress_bar(enabled: bool, desc: str):
-    """A ``progress(fraction)`` callback drawing a tqdm bar on stderr, or None.
+    """A ``progress(done, total)`` callback drawing a tqdm bar (percent) on stderr, or None.
 
     Drawn only when ``enabled`` and stderr is a terminal.
     """
@@ -42,8 +42,8 @@ def progress_bar(enabled: bool, desc: str):
         out = sys.stderr
     bar = tqdm(total=100, desc=desc, unit="%", leave=False, file=out)
 
-    def cb(frac: float) -> None:
-        n = int(round(100 * min(max(frac, 0.0), 1.0)))
+    def cb(done: int, total: int) -> None:
+        n = int(round(100 * min(max(done / total, 0.0), 1.0)))
         if n > bar.n:
             bar.update(n - bar.n)
 

@@ -32,7 +32,11 @@ from steadyaim.io.logs._series import (
     flag_gps,
     interpolate_positions,
 )
+from steadyaim.io.logs.dataflash import load_dataflash
 from steadyaim.io.logs.detect import FORMATS, detect_format
+from steadyaim.io.logs.dji import load_dji_csv
+from steadyaim.io.logs.tlog import load_tlog
+from steadyaim.io.logs.ulog import load_ulog
 
 __all__ = [
     "load_log",
@@ -59,102 +63,6 @@ __all__ = [
 ]
 
 
-def load_ulog(path, *, progress=None) -> FlightLog:
-    """PX4 ULog -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.ulog`).
-
-    Examples
-    --------
-    The attitude stamps are the ``vehicle_attitude`` timestamps as pyulog reads them:
-
-    >>> from pathlib import Path
-    >>> import numpy as np
-    >>> import steadyaim as sa
-    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
-    >>> from pyulog import ULog
-    >>> p = data / "px4" / "sample_log_small.ulg"
-    >>> ref = ULog(str(p), ["vehicle_attitude"]).data_list[0].data
-    >>> bool(np.array_equal(sa.load_ulog(p).time, ref["timestamp"] / 1e6))
-    True
-    """
-    from steadyaim.io.logs.ulog import load_ulog as f
-
-    return f(path, progress=progress)
-
-
-def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
-    """ArduPilot DataFlash ``.bin`` or text ``.log`` -> :class:`FlightLog` (see
-    :mod:`steadyaim.io.logs.dataflash`; ``reader`` "auto", "fast" or "pymavlink", default
-    ``$STEADYAIM_DATAFLASH_READER`` else "auto").
-
-    Examples
-    --------
-    Where the DCM estimator was active the attitude is the log's own ``ATT`` record,
-    as pymavlink reads it:
-
-    >>> from pathlib import Path
-    >>> import numpy as np
-    >>> import steadyaim as sa
-    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
-    >>> from pymavlink import DFReader
-    >>> p = data / "ardupilot" / "pilot_0004.bin"
-    >>> log = sa.load_dataflash(p)
-    >>> m = DFReader.DFReader_binary(str(p))
-    >>> att = []
-    >>> while (msg := m.recv_match(type="ATT")) is not None:
-    ...     att.append(msg.Pitch)
-    >>> log.attitude_source.startswith("ATT")
-    True
-    >>> bool(np.allclose(np.degrees(log.pitch), att, atol=1e-4))
-    True
-    """
-    from steadyaim.io.logs.dataflash import load_dataflash as f
-
-    return f(path, progress=progress, reader=reader)
-
-
-def load_tlog(path, *, progress=None) -> FlightLog:
-    """MAVLink ``.tlog`` -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.tlog`).
-
-    Examples
-    --------
-    Time is the ``ATTITUDE`` message's ``time_boot_ms``, as pymavlink decodes it:
-
-    >>> from pathlib import Path
-    >>> import numpy as np
-    >>> import steadyaim as sa
-    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
-    >>> from pymavlink import mavutil
-    >>> p = data / "ardupilot" / "fs-batt.tlog"
-    >>> first = mavutil.mavlink_connection(str(p)).recv_match(type="ATTITUDE")
-    >>> log = sa.load_tlog(p)
-    >>> bool(log.time[0] == first.time_boot_ms / 1e3), bool(log.pitch[0] == first.pitch)
-    (True, True)
-    """
-    from steadyaim.io.logs.tlog import load_tlog as f
-
-    return f(path, progress=progress)
-
-
-def load_dji_csv(path, *, progress=None) -> FlightLog:
-    """DJI flight-record CSV -> :class:`FlightLog` (see :mod:`steadyaim.io.logs.dji`).
-
-    Examples
-    --------
-    The measured gimbal attitude comes with its frame (DJI logs it earth-fixed):
-
-    >>> from pathlib import Path
-    >>> import numpy as np
-    >>> import steadyaim as sa
-    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
-    >>> log = sa.load_dji_csv(data / "dji" / "phantom4pro_flight_part1.csv")
-    >>> log.gimbal.frame, len(log.gimbal.time) == len(log)
-    ('earth', True)
-    """
-    from steadyaim.io.logs.dji import load_dji_csv as f
-
-    return f(path, progress=progress)
-
-
 _LOADERS = {
     "ulog": load_ulog,
     "dataflash": load_dataflash,
@@ -169,8 +77,8 @@ def load_log(path, *, progress=None) -> FlightLog:
     Parameters
     ----------
     path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1) while parsing.
+    progress : callable(done, total) or None
+        Called while parsing with the percent done (``total`` 100), last ``(100, 100)``.
 
     Returns
     -------

@@ -243,8 +243,8 @@ def read_log(
 ) -> FlightLog:
     """The shared preamble: run ``reader(path, progress=...)`` and :func:`assemble` its records.
 
-    ``progress(1.0)`` is called here when the reader is done (readers report their
-    fractions on the way).
+    ``progress(100, 100)`` is called here when the reader is done (readers report their
+    percent done on the way, ``progress(done, 100)``).
 
     Third-party prints during the read are captured and turned into warnings: the
     lines themselves, grouped (:func:`group_printed`), and what ``summarize`` reads
@@ -259,7 +259,7 @@ def read_log(
         with captured_output() as printed:
             rec = reader(p, progress=progress)
             if progress:
-                progress(1.0)
+                progress(100, 100)
     except LogFormatError:
         raise
     except Exception as e:  # the libraries raise anything on damaged input

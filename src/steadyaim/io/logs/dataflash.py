@@ -268,10 +268,10 @@ def _collect_fast(p: str, progress) -> _Collected:
     from steadyaim.io.logs.dataflash_fast import decode, read_records
 
     if progress:
-        progress(0.0)
+        progress(0, 100)
     r = read_records(p, _TYPES)
     if progress:
-        progress(0.7)
+        progress(70, 100)
     warns = _damage_words(r.last_end, r.data_len, r.after_last)
     msgs, offsets = r.messages, r.offsets
     present = [t for t in _TYPES if t in msgs]
@@ -399,7 +399,8 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
     Parameters
     ----------
     path : str or path-like
-    progress : callable(float) or None
+    progress : callable(done, total) or None
+        Percent done (``total`` 100).
     reader : {"auto", "fast", "pymavlink"} or None
         Which record reader (module doc); None: ``$STEADYAIM_DATAFLASH_READER``, else
         ``"auto"``. With ``"pymavlink"`` its prints about skipped bytes go to stderr and
@@ -449,7 +450,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
     """The needed records through pymavlink's ``DFReader``, message by message."""
     from pymavlink import DFReader
 
-    cb = (lambda pct: progress(0.3 * pct / 100.0)) if progress else None
+    cb = (lambda pct: progress(round(0.3 * pct), 100)) if progress else None
     m = construct_closing(DFReader.DFReader_text if text else DFReader.DFReader_binary, p,
                           zero_time_base=False, progress_callback=cb)
     with m:  # closes the file (else a ResourceWarning turns up in a later load)
@@ -487,7 +488,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                 break  # the partial last line of a truncated text log
             seq += 1
             if progress and seq % 4096 == 0:
-                progress(0.3 + 0.7 * m.offset / max(m.data_len, 1))
+                progress(30 + round(70 * m.offset / max(m.data_len, 1)), 100)
             typ = msg.get_type()
             if typ not in getters:
                 getters[typ] = _time_getter(msg.fmt)
@@ -690,15 +691,30 @@ def _finish(p: str, col: _Collected) -> LogRecords:
 
 
 def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
-    """Load an ArduPilot DataFlash log (binary ``.bin`` or text ``.log``) into a ``FlightLog``.
+    """ArduPilot DataFlash ``.bin`` or text ``.log`` -> :class:`FlightLog` (``progress`` as in
+    :func:`~steadyaim.io.logs.load_log`; ``reader`` as in :func:`read_dataflash`, the
+    result is the same).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
-    reader : {"auto", "fast", "pymavlink"} or None
-        The record reader (see :func:`read_dataflash`); the result is the same.
+    Examples
+    --------
+    Where the DCM estimator was active the attitude is the log's own ``ATT`` record,
+    as pymavlink reads it:
+
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> from pymavlink import DFReader
+    >>> p = data / "ardupilot" / "pilot_0004.bin"
+    >>> log = sa.load_dataflash(p)
+    >>> m = DFReader.DFReader_binary(str(p))
+    >>> att = []
+    >>> while (msg := m.recv_match(type="ATT")) is not None:
+    ...     att.append(msg.Pitch)
+    >>> log.attitude_source.startswith("ATT")
+    True
+    >>> bool(np.allclose(np.degrees(log.pitch), att, atol=1e-4))
+    True
     """
     _choice(reader)  # an unknown reader is the caller's error, not a damaged log
     return read_log(

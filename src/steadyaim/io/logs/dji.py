@@ -84,7 +84,7 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
     if not rows:
         raise LogFormatError(f"{p}: DJI CSV has a header but no complete rows")
     if progress:
-        progress(0.5)
+        progress(50, 100)
 
     def f(name):
         return _floats(rows, col[name]) if name in col else None
@@ -191,12 +191,18 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
 
 
 def load_dji_csv(path, *, progress=None) -> FlightLog:
-    """Load a DJI flight-record CSV into a :class:`~steadyaim.io.logs.FlightLog`.
+    """DJI flight-record CSV -> :class:`FlightLog` (``progress`` as in
+    :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    The measured gimbal attitude comes with its frame (DJI logs it earth-fixed):
+
+    >>> from pathlib import Path
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> log = sa.load_dji_csv(data / "dji" / "phantom4pro_flight_part1.csv")
+    >>> log.gimbal.frame, len(log.gimbal.time) == len(log)
+    ('earth', True)
     """
     return read_log(path, "DJI CSV", read_dji_csv, progress=progress)

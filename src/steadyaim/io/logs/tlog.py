@@ -133,7 +133,7 @@ def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
             break
         n += 1
         if progress and n % 2048 == 0:
-            progress(min(0.95, getattr(m, "offset", 0) / size))
+            progress(min(95, round(100 * getattr(m, "offset", 0) / size)), 100)
         boot = getattr(msg, "time_boot_ms", None)
         rows.append(
             (
@@ -396,12 +396,21 @@ def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> l
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:
-    """Load a MAVLink telemetry log into a :class:`~steadyaim.io.logs.FlightLog`.
+    """MAVLink ``.tlog`` -> :class:`FlightLog` (``progress`` as in
+    :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    Time is the ``ATTITUDE`` message's ``time_boot_ms``, as pymavlink decodes it:
+
+    >>> from pathlib import Path
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> from pymavlink import mavutil
+    >>> p = data / "ardupilot" / "fs-batt.tlog"
+    >>> first = mavutil.mavlink_connection(str(p)).recv_match(type="ATTITUDE")
+    >>> log = sa.load_tlog(p)
+    >>> bool(log.time[0] == first.time_boot_ms / 1e3), bool(log.pitch[0] == first.pitch)
+    (True, True)
     """
     return read_log(path, "MAVLink telemetry log", read_tlog, progress=progress)

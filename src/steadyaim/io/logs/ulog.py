@@ -91,7 +91,7 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         except Exception as e:  # pyulog raises bare Exceptions on corrupt headers
             raise LogFormatError(f"{p}: cannot parse ULog: {e}") from None
     if progress:
-        progress(0.7)
+        progress(70, 100)
     if getattr(u, "file_corruption", False):
         warns.append(
             "ULog corrupted: pyulog found bytes that are not ULog messages and skipped them "
@@ -202,12 +202,20 @@ def read_ulog(path, *, progress=None) -> LogRecords:
 
 
 def load_ulog(path, *, progress=None) -> FlightLog:
-    """Load a PX4 ULog file into a :class:`~steadyaim.io.logs.FlightLog`.
+    """PX4 ULog -> :class:`FlightLog` (``progress`` as in :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    The attitude stamps are the ``vehicle_attitude`` timestamps as pyulog reads them:
+
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> from pyulog import ULog
+    >>> p = data / "px4" / "sample_log_small.ulg"
+    >>> ref = ULog(str(p), ["vehicle_attitude"]).data_list[0].data
+    >>> bool(np.array_equal(sa.load_ulog(p).time, ref["timestamp"] / 1e6))
+    True
     """
     return read_log(path, "ULog", read_ulog, progress=progress)
