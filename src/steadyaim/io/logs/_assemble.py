@@ -1,29 +1,12 @@
 """Assembly of a :class:`FlightLog` from the records a format reader returns — written once.
 
-Every loader is two steps:
-
-1. a **record reader**, format-specific (``read_dataflash``, ``read_tlog``,
-   ``read_ulog``, ``read_dji_csv``): it opens the file with the library of its
-   format and returns a :class:`LogRecords` — plain arrays of the message types
-   steadyaim needs (attitude, GPS, fused position, gyro, gimbal devices) with
-   their times already on one monotonic timeline, plus what it noticed;
-2. :func:`assemble`, shared: time-stamp clean-up per stream, GPS screening,
-   positions and their altitude source on the attitude times, boot sessions,
-   gimbal attitude in the geographic frame, the warnings.
-
-The preamble every reader needs (path checks, capturing third-party prints,
-turning library exceptions into one-line :class:`LogFormatError`) is
-:func:`read_log`.
-
-Altitude rule (``FlightLog.alt_source``): a sample's position and altitude come
-from the **GPS fixes** (3-D fix, screened by :func:`flag_gps`) wherever usable
-fixes bracket it — GPS altitude is above mean sea level, the datum target
-altitudes are given in. Only where there is no GPS position, the autopilot's
-**fused** position is used, and only if its altitude agrees with GPS where both
-exist (median difference at most :data:`FUSED_ALT_TOLERANCE_M`): a fused
-altitude that is relative to home or to the EKF origin is rejected, with the
-difference in a warning. A log with no GPS at all uses the fused position
-unchecked, and says so.
+Every loader is a format-specific **record reader** (``read_dataflash``, ``read_tlog``,
+``read_ulog``, ``read_dji_csv``: a :class:`LogRecords` of plain arrays, times already on
+one monotonic timeline) run by :func:`read_log` (path checks, third-party prints captured,
+library exceptions as one-line :class:`LogFormatError`), then the shared :func:`assemble`:
+time-stamp clean-up per stream, GPS screening, positions and their altitude source on the
+attitude times (the rule: docs/replay.md#altitude-which-source-by-which-rule, tolerance
+:data:`FUSED_ALT_TOLERANCE_M`), boot sessions, gimbal attitude in the geographic frame.
 """
 
 from __future__ import annotations
@@ -57,6 +40,7 @@ from steadyaim.io.logs._series import (
     RateSeries,
     StreamStats,
     _time_warning,
+    bracketed,
     clean_times,
     flag_gps,
     interpolate_positions,
@@ -486,11 +470,19 @@ def shift_times(boot, session, sessions: list[dict]) -> np.ndarray:
 # assembly
 
 
-def _clean_stream(label, raw, keys, warns, streams, name):
-    keep, st = clean_times(raw.get("source", label), raw["time"])
+def _clean(source, t, label, key, warns, streams) -> np.ndarray:
+    """:func:`clean_times` of one stream: its warnings and ``streams[key]`` recorded, the
+    mask of the kept samples returned."""
+    keep, st = clean_times(source, t)
     warns += _time_warning(label, st)
-    streams[name] = st
-    return keep, {k: np.asarray(raw[k])[keep] for k in keys}
+    streams[key] = st
+    return keep
+
+
+def _max_gap(t, floor: float = 2.0) -> float:
+    """Longest interval interpolated over: five median intervals of ``t``, at least ``floor``."""
+    med = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
+    return max(floor, 5.0 * med)
 
 
 def _interp_angle(t_query, t, a, max_gap):
@@ -500,12 +492,7 @@ def _interp_angle(t_query, t, a, max_gap):
     if ok.sum() < 1:
         return out
     t, a = t[ok], np.unwrap(a[ok])
-    j = np.searchsorted(t, t_query, side="left")
-    jr = np.clip(j, 0, t.shape[0] - 1)
-    jl = np.clip(j - 1, 0, t.shape[0] - 1)
-    exact = t[jr] == t_query
-    inside = (j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max_gap)
-    v = exact | inside
+    v = bracketed(t_query, t, max_gap)
     out[v] = np.interp(t_query[v], t, a)
     return out
 
@@ -515,9 +502,8 @@ def _gimbal_series(g: dict, att_t, att_yaw, streams, warns, key, same_keep) -> G
         keep = same_keep
         streams[key] = replace(streams["attitude"], name=g.get("source", "gimbal"))
     else:
-        keep, st = clean_times(g.get("source", "gimbal"), g["time"])
-        warns += _time_warning(f"gimbal {g.get('device', '')}".strip(), st)
-        streams[key] = st
+        label = f"gimbal {g.get('device', '')}".strip()
+        keep = _clean(g.get("source", "gimbal"), g["time"], label, key, warns, streams)
     t, yaw, pitch, roll = (np.asarray(g[k], float)[keep] for k in ("time", "yaw", "pitch", "roll"))
     frame = g.get("frame", "unknown")
     az: np.ndarray | None
@@ -529,8 +515,7 @@ def _gimbal_series(g: dict, att_t, att_yaw, streams, warns, key, same_keep) -> G
         # yaw relative to the vehicle heading, pitch/roll relative to the horizon (MAVLink
         # "vehicle frame", ArduPilot YawB): earth yaw = delta_yaw if logged, else heading + yaw
         dy = np.asarray(g["delta_yaw"], float)[keep] if g.get("delta_yaw") is not None else None
-        med = float(np.median(np.diff(att_t))) if att_t.shape[0] > 1 else 1.0
-        heading = _interp_angle(t, att_t, att_yaw, max(1.0, 5 * med))
+        heading = _interp_angle(t, att_t, att_yaw, _max_gap(att_t, 1.0))
         if dy is not None:
             heading = np.where(np.isfinite(dy), dy, heading)
         az = wrap_angle(heading + yaw)
@@ -610,6 +595,21 @@ class _Positions:
         nan = np.full(n, np.nan)
         return cls(nan, nan, nan, np.zeros(n, dtype=bool), np.full(n, "none", dtype=object))
 
+    def fill(self, where, lat, lon, alt, src: str) -> None:
+        """Take ``lat, lon, alt`` (source ``src``) where ``where``."""
+        self.lat = np.where(where, lat, self.lat)
+        self.lon = np.where(where, lon, self.lon)
+        self.alt = np.where(where, alt, self.alt)
+        self.valid = self.valid | where
+        self.src[where] = src
+
+
+def _fixes(raw: dict, keep, default: str, fix_type, n_sats) -> GpsFixes:
+    """The kept fixes of a position stream, flagged by :func:`flag_gps`."""
+    cols = [np.asarray(raw[k], dtype=np.float64)[keep] for k in ("time", "lat_deg", "lon_deg",
+                                                                   "alt_m")]
+    return GpsFixes(*cols, fix_type, n_sats, flag_gps(*cols, fix_type), raw.get("source", default))
+
 
 def _attitude(rec: LogRecords, warns, streams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(time, C_body_from_geo, keep)``: the attitude samples whose time stamps
@@ -618,9 +618,7 @@ def _attitude(rec: LogRecords, warns, streams) -> tuple[np.ndarray, np.ndarray, 
     C = np.asarray(rec.C_body_from_geo, dtype=np.float64)
     if t.shape[0] == 0:
         raise LogFormatError(f"{rec.path}: no attitude samples ({rec.att_name})")
-    keep, st_att = clean_times(rec.att_name, t)
-    warns += _time_warning("attitude", st_att)
-    streams["attitude"] = st_att
+    keep = _clean(rec.att_name, t, "attitude", "attitude", warns, streams)
     return t[keep], C[keep], keep
 
 
@@ -658,29 +656,18 @@ def _gps_positions(rec: LogRecords, t, keep, warns, streams) -> tuple[GpsFixes |
     """The GPS fixes, screened by :func:`flag_gps`, and the usable ones on the attitude
     times: the fix of the same record (DJI) or interpolated between fixes."""
     pos = _Positions.none(t.shape[0])
-    gps_raw = rec.gps
-    if gps_raw is None or not len(gps_raw["time"]):
+    raw = rec.gps
+    if raw is None or not len(raw["time"]):
         return None, pos
-    gt = np.asarray(gps_raw["time"], dtype=np.float64)
     if rec.position_same_record:
         gkeep = keep
-        st_gps = replace(streams["attitude"], name=gps_raw.get("source", "gps"),
-                         raw_count=int(gt.shape[0]))
+        streams["gps"] = replace(streams["attitude"], name=raw.get("source", "gps"),
+                                 raw_count=len(raw["time"]))
     else:
-        gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
-        warns += _time_warning("GPS", st_gps)
-    streams["gps"] = st_gps
-    arr = {
-        k: np.asarray(gps_raw[k], dtype=np.float64)[gkeep]
-        for k in ("time", "lat_deg", "lon_deg", "alt_m")
-    }
-    ft = np.asarray(gps_raw["fix_type"]).astype(np.int64)[gkeep]
-    ns = np.asarray(gps_raw["n_sats"]).astype(np.int64)[gkeep]
-    flag = flag_gps(arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft)
-    gps = GpsFixes(
-        arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft, ns, flag,
-        gps_raw.get("source", "gps"),
-    )
+        gkeep = _clean(raw.get("source", "gps"), raw["time"], "GPS", "gps", warns, streams)
+    gps = _fixes(raw, gkeep, "gps", np.asarray(raw["fix_type"]).astype(np.int64)[gkeep],
+                 np.asarray(raw["n_sats"]).astype(np.int64)[gkeep])
+    flag = gps.flag
     nf = {k: int((flag == v).sum()) for v, k in GPS_FLAG_NAMES.items() if v != GPS_OK}
     if any(nf.values()):
         warns.append(
@@ -689,18 +676,11 @@ def _gps_positions(rec: LogRecords, t, keep, warns, streams) -> tuple[GpsFixes |
             + f" (of {flag.shape[0]})"
         )
     if rec.position_same_record:
-        u = gps.usable
-        pos.lat = np.where(u, gps.lat_deg, np.nan)
-        pos.lon = np.where(u, gps.lon_deg, np.nan)
-        pos.alt = np.where(u, gps.alt_m, np.nan)
-        pos.valid = u.copy()
+        pos.fill(gps.usable, gps.lat_deg, gps.lon_deg, gps.alt_m, rec.alt_label)
     else:
-        mg = rec.max_position_gap
-        if mg is None:
-            med = np.median(np.diff(gps.time)) if gps.time.shape[0] > 1 else 1.0
-            mg = max(2.0, 5.0 * float(med))
-        pos.lat, pos.lon, pos.alt, pos.valid = interpolate_positions(t, gps, max_gap=mg)
-    pos.src[pos.valid] = rec.alt_label
+        mg = _max_gap(gps.time) if rec.max_position_gap is None else rec.max_position_gap
+        lat, lon, alt, valid = interpolate_positions(t, gps, max_gap=mg)
+        pos.fill(valid, lat, lon, alt, rec.alt_label)
     return gps, pos
 
 
@@ -711,19 +691,13 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
     if rec.fused is None or not len(rec.fused["time"]):
         return None
     fr = rec.fused
-    fkeep, st_f = clean_times(fr.get("source", "fused"), fr["time"])
-    warns += _time_warning("fused position", st_f)
-    streams["fused"] = st_f
-    fa = {k: np.asarray(fr[k], dtype=np.float64)[fkeep]
-          for k in ("time", "lat_deg", "lon_deg", "alt_m")}
-    m = fa["time"].shape[0]
-    fflag = flag_gps(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"], np.full(m, -1))
-    ffix = GpsFixes(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"],
-                    np.full(m, -1), np.full(m, -1), fflag, fr.get("source", "fused"))
-    med = np.median(np.diff(ffix.time)) if m > 1 else 1.0
-    flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=max(2.0, 5 * float(med)))
+    fkeep = _clean(fr.get("source", "fused"), fr["time"], "fused position", "fused", warns,
+                   streams)
+    m = int(fkeep.sum())
+    ffix = _fixes(fr, fkeep, "fused", np.full(m, -1), np.full(m, -1))
+    flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=_max_gap(ffix.time))
     both = fvalid & pos.valid
-    fused_info: dict = {"source": ffix.source, "samples": int(m), "used_rows": 0}
+    fused_info: dict = {"source": ffix.source, "samples": m, "used_rows": 0}
     accept = True
     if both.any():
         d = falt[both] - pos.alt[both]
@@ -745,11 +719,7 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
                 f"positions from the fused estimate ({ffix.source}) without GPS to check "
                 "its altitude datum"
             )
-        pos.lat = np.where(fill, flat, pos.lat)
-        pos.lon = np.where(fill, flon, pos.lon)
-        pos.alt = np.where(fill, falt, pos.alt)
-        pos.valid = pos.valid | fill
-        pos.src[fill] = "fused_msl"
+        pos.fill(fill, flat, flon, falt, "fused_msl")
         fused_info["used_rows"] = int(fill.sum())
     fused_info["accepted"] = accept
     return fused_info
@@ -757,11 +727,12 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
 
 def _gyro(rec: LogRecords, warns, streams) -> RateSeries | None:
     """The gyro rates at the time stamps :func:`clean_times` keeps."""
-    if rec.gyro is None or not len(rec.gyro["time"]):
+    g = rec.gyro
+    if g is None or not len(g["time"]):
         return None
-    _, g = _clean_stream("gyro", rec.gyro, ("time", "rates_body"), warns, streams, "gyro")
-    return RateSeries(g["time"].astype(float), g["rates_body"].astype(float),
-                      rec.gyro.get("source", ""))
+    keep = _clean(g.get("source", "gyro"), g["time"], "gyro", "gyro", warns, streams)
+    return RateSeries(np.asarray(g["time"])[keep].astype(float),
+                      np.asarray(g["rates_body"])[keep].astype(float), g.get("source", ""))
 
 
 def _gimbals(rec: LogRecords, t, yaw, keep, warns, streams) -> list[GimbalSeries]:

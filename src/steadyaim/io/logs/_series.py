@@ -1,19 +1,8 @@
-"""The common time series every loader returns, and the clean-up shared by all loaders.
-
-A loader reads one log format and hands raw arrays to
-:func:`~steadyaim.io.logs._assemble.assemble`, which cleans the time stamps of
-each stream with :func:`clean_times`, flags unusable GPS fixes with
-:func:`flag_gps`, interpolates the usable positions onto the attitude times with
-:func:`interpolate_positions` and records what it did (``FlightLog.streams``,
-``FlightLog.warnings``). Nothing is dropped silently.
-
-Frames follow :mod:`steadyaim.conventions`: body attitude as
-``C_body_from_geo`` (geo = ENU, body = x right / y forward / z up) and as
-yaw/pitch/roll in the ``"zxy"`` sequence (the same numbers as aerospace
-yaw/pitch/roll, in radians). Geodetic positions are the one exception to
-"radians inside": latitude and longitude are in **degrees** (``lat_deg``,
-``lon_deg``), as every log stores them, and altitude ``alt_m`` is metres above
-mean sea level where the log provides it.
+"""The common time series every loader returns, and the clean-up shared by all loaders
+(:func:`clean_times`, :func:`flag_gps`, :func:`interpolate_positions`, run by
+:func:`~steadyaim.io.logs._assemble.assemble`). Frames and units:
+docs/replay.md#the-common-time-series-flightlog (latitude and longitude in degrees, altitude
+m MSL where the log has it).
 """
 
 from __future__ import annotations
@@ -329,16 +318,11 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     ok = np.isfinite(t)
     spikes = np.zeros(m, dtype=bool)
     if m >= 3:
-        d_prev = np.empty(m)
-        d_prev[0] = 0.0
-        d_prev[1:] = t[1:] - t[:-1]
-        d_next = np.empty(m)
-        d_next[-1] = 0.0
-        d_next[:-1] = t[1:] - t[:-1]
-        spikes[1:-1] = (d_prev[1:-1] > spike_s) & (d_next[1:-1] < 0) & (t[2:] > t[:-2])
+        d = np.diff(t)  # d[k - 1]: into stamp k, d[k]: out of it
+        spikes[1:-1] = (d[:-1] > spike_s) & (d[1:] < 0) & (t[2:] > t[:-2])
         # a stamp ahead of its next two while its neighbours are in order is the odd one
         # out, however small the jump: drop it alone, not every later sample it overtook
-        spikes[1:-2] |= (d_next[1:-2] < 0) & (t[2:-1] > t[:-3]) & (t[1:-2] > t[3:])
+        spikes[1:-2] |= (d[1:-1] < 0) & (t[2:-1] > t[:-3]) & (t[1:-2] > t[3:])
     cand = ok & ~spikes
     tc = np.where(cand, t, -np.inf)
     prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], tc[:-1])))
@@ -480,12 +464,19 @@ def flag_gps(
     return flag
 
 
+def bracketed(t_query, t, max_gap: float) -> np.ndarray:
+    """Where a query time is a sample time of ``t`` (increasing) or lies between two samples
+    at most ``max_gap`` apart (no extrapolation)."""
+    j = np.searchsorted(t, t_query, side="left")  # t[j-1] < tq <= t[j]
+    jr = np.clip(j, 0, t.shape[0] - 1)
+    jl = np.clip(j - 1, 0, t.shape[0] - 1)
+    return (t[jr] == t_query) | ((j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max_gap))
+
+
 def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
     """Usable GPS fixes linearly interpolated onto ``t_query``.
 
-    A query time gets a position only if usable fixes bracket it no more than
-    ``max_gap`` seconds apart (a query at a fix's own time always does). No
-    extrapolation.
+    A query time gets a position only where :func:`bracketed` by usable fixes.
 
     Returns
     -------
@@ -501,12 +492,7 @@ def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
     if tg.shape[0] == 0:
         return nan, nan.copy(), nan.copy(), np.zeros(n, dtype=bool)
     lon_unwrapped = np.rad2deg(np.unwrap(np.deg2rad(gps.lon_deg[u])))
-    j = np.searchsorted(tg, tq, side="left")  # tg[j-1] < tq <= tg[j]
-    jr = np.clip(j, 0, tg.shape[0] - 1)
-    jl = np.clip(j - 1, 0, tg.shape[0] - 1)
-    exact = tg[jr] == tq
-    inside = (j > 0) & (j < tg.shape[0]) & ((tg[jr] - tg[jl]) <= max_gap)
-    valid = exact | inside
+    valid = bracketed(tq, tg, max_gap)
     lat = np.where(valid, np.interp(tq, tg, gps.lat_deg[u]), np.nan)
     lon = np.interp(tq, tg, lon_unwrapped)
     lon = np.where(valid, wrap_angle(lon, degrees=True), np.nan)

@@ -1,61 +1,15 @@
-"""ArduPilot DataFlash log reader: binary ``.bin`` and text ``.log``.
+"""ArduPilot DataFlash log reader, binary ``.bin`` and text ``.log``: :func:`read_dataflash`
+returns the needed message types as arrays, :func:`~steadyaim.io.logs._assemble.assemble`
+makes the ``FlightLog``.
 
-Record reading (:func:`read_dataflash`) returns the needed message types as
-arrays; :func:`~steadyaim.io.logs._assemble.assemble` makes the ``FlightLog``.
-
-Two record readers, one result (``reader=``, or the environment variable
-``STEADYAIM_DATAFLASH_READER``; default ``"auto"``):
-
-* ``"fast"``: :func:`steadyaim.io.logs.dataflash_fast.read_records`, one compiled
-  pass over the bytes and numpy views of whole message types (binary logs only);
-* ``"pymavlink"``: pymavlink's ``DFReader``, one Python object per record (reads
-  the text form too);
-* ``"auto"``: the fast reader for a binary log; pymavlink for the text form and for
-  a binary log the fast reader refuses (a format it cannot lay out, a needed field
-  missing, no FMT records; an error of the fast reader itself too, with a warning).
-
-Both give the same records, time base, sessions and warnings (tested array for
-array in ``tests/test_dataflash_reader.py``): the fast reader reports the bytes it
-skips in the words pymavlink prints (``bad header ...``), summarised the same way.
-
-* **time base, per message type, from its FMT definition** (the log says which
-  fields it has, whatever the firmware generation):
-
-  - ``TimeUS`` / 1e6 (ArduPilot 3.3 and later);
-  - ``GPS`` with a field ``T`` (ArduCopter 3.1-3.2, 2014-2015): ``T`` / 1e3 is the
-    boot clock; that generation's GPS ``TimeMS`` is the **GPS time of week**, with
-    ``Week`` (a reader taking it for boot time puts every fix hours or days away
-    from the attitude);
-  - ``TimeMS`` / 1e3 otherwise (boot clock) — except in ``GPS`` records, whose
-    ``TimeMS``/``Time`` without ``T`` is GPS time, never the boot clock;
-  - no time field at all (ArduCopter 3.0-3.1 ``ATT``): the boot time is
-    interpolated by record order between the neighbouring timed records of the
-    log (accurate to about one record interval of those; a warning says so).
-* **boot sessions**: a boot clock that falls back and stays back (an autopilot
-  restart inside one file, e.g. two logs concatenated) starts a new session; the
-  sessions are put on one timeline through GPS time (week + ms of week, which
-  runs across reboots), else one second apart.
-* attitude: the EKF quaternion of the **active estimator's primary core** —
-  ``XKQ`` (EKF3; field ``C`` = core, older logs ``XKQ1..3``) or ``NKQ`` (EKF2),
-  fields ``Q1..Q4`` = ``q_ned_from_frd`` in ``wxyz`` — with the board trim applied
-  as ArduPilot applies it to ``ATT``: roll −= ``AHRS_TRIM_X``, pitch −= ``AHRS_TRIM_Y``
-  on the EKF's Euler angles, yaw unchanged. The primary core is ``XKF4.PI`` (else
-  the ``EK3_PRIMARY`` parameter, else 0). Exactly-identity quaternions (EKF not
-  initialised) are dropped. If ``ATT.AEKF`` says DCM (0) was active, or there is no
-  EKF quaternion (every log before ArduPilot 3.4), ``ATT.Roll/Pitch/Yaw``
-  (degrees, aerospace ZYX) is used.
-* position: ``GPS`` instance 0 (``Status`` = ``GPS_FIX_TYPE``, ``Lat``/``Lng`` deg,
-  ``Alt`` m above MSL, ``NSats``). Fused position: ``POS`` (``Lat``, ``Lng``,
-  ``Alt`` m MSL), used only where GPS is missing (rule in ``_assemble``).
-* gyro: ``IMU`` instance 0 ``GyrX/Y/Z`` (FRD, rad/s), rotated to x right / y forward / z up.
-* gimbal: ``MNT`` per instance ``I`` (``Roll``, ``Pitch`` relative to the horizon;
-  ``YawE`` earth-frame yaw, else ``YawB`` yaw relative to the vehicle), degrees;
-  the older ``MR/MP/MY`` form is read with an unknown frame.
-* damage: a last record running past the end of the file (truncation), bytes
-  that are not records (corruption: counted by the fast reader and reported as
-  pymavlink's ``bad header`` prints; with pymavlink those prints, captured and
-  counted), an undefined message type (reading stops there, as pymavlink's does)
-  and a text log ending mid-line give warnings; everything readable is used.
+Two record readers, one result (``reader=``, else ``$STEADYAIM_DATAFLASH_READER``, else
+``"auto"``): ``"fast"`` (:func:`steadyaim.io.logs.dataflash_fast.read_records`, binary
+only), ``"pymavlink"`` (its ``DFReader``, either form) and ``"auto"`` (the fast reader for a
+binary log; pymavlink for the text form and a binary log the fast reader refuses or fails
+on). See docs/scaling.md#reading-the-dataflash-logs-fast for the two readers, and
+docs/replay.md#what-is-read-from-each-format for what is read from which message: the
+time base per FMT definition, boot sessions placed by GPS time, the active estimator's
+primary core and the trim, the damage warnings.
 """
 
 from __future__ import annotations
@@ -91,13 +45,13 @@ _TYPES = [
     "ATT", "XKQ", "XKQ1", "XKQ2", "XKQ3", "NKQ", "NKQ1", "NKQ2", "XKF4", "NKF4",
     "GPS", "IMU", "POS", "MNT", "PARM", "VER", "MSG",
 ]
+#: how a MSG record that names the firmware starts
+_FIRMWARES = ("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")
 _GPS_EPOCH_WEEK_S = 604800.0
 #: Values of ``reader=``.
 READERS = ("auto", "fast", "pymavlink")
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_DATAFLASH_READER"
-#: pymavlink is quiet about skipped bytes in a file's last 528 bytes (end-of-log garbage)
-_QUIET_TAIL = 528
 
 
 def _time_getter(fmt):
@@ -199,11 +153,13 @@ def _fast_printed_words(r, limit: int = 20) -> list[str]:
     what the fast reader counted: pymavlink's indexer prints ``bad header 0x<byte><next
     byte> at <offset>`` for each skipped byte outside the last 528 bytes, and ``unknown
     msg type`` where it stops."""
+    from steadyaim.io.logs.dataflash_fast import QUIET_TAIL
+
     bb = r.bad_bytes
     unk = None
     if r.stopped_at is not None:
         t, ofs = r.stopped_at
-        if r.data_len - ofs >= _QUIET_TAIL or r.data_len < _QUIET_TAIL:
+        if r.data_len - ofs >= QUIET_TAIL or r.data_len < QUIET_TAIL:
             unk = f"unknown msg type 0x{t:02x} ({t}) at {ofs}"
     out = _summary_words(bb.get("count", 0), bb.get("first", 0), bb.get("last", 0), [], unk)
     # as group_printed: lines alike but for their numbers are one group, in order of appearance
@@ -376,7 +332,7 @@ def _collect_fast(p: str, progress) -> _Collected:
             meta["firmware"] = decode(v) or meta.get("firmware", "")
         elif "firmware" not in meta:
             txt = decode(v)
-            if txt.startswith(("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")):
+            if txt.startswith(_FIRMWARES):
                 meta["firmware"] = txt
     return _Collected(
         rec=rec, seq_boot=sb, quat=quat, primary=_first_counter(prim_items), aekf=aekf,
@@ -534,7 +490,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                 meta["firmware"] = getattr(msg, "FWS", "") or meta.get("firmware", "")
             elif typ == "MSG" and "firmware" not in meta:
                 txt = str(getattr(msg, "Message", ""))
-                if txt.startswith(("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")):
+                if txt.startswith(_FIRMWARES):
                     meta["firmware"] = txt
         return _Collected(
             rec={k: np.array(v, dtype=np.float64) for k, v in rec.items() if v},
@@ -649,19 +605,15 @@ def _finish(p: str, col: _Collected) -> LogRecords:
     for key in sorted(k for k in rec if k.startswith("MNT")):
         tm, _, a = on_timeline(rec[key])
         inst = key.lstrip("MNTu")
-        if key.startswith("MNTu"):
-            gimbals.append(dict(
-                time=tm, roll=np.deg2rad(a[:, 0]), pitch=np.deg2rad(a[:, 1]),
-                yaw=np.deg2rad(a[:, 2]), frame="unknown", device=f"MNT[{inst}]",
-                source=f"MNT[{inst}] MR/MP/MY (deg)",
-            ))
-            continue
-        earth = np.isfinite(a[:, 2]).all()
+        # the older MR/MP/MY form: frame unknown; else YawE (earth) if logged, else YawB (body)
+        old = key.startswith("MNTu")
+        earth = not old and np.isfinite(a[:, 2]).all()
+        fields = "MR/MP/MY" if old else f"Roll/Pitch/{'YawE' if earth else 'YawB'}"
         gimbals.append(dict(
             time=tm, roll=np.deg2rad(a[:, 0]), pitch=np.deg2rad(a[:, 1]),
-            yaw=np.deg2rad(a[:, 2] if earth else a[:, 3]), frame="earth" if earth else "body",
-            device=f"MNT[{inst}]",
-            source=f"MNT[{inst}] Roll/Pitch/{'YawE' if earth else 'YawB'} (deg)",
+            yaw=np.deg2rad(a[:, 2] if old or earth else a[:, 3]),
+            frame="unknown" if old else ("earth" if earth else "body"),
+            device=f"MNT[{inst}]", source=f"MNT[{inst}] {fields} (deg)",
         ))
     meta["params"] = {
         k: params[k]

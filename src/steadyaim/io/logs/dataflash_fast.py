@@ -1,23 +1,12 @@
 """A fast ArduPilot DataFlash record reader: whole message types as numpy columns.
 
-pymavlink's ``DFReader_binary`` builds one Python object per record (about 15 MB/s);
-a fleet of logs is then parse-bound. This reader does what it does, vectorised:
-
-1. one compiled pass over the bytes finds every record (``0xA3 0x95 type``, the
-   length from the log's own ``FMT`` records; bytes between records that do not
-   start a known record are skipped one at a time, as pymavlink's indexer does);
-2. for each wanted message type, the records' bodies are gathered into an
-   ``(n, length - 3)`` byte matrix and viewed through a numpy structured dtype
-   built from that type's ``FMT`` format string (``<`` packed, the
-   ``FORMAT_TO_STRUCT`` table of pymavlink);
-3. the scaled format characters are scaled the way pymavlink scales them
-   (``c C e E``: ÷ 100, ``L``: ÷ 1e7, in float64), so every value equals the one
-   pymavlink's ``DFMessage`` attribute returns (floats exactly; ``tests/
-   test_dataflash_fast.py`` checks every field of every record of every shared log).
-
-A record that runs past the end of the file (a truncated log) is not returned,
-as pymavlink stops at it. Strings (``n N Z``) come back as bytes arrays;
-:func:`decode` turns one into ``str`` the way pymavlink does.
+One compiled pass over the bytes finds every record (``0xA3 0x95 type``, lengths from the
+log's own ``FMT`` records, bytes that start no known record skipped one at a time as
+pymavlink's indexer does); each wanted type's bodies are viewed through a numpy dtype built
+from its ``FMT`` format string and scaled as pymavlink scales them, so every value equals
+pymavlink's (``tests/test_dataflash_fast.py``). A record running past the end of the file
+is not returned; strings come back as bytes (:func:`decode`). See
+docs/scaling.md#reading-the-dataflash-logs-fast.
 """
 
 from __future__ import annotations
@@ -29,12 +18,12 @@ import numpy as np
 from numba import njit
 
 from steadyaim.io.logs._series import LogFormatError
+from steadyaim.io.logs.dataflash import _TYPES
 
 __all__ = ["DataFlashRecords", "FmtInfo", "read_records", "decode", "REPLAY_TYPES"]
 
 #: The message types :func:`steadyaim.io.logs.dataflash.read_dataflash` reads.
-REPLAY_TYPES = ("ATT", "XKQ", "XKQ1", "XKQ2", "XKQ3", "NKQ", "NKQ1", "NKQ2", "XKF4", "NKF4",
-                "GPS", "IMU", "POS", "MNT", "PARM", "VER", "MSG")
+REPLAY_TYPES = tuple(_TYPES)
 
 HEAD1, HEAD2, FMT_TYPE, FMT_LEN = 0xA3, 0x95, 0x80, 89
 #: Skipped bytes in the last this many bytes of a file are end-of-log garbage (pymavlink:

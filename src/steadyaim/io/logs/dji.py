@@ -1,25 +1,6 @@
-"""DJI flight record exported as CSV (columns ``OSD.*``, ``GIMBAL.*``, ``DETAILS.*``).
-
-Columns are found by name; a unit suffix such as ``" [m]"`` is ignored.
-
-* time: ``OSD.flyTime`` (s, 0.1 s resolution, monotonic in the shared flight);
-  without it ``CUSTOM.updateTime`` (the phone's wall clock, which repeats
-  stamps) relative to the first row.
-* attitude: ``OSD.yaw/pitch/roll`` — degrees, aerospace yaw/pitch/roll (yaw
-  clockwise from North, nose up, right wing down) — converted with
-  ``attitude_matrix(..., sequence="ned-zyx", degrees=True)``.
-* position: ``OSD.latitude/longitude`` (deg). **Altitude**: ``OSD.height`` is the
-  barometric height above the takeoff point, and ``OSD.altitude`` in these
-  exports is that height rounded to 1 m (not MSL). The MSL altitude used is
-  ``DETAILS.takeOffAltitude + OSD.height`` (``takeOffAltitude`` is DJI's recorded
-  altitude of the takeoff point, 21.17 m in the shared flight). Without
-  ``DETAILS.takeOffAltitude`` the altitude is height above takeoff and a warning
-  says so: give the target altitude in the same datum.
-* GPS usable: ``OSD.isGPSused`` true and a non-zero position (DJI logs no fix
-  type; ``fix_type`` is 3 where the GPS was used, 0 otherwise); ``OSD.gpsNum``
-  satellites.
-* gimbal: ``GIMBAL.pitch/roll/yaw`` — degrees, **earth frame** (yaw clockwise from
-  North, pitch above the horizon).
+"""DJI flight record exported as CSV (columns ``OSD.*``, ``GIMBAL.*``, ``DETAILS.*``, found by
+name; a unit suffix such as ``" [m]"`` is ignored). What is read from which column and the
+altitude datum: docs/replay.md#what-is-read-from-each-format and #dji-altitude.
 """
 
 from __future__ import annotations

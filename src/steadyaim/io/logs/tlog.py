@@ -1,42 +1,11 @@
-"""MAVLink telemetry log (``.tlog``) reader (pymavlink ``mavmmaplog``).
+"""MAVLink telemetry log (``.tlog``) reader, through pymavlink's ``mavmmaplog``.
 
-A tlog is a sequence of ``(8-byte big-endian µs wall-clock stamp, MAVLink packet)``:
-the ground station's receive time of every message. Only packets from the
-vehicle are used: the system id that sent most ``ATTITUDE``/``ATTITUDE_QUATERNION``
-packets, and for the attitude the component of that system that sent most of
-them (the autopilot; a gimbal controller with the vehicle's system id may send
-its own ``ATTITUDE``).
-
-* time: the autopilot's ``time_boot_ms`` / 1e3. Messages without it
-  (``GPS_RAW_INT`` carries GPS time, ``MOUNT_STATUS`` none) and messages of other
-  components (a gimbal device's own boot clock) get the autopilot time of the
-  latest autopilot message plus the wall-clock time since.
-* **boot sessions**: when the autopilot's boot clock falls back and stays back
-  (it rebooted while the ground station kept logging) a new session starts.
-  Sessions are put on one timeline through the wall clock: session *k*'s times
-  are its boot clock + (median wall − boot of session *k*) − (that of session 0).
-  No sample of any session is dropped for the reset.
-* attitude: ``ATTITUDE_QUATERNION`` ``q1..q4`` (``q_ned_from_frd``, ``wxyz``) if
-  present, else ``ATTITUDE`` ``roll/pitch/yaw`` (radians, aerospace ZYX).
-* position: ``GPS_RAW_INT`` (``fix_type``, ``lat``/``lon`` 1e-7 deg, ``alt`` mm MSL,
-  ``satellites_visible``); fused: ``GLOBAL_POSITION_INT`` (``alt`` mm MSL), used
-  only where GPS is missing (rule in ``_assemble``).
-* gyro: ``ATTITUDE`` ``rollspeed/pitchspeed/yawspeed`` (FRD rad/s) rotated to body
-  x right / y forward / z up.
-* gimbal, one series per device (source component and ``gimbal_device_id``):
-  ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (quaternion; earth frame when
-  ``YAW_IN_EARTH_FRAME`` (64) is set, vehicle frame — yaw relative to the
-  heading, pitch/roll to the horizon — when ``YAW_IN_VEHICLE_FRAME`` (32) is;
-  only with neither, the legacy rule: earth frame if ``YAW_LOCK`` (16)); in the
-  vehicle frame ``delta_yaw`` (if finite) or the vehicle's heading turns it to the
-  earth frame. ``MOUNT_STATUS`` (``pointing_a/b/c`` = pitch/roll/yaw, cdeg): from an
-  ArduPilot vehicle (``HEARTBEAT.autopilot`` = 3) pitch and roll are relative to
-  the horizon and yaw to the vehicle (ArduPilot's ``AP_Mount`` sends its
-  body-frame yaw); from others the frame is unknown.
-* damage: the loader walks the stamp + packet sequence itself: a last packet
-  running past the end of the file is a truncation warning; bytes that are not
-  packets are reported as corruption; a file without one complete packet is a
-  one-line :class:`LogFormatError`.
+A tlog is a sequence of ``(8-byte big-endian µs receive wall-clock stamp, MAVLink
+packet)``. Only the vehicle's packets are used: the system that sent most attitude
+messages, its attitude from the component that sent most of them (a gimbal controller
+with the vehicle's system id may send its own ``ATTITUDE``). What is read from which
+message, the time base of messages without ``time_boot_ms`` and the boot sessions (placed
+by the wall clock): docs/replay.md#what-is-read-from-each-format and the sections after it.
 """
 
 from __future__ import annotations

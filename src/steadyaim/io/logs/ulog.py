@@ -1,24 +1,7 @@
-"""PX4 ULog loader (pyulog).
-
-* time: ``timestamp`` / 1e6 (s, since boot).
-* attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
-  ``wxyz`` order, converted with
-  :func:`steadyaim.geometry.rotations.attitude_from_quat`.
-* position: ``vehicle_gps_position`` (else ``sensor_gps``, else
-  ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
-  mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
-  ``fix_type`` as MAVLink ``GPS_FIX_TYPE``.
-* gyro: ``vehicle_angular_velocity.xyz`` (else ``sensor_combined.gyro_rad``), FRD
-  rad/s, rotated to body x right / y forward / z up.
-* fused position: ``vehicle_global_position`` (``alt`` m AMSL) when a GPS topic is
-  there too (used only where GPS is missing; rule in ``_assemble``).
-* gimbal: ``gimbal_device_attitude_status`` per instance / ``gimbal_device_id``:
-  ``q[0..3]`` (wxyz) with ``device_flags`` read as in MAVLink (earth frame with
-  ``YAW_IN_EARTH_FRAME`` or, legacy, ``YAW_LOCK``; else yaw relative to the vehicle).
-* dropouts: the logger's own dropout records.
-* damage: pyulog's ``file_corruption`` (it skipped bytes to resynchronise: the
-  file is *corrupted*) and a last message running past the end of the file
-  (*truncated*) are told apart; pyulog's prints are captured and become warnings.
+"""PX4 ULog reader (pyulog): what is read from which topic is in
+docs/replay.md#what-is-read-from-each-format; pyulog's ``file_corruption`` (bytes skipped
+to resynchronise: *corrupted*) and a last message running past the end of the file
+(*truncated*) are told apart.
 """
 
 from __future__ import annotations
