@@ -113,11 +113,6 @@ class Flight:
         return slice(self.window_start, None)
 
 
-def _streams(seed: int):
-    ss = np.random.SeedSequence(int(seed))
-    return [np.random.Generator(np.random.PCG64(s)) for s in ss.spawn(3)]
-
-
 def flight_wind(scenario: Scenario, n: int, rng: np.random.Generator) -> np.ndarray:
     """Gust velocity (N, 3) in body axes, m/s: Dryden turbulence + the discrete gust."""
     return flight_wind_and_rates(scenario, n, rng)[0]
@@ -231,7 +226,8 @@ def simulate_flight(scenario: Scenario, *, seed: int, duration: float | None = N
         raise ValueError(
             f"duration {win:g} s is shorter than two samples at {scenario.rate:g} Hz; the "
             f"aiming window needs duration >= {2 * dt:g} s")
-    rng_wind, rng_ins, rng_gyro = _streams(seed)
+    rng_wind, rng_ins, rng_gyro = (np.random.Generator(np.random.PCG64(s))
+                                   for s in np.random.SeedSequence(int(seed)).spawn(3))
     wind, gust_rates = flight_wind_and_rates(scenario, n, rng_wind)
     if np.any(wind) or gust_rates is not None:
         C, rates = simulate_attitude(

@@ -80,11 +80,6 @@ def simulate_imu(C_body_from_geo, rates_body, dt: float, model: ImuModel | None 
     return gyr, acc, mag, bias
 
 
-def _unwrap_like(est, ref):
-    """``est`` angles shifted by multiples of 2π to lie within π of ``ref``."""
-    return est + 2 * np.pi * np.round((ref - est) / (2 * np.pi))
-
-
 def ahrs_flight(flight, model: ImuModel | None = None, *, method: str = "mekf",
                 use_mag: bool = True, seed: int | None = None):
     """A copy of ``flight`` whose INS is a simulated IMU through ``steadyaim.ahrs``.
@@ -120,7 +115,8 @@ def ahrs_flight(flight, model: ImuModel | None = None, *, method: str = "mekf",
     C_est = np.swapaxes(matrix_from_quat(q, order="wxyz", check=False), -1, -2)
     yaw, pitch, roll = euler_from_matrix(C_est, sequence=seq)
     att = np.column_stack([yaw, pitch, roll])
-    att = _unwrap_like(att, flight.attitude_true)
+    ref = flight.attitude_true
+    att = att + 2 * np.pi * np.round((ref - att) / (2 * np.pi))  # within π of the truth
     tot, head, incl = ahrs.error_angles(ahrs.error_quaternion(q, q_true))
     w = flight.window
 

@@ -1,19 +1,7 @@
-"""INS measurement model: attitude angles and gyro rates with the errors of Table 1.
-
-``attitude_ins = attitude_true + e_slow + e_white`` per angle (yaw, pitch, roll):
-
-* ``e_white`` — white noise, σ = "standard deviation of attitude angle"
-  (Table 1: 0.01° per axis), independent per sample;
-* ``e_slow`` — the "attitude-angle error" (Table 1: σ = 0.3°, the error the
-  paper's measurement variance ``R = 0.09 deg² = (0.3°)²`` describes), a
-  first-order Gauss-Markov process per axis with correlation time τ,
-  discretised exactly (``e[k+1] = φ e[k] + σ sqrt(1 − φ²) ξ``,
-  ``φ = exp(−dt/τ)``) and started from its stationary distribution. ``τ = 0``
-  makes it white (independent per sample, the paper filter's own assumption and
-  the default of the shipped scenarios); ``τ = inf`` a constant per flight (an
-  alignment error).
-
-Gyros: ``gyro_body = rates_body_true + white noise`` (σ per sample, rad/s).
+"""INS measurement model of the ``[ins]`` table (the paper's Table 1): ``attitude_ins =
+attitude_true + e_slow + e_white`` per angle (yaw, pitch, roll), ``e_slow`` the
+attitude-angle error (Gauss–Markov, τ = 0 white, ``inf`` constant), ``e_white`` white;
+gyros: true rate + white noise. See docs/simulation.md#ins-and-installation-error.
 """
 
 from __future__ import annotations
@@ -22,29 +10,25 @@ import math
 
 import numpy as np
 
+from steadyaim.sim.sensors import gauss_markov_series
+
 __all__ = ["gauss_markov", "ins_attitude", "gyro_rates"]
 
 
 def gauss_markov(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator, k: int = 3):
-    """Stationary first-order Gauss-Markov sequences, shape ``(n, k)``, std ``sigma``.
-
-    ``tau = 0`` gives white noise, ``tau = inf`` a constant per column (drawn once).
-    """
+    """:func:`~steadyaim.sim.sensors.gauss_markov_series` (n, k) of one ``sigma`` and ``tau``,
+    drawn as the ``[ins]`` flights always drew it: k normals for σ = 0 or τ = inf, n·k for
+    τ = 0, else a start value and n innovations (the first unused)."""
     if sigma == 0.0:
         rng.standard_normal(k)
         return np.zeros((n, k))
     if tau == 0.0:
-        return sigma * rng.standard_normal((n, k))
-    e0 = sigma * rng.standard_normal(k)
-    if math.isinf(tau):
-        return np.broadcast_to(e0, (n, k)).copy()
-    phi = math.exp(-dt / tau)
-    xi = rng.standard_normal((n, k)) * sigma * math.sqrt(1.0 - phi * phi)
-    xi[0] = e0
-    # e[k] = phi e[k-1] + xi[k]: a first-order IIR filter along time
-    from steadyaim.sim._iir import lfilter1
-
-    return lfilter1([1.0], [1.0, -phi], xi)
+        xi = rng.standard_normal((n, k))
+    else:
+        e0 = rng.standard_normal((1, k))
+        xi = (np.broadcast_to(e0, (n, k)) if math.isinf(tau)
+              else np.vstack([e0, rng.standard_normal((n, k))[1:]]))
+    return gauss_markov_series(xi, dt, (sigma,) * k, (tau,) * k)
 
 
 def ins_attitude(attitude_true, dt: float, *, noise_std, error_std: float, error_tau: float, rng):

@@ -246,6 +246,12 @@ class _Reader:
     def _err(self, key, msg, v):
         return ValueError(f"{self.where}: {key} {msg}; got {v!r}")
 
+    def _bounds(self, key, v, lo, hi, lo_open):
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self._err(key, f"must be {'>' if lo_open else '>='} {lo:g}", v)
+        if hi is not None and v > hi:
+            raise self._err(key, f"must be <= {hi:g}", v)
+
     def num(self, key, *, lo=None, hi=None, lo_open=False, allow_inf=False) -> float:
         v = self._get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -253,10 +259,7 @@ class _Reader:
         v = float(v)
         if math.isnan(v) or (math.isinf(v) and not allow_inf):
             raise self._err(key, "must be finite", v)
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise self._err(key, f"must be {'>' if lo_open else '>='} {lo:g}", v)
-        if hi is not None and v > hi:
-            raise self._err(key, f"must be <= {hi:g}", v)
+        self._bounds(key, v, lo, hi, lo_open)
         return v
 
     def vec(self, key, *, lo=None, hi=None, lo_open=False,
@@ -270,10 +273,7 @@ class _Reader:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or math.isnan(x) or (
                     math.isinf(x) and not (allow_inf and x > 0)):
                 raise self._err(f"{key}[{i}]", "must be a finite number", x)
-            if lo is not None and (x < lo or (lo_open and x == lo)):
-                raise self._err(f"{key}[{i}]", f"must be {'>' if lo_open else '>='} {lo:g}", x)
-            if hi is not None and x > hi:
-                raise self._err(f"{key}[{i}]", f"must be <= {hi:g}", x)
+            self._bounds(f"{key}[{i}]", x, lo, hi, lo_open)
             out.append(float(x))
         return out[0], out[1], out[2]
 

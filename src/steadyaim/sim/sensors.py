@@ -1,43 +1,13 @@
 r"""Sensor error models: coloured attitude errors, gyro errors, position error and latency.
 
 A :class:`SensorModel` describes what a real navigation system delivers to the gimbal
-computer (SI units, radians):
-
-* **attitude** (yaw, pitch, roll), per axis: white noise (``attitude_white_std``)
-  + a first-order Gauss–Markov error (``attitude_gm_std``, ``attitude_gm_tau``;
-  ``tau = 0`` white, ``inf`` constant per flight) + a constant **misalignment** of the
-  INS's body frame against the airframe, drawn once per flight, N(0, σ²) per body axis
-  (``attitude_misalignment_std``, a small rotation about body x, y, z applied to the
-  true attitude matrix before the Euler angles are taken);
-* **gyro** (body rates): white rate noise with density ``gyro_noise_density``
-  (rad/s/√Hz; the per-sample σ is ``density·√rate``, the IEEE convention for
-  rate samples averaged over one interval), a Gauss–Markov **bias instability**
-  (``gyro_bias_std``, ``gyro_bias_tau``) started from its stationary distribution
-  (so it includes the turn-on bias), and a per-axis **scale-factor error** drawn once
-  per flight, N(0, ``gyro_scale_factor_std``²);
-* **position**: the aircraft's position error, ENU (``position_std``, Gauss–Markov
-  with ``position_tau``). It matters through the target direction: the aiming
-  computes the line of sight from where it *believes* it is to a target at
-  ``target_range`` (``inf``: a target at infinity, no effect);
-* **mount knowledge**: the mount L3 the aiming assumes differs from the true one by a
-  per-flight draw N(0, ``mount_knowledge_std``²) per angle (a calibration's 1σ, as
-  ``MOUNT.toml`` from ``steadyaim calibrate`` reports it);
-* **latency** per stream (attitude, gyro): a sample delivered at ``t_k`` was valid at
-  ``t_k − L − U_k J`` with ``U_k`` uniform on [0, 1) (``*_latency`` = L,
-  ``*_latency_jitter`` = J). The validity time is delivered with the sample
-  (``Flight.attitude_time``, ``Flight.gyro_time``), as real INS outputs do, so a
-  consumer can predict the attitude to its command time (latency compensation,
-  :mod:`steadyaim.geometry.latency`).
-
+computer (SI units, radians): attitude white + Gauss–Markov error and a per-flight
+misalignment, gyro noise, bias instability and scale factor, own-position error, mount
+knowledge, latency per stream, and the presets (:data:`SENSOR_PRESETS`) — the model and
+the presets' sources: docs/simulation.md#sensor-error-models-sensors-steadyaimsimsensors.
 Every component draws from its own random stream (:func:`component_streams`), so
 switching one off (σ = 0) leaves the draws of all others bit-identical — the error
 budget (:mod:`steadyaim.analysis.budget`) relies on that.
-
-Presets (:data:`SENSOR_PRESETS`, data-sheet figures in ``docs/simulation.md``):
-``"table1_white"`` (the paper's Table 1 white INS, the shipped scenarios' model),
-``"consumer_mems"`` (a hobby/consumer autopilot with an ICM-42688-P-class MEMS IMU,
-EKF attitude, standalone GNSS) and ``"tactical_ins"`` (a tactical-grade GNSS/INS with
-a fibre-optic-gyro IMU of the KVH 1750 class, RTK position).
 """
 
 from __future__ import annotations
@@ -46,6 +16,9 @@ import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+
+from steadyaim.geometry.rotations import euler_from_matrix, matrix_from_rotvec
+from steadyaim.sim._iir import lfilter1
 
 __all__ = ["SensorModel", "SENSOR_PRESETS", "sensor_preset", "component_streams",
            "SensorDraw", "draw_sensor_errors", "COMPONENTS", "legacy_sensor_model"]
@@ -156,8 +129,6 @@ def _v(x, y, z):
 
 #: Named sensor classes (figures and their sources: docs/simulation.md, "Sensor error models").
 SENSOR_PRESETS: dict[str, SensorModel] = {
-    # The paper's Table 1 as the shipped scenarios simulate it: 0.01 deg white + 0.3 deg
-    # attitude-angle error, white (tau = 0); gyro 0.02 deg/s per sample at 100 Hz.
     "table1_white": SensorModel(
         name="table1_white",
         attitude_white_std=_v(0.01 * _D, 0.01 * _D, 0.01 * _D),
@@ -165,10 +136,6 @@ SENSOR_PRESETS: dict[str, SensorModel] = {
         attitude_gm_tau=_v(0.0, 0.0, 0.0),
         gyro_noise_density=0.02 * _D / 10.0,
     ),
-    # Consumer MEMS autopilot: ICM-42688-P-class gyro (data sheet: rate noise density
-    # 0.0028 deg/s/sqrt(Hz), sensitivity tolerance +-0.5 %), EKF attitude with coloured
-    # roll/pitch error and a magnetometer-limited heading, standalone GNSS position,
-    # a link/processing latency of ~10 ms with jitter.
     "consumer_mems": SensorModel(
         name="consumer_mems",
         attitude_white_std=_v(0.02 * _D, 0.02 * _D, 0.02 * _D),
@@ -188,10 +155,6 @@ SENSOR_PRESETS: dict[str, SensorModel] = {
         gyro_latency=2e-3,
         gyro_latency_jitter=1e-3,
     ),
-    # Tactical-grade GNSS/INS: FOG IMU of the KVH 1750 class (data sheet: ARW
-    # <= 0.012 deg/sqrt(h), bias instability <= 0.1 deg/h, scale factor ~ 50 ppm),
-    # RTK-aided attitude roll/pitch ~0.015 deg, heading ~0.04 deg (SPAN-class data
-    # sheets), RTK position ~2-3 cm, output latency of a few ms.
     "tactical_ins": SensorModel(
         name="tactical_ins",
         attitude_white_std=_v(0.002 * _D, 0.002 * _D, 0.002 * _D),
@@ -274,38 +237,31 @@ def component_streams(seed: int) -> dict[str, np.random.Generator]:
             for name, s in zip(COMPONENTS, base.spawn(len(COMPONENTS)))}
 
 
-def gauss_markov_axes(n: int, dt: float, sigma, tau, rng: np.random.Generator) -> np.ndarray:
-    """Stationary first-order Gauss–Markov sequences (n, k) with per-axis σ and τ.
-
-    Always draws ``n·k`` normals from ``rng`` (whatever σ and τ), so other components'
-    draws never shift. ``tau = 0``: white; ``tau = inf``: constant per column.
-    """
-    sigma = np.asarray(sigma, dtype=float)
-    tau = np.asarray(tau, dtype=float)
-    k = sigma.shape[0]
-    xi = rng.standard_normal((n, k))
-    out = np.empty((n, k))
-    for j in range(k):
-        s, t = float(sigma[j]), float(tau[j])
+def gauss_markov_series(xi, dt: float, sigma, tau) -> np.ndarray:
+    """Stationary first-order Gauss–Markov sequences (n, k) made of standard normals ``xi``
+    (n, k), with per-column σ and τ (s): the exact discretisation ``e[0] = σ ξ[0]``,
+    ``e[i] = φ e[i−1] + σ √(1 − φ²) ξ[i]``, ``φ = exp(−dt/τ)``; ``τ = 0`` white (``σ ξ``),
+    ``τ = inf`` the constant ``σ ξ[0]``. The one home of the process in the simulation."""
+    xi = np.asarray(xi, dtype=float)
+    out = np.empty(xi.shape)
+    for j, (s, t) in enumerate(zip(np.asarray(sigma, dtype=float).tolist(),
+                                   np.asarray(tau, dtype=float).tolist())):
         if t == 0.0:
             out[:, j] = s * xi[:, j]
         elif math.isinf(t):
             out[:, j] = s * xi[0, j]
         else:
             phi = math.exp(-dt / t)
-            x = xi[:, j] * (s * math.sqrt(1.0 - phi * phi))
+            x = xi[:, j] * s * math.sqrt(1.0 - phi * phi)
             x[0] = s * xi[0, j]
-            from steadyaim.sim._iir import lfilter1
-
             out[:, j] = lfilter1([1.0], [1.0, -phi], x)
     return out
 
 
-def _small_rotation(rotvec) -> np.ndarray:
-    """Passive matrix ``C_new_from_old`` of a frame rotated by ``rotvec`` (rad): exp(−[r×])."""
-    from steadyaim.geometry.rotations import matrix_from_rotvec
-
-    return matrix_from_rotvec(np.asarray(rotvec, dtype=float)).T
+def gauss_markov_axes(n: int, dt: float, sigma, tau, rng: np.random.Generator) -> np.ndarray:
+    """:func:`gauss_markov_series` (n, k) with per-axis σ and τ, always drawing ``n·k``
+    normals from ``rng`` (whatever σ and τ), so other components' draws never shift."""
+    return gauss_markov_series(rng.standard_normal((n, len(sigma))), dt, sigma, tau)
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,8 +305,6 @@ def euler_zxy_series(C: np.ndarray, yaw_ref: float) -> np.ndarray:
     :func:`steadyaim.geometry.rotations.euler_from_matrix` without its validation
     (``check=False``): the simulator's matrices are rotations by construction.
     """
-    from steadyaim.geometry.rotations import euler_from_matrix
-
     yaw, pitch, roll = euler_from_matrix(C, check=False)
     yaw = np.unwrap(yaw)
     yaw = yaw + 2 * np.pi * np.round((yaw_ref - yaw[0]) / (2 * np.pi))
@@ -381,7 +335,8 @@ def apply_sensor_model(model: SensorModel, t: np.ndarray, C_body_from_geo: np.nd
     dt = float(t[1] - t[0]) if n > 1 else 1.0
     d = draw_sensor_errors(model, n, dt, seed)
     if np.any(d.misalignment):
-        C_ins = _small_rotation(d.misalignment) @ C_body_from_geo
+        # the INS frame rotated by the misalignment: C_ins_from_body = exp(−[r×])
+        C_ins = matrix_from_rotvec(d.misalignment).T @ C_body_from_geo
         att_mis = euler_zxy_series(C_ins, float(attitude_true[0, 0]))
     else:
         att_mis = attitude_true

@@ -2,31 +2,10 @@
 
 Axes and matrices follow :mod:`steadyaim.conventions` (body x right, y forward,
 z up; ``C_body_from_geo`` passive). The state is the attitude quaternion
-``q_geo_from_body`` (``order="wxyz"``, same meaning as ``C_geo_from_body``) and
-the body rate ``ω`` (rad/s, body axes). Equations, integrated with classical
-RK4 (the inputs held over a sample):
-
-.. math::
-
-    \\dot q = \\tfrac12\\, q \\otimes (0, \\omega),\\qquad
-    J\\dot\\omega = M_{ap} + M_{gust} + M_{damp} - \\omega\\times J\\omega
-
-* Autopilot (attitude hold, PD, no integrator):
-  ``M_ap = -J (K_p ⊙ δ + K_d ⊙ ω)`` with ``δ`` the rotation vector of the body
-  relative to the set-point attitude, in body axes, and per-axis gains
-  ``K_p = ω_n²``, ``K_d = 2 ζ ω_n``. Without an integrator a lasting gust
-  leaves a lasting attitude deviation ``δ = M_gust / (J K_p)``: the paper's
-  "sudden change" from (120°, 60°, 80°) to (118°, 63°, 80°).
-* Gust moment (quasi-steady static-stability derivatives, the gust seen as an
-  angle-of-attack change ``w_z / V`` and a sideslip ``-w_x / V``):
-
-  - pitch (about x): ``q̄ S c C_mα · w_z / V``  (C_mα < 0: an updraft pitches the nose down)
-  - roll (about y):  ``-q̄ S b C_lβ · w_x / V`` (C_lβ < 0, dihedral effect)
-  - yaw (about z):   ``q̄ S b C_nβ · w_x / V``  (C_nβ > 0, weathercock: the nose turns into the wind)
-
-  with ``q̄ = ρ V² / 2``. The longitudinal gust component gives no moment.
-* Aerodynamic damping ``M_damp = -q̄ S (l² / 2V) |C_damp| ω`` per axis (``l = c``
-  for pitch, ``b`` for roll and yaw).
+``q_geo_from_body`` (wxyz) and the body rate ω (rad/s, body axes), integrated with classical
+RK4, the inputs held over a sample: ``q̇ = ½ q ⊗ (0, ω)``, ``J ω̇ = M_ap + M_gust + M_damp −
+ω × Jω``. The autopilot, gust-moment and damping terms:
+docs/simulation.md#uav-rotational-dynamics-and-autopilot.
 """
 
 from __future__ import annotations

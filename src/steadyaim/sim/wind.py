@@ -1,54 +1,11 @@
 """Wind: Dryden continuous turbulence (MIL-F-8785C / MIL-HDBK-1797) and "1 − cosine" gusts.
 
-Axes are the body axes of :mod:`steadyaim.conventions` (x right, y forward, z
-up); the turbulence components are taken along them (the flight path is the
-body y axis). This is a simplification: below 1000 ft the standard defines u
-along the horizontal mean wind and w vertical (body axes are its medium/high
-altitude convention); see docs/simulation.md. Velocities are in m/s, the gust
-velocity is the velocity of the air relative to the ground.
-
-Low-altitude (h < 1000 ft) forms in MIL-F-8785C notation (h in feet; MIL-HDBK-1797
-writes the same spectra with ``L_v = L_u / 2`` and ``L_w = h / 2``)::
-
-    sigma_w = 0.1 W20
-    sigma_u / sigma_w = sigma_v / sigma_w = 1 / (0.177 + 0.000823 h) ** 0.4
-    L_w = h,   L_u = L_v = h / (0.177 + 0.000823 h) ** 1.2
-
-with ``W20`` the wind speed at 20 ft (light turbulence 15 kt, moderate 30 kt,
-severe 45 kt). The one-sided power spectral densities (per rad/s, ``Ω = ω``
-temporal frequency, Taylor's frozen turbulence at airspeed ``V``) are
-
-.. math::
-
-    \\Phi_u(\\omega) = \\sigma_u^2 \\frac{2 L_u}{\\pi V}\\frac{1}{1 + (L_u\\omega/V)^2},\\qquad
-    \\Phi_{v,w}(\\omega) = \\sigma^2 \\frac{L}{\\pi V}
-        \\frac{1 + 3 (L\\omega/V)^2}{(1 + (L\\omega/V)^2)^2}
-
-(:func:`dryden_psd`), so that :math:`\\int_0^\\infty \\Phi\\,d\\omega = \\sigma^2`.
-They are produced by the shaping filters
-
-.. math::
-
-    H_u(s) = \\sigma_u\\sqrt{\\frac{2L_u}{\\pi V}}\\frac{1}{1 + \\frac{L_u}{V}s},\\qquad
-    H_{v,w}(s) = \\sigma\\sqrt{\\frac{L}{\\pi V}}
-        \\frac{1 + \\frac{\\sqrt3 L}{V}s}{(1 + \\frac{L}{V}s)^2}
-
-driven by white noise of intensity ``π`` (two-sided spectral density ``1/2``
-per rad/s, so that ``|H(jω)|² = Φ(ω)``). Each filter is discretised exactly:
-the state transition ``exp(A dt)`` and the process-noise covariance by Van
-Loan's method, and the state starts from its stationary distribution, so the
-sampled sequence has exactly the continuous process's autocovariance at the
-sample instants (no transient, no Euler-discretisation error).
-
-Discrete gust (MIL-F-8785C §3.7.4, "1 − cosine" form)::
-
-    v(x) = 0                               x < 0
-    v(x) = V_m / 2 (1 − cos(π x / d_m))     0 ≤ x ≤ d_m
-    v(x) = V_m                             x > d_m
-
-with ``x = V (t − t_onset)`` the distance flown into the gust. The gust rises to
-``V_m`` over ``d_m`` and stays there: the sudden, lasting change of the UAV's
-state that the paper describes.
+Velocities in m/s, the gust velocity being that of the air relative to the ground, along
+the body axes of :mod:`steadyaim.conventions` (x right, y forward, z up). The low-altitude
+intensities and scale lengths (:func:`dryden_low_altitude`), the spectra
+(:func:`dryden_psd`), the shaping filters driven by white noise of intensity π and their
+exact discretisation (Van Loan, stationary start), the discrete gust and the rotational
+gusts: docs/simulation.md#wind and #wind-model-the-standards-axes-and-rotational-gusts.
 """
 
 from __future__ import annotations
@@ -62,6 +19,7 @@ from numba import njit
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from steadyaim.sim._iir import lfilter1, tf2ss_strictly_proper
+from steadyaim.sim.sensors import gauss_markov_series
 
 __all__ = [
     "FT",
@@ -342,11 +300,7 @@ def dryden_rotational(params: DrydenParams, span: float, v_g, w_g, dt: float,
     tau = 4 * span / (math.pi * V)
     phi0 = sw**2 / (V * Lw) * 0.8 * (math.pi * Lw / (4 * span)) ** (1.0 / 3.0)
     sp = math.sqrt(phi0 * math.pi / (2 * tau))
-    xi = rng.standard_normal(n)
-    a = math.exp(-dt / tau)
-    x = xi * sp * math.sqrt(1 - a * a)
-    x[0] = sp * xi[0]
-    p = lfilter1([1.0], [1.0, -a], x)
+    p = gauss_markov_series(rng.standard_normal((n, 1)), dt, (sp,), (tau,))[:, 0]
     bq, aq = bilinear_first_order(1.0 / V, 0.0, 4 * span / (math.pi * V), 1.0, 1.0 / dt)
     br, ar = bilinear_first_order(-1.0 / V, 0.0, 3 * span / (math.pi * V), 1.0, 1.0 / dt)
     q = lfilter1(bq, aq, np.asarray(w_g, dtype=float))
