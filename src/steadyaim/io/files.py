@@ -63,10 +63,6 @@ def read_text(path, what: str = "input file", *, max_bytes: int = MAX_TEXT_BYTES
     return text
 
 
-# ----------------------------------------------------------------- numbers, angles, positions
-
-
-
 class CsvTable:
     """A CSV file read by :func:`read_csv`: ``header`` (stripped names), ``rows``
     (lists of stripped cells, each as long as the header), ``lines`` (1-based line of

@@ -13,12 +13,8 @@ local declination.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
-import sys
-from contextlib import redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +22,7 @@ import numpy as np
 
 from steadyaim.estimation.ahrs.broad import BroadTrial
 from steadyaim.geometry.rotations import attitude_matrix, quat_from_attitude, quat_multiply
+from steadyaim.io.files import read_csv
 
 __all__ = ["ImuRecording", "load_broad", "load_imu", "load_imu_csv", "load_imu_ulog",
            "load_imu_dataflash"]
@@ -145,45 +142,30 @@ def load_broad(path) -> BroadTrial:
 def load_imu_csv(path) -> ImuRecording:
     """CSV with a header: ``time`` (s), ``gyr_x gyr_y gyr_z`` (rad/s), ``acc_x acc_y
     acc_z`` (m/s²), optionally ``mag_x mag_y mag_z`` and a reference ``ref_qw ref_qx
-    ref_qy ref_qz`` (wxyz, q_enu_from_sensor). Empty cells are NaN (dropouts)."""
+    ref_qy ref_qz`` (wxyz, q_enu_from_sensor). Empty cells are NaN (dropouts); read by
+    :func:`steadyaim.io.files.read_csv` (the shared rules: errors name the line)."""
     p = Path(path)
-    with open(p, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        raise ValueError(f"{p}: empty CSV")
-    head = [h.strip() for h in rows[0]]
+    tab = read_csv(p, "IMU CSV")
     need = ["time", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z"]
-    missing = [c for c in need if c not in head]
+    missing = [c for c in need if c not in tab.header]
     if missing:
-        shown = ", ".join(head[:8]) + (", ..." if len(head) > 8 else "")
+        shown = ", ".join(tab.header[:8]) + (", ..." if len(tab.header) > 8 else "")
         raise ValueError(f"{p}: missing column(s) {', '.join(missing)} (header: {shown})")
-    col = {h: i for i, h in enumerate(head)}
 
-    def num(c):
-        out = np.empty(len(rows) - 1)
-        for k, r in enumerate(rows[1:]):
-            v = r[col[c]].strip() if col[c] < len(r) else ""
-            try:
-                out[k] = float(v) if v not in ("", "nan", "NaN") else np.nan
-            except ValueError:
-                raise ValueError(f"{p}: line {k + 2}, column {c}: not a number: {v!r}") from None
-        return out
+    def cols(names):
+        if not all(c in tab.header for c in names):
+            return None
+        return tab.numeric([tab.index(c) for c in names])
 
-    t = num("time")
+    t = tab.column("time")
     if len(t) < 2:
         raise ValueError(f"{p}: needs at least two samples")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError(f"{p}: the time column must be finite and increasing")
-    gyr = np.column_stack([num(c) for c in need[1:4]])
-    acc = np.column_stack([num(c) for c in need[4:7]])
-    mag = None
-    if all(c in col for c in ("mag_x", "mag_y", "mag_z")):
-        mag = np.column_stack([num(c) for c in ("mag_x", "mag_y", "mag_z")])
-    ref = None
-    if all(c in col for c in ("ref_qw", "ref_qx", "ref_qy", "ref_qz")):
-        ref = np.column_stack([num(c) for c in ("ref_qw", "ref_qx", "ref_qy", "ref_qz")])
-    return ImuRecording(t, gyr, acc, mag, _rate(t, str(p)), ref, "ref_q" if ref is not None
-                        else "", None, "sensor", f"CSV {p.name}")
+    ref = cols(("ref_qw", "ref_qx", "ref_qy", "ref_qz"))
+    return ImuRecording(t, cols(need[1:4]), cols(need[4:7]), cols(("mag_x", "mag_y", "mag_z")),
+                        _rate(t, str(p)), ref, "ref_q" if ref is not None else "", None,
+                        "sensor", f"CSV {p.name}")
 
 
 def load_imu_ulog(path) -> ImuRecording:
@@ -226,56 +208,33 @@ def load_imu_ulog(path) -> ImuRecording:
 
 def load_imu_dataflash(path) -> ImuRecording:
     """ArduPilot DataFlash ``.bin``: ``IMU`` instance 0 (gyro, accelerometer, FRD),
-    ``MAG`` instance 0, reference ``ATT`` roll/pitch/yaw (degrees, NED from FRD)."""
-    from pymavlink import DFReader
+    ``MAG`` instance 0, reference ``ATT`` roll/pitch/yaw (degrees, NED from FRD); records
+    without ``TimeUS`` are left out. Read by
+    :func:`steadyaim.io.logs.dataflash_fast.read_records` (pymavlink's values)."""
+    from steadyaim.io.logs.dataflash_fast import read_records
 
     p = os.fspath(path)
-    err = io.StringIO()
-    try:
-        with redirect_stdout(err):
-            m = DFReader.DFReader_binary(p, zero_time_base=False)
-    except Exception as e:
-        raise ValueError(f"{p}: cannot parse DataFlash log: {e}") from None
-    imu, mag, att = [], [], []
-    stderr = sys.stderr
-    with redirect_stdout(err):
-        sys.stderr = err
-        try:
-            while True:
-                try:
-                    msg = m.recv_match(type=["IMU", "MAG", "ATT"])
-                except Exception:
-                    break
-                if msg is None:
-                    break
-                typ = msg.get_type()
-                ts = getattr(msg, "TimeUS", None)
-                if ts is None:
-                    continue
-                ts *= 1e-6
-                if typ == "IMU" and int(getattr(msg, "I", 0)) == 0:
-                    imu.append((ts, msg.GyrX, msg.GyrY, msg.GyrZ, msg.AccX, msg.AccY, msg.AccZ))
-                elif typ == "MAG" and int(getattr(msg, "I", 0)) == 0:
-                    mag.append((ts, msg.MagX, msg.MagY, msg.MagZ))
-                elif typ == "ATT":
-                    att.append((ts, msg.Roll, msg.Pitch, msg.Yaw))
-        finally:
-            sys.stderr = stderr
-    if len(imu) < 2:
+    msgs = read_records(p, ("IMU", "MAG", "ATT")).messages
+
+    def rows(typ, names, first_instance=True) -> np.ndarray:
+        """``TimeUS`` s and ``names`` of the ``typ`` records (of instance 0)."""
+        c = msgs.get(typ, {})
+        if "TimeUS" not in c:
+            return np.empty((0, len(names) + 1))
+        a = np.column_stack([c["TimeUS"] * 1e-6] + [c[k].astype(float) for k in names])
+        return a[c["I"] == 0] if first_instance and "I" in c else a
+
+    a = rows("IMU", ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"))
+    if len(a) < 2:
         raise ValueError(f"{p}: no IMU messages (raw gyro + accelerometer)")
-    a = np.array(imu, dtype=float)
-    order = np.argsort(a[:, 0], kind="stable")
-    a = a[order]
-    keep = np.concatenate([[True], np.diff(a[:, 0]) > 0])
-    a = a[keep]
+    a = a[np.argsort(a[:, 0], kind="stable")]
+    a = a[np.concatenate([[True], np.diff(a[:, 0]) > 0])]
     t = a[:, 0]
-    magv = None
-    if mag:
-        mm = np.array(mag, dtype=float)
-        magv = _place(mm[:, 0], mm[:, 1:4], t)
+    mm = rows("MAG", ("MagX", "MagY", "MagZ"))
+    magv = _place(mm[:, 0], mm[:, 1:4], t) if len(mm) else None
     ref = None
-    if att:
-        aa = np.array(att, dtype=float)
+    aa = rows("ATT", ("Roll", "Pitch", "Yaw"), first_instance=False)
+    if len(aa):
         # aerospace ZYX (NED from FRD) = steadyaim's zxy, same angles
         C = attitude_matrix(aa[:, 3], aa[:, 2], aa[:, 1], sequence="ned-zyx", degrees=True)
         q_ned = quat_from_attitude(C)  # q_ned_from_frd, wxyz

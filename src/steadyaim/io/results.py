@@ -1,15 +1,8 @@
-"""The files the studies keep: a sweep's output directory and a fleet's table.
-
-The analyses (:mod:`steadyaim.analysis.sweep`, :mod:`steadyaim.analysis.fleet`) compute
-rows; the rows reach the disk here, in one format: Parquet tables written atomically
-(a temporary file renamed over the target, so a crash never leaves half a table).
-
-* :class:`SweepStore` — a sweep's directory: ``sweep.json`` (the spec's fingerprint, so
-  a second sweep into the same directory must be the same study), ``parts/`` (rows
-  saved as they finish) and ``results.parquet`` (all rows). A sweep that stopped
-  resumes from what the store still holds (:meth:`SweepStore.finished_rows`).
-* :func:`write_parquet` / :func:`read_parquet_rows` — a list of row dicts to and from
-  a Parquet table (``fleet.parquet``, the sweep's tables).
+"""The files the studies keep (:mod:`steadyaim.analysis.sweep`, :mod:`steadyaim.analysis.fleet`
+compute the rows): Parquet tables written atomically (a temporary file renamed over the
+target, so a crash never leaves half a table), and a sweep's directory
+(:class:`SweepStore`: ``sweep.json`` with the spec's fingerprint, ``parts/`` saved as rows
+finish, ``results.parquet``), from which a stopped sweep resumes (docs/scaling.md).
 """
 
 from __future__ import annotations

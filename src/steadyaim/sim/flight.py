@@ -18,53 +18,10 @@ __all__ = ["Flight", "simulate_flight", "flight_wind"]
 
 @dataclass(frozen=True, eq=False)
 class Flight:
-    """Time series of one simulated flight (SI units, radians; N samples at ``dt``).
-
-    Attributes
-    ----------
-    t : ndarray, shape (N,)
-        Time from the flight start, s (``t[k] = k dt``).
-    attitude_true : ndarray, shape (N, 3)
-        True (yaw, pitch, roll), rad, sequence ``"zxy"`` (= aerospace angles);
-        yaw is unwrapped (continuous).
-    rates_body_true : ndarray, shape (N, 3)
-        True body rates, rad/s, body axes (x right, y forward, z up).
-    attitude_ins : ndarray, shape (N, 3)
-        INS-measured (yaw, pitch, roll), rad: true + attitude-angle error + white noise.
-    ins_error : ndarray, shape (N, 3)
-        The INS's slow attitude-angle error alone (truth, for diagnostics), rad.
-    C_body_from_geo_true : ndarray, shape (N, 3, 3)
-        True attitude matrix (the paper's L1).
-    C_turntable_from_body : ndarray, shape (3, 3)
-        The scenario's installation error L3.
-    target_azimuth, target_pitch : float
-        Line of sight to hold, geographic frame, rad.
-    gyro_body : ndarray, shape (N, 3)
-        Measured body rates (true + noise), rad/s.
-    wind : ndarray, shape (N, 3)
-        Gust velocity (turbulence + discrete gust) in body axes, m/s.
-    dt : float
-        Sample interval, s.
-    window_start : int
-        Index of the first sample of the aiming window (``t >= scenario.lead_in``).
-    seed : int
-    scenario : Scenario
-    attitude_time : ndarray, shape (N,)
-        Validity time of each INS attitude sample, s (``t`` minus the latency of the
-        ``[sensors]`` model; ``t`` itself without latency).
-    gyro_time : ndarray, shape (N,)
-        Validity time of each gyro sample, s.
-    position_error : ndarray, shape (N, 3)
-        Error of the aircraft's own position the aiming uses, ENU, m (zero for the
-        ``[ins]`` model).
-    target_range : float
-        Distance to the target, m (``inf``: at infinity, position error has no effect).
-    C_turntable_from_body_known : ndarray, shape (3, 3)
-        The mount the aiming assumes by default (the true one, or the true one with the
-        sensor model's mount-knowledge error).
-    error_model : str
-        Name of the sensor error model (:attr:`Scenario.error_model_name`).
-    """
+    """Time series of one simulated flight (SI units, radians; N samples at ``dt``): every
+    field with its shape, unit and meaning is in docs/simulation.md#the-flight-record.
+    Attitudes are (yaw, pitch, roll) in the ``"zxy"`` sequence, rates in body axes (x right,
+    y forward, z up), positions ENU; :attr:`window` is the aiming window."""
 
     t: np.ndarray
     attitude_true: np.ndarray

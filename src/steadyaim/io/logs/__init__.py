@@ -16,22 +16,9 @@ from __future__ import annotations
 
 import os
 
-from steadyaim.io.logs._series import (
-    GPS_FLAG_NAMES,
-    GPS_JUMP,
-    GPS_NO_FIX,
-    GPS_OK,
-    GPS_ZERO,
-    FlightLog,
-    GimbalSeries,
-    GpsFixes,
-    LogFormatError,
-    RateSeries,
-    StreamStats,
-    clean_times,
-    flag_gps,
-    interpolate_positions,
-)
+from steadyaim.io.logs import _series
+from steadyaim.io.logs._series import *  # noqa: F403 - the common series, all public here
+from steadyaim.io.logs._series import FlightLog
 from steadyaim.io.logs.dataflash import load_dataflash
 from steadyaim.io.logs.detect import FORMATS, detect_format
 from steadyaim.io.logs.dji import load_dji_csv
@@ -46,20 +33,7 @@ __all__ = [
     "load_dji_csv",
     "detect_format",
     "FORMATS",
-    "FlightLog",
-    "GpsFixes",
-    "RateSeries",
-    "GimbalSeries",
-    "StreamStats",
-    "LogFormatError",
-    "clean_times",
-    "flag_gps",
-    "interpolate_positions",
-    "GPS_OK",
-    "GPS_NO_FIX",
-    "GPS_ZERO",
-    "GPS_JUMP",
-    "GPS_FLAG_NAMES",
+    *_series.__all__,
 ]
 
 

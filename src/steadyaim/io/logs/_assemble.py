@@ -194,18 +194,10 @@ def _capture_end(start: tuple[int, int]) -> str:
 
 @contextlib.contextmanager
 def captured_output() -> Iterator[list[str]]:
-    """Capture everything written to stdout and stderr, by Python *and* by C code.
-
-    pymavlink's compiled DataFlash indexer writes ``bad header ...`` straight to
-    file descriptor 2 and pyulog prints ``File corruption detected`` to stdout;
-    both would break ``--json`` output. The captured lines are appended to the
-    yielded list when the block ends.
-
-    File descriptors and ``sys.stdout`` are process-wide, so threads loading logs
-    at the same time take turns inside this block (the parsing libraries are
-    pure Python and hold the GIL nearly all the time anyway): each block gets
-    exactly its own library's output, never another thread's. Nested blocks of
-    one thread share the capture (reference counted).
+    """Capture everything written to stdout and stderr, by Python *and* by C code (pymavlink's
+    indexer writes to fd 2): the lines are appended to the yielded list when the block ends.
+    Threads take turns inside the block, so each gets exactly its own library's output;
+    nested blocks of one thread share the capture (docs/replay.md#robustness).
     """
     lines: list[str] = []
     with _TURN:
@@ -227,14 +219,11 @@ def read_log(
 ) -> FlightLog:
     """The shared preamble: run ``reader(path, progress=...)`` and :func:`assemble` its records.
 
-    ``progress(100, 100)`` is called here when the reader is done (readers report their
-    percent done on the way, ``progress(done, 100)``).
-
-    Third-party prints during the read are captured and turned into warnings: the
-    lines themselves, grouped (:func:`group_printed`), and what ``summarize`` reads
-    from them (e.g. 300 ``bad header`` lines: the corrupted byte range); any
-    exception other than :class:`LogFormatError` becomes ``LogFormatError(f"{path}:
-    cannot parse {what}: ...")``.
+    ``progress(100, 100)`` is called when the reader is done (readers report their percent
+    on the way). Third-party prints become warnings: the lines, grouped
+    (:func:`group_printed`), and what ``summarize`` reads from them (e.g. the corrupted byte
+    range); any other exception than :class:`LogFormatError` becomes one
+    (``f"{path}: cannot parse {what}: ..."``).
     """
     p = os.fspath(path)
     if not os.path.exists(p):
@@ -284,20 +273,16 @@ def construct_closing(cls, *args, **kwargs):
     return _Closing(*args, **kwargs)
 
 
-def group_printed(lines: list[str], source: str = "parser", limit: int = 20) -> list[str]:
+def group_printed(lines: list[str], source: str = "parser", limit: int = 20,
+                  counts: list[int] | None = None) -> list[str]:
     """Printed lines as warnings ``"<source>: <line>"``: lines alike but for their numbers
     are one warning (the first, with ``(and N similar)``), at most ``limit`` kinds — the
-    same words as the CLI's own capture (``cli/_inputs.captured_output``)."""
+    same words as the CLI's own capture (``cli/_inputs.captured_output``). ``counts``: how
+    often each line was printed (the fast DataFlash reader counts them; default once)."""
     groups: dict[str, list] = {}
-    for line in lines:
+    for line, n in zip(lines, counts or [1] * len(lines)):
         g = groups.setdefault(re.sub(r"\d+", "#", line), [line, 0])
-        g[1] += 1
-    return format_groups(groups, source, limit)
-
-
-def format_groups(groups: dict[str, list], source: str = "parser", limit: int = 20) -> list[str]:
-    """The warnings of :func:`group_printed` from its groups, ``{key: [first line, count]}``
-    in order of appearance (the fast DataFlash reader builds them from counts)."""
+        g[1] += n
     out = []
     for k, (first, count) in enumerate(groups.values()):
         if k == limit:
@@ -352,21 +337,12 @@ def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source:
 
 
 def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
-    """Boot-session index of each time stamp, in record order.
+    """Boot-session index (M,) of each boot-clock stamp ``boot`` (M,) s in file order (NaN:
+    no time; such a record joins the session of the latest timed one before it).
 
-    A new session starts where the boot clock falls more than ``min_drop_s``
-    below the latest time of the current session **and stays there** (the next
-    stamp is below it too): an autopilot reboot, not a single bad stamp (that one
-    is left to :func:`clean_times`).
-
-    Parameters
-    ----------
-    boot : array_like, shape (M,)
-        Boot-clock time of each record in the order of the file, s (NaN: no time).
-
-    Returns
-    -------
-    ndarray, shape (M,), int
+    A new session starts where the boot clock falls more than ``min_drop_s`` below the
+    latest time of the current session **and stays there** (the next stamp is below it
+    too): an autopilot reboot, not a single bad stamp (left to :func:`clean_times`).
     """
     b = np.asarray(boot, dtype=np.float64)
     m = b.shape[0]
@@ -396,25 +372,14 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
 
 
 def place_sessions(session, boot, ref=None, *, min_gap_s: float = 1.0) -> list[dict]:
-    """Put boot sessions on one monotonic timeline: ``timeline = boot + shift_s``.
+    """Boot sessions (``session``, ``boot`` (M,) s) on one monotonic timeline, ``timeline =
+    boot + shift_s``: per session a dict ``index, shift_s, boot_start_s, boot_end_s,
+    placed_by``.
 
-    Session 0 keeps its boot clock (shift 0). A later session's shift comes from
-    a reference clock ``ref`` that runs across reboots (a tlog's receive wall
-    clock, GPS time): the median of ``ref - boot`` over the session minus that of
-    session 0. Without a reference (or if it would overlap the previous session),
-    the session starts ``min_gap_s`` after the previous one ends, and
-    ``placed_by`` says so.
-
-    Parameters
-    ----------
-    session, boot : array_like, shape (M,)
-    ref : array_like, shape (M,), optional
-        NaN where a record has no reference time.
-
-    Returns
-    -------
-    list of dict
-        ``index, shift_s, boot_start_s, boot_end_s, placed_by`` per session.
+    Session 0 keeps its boot clock. A later session's shift is the median of ``ref - boot``
+    over it minus that of session 0, ``ref`` (M,) a clock that runs across reboots (a
+    tlog's receive wall clock, GPS time; NaN: none for that record). Without a reference,
+    or if it would overlap the previous session, it starts ``min_gap_s`` after that one.
     """
     s = np.asarray(session, dtype=np.int64)
     b = np.asarray(boot, dtype=np.float64)

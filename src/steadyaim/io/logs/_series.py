@@ -29,6 +29,7 @@ __all__ = [
     "GPS_NO_FIX",
     "GPS_ZERO",
     "GPS_JUMP",
+    "GPS_FLAG_NAMES",
 ]
 
 #: GPS fix flags (``GpsFixes.flag``): usable, no 3-D fix, lat = lon = 0, implausible jump.
@@ -63,9 +64,7 @@ class StreamStats:
     start, end : float
         First and last kept time, s.
     rate_hz : float
-        Nominal sample rate of the kept samples, 1 / :func:`sample_interval` (the
-        mean regular interval, not the median one: PX4 publishes at alternating
-        8 ms / 12 ms, whose median would say 83 Hz for 94 Hz). NaN if < 2 samples.
+        Nominal sample rate of the kept samples, 1 / :func:`sample_interval`; NaN if < 2.
     n_backwards : int
         Samples dropped because their time was not later than an earlier sample
         (time going backwards, or repeated).
@@ -178,48 +177,9 @@ class GimbalSeries:
 class FlightLog:
     """One flight log in the package's frames: attitude, positions on attitude times, extras.
 
-    Attributes
-    ----------
-    path : str
-    format : str
-        ``"ulog"``, ``"dataflash"``, ``"tlog"`` or ``"dji-csv"``.
-    time : ndarray, shape (N,)
-        Attitude sample times, s, strictly increasing, on the log's own clock.
-    C_body_from_geo : ndarray, shape (N, 3, 3)
-        Body attitude (the paper's L1).
-    yaw, pitch, roll : ndarray, shape (N,)
-        The same attitude in the ``"zxy"`` sequence, rad (yaw clockwise from North
-        in ``(-π, π]``, pitch nose up, roll right wing down).
-    attitude_source : str
-        Which message gave the attitude and how it was converted.
-    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
-        Usable GPS positions linearly interpolated onto ``time``; NaN where
-        ``position_valid`` is false.
-    position_valid : ndarray, shape (N,), bool
-        A usable fix before and after the sample, at most ``max_position_gap``
-        apart (or the position came in the same record, as in DJI logs).
-    gps : GpsFixes or None
-    gyro : RateSeries or None
-    gimbal : GimbalSeries or None
-        The first (primary) gimbal device; ``gimbals`` holds all of them.
-    streams : dict of str -> StreamStats
-        ``"attitude"``, ``"gps"``, ``"gyro"``, ``"gimbal"`` (those present).
-    dropouts : list of (float, float)
-        Logger dropouts recorded in the file (ULog): ``(time, duration)``, s.
-    warnings : list of str
-        Everything the loader noticed (truncation, dropped samples, rejected fixes).
-    meta : dict
-        Format-specific facts (vehicle, firmware, takeoff altitude, ...).
-    session : ndarray, shape (N,), int
-        Boot session of each attitude sample (0 unless the autopilot restarted mid-log).
-    sessions : list of dict
-        Per boot session: ``index, shift_s`` (``time`` = the session's boot clock +
-        ``shift_s``), ``placed_by``, ``attitude_samples``, ``start_s``, ``end_s``.
-    alt_source : ndarray, shape (N,), str
-        Where each position came from (``"gps_msl"``, ``"fused_msl"``, DJI's datum,
-        ``"none"``; the rule is in :mod:`steadyaim.io.logs._assemble`).
-    euler_sequence : str
-        The sequence of ``yaw, pitch, roll`` (:data:`steadyaim.conventions.DEFAULT_SEQUENCE`).
+    Every field with its shape, unit and meaning: docs/replay.md#the-common-time-series-flightlog
+    (``time`` s on the log's clock; ``C_body_from_geo`` (N, 3, 3); ``yaw, pitch, roll`` (N,)
+    rad in :attr:`euler_sequence` ``"zxy"``; ``lat_deg, lon_deg`` degrees, ``alt_m`` m).
     """
 
     path: str

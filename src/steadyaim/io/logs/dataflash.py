@@ -32,7 +32,7 @@ from steadyaim.io.logs._assemble import (
     LogRecords,
     boot_sessions,
     construct_closing,
-    format_groups,
+    group_printed,
     place_sessions,
     read_log,
     shift_times,
@@ -162,21 +162,12 @@ def _fast_printed_words(r, limit: int = 20) -> list[str]:
         if r.data_len - ofs >= QUIET_TAIL or r.data_len < QUIET_TAIL:
             unk = f"unknown msg type 0x{t:02x} ({t}) at {ofs}"
     out = _summary_words(bb.get("count", 0), bb.get("first", 0), bb.get("last", 0), [], unk)
-    # as group_printed: lines alike but for their numbers are one group, in order of appearance
-    groups: dict[str, list] = {}
-    for code, (count, first) in sorted(bb.get("pairs", {}).items(), key=lambda kv: kv[1][1]):
-        line = f"bad header 0x{code:04x} at {first}"
-        g = groups.setdefault(re.sub(r"\d+", "#", line), [line, 0])
-        g[1] += count
+    pairs = sorted(bb.get("pairs", {}).items(), key=lambda kv: kv[1][1])  # by first offset
+    lines = [f"bad header 0x{code:04x} at {first}" for code, (_, first) in pairs]
+    counts = [count for _, (count, _) in pairs]
     if unk:
-        groups[re.sub(r"\d+", "#", unk)] = [unk, 1]
-    return out + format_groups(groups, "parser", limit)
-
-
-def _is_text(path: str) -> bool:
-    with open(path, "rb") as f:
-        head = f.read(2)
-    return head != b"\xa3\x95"
+        lines, counts = lines + [unk], counts + [1]
+    return out + group_printed(lines, "parser", limit, counts)
 
 
 @dataclass
@@ -373,7 +364,8 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
     """
     p = os.fspath(path)
     how = _choice(reader)
-    text = _is_text(p)
+    with open(p, "rb") as f:
+        text = f.read(2) != b"\xa3\x95"
     col = None
     if how == "fast" and text:
         raise LogFormatError(

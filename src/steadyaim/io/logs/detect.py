@@ -14,6 +14,7 @@ import stat
 import struct
 
 from steadyaim.io.logs._series import LogFormatError
+from steadyaim.io.logs.tlog import _packet_size
 
 __all__ = ["detect_format", "FORMATS"]
 
@@ -37,14 +38,10 @@ def _looks_like_tlog(head: bytes) -> bool:
     off, seen, last_t = 0, 0, None
     while off + 10 <= len(head) and seen < 3:
         t = struct.unpack(">Q", head[off : off + 8])[0]
-        magic = head[off + 8]
-        if magic == 0xFE:
-            size = 6 + head[off + 9] + 2
-        elif magic == 0xFD:
-            if off + 11 > len(head):
+        size = _packet_size(head, off + 8)
+        if size is None:
+            if head[off + 8] == 0xFD:  # a v2 header cut by the end of what was read
                 break
-            size = 10 + head[off + 9] + 2 + (13 if head[off + 10] & 0x01 else 0)
-        else:
             return False
         # 2001..2100 in µs since the epoch (or a small boot-relative clock)
         if not (0 < t < 4.2e15):

@@ -41,7 +41,6 @@ def _dataset(ulog, name):
 
 def _truncation(path: str) -> str | None:
     """Walk the ULog message headers; a message running past the end means truncation."""
-    size = os.path.getsize(path)
     with open(path, "rb") as f:
         data = f.read()
     off = 16
@@ -51,14 +50,10 @@ def _truncation(path: str) -> str | None:
         off += 3 + msg_size
     if off != n:
         return (
-            f"ULog ends mid-message after {size} bytes (truncated file); "
+            f"ULog ends mid-message after {n} bytes (truncated file); "
             "the partial message is ignored"
         )
     return None
-
-
-def _datasets(ulog, name):
-    return [d for d in ulog.data_list if d.name == name]
 
 
 def read_ulog(path, *, progress=None) -> LogRecords:
@@ -144,9 +139,9 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         break
 
     gimbals = []
-    for d in _datasets(u, "gimbal_device_attitude_status"):
+    for d in u.data_list:
         g = d.data
-        if len(g["timestamp"]) == 0 or "q[0]" not in g:
+        if d.name != "gimbal_device_attitude_status" or len(g["timestamp"]) == 0 or "q[0]" not in g:
             continue
         ids = g["gimbal_device_id"] if "gimbal_device_id" in g else np.zeros(len(g["timestamp"]))
         for gid in np.unique(ids):
