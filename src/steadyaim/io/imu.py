@@ -98,11 +98,9 @@ def load_broad(path) -> BroadTrial:
             raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
         with f:
             missing = [k for k in fields if k not in f]
-            if missing or "sampling_rate" not in f.attrs:
-                if "sampling_rate" not in f.attrs:
-                    missing.append("sampling_rate")
-                what = ", ".join(missing)
-                raise ValueError(f"{path}: not a BROAD trial (missing {what})")
+            missing += [] if "sampling_rate" in f.attrs else ["sampling_rate"]
+            if missing:
+                raise ValueError(f"{path}: not a BROAD trial (missing {', '.join(missing)})")
             data = {k: np.asarray(f[k][()]) for k in fields}
             rate = float(np.asarray(f.attrs["sampling_rate"]).squeeze())
     elif suffix == ".mat":

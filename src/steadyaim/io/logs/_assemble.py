@@ -313,14 +313,10 @@ def _gimbal_device_earth_frame(flags) -> np.ndarray:
 
 def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source: str) -> dict:
     """One gimbal device's ``GIMBAL_DEVICE_ATTITUDE_STATUS`` samples as a
-    :attr:`LogRecords.gimbals` entry.
-
-    ``q_wxyz`` (M, 4) rotates the camera's FRD axes into NED (earth frame) or into the
-    vehicle-heading frame, as ``flags`` say (:func:`_gimbal_device_earth_frame`): the
-    frame is ``"earth"`` or ``"body"`` when every sample agrees, else ``"unknown"``.
-    ``delta_yaw`` (M,) rad or None is kept for a body-frame device (it turns the yaw to
-    the earth frame in :func:`assemble`).
-    """
+    :attr:`LogRecords.gimbals` entry: ``q_wxyz`` (M, 4) rotates the camera's FRD axes into
+    NED or into the vehicle-heading frame as ``flags`` say (``"earth"`` / ``"body"`` when
+    every sample agrees, else ``"unknown"``); ``delta_yaw`` (M,) rad or None is kept for a
+    body-frame device (:func:`assemble` turns its yaw to the earth frame with it)."""
     y, pt, rl = euler_from_matrix(
         attitude_from_quat(q_wxyz, order="wxyz"), sequence=DEFAULT_SEQUENCE
     )

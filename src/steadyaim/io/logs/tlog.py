@@ -26,6 +26,7 @@ from steadyaim.io.logs._assemble import (
     gimbal_device_record,
     place_sessions,
     read_log,
+    shift_times,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -237,8 +238,7 @@ def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.nd
         raise LogFormatError(f"{p}: no autopilot message with a boot time (time_boot_ms)")
     s_ap = boot_sessions(boot[ap])
     sessions = place_sessions(s_ap, boot[ap], wall[ap])
-    shift = {d["index"]: d["shift_s"] for d in sessions}
-    tl_ap = boot[ap] + np.array([shift[int(k)] for k in s_ap])
+    tl_ap = shift_times(boot[ap], s_ap, sessions)
     # every other row: the session of the latest autopilot row before it — or of the next
     # one, across a reboot, when its wall time is nearer that — and that row's time plus
     # the wall-clock time between them
@@ -253,7 +253,7 @@ def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.nd
     session = s_ap[k_of]
     time = np.where(
         np.isfinite(boot),
-        boot + np.array([shift[int(k)] for k in session]),
+        shift_times(boot, session, sessions),
         tl_ap[k_of] + (wall - wall[ap[k_of]]),
     )
     before = np.arange(len(rows)) < ap[0]  # rows before the first autopilot time
