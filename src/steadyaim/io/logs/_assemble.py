@@ -1,29 +1,12 @@
 """Assembly of a :class:`FlightLog` from the records a format reader returns — written once.
 
-Every loader is two steps:
-
-1. a **record reader**, format-specific (``read_dataflash``, ``read_tlog``,
-   ``read_ulog``, ``read_dji_csv``): it opens the file with the library of its
-   format and returns a :class:`LogRecords` — plain arrays of the message types
-   steadyaim needs (attitude, GPS, fused position, gyro, gimbal devices) with
-   their times already on one monotonic timeline, plus what it noticed;
-2. :func:`assemble`, shared: time-stamp clean-up per stream, GPS screening,
-   positions and their altitude source on the attitude times, boot sessions,
-   gimbal attitude in the geographic frame, the warnings.
-
-The preamble every reader needs (path checks, capturing third-party prints,
-turning library exceptions into one-line :class:`LogFormatError`) is
-:func:`read_log`.
-
-Altitude rule (``FlightLog.alt_source``): a sample's position and altitude come
-from the **GPS fixes** (3-D fix, screened by :func:`flag_gps`) wherever usable
-fixes bracket it — GPS altitude is above mean sea level, the datum target
-altitudes are given in. Only where there is no GPS position, the autopilot's
-**fused** position is used, and only if its altitude agrees with GPS where both
-exist (median difference at most :data:`FUSED_ALT_TOLERANCE_M`): a fused
-altitude that is relative to home or to the EKF origin is rejected, with the
-difference in a warning. A log with no GPS at all uses the fused position
-unchecked, and says so.
+Every loader is a format-specific **record reader** (``read_dataflash``, ``read_tlog``,
+``read_ulog``, ``read_dji_csv``: a :class:`LogRecords` of plain arrays, times already on
+one monotonic timeline) run by :func:`read_log` (path checks, third-party prints captured,
+library exceptions as one-line :class:`LogFormatError`), then the shared :func:`assemble`:
+time-stamp clean-up per stream, GPS screening, positions and their altitude source on the
+attitude times (the rule: docs/replay.md#altitude-which-source-by-which-rule, tolerance
+:data:`FUSED_ALT_TOLERANCE_M`), boot sessions, gimbal attitude in the geographic frame.
 """
 
 from __future__ import annotations
@@ -57,6 +40,7 @@ from steadyaim.io.logs._series import (
     RateSeries,
     StreamStats,
     _time_warning,
+    bracketed,
     clean_times,
     flag_gps,
     interpolate_positions,
@@ -210,18 +194,10 @@ def _capture_end(start: tuple[int, int]) -> str:
 
 @contextlib.contextmanager
 def captured_output() -> Iterator[list[str]]:
-    """Capture everything written to stdout and stderr, by Python *and* by C code.
-
-    pymavlink's compiled DataFlash indexer writes ``bad header ...`` straight to
-    file descriptor 2 and pyulog prints ``File corruption detected`` to stdout;
-    both would break ``--json`` output. The captured lines are appended to the
-    yielded list when the block ends.
-
-    File descriptors and ``sys.stdout`` are process-wide, so threads loading logs
-    at the same time take turns inside this block (the parsing libraries are
-    pure Python and hold the GIL nearly all the time anyway): each block gets
-    exactly its own library's output, never another thread's. Nested blocks of
-    one thread share the capture (reference counted).
+    """Capture everything written to stdout and stderr, by Python *and* by C code (pymavlink's
+    indexer writes to fd 2): the lines are appended to the yielded list when the block ends.
+    Threads take turns inside the block, so each gets exactly its own library's output;
+    nested blocks of one thread share the capture (docs/replay.md#robustness).
     """
     lines: list[str] = []
     with _TURN:
@@ -243,14 +219,11 @@ def read_log(
 ) -> FlightLog:
     """The shared preamble: run ``reader(path, progress=...)`` and :func:`assemble` its records.
 
-    ``progress(1.0)`` is called here when the reader is done (readers report their
-    fractions on the way).
-
-    Third-party prints during the read are captured and turned into warnings: the
-    lines themselves, grouped (:func:`group_printed`), and what ``summarize`` reads
-    from them (e.g. 300 ``bad header`` lines: the corrupted byte range); any
-    exception other than :class:`LogFormatError` becomes ``LogFormatError(f"{path}:
-    cannot parse {what}: ...")``.
+    ``progress(100, 100)`` is called when the reader is done (readers report their percent
+    on the way). Third-party prints become warnings: the lines, grouped
+    (:func:`group_printed`), and what ``summarize`` reads from them (e.g. the corrupted byte
+    range); any other exception than :class:`LogFormatError` becomes one
+    (``f"{path}: cannot parse {what}: ..."``).
     """
     p = os.fspath(path)
     if not os.path.exists(p):
@@ -259,7 +232,7 @@ def read_log(
         with captured_output() as printed:
             rec = reader(p, progress=progress)
             if progress:
-                progress(1.0)
+                progress(100, 100)
     except LogFormatError:
         raise
     except Exception as e:  # the libraries raise anything on damaged input
@@ -300,20 +273,16 @@ def construct_closing(cls, *args, **kwargs):
     return _Closing(*args, **kwargs)
 
 
-def group_printed(lines: list[str], source: str = "parser", limit: int = 20) -> list[str]:
+def group_printed(lines: list[str], source: str = "parser", limit: int = 20,
+                  counts: list[int] | None = None) -> list[str]:
     """Printed lines as warnings ``"<source>: <line>"``: lines alike but for their numbers
     are one warning (the first, with ``(and N similar)``), at most ``limit`` kinds — the
-    same words as the CLI's own capture (``cli/_inputs.captured_output``)."""
+    same words as the CLI's own capture (``cli/_inputs.captured_output``). ``counts``: how
+    often each line was printed (the fast DataFlash reader counts them; default once)."""
     groups: dict[str, list] = {}
-    for line in lines:
+    for line, n in zip(lines, counts or [1] * len(lines)):
         g = groups.setdefault(re.sub(r"\d+", "#", line), [line, 0])
-        g[1] += 1
-    return format_groups(groups, source, limit)
-
-
-def format_groups(groups: dict[str, list], source: str = "parser", limit: int = 20) -> list[str]:
-    """The warnings of :func:`group_printed` from its groups, ``{key: [first line, count]}``
-    in order of appearance (the fast DataFlash reader builds them from counts)."""
+        g[1] += n
     out = []
     for k, (first, count) in enumerate(groups.values()):
         if k == limit:
@@ -344,14 +313,10 @@ def _gimbal_device_earth_frame(flags) -> np.ndarray:
 
 def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source: str) -> dict:
     """One gimbal device's ``GIMBAL_DEVICE_ATTITUDE_STATUS`` samples as a
-    :attr:`LogRecords.gimbals` entry.
-
-    ``q_wxyz`` (M, 4) rotates the camera's FRD axes into NED (earth frame) or into the
-    vehicle-heading frame, as ``flags`` say (:func:`_gimbal_device_earth_frame`): the
-    frame is ``"earth"`` or ``"body"`` when every sample agrees, else ``"unknown"``.
-    ``delta_yaw`` (M,) rad or None is kept for a body-frame device (it turns the yaw to
-    the earth frame in :func:`assemble`).
-    """
+    :attr:`LogRecords.gimbals` entry: ``q_wxyz`` (M, 4) rotates the camera's FRD axes into
+    NED or into the vehicle-heading frame as ``flags`` say (``"earth"`` / ``"body"`` when
+    every sample agrees, else ``"unknown"``); ``delta_yaw`` (M,) rad or None is kept for a
+    body-frame device (:func:`assemble` turns its yaw to the earth frame with it)."""
     y, pt, rl = euler_from_matrix(
         attitude_from_quat(q_wxyz, order="wxyz"), sequence=DEFAULT_SEQUENCE
     )
@@ -368,21 +333,12 @@ def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source:
 
 
 def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
-    """Boot-session index of each time stamp, in record order.
+    """Boot-session index (M,) of each boot-clock stamp ``boot`` (M,) s in file order (NaN:
+    no time; such a record joins the session of the latest timed one before it).
 
-    A new session starts where the boot clock falls more than ``min_drop_s``
-    below the latest time of the current session **and stays there** (the next
-    stamp is below it too): an autopilot reboot, not a single bad stamp (that one
-    is left to :func:`clean_times`).
-
-    Parameters
-    ----------
-    boot : array_like, shape (M,)
-        Boot-clock time of each record in the order of the file, s (NaN: no time).
-
-    Returns
-    -------
-    ndarray, shape (M,), int
+    A new session starts where the boot clock falls more than ``min_drop_s`` below the
+    latest time of the current session **and stays there** (the next stamp is below it
+    too): an autopilot reboot, not a single bad stamp (left to :func:`clean_times`).
     """
     b = np.asarray(boot, dtype=np.float64)
     m = b.shape[0]
@@ -412,25 +368,14 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
 
 
 def place_sessions(session, boot, ref=None, *, min_gap_s: float = 1.0) -> list[dict]:
-    """Put boot sessions on one monotonic timeline: ``timeline = boot + shift_s``.
+    """Boot sessions (``session``, ``boot`` (M,) s) on one monotonic timeline, ``timeline =
+    boot + shift_s``: per session a dict ``index, shift_s, boot_start_s, boot_end_s,
+    placed_by``.
 
-    Session 0 keeps its boot clock (shift 0). A later session's shift comes from
-    a reference clock ``ref`` that runs across reboots (a tlog's receive wall
-    clock, GPS time): the median of ``ref - boot`` over the session minus that of
-    session 0. Without a reference (or if it would overlap the previous session),
-    the session starts ``min_gap_s`` after the previous one ends, and
-    ``placed_by`` says so.
-
-    Parameters
-    ----------
-    session, boot : array_like, shape (M,)
-    ref : array_like, shape (M,), optional
-        NaN where a record has no reference time.
-
-    Returns
-    -------
-    list of dict
-        ``index, shift_s, boot_start_s, boot_end_s, placed_by`` per session.
+    Session 0 keeps its boot clock. A later session's shift is the median of ``ref - boot``
+    over it minus that of session 0, ``ref`` (M,) a clock that runs across reboots (a
+    tlog's receive wall clock, GPS time; NaN: none for that record). Without a reference,
+    or if it would overlap the previous session, it starts ``min_gap_s`` after that one.
     """
     s = np.asarray(session, dtype=np.int64)
     b = np.asarray(boot, dtype=np.float64)
@@ -486,11 +431,19 @@ def shift_times(boot, session, sessions: list[dict]) -> np.ndarray:
 # assembly
 
 
-def _clean_stream(label, raw, keys, warns, streams, name):
-    keep, st = clean_times(raw.get("source", label), raw["time"])
+def _clean(source, t, label, key, warns, streams) -> np.ndarray:
+    """:func:`clean_times` of one stream: its warnings and ``streams[key]`` recorded, the
+    mask of the kept samples returned."""
+    keep, st = clean_times(source, t)
     warns += _time_warning(label, st)
-    streams[name] = st
-    return keep, {k: np.asarray(raw[k])[keep] for k in keys}
+    streams[key] = st
+    return keep
+
+
+def _max_gap(t, floor: float = 2.0) -> float:
+    """Longest interval interpolated over: five median intervals of ``t``, at least ``floor``."""
+    med = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
+    return max(floor, 5.0 * med)
 
 
 def _interp_angle(t_query, t, a, max_gap):
@@ -500,12 +453,7 @@ def _interp_angle(t_query, t, a, max_gap):
     if ok.sum() < 1:
         return out
     t, a = t[ok], np.unwrap(a[ok])
-    j = np.searchsorted(t, t_query, side="left")
-    jr = np.clip(j, 0, t.shape[0] - 1)
-    jl = np.clip(j - 1, 0, t.shape[0] - 1)
-    exact = t[jr] == t_query
-    inside = (j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max_gap)
-    v = exact | inside
+    v = bracketed(t_query, t, max_gap)
     out[v] = np.interp(t_query[v], t, a)
     return out
 
@@ -515,9 +463,8 @@ def _gimbal_series(g: dict, att_t, att_yaw, streams, warns, key, same_keep) -> G
         keep = same_keep
         streams[key] = replace(streams["attitude"], name=g.get("source", "gimbal"))
     else:
-        keep, st = clean_times(g.get("source", "gimbal"), g["time"])
-        warns += _time_warning(f"gimbal {g.get('device', '')}".strip(), st)
-        streams[key] = st
+        label = f"gimbal {g.get('device', '')}".strip()
+        keep = _clean(g.get("source", "gimbal"), g["time"], label, key, warns, streams)
     t, yaw, pitch, roll = (np.asarray(g[k], float)[keep] for k in ("time", "yaw", "pitch", "roll"))
     frame = g.get("frame", "unknown")
     az: np.ndarray | None
@@ -529,8 +476,7 @@ def _gimbal_series(g: dict, att_t, att_yaw, streams, warns, key, same_keep) -> G
         # yaw relative to the vehicle heading, pitch/roll relative to the horizon (MAVLink
         # "vehicle frame", ArduPilot YawB): earth yaw = delta_yaw if logged, else heading + yaw
         dy = np.asarray(g["delta_yaw"], float)[keep] if g.get("delta_yaw") is not None else None
-        med = float(np.median(np.diff(att_t))) if att_t.shape[0] > 1 else 1.0
-        heading = _interp_angle(t, att_t, att_yaw, max(1.0, 5 * med))
+        heading = _interp_angle(t, att_t, att_yaw, _max_gap(att_t, 1.0))
         if dy is not None:
             heading = np.where(np.isfinite(dy), dy, heading)
         az = wrap_angle(heading + yaw)
@@ -610,6 +556,21 @@ class _Positions:
         nan = np.full(n, np.nan)
         return cls(nan, nan, nan, np.zeros(n, dtype=bool), np.full(n, "none", dtype=object))
 
+    def fill(self, where, lat, lon, alt, src: str) -> None:
+        """Take ``lat, lon, alt`` (source ``src``) where ``where``."""
+        self.lat = np.where(where, lat, self.lat)
+        self.lon = np.where(where, lon, self.lon)
+        self.alt = np.where(where, alt, self.alt)
+        self.valid = self.valid | where
+        self.src[where] = src
+
+
+def _fixes(raw: dict, keep, default: str, fix_type, n_sats) -> GpsFixes:
+    """The kept fixes of a position stream, flagged by :func:`flag_gps`."""
+    cols = [np.asarray(raw[k], dtype=np.float64)[keep] for k in ("time", "lat_deg", "lon_deg",
+                                                                   "alt_m")]
+    return GpsFixes(*cols, fix_type, n_sats, flag_gps(*cols, fix_type), raw.get("source", default))
+
 
 def _attitude(rec: LogRecords, warns, streams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(time, C_body_from_geo, keep)``: the attitude samples whose time stamps
@@ -618,9 +579,7 @@ def _attitude(rec: LogRecords, warns, streams) -> tuple[np.ndarray, np.ndarray, 
     C = np.asarray(rec.C_body_from_geo, dtype=np.float64)
     if t.shape[0] == 0:
         raise LogFormatError(f"{rec.path}: no attitude samples ({rec.att_name})")
-    keep, st_att = clean_times(rec.att_name, t)
-    warns += _time_warning("attitude", st_att)
-    streams["attitude"] = st_att
+    keep = _clean(rec.att_name, t, "attitude", "attitude", warns, streams)
     return t[keep], C[keep], keep
 
 
@@ -658,29 +617,18 @@ def _gps_positions(rec: LogRecords, t, keep, warns, streams) -> tuple[GpsFixes |
     """The GPS fixes, screened by :func:`flag_gps`, and the usable ones on the attitude
     times: the fix of the same record (DJI) or interpolated between fixes."""
     pos = _Positions.none(t.shape[0])
-    gps_raw = rec.gps
-    if gps_raw is None or not len(gps_raw["time"]):
+    raw = rec.gps
+    if raw is None or not len(raw["time"]):
         return None, pos
-    gt = np.asarray(gps_raw["time"], dtype=np.float64)
     if rec.position_same_record:
         gkeep = keep
-        st_gps = replace(streams["attitude"], name=gps_raw.get("source", "gps"),
-                         raw_count=int(gt.shape[0]))
+        streams["gps"] = replace(streams["attitude"], name=raw.get("source", "gps"),
+                                 raw_count=len(raw["time"]))
     else:
-        gkeep, st_gps = clean_times(gps_raw.get("source", "gps"), gt)
-        warns += _time_warning("GPS", st_gps)
-    streams["gps"] = st_gps
-    arr = {
-        k: np.asarray(gps_raw[k], dtype=np.float64)[gkeep]
-        for k in ("time", "lat_deg", "lon_deg", "alt_m")
-    }
-    ft = np.asarray(gps_raw["fix_type"]).astype(np.int64)[gkeep]
-    ns = np.asarray(gps_raw["n_sats"]).astype(np.int64)[gkeep]
-    flag = flag_gps(arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft)
-    gps = GpsFixes(
-        arr["time"], arr["lat_deg"], arr["lon_deg"], arr["alt_m"], ft, ns, flag,
-        gps_raw.get("source", "gps"),
-    )
+        gkeep = _clean(raw.get("source", "gps"), raw["time"], "GPS", "gps", warns, streams)
+    gps = _fixes(raw, gkeep, "gps", np.asarray(raw["fix_type"]).astype(np.int64)[gkeep],
+                 np.asarray(raw["n_sats"]).astype(np.int64)[gkeep])
+    flag = gps.flag
     nf = {k: int((flag == v).sum()) for v, k in GPS_FLAG_NAMES.items() if v != GPS_OK}
     if any(nf.values()):
         warns.append(
@@ -689,18 +637,11 @@ def _gps_positions(rec: LogRecords, t, keep, warns, streams) -> tuple[GpsFixes |
             + f" (of {flag.shape[0]})"
         )
     if rec.position_same_record:
-        u = gps.usable
-        pos.lat = np.where(u, gps.lat_deg, np.nan)
-        pos.lon = np.where(u, gps.lon_deg, np.nan)
-        pos.alt = np.where(u, gps.alt_m, np.nan)
-        pos.valid = u.copy()
+        pos.fill(gps.usable, gps.lat_deg, gps.lon_deg, gps.alt_m, rec.alt_label)
     else:
-        mg = rec.max_position_gap
-        if mg is None:
-            med = np.median(np.diff(gps.time)) if gps.time.shape[0] > 1 else 1.0
-            mg = max(2.0, 5.0 * float(med))
-        pos.lat, pos.lon, pos.alt, pos.valid = interpolate_positions(t, gps, max_gap=mg)
-    pos.src[pos.valid] = rec.alt_label
+        mg = _max_gap(gps.time) if rec.max_position_gap is None else rec.max_position_gap
+        lat, lon, alt, valid = interpolate_positions(t, gps, max_gap=mg)
+        pos.fill(valid, lat, lon, alt, rec.alt_label)
     return gps, pos
 
 
@@ -711,19 +652,13 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
     if rec.fused is None or not len(rec.fused["time"]):
         return None
     fr = rec.fused
-    fkeep, st_f = clean_times(fr.get("source", "fused"), fr["time"])
-    warns += _time_warning("fused position", st_f)
-    streams["fused"] = st_f
-    fa = {k: np.asarray(fr[k], dtype=np.float64)[fkeep]
-          for k in ("time", "lat_deg", "lon_deg", "alt_m")}
-    m = fa["time"].shape[0]
-    fflag = flag_gps(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"], np.full(m, -1))
-    ffix = GpsFixes(fa["time"], fa["lat_deg"], fa["lon_deg"], fa["alt_m"],
-                    np.full(m, -1), np.full(m, -1), fflag, fr.get("source", "fused"))
-    med = np.median(np.diff(ffix.time)) if m > 1 else 1.0
-    flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=max(2.0, 5 * float(med)))
+    fkeep = _clean(fr.get("source", "fused"), fr["time"], "fused position", "fused", warns,
+                   streams)
+    m = int(fkeep.sum())
+    ffix = _fixes(fr, fkeep, "fused", np.full(m, -1), np.full(m, -1))
+    flat, flon, falt, fvalid = interpolate_positions(t, ffix, max_gap=_max_gap(ffix.time))
     both = fvalid & pos.valid
-    fused_info: dict = {"source": ffix.source, "samples": int(m), "used_rows": 0}
+    fused_info: dict = {"source": ffix.source, "samples": m, "used_rows": 0}
     accept = True
     if both.any():
         d = falt[both] - pos.alt[both]
@@ -745,11 +680,7 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
                 f"positions from the fused estimate ({ffix.source}) without GPS to check "
                 "its altitude datum"
             )
-        pos.lat = np.where(fill, flat, pos.lat)
-        pos.lon = np.where(fill, flon, pos.lon)
-        pos.alt = np.where(fill, falt, pos.alt)
-        pos.valid = pos.valid | fill
-        pos.src[fill] = "fused_msl"
+        pos.fill(fill, flat, flon, falt, "fused_msl")
         fused_info["used_rows"] = int(fill.sum())
     fused_info["accepted"] = accept
     return fused_info
@@ -757,11 +688,12 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
 
 def _gyro(rec: LogRecords, warns, streams) -> RateSeries | None:
     """The gyro rates at the time stamps :func:`clean_times` keeps."""
-    if rec.gyro is None or not len(rec.gyro["time"]):
+    g = rec.gyro
+    if g is None or not len(g["time"]):
         return None
-    _, g = _clean_stream("gyro", rec.gyro, ("time", "rates_body"), warns, streams, "gyro")
-    return RateSeries(g["time"].astype(float), g["rates_body"].astype(float),
-                      rec.gyro.get("source", ""))
+    keep = _clean(g.get("source", "gyro"), g["time"], "gyro", "gyro", warns, streams)
+    return RateSeries(np.asarray(g["time"])[keep].astype(float),
+                      np.asarray(g["rates_body"])[keep].astype(float), g.get("source", ""))
 
 
 def _gimbals(rec: LogRecords, t, yaw, keep, warns, streams) -> list[GimbalSeries]:

@@ -1,19 +1,8 @@
-"""The common time series every loader returns, and the clean-up shared by all loaders.
-
-A loader reads one log format and hands raw arrays to
-:func:`~steadyaim.io.logs._assemble.assemble`, which cleans the time stamps of
-each stream with :func:`clean_times`, flags unusable GPS fixes with
-:func:`flag_gps`, interpolates the usable positions onto the attitude times with
-:func:`interpolate_positions` and records what it did (``FlightLog.streams``,
-``FlightLog.warnings``). Nothing is dropped silently.
-
-Frames follow :mod:`steadyaim.conventions`: body attitude as
-``C_body_from_geo`` (geo = ENU, body = x right / y forward / z up) and as
-yaw/pitch/roll in the ``"zxy"`` sequence (the same numbers as aerospace
-yaw/pitch/roll, in radians). Geodetic positions are the one exception to
-"radians inside": latitude and longitude are in **degrees** (``lat_deg``,
-``lon_deg``), as every log stores them, and altitude ``alt_m`` is metres above
-mean sea level where the log provides it.
+"""The common time series every loader returns, and the clean-up shared by all loaders
+(:func:`clean_times`, :func:`flag_gps`, :func:`interpolate_positions`, run by
+:func:`~steadyaim.io.logs._assemble.assemble`). Frames and units:
+docs/replay.md#the-common-time-series-flightlog (latitude and longitude in degrees, altitude
+m MSL where the log has it).
 """
 
 from __future__ import annotations
@@ -40,6 +29,7 @@ __all__ = [
     "GPS_NO_FIX",
     "GPS_ZERO",
     "GPS_JUMP",
+    "GPS_FLAG_NAMES",
 ]
 
 #: GPS fix flags (``GpsFixes.flag``): usable, no 3-D fix, lat = lon = 0, implausible jump.
@@ -74,9 +64,7 @@ class StreamStats:
     start, end : float
         First and last kept time, s.
     rate_hz : float
-        Nominal sample rate of the kept samples, 1 / :func:`sample_interval` (the
-        mean regular interval, not the median one: PX4 publishes at alternating
-        8 ms / 12 ms, whose median would say 83 Hz for 94 Hz). NaN if < 2 samples.
+        Nominal sample rate of the kept samples, 1 / :func:`sample_interval`; NaN if < 2.
     n_backwards : int
         Samples dropped because their time was not later than an earlier sample
         (time going backwards, or repeated).
@@ -189,48 +177,9 @@ class GimbalSeries:
 class FlightLog:
     """One flight log in the package's frames: attitude, positions on attitude times, extras.
 
-    Attributes
-    ----------
-    path : str
-    format : str
-        ``"ulog"``, ``"dataflash"``, ``"tlog"`` or ``"dji-csv"``.
-    time : ndarray, shape (N,)
-        Attitude sample times, s, strictly increasing, on the log's own clock.
-    C_body_from_geo : ndarray, shape (N, 3, 3)
-        Body attitude (the paper's L1).
-    yaw, pitch, roll : ndarray, shape (N,)
-        The same attitude in the ``"zxy"`` sequence, rad (yaw clockwise from North
-        in ``(-π, π]``, pitch nose up, roll right wing down).
-    attitude_source : str
-        Which message gave the attitude and how it was converted.
-    lat_deg, lon_deg, alt_m : ndarray, shape (N,)
-        Usable GPS positions linearly interpolated onto ``time``; NaN where
-        ``position_valid`` is false.
-    position_valid : ndarray, shape (N,), bool
-        A usable fix before and after the sample, at most ``max_position_gap``
-        apart (or the position came in the same record, as in DJI logs).
-    gps : GpsFixes or None
-    gyro : RateSeries or None
-    gimbal : GimbalSeries or None
-        The first (primary) gimbal device; ``gimbals`` holds all of them.
-    streams : dict of str -> StreamStats
-        ``"attitude"``, ``"gps"``, ``"gyro"``, ``"gimbal"`` (those present).
-    dropouts : list of (float, float)
-        Logger dropouts recorded in the file (ULog): ``(time, duration)``, s.
-    warnings : list of str
-        Everything the loader noticed (truncation, dropped samples, rejected fixes).
-    meta : dict
-        Format-specific facts (vehicle, firmware, takeoff altitude, ...).
-    session : ndarray, shape (N,), int
-        Boot session of each attitude sample (0 unless the autopilot restarted mid-log).
-    sessions : list of dict
-        Per boot session: ``index, shift_s`` (``time`` = the session's boot clock +
-        ``shift_s``), ``placed_by``, ``attitude_samples``, ``start_s``, ``end_s``.
-    alt_source : ndarray, shape (N,), str
-        Where each position came from (``"gps_msl"``, ``"fused_msl"``, DJI's datum,
-        ``"none"``; the rule is in :mod:`steadyaim.io.logs._assemble`).
-    euler_sequence : str
-        The sequence of ``yaw, pitch, roll`` (:data:`steadyaim.conventions.DEFAULT_SEQUENCE`).
+    Every field with its shape, unit and meaning: docs/replay.md#the-common-time-series-flightlog
+    (``time`` s on the log's clock; ``C_body_from_geo`` (N, 3, 3); ``yaw, pitch, roll`` (N,)
+    rad in :attr:`euler_sequence` ``"zxy"``; ``lat_deg, lon_deg`` degrees, ``alt_m`` m).
     """
 
     path: str
@@ -329,16 +278,11 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     ok = np.isfinite(t)
     spikes = np.zeros(m, dtype=bool)
     if m >= 3:
-        d_prev = np.empty(m)
-        d_prev[0] = 0.0
-        d_prev[1:] = t[1:] - t[:-1]
-        d_next = np.empty(m)
-        d_next[-1] = 0.0
-        d_next[:-1] = t[1:] - t[:-1]
-        spikes[1:-1] = (d_prev[1:-1] > spike_s) & (d_next[1:-1] < 0) & (t[2:] > t[:-2])
+        d = np.diff(t)  # d[k - 1]: into stamp k, d[k]: out of it
+        spikes[1:-1] = (d[:-1] > spike_s) & (d[1:] < 0) & (t[2:] > t[:-2])
         # a stamp ahead of its next two while its neighbours are in order is the odd one
         # out, however small the jump: drop it alone, not every later sample it overtook
-        spikes[1:-2] |= (d_next[1:-2] < 0) & (t[2:-1] > t[:-3]) & (t[1:-2] > t[3:])
+        spikes[1:-2] |= (d[1:-1] < 0) & (t[2:-1] > t[:-3]) & (t[1:-2] > t[3:])
     cand = ok & ~spikes
     tc = np.where(cand, t, -np.inf)
     prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], tc[:-1])))
@@ -480,12 +424,19 @@ def flag_gps(
     return flag
 
 
+def bracketed(t_query, t, max_gap: float) -> np.ndarray:
+    """Where a query time is a sample time of ``t`` (increasing) or lies between two samples
+    at most ``max_gap`` apart (no extrapolation)."""
+    j = np.searchsorted(t, t_query, side="left")  # t[j-1] < tq <= t[j]
+    jr = np.clip(j, 0, t.shape[0] - 1)
+    jl = np.clip(j - 1, 0, t.shape[0] - 1)
+    return (t[jr] == t_query) | ((j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max_gap))
+
+
 def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
     """Usable GPS fixes linearly interpolated onto ``t_query``.
 
-    A query time gets a position only if usable fixes bracket it no more than
-    ``max_gap`` seconds apart (a query at a fix's own time always does). No
-    extrapolation.
+    A query time gets a position only where :func:`bracketed` by usable fixes.
 
     Returns
     -------
@@ -501,12 +452,7 @@ def interpolate_positions(t_query, gps: GpsFixes, *, max_gap: float):
     if tg.shape[0] == 0:
         return nan, nan.copy(), nan.copy(), np.zeros(n, dtype=bool)
     lon_unwrapped = np.rad2deg(np.unwrap(np.deg2rad(gps.lon_deg[u])))
-    j = np.searchsorted(tg, tq, side="left")  # tg[j-1] < tq <= tg[j]
-    jr = np.clip(j, 0, tg.shape[0] - 1)
-    jl = np.clip(j - 1, 0, tg.shape[0] - 1)
-    exact = tg[jr] == tq
-    inside = (j > 0) & (j < tg.shape[0]) & ((tg[jr] - tg[jl]) <= max_gap)
-    valid = exact | inside
+    valid = bracketed(tq, tg, max_gap)
     lat = np.where(valid, np.interp(tq, tg, gps.lat_deg[u]), np.nan)
     lon = np.interp(tq, tg, lon_unwrapped)
     lon = np.where(valid, wrap_angle(lon, degrees=True), np.nan)

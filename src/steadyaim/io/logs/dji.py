@@ -1,25 +1,6 @@
-"""DJI flight record exported as CSV (columns ``OSD.*``, ``GIMBAL.*``, ``DETAILS.*``).
-
-Columns are found by name; a unit suffix such as ``" [m]"`` is ignored.
-
-* time: ``OSD.flyTime`` (s, 0.1 s resolution, monotonic in the shared flight);
-  without it ``CUSTOM.updateTime`` (the phone's wall clock, which repeats
-  stamps) relative to the first row.
-* attitude: ``OSD.yaw/pitch/roll`` — degrees, aerospace yaw/pitch/roll (yaw
-  clockwise from North, nose up, right wing down) — converted with
-  ``attitude_matrix(..., sequence="ned-zyx", degrees=True)``.
-* position: ``OSD.latitude/longitude`` (deg). **Altitude**: ``OSD.height`` is the
-  barometric height above the takeoff point, and ``OSD.altitude`` in these
-  exports is that height rounded to 1 m (not MSL). The MSL altitude used is
-  ``DETAILS.takeOffAltitude + OSD.height`` (``takeOffAltitude`` is DJI's recorded
-  altitude of the takeoff point, 21.17 m in the shared flight). Without
-  ``DETAILS.takeOffAltitude`` the altitude is height above takeoff and a warning
-  says so: give the target altitude in the same datum.
-* GPS usable: ``OSD.isGPSused`` true and a non-zero position (DJI logs no fix
-  type; ``fix_type`` is 3 where the GPS was used, 0 otherwise); ``OSD.gpsNum``
-  satellites.
-* gimbal: ``GIMBAL.pitch/roll/yaw`` — degrees, **earth frame** (yaw clockwise from
-  North, pitch above the horizon).
+"""DJI flight record exported as CSV (columns ``OSD.*``, ``GIMBAL.*``, ``DETAILS.*``, found by
+name; a unit suffix such as ``" [m]"`` is ignored). What is read from which column and the
+altitude datum: docs/replay.md#what-is-read-from-each-format and #dji-altitude.
 """
 
 from __future__ import annotations
@@ -84,7 +65,7 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
     if not rows:
         raise LogFormatError(f"{p}: DJI CSV has a header but no complete rows")
     if progress:
-        progress(0.5)
+        progress(50, 100)
 
     def f(name):
         return _floats(rows, col[name]) if name in col else None
@@ -191,12 +172,18 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
 
 
 def load_dji_csv(path, *, progress=None) -> FlightLog:
-    """Load a DJI flight-record CSV into a :class:`~steadyaim.io.logs.FlightLog`.
+    """DJI flight-record CSV -> :class:`FlightLog` (``progress`` as in
+    :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    The measured gimbal attitude comes with its frame (DJI logs it earth-fixed):
+
+    >>> from pathlib import Path
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> log = sa.load_dji_csv(data / "dji" / "phantom4pro_flight_part1.csv")
+    >>> log.gimbal.frame, len(log.gimbal.time) == len(log)
+    ('earth', True)
     """
     return read_log(path, "DJI CSV", read_dji_csv, progress=progress)

@@ -1,42 +1,11 @@
-"""MAVLink telemetry log (``.tlog``) reader (pymavlink ``mavmmaplog``).
+"""MAVLink telemetry log (``.tlog``) reader, through pymavlink's ``mavmmaplog``.
 
-A tlog is a sequence of ``(8-byte big-endian µs wall-clock stamp, MAVLink packet)``:
-the ground station's receive time of every message. Only packets from the
-vehicle are used: the system id that sent most ``ATTITUDE``/``ATTITUDE_QUATERNION``
-packets, and for the attitude the component of that system that sent most of
-them (the autopilot; a gimbal controller with the vehicle's system id may send
-its own ``ATTITUDE``).
-
-* time: the autopilot's ``time_boot_ms`` / 1e3. Messages without it
-  (``GPS_RAW_INT`` carries GPS time, ``MOUNT_STATUS`` none) and messages of other
-  components (a gimbal device's own boot clock) get the autopilot time of the
-  latest autopilot message plus the wall-clock time since.
-* **boot sessions**: when the autopilot's boot clock falls back and stays back
-  (it rebooted while the ground station kept logging) a new session starts.
-  Sessions are put on one timeline through the wall clock: session *k*'s times
-  are its boot clock + (median wall − boot of session *k*) − (that of session 0).
-  No sample of any session is dropped for the reset.
-* attitude: ``ATTITUDE_QUATERNION`` ``q1..q4`` (``q_ned_from_frd``, ``wxyz``) if
-  present, else ``ATTITUDE`` ``roll/pitch/yaw`` (radians, aerospace ZYX).
-* position: ``GPS_RAW_INT`` (``fix_type``, ``lat``/``lon`` 1e-7 deg, ``alt`` mm MSL,
-  ``satellites_visible``); fused: ``GLOBAL_POSITION_INT`` (``alt`` mm MSL), used
-  only where GPS is missing (rule in ``_assemble``).
-* gyro: ``ATTITUDE`` ``rollspeed/pitchspeed/yawspeed`` (FRD rad/s) rotated to body
-  x right / y forward / z up.
-* gimbal, one series per device (source component and ``gimbal_device_id``):
-  ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (quaternion; earth frame when
-  ``YAW_IN_EARTH_FRAME`` (64) is set, vehicle frame — yaw relative to the
-  heading, pitch/roll to the horizon — when ``YAW_IN_VEHICLE_FRAME`` (32) is;
-  only with neither, the legacy rule: earth frame if ``YAW_LOCK`` (16)); in the
-  vehicle frame ``delta_yaw`` (if finite) or the vehicle's heading turns it to the
-  earth frame. ``MOUNT_STATUS`` (``pointing_a/b/c`` = pitch/roll/yaw, cdeg): from an
-  ArduPilot vehicle (``HEARTBEAT.autopilot`` = 3) pitch and roll are relative to
-  the horizon and yaw to the vehicle (ArduPilot's ``AP_Mount`` sends its
-  body-frame yaw); from others the frame is unknown.
-* damage: the loader walks the stamp + packet sequence itself: a last packet
-  running past the end of the file is a truncation warning; bytes that are not
-  packets are reported as corruption; a file without one complete packet is a
-  one-line :class:`LogFormatError`.
+A tlog is a sequence of ``(8-byte big-endian µs receive wall-clock stamp, MAVLink
+packet)``. Only the vehicle's packets are used: the system that sent most attitude
+messages, its attitude from the component that sent most of them (a gimbal controller
+with the vehicle's system id may send its own ``ATTITUDE``). What is read from which
+message, the time base of messages without ``time_boot_ms`` and the boot sessions (placed
+by the wall clock): docs/replay.md#what-is-read-from-each-format and the sections after it.
 """
 
 from __future__ import annotations
@@ -57,6 +26,7 @@ from steadyaim.io.logs._assemble import (
     gimbal_device_record,
     place_sessions,
     read_log,
+    shift_times,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -133,7 +103,7 @@ def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
             break
         n += 1
         if progress and n % 2048 == 0:
-            progress(min(0.95, getattr(m, "offset", 0) / size))
+            progress(min(95, round(100 * getattr(m, "offset", 0) / size)), 100)
         boot = getattr(msg, "time_boot_ms", None)
         rows.append(
             (
@@ -268,8 +238,7 @@ def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.nd
         raise LogFormatError(f"{p}: no autopilot message with a boot time (time_boot_ms)")
     s_ap = boot_sessions(boot[ap])
     sessions = place_sessions(s_ap, boot[ap], wall[ap])
-    shift = {d["index"]: d["shift_s"] for d in sessions}
-    tl_ap = boot[ap] + np.array([shift[int(k)] for k in s_ap])
+    tl_ap = shift_times(boot[ap], s_ap, sessions)
     # every other row: the session of the latest autopilot row before it — or of the next
     # one, across a reboot, when its wall time is nearer that — and that row's time plus
     # the wall-clock time between them
@@ -284,7 +253,7 @@ def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.nd
     session = s_ap[k_of]
     time = np.where(
         np.isfinite(boot),
-        boot + np.array([shift[int(k)] for k in session]),
+        shift_times(boot, session, sessions),
         tl_ap[k_of] + (wall - wall[ap[k_of]]),
     )
     before = np.arange(len(rows)) < ap[0]  # rows before the first autopilot time
@@ -396,12 +365,21 @@ def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> l
 
 
 def load_tlog(path, *, progress=None) -> FlightLog:
-    """Load a MAVLink telemetry log into a :class:`~steadyaim.io.logs.FlightLog`.
+    """MAVLink ``.tlog`` -> :class:`FlightLog` (``progress`` as in
+    :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    Time is the ``ATTITUDE`` message's ``time_boot_ms``, as pymavlink decodes it:
+
+    >>> from pathlib import Path
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> from pymavlink import mavutil
+    >>> p = data / "ardupilot" / "fs-batt.tlog"
+    >>> first = mavutil.mavlink_connection(str(p)).recv_match(type="ATTITUDE")
+    >>> log = sa.load_tlog(p)
+    >>> bool(log.time[0] == first.time_boot_ms / 1e3), bool(log.pitch[0] == first.pitch)
+    (True, True)
     """
     return read_log(path, "MAVLink telemetry log", read_tlog, progress=progress)

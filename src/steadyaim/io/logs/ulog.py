@@ -1,24 +1,7 @@
-"""PX4 ULog loader (pyulog).
-
-* time: ``timestamp`` / 1e6 (s, since boot).
-* attitude: ``vehicle_attitude.q[0..3]`` (instance 0) is ``q_ned_from_frd`` in
-  ``wxyz`` order, converted with
-  :func:`steadyaim.geometry.rotations.attitude_from_quat`.
-* position: ``vehicle_gps_position`` (else ``sensor_gps``, else
-  ``vehicle_global_position``): ``lat``/``lon`` in 1e-7 degrees and ``alt`` in
-  mm above MSL, or the newer ``latitude_deg``/``longitude_deg``/``altitude_msl_m``;
-  ``fix_type`` as MAVLink ``GPS_FIX_TYPE``.
-* gyro: ``vehicle_angular_velocity.xyz`` (else ``sensor_combined.gyro_rad``), FRD
-  rad/s, rotated to body x right / y forward / z up.
-* fused position: ``vehicle_global_position`` (``alt`` m AMSL) when a GPS topic is
-  there too (used only where GPS is missing; rule in ``_assemble``).
-* gimbal: ``gimbal_device_attitude_status`` per instance / ``gimbal_device_id``:
-  ``q[0..3]`` (wxyz) with ``device_flags`` read as in MAVLink (earth frame with
-  ``YAW_IN_EARTH_FRAME`` or, legacy, ``YAW_LOCK``; else yaw relative to the vehicle).
-* dropouts: the logger's own dropout records.
-* damage: pyulog's ``file_corruption`` (it skipped bytes to resynchronise: the
-  file is *corrupted*) and a last message running past the end of the file
-  (*truncated*) are told apart; pyulog's prints are captured and become warnings.
+"""PX4 ULog reader (pyulog): what is read from which topic is in
+docs/replay.md#what-is-read-from-each-format; pyulog's ``file_corruption`` (bytes skipped
+to resynchronise: *corrupted*) and a last message running past the end of the file
+(*truncated*) are told apart.
 """
 
 from __future__ import annotations
@@ -58,7 +41,6 @@ def _dataset(ulog, name):
 
 def _truncation(path: str) -> str | None:
     """Walk the ULog message headers; a message running past the end means truncation."""
-    size = os.path.getsize(path)
     with open(path, "rb") as f:
         data = f.read()
     off = 16
@@ -68,14 +50,10 @@ def _truncation(path: str) -> str | None:
         off += 3 + msg_size
     if off != n:
         return (
-            f"ULog ends mid-message after {size} bytes (truncated file); "
+            f"ULog ends mid-message after {n} bytes (truncated file); "
             "the partial message is ignored"
         )
     return None
-
-
-def _datasets(ulog, name):
-    return [d for d in ulog.data_list if d.name == name]
 
 
 def read_ulog(path, *, progress=None) -> LogRecords:
@@ -91,7 +69,7 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         except Exception as e:  # pyulog raises bare Exceptions on corrupt headers
             raise LogFormatError(f"{p}: cannot parse ULog: {e}") from None
     if progress:
-        progress(0.7)
+        progress(70, 100)
     if getattr(u, "file_corruption", False):
         warns.append(
             "ULog corrupted: pyulog found bytes that are not ULog messages and skipped them "
@@ -161,9 +139,9 @@ def read_ulog(path, *, progress=None) -> LogRecords:
         break
 
     gimbals = []
-    for d in _datasets(u, "gimbal_device_attitude_status"):
+    for d in u.data_list:
         g = d.data
-        if len(g["timestamp"]) == 0 or "q[0]" not in g:
+        if d.name != "gimbal_device_attitude_status" or len(g["timestamp"]) == 0 or "q[0]" not in g:
             continue
         ids = g["gimbal_device_id"] if "gimbal_device_id" in g else np.zeros(len(g["timestamp"]))
         for gid in np.unique(ids):
@@ -202,12 +180,20 @@ def read_ulog(path, *, progress=None) -> LogRecords:
 
 
 def load_ulog(path, *, progress=None) -> FlightLog:
-    """Load a PX4 ULog file into a :class:`~steadyaim.io.logs.FlightLog`.
+    """PX4 ULog -> :class:`FlightLog` (``progress`` as in :func:`~steadyaim.io.logs.load_log`).
 
-    Parameters
-    ----------
-    path : str or path-like
-    progress : callable(float) or None
-        Called with the fraction done (0..1).
+    Examples
+    --------
+    The attitude stamps are the ``vehicle_attitude`` timestamps as pyulog reads them:
+
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> import steadyaim as sa
+    >>> data = Path(sa.__file__).parents[2] / "tests" / "data"  # in a source checkout
+    >>> from pyulog import ULog
+    >>> p = data / "px4" / "sample_log_small.ulg"
+    >>> ref = ULog(str(p), ["vehicle_attitude"]).data_list[0].data
+    >>> bool(np.array_equal(sa.load_ulog(p).time, ref["timestamp"] / 1e6))
+    True
     """
     return read_log(path, "ULog", read_ulog, progress=progress)
