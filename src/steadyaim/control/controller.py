@@ -1,40 +1,13 @@
-r"""Cascaded angle -> rate servo controller for the two-joint gimbal, with base-rate feed-forward.
+"""Cascaded angle -> rate servo controller for the two-joint gimbal, with base-rate feed-forward.
 
-Per joint, at the control rate ``1/dt``:
-
-1. **Reference** from the aiming solution (eqs. 14-19: azimuth ``a``, pitch ``e``
-   in ``(-π, π]`` × ``[-π/2, π/2]``). The same line of sight is also reached by
-   the *flipped* joint pair ``(a + π, ±π - e)`` (pitch past the nadir or the
-   zenith). Of the two, and of the azimuth's 2π turns, the controller takes the
-   one nearest the previous reference that fits the joint limits. Passing
-   through the nadir therefore moves the pitch joint through -90° instead of
-   slewing the azimuth by 180°; where the line of sight is exactly at the
-   turntable's nadir or zenith (azimuth undefined) the previous azimuth is held.
-   The reference is then clipped into the joint limits.
-2. **Feed-forward** joint rates that hold the line of sight fixed in the
-   geographic frame for a base rate ``omega_T`` (turntable axes, from the gyro):
-   with ``u = Lz(q_az) omega_T``,
-
-   .. math:: \dot q_{az}^{ff} = u_z - \tan(q_{el})\,u_y, \qquad
-             \dot q_{el}^{ff} = -u_x
-
-   (the boresight's inertial angular rate about the two axes normal to it is
-   then zero; ``tan`` is bounded at 88.9° and the result limited by the rate
-   limit, so the gimbal-lock neighbourhood saturates instead of exploding).
-3. **Angle loop** (PI): ``r = ff + kp_a e + ki_a ∫e``, clipped to
-   ``±rate_limit`` and, near a joint stop, to the rate that brings the joint to
-   rest at the stop (``kp_a × distance``) — the limits saturate gracefully.
-4. **Rate loop** (PI on the rate error, times the nominal inertia) plus the
-   nominal friction as torque feed-forward, clipped to ``±torque_max``. The rate
-   is the encoder difference through a first-order low-pass.
-5. **Anti-windup** by conditional integration: an integrator is frozen while
-   its loop output is saturated in the direction the error pushes (the angle
-   integrator also while the torque saturates).
-
-Gains come from bandwidths (:class:`ControllerParams`): for the rate loop
-``kp_v = 2 ζ ω_v``, ``ki_v = ω_v²`` (closed-loop poles at ``ω_v`` with damping
-``ζ`` on the nominal inertia), for the angle loop ``kp_a = ω_a``,
-``ki_a = ω_a² / 4`` (critically damped over an ideal rate loop).
+Per joint and control period: the reference nearest the previous one among the aim
+solution and its flip through the nadir/zenith (:func:`select_reference`), the gyro
+feed-forward (:func:`feedforward_rates`; ``tan(q_el)`` bounded at 88.9° and the result
+rate-limited, so the gimbal-lock neighbourhood saturates instead of exploding), an angle
+PI, a rate PI with friction feed-forward, and anti-windup by conditional integration.
+Gains from bandwidths: rate loop ``kp = 2ζω_v``, ``ki = ω_v²`` (poles at ω_v on the
+nominal inertia), angle loop ``kp = ω_a``, ``ki = ω_a²/4`` (critically damped over an
+ideal rate loop). See docs/stabilization.md, "Controller".
 """
 
 from __future__ import annotations

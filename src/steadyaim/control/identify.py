@@ -1,38 +1,11 @@
-r"""Identification of a one-axis gimbal plant from a real bench recording.
+"""Identification of a one-axis gimbal plant from a real bench recording.
 
 The recording is read by :func:`steadyaim.io.bench.load_bench_recording` (and an
-identified preset written by :func:`steadyaim.io.bench.write_bench_preset`); this
-module computes on it and touches no file but the shipped preset.
-
-The recording (``tests/data/gimbal_bench``, mmorub/gimbal2022 @faf7948) is a
-GB2208 gimbal motor driven in field-angle mode: the command ``u`` is the
-mechanical angle, in degrees, at which the driver puts the stator field, so the
-rotor is pulled towards ``u`` by a magnetic "spring". A second-order model with a
-dead time describes it:
-
-.. math::
-    \ddot\varphi + 2\zeta\omega_n\dot\varphi + \omega_n^2\varphi
-    = K\,\omega_n^2\,\bigl(u(t - \tau) - u_0\bigr)
-
-where the measured angle is the integrated gyro, ``y = phi + b t``, with a
-gyro bias ``b`` (deg/s) fitted as a nuisance parameter (it is a property of
-that sensor, not of the plant, and is not part of the preset);
-with static gain ``K`` (deg/deg, < 1 because gravity and the cable load the
-spring), natural frequency ``omega_n`` (rad/s), damping ``zeta``, dead time
-``tau`` (s) and the command offset ``u0`` (deg; the driver's electrical zero is
-not at the gyro's zero). The input is held constant over each 5 ms sample
-(zero-order hold, as on the hardware) and the model is discretised exactly
-(matrix exponential); a fractional dead time interpolates the held input
-linearly between samples, so the residual is smooth in ``tau``.
-
-The fit is output-error least squares on the angle (simulate the whole run from
-the measured command and compare), :func:`scipy.optimize.least_squares`;
-parameter standard errors come from the Jacobian at the optimum,
-``cov = s^2 (J^T J)^{-1}`` with ``s^2`` the residual variance. Note the
-recording is closed loop, so the command is correlated with the output noise;
-with a 0.01° gyro-integrated angle the bias this causes is small compared with
-the standard errors, but the uncertainties are those of the output-error model,
-not a guarantee.
+identified preset written by :func:`steadyaim.io.bench.write_bench_preset`); this module
+computes on it and touches no file but the shipped preset. The model (second order plus
+dead time, ZOH input, exact discretisation; a fractional dead time interpolates the held
+input linearly, so the residual is smooth in ``tau``), the output-error fit and its
+caveats: docs/stabilization.md, "Bench plant identified from a real recording".
 """
 
 from __future__ import annotations

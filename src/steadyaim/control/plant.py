@@ -1,50 +1,11 @@
-r"""Two-joint gimbal plant: azimuth joint, then pitch joint, on a moving base.
+"""Two-joint gimbal plant: azimuth joint, then pitch joint, on a moving base.
 
-Frames (see :mod:`steadyaim.conventions`): the *turntable* frame T is fixed to
-the body through the mount, ``v_T = C_turntable_from_body @ v_body`` (the
-paper's L3). The azimuth stage A is ``C_A_from_T = Lz(q_az)`` (azimuth clockwise
-seen from above, like a heading) and the pitch stage E is
-``C_E_from_A = Lx(q_el)`` (pitch up). The camera boresight is the y axis of E:
-
-.. math:: b_T = (\sin q_{az}\cos q_{el},\ \cos q_{az}\cos q_{el},\ \sin q_{el})
-
-which is eq. 15 (:func:`steadyaim.geometry.aiming.los_vector`) with the joint angles
-in place of the target angles, so a joint state ``(q_az, q_el)`` equal to the eq. 19
-angles points the camera at the target.
-
-Dynamics
---------
-Each joint is a rigid stage of inertia ``J`` about its axis, driven by a motor
-torque ``tau`` between base and stage and braked by viscous (``c``) and Coulomb
-(``F``) friction on the *relative* joint rate ``v = dq/dt``. The state variable
-that the motor and friction change is the stage's *inertial* rate about its own
-axis, ``W``:
-
-.. math::
-    J\,\dot W = \tau - c\,v - F\,\mathrm{sign}(v), \qquad v = W + g
-
-where ``g`` is the joint rate that keeps the stage inertially still about that
-axis given the base angular rate ``omega_T`` (rad/s, turntable axes):
-
-.. math::
-    g_{az} = \omega_{T,z}, \qquad g_{el} = -(L_z(q_{az})\,\omega_T)_x .
-
-This is how the UAV's angular motion couples into the joints: with no friction
-and no torque the stage holds still in inertial space and the joint angles move
-by ``g``; friction drags the stage along with the base. Cross products of
-inertia and the gyroscopic terms are neglected (a balanced, axisymmetric
-payload), and the azimuth inertia includes the pitch stage as a constant.
-
-Motor: torque saturates at ``±torque_max`` and falls linearly to zero at the
-relative no-load speed ``rate_max`` (a DC motor's torque-speed line), so
-``|v| <= rate_max`` under power. Joint angle limits are hard, inelastic stops.
-The encoder reads the joint angle rounded to ``2π / 2**encoder_bits``.
-
-Integration: fixed sub-steps of at most ``integration_step`` seconds within a
-control period, torque held (zero-order hold), base rate interpolated linearly;
-viscous friction implicit and Coulomb friction by the stick/slip projection
-(the friction impulse over a sub-step cannot reverse the rate), so stiction is
-exact and the integration is stable for any friction level.
+The turntable frame T is fixed to the body by the mount L3; the azimuth stage is
+``Lz(q_az)`` from T, the pitch stage ``Lx(q_el)`` from it, the boresight the pitch
+stage's y axis (eq. 15 with the joint angles). Each joint: inertia, viscous and Coulomb
+friction on the relative rate ``v = W + g`` (``W`` the stage's inertial rate, ``g`` the
+base-rate coupling), motor torque-speed line, hard stops, encoder quantisation; fixed
+sub-steps with stick/slip friction. Equations and defaults: docs/stabilization.md, "Plant".
 """
 
 from __future__ import annotations

@@ -1,30 +1,13 @@
-r"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint commands out.
+"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint commands out.
 
-One call of :meth:`StabilizationStepper.step` is one control period:
-
-1. **Filter the attitude** (when an INS attitude sample arrives), in the one
-   attitude filter of the package, :class:`steadyaim.estimation.attitude.AttitudeFilter`:
-   a :class:`steadyaim.estimation.kalman.KalmanFilter` on (yaw, pitch, roll) — any
-   model whose measurement is the three angles (``k = 3``, e.g. the paper's
-   :func:`~steadyaim.estimation.kalman.paper_params` or
-   :func:`~steadyaim.estimation.kalman.cv_params`) or the three angles and their rates
-   (``k = 6``, ``cv_params(..., gyro_r=...)``; the body-axis gyro is turned into
-   Euler-angle rates for it); a late sample is predicted to ``t`` (latency
-   compensation). Between INS samples the filtered attitude is propagated with the
-   gyro (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
-2. **Aim** with the filtered attitude: the compiled eq. 14-19 kernel
-   :func:`steadyaim.geometry._kernels.aim_one` with the held mount matrix
-   ``C_turntable_from_body`` (L3).
-3. **Control**: the cascaded controller of :mod:`steadyaim.control.controller`
-   with the gyro rate, rotated into turntable axes, as feed-forward.
-
-Steps 2-3 run in one compiled call; the stepper allocates nothing per call
-except inside the Kalman step. It does no I/O and is deterministic: the same
-inputs from the same state give the same outputs bit for bit; :attr:`state` /
-:meth:`restore` snapshot and resume it. The batch simulation
-(:func:`steadyaim.analysis.closed_loop.simulate_closed_loop`) calls this class, so
-batch and real time share the code; the log replay filters the attitude with the same
-filter (:func:`steadyaim.estimation.attitude.filter_attitude`, its batch form).
+One :meth:`StabilizationStepper.step` is one control period: filter the attitude in the
+package's one :class:`steadyaim.estimation.attitude.AttitudeFilter` (propagated with the
+gyro between INS samples, a late sample predicted to ``t``), aim with the compiled
+:func:`steadyaim.geometry._kernels.aim_one` and the held mount L3, and run the controller
+of :mod:`steadyaim.control.controller` with the gyro feed-forward; aim and control are one
+compiled call. No I/O, deterministic, :attr:`state` / :meth:`restore`; the batch
+:func:`steadyaim.analysis.closed_loop.simulate_closed_loop` calls this class. See
+docs/stabilization.md, "Real-time stepper".
 """
 
 from __future__ import annotations
@@ -64,7 +47,6 @@ __all__ = ["StabilizationStepper", "StepperState", "JointCommand", "euler_rates_
 OUT_FIELDS = ("azimuth_ref", "pitch_ref", "azimuth_rate_cmd", "pitch_rate_cmd",
               "azimuth_torque", "pitch_torque", "azimuth_rate_ff", "pitch_rate_ff",
               "torque_saturated", "rate_saturated")
-
 
 
 class JointCommand(NamedTuple):
@@ -416,21 +398,16 @@ class StabilizationStepper:
             # filter (+ predict a late sample to t): writes the live estimate self._att
             self._af.update(m, self._gyro if has_gyro else None, latency=lat, t=t)
             self._started = True
-        elif not self._started:
-            raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
         elif has_gyro:
             self._af.propagate(self._gyro, dtc)
-        if encoders is None:
-            qa = self._cst[4] if self._cst[10] else math.nan
-            qe = self._cst[9] if self._cst[10] else math.nan
-            if not self._cst[10]:
-                a, e, _s = _kernels.aim_one(self._att[0], self._att[1], self._att[2],
-                                            taz + (self._att[0] if self._mode else 0.0), tel,
-                                            self.C_turntable_from_body, self._code)
-                qa, qe = a, e
+        if encoders is not None:
+            qa, qe = qa_in, qe_in
+        elif self._cst[10]:  # the joints sit at the last reference
+            qa, qe = self._cst[4], self._cst[9]
         else:
-            qa = qa_in
-            qe = qe_in
+            qa, qe, _s = _kernels.aim_one(self._att[0], self._att[1], self._att[2],
+                                          taz + (self._att[0] if self._mode else 0.0), tel,
+                                          self.C_turntable_from_body, self._code)
         stepper_tick(self._coef, self._cst, self._att, self._gyro, has_gyro,
                      self.C_turntable_from_body, self._code, taz, tel, self._mode,
                      self._use_ff, qa, qe, dtc, self._out)
