@@ -15,7 +15,6 @@ import re
 import sys
 import warnings
 
-from steadyaim.cli._common import CLIError
 from steadyaim.cli._inputs import (
     DEBUG_ENV,
     EXIT_INPUT,
@@ -94,22 +93,18 @@ def main(argv: list[str] | None = None) -> int:
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush is quiet
             return 141
-        except (CLIError, ValueError, OSError) as e:  # bad input: files, values, tables, logs
+        except Exception as e:  # one line; the traceback on request
             if debug:
                 raise
-            print(f"steadyaim: error: {error_line(e)}", file=sys.stderr)
-            return EXIT_INPUT
-        except MemoryError:
-            if debug:
-                raise
-            print("steadyaim: error: out of memory (the input is too large for this machine)",
-                  file=sys.stderr)
-            return EXIT_INPUT
-        except Exception as e:  # a bug: one line, the traceback on request
-            if debug:
-                raise
-            print(f"steadyaim: {internal_error_line(e)}", file=sys.stderr)
-            return EXIT_INTERNAL
+            code = EXIT_INPUT
+            if isinstance(e, MemoryError):
+                line = "error: out of memory (the input is too large for this machine)"
+            elif isinstance(e, (ValueError, OSError)):  # bad input: files, values, tables, logs
+                line = f"error: {error_line(e)}"  # (CLIError is a ValueError)
+            else:  # a bug
+                line, code = internal_error_line(e), EXIT_INTERNAL
+            print(f"steadyaim: {line}", file=sys.stderr)
+            return code
 
 
 if __name__ == "__main__":  # pragma: no cover

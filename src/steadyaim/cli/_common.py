@@ -110,6 +110,22 @@ def counting_bar(enabled: bool, desc: str, unit: str, *, leave: bool = True):
             bar.close()
 
 
+def with_sensor_options(scenario, args):
+    """``scenario`` with ``--sensors PRESET`` and ``--latency MS`` (argparse checked its
+    range) applied, when given."""
+    if getattr(args, "sensors", None):
+        from steadyaim.sim.sensors import sensor_preset
+
+        try:
+            scenario = scenario.with_sensors(sensor_preset(args.sensors))
+        except ValueError as e:
+            raise CLIError(f"--sensors: {e}") from None
+    if getattr(args, "latency", None) is not None:
+        scenario = scenario.with_sensors(
+            scenario.error_model.replace(attitude_latency=args.latency * 1e-3))
+    return scenario
+
+
 def add_mount_args(parser, *, mount_angles: bool = True) -> None:
     """``--mount Y,P,R`` and/or ``--mount-file MOUNT.toml`` (mutually exclusive)."""
     g = parser.add_mutually_exclusive_group()

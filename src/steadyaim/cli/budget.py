@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-from steadyaim.cli._common import CLIError, counting_bar, print_json
+from steadyaim.cli._common import CLIError, counting_bar, print_json, with_sensor_options
 from steadyaim.cli._inputs import integer, number, out_path
 
 
@@ -52,33 +52,16 @@ def register(sub) -> None:
 def _scenario(args):
     from steadyaim.sim import load_scenario, preset_scenario
     from steadyaim.sim.scenario import PRESETS
-    from steadyaim.sim.sensors import sensor_preset
 
     scn = preset_scenario(args.scenario) if args.scenario in PRESETS else load_scenario(
         args.scenario)
-    if args.sensors:
-        try:
-            scn = scn.with_sensors(sensor_preset(args.sensors))
-        except ValueError as e:
-            raise CLIError(f"--sensors: {e}") from None
-    if args.latency is not None:
-        if not (math.isfinite(args.latency) and 0 <= args.latency <= 1000):
-            raise CLIError(f"--latency must be within 0..1000 ms; got {args.latency}")
-        scn = scn.with_sensors(scn.error_model.replace(attitude_latency=args.latency * 1e-3))
-    return scn
+    return with_sensor_options(scn, args)
 
 
 def run(args) -> int:
     from steadyaim.analysis.budget import error_budget, latency_table
     from steadyaim.report.budget import format_budget, format_latency_table, plot_budget
 
-    if not 1 <= args.seeds <= 1000:
-        raise CLIError(f"--seeds must be within 1..1000; got {args.seeds}")
-    if args.duration is not None and not (args.duration > 0 and args.duration <= 3600):
-        raise CLIError(f"--duration must be a positive number of seconds <= 3600; got "
-                       f"{args.duration}")
-    if not (args.control_rate > 0 and args.control_rate <= 1e5):
-        raise CLIError(f"--control-rate must be in (0, 1e5] Hz; got {args.control_rate}")
     sweep = None
     if args.latency_sweep:
         try:

@@ -153,11 +153,7 @@ def run(args) -> int:
     elif args.model == "cv":
         raise CLIError(f"{args.input} has one sample; the cv model needs at least two samples "
                        "(for the sample time)")
-    params: dict = {}
-    for key in ("q", "r", "p0", "gate"):
-        v = getattr(args, key)
-        if v is not None:
-            params[key] = v
+    params = {k: getattr(args, k) for k in ("q", "r", "p0", "gate") if getattr(args, k) is not None}
     if args.model != "cv" and args.accel_psd is not None:
         raise CLIError(f"--accel-psd applies to the cv model only (not {args.model})")
     if args.model == "paper" and args.window is not None:

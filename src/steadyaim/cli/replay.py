@@ -86,20 +86,12 @@ def _uncertainty_options(args, spec, angles):
     if not (args.attitude_std or args.position_std or args.latency_std is not None):
         return None
     from steadyaim.analysis.uncertainty import uncertainty_mount
-    from steadyaim.cli._inputs import parse_triple
+    from steadyaim.cli._inputs import parse_std_triple
 
     if not args.attitude_std:
         raise CLIError("--position-std and --latency-std go with --attitude-std YAW,PITCH,ROLL")
-    out = {}
-    for opt, key in (("--attitude-std", "attitude_std"), ("--position-std", "position_std")):
-        text = getattr(args, key)
-        if text is None:
-            out[key] = None
-            continue
-        v = parse_triple(text, opt)
-        if min(v) < 0:
-            raise CLIError(f"{opt} must be >= 0; got {text!r}")
-        out[key] = v
+    out = {key: None if getattr(args, key) is None else parse_std_triple(getattr(args, key), opt)
+           for opt, key in (("--attitude-std", "attitude_std"), ("--position-std", "position_std"))}
     out["latency_std"] = check_option(args.latency_std, "--latency-std", lo=0, hi=1000,
                                       unit="ms") or 0.0
     if spec is None:

@@ -12,6 +12,7 @@ from steadyaim.cli._common import (
     counting_bar,
     mount_report,
     print_json,
+    with_sensor_options,
 )
 from steadyaim.cli._inputs import check_option, number, out_path
 from steadyaim.cli.simulate import output_dir, simulate_flight_option
@@ -103,27 +104,15 @@ def run(args) -> int:
         scenario = load_scenario(args.scenario)
     else:
         scenario = preset_scenario(args.wind or "strong")
-    if getattr(args, "sensors", None):
-        from steadyaim.sim.sensors import sensor_preset
-
-        try:
-            scenario = scenario.with_sensors(sensor_preset(args.sensors))
-        except ValueError as e:
-            raise CLIError(f"--sensors: {e}") from None
-    if getattr(args, "latency", None) is not None:
-        if not (math.isfinite(args.latency) and 0 <= args.latency <= 1000):
-            raise CLIError(f"--latency must be within 0..1000 ms; got {args.latency}")
-        scenario = scenario.with_sensors(
-            scenario.error_model.replace(attitude_latency=args.latency * 1e-3))
-    compensate = not getattr(args, "no_compensation", False)
+    scenario = with_sensor_options(scenario, args)
+    compensate = not args.no_compensation
     L3_assumed = assumed_mount_matrix(args)  # None: the commands assume the true mount
     if args.out:
         output_dir(args.out)  # now, not after the simulation
     rate_warning = _check_control_rate(args.control_rate, scenario.dt)
     if rate_warning and not args.json:
         print(f"steadyaim: warning: {rate_warning}", file=sys.stderr)
-    if args.ins != "table1" and (getattr(args, "sensors", None)
-                                 or getattr(args, "latency", None) is not None):
+    if args.ins != "table1" and (args.sensors or args.latency is not None):
         raise CLIError(f"--ins {args.ins} makes its own attitude errors; it does not go with "
                        "--sensors or --latency")
     if args.ins != "table1" and args.scheduler != "none":

@@ -74,8 +74,7 @@ def los_vector(azimuth, pitch, *, degrees: bool = False, check: bool = True) -> 
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 15.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eq. 15.
     """
     if not check and isinstance(azimuth, float) and isinstance(pitch, float):
         a, b = (math.radians(azimuth), math.radians(pitch)) if degrees else (azimuth, pitch)
@@ -124,8 +123,7 @@ def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 18-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 18-19.
     """
     v = as_vectors("v", v)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
@@ -286,8 +284,7 @@ def aim(
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 14-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 14-19.
     """
     code = sequence_code(sequence)
     L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
@@ -591,8 +588,7 @@ def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 15-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 15-19.
     """
     az = np.ascontiguousarray(azimuth, dtype=float)
     el = np.ascontiguousarray(pitch, dtype=float)

@@ -1,25 +1,11 @@
 """The rotation core: the paper's matrices (eqs. 1-4, 13-14) and every conversion.
 
-All matrices are passive direction cosine matrices (see :mod:`steadyaim.conventions`):
-``v_body = C_body_from_geo @ v_geo``. A quaternion ``q_a_from_b`` means the same as
-``C_a_from_b`` (``C = R(q)``, Hamilton product, ``q_a_from_c = q_a_from_b ⊗ q_b_from_c``).
-
-Names follow one rule (``docs/conventions.md``): a conversion is
-``<result kind>_from_<argument kind>`` with the kinds ``matrix``, ``quat``, ``euler``,
-``rotvec``, ``rotation`` (scipy) and ``attitude`` (steadyaim's ``C_body_from_geo``,
-ENU / RFU, next to the autopilots' NED / FRD ``C_ned_from_frd``); frames are written in
-argument names, never in function names. The paper's own matrices keep the paper's
-names (``Lz``, ``Lx``, ``Ly``, ``attitude_matrix`` = L1, ``mount_matrix`` = L3,
-``mounting_matrix`` = eq. 10).
-
-Every function validates its input and broadcasts over leading dimensions. With
-``check=False`` it skips the validation (the caller guarantees finite float input of
-the right shape, rotation matrices orthonormal, quaternions non-zero), and a single
-sample (a float angle, one ``(3, 3)`` matrix, one quaternion) is computed with scalar
-``math`` instead of numpy broadcasting (quaternions then come back as a tuple of four
-floats, Euler angles as three floats): the fast path of the live service's
-one-message-at-a-time loop. The compiled (numba) forms for kernels are in
-:mod:`steadyaim.geometry._quat`.
+All matrices are passive (``v_body = C_body_from_geo @ v_geo``); a quaternion
+``q_a_from_b`` means the same as ``C_a_from_b`` (Hamilton product). Names follow one rule,
+``<result kind>_from_<argument kind>`` with the frames in the argument names, and every
+function validates its input and broadcasts, unless ``check=False`` (no validation; one
+sample computed with scalar ``math``, the live service's fast path): docs/conventions.md,
+"Names of the rotation functions". Compiled (numba) forms: :mod:`steadyaim.geometry._quat`.
 
 References
 ----------
@@ -103,8 +89,7 @@ def Lz(alpha, *, degrees: bool = False, check: bool = True) -> np.ndarray:
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 2.
+    .. [1] IEEE Access paper (module docstring), eq. 2.
     """
     return _elementary("z", "alpha", alpha, degrees, check)
 
@@ -193,8 +178,7 @@ def attitude_matrix(
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 1 and 13-14.
+    .. [1] IEEE Access paper (module docstring), eqs. 1 and 13-14.
     """
     code = sequence_code(sequence)
     A = Lz(yaw, degrees=degrees, check=check)
@@ -296,8 +280,7 @@ def mount_matrix(mount, *, sequence: str = "zxy", degrees: bool = False) -> np.n
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 7 (``eta_2 = L3 eta_1``).
+    .. [1] IEEE Access paper (module docstring), eq. 7 (``eta_2 = L3 eta_1``).
     """
     arr = as_float_array("mount", mount)
     if arr.ndim >= 2 and arr.shape[-2:] == (3, 3):
@@ -339,8 +322,7 @@ def mounting_matrix(
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 9-10.
+    .. [1] IEEE Access paper (module docstring), eqs. 9-10.
     """
     L1 = check_rotation_matrix("C_body_from_geo", C_body_from_geo, orthonormalize=orthonormalize)
     L2 = check_rotation_matrix(

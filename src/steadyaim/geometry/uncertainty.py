@@ -1,33 +1,16 @@
 r"""Pointing uncertainty: the 1σ error ellipse of the boresight from its error sources.
 
-The gimbal points its boresight along the line of sight ``los`` it computes from the
-estimated attitude, the mount it knows and the target direction it knows. To first
-order every error is a small rotation:
+To first order every error is a small rotation of the believed body frame: an attitude
+error δθ (``"zxy"``) is ``φ = B(θ) δθ`` (``B`` by central differences of the attitude
+matrix), a mount-knowledge error μ the body rotation ``L3ᵀ μ``, an unknown latency δt the
+attitude error ``θ̇ δt``, and a position error δp (ENU, m) turns the target direction by
+``−(I − los losᵀ) δp / range``. Along the sky axes ``e_az`` (increasing azimuth, unit:
+the cross-elevation axis) and ``e_el`` the 2-D error has covariance
 
-* an attitude error δθ (``"zxy"`` Euler angles) is a rotation of the believed body frame,
-  ``C_est = exp(−[φ×]) C_true`` with ``φ = B(θ) δθ`` (body axes; ``B`` from the
-  attitude matrix by central differences);
-* a mount-knowledge error δm (mount angles) is ``L3_known = exp(−[μ×]) L3_true``, a body
-  rotation ``L3ᵀ μ``;
-* an attitude error from an unknown latency δt is ``δθ = θ̇ δt``;
-* a position error δp (ENU, m) turns the known target direction by
-  ``−(I − los losᵀ) δp / range``.
+.. math:: Σ = J Σ_φ Jᵀ + Σ_{pos},\quad J = [e_{az}\ e_{el}]ᵀ [los×] C^T ;
 
-The boresight then points along ``b = exp(−[(Cᵀφ)×]) los ≈ los + los × (Cᵀ φ)``
-(φ the total body rotation error), so with the sky axes ``e_az`` (direction of
-increasing azimuth, unit length: the cross-elevation axis) and ``e_el`` (increasing
-pitch), the 2-D error is ``e = [e_az e_el]ᵀ (b − los)`` (rad) and its covariance is
-
-.. math:: Σ = J Σ_φ Jᵀ + Σ_{pos},\quad J = [e_{az}\ e_{el}]ᵀ [los×] C^T .
-
-:class:`PointingUncertainty` gives Σ per sample, the per-axis σ, the ellipse's
-principal axes and the total ``σ = √tr Σ`` (the RMS of the error angle).
-
-Distributions, for coverage checks: each axis is normal, ``e_az/σ_az ~ N(0, 1)``
-(68.27 / 95.45 / 99.73 % within 1 / 2 / 3 σ); the squared Mahalanobis distance
-``eᵀ Σ⁻¹ e`` is χ² with 2 degrees of freedom (``P(d ≤ k) = 1 − exp(−k²/2)``: 39.3 /
-86.5 / 98.9 % within k = 1 / 2 / 3; the radii holding 68.27 / 95.45 / 99.73 % are
-:data:`CHI2_2DOF_RADII`). The total angle ``|e|`` is Rayleigh only when Σ is isotropic.
+each axis is normal and the squared Mahalanobis distance χ² with 2 dof (radii
+:data:`CHI2_2DOF_RADII`). See docs/simulation.md, "Pointing uncertainty".
 """
 
 from __future__ import annotations
@@ -99,36 +82,31 @@ def _vee(M):
     return np.stack([M[..., 2, 1], M[..., 0, 2], M[..., 1, 0]], axis=-1)
 
 
-def body_rotation_jacobian(attitude, *, eps: float = 1e-6) -> np.ndarray:
-    """(…, 3, 3) ``B``: body-axis rotation φ of a ``"zxy"`` Euler-angle error δθ, φ = B δθ
-    (``C(θ + δθ) = exp(−[φ×]) C(θ)``), by central differences."""
-    a = np.asarray(attitude, dtype=float)
-    C = attitude_matrix(a[..., 0], a[..., 1], a[..., 2])
+def _rotation_jacobian(matrix_of, x, eps: float) -> np.ndarray:
+    """(…, 3, 3): columns φ_i with ``∂C/∂x_i = −[φ_i×] C``, ``C = matrix_of(x)``, by central
+    differences."""
+    C = matrix_of(x)
     cols = []
     for i in range(3):
         d = np.zeros(3)
         d[i] = eps
-        xp = a + d
-        xm = a - d
-        Cp = attitude_matrix(xp[..., 0], xp[..., 1], xp[..., 2])
-        Cm = attitude_matrix(xm[..., 0], xm[..., 1], xm[..., 2])
-        dC = (Cp - Cm) / (2 * eps)  # = -[phi_i x] C
+        dC = (matrix_of(x + d) - matrix_of(x - d)) / (2 * eps)
         cols.append(_vee(-(dC @ np.swapaxes(C, -1, -2))))
     return np.stack(cols, axis=-1)
+
+
+def body_rotation_jacobian(attitude, *, eps: float = 1e-6) -> np.ndarray:
+    """(…, 3, 3) ``B``: body-axis rotation φ of a ``"zxy"`` Euler-angle error δθ, φ = B δθ
+    (``C(θ + δθ) = exp(−[φ×]) C(θ)``), by central differences."""
+    return _rotation_jacobian(lambda x: attitude_matrix(x[..., 0], x[..., 1], x[..., 2]),
+                              np.asarray(attitude, dtype=float), eps)
 
 
 def mount_rotation_jacobian(mount_angles, sequence: str = "zxy", *, eps: float = 1e-6):
     """(3, 3) ``M``: turntable-axis rotation μ of a mount-angle error δm, μ = M δm
     (``L3(m + δm) = exp(−[μ×]) L3(m)``), by central differences."""
-    m = np.asarray(mount_angles, dtype=float)
-    L = mount_matrix(m, sequence=sequence)
-    cols = []
-    for i in range(3):
-        d = np.zeros(3)
-        d[i] = eps
-        dL = (mount_matrix(m + d, sequence=sequence) - mount_matrix(m - d, sequence=sequence))
-        cols.append(_vee(-(dL / (2 * eps)) @ L.T))
-    return np.stack(cols, axis=-1)
+    return _rotation_jacobian(lambda x: mount_matrix(x, sequence=sequence),
+                              np.asarray(mount_angles, dtype=float), eps)
 
 
 def _cross_matrix(v):
