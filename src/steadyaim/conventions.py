@@ -1,54 +1,17 @@
-"""The conventions of steadyaim, declared once.
+"""The conventions of steadyaim, declared once (in prose, with a worked example:
+docs/conventions.md).
 
-Every other module refers to this one; ``docs/conventions.md`` says the same in
-prose with a worked example.
-
-Frames
-------
-``geo``
-    Local geographic frame, **East-North-Up** (ENU), as in the paper (eq. 15).
-    Azimuth is measured clockwise from North (towards East), pitch (elevation)
-    is positive up.
-``body``
-    Airframe axes **x right, y forward (nose), z up** (RFU).
-``turntable``
-    Gimbal base axes, same layout as ``body`` (x right, y forward, z up). With
-    a perfect installation ``turntable == body``.
-``ned`` / ``frd``
-    The aerospace frames used by PX4, ArduPilot and MAVLink: North-East-Down and
-    body Forward-Right-Down. They appear only at the edges (log loaders).
-
-Matrices
---------
-All direction cosine matrices are **passive** (coordinate transformations), as
-the paper's eqs. 2–4: ``v_body = C_body_from_geo @ v_geo``. The paper's
-``L1 = C_body_from_geo``, ``L2 = C_turntable_from_geo``,
-``L3 = C_turntable_from_body``.  The inverse is the transpose.
-
-Euler sequences (all angles yaw/heading ``α``, pitch ``β``, roll ``γ``):
-
-``"zxy"`` (default)
-    Physically consistent heading -> pitch -> roll, intrinsic:
-    ``C_body_from_geo = Ly(γ) @ Lx(β) @ Lz(α)``. This is exactly the aerospace
-    yaw-pitch-roll (ZYX in NED/FRD) expressed in ENU/RFU: same angles, same
-    matrix. ``"ned-zyx"`` is an accepted alias that runs the same code path.
-``"paper"``
-    Eq. 14 literally: ``Lz(α) @ Lx(β) @ Ly(γ)``. It is *not* a heading-then-pitch
-    rotation (see the docs); it agrees with ``"zxy"`` only to first order in the
-    angles.
-
-Quaternions
------------
-A quaternion always has the same meaning as the matrix it comes from
-(``q_a_from_b`` rotates coordinates of ``b`` into ``a``), and its component
-order is always stated by the caller: ``order="wxyz"`` (scalar first; PX4,
-ArduPilot, MAVLink) or ``order="xyzw"`` (scalar last; scipy's default).
-
-Units
------
-SI and radians inside. Degrees only at the edges: the CLI, config/scenario
-files and the ``degrees=`` keyword. Output azimuth is in ``(-π, π]``, pitch in
-``[-π/2, π/2]``.
+* ``geo``: East-North-Up (ENU, the paper's eq. 15); azimuth clockwise from North in
+  ``(-π, π]``, pitch positive up in ``[-π/2, π/2]``. ``body`` and ``turntable``: x right,
+  y forward, z up (RFU). ``ned`` / ``frd`` (PX4, ArduPilot, MAVLink) only at the edges.
+* Matrices are passive, ``v_body = C_body_from_geo @ v_geo``: the paper's
+  ``L1 = C_body_from_geo``, ``L2 = C_turntable_from_geo``, ``L3 = C_turntable_from_body``.
+* Euler sequences: ``"zxy"`` (default) ``Ly(γ) @ Lx(β) @ Lz(α)``, heading then pitch then
+  roll, the same matrix as the aerospace ZYX (alias ``"ned-zyx"``); ``"paper"``: eq. 14 as
+  printed, ``Lz(α) @ Lx(β) @ Ly(γ)``, equal to ``"zxy"`` only to first order.
+* A quaternion ``q_a_from_b`` means what ``C_a_from_b`` does; its order is always stated,
+  ``"wxyz"`` (PX4, ArduPilot, MAVLink) or ``"xyzw"`` (scipy).
+* SI and radians inside; degrees only at the CLI, in files and with ``degrees=True``.
 """
 
 from __future__ import annotations

@@ -86,7 +86,7 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
     if columns is None:
         # an unnamed column with no cells is the trailing comma of many exporters
         idx = [i for i in range(len(header)) if i != it and not (
-            header[i] == "" and all(i >= len(r) or not r[i].strip() for r in rows))]
+            header[i] == "" and not any(r[i] for r in rows))]
     else:
         missing = [c for c in columns if c not in header]
         if missing:
@@ -102,7 +102,7 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
     data = np.empty((len(rows), len(want)))
     for r, row in enumerate(rows):
         for j, i in enumerate(want):
-            cell = row[i].strip() if i < len(row) else ""
+            cell = row[i]  # stripped, and every row as long as the header (read_csv)
             if cell == "" or cell.lower() == "nan":
                 data[r, j] = np.nan
                 continue

@@ -1,36 +1,15 @@
 """Compiled kernel of the multiplicative error-state Kalman filter (``method="mekf"``).
 
-Nominal state, propagated at every sample:
+Nominal state: ``q`` (wxyz, q_geo_from_sensor, ENU), the gyro bias ``b`` (sensor frame,
+rad/s) and the horizontal leaky velocity ``w`` (ẇ = C f − g e_z − w / tau_w). Error state
+(8): ``δθ`` (global frame, C_true = exp([δθ]×) C_est), ``δb``, ``δw``, with
 
-* ``q``   wxyz, q_geo_from_sensor (ENU), integrated with the bias-corrected gyro;
-* ``b``   gyro bias in the sensor frame (rad/s);
-* ``w``   horizontal (East, North) *leaky velocity*: the specific force rotated into
-          ENU, gravity removed, integrated with the leak time constant ``tau_w``
-          (ẇ = C f − g e_z − w / tau_w), i.e. a high-passed velocity.
+    δθ̇ = −C δb − C n_g,   δḃ = n_b,   δẇ = −[C f]×₁₂ δθ − δw / tau_w + n_a.
 
-Error state (8): ``δθ`` (global-frame attitude error, C_true = exp([δθ]×) C_est),
-``δb`` and ``δw``. Continuous error dynamics
-
-    δθ̇ = −C δb − C n_g,   δḃ = n_b,   δẇ = −[C f]×₁₂ δθ − δw / tau_w + n_a,
-
-so a tilt error shows up as a drift of ``w``. The accelerometer enters only through
-the pseudo-measurement "the high-passed velocity of the sensor is zero ± sigma_w"
-(the sensor does not travel far: the same physical assumption behind VQF's
-low-pass filtering of the acceleration in an almost-inertial frame, written as a
-Kalman measurement so that the gain follows the uncertainty). Gyro process noise
-is the white noise density plus a rate-proportional term for scale-factor and
-misalignment errors, so the filter leans on the accelerometer more during fast
-rotation. The magnetometer gives a heading-only measurement (the angle of the
-horizontal field in ENU), gated by norm and dip against a slowly adapting
-reference; the acceleration update never changes the heading and the magnetic
-update never changes the inclination (as in VQF, Laidig & Seel 2023). At rest
-(gyro and accelerometer steady for ``rest_min_t``) the low-passed gyro measures
-the bias directly and the low-passed accelerometer measures the tilt.
-
-Covariance propagation and the updates run every ``m`` samples (about 25 Hz) on
-transition matrices accumulated sample by sample; the strapdown part runs at the
-full rate. One call of :func:`mekf_step` is one sample; :func:`mekf_batch` loops
-it, so batch and step-by-step results are equal bit for bit.
+The models (velocity pseudo-measurement, heading-only magnetometer, rest updates) and
+their defaults: docs/ahrs.md, "The MEKF's models and why these defaults". The covariance
+and the updates run every ``m`` samples; :func:`mekf_batch` loops :func:`mekf_step`, so
+batch and step-by-step results are equal bit for bit.
 """
 
 from __future__ import annotations
@@ -201,10 +180,7 @@ def mekf_init(s, p, ax, ay, az):
     c = fz
     sn = math.sqrt(cx * cx + cy * cy)
     if sn < 1e-12:
-        if c > 0:
-            q = (1.0, 0.0, 0.0, 0.0)
-        else:
-            q = (0.0, 1.0, 0.0, 0.0)
+        q = (1.0, 0.0, 0.0, 0.0) if c > 0 else (0.0, 1.0, 0.0, 0.0)
     else:
         ang = math.atan2(sn, c)
         q = qexp(cx / sn * ang, cy / sn * ang, 0.0)
@@ -222,7 +198,6 @@ def mekf_init(s, p, ax, ay, az):
     w0 = p[P_W0] ** 2
     P[6 * NX + 6] = w0
     P[7 * NX + 7] = w0
-    s[S_GLP] = 0.0
     s[S_ALP] = ax
     s[S_ALP + 1] = ay
     s[S_ALP + 2] = az

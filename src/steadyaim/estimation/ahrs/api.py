@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .filters import AhrsFilter, AhrsResult, check_inputs, check_method
+from .filters import AhrsFilter, AhrsResult, check_inputs, check_method, mag_usable
 from .offline import smooth
 
 __all__ = ["run", "estimate"]
@@ -26,10 +26,7 @@ def run(gyr, acc, mag=None, *, rate_hz: float, method: str = "mekf", params=None
     if method == "mekf_offline":
         return smooth(gyr, acc, mag, rate_hz=rate_hz, params=params, **overrides)
     gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=rate_hz)
-    use_mag = mag is not None
-    if use_mag:
-        finite = np.all(np.isfinite(mag), axis=1)
-        use_mag = bool(finite.any() and np.any(mag[finite]))
+    use_mag = mag is not None and mag_usable(mag)
     f = AhrsFilter(method, rate_hz=rate_hz, params=params, use_mag=use_mag, **overrides)
     return f._run(gyr, acc, mag if use_mag else None, keep_cov, notes)
 

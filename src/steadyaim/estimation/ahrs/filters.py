@@ -39,6 +39,15 @@ _DEG = math.pi / 180.0
 G0 = 9.80665
 
 
+def _check_nonnegative(params) -> None:
+    """Every field of a Params dataclass a finite number >= 0 (a ValueError naming it)."""
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{type(params).__name__}.{f.name} must be a finite number >= 0; "
+                             f"got {v!r}")
+
+
 @dataclass(frozen=True)
 class MekfParams:
     """Parameters of the error-state Kalman filter (``method="mekf"``), SI units.
@@ -109,12 +118,7 @@ class MekfParams:
     update_rate_hz: float = 25.0
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                raise ValueError(f"MekfParams.{f.name} must be a finite number; got {v!r}")
-            if v < 0:
-                raise ValueError(f"MekfParams.{f.name} must be >= 0; got {v!r}")
+        _check_nonnegative(self)
         for name in ("vel_tau", "rest_tau", "update_rate_hz", "mag_ref_tau", "mag_new_time",
                      "acc_gate"):
             if getattr(self, name) <= 0:
@@ -165,9 +169,7 @@ class MadgwickParams:
     beta: float = 0.1
 
     def __post_init__(self):
-        if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta)
-                and self.beta >= 0):
-            raise ValueError(f"MadgwickParams.beta must be a finite number >= 0; got {self.beta!r}")
+        _check_nonnegative(self)
 
 
 @dataclass(frozen=True)
@@ -180,10 +182,7 @@ class MahonyParams:
     ki: float = 0.0
 
     def __post_init__(self):
-        for name in ("kp", "ki"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"MahonyParams.{name} must be a finite number >= 0; got {v!r}")
+        _check_nonnegative(self)
 
 
 _PARAMS = {"mekf": MekfParams, "mekf_offline": MekfParams, "madgwick": MadgwickParams,
@@ -266,13 +265,6 @@ _H = math.sqrt(0.5)
 def _enu_to_nwu(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q
     return np.array([_H * (w + z), _H * (x + y), _H * (y - x), _H * (z - w)])
-
-
-def _nwu_to_enu(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([_H * (w - z), _H * (x - y), _H * (y + x), _H * (z + w)])
-
-
 
 
 class AhrsFilter:
@@ -365,16 +357,14 @@ class AhrsFilter:
             raise ValueError("state vector has the wrong size for this filter")
         self._s[:] = state.vector
         if self.method != "mekf":
-            self._q0_pending = False
-            self.__dict__.pop("step", None)
-            self.__dict__.pop("step_unchecked", None)
+            self._initialised()
 
     @property
     def q(self) -> np.ndarray:
         """Current orientation, wxyz q_enu_from_sensor."""
         if self.method == "mekf":
             return self._s[:4].copy()
-        return _nwu_to_enu(self._s[:4])
+        return np.array(_classic.q_enu(self._s))
 
     @property
     def bias(self) -> np.ndarray:
@@ -405,8 +395,14 @@ class AhrsFilter:
         else:
             q = _tilt_quat(acc)
         self._s[:4] = _enu_to_nwu(q)
-        self._q0_pending = False
+        self._initialised()
         return True
+
+    def _initialised(self) -> None:
+        """Madgwick/Mahony have their initial orientation: back to the class's fast steps."""
+        self._q0_pending = False
+        self.__dict__.pop("step", None)
+        self.__dict__.pop("step_unchecked", None)
 
     def step(self, gyr, acc, mag=None) -> np.ndarray:
         """One sample (each a (3,) array; float64 ndarrays take the fast path).
@@ -448,9 +444,7 @@ class AhrsFilter:
         if not self._q0_pending:
             return AhrsFilter.step(self, gyr, acc, mag)
         m = None if (mag is None or not self.use_mag) else _one("mag", mag)
-        if self._init_classic(_one("acc", acc), m):
-            self.__dict__.pop("step", None)  # back to the class's fast step()
-            self.__dict__.pop("step_unchecked", None)
+        self._init_classic(_one("acc", acc), m)
         return AhrsFilter.step(self, gyr, acc, mag)
 
     def _step_unchecked_first(self, gyr, acc, mag):
@@ -484,8 +478,6 @@ class AhrsFilter:
             if self._q0_pending:
                 for i in range(n):
                     if self._init_classic(acc[i], mag[i] if use_mag else None):
-                        self.__dict__.pop("step", None)
-                        self.__dict__.pop("step_unchecked", None)
                         break
             m = mag if use_mag else np.empty((0, 3))
             if self.method == "madgwick":
@@ -590,11 +582,15 @@ def check_inputs(gyr, acc, mag=None, *, rate_hz: float):
             if suspected:
                 warnings.warn(suspected, stacklevel=3)
                 notes.append(suspected)
-    if mag is not None and n:
-        finite = np.all(np.isfinite(mag), axis=1)
-        if not finite.any() or not np.any(mag[finite]):
-            notes.append("the magnetometer holds no valid sample: 6D (heading free)")
+    if mag is not None and n and not mag_usable(mag):
+        notes.append("the magnetometer holds no valid sample: 6D (heading free)")
     return gyr, acc, mag, notes
+
+
+def mag_usable(mag: np.ndarray) -> bool:
+    """``mag`` (N, 3) has a finite sample that is not all zeros."""
+    finite = np.all(np.isfinite(mag), axis=1)
+    return bool(finite.any() and np.any(mag[finite]))
 
 
 def _deg_per_s_suspected(gyr: np.ndarray, acc: np.ndarray, rate_hz: float) -> str | None:

@@ -15,7 +15,7 @@ import numpy as np
 from steadyaim.geometry.rotations import quat_from_rotvec, quat_multiply, rotvec_from_quat
 
 from . import _mekf
-from .filters import AhrsFilter, AhrsResult, check_inputs
+from .filters import AhrsFilter, AhrsResult, check_inputs, mag_usable
 
 __all__ = ["smooth"]
 
@@ -23,12 +23,7 @@ __all__ = ["smooth"]
 def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> AhrsResult:
     """Two-filter smoothed MEKF estimate of a whole recording (see module docstring)."""
     gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=rate_hz)
-    use_mag = mag is not None
-    if use_mag:
-        finite = np.all(np.isfinite(mag), axis=1)
-        if not finite.any() or not np.any(mag[finite]):
-            use_mag = False
-            notes.append("the magnetometer holds no valid sample: 6D (heading free)")
+    use_mag = mag is not None and mag_usable(mag)  # check_inputs noted an unusable one
     fw = AhrsFilter("mekf", rate_hz=rate_hz, params=params, use_mag=use_mag, **overrides)
     rf = fw._run(gyr, acc, mag if use_mag else None, True, [])
     bw = AhrsFilter("mekf", rate_hz=rate_hz, params=fw.params, use_mag=use_mag)
