@@ -1,18 +1,11 @@
 r"""Latency compensation: predict a time-stamped attitude to the command time.
 
-An attitude sample valid at ``t_s`` is used at ``t_c > t_s``; over the horizon
-``h = t_c − t_s`` the body turns with its rate ω (body axes, x right, y forward, z up).
-With ``dC/dt = −[ω×] C`` for ``C = C_body_from_geo`` and ω constant over ``h``,
-
-.. math:: C(t_s + h) = \exp(−[ω h\times])\, C(t_s)
-
-(Rodrigues' formula, exact for a constant rate), and the predicted (yaw, pitch, roll)
-are the ``"zxy"`` Euler angles of that matrix (yaw kept continuous with the input).
-:func:`predict_one` is the compiled scalar kernel shared by the real-time stepper
-(:class:`steadyaim.control.stepper.StabilizationStepper`) and the batch
-:func:`predict_attitude`. Where no gyro is available, the Euler-angle rates of a
-constant-velocity filter give the first-order prediction ``θ + θ̇ h``
-(:func:`predict_euler_rates`).
+A sample valid at ``t_s`` used at ``t_c`` turns with the body rate ω over
+``h = t_c − t_s``: ``C(t_s + h) = exp(−[ω h×]) C(t_s)`` (Rodrigues, exact for a constant
+rate), then the ``"zxy"`` angles (yaw kept continuous with the input). :func:`predict_one`
+is the compiled kernel of the stepper and of :func:`predict_attitude`; without a gyro a cv
+filter's Euler rates give ``θ + θ̇ h`` (:func:`predict_euler_rates`). See
+docs/simulation.md, "Latency compensation".
 """
 
 from __future__ import annotations

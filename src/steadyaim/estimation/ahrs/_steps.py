@@ -1,21 +1,12 @@
 """One-sample entry points of the compiled kernels (shared code with the batch loops).
 
-Each takes ONE workspace array ``w`` (float64) holding the filter's state vector,
-its parameters and a 4-slot output, plus the three sample vectors, and returns
-nothing: the new orientation (wxyz q_enu_from_sensor) is written to ``w[*_Q:*_Q+4]``.
-One workspace instead of state + parameters + output arrays, and no array created
-and boxed per call, is what keeps numba's per-call cost low: each array argument
-costs its type lookup and unboxing, and returning a new array costs more than the
-filter's arithmetic (``docs/ahrs.md``, "Stepper speed").
-
-:func:`entry_point` gives the compiled function itself for float64 C-contiguous
-arguments: calling it skips the dispatcher's per-call type resolution (about half of
-the call cost measured) and still type-checks while unboxing (``TypeError`` for
-another dtype or a non-array). It does not check the layout (a strided view would be
-read as contiguous), so the kernels check the strides themselves.
-
-The shapes and strides of the three sample vectors are checked (``ValueError`` before any state
-changes; the Python wrapper then names the wrong input).
+Each takes ONE workspace array ``w`` (float64: the filter's state, its parameters and a
+4-slot output) plus the three sample vectors and writes the new orientation (wxyz
+q_enu_from_sensor) to ``w[*_Q:*_Q+4]``; :func:`entry_point` gives the compiled function
+for float64 C-contiguous arguments, skipping the dispatcher's type resolution. Why (numba's
+per-call cost): docs/ahrs.md, "Stepper speed". The entry point does not check the layout,
+so the kernels check the sample vectors' shapes and strides (``ValueError`` before any
+state changes; the Python wrapper then names the wrong input).
 
 Workspace layouts (offsets are the constants below):
 

@@ -2,23 +2,13 @@
 :func:`steadyaim.io.imu.load_broad`).
 
 BROAD (Laidig, Caruso, Cereatti, Seel, "BROAD - A Benchmark for Robust Inertial
-Orientation Estimation", Data 6(7):72, 2021, doi:10.3390/data6070072) scores an
-orientation estimate against the optical reference with the error quaternion
-expressed in the *global* frame,
-
-    q_err = q_est ⊗ q_ref⁻¹                       (both wxyz, q_geo_from_sensor)
-    total       = 2·acos|w|
-    heading     = 2·atan|z / w|
-    inclination = 2·acos √(w² + z²)
-
-and the root mean square of each over the samples flagged ``movement``, NaN
-samples (the reference lost tracking) left out. These functions compute exactly
-what ``example_code/broad_utils.py`` (``calculateRMSE``) of dlaidig/broad computes;
-``tests/test_ahrs_broad.py`` checks them against BROAD's published per-trial
-results. No heading offset is removed: a 9D estimate must be absolute in ENU.
-For a 6D (magnetometer-free) estimate the heading is arbitrary; score it with
-``heading_free=True``, which removes the single best constant heading offset over
-the scored samples before scoring (not part of BROAD's 9D protocol).
+Orientation Estimation", Data 6(7):72, 2021, doi:10.3390/data6070072) scores the error
+quaternion in the global frame, ``q_est ⊗ q_ref⁻¹``, as total ``2·acos|w|``, heading
+``2·atan|z / w|`` and inclination ``2·acos √(w² + z²)``, RMS over the ``movement``
+samples: exactly what ``calculateRMSE`` of dlaidig/broad's ``example_code/broad_utils.py``
+computes (``tests/test_ahrs_broad.py`` checks the published results). A 9D estimate must
+be absolute in ENU; ``heading_free=True`` (6D, not BROAD's protocol) first removes the
+best constant heading offset. See docs/ahrs.md, "BROAD scoring".
 """
 
 from __future__ import annotations
@@ -152,21 +142,11 @@ def broad_start_quaternion(acc, mag) -> np.ndarray:
     as a wxyz q_enu_from_sensor to pass as ``q0`` (one (3,) sample each).
 
     BROAD's ``process_data.py`` starts both filters from ``quatFromAccMag(acc[0],
-    mag[0])`` of ``broad_utils.py``: the axes ``x = (a × −m) × a``, ``y = a × x``,
-    ``z = a`` (sensor coordinates, normalised) as the columns of a matrix, whose
-    quaternion is written into the filters' North-West-Up state. That matrix holds
-    South-East-Up axes in sensor coordinates (C_sensor_from_seu), so the start is
-    not the first sample's orientation in general: for a level sensor at heading ψ
-    (NWU) it is the heading 180° − ψ, equal to ψ only at ψ = ±90°. On BROAD trials
-    02, 07, 16 and 25, which start near ψ = −88°, it is 5.5°, 8.4°, 11.0° and 7.9°
-    from :func:`quat_from_acc_mag` of the same first sample (the angle of
-    ``q_a ⊗ q_b⁻¹``); the closed form is tested in
+    mag[0])``: the quaternion of South-East-Up axes in sensor coordinates written into
+    the filters' North-West-Up state, heading 180° − ψ for a level sensor at heading ψ;
+    Mahony's integral term keeps that start for minutes, so reproducing BROAD's Mahony
+    numbers needs it. See docs/ahrs.md, "BROAD scoring"; the closed form is tested in
     ``tests/test_ahrs_broad.py::test_broad_start_quaternion_closed_form``.
-
-    Madgwick forgets its start within seconds, before BROAD's scored movement
-    begins (26-45 s into these trials); Mahony's integral term does not (its slow
-    pole is at 2·Ki/(2·Kp) ≈ 0.0016 rad/s, a 600 s time constant at BROAD's gains),
-    so reproducing BROAD's published Mahony numbers needs this start.
     """
     a = np.asarray(acc, dtype=np.float64)
     m = np.asarray(mag, dtype=np.float64)
