@@ -51,25 +51,12 @@ def mode_code(mode: str) -> int:
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Tuning of the cascaded controller (see the module docstring).
-
-    Attributes
-    ----------
-    rate_bandwidth_hz : float
-        Rate-loop closed-loop bandwidth ω_v / 2π, Hz.
-    rate_damping : float
-        ζ of the rate loop.
-    angle_bandwidth_hz : float
-        Angle-loop bandwidth ω_a / 2π, Hz (keep it 4-6× below the rate loop).
-    rate_limit : float
-        Largest commanded joint rate, rad/s.
-    rate_filter_hz : float
-        Cut-off of the encoder-rate low-pass, Hz.
-    friction_feedforward : float
-        Fraction (0..1) of the nominal friction added as torque feed-forward.
-    rate_feedforward : bool
-        Use the base-rate (gyro) feed-forward.
-    mode : {"lock", "follow"}
+    """Tuning of the cascaded controller (see the module docstring): the rate loop's
+    bandwidth ω_v / 2π and damping ζ (``rate_bandwidth_hz``, ``rate_damping``), the angle
+    loop's ω_a / 2π (``angle_bandwidth_hz``, 4-6× below the rate loop), the largest joint
+    rate command (``rate_limit``, rad/s), the encoder-rate low-pass (``rate_filter_hz``),
+    the fraction 0..1 of the nominal friction fed forward as torque, the gyro feed-forward
+    on or off, and a :data:`MODES` entry.
     """
 
     rate_bandwidth_hz: float = 25.0

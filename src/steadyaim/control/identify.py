@@ -45,23 +45,11 @@ NUISANCE_NAMES = ("gyro_drift_dps",)
 
 @dataclass(frozen=True)
 class BenchPlantModel:
-    """Second-order-plus-dead-time model of the bench gimbal axis (see module docstring).
-
-    Attributes
-    ----------
-    gain : float
-        Static gain K, degrees of angle per degree of command.
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    delay_s : float
-        Dead time, s.
-    command_offset_deg : float
-        Command at which the angle is zero, deg.
-    dt : float
-        Sample interval the model was identified at, s (the input is held over it).
-    """
+    """Second-order-plus-dead-time model of the bench gimbal axis (see module docstring):
+    static ``gain`` K (deg of angle per deg of command), natural frequency ``omega_n``
+    (rad/s), damping ratio ``zeta``, dead time ``delay_s`` (s), ``command_offset_deg`` u0
+    (the command at which the angle is zero) and the sample interval ``dt`` it was
+    identified at (s; the input is held over it)."""
 
     gain: float
     omega_n: float
@@ -122,17 +110,8 @@ def simulate_bench_plant(model: BenchPlantModel, command_deg, *, angle0_deg=0.0,
     Before the first sample the command is taken as the one that holds
     ``angle0_deg`` (the plant at rest).
 
-    Parameters
-    ----------
-    model : BenchPlantModel
-    command_deg : array_like, shape (N,)
-    angle0_deg, rate0_dps : float
-        Initial angle (deg) and rate (deg/s).
-
-    Returns
-    -------
-    ndarray, shape (N,)
-        Angle in degrees at each sample instant.
+    ``command_deg`` (N,), ``angle0_deg`` and ``rate0_dps`` the initial angle (deg) and
+    rate (deg/s); returns the angle (N,) in degrees at each sample instant.
     """
     u = np.asarray(command_deg, dtype=float)
     if u.ndim != 1 or not np.all(np.isfinite(u)):
@@ -144,23 +123,11 @@ def simulate_bench_plant(model: BenchPlantModel, command_deg, *, angle0_deg=0.0,
 
 @dataclass(frozen=True)
 class IdentificationResult:
-    """Outcome of :func:`identify_bench_plant`.
-
-    Attributes
-    ----------
-    model : BenchPlantModel
-    stderr : dict
-        One standard error per name in :data:`PARAM_NAMES` and
-        :data:`NUISANCE_NAMES` (same units).
-    gyro_drift_dps : float
-        Fitted drift of the recorded (gyro-integrated) angle, deg/s.
-    rms_error_deg, max_error_deg : float
-        Of measured minus simulated angle over the whole run.
-    simulated_deg : ndarray, shape (N,)
-    correlation : ndarray, shape (6, 6)
-        Parameter correlation matrix.
-    n_samples : int
-    """
+    """Outcome of :func:`identify_bench_plant`: the ``model``, one standard error per name
+    of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES` (``stderr``, same units), the fitted
+    drift of the gyro-integrated angle (``gyro_drift_dps``), the RMS and max of measured
+    minus simulated angle (deg), the ``simulated_deg`` (N,) angle, the (6, 6) parameter
+    ``correlation`` and ``n_samples``."""
 
     model: BenchPlantModel
     stderr: dict
@@ -188,18 +155,10 @@ class IdentificationResult:
 def identify_bench_plant(rec, *, x0=None) -> IdentificationResult:
     """Fit :class:`BenchPlantModel` to a recording by output-error least squares.
 
-    Parameters
-    ----------
-    rec : steadyaim.io.bench.BenchRecording
-        Or any record with the same arrays (``t``, ``angle_deg``, ``rate_dps``,
-        ``command_deg``) and ``dt``.
-    x0 : sequence of 6 floats, optional
-        Starting guess in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES`; by
-        default a guess from the steady states of the recording.
-
-    Returns
-    -------
-    IdentificationResult
+    ``rec``: a :class:`steadyaim.io.bench.BenchRecording`, or any record with its arrays
+    (``t``, ``angle_deg``, ``rate_dps``, ``command_deg``) and ``dt``; ``x0``: 6 starting
+    values in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES` (default: a guess
+    from the recording's steady states).
 
     Examples
     --------
@@ -270,12 +229,8 @@ def identify_bench_plant(rec, *, x0=None) -> IdentificationResult:
 
 
 def bench_plant_preset() -> tuple[BenchPlantModel, dict]:
-    """The identified bench model shipped in ``steadyaim/data/bench_plant.toml``.
-
-    Returns
-    -------
-    (BenchPlantModel, dict)
-        The model and the file's ``[fit]`` table (RMS error, standard errors, source).
+    """The identified bench model shipped in ``steadyaim/data/bench_plant.toml``:
+    ``(BenchPlantModel, the file's [fit] table)`` (RMS error, standard errors, source).
 
     Examples
     --------
@@ -314,22 +269,9 @@ def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integra
     ``w`` and commands ``u = -k0 phi - k1 omega - k2 w`` every sample (held, with
     the model's dead time). Only the reference and the initial integrator come
     from the recording, so agreement with the recorded angle checks the model
-    in closed loop, independently of the open-loop fit.
-
-    Parameters
-    ----------
-    model : BenchPlantModel
-    reference_deg : array_like, shape (N,)
-    integrator0 : float
-        The firmware integrator ``w`` before the first sample.
-    angle0_deg : float
-    gains : (k0, k1, k2)
-
-    Returns
-    -------
-    dict
-        ``angle_deg``, ``rate_dps``, ``command_deg`` (arrays (N,), the firmware's
-        variables).
+    in closed loop, independently of the open-loop fit. ``reference_deg`` (N,),
+    ``integrator0`` the firmware's ``w`` before the first sample, ``gains`` (k0, k1, k2).
+    Returns the firmware's variables ``angle_deg``, ``rate_dps``, ``command_deg`` ((N,)).
     """
     r = np.asarray(reference_deg, dtype=float)
     k0, k1, k2 = (float(g) for g in gains)
@@ -361,22 +303,10 @@ def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integra
 
 
 def run_bench_identification(rec):
-    """Identify the bench plant and re-run the firmware loop on it.
-
-    Parameters
-    ----------
-    rec : steadyaim.io.bench.BenchRecording
-        The recording (:func:`steadyaim.io.bench.load_bench_recording`).
-
-    Returns
-    -------
-    result : IdentificationResult
-    closed_loop_deg : ndarray, shape (N,)
-        The firmware loop re-simulated on the identified model.
-    summary : dict
-        :meth:`IdentificationResult.summary` plus ``closed_loop_rms_error_deg`` and
-        ``closed_loop_max_error_deg`` of the firmware re-run.
-    """
+    """Identify the bench plant of ``rec`` (:func:`steadyaim.io.bench.load_bench_recording`)
+    and re-run the firmware loop on it: ``(IdentificationResult, closed-loop angle (N,) deg,
+    summary)``, the summary :meth:`IdentificationResult.summary` plus
+    ``closed_loop_rms_error_deg`` and ``closed_loop_max_error_deg``."""
     res = identify_bench_plant(rec)
     ref = bench_reference(rec.t)
     cl = simulate_bench_closed_loop(res.model, ref,

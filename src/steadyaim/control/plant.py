@@ -27,24 +27,11 @@ N_PLANT_STATE = 6
 
 @dataclass(frozen=True)
 class JointParams:
-    """One gimbal joint.
-
-    Attributes
-    ----------
-    inertia : float
-        About the joint axis, kg m².
-    viscous : float
-        Viscous friction, N m s/rad.
-    coulomb : float
-        Coulomb (and static) friction torque, N m.
-    torque_max : float
-        Motor torque limit, N m.
-    rate_max : float
-        Motor no-load speed relative to the base, rad/s (torque falls linearly to 0 there).
-    angle_min, angle_max : float
-        Joint limits, rad (``-inf``/``inf`` for a continuous joint on a slip ring).
-    encoder_bits : int
-        Encoder resolution, counts per revolution ``2**encoder_bits`` (0: exact angle).
+    """One gimbal joint: ``inertia`` about its axis (kg m²), ``viscous`` friction (N m s/rad),
+    ``coulomb`` (and static) friction torque (N m), motor ``torque_max`` (N m) and no-load
+    speed relative to the base ``rate_max`` (rad/s; the torque falls linearly to 0 there),
+    joint limits ``angle_min``, ``angle_max`` (rad; ``-inf``/``inf`` for a continuous joint
+    on a slip ring) and ``2**encoder_bits`` encoder counts per revolution (0: exact angle).
     """
 
     inertia: float
@@ -102,13 +89,8 @@ class GimbalParams:
     azimuth continuous (slip ring), pitch ±135° so the line of sight can pass
     through the nadir and the zenith without an azimuth flip, 18-bit encoders
     (24 µrad), motors 1.5 / 1.0 N m and 8 rad/s. They are illustrative values
-    of that class of gimbal, not a datasheet.
-
-    Attributes
-    ----------
-    azimuth, pitch : JointParams
-    integration_step : float
-        Largest plant sub-step, s.
+    of that class of gimbal, not a datasheet. ``integration_step``: the largest plant
+    sub-step, s.
     """
 
     azimuth: JointParams = field(default_factory=_default_azimuth)
@@ -127,18 +109,10 @@ class GimbalParams:
 
 @dataclass(frozen=True)
 class PlantState:
-    """Restorable plant state.
-
-    Attributes
-    ----------
-    q : ndarray, shape (2,)
-        Joint angles (azimuth, pitch), rad; the azimuth is not wrapped.
-    v : ndarray, shape (2,)
-        Joint rates relative to the base, rad/s.
-    W : ndarray, shape (2,)
-        Inertial rate of each stage about its own axis, rad/s.
-    omega_T : ndarray, shape (3,)
-        The base rate (turntable axes, rad/s) at the end of the last step.
+    """Restorable plant state: joint angles ``q`` (azimuth, pitch; rad, the azimuth not
+    wrapped), joint rates relative to the base ``v`` (rad/s), each stage's inertial rate
+    about its own axis ``W`` (rad/s), each (2,), and the base rate ``omega_T`` (3,) in
+    turntable axes (rad/s) at the end of the last step.
     """
 
     q: np.ndarray

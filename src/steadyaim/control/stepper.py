@@ -106,22 +106,12 @@ def stepper_tick(coef, cst, att, gyro, has_gyro, L3, code, taz, tel, mode, use_f
 
 @dataclass(frozen=True)
 class StepperState:
-    """Everything of a :class:`StabilizationStepper` that evolves (restorable).
-
-    Attributes
-    ----------
-    kalman : steadyaim.estimation.kalman.KalmanState or None
-    attitude : ndarray, shape (3,)
-        Current attitude estimate (yaw, pitch, roll), rad.
-    controller : ndarray, shape (11,)
-        Integrators, rate estimates, last encoder readings and references.
-    t_last : float
-        Time of the last call (NaN before the first).
-    started : bool
-        An attitude sample has been received.
-    history : tuple of ndarray, optional
-        The remembered gyro samples (times, rates, ring-buffer head and count) used by
-        latency compensation.
+    """Everything of a :class:`StabilizationStepper` that evolves (restorable): the filter's
+    ``kalman`` state (or None), the ``attitude`` estimate (3,) (yaw, pitch, roll; rad), the
+    ``controller`` state (11,) (integrators, rate estimates, last encoder readings and
+    references), ``t_last`` (NaN before the first call), ``started`` (an attitude sample
+    arrived) and the remembered gyro samples of latency compensation, ``history`` (times,
+    rates, ring-buffer head and count, last latency).
     """
 
     kalman: KalmanState | None

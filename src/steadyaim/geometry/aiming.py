@@ -47,20 +47,9 @@ def los_vector(azimuth, pitch, *, degrees: bool = False, check: bool = True) -> 
 
     .. math:: I_0 = [\sin\alpha_0\cos\beta_0,\ \cos\alpha_0\cos\beta_0,\ \sin\beta_0]^T
 
-    Parameters
-    ----------
-    azimuth : array_like
-        Clockwise from North.
-    pitch : array_like
-        Elevation above the horizontal, positive up.
-    degrees : bool
-    check : bool
-        ``False``: no validation, and two Python floats are computed with scalar
-        math (the one-sample fast path of the live service).
-
-    Returns
-    -------
-    ndarray, shape (..., 3)
+    ``azimuth`` (clockwise from North) and ``pitch`` (up), broadcast, in radians or
+    degrees with ``degrees``; the result has shape ``(..., 3)``. ``check=False``: no
+    validation, and two Python floats take the scalar fast path (the live service's).
 
     Examples
     --------
@@ -99,20 +88,10 @@ class TurntableAngles(NamedTuple):
 def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
     """Eq. 19 with ``atan2``: azimuth (clockwise from +y) and pitch of vectors ``v``.
 
-    Parameters
-    ----------
-    v : array_like, shape (..., 3)
-        Direction in the turntable frame (``I2``); need not be unit length, must
-        not be zero.
-    degrees : bool
-        Return degrees instead of radians.
-
-    Returns
-    -------
-    TurntableAngles
-        ``azimuth`` in ``(-π, π]``, ``pitch`` in ``[-π/2, π/2]`` and a boolean
-        ``singular`` where the direction is along ±z: there ``azimuth`` is
-        :data:`SINGULAR_AZIMUTH` (never NaN).
+    ``v`` (..., 3) is a direction in the turntable frame (``I2``), any non-zero length.
+    Returns ``azimuth`` in ``(-π, π]``, ``pitch`` in ``[-π/2, π/2]`` (degrees with
+    ``degrees``) and ``singular`` where ``v`` is along ±z: there the azimuth is
+    :data:`SINGULAR_AZIMUTH` (never NaN).
 
     Examples
     --------
@@ -550,13 +529,9 @@ def target_direction_geodetic(
 def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np.ndarray:
     r"""Pointing error: the angle between the boresight of joint angles and a line of sight.
 
-    The boresight of turntable joint angles (``azimuth``, ``pitch``), carried to the
-    geographic frame through the mount and the attitude,
-
-    .. math:: b = C_{body\leftarrow geo}^T\, L_3^T\, I(\alpha, \beta),
-
-    against ``los``, as ``atan2(|b × los|, b · los)`` (accurate near 0 and π), in one
-    compiled pass (:func:`steadyaim.geometry._kernels.los_error_batch`).
+    The boresight :math:`b = C_{body\leftarrow geo}^T L_3^T I(\alpha, \beta)` against
+    ``los`` as ``atan2(|b × los|, b · los)``, in one compiled pass
+    (:func:`steadyaim.geometry._kernels.los_error_batch`).
 
     Parameters
     ----------
