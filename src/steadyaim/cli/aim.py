@@ -95,10 +95,9 @@ def _uncertainty(args, yaw, pitch, roll, taz, tel, mount, mseq, range_m) -> dict
                             mount=m_arg, mount_sequence=mseq or "zxy", attitude_cov=att_cov,
                             mount_cov=mount_cov, position_cov=pos_cov,
                             target_range=math.inf if range_m is None else range_m)
-    return {"sigma_mrad": float(u.sigma[0] * 1e3), "sigma_az_mrad": float(u.sigma_az[0] * 1e3),
-            "sigma_el_mrad": float(u.sigma_el[0] * 1e3), "major_mrad": float(u.major[0] * 1e3),
-            "minor_mrad": float(u.minor[0] * 1e3),
-            "orientation_deg": float(math.degrees(u.orientation[0])),
+    mrad = {f"{k}_mrad": float(getattr(u, k)[0] * 1e3)
+            for k in ("sigma", "sigma_az", "sigma_el", "major", "minor")}
+    return {**mrad, "orientation_deg": float(math.degrees(u.orientation[0])),
             "mount_std_used": mount_cov is not None}
 
 

@@ -1,22 +1,7 @@
 """Control (rank 2): the gimbal plant, the servo controller, the real-time stepper, identification.
 
-Modules
--------
-plant
-    Two-joint gimbal (azimuth, then pitch) on a moving base: inertia, viscous and
-    Coulomb friction, motor torque and speed limits, joint stops, encoder
-    quantisation, base-rate coupling through the kinematics.
-controller
-    Cascaded angle -> rate PI controller with anti-windup, gyro feed-forward,
-    lock/follow modes and nadir-safe reference selection (compiled).
-stepper
-    :class:`StabilizationStepper`: the I/O-free real-time class (filter + aim + control).
-identify
-    One-axis plant identification from the real bench recording (read by
-    :mod:`steadyaim.io.bench`); the shipped preset.
-
-The closed-loop simulation on a flight lives in :mod:`steadyaim.analysis.closed_loop`.
-See ``docs/stabilization.md``.
+The modules (plant, controller, stepper, identify) and the closed-loop simulation on a
+flight (:mod:`steadyaim.analysis.closed_loop`): docs/stabilization.md, "The pieces".
 """
 
 from __future__ import annotations

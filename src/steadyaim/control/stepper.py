@@ -151,18 +151,14 @@ class StabilizationStepper:
         Angles (and gyro rates) in and reference angles out in degrees; rates
         out in deg/s, torques always N m.
     latency_compensation : bool
-        When a step gets ``attitude_time`` (the validity time of a late INS sample),
-        predict the filtered attitude from that time to the step's ``t``: with the
-        gyro (:func:`steadyaim.geometry.latency.predict_one`, ``"zxy"``), or, without a
-        gyro, with the filter's Euler-rate states (a constant-velocity filter), else
-        not at all. False: use the sample as if valid at ``t`` (the uncompensated
-        baseline). Without ``attitude_time`` nothing changes.
+        Predict a late sample (a step's ``attitude_time``) to the step's ``t`` with the
+        gyro, else a cv filter's Euler rates, else not at all; False uses it as if valid at
+        ``t`` (the uncompensated baseline). See docs/simulation.md, "Latency compensation".
     euler_rates_from : "measurement" or "prediction"
-        The attitude a cv filter's gyro body rates are turned into Euler rates with:
-        the INS sample's own angles (default, as measured so far), or the filter's
-        prediction ``Φ x`` for the sample (known before it arrives), which keeps the INS
-        angle error out of the rate channel: what :meth:`pointing_uncertainty` assumes
-        (its coverage in strong wind needs it; docs/simulation.md).
+        The attitude a cv filter turns the gyro into Euler rates with: the INS sample's
+        angles (default) or the filter's prediction ``Φ x`` for it, which keeps the INS
+        angle error out of the rate channel, as :meth:`pointing_uncertainty` assumes
+        (docs/simulation.md, "Pointing uncertainty").
     """
 
     def __init__(self, mount=(0.0, 0.0, 0.0), *, controller: ControllerParams | None = None,
@@ -235,11 +231,7 @@ class StabilizationStepper:
     def command(self) -> JointCommand:
         """The last step's output as a :class:`JointCommand` (SI units)."""
         o = self._out
-        return JointCommand(
-            float(o[0]), float(o[1]), float(o[2]), float(o[3]),
-            float(o[4]), float(o[5]), float(o[6]), float(o[7]),
-            bool(o[8]), bool(o[9]),
-        )
+        return JointCommand(*(float(v) for v in o[:8]), bool(o[8]), bool(o[9]))
 
     def pointing_uncertainty(self, target, *, attitude_excess_cov=None, body_cov=None,
                              mount_angles=None, mount_cov=None, position_cov=None,

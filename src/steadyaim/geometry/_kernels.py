@@ -133,13 +133,8 @@ def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
 
 @njit(cache=True, error_model="numpy")
 def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover - compiled
-    """Angle (rad) between the boresight of joint angles ``az``/``el`` and ``los``, per sample.
-
-    ``b_geo = C_body_from_geo[i]ᵀ L3ᵀ [sin az cos el, cos az cos el, sin el]`` (the turntable
-    sits on the true mount ``L3`` = ``C_turntable_from_body``), and the angle is
-    ``atan2(|b × l|, b · l)`` as :func:`steadyaim.geometry.rotations.angle_between`.
-    ``los`` is (N, 3), or (1, 3) for one line of sight for every sample.
-    """
+    """:func:`steadyaim.geometry.aiming.los_error` into ``out``; ``los`` is (N, 3), or (1, 3)
+    for one line of sight for every sample."""
     one = los.shape[0] == 1
     for i in range(az.shape[0]):
         ce = math.cos(el[i])

@@ -263,11 +263,8 @@ def wrap_angle(a, *, degrees: bool = False) -> np.ndarray:
 def mount_matrix(mount, *, sequence: str = "zxy", degrees: bool = False) -> np.ndarray:
     """The installation-error matrix ``C_turntable_from_body`` (the paper's L3).
 
-    Parameters
-    ----------
-    mount : array_like, shape (..., 3) or (..., 3, 3)
-        Either (yaw, pitch, roll) of the turntable relative to the body in
-        ``sequence`` (small misalignment angles), or a rotation matrix.
+    ``mount`` (..., 3) is (yaw, pitch, roll) of the turntable relative to the body in
+    ``sequence`` (small misalignment angles), or (..., 3, 3) a rotation matrix.
 
     Examples
     --------
@@ -297,18 +294,10 @@ def mounting_matrix(
 ) -> np.ndarray:
     """Eq. 10: ``L3 = L2 @ L1^-1 = C_turntable_from_geo @ C_body_from_geo.T``.
 
-    Parameters
-    ----------
-    C_body_from_geo : array_like, shape (..., 3, 3)
-        The paper's L1 (body attitude from the INS).
-    C_turntable_from_geo : array_like, shape (..., 3, 3)
-        The paper's L2 (turntable-base attitude measured independently).
-    orthonormalize : bool
-        Project the inputs onto SO(3) by SVD instead of rejecting non-rotations.
-
-    Returns
-    -------
-    C_turntable_from_body : ndarray, shape (..., 3, 3)
+    ``C_body_from_geo`` (..., 3, 3) is the paper's L1 (body attitude from the INS),
+    ``C_turntable_from_geo`` (..., 3, 3) its L2 (turntable-base attitude measured
+    independently); ``orthonormalize`` projects them onto SO(3) by SVD instead of
+    rejecting non-rotations. Returns ``C_turntable_from_body`` (..., 3, 3).
 
     Examples
     --------

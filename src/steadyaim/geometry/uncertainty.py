@@ -58,14 +58,6 @@ class PointingUncertainty(NamedTuple):
     minor: np.ndarray
     orientation: np.ndarray
 
-    def summary_mrad(self, sl=slice(None)) -> dict:
-        """RMS over samples ``sl`` of each 1σ quantity, mrad."""
-        def r(x):
-            return float(np.sqrt(np.mean(np.asarray(x)[sl] ** 2)) * 1e3)
-        return {"sigma_mrad": r(self.sigma), "sigma_az_mrad": r(self.sigma_az),
-                "sigma_el_mrad": r(self.sigma_el), "major_mrad": r(self.major),
-                "minor_mrad": r(self.minor)}
-
 
 def sky_axes(azimuth, pitch) -> np.ndarray:
     """(…, 3, 2): unit vectors ``e_az`` (increasing azimuth) and ``e_el`` (increasing pitch)

@@ -421,18 +421,12 @@ class AhrsFilter:
         return self._q.copy()
 
     def step_unchecked(self, gyr, acc, mag) -> np.ndarray:
-        """The real-time fast path of :meth:`step`: the same kernel, bit for bit, without
-        Python-level checks and without a new array per call.
-
-        ``gyr``, ``acc``, ``mag``: C-contiguous float64 (3,) ndarrays, all three always
-        (``mag``: NaN, or :attr:`no_mag`, when there is no magnetometer sample; it is
-        ignored by a filter made with ``use_mag=False``). Anything else is refused
-        before the state changes, but tersely: ``TypeError`` from numba's unboxing for
-        another dtype or a non-array, ``ValueError`` for a wrong length or a strided
-        (non-contiguous) view.
-
-        Returns the filter's own read-only (4,) output buffer, wxyz q_enu_from_sensor,
-        overwritten by the next step: copy it to keep it.
+        """The real-time fast path of :meth:`step` (the same kernel, bit for bit): ``gyr``,
+        ``acc``, ``mag`` C-contiguous float64 (3,) ndarrays, all three always (``mag``
+        :attr:`no_mag` or NaN without a sample); anything else is refused tersely before the
+        state changes (``TypeError``, ``ValueError``). Returns the filter's own read-only
+        (4,) output buffer (wxyz q_enu_from_sensor), overwritten by the next step. See
+        docs/ahrs.md, "Stepper speed".
         """
         self._kernel(self._w, gyr, acc, mag)
         return self._q_out
