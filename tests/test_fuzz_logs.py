@@ -140,13 +140,13 @@ def test_captured_output_turns_prints_into_warnings():
 
 
 def test_captured_output_takes_what_compiled_code_prints(capfd):
-    """Writes to file descriptors 1 and 2 (C printf) become warnings too."""
+    """fds=True: writes to file descriptors 1 and 2 (C printf) become warnings too."""
     import os
 
     from steadyaim.cli._inputs import captured_output
 
     sink: list[str] = []
-    with captured_output("lib", sink):
+    with captured_output("lib", sink, fds=True):
         for k in range(3):
             os.write(2, f"bad header 0x0000 at {100 + k}\n".encode())
         os.write(1, b"from C on stdout\n")

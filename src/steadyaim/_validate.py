@@ -67,6 +67,16 @@ def check_rotation_matrix(
     return arr
 
 
+def check_fields(obj, positive=(), nonnegative=()) -> None:
+    """ValueError naming the first attribute of ``obj`` in ``positive`` that is not finite
+    and > 0, or in ``nonnegative`` not finite and >= 0 (a parameter dataclass's checks)."""
+    for names, op in ((positive, ">"), (nonnegative, ">=")):
+        for name in names:
+            v = getattr(obj, name)
+            if not (_math.isfinite(v) and (v > 0 if op == ">" else v >= 0)):
+                raise ValueError(f"{name} must be finite and {op} 0; got {v}")
+
+
 def project_to_rotation(C: np.ndarray) -> np.ndarray:
     """Nearest proper rotation (Frobenius norm) to each ``(..., 3, 3)`` matrix, by SVD."""
     U, _, Vt = np.linalg.svd(C)

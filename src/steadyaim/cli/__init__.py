@@ -105,7 +105,3 @@ def main(argv: list[str] | None = None) -> int:
                 line, code = internal_error_line(e), EXIT_INTERNAL
             print(f"steadyaim: {line}", file=sys.stderr)
             return code
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import math
 import os
 import sys
@@ -24,7 +25,6 @@ from steadyaim._validate import (
     reduce_degrees,
     regular_file,
 )
-from steadyaim.io.logs._assemble import captured_output as capture_prints
 from steadyaim.io.logs._assemble import group_printed
 
 #: Set to 1 to see the traceback of an unexpected error instead of one line.
@@ -138,28 +138,73 @@ def parse_geodetic(text: str, name: str) -> tuple[float, float, float]:
 
 
 @contextlib.contextmanager
-def captured_output(source: str, sink: list):
-    """Capture what library code prints inside the block: ``sys.stdout``/``sys.stderr``,
-    file descriptors 1 and 2 (pymavlink's Cython DataFlash indexer prints "bad header ..."
-    with printf; :func:`steadyaim.io.logs._assemble.captured_output`) and warnings.
+def _fd_capture():
+    """Redirect file descriptors 1 and 2 (what compiled code prints with printf) into a
+    temporary file for the block; yields a list that receives the captured text."""
+    import tempfile
 
-    Each printed line becomes the warning ``"<source>: <line>"`` appended to ``sink``
-    (lines alike but for their numbers once, with a count; at most 20 kinds), so a
-    command's stdout carries only its own output (pure JSON with ``--json``).
-    """
-    printed: list[str] = []
-    caught: list = []
+    got: list[str] = []
     try:
-        with capture_prints() as printed, warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("default")
-            # an unclosed file the garbage collector finds meanwhile is whatever object
-            # it was, not what the parser says about this input (the loaders' own files
-            # are checked closed in tests/test_logs_damage.py)
-            warnings.simplefilter("ignore", ResourceWarning)
-            yield sink
-    finally:
-        lines = printed + [" ".join(str(w.message).split()) for w in caught]
-        sink.extend(group_printed(lines, source))
+        saved = (os.dup(1), os.dup(2))
+    except OSError:  # no usable descriptors (embedded interpreter): capture nothing
+        yield got
+        return
+    with tempfile.TemporaryFile() as tmp:
+        for stream in (sys.__stdout__, sys.__stderr__):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os.dup2(tmp.fileno(), 1)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield got
+        finally:
+            with contextlib.suppress(Exception):
+                import ctypes
+
+                ctypes.CDLL(None).fflush(None)  # C stdio buffers, before the fds go back
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            tmp.seek(0)
+            got.append(tmp.read(1 << 20).decode("utf-8", "replace"))
+
+
+@contextlib.contextmanager
+def captured_output(source: str, sink: list, *, fds: bool = False):
+    """Capture what library code prints inside the block.
+
+    ``sys.stdout``/``sys.stderr`` writes and warnings, and with ``fds=True`` also
+    what compiled code writes to file descriptors 1 and 2 (pymavlink's Cython
+    DataFlash indexer prints "bad header ..." with printf). Each printed line
+    becomes the warning ``"<source>: <line>"`` appended to ``sink`` (lines alike
+    but for their numbers once, with a count; at most 20 kinds), so a command's
+    stdout carries only its own output (pure JSON with ``--json``).
+    """
+    out = io.StringIO()
+    old_out, old_err = sys.stdout, sys.stderr
+    fd_text: list[str] = []
+    with contextlib.ExitStack() as stack:
+        if fds:
+            fd_text = stack.enter_context(_fd_capture())
+        sys.stdout = sys.stderr = out
+        caught: list = []
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("default")
+                # an unclosed file the garbage collector finds meanwhile is whatever object
+                # it was, not what the parser says about this input (the loaders' own files
+                # are checked closed in tests/test_logs_damage.py)
+                warnings.simplefilter("ignore", ResourceWarning)
+                yield sink
+        finally:
+            sys.stdout, sys.stderr = old_out, old_err
+            stack.close()
+            lines = [x.strip() for x in out.getvalue().split("\n") if x.strip()]
+            lines += [" ".join(str(w.message).split()) for w in caught]
+            for chunk in fd_text:
+                lines += [x.strip() for x in chunk.splitlines() if x.strip()]
+            sink.extend(group_printed(lines, source))
 
 
 def _damaged(path, what: str, e: BaseException) -> InputError:
@@ -180,7 +225,8 @@ def load_log_checked(path: str, *, progress=None):
     regular_file(path, "log file")
     chatter: list[str] = []
     try:
-        with captured_output("parser", chatter):
+        # descriptors too, unless a progress bar is drawing on the terminal's stderr
+        with captured_output("parser", chatter, fds=progress is None):
             log = load_log(path, progress=progress)
     except (InputError, FileNotFoundError, PermissionError, KeyboardInterrupt, MemoryError):
         raise
@@ -246,7 +292,7 @@ def call_quietly(fn, *args, path=None, what: str = "input file", **kw):
         regular_file(path, what)
     chatter: list[str] = []
     try:
-        with captured_output("parser", chatter):
+        with captured_output("parser", chatter, fds=True):
             res = fn(*args, **kw)
     except (ValueError, OSError, KeyboardInterrupt, MemoryError):
         raise

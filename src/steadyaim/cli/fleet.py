@@ -47,8 +47,8 @@ def run(args) -> int:
     import numpy as np
 
     from steadyaim.analysis.fleet import run_fleet
-    from steadyaim.cli._common import resolve_mount_args
-    from steadyaim.geometry.rotations import euler_from_matrix, mount_matrix
+    from steadyaim.cli._common import assumed_mount_matrix
+    from steadyaim.geometry.rotations import euler_from_matrix
     from steadyaim.io.targets import read_targets
 
     check_scheduler_args(args)
@@ -57,10 +57,8 @@ def run(args) -> int:
         target = parse_geodetic(args.target, "--target")
     else:
         targets = read_targets(args.targets)
-    mount, mseq = resolve_mount_args(args, "zxy")
-    L3 = mount if isinstance(mount, np.ndarray) else mount_matrix(
-        np.deg2rad(mount), sequence=mseq or "zxy")
-    mount_zxy = tuple(float(a) for a in euler_from_matrix(L3, sequence="zxy"))
+    L3 = assumed_mount_matrix(args)  # None: no mount given
+    mount_zxy = tuple(float(a) for a in euler_from_matrix(np.eye(3) if L3 is None else L3))
     output_dir(args.out)
     html_kw = {}
     if args.html:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from steadyaim._validate import check_fields
 from steadyaim.control.plant import GimbalParams
 from steadyaim.geometry._kernels import wrap_pi
 
@@ -69,11 +70,8 @@ class ControllerParams:
     mode: str = "lock"
 
     def __post_init__(self):
-        for name in ("rate_bandwidth_hz", "rate_damping", "angle_bandwidth_hz", "rate_limit",
-                     "rate_filter_hz"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0; got {v}")
+        check_fields(self, ("rate_bandwidth_hz", "rate_damping", "angle_bandwidth_hz",
+                            "rate_limit", "rate_filter_hz"))
         if not (0.0 <= self.friction_feedforward <= 1.0):
             raise ValueError(
                 f"friction_feedforward must be in [0, 1]; got {self.friction_feedforward}")

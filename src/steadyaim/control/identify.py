@@ -18,6 +18,8 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import least_squares
 
+from steadyaim._validate import check_fields
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -59,14 +61,7 @@ class BenchPlantModel:
     dt: float = 0.005
 
     def __post_init__(self):
-        for name in ("gain", "omega_n", "dt"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0; got {v}")
-        if not (math.isfinite(self.zeta) and self.zeta >= 0):
-            raise ValueError(f"zeta must be finite and >= 0; got {self.zeta}")
-        if not (math.isfinite(self.delay_s) and self.delay_s >= 0):
-            raise ValueError(f"delay_s must be finite and >= 0; got {self.delay_s}")
+        check_fields(self, ("gain", "omega_n", "dt"), ("zeta", "delay_s"))
         if not math.isfinite(self.command_offset_deg):
             raise ValueError("command_offset_deg must be finite")
 

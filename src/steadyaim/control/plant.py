@@ -16,11 +16,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from steadyaim._validate import check_fields
+
 __all__ = ["JointParams", "GimbalParams", "PlantState", "GimbalPlant"]
 
 # per-joint coefficient columns
 _J, _C, _F, _TMAX, _VMAX, _QMIN, _QMAX, _RES = range(8)
-N_JOINT_COEF = 8
 # plant state layout: q_az, q_el, v_az, v_el, W_az, W_el
 N_PLANT_STATE = 6
 
@@ -44,14 +45,7 @@ class JointParams:
     encoder_bits: int = 18
 
     def __post_init__(self):
-        for name in ("inertia", "torque_max", "rate_max"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0; got {v}")
-        for name in ("viscous", "coulomb"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0; got {v}")
+        check_fields(self, ("inertia", "torque_max", "rate_max"), ("viscous", "coulomb"))
         if math.isnan(self.angle_min) or math.isnan(self.angle_max):
             raise ValueError("angle_min and angle_max must not be NaN")
         if not self.angle_min < self.angle_max:
@@ -98,9 +92,7 @@ class GimbalParams:
     integration_step: float = 2.5e-4
 
     def __post_init__(self):
-        if not (math.isfinite(self.integration_step) and self.integration_step > 0):
-            raise ValueError(
-                f"integration_step must be finite and > 0; got {self.integration_step}")
+        check_fields(self, ("integration_step",))
 
     def coefficients(self) -> np.ndarray:
         """Kernel coefficients, shape (2, 8): one row per joint (azimuth, pitch)."""

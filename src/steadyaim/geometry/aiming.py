@@ -332,15 +332,9 @@ class Aimer:
 
     It runs the same compiled kernel as :func:`aim`. Where the line of sight is
     at the turntable's zenith or nadir the previous azimuth is held instead of
-    the batch functions' :data:`SINGULAR_AZIMUTH`. No I/O.
-
-    Parameters
-    ----------
-    mount : array_like
-        As in :func:`aim` (radians unless ``degrees``).
-    sequence : str
-    degrees : bool
-        Units of ``mount`` and of every :meth:`step` argument and result.
+    the batch functions' :data:`SINGULAR_AZIMUTH`. No I/O. ``mount`` and ``sequence`` as
+    in :func:`aim`; ``degrees``: the units of ``mount`` and of every :meth:`step` argument
+    and result.
 
     Examples
     --------
@@ -399,15 +393,9 @@ class Aimer:
         return az, el, sing
 
     def step_vector(self, C_body_from_geo: np.ndarray, I0: np.ndarray) -> tuple[float, float, bool]:
-        """Like :meth:`step` for a body attitude matrix and an ENU line of sight (radians out).
-
-        Parameters
-        ----------
-        C_body_from_geo : ndarray, shape (3, 3)
-            Body attitude (the paper's L1); not checked for orthonormality here.
-        I0 : ndarray, shape (3,)
-            Line of sight in ENU (eq. 15), any non-zero length.
-        """
+        """Like :meth:`step` for a body attitude ``C_body_from_geo`` (3, 3) (the paper's L1,
+        not checked for orthonormality here) and a line of sight ``I0`` (3,) in ENU (eq. 15,
+        any non-zero length); radians out."""
         v = self.C_turntable_from_body @ (np.asarray(C_body_from_geo) @ np.asarray(I0))
         if v.shape != (3,) or not math.isfinite(float(v[0]) + float(v[1]) + float(v[2])):
             as_float_array("C_body_from_geo", C_body_from_geo)
@@ -491,14 +479,13 @@ def target_direction_geodetic(
     """
     import pymap3d
 
-    vals = [
+    la, lo, h, tla, tlo, th = (
         as_float_array(n, v)
         for n, v in zip(
             ("lat", "lon", "alt", "target_lat", "target_lon", "target_alt"),
             (lat, lon, alt, target_lat, target_lon, target_alt),
         )
-    ]
-    la, lo, h, tla, tlo, th = vals
+    )
     for name, x in (("lat", la), ("target_lat", tla)):
         lim = 90.0 if degrees else np.pi / 2
         if np.any(np.abs(x) > lim):

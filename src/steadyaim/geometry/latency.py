@@ -87,10 +87,8 @@ def predict_one(yaw, pitch, roll, wx, wy, wz, h):
 @njit(cache=True)
 def _predict_batch(att, w, h, out):
     for i in range(att.shape[0]):
-        a, b, g = predict_one(att[i, 0], att[i, 1], att[i, 2], w[i, 0], w[i, 1], w[i, 2], h[i])
-        out[i, 0] = a
-        out[i, 1] = b
-        out[i, 2] = g
+        out[i, 0], out[i, 1], out[i, 2] = predict_one(att[i, 0], att[i, 1], att[i, 2], w[i, 0],
+                                                      w[i, 1], w[i, 2], h[i])
 
 
 def predict_attitude(attitude, rates_body, horizon) -> np.ndarray:

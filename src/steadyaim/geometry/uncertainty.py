@@ -62,9 +62,7 @@ class PointingUncertainty(NamedTuple):
 def sky_axes(azimuth, pitch) -> np.ndarray:
     """(…, 3, 2): unit vectors ``e_az`` (increasing azimuth) and ``e_el`` (increasing pitch)
     at the geographic (ENU) direction (azimuth clockwise from North, pitch up), rad."""
-    a = np.asarray(azimuth, dtype=float)
-    e = np.asarray(pitch, dtype=float)
-    a, e = np.broadcast_arrays(a, e)
+    a, e = np.broadcast_arrays(np.asarray(azimuth, dtype=float), np.asarray(pitch, dtype=float))
     e_az = np.stack([np.cos(a), -np.sin(a), np.zeros_like(a)], axis=-1)
     e_el = np.stack([-np.sin(a) * np.sin(e), -np.cos(a) * np.sin(e), np.cos(e)], axis=-1)
     return np.stack([e_az, e_el], axis=-1)

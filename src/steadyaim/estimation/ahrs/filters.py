@@ -60,11 +60,9 @@ class MekfParams:
 
     #: gyro white-noise density (rad/s/√Hz); 0.01 °/s/√Hz is typical of MEMS gyros.
     gyr_noise: float = 0.01 * _DEG
-    #: residual gyro scale-factor + misalignment error (fraction); 0.5 % after
-    #: factory calibration. Adds attitude process noise proportional to |ω|.
+    #: residual gyro scale-factor + misalignment error (fraction; process noise ∝ |ω|) ...
     gyr_scale_error: float = 0.005
-    #: correlation time of the attitude error that error causes (s): about half a
-    #: period of typical hand/gimbal motion.
+    #: ... and the correlation time of the attitude error it causes (s).
     gyr_scale_tau: float = 0.5
     #: gyro bias instability as a random walk (rad/s/√s): 0.1 °/s per 100 s.
     bias_rw: float = 0.1 * _DEG / 10.0
@@ -74,8 +72,7 @@ class MekfParams:
     bias_clip: float = 2.0 * _DEG
     #: accelerometer white-noise density (m/s²/√Hz), 300 µg/√Hz.
     acc_noise: float = 300e-6 * G0
-    #: leak time constant of the high-passed velocity (s): the window over which
-    #: the sensor's acceleration averages to zero (3 s, as VQF's tau_acc).
+    #: leak time constant of the high-passed velocity (s; VQF's tau_acc).
     vel_tau: float = 3.0
     #: std of the high-passed horizontal velocity (m/s) ...
     vel_sigma: float = 0.5
@@ -85,9 +82,7 @@ class MekfParams:
     acc_gate: float = 13.8
     #: heading std of the undisturbed indoor/outdoor field (rad) ...
     mag_heading_sigma: float = 3.0 * _DEG
-    #: ... and its correlation time (s): field anomalies extend over about a metre, which
-    #: a hand-held or gimbal sensor crosses in seconds; 3 × vel_corr_time, the ratio of
-    #: VQF's tau_mag to tau_acc (9 s / 3 s).
+    #: ... and its correlation time (s).
     mag_corr_time: float = 3.0
     #: field norm deviation (fraction of the reference) beyond which it is disturbed.
     mag_norm_th: float = 0.1
