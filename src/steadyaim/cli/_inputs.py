@@ -137,32 +137,6 @@ def parse_geodetic(text: str, name: str) -> tuple[float, float, float]:
 # --------------------------------------------------------------------------- library chatter
 
 
-class _LineSink(io.TextIOBase):
-    """A text stream collecting complete lines (what a library printed)."""
-
-    def __init__(self):
-        self.buf = ""
-        self.lines: list[str] = []
-
-    def writable(self) -> bool:
-        return True
-
-    def write(self, s) -> int:
-        self.buf += str(s)
-        *done, self.buf = self.buf.split("\n")
-        self.lines.extend(x.strip() for x in done if x.strip())
-        return len(s)
-
-    def flush(self) -> None:
-        pass
-
-    def close_lines(self) -> list[str]:
-        if self.buf.strip():
-            self.lines.append(self.buf.strip())
-        self.buf = ""
-        return self.lines
-
-
 @contextlib.contextmanager
 def _fd_capture():
     """Redirect file descriptors 1 and 2 (what compiled code prints with printf) into a
@@ -207,7 +181,7 @@ def captured_output(source: str, sink: list, *, fds: bool = False):
     but for their numbers once, with a count; at most 20 kinds), so a command's
     stdout carries only its own output (pure JSON with ``--json``).
     """
-    out = _LineSink()
+    out = io.StringIO()
     old_out, old_err = sys.stdout, sys.stderr
     fd_text: list[str] = []
     with contextlib.ExitStack() as stack:
@@ -226,7 +200,8 @@ def captured_output(source: str, sink: list, *, fds: bool = False):
         finally:
             sys.stdout, sys.stderr = old_out, old_err
             stack.close()
-            lines = out.close_lines() + [" ".join(str(w.message).split()) for w in caught]
+            lines = [x.strip() for x in out.getvalue().split("\n") if x.strip()]
+            lines += [" ".join(str(w.message).split()) for w in caught]
             for chunk in fd_text:
                 lines += [x.strip() for x in chunk.splitlines() if x.strip()]
             sink.extend(group_printed(lines, source))

@@ -1,38 +1,11 @@
-r"""Identification of a one-axis gimbal plant from a real bench recording.
+"""Identification of a one-axis gimbal plant from a real bench recording.
 
 The recording is read by :func:`steadyaim.io.bench.load_bench_recording` (and an
-identified preset written by :func:`steadyaim.io.bench.write_bench_preset`); this
-module computes on it and touches no file but the shipped preset.
-
-The recording (``tests/data/gimbal_bench``, mmorub/gimbal2022 @faf7948) is a
-GB2208 gimbal motor driven in field-angle mode: the command ``u`` is the
-mechanical angle, in degrees, at which the driver puts the stator field, so the
-rotor is pulled towards ``u`` by a magnetic "spring". A second-order model with a
-dead time describes it:
-
-.. math::
-    \ddot\varphi + 2\zeta\omega_n\dot\varphi + \omega_n^2\varphi
-    = K\,\omega_n^2\,\bigl(u(t - \tau) - u_0\bigr)
-
-where the measured angle is the integrated gyro, ``y = phi + b t``, with a
-gyro bias ``b`` (deg/s) fitted as a nuisance parameter (it is a property of
-that sensor, not of the plant, and is not part of the preset);
-with static gain ``K`` (deg/deg, < 1 because gravity and the cable load the
-spring), natural frequency ``omega_n`` (rad/s), damping ``zeta``, dead time
-``tau`` (s) and the command offset ``u0`` (deg; the driver's electrical zero is
-not at the gyro's zero). The input is held constant over each 5 ms sample
-(zero-order hold, as on the hardware) and the model is discretised exactly
-(matrix exponential); a fractional dead time interpolates the held input
-linearly between samples, so the residual is smooth in ``tau``.
-
-The fit is output-error least squares on the angle (simulate the whole run from
-the measured command and compare), :func:`scipy.optimize.least_squares`;
-parameter standard errors come from the Jacobian at the optimum,
-``cov = s^2 (J^T J)^{-1}`` with ``s^2`` the residual variance. Note the
-recording is closed loop, so the command is correlated with the output noise;
-with a 0.01° gyro-integrated angle the bias this causes is small compared with
-the standard errors, but the uncertainties are those of the output-error model,
-not a guarantee.
+identified preset written by :func:`steadyaim.io.bench.write_bench_preset`); this module
+computes on it and touches no file but the shipped preset. The model (second order plus
+dead time, ZOH input, exact discretisation; a fractional dead time interpolates the held
+input linearly, so the residual is smooth in ``tau``), the output-error fit and its
+caveats: docs/stabilization.md, "Bench plant identified from a real recording".
 """
 
 from __future__ import annotations
@@ -44,6 +17,8 @@ from importlib import resources
 import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import least_squares
+
+from steadyaim._validate import check_fields
 
 try:
     import tomllib
@@ -72,23 +47,11 @@ NUISANCE_NAMES = ("gyro_drift_dps",)
 
 @dataclass(frozen=True)
 class BenchPlantModel:
-    """Second-order-plus-dead-time model of the bench gimbal axis (see module docstring).
-
-    Attributes
-    ----------
-    gain : float
-        Static gain K, degrees of angle per degree of command.
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    delay_s : float
-        Dead time, s.
-    command_offset_deg : float
-        Command at which the angle is zero, deg.
-    dt : float
-        Sample interval the model was identified at, s (the input is held over it).
-    """
+    """Second-order-plus-dead-time model of the bench gimbal axis (see module docstring):
+    static ``gain`` K (deg of angle per deg of command), natural frequency ``omega_n``
+    (rad/s), damping ratio ``zeta``, dead time ``delay_s`` (s), ``command_offset_deg`` u0
+    (the command at which the angle is zero) and the sample interval ``dt`` it was
+    identified at (s; the input is held over it)."""
 
     gain: float
     omega_n: float
@@ -98,14 +61,7 @@ class BenchPlantModel:
     dt: float = 0.005
 
     def __post_init__(self):
-        for name in ("gain", "omega_n", "dt"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0; got {v}")
-        if not (math.isfinite(self.zeta) and self.zeta >= 0):
-            raise ValueError(f"zeta must be finite and >= 0; got {self.zeta}")
-        if not (math.isfinite(self.delay_s) and self.delay_s >= 0):
-            raise ValueError(f"delay_s must be finite and >= 0; got {self.delay_s}")
+        check_fields(self, ("gain", "omega_n", "dt"), ("zeta", "delay_s"))
         if not math.isfinite(self.command_offset_deg):
             raise ValueError("command_offset_deg must be finite")
 
@@ -149,17 +105,8 @@ def simulate_bench_plant(model: BenchPlantModel, command_deg, *, angle0_deg=0.0,
     Before the first sample the command is taken as the one that holds
     ``angle0_deg`` (the plant at rest).
 
-    Parameters
-    ----------
-    model : BenchPlantModel
-    command_deg : array_like, shape (N,)
-    angle0_deg, rate0_dps : float
-        Initial angle (deg) and rate (deg/s).
-
-    Returns
-    -------
-    ndarray, shape (N,)
-        Angle in degrees at each sample instant.
+    ``command_deg`` (N,), ``angle0_deg`` and ``rate0_dps`` the initial angle (deg) and
+    rate (deg/s); returns the angle (N,) in degrees at each sample instant.
     """
     u = np.asarray(command_deg, dtype=float)
     if u.ndim != 1 or not np.all(np.isfinite(u)):
@@ -171,23 +118,11 @@ def simulate_bench_plant(model: BenchPlantModel, command_deg, *, angle0_deg=0.0,
 
 @dataclass(frozen=True)
 class IdentificationResult:
-    """Outcome of :func:`identify_bench_plant`.
-
-    Attributes
-    ----------
-    model : BenchPlantModel
-    stderr : dict
-        One standard error per name in :data:`PARAM_NAMES` and
-        :data:`NUISANCE_NAMES` (same units).
-    gyro_drift_dps : float
-        Fitted drift of the recorded (gyro-integrated) angle, deg/s.
-    rms_error_deg, max_error_deg : float
-        Of measured minus simulated angle over the whole run.
-    simulated_deg : ndarray, shape (N,)
-    correlation : ndarray, shape (6, 6)
-        Parameter correlation matrix.
-    n_samples : int
-    """
+    """Outcome of :func:`identify_bench_plant`: the ``model``, one standard error per name
+    of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES` (``stderr``, same units), the fitted
+    drift of the gyro-integrated angle (``gyro_drift_dps``), the RMS and max of measured
+    minus simulated angle (deg), the ``simulated_deg`` (N,) angle, the (6, 6) parameter
+    ``correlation`` and ``n_samples``."""
 
     model: BenchPlantModel
     stderr: dict
@@ -215,18 +150,10 @@ class IdentificationResult:
 def identify_bench_plant(rec, *, x0=None) -> IdentificationResult:
     """Fit :class:`BenchPlantModel` to a recording by output-error least squares.
 
-    Parameters
-    ----------
-    rec : steadyaim.io.bench.BenchRecording
-        Or any record with the same arrays (``t``, ``angle_deg``, ``rate_dps``,
-        ``command_deg``) and ``dt``.
-    x0 : sequence of 6 floats, optional
-        Starting guess in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES`; by
-        default a guess from the steady states of the recording.
-
-    Returns
-    -------
-    IdentificationResult
+    ``rec``: a :class:`steadyaim.io.bench.BenchRecording`, or any record with its arrays
+    (``t``, ``angle_deg``, ``rate_dps``, ``command_deg``) and ``dt``; ``x0``: 6 starting
+    values in the order of :data:`PARAM_NAMES` + :data:`NUISANCE_NAMES` (default: a guess
+    from the recording's steady states).
 
     Examples
     --------
@@ -297,12 +224,8 @@ def identify_bench_plant(rec, *, x0=None) -> IdentificationResult:
 
 
 def bench_plant_preset() -> tuple[BenchPlantModel, dict]:
-    """The identified bench model shipped in ``steadyaim/data/bench_plant.toml``.
-
-    Returns
-    -------
-    (BenchPlantModel, dict)
-        The model and the file's ``[fit]`` table (RMS error, standard errors, source).
+    """The identified bench model shipped in ``steadyaim/data/bench_plant.toml``:
+    ``(BenchPlantModel, the file's [fit] table)`` (RMS error, standard errors, source).
 
     Examples
     --------
@@ -341,22 +264,9 @@ def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integra
     ``w`` and commands ``u = -k0 phi - k1 omega - k2 w`` every sample (held, with
     the model's dead time). Only the reference and the initial integrator come
     from the recording, so agreement with the recorded angle checks the model
-    in closed loop, independently of the open-loop fit.
-
-    Parameters
-    ----------
-    model : BenchPlantModel
-    reference_deg : array_like, shape (N,)
-    integrator0 : float
-        The firmware integrator ``w`` before the first sample.
-    angle0_deg : float
-    gains : (k0, k1, k2)
-
-    Returns
-    -------
-    dict
-        ``angle_deg``, ``rate_dps``, ``command_deg`` (arrays (N,), the firmware's
-        variables).
+    in closed loop, independently of the open-loop fit. ``reference_deg`` (N,),
+    ``integrator0`` the firmware's ``w`` before the first sample, ``gains`` (k0, k1, k2).
+    Returns the firmware's variables ``angle_deg``, ``rate_dps``, ``command_deg`` ((N,)).
     """
     r = np.asarray(reference_deg, dtype=float)
     k0, k1, k2 = (float(g) for g in gains)
@@ -388,22 +298,10 @@ def simulate_bench_closed_loop(model: BenchPlantModel, reference_deg, *, integra
 
 
 def run_bench_identification(rec):
-    """Identify the bench plant and re-run the firmware loop on it.
-
-    Parameters
-    ----------
-    rec : steadyaim.io.bench.BenchRecording
-        The recording (:func:`steadyaim.io.bench.load_bench_recording`).
-
-    Returns
-    -------
-    result : IdentificationResult
-    closed_loop_deg : ndarray, shape (N,)
-        The firmware loop re-simulated on the identified model.
-    summary : dict
-        :meth:`IdentificationResult.summary` plus ``closed_loop_rms_error_deg`` and
-        ``closed_loop_max_error_deg`` of the firmware re-run.
-    """
+    """Identify the bench plant of ``rec`` (:func:`steadyaim.io.bench.load_bench_recording`)
+    and re-run the firmware loop on it: ``(IdentificationResult, closed-loop angle (N,) deg,
+    summary)``, the summary :meth:`IdentificationResult.summary` plus
+    ``closed_loop_rms_error_deg`` and ``closed_loop_max_error_deg``."""
     res = identify_bench_plant(rec)
     ref = bench_reference(rec.t)
     cl = simulate_bench_closed_loop(res.model, ref,

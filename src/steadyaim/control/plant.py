@@ -1,50 +1,11 @@
-r"""Two-joint gimbal plant: azimuth joint, then pitch joint, on a moving base.
+"""Two-joint gimbal plant: azimuth joint, then pitch joint, on a moving base.
 
-Frames (see :mod:`steadyaim.conventions`): the *turntable* frame T is fixed to
-the body through the mount, ``v_T = C_turntable_from_body @ v_body`` (the
-paper's L3). The azimuth stage A is ``C_A_from_T = Lz(q_az)`` (azimuth clockwise
-seen from above, like a heading) and the pitch stage E is
-``C_E_from_A = Lx(q_el)`` (pitch up). The camera boresight is the y axis of E:
-
-.. math:: b_T = (\sin q_{az}\cos q_{el},\ \cos q_{az}\cos q_{el},\ \sin q_{el})
-
-which is eq. 15 (:func:`steadyaim.geometry.aiming.los_vector`) with the joint angles
-in place of the target angles, so a joint state ``(q_az, q_el)`` equal to the eq. 19
-angles points the camera at the target.
-
-Dynamics
---------
-Each joint is a rigid stage of inertia ``J`` about its axis, driven by a motor
-torque ``tau`` between base and stage and braked by viscous (``c``) and Coulomb
-(``F``) friction on the *relative* joint rate ``v = dq/dt``. The state variable
-that the motor and friction change is the stage's *inertial* rate about its own
-axis, ``W``:
-
-.. math::
-    J\,\dot W = \tau - c\,v - F\,\mathrm{sign}(v), \qquad v = W + g
-
-where ``g`` is the joint rate that keeps the stage inertially still about that
-axis given the base angular rate ``omega_T`` (rad/s, turntable axes):
-
-.. math::
-    g_{az} = \omega_{T,z}, \qquad g_{el} = -(L_z(q_{az})\,\omega_T)_x .
-
-This is how the UAV's angular motion couples into the joints: with no friction
-and no torque the stage holds still in inertial space and the joint angles move
-by ``g``; friction drags the stage along with the base. Cross products of
-inertia and the gyroscopic terms are neglected (a balanced, axisymmetric
-payload), and the azimuth inertia includes the pitch stage as a constant.
-
-Motor: torque saturates at ``±torque_max`` and falls linearly to zero at the
-relative no-load speed ``rate_max`` (a DC motor's torque-speed line), so
-``|v| <= rate_max`` under power. Joint angle limits are hard, inelastic stops.
-The encoder reads the joint angle rounded to ``2π / 2**encoder_bits``.
-
-Integration: fixed sub-steps of at most ``integration_step`` seconds within a
-control period, torque held (zero-order hold), base rate interpolated linearly;
-viscous friction implicit and Coulomb friction by the stick/slip projection
-(the friction impulse over a sub-step cannot reverse the rate), so stiction is
-exact and the integration is stable for any friction level.
+The turntable frame T is fixed to the body by the mount L3; the azimuth stage is
+``Lz(q_az)`` from T, the pitch stage ``Lx(q_el)`` from it, the boresight the pitch
+stage's y axis (eq. 15 with the joint angles). Each joint: inertia, viscous and Coulomb
+friction on the relative rate ``v = W + g`` (``W`` the stage's inertial rate, ``g`` the
+base-rate coupling), motor torque-speed line, hard stops, encoder quantisation; fixed
+sub-steps with stick/slip friction. Equations and defaults: docs/stabilization.md, "Plant".
 """
 
 from __future__ import annotations
@@ -55,35 +16,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from steadyaim._validate import check_fields
+
 __all__ = ["JointParams", "GimbalParams", "PlantState", "GimbalPlant"]
 
 # per-joint coefficient columns
 _J, _C, _F, _TMAX, _VMAX, _QMIN, _QMAX, _RES = range(8)
-N_JOINT_COEF = 8
 # plant state layout: q_az, q_el, v_az, v_el, W_az, W_el
 N_PLANT_STATE = 6
 
 
 @dataclass(frozen=True)
 class JointParams:
-    """One gimbal joint.
-
-    Attributes
-    ----------
-    inertia : float
-        About the joint axis, kg m².
-    viscous : float
-        Viscous friction, N m s/rad.
-    coulomb : float
-        Coulomb (and static) friction torque, N m.
-    torque_max : float
-        Motor torque limit, N m.
-    rate_max : float
-        Motor no-load speed relative to the base, rad/s (torque falls linearly to 0 there).
-    angle_min, angle_max : float
-        Joint limits, rad (``-inf``/``inf`` for a continuous joint on a slip ring).
-    encoder_bits : int
-        Encoder resolution, counts per revolution ``2**encoder_bits`` (0: exact angle).
+    """One gimbal joint: ``inertia`` about its axis (kg m²), ``viscous`` friction (N m s/rad),
+    ``coulomb`` (and static) friction torque (N m), motor ``torque_max`` (N m) and no-load
+    speed relative to the base ``rate_max`` (rad/s; the torque falls linearly to 0 there),
+    joint limits ``angle_min``, ``angle_max`` (rad; ``-inf``/``inf`` for a continuous joint
+    on a slip ring) and ``2**encoder_bits`` encoder counts per revolution (0: exact angle).
     """
 
     inertia: float
@@ -96,14 +45,7 @@ class JointParams:
     encoder_bits: int = 18
 
     def __post_init__(self):
-        for name in ("inertia", "torque_max", "rate_max"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0; got {v}")
-        for name in ("viscous", "coulomb"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0; got {v}")
+        check_fields(self, ("inertia", "torque_max", "rate_max"), ("viscous", "coulomb"))
         if math.isnan(self.angle_min) or math.isnan(self.angle_max):
             raise ValueError("angle_min and angle_max must not be NaN")
         if not self.angle_min < self.angle_max:
@@ -141,13 +83,8 @@ class GimbalParams:
     azimuth continuous (slip ring), pitch ±135° so the line of sight can pass
     through the nadir and the zenith without an azimuth flip, 18-bit encoders
     (24 µrad), motors 1.5 / 1.0 N m and 8 rad/s. They are illustrative values
-    of that class of gimbal, not a datasheet.
-
-    Attributes
-    ----------
-    azimuth, pitch : JointParams
-    integration_step : float
-        Largest plant sub-step, s.
+    of that class of gimbal, not a datasheet. ``integration_step``: the largest plant
+    sub-step, s.
     """
 
     azimuth: JointParams = field(default_factory=_default_azimuth)
@@ -155,9 +92,7 @@ class GimbalParams:
     integration_step: float = 2.5e-4
 
     def __post_init__(self):
-        if not (math.isfinite(self.integration_step) and self.integration_step > 0):
-            raise ValueError(
-                f"integration_step must be finite and > 0; got {self.integration_step}")
+        check_fields(self, ("integration_step",))
 
     def coefficients(self) -> np.ndarray:
         """Kernel coefficients, shape (2, 8): one row per joint (azimuth, pitch)."""
@@ -166,18 +101,10 @@ class GimbalParams:
 
 @dataclass(frozen=True)
 class PlantState:
-    """Restorable plant state.
-
-    Attributes
-    ----------
-    q : ndarray, shape (2,)
-        Joint angles (azimuth, pitch), rad; the azimuth is not wrapped.
-    v : ndarray, shape (2,)
-        Joint rates relative to the base, rad/s.
-    W : ndarray, shape (2,)
-        Inertial rate of each stage about its own axis, rad/s.
-    omega_T : ndarray, shape (3,)
-        The base rate (turntable axes, rad/s) at the end of the last step.
+    """Restorable plant state: joint angles ``q`` (azimuth, pitch; rad, the azimuth not
+    wrapped), joint rates relative to the base ``v`` (rad/s), each stage's inertial rate
+    about its own axis ``W`` (rad/s), each (2,), and the base rate ``omega_T`` (3,) in
+    turntable axes (rad/s) at the end of the last step.
     """
 
     q: np.ndarray

@@ -1,30 +1,13 @@
-r"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint commands out.
+"""Real-time stabilisation stepper: INS sample + gyro + encoders in, joint commands out.
 
-One call of :meth:`StabilizationStepper.step` is one control period:
-
-1. **Filter the attitude** (when an INS attitude sample arrives), in the one
-   attitude filter of the package, :class:`steadyaim.estimation.attitude.AttitudeFilter`:
-   a :class:`steadyaim.estimation.kalman.KalmanFilter` on (yaw, pitch, roll) — any
-   model whose measurement is the three angles (``k = 3``, e.g. the paper's
-   :func:`~steadyaim.estimation.kalman.paper_params` or
-   :func:`~steadyaim.estimation.kalman.cv_params`) or the three angles and their rates
-   (``k = 6``, ``cv_params(..., gyro_r=...)``; the body-axis gyro is turned into
-   Euler-angle rates for it); a late sample is predicted to ``t`` (latency
-   compensation). Between INS samples the filtered attitude is propagated with the
-   gyro (Euler-angle kinematics of the ``"zxy"`` sequence; held for ``"paper"``).
-2. **Aim** with the filtered attitude: the compiled eq. 14-19 kernel
-   :func:`steadyaim.geometry._kernels.aim_one` with the held mount matrix
-   ``C_turntable_from_body`` (L3).
-3. **Control**: the cascaded controller of :mod:`steadyaim.control.controller`
-   with the gyro rate, rotated into turntable axes, as feed-forward.
-
-Steps 2-3 run in one compiled call; the stepper allocates nothing per call
-except inside the Kalman step. It does no I/O and is deterministic: the same
-inputs from the same state give the same outputs bit for bit; :attr:`state` /
-:meth:`restore` snapshot and resume it. The batch simulation
-(:func:`steadyaim.analysis.closed_loop.simulate_closed_loop`) calls this class, so
-batch and real time share the code; the log replay filters the attitude with the same
-filter (:func:`steadyaim.estimation.attitude.filter_attitude`, its batch form).
+One :meth:`StabilizationStepper.step` is one control period: filter the attitude in the
+package's one :class:`steadyaim.estimation.attitude.AttitudeFilter` (propagated with the
+gyro between INS samples, a late sample predicted to ``t``), aim with the compiled
+:func:`steadyaim.geometry._kernels.aim_one` and the held mount L3, and run the controller
+of :mod:`steadyaim.control.controller` with the gyro feed-forward; aim and control are one
+compiled call. No I/O, deterministic, :attr:`state` / :meth:`restore`; the batch
+:func:`steadyaim.analysis.closed_loop.simulate_closed_loop` calls this class. See
+docs/stabilization.md, "Real-time stepper".
 """
 
 from __future__ import annotations
@@ -64,7 +47,6 @@ __all__ = ["StabilizationStepper", "StepperState", "JointCommand", "euler_rates_
 OUT_FIELDS = ("azimuth_ref", "pitch_ref", "azimuth_rate_cmd", "pitch_rate_cmd",
               "azimuth_torque", "pitch_torque", "azimuth_rate_ff", "pitch_rate_ff",
               "torque_saturated", "rate_saturated")
-
 
 
 class JointCommand(NamedTuple):
@@ -124,22 +106,12 @@ def stepper_tick(coef, cst, att, gyro, has_gyro, L3, code, taz, tel, mode, use_f
 
 @dataclass(frozen=True)
 class StepperState:
-    """Everything of a :class:`StabilizationStepper` that evolves (restorable).
-
-    Attributes
-    ----------
-    kalman : steadyaim.estimation.kalman.KalmanState or None
-    attitude : ndarray, shape (3,)
-        Current attitude estimate (yaw, pitch, roll), rad.
-    controller : ndarray, shape (11,)
-        Integrators, rate estimates, last encoder readings and references.
-    t_last : float
-        Time of the last call (NaN before the first).
-    started : bool
-        An attitude sample has been received.
-    history : tuple of ndarray, optional
-        The remembered gyro samples (times, rates, ring-buffer head and count) used by
-        latency compensation.
+    """Everything of a :class:`StabilizationStepper` that evolves (restorable): the filter's
+    ``kalman`` state (or None), the ``attitude`` estimate (3,) (yaw, pitch, roll; rad), the
+    ``controller`` state (11,) (integrators, rate estimates, last encoder readings and
+    references), ``t_last`` (NaN before the first call), ``started`` (an attitude sample
+    arrived) and the remembered gyro samples of latency compensation, ``history`` (times,
+    rates, ring-buffer head and count, last latency).
     """
 
     kalman: KalmanState | None
@@ -179,18 +151,14 @@ class StabilizationStepper:
         Angles (and gyro rates) in and reference angles out in degrees; rates
         out in deg/s, torques always N m.
     latency_compensation : bool
-        When a step gets ``attitude_time`` (the validity time of a late INS sample),
-        predict the filtered attitude from that time to the step's ``t``: with the
-        gyro (:func:`steadyaim.geometry.latency.predict_one`, ``"zxy"``), or, without a
-        gyro, with the filter's Euler-rate states (a constant-velocity filter), else
-        not at all. False: use the sample as if valid at ``t`` (the uncompensated
-        baseline). Without ``attitude_time`` nothing changes.
+        Predict a late sample (a step's ``attitude_time``) to the step's ``t`` with the
+        gyro, else a cv filter's Euler rates, else not at all; False uses it as if valid at
+        ``t`` (the uncompensated baseline). See docs/simulation.md, "Latency compensation".
     euler_rates_from : "measurement" or "prediction"
-        The attitude a cv filter's gyro body rates are turned into Euler rates with:
-        the INS sample's own angles (default, as measured so far), or the filter's
-        prediction ``Φ x`` for the sample (known before it arrives), which keeps the INS
-        angle error out of the rate channel: what :meth:`pointing_uncertainty` assumes
-        (its coverage in strong wind needs it; docs/simulation.md).
+        The attitude a cv filter turns the gyro into Euler rates with: the INS sample's
+        angles (default) or the filter's prediction ``Φ x`` for it, which keeps the INS
+        angle error out of the rate channel, as :meth:`pointing_uncertainty` assumes
+        (docs/simulation.md, "Pointing uncertainty").
     """
 
     def __init__(self, mount=(0.0, 0.0, 0.0), *, controller: ControllerParams | None = None,
@@ -263,11 +231,7 @@ class StabilizationStepper:
     def command(self) -> JointCommand:
         """The last step's output as a :class:`JointCommand` (SI units)."""
         o = self._out
-        return JointCommand(
-            float(o[0]), float(o[1]), float(o[2]), float(o[3]),
-            float(o[4]), float(o[5]), float(o[6]), float(o[7]),
-            bool(o[8]), bool(o[9]),
-        )
+        return JointCommand(*(float(v) for v in o[:8]), bool(o[8]), bool(o[9]))
 
     def pointing_uncertainty(self, target, *, attitude_excess_cov=None, body_cov=None,
                              mount_angles=None, mount_cov=None, position_cov=None,
@@ -416,21 +380,16 @@ class StabilizationStepper:
             # filter (+ predict a late sample to t): writes the live estimate self._att
             self._af.update(m, self._gyro if has_gyro else None, latency=lat, t=t)
             self._started = True
-        elif not self._started:
-            raise ValueError("the first call needs an attitude sample (yaw, pitch, roll)")
         elif has_gyro:
             self._af.propagate(self._gyro, dtc)
-        if encoders is None:
-            qa = self._cst[4] if self._cst[10] else math.nan
-            qe = self._cst[9] if self._cst[10] else math.nan
-            if not self._cst[10]:
-                a, e, _s = _kernels.aim_one(self._att[0], self._att[1], self._att[2],
-                                            taz + (self._att[0] if self._mode else 0.0), tel,
-                                            self.C_turntable_from_body, self._code)
-                qa, qe = a, e
+        if encoders is not None:
+            qa, qe = qa_in, qe_in
+        elif self._cst[10]:  # the joints sit at the last reference
+            qa, qe = self._cst[4], self._cst[9]
         else:
-            qa = qa_in
-            qe = qe_in
+            qa, qe, _s = _kernels.aim_one(self._att[0], self._att[1], self._att[2],
+                                          taz + (self._att[0] if self._mode else 0.0), tel,
+                                          self.C_turntable_from_body, self._code)
         stepper_tick(self._coef, self._cst, self._att, self._gyro, has_gyro,
                      self.C_turntable_from_body, self._code, taz, tel, self._mode,
                      self._use_ff, qa, qe, dtc, self._out)

@@ -47,20 +47,9 @@ def los_vector(azimuth, pitch, *, degrees: bool = False, check: bool = True) -> 
 
     .. math:: I_0 = [\sin\alpha_0\cos\beta_0,\ \cos\alpha_0\cos\beta_0,\ \sin\beta_0]^T
 
-    Parameters
-    ----------
-    azimuth : array_like
-        Clockwise from North.
-    pitch : array_like
-        Elevation above the horizontal, positive up.
-    degrees : bool
-    check : bool
-        ``False``: no validation, and two Python floats are computed with scalar
-        math (the one-sample fast path of the live service).
-
-    Returns
-    -------
-    ndarray, shape (..., 3)
+    ``azimuth`` (clockwise from North) and ``pitch`` (up), broadcast, in radians or
+    degrees with ``degrees``; the result has shape ``(..., 3)``. ``check=False``: no
+    validation, and two Python floats take the scalar fast path (the live service's).
 
     Examples
     --------
@@ -74,8 +63,7 @@ def los_vector(azimuth, pitch, *, degrees: bool = False, check: bool = True) -> 
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eq. 15.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eq. 15.
     """
     if not check and isinstance(azimuth, float) and isinstance(pitch, float):
         a, b = (math.radians(azimuth), math.radians(pitch)) if degrees else (azimuth, pitch)
@@ -100,20 +88,10 @@ class TurntableAngles(NamedTuple):
 def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
     """Eq. 19 with ``atan2``: azimuth (clockwise from +y) and pitch of vectors ``v``.
 
-    Parameters
-    ----------
-    v : array_like, shape (..., 3)
-        Direction in the turntable frame (``I2``); need not be unit length, must
-        not be zero.
-    degrees : bool
-        Return degrees instead of radians.
-
-    Returns
-    -------
-    TurntableAngles
-        ``azimuth`` in ``(-π, π]``, ``pitch`` in ``[-π/2, π/2]`` and a boolean
-        ``singular`` where the direction is along ±z: there ``azimuth`` is
-        :data:`SINGULAR_AZIMUTH` (never NaN).
+    ``v`` (..., 3) is a direction in the turntable frame (``I2``), any non-zero length.
+    Returns ``azimuth`` in ``(-π, π]``, ``pitch`` in ``[-π/2, π/2]`` (degrees with
+    ``degrees``) and ``singular`` where ``v`` is along ±z: there the azimuth is
+    :data:`SINGULAR_AZIMUTH` (never NaN).
 
     Examples
     --------
@@ -124,8 +102,7 @@ def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 18-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 18-19.
     """
     v = as_vectors("v", v)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
@@ -286,8 +263,7 @@ def aim(
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 14-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 14-19.
     """
     code = sequence_code(sequence)
     L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
@@ -356,15 +332,9 @@ class Aimer:
 
     It runs the same compiled kernel as :func:`aim`. Where the line of sight is
     at the turntable's zenith or nadir the previous azimuth is held instead of
-    the batch functions' :data:`SINGULAR_AZIMUTH`. No I/O.
-
-    Parameters
-    ----------
-    mount : array_like
-        As in :func:`aim` (radians unless ``degrees``).
-    sequence : str
-    degrees : bool
-        Units of ``mount`` and of every :meth:`step` argument and result.
+    the batch functions' :data:`SINGULAR_AZIMUTH`. No I/O. ``mount`` and ``sequence`` as
+    in :func:`aim`; ``degrees``: the units of ``mount`` and of every :meth:`step` argument
+    and result.
 
     Examples
     --------
@@ -423,15 +393,9 @@ class Aimer:
         return az, el, sing
 
     def step_vector(self, C_body_from_geo: np.ndarray, I0: np.ndarray) -> tuple[float, float, bool]:
-        """Like :meth:`step` for a body attitude matrix and an ENU line of sight (radians out).
-
-        Parameters
-        ----------
-        C_body_from_geo : ndarray, shape (3, 3)
-            Body attitude (the paper's L1); not checked for orthonormality here.
-        I0 : ndarray, shape (3,)
-            Line of sight in ENU (eq. 15), any non-zero length.
-        """
+        """Like :meth:`step` for a body attitude ``C_body_from_geo`` (3, 3) (the paper's L1,
+        not checked for orthonormality here) and a line of sight ``I0`` (3,) in ENU (eq. 15,
+        any non-zero length); radians out."""
         v = self.C_turntable_from_body @ (np.asarray(C_body_from_geo) @ np.asarray(I0))
         if v.shape != (3,) or not math.isfinite(float(v[0]) + float(v[1]) + float(v[2])):
             as_float_array("C_body_from_geo", C_body_from_geo)
@@ -515,14 +479,13 @@ def target_direction_geodetic(
     """
     import pymap3d
 
-    vals = [
+    la, lo, h, tla, tlo, th = (
         as_float_array(n, v)
         for n, v in zip(
             ("lat", "lon", "alt", "target_lat", "target_lon", "target_alt"),
             (lat, lon, alt, target_lat, target_lon, target_alt),
         )
-    ]
-    la, lo, h, tla, tlo, th = vals
+    )
     for name, x in (("lat", la), ("target_lat", tla)):
         lim = 90.0 if degrees else np.pi / 2
         if np.any(np.abs(x) > lim):
@@ -553,13 +516,9 @@ def target_direction_geodetic(
 def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np.ndarray:
     r"""Pointing error: the angle between the boresight of joint angles and a line of sight.
 
-    The boresight of turntable joint angles (``azimuth``, ``pitch``), carried to the
-    geographic frame through the mount and the attitude,
-
-    .. math:: b = C_{body\leftarrow geo}^T\, L_3^T\, I(\alpha, \beta),
-
-    against ``los``, as ``atan2(|b × los|, b · los)`` (accurate near 0 and π), in one
-    compiled pass (:func:`steadyaim.geometry._kernels.los_error_batch`).
+    The boresight :math:`b = C_{body\leftarrow geo}^T L_3^T I(\alpha, \beta)` against
+    ``los`` as ``atan2(|b × los|, b · los)``, in one compiled pass
+    (:func:`steadyaim.geometry._kernels.los_error_batch`).
 
     Parameters
     ----------
@@ -591,8 +550,7 @@ def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np
 
     References
     ----------
-    .. [1] "Development of Steady Aiming System Based on Kalman Filter and
-       Coordinate Transformation", IEEE Access, eqs. 15-19.
+    .. [1] IEEE Access paper (:mod:`steadyaim.geometry.rotations`), eqs. 15-19.
     """
     az = np.ascontiguousarray(azimuth, dtype=float)
     el = np.ascontiguousarray(pitch, dtype=float)

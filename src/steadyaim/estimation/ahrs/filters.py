@@ -39,6 +39,15 @@ _DEG = math.pi / 180.0
 G0 = 9.80665
 
 
+def _check_nonnegative(params) -> None:
+    """Every field of a Params dataclass a finite number >= 0 (a ValueError naming it)."""
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{type(params).__name__}.{f.name} must be a finite number >= 0; "
+                             f"got {v!r}")
+
+
 @dataclass(frozen=True)
 class MekfParams:
     """Parameters of the error-state Kalman filter (``method="mekf"``), SI units.
@@ -51,11 +60,9 @@ class MekfParams:
 
     #: gyro white-noise density (rad/s/√Hz); 0.01 °/s/√Hz is typical of MEMS gyros.
     gyr_noise: float = 0.01 * _DEG
-    #: residual gyro scale-factor + misalignment error (fraction); 0.5 % after
-    #: factory calibration. Adds attitude process noise proportional to |ω|.
+    #: residual gyro scale-factor + misalignment error (fraction; process noise ∝ |ω|) ...
     gyr_scale_error: float = 0.005
-    #: correlation time of the attitude error that error causes (s): about half a
-    #: period of typical hand/gimbal motion.
+    #: ... and the correlation time of the attitude error it causes (s).
     gyr_scale_tau: float = 0.5
     #: gyro bias instability as a random walk (rad/s/√s): 0.1 °/s per 100 s.
     bias_rw: float = 0.1 * _DEG / 10.0
@@ -65,8 +72,7 @@ class MekfParams:
     bias_clip: float = 2.0 * _DEG
     #: accelerometer white-noise density (m/s²/√Hz), 300 µg/√Hz.
     acc_noise: float = 300e-6 * G0
-    #: leak time constant of the high-passed velocity (s): the window over which
-    #: the sensor's acceleration averages to zero (3 s, as VQF's tau_acc).
+    #: leak time constant of the high-passed velocity (s; VQF's tau_acc).
     vel_tau: float = 3.0
     #: std of the high-passed horizontal velocity (m/s) ...
     vel_sigma: float = 0.5
@@ -76,9 +82,7 @@ class MekfParams:
     acc_gate: float = 13.8
     #: heading std of the undisturbed indoor/outdoor field (rad) ...
     mag_heading_sigma: float = 3.0 * _DEG
-    #: ... and its correlation time (s): field anomalies extend over about a metre, which
-    #: a hand-held or gimbal sensor crosses in seconds; 3 × vel_corr_time, the ratio of
-    #: VQF's tau_mag to tau_acc (9 s / 3 s).
+    #: ... and its correlation time (s).
     mag_corr_time: float = 3.0
     #: field norm deviation (fraction of the reference) beyond which it is disturbed.
     mag_norm_th: float = 0.1
@@ -109,12 +113,7 @@ class MekfParams:
     update_rate_hz: float = 25.0
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                raise ValueError(f"MekfParams.{f.name} must be a finite number; got {v!r}")
-            if v < 0:
-                raise ValueError(f"MekfParams.{f.name} must be >= 0; got {v!r}")
+        _check_nonnegative(self)
         for name in ("vel_tau", "rest_tau", "update_rate_hz", "mag_ref_tau", "mag_new_time",
                      "acc_gate"):
             if getattr(self, name) <= 0:
@@ -165,9 +164,7 @@ class MadgwickParams:
     beta: float = 0.1
 
     def __post_init__(self):
-        if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta)
-                and self.beta >= 0):
-            raise ValueError(f"MadgwickParams.beta must be a finite number >= 0; got {self.beta!r}")
+        _check_nonnegative(self)
 
 
 @dataclass(frozen=True)
@@ -180,10 +177,7 @@ class MahonyParams:
     ki: float = 0.0
 
     def __post_init__(self):
-        for name in ("kp", "ki"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"MahonyParams.{name} must be a finite number >= 0; got {v!r}")
+        _check_nonnegative(self)
 
 
 _PARAMS = {"mekf": MekfParams, "mekf_offline": MekfParams, "madgwick": MadgwickParams,
@@ -266,13 +260,6 @@ _H = math.sqrt(0.5)
 def _enu_to_nwu(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q
     return np.array([_H * (w + z), _H * (x + y), _H * (y - x), _H * (z - w)])
-
-
-def _nwu_to_enu(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([_H * (w - z), _H * (x - y), _H * (y + x), _H * (z + w)])
-
-
 
 
 class AhrsFilter:
@@ -365,16 +352,14 @@ class AhrsFilter:
             raise ValueError("state vector has the wrong size for this filter")
         self._s[:] = state.vector
         if self.method != "mekf":
-            self._q0_pending = False
-            self.__dict__.pop("step", None)
-            self.__dict__.pop("step_unchecked", None)
+            self._initialised()
 
     @property
     def q(self) -> np.ndarray:
         """Current orientation, wxyz q_enu_from_sensor."""
         if self.method == "mekf":
             return self._s[:4].copy()
-        return _nwu_to_enu(self._s[:4])
+        return np.array(_classic.q_enu(self._s))
 
     @property
     def bias(self) -> np.ndarray:
@@ -405,8 +390,14 @@ class AhrsFilter:
         else:
             q = _tilt_quat(acc)
         self._s[:4] = _enu_to_nwu(q)
-        self._q0_pending = False
+        self._initialised()
         return True
+
+    def _initialised(self) -> None:
+        """Madgwick/Mahony have their initial orientation: back to the class's fast steps."""
+        self._q0_pending = False
+        self.__dict__.pop("step", None)
+        self.__dict__.pop("step_unchecked", None)
 
     def step(self, gyr, acc, mag=None) -> np.ndarray:
         """One sample (each a (3,) array; float64 ndarrays take the fast path).
@@ -425,18 +416,12 @@ class AhrsFilter:
         return self._q.copy()
 
     def step_unchecked(self, gyr, acc, mag) -> np.ndarray:
-        """The real-time fast path of :meth:`step`: the same kernel, bit for bit, without
-        Python-level checks and without a new array per call.
-
-        ``gyr``, ``acc``, ``mag``: C-contiguous float64 (3,) ndarrays, all three always
-        (``mag``: NaN, or :attr:`no_mag`, when there is no magnetometer sample; it is
-        ignored by a filter made with ``use_mag=False``). Anything else is refused
-        before the state changes, but tersely: ``TypeError`` from numba's unboxing for
-        another dtype or a non-array, ``ValueError`` for a wrong length or a strided
-        (non-contiguous) view.
-
-        Returns the filter's own read-only (4,) output buffer, wxyz q_enu_from_sensor,
-        overwritten by the next step: copy it to keep it.
+        """The real-time fast path of :meth:`step` (the same kernel, bit for bit): ``gyr``,
+        ``acc``, ``mag`` C-contiguous float64 (3,) ndarrays, all three always (``mag``
+        :attr:`no_mag` or NaN without a sample); anything else is refused tersely before the
+        state changes (``TypeError``, ``ValueError``). Returns the filter's own read-only
+        (4,) output buffer (wxyz q_enu_from_sensor), overwritten by the next step. See
+        docs/ahrs.md, "Stepper speed".
         """
         self._kernel(self._w, gyr, acc, mag)
         return self._q_out
@@ -448,9 +433,7 @@ class AhrsFilter:
         if not self._q0_pending:
             return AhrsFilter.step(self, gyr, acc, mag)
         m = None if (mag is None or not self.use_mag) else _one("mag", mag)
-        if self._init_classic(_one("acc", acc), m):
-            self.__dict__.pop("step", None)  # back to the class's fast step()
-            self.__dict__.pop("step_unchecked", None)
+        self._init_classic(_one("acc", acc), m)
         return AhrsFilter.step(self, gyr, acc, mag)
 
     def _step_unchecked_first(self, gyr, acc, mag):
@@ -484,8 +467,6 @@ class AhrsFilter:
             if self._q0_pending:
                 for i in range(n):
                     if self._init_classic(acc[i], mag[i] if use_mag else None):
-                        self.__dict__.pop("step", None)
-                        self.__dict__.pop("step_unchecked", None)
                         break
             m = mag if use_mag else np.empty((0, 3))
             if self.method == "madgwick":
@@ -590,11 +571,15 @@ def check_inputs(gyr, acc, mag=None, *, rate_hz: float):
             if suspected:
                 warnings.warn(suspected, stacklevel=3)
                 notes.append(suspected)
-    if mag is not None and n:
-        finite = np.all(np.isfinite(mag), axis=1)
-        if not finite.any() or not np.any(mag[finite]):
-            notes.append("the magnetometer holds no valid sample: 6D (heading free)")
+    if mag is not None and n and not mag_usable(mag):
+        notes.append("the magnetometer holds no valid sample: 6D (heading free)")
     return gyr, acc, mag, notes
+
+
+def mag_usable(mag: np.ndarray) -> bool:
+    """``mag`` (N, 3) has a finite sample that is not all zeros."""
+    finite = np.all(np.isfinite(mag), axis=1)
+    return bool(finite.any() and np.any(mag[finite]))
 
 
 def _deg_per_s_suspected(gyr: np.ndarray, acc: np.ndarray, rate_hz: float) -> str | None:
