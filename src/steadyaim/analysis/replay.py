@@ -6,22 +6,11 @@ the aircraft (WGS-84), turned into azimuth/pitch (eq. 15) and carried through
 the body attitude and the mount into turntable azimuth and pitch
 (eqs. 16-19, :func:`steadyaim.geometry.aiming.aim`).
 
-Where replay filters, and why: with ``filter=`` the **body attitude** is filtered
-before aiming, and the filtered columns are the aim of the filtered attitude along
-the same (unfiltered) line of sight. The Kalman model (eqs. 20-30, Table 1) is a
-model of the INS angle noise, so it runs on the INS angles, the same chain as the
-real-time stepper: :func:`steadyaim.estimation.attitude.filter_attitude` is the batch
-form of the stepper's :class:`~steadyaim.estimation.attitude.AttitudeFilter`, on the
-same compiled Kalman step. Filtering the turntable angles after aiming (what replay
-did before) also smooths the motion of the line of sight from the GPS track and
-the target, which is not angle noise. Measured on the shared PX4, ArduPilot and DJI
-logs (``benchmarks/replay_filter_placement.py``; numbers in docs/replay.md, "Where the
-filter runs"): filtering the attitude is as close or closer to the unfiltered command
-and to the DJI gimbal's own record in every case (DJI look points, paper model: 6.9°
-rms against 17.0°), and with the paper model lags less (0-1.2 s against 0.14-1.9 s);
-with the cv model the two placements differ by at most 0.12°. Filtering after aiming
-only gave a smoother command where the line of sight itself jitters (the GPS track),
-at 1.3-1.9 s of lag: not a reason to filter there.
+Where replay filters: with ``filter=`` the **body attitude** is filtered before aiming
+(:func:`steadyaim.estimation.attitude.filter_attitude`, the batch form of the stepper's
+:class:`~steadyaim.estimation.attitude.AttitudeFilter`): the Kalman model (eqs. 20-30,
+Table 1) is one of the INS angle noise, not of the line of sight's motion. Measured
+against filtering the turntable angles on the shared logs: docs/replay.md#where-the-filter-runs.
 
 For logs with a recorded gimbal attitude (ArduPilot ``MNT``, MAVLink
 ``GIMBAL_DEVICE_ATTITUDE_STATUS`` / ``MOUNT_STATUS``, PX4
@@ -148,7 +137,9 @@ def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target
     return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
 
 
-_wrap = wrap_angle  # (-π, π], shared with the Kalman module
+def _span(a) -> dict:
+    """``{"min", "max"}`` of an array (NaN ignored), as floats."""
+    return {"min": float(np.nanmin(a)), "max": float(np.nanmax(a))}
 
 
 def _error_stats(err_rad) -> dict:
@@ -221,28 +212,32 @@ def replay_angles(
     ta = np.asarray(target_azimuth, dtype=np.float64)
     tp = np.asarray(target_pitch, dtype=np.float64)
     valid = np.isfinite(ta) & np.isfinite(tp)
-    az, el, sing = _aim_rows(yaw, pitch, roll, ta, tp, valid, mount, sequence)
+    # the valid rows once for both aims: all of them as a slice (no copies), else an index
+    rows = slice(None) if valid.all() else np.flatnonzero(valid)
+    los = (ta[rows], tp[rows])
+    az, el, sing = _aim_rows(yaw, pitch, roll, los, rows, ta.shape[0], mount, sequence)
     if filter == "none" or not valid.any():
         return az, el, az.copy(), el.copy(), sing
     att = _filter_stage(yaw, pitch, roll, filter, dt=dt, t=t, filter_params=filter_params,
                         sequence=sequence)
-    azf, elf, _ = _aim_rows(att[:, 0], att[:, 1], att[:, 2], ta, tp, valid, mount, sequence)
+    azf, elf, _ = _aim_rows(att[:, 0], att[:, 1], att[:, 2], los, rows, ta.shape[0], mount,
+                            sequence)
     return az, el, azf, elf, sing
 
 
-def _aim_rows(yaw, pitch, roll, ta, tp, valid, mount, sequence):
-    """(azimuth, pitch, singular) of eqs. 15-19 on the ``valid`` rows (NaN elsewhere)."""
-    n = ta.shape[0]
-    if valid.all():
-        res = aim(yaw, pitch, roll, ta, tp, mount=mount, sequence=sequence)
+def _aim_rows(yaw, pitch, roll, los, rows, n, mount, sequence):
+    """(azimuth, pitch, singular) of eqs. 15-19 on ``rows`` of (N,) attitudes along ``los``
+    (the (target azimuth, pitch) of those rows); NaN and False elsewhere."""
+    if isinstance(rows, slice):
+        res = aim(yaw, pitch, roll, *los, mount=mount, sequence=sequence)
         return np.asarray(res[0]), np.asarray(res[1]), np.asarray(res.singular)
     az = np.full(n, np.nan)
     el = np.full(n, np.nan)
     sing = np.zeros(n, dtype=bool)
-    if valid.any():
-        res = aim(np.asarray(yaw)[valid], np.asarray(pitch)[valid], np.asarray(roll)[valid],
-                  ta[valid], tp[valid], mount=mount, sequence=sequence)
-        az[valid], el[valid], sing[valid] = res[0], res[1], res.singular
+    if rows.size:
+        res = aim(np.asarray(yaw)[rows], np.asarray(pitch)[rows], np.asarray(roll)[rows], *los,
+                  mount=mount, sequence=sequence)
+        az[rows], el[rows], sing[rows] = res[0], res[1], res.singular
     return az, el, sing
 
 
@@ -268,10 +263,7 @@ def _filter_stage(yaw, pitch, roll, filter: str, *, dt=None, t=None, filter_para
     if own:
         raise ValueError(f"filter_params: {', '.join(sorted(own))} set by replay itself; only "
                          "the model's parameters (q, r, p0, gate, ...) go there")
-    z = np.empty((np.shape(yaw)[0], 3))
-    z[:, 0] = yaw
-    z[:, 1] = pitch
-    z[:, 2] = roll
+    z = np.stack([np.asarray(a, dtype=np.float64) for a in (yaw, pitch, roll)], axis=1)
     kw = dict(model=filter, sequence=sequence, out=z, **(filter_params or {}))
     if t is not None:
         return filter_attitude(z, t=t, **kw)
@@ -357,34 +349,18 @@ class ReplayResult:
         if len(self) > 1:
             out["sample_rate_hz"] = float(1.0 / sample_interval(self.time))
         if v.any():
-            deg = np.rad2deg
-            for name, a in (
-                ("azimuth_deg", self.azimuth),
-                ("pitch_deg", self.pitch),
-                ("azimuth_filtered_deg", self.azimuth_filtered),
-                ("pitch_filtered_deg", self.pitch_filtered),
-            ):
-                out[name] = {"min": float(deg(np.min(a[v]))), "max": float(deg(np.max(a[v])))}
-            out["range_m"] = {
-                "min": float(np.min(self.range_m[v])),
-                "max": float(np.max(self.range_m[v])),
-            }
             rates = {}
-            for name, a in (
-                ("azimuth", self.azimuth),
-                ("pitch", self.pitch),
-                ("azimuth_filtered", self.azimuth_filtered),
-                ("pitch_filtered", self.pitch_filtered),
-            ):
-                r = _angle_rates(self.time, a, v, wrap=name.startswith("azimuth"))
+            for name in ("azimuth", "pitch", "azimuth_filtered", "pitch_filtered"):
+                a = getattr(self, name)
+                out[f"{name}_deg"] = _span(np.rad2deg(a[v]))
+                r = np.rad2deg(_angle_rates(self.time, a, v, wrap=name.startswith("azimuth")))
                 if r.size:
-                    rates[name] = {
-                        "rms_deg_s": float(np.sqrt(np.mean(np.rad2deg(r) ** 2))),
-                        "max_abs_deg_s": float(np.max(np.abs(np.rad2deg(r)))),
-                    }
+                    rates[name] = {"rms_deg_s": float(np.sqrt(np.mean(r**2))),
+                                   "max_abs_deg_s": float(np.max(np.abs(r)))}
+            out["range_m"] = _span(self.range_m[v])
             out["angle_rates"] = rates
             if self.filter != "none":
-                d_az = np.rad2deg(_wrap(self.azimuth_filtered[v] - self.azimuth[v]))
+                d_az = np.rad2deg(wrap_angle(self.azimuth_filtered[v] - self.azimuth[v]))
                 d_el = np.rad2deg(self.pitch_filtered[v] - self.pitch[v])
                 ok = ~self.singular[v]
                 out["filter_minus_raw_rms_deg"] = {
@@ -418,7 +394,7 @@ def _angle_rates(t, a, valid, *, wrap: bool) -> np.ndarray:
         return np.empty(0)
     da = np.diff(a[idx])
     if wrap:
-        da = _wrap(da)
+        da = wrap_angle(da)
     dt = np.diff(t[idx])
     contiguous = np.diff(idx) == 1
     ok = contiguous & (dt > 0)
@@ -608,7 +584,7 @@ def _gimbal_on_attitude_times(log: FlightLog, gimbal=None, *, geo: bool = False)
     inside = (t[jr] == log.time) | (
         (j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max(1.0, 5 * med))
     )
-    out_y[inside] = _wrap(np.interp(log.time[inside], t, np.unwrap(y)))
+    out_y[inside] = wrap_angle(np.interp(log.time[inside], t, np.unwrap(y)))
     out_p[inside] = np.interp(log.time[inside], t, p)
     return out_y, out_p
 
@@ -811,9 +787,8 @@ def describe_log(log: FlightLog) -> dict:
         if g.usable.any():
             u = g.usable
             gd["first_usable_s"] = float(g.time[u][0])
-            gd["alt_m"] = {"min": float(np.min(g.alt_m[u])), "max": float(np.max(g.alt_m[u]))}
-            gd["lat_deg"] = {"min": float(np.min(g.lat_deg[u])), "max": float(np.max(g.lat_deg[u]))}
-            gd["lon_deg"] = {"min": float(np.min(g.lon_deg[u])), "max": float(np.max(g.lon_deg[u]))}
+            for key in ("alt_m", "lat_deg", "lon_deg"):
+                gd[key] = _span(getattr(g, key)[u])
         out["gps"] = gd
     else:
         out["gps"] = None
@@ -824,14 +799,8 @@ def describe_log(log: FlightLog) -> dict:
             "device": gb.device,
             "samples": int(gb.time.shape[0]),
             "geographic": gb.azimuth_geo is not None,
-            "pitch_deg": {
-                "min": float(np.rad2deg(np.nanmin(gb.pitch))),
-                "max": float(np.rad2deg(np.nanmax(gb.pitch))),
-            },
-            "yaw_deg": {
-                "min": float(np.rad2deg(np.nanmin(gb.yaw))),
-                "max": float(np.rad2deg(np.nanmax(gb.yaw))),
-            },
+            "pitch_deg": _span(np.rad2deg(gb.pitch)),
+            "yaw_deg": _span(np.rad2deg(gb.yaw)),
         }
 
     out["gimbal"] = gimbal_dict(log.gimbal) if log.gimbal is not None else None
