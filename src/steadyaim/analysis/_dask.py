@@ -60,11 +60,10 @@ def default_workers() -> int:
 
 def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
     """ValueError naming ``name`` unless ``scheduler`` is none, local, an address or a Client."""
-    if not isinstance(scheduler, str):
-        if type(scheduler).__name__ == "Client":
+    if isinstance(scheduler, str):
+        if scheduler in SCHEDULERS or _ADDRESS.match(scheduler):
             return
-        raise ValueError(f"{name} must be 'none', 'local' or tcp://HOST:PORT; got {scheduler!r}")
-    if scheduler in SCHEDULERS or _ADDRESS.match(scheduler):
+    elif type(scheduler).__name__ == "Client":
         return
     raise ValueError(f"{name} must be 'none', 'local' or tcp://HOST:PORT; got {scheduler!r}")
 
@@ -234,13 +233,7 @@ def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
 
     from distributed import as_completed
 
-    cluster = None
-    own_client = isinstance(scheduler, str)
-    if own_client:
-        client, cluster = _connect(scheduler, workers)
-    else:
-        client = scheduler
-    try:
+    with scheduler_session(scheduler, workers) as client:
         tag = uuid.uuid4().hex[:8]
         futures = {}
         for i, it in enumerate(items):
@@ -254,8 +247,3 @@ def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
                 r = TaskFailed(describe_error(e))
             done(i, r)
             f.release()
-    finally:
-        if own_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()

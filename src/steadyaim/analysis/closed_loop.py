@@ -1,35 +1,14 @@
 r"""Closed-loop stabilisation on a simulated flight, and the pipelines it is compared with.
 
-Pipelines (all use the scenario's mount L3 as known, i.e. after the paper's
-coordinate transformation, unless ``mount=`` gives the mount the aiming
-*assumes*; the line-of-sight error is measured against the *true* attitude and
-the *true* mount, so an assumed mount that differs from the true one shows as
-line-of-sight error):
-
-``no_stabilization``
-    The turntable is fixed to the body: the joints are set once to the eq. 14-19
-    angles for the undisturbed attitude and held.
-``paper_open_loop``
-    The paper's filter (Φ = H = I, Table 1 Q, R, P0 and initial estimate) on the
-    INS angles, eqs. 14-19, sent straight to an ideal servo (the joints are at
-    the commanded angles at every sample).
-``closed_loop``
-    :class:`~steadyaim.control.stepper.StabilizationStepper` (constant-velocity
-    Kalman filter fusing the INS angles and the gyro, aiming, cascaded
-    controller with gyro feed-forward) driving :class:`~steadyaim.control.plant.GimbalPlant`
-    at ``control_rate_hz``; the plant sees the true base motion (body rates
-    interpolated linearly between the flight's samples), the stepper sees the
-    INS attitude at the flight's rate and the gyro held between its samples.
-``sensor_floor`` (reference, not a pipeline)
-    The raw INS angles through eqs. 14-19 to an ideal servo: what any pipeline
-    that trusts this INS gets at best without filtering, dominated by the INS
-    attitude-angle error (Table 1: 0.3°). ``white_noise_floor`` is the same with
-    only the INS white noise (Table 1: 0.01°) on the true attitude. The floors
-    always use the true mount (they are the sensors' limits).
-
-The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
-(eq. 15 in turntable axes, :func:`steadyaim.geometry.aiming.los_vector`) and the target line of
-sight (eq. 15), over the aiming window of the flight.
+:data:`PIPELINES`: ``no_stabilization`` (joints held at the undisturbed command),
+``paper_open_loop`` (the paper's filter on the INS angles, eqs. 14-19, an ideal servo) and
+``closed_loop`` (:class:`~steadyaim.control.stepper.StabilizationStepper` driving
+:class:`~steadyaim.control.plant.GimbalPlant`); :func:`sensor_floor` is the reference of the
+raw INS angles through an ideal servo. Each aims with the mount it *assumes* (``mount=``,
+default the true one); the line-of-sight error, the angle between the boresight
+``C_body_from_geo_trueᵀ L3ᵀ b_T(q)`` and the target line of sight over the aiming window,
+is always measured on the true attitude and mount. See
+docs/stabilization.md#pipelines-compared-by-steadyaim-stabilize.
 """
 
 from __future__ import annotations
@@ -40,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from steadyaim.analysis._progress import Progress, check_progress
+from steadyaim.analysis.reproduce import assumed_mount
 from steadyaim.control.controller import ControllerParams
 from steadyaim.control.plant import GimbalParams, GimbalPlant
 from steadyaim.control.stepper import StabilizationStepper
@@ -229,22 +209,6 @@ def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
                       los)
 
 
-def assumed_mount(flight, mount=None) -> np.ndarray:
-    """``C_turntable_from_body`` (3, 3) the aiming assumes: ``mount``, or the flight's true one.
-
-    Parameters
-    ----------
-    flight : Flight or BaseMotion
-    mount : array_like, shape (3,) or (3, 3), optional
-        (yaw, pitch, roll) of the turntable relative to the body, rad, sequence
-        ``"zxy"``, or the matrix (checked to be a rotation). None:
-        ``flight.C_turntable_from_body``.
-    """
-    from steadyaim.analysis.reproduce import assumed_mount as _assumed
-
-    return _assumed(flight, mount)
-
-
 def known_target(flight) -> tuple[np.ndarray, np.ndarray] | tuple[float, float]:
     """Target (azimuth, pitch) as the aiming computes it: per sample from the flight's
     own-position error (``Flight.target_known``), or the flight's fixed target."""
@@ -311,16 +275,24 @@ def paper_open_loop(flight, *, mount=None, latency_compensation: bool = True) ->
     times to the command times with the gyro (:func:`compensated_attitude`; no effect
     without latency).
     """
-    from steadyaim.estimation.kalman import KalmanFilter, paper_params, paper_state
+    from steadyaim.estimation.kalman import KalmanFilter, paper_state
 
     sc = flight.scenario
-    deg2 = (math.pi / 180.0) ** 2
-    p = paper_params(3).replace(Q=sc.kalman_Q * deg2 * np.eye(3), R=sc.kalman_R * deg2 * np.eye(3))
     st = paper_state(np.asarray(sc.initial_estimate))
-    st = type(st)(st.x, sc.kalman_P0 * deg2 * np.eye(3))
-    x = KalmanFilter(p, st).run(flight.attitude_ins).x
+    st = type(st)(st.x, sc.kalman_P0 * (math.pi / 180.0) ** 2 * np.eye(3))
+    x = KalmanFilter(paper_kalman(sc), st).run(flight.attitude_ins).x
     x = compensated_attitude(flight, x, latency_compensation=latency_compensation)
     return ideal_servo_pipeline("paper_open_loop", flight, x, mount)
+
+
+def paper_kalman(scenario):
+    """The paper's filter (eqs. 24-30) on (yaw, pitch, roll) with the scenario's Table 1
+    ``Q`` and ``R`` (deg², as the scenario files give them)."""
+    from steadyaim.estimation.kalman import paper_params
+
+    deg2 = (math.pi / 180.0) ** 2
+    return paper_params(3).replace(Q=scenario.kalman_Q * deg2 * np.eye(3),
+                                   R=scenario.kalman_R * deg2 * np.eye(3))
 
 
 def sensor_floor(flight) -> dict:
@@ -540,19 +512,25 @@ def compare_pipelines(flight, *, progress: Progress | None = None, mount=None,
     .. [2] J. M. Hilkert, "Inertially stabilized platform technology: concepts and
        principles", IEEE Control Systems Magazine 28(1), 26-46, 2008.
     """
-    results = {
-        "no_stabilization": no_stabilization(flight, mount=mount),
-        "paper_open_loop": paper_open_loop(flight, mount=mount,
-                                           latency_compensation=latency_compensation),
-        "closed_loop": simulate_closed_loop(flight, progress=progress, mount=mount,
-                                            latency_compensation=latency_compensation,
-                                            **closed_loop_kw),
-    }
-    return {
-        "results": results,
-        "metrics": {k: v.metrics() for k, v in results.items()},
-        "floors": sensor_floor(flight),
-    }
+    results = {n: _pipeline(n, flight, mount=mount, progress=progress,
+                            latency_compensation=latency_compensation, **closed_loop_kw)
+               for n in PIPELINES}
+    return _comparison(results, sensor_floor(flight))
+
+
+def _pipeline(name, flight, *, mount, latency_compensation: bool = True, **closed_loop_kw):
+    """The pipeline ``name`` of :data:`PIPELINES` on ``flight``."""
+    if name == "no_stabilization":
+        return no_stabilization(flight, mount=mount)
+    if name == "paper_open_loop":
+        return paper_open_loop(flight, mount=mount, latency_compensation=latency_compensation)
+    return simulate_closed_loop(flight, mount=mount, latency_compensation=latency_compensation,
+                                **closed_loop_kw)
+
+
+def _comparison(results: dict, floors: dict) -> dict:
+    return {"results": results, "metrics": {k: v.metrics() for k, v in results.items()},
+            "floors": floors}
 
 
 def _pipeline_task(task):
@@ -561,14 +539,7 @@ def _pipeline_task(task):
 
     scenario, seed, duration, name, mount, kw = task
     flight = simulate_flight(scenario, seed=seed, duration=duration)
-    if name == "floors":
-        return sensor_floor(flight)
-    if name == "no_stabilization":
-        return no_stabilization(flight, mount=mount)
-    if name == "paper_open_loop":
-        return paper_open_loop(flight, mount=mount,
-                               latency_compensation=kw.get("latency_compensation", True))
-    return simulate_closed_loop(flight, mount=mount, **kw)
+    return sensor_floor(flight) if name == "floors" else _pipeline(name, flight, mount=mount, **kw)
 
 
 def compare_pipelines_on(scenario, *, seed: int, duration: float | None = None, mount=None,
@@ -591,9 +562,4 @@ def compare_pipelines_on(scenario, *, seed: int, duration: float | None = None, 
     for n, r in zip(names, out):
         if isinstance(r, TaskFailed):
             raise RuntimeError(f"pipeline {n} failed: {r.error}")
-    results = dict(zip(PIPELINES, out[:-1]))
-    return {
-        "results": results,
-        "metrics": {k: v.metrics() for k, v in results.items()},
-        "floors": out[-1],
-    }
+    return _comparison(dict(zip(PIPELINES, out[:-1])), out[-1])

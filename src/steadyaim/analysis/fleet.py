@@ -1,27 +1,13 @@
 """Whole-fleet replay: every flight log under some folders replayed and scored, one row per log.
 
-:func:`find_logs` lists every regular file under the paths (recursively; the format
-is detected from each file's content by :func:`steadyaim.io.logs.load_log`, so a
-file of any name is tried). :func:`replay_one` loads and replays one log against
-its target and returns its row; a file that cannot be read, is not a log, or
-has no usable attitude becomes a row with ``error`` set — never an exception.
-:func:`run_fleet` maps it over the logs on a scheduler
-(:mod:`steadyaim.analysis._dask`); its rows go to ``fleet.parquet`` through
-:func:`steadyaim.io.results.write_parquet`. The per-log targets file is read by
-:func:`steadyaim.io.targets.read_targets`.
-
-Columns of ``fleet.parquet`` (:data:`COLUMNS`): ``file``, ``size_bytes``, ``format``,
-``sessions`` (boot sessions the loader found in the log),
-``duration_s``, ``attitude_rate_hz``, ``attitude_samples``, ``gps_fixes``,
-``gps_usable_fraction``, ``gps_sats_median``, ``rows``, ``rows_valid``, the pointing
-metrics of the replay (turntable ``azimuth/pitch_rate_rms_deg_s`` and ``_max_deg_s``,
-``pitch_min/max_deg``, ``range_min/max_m``), ``recorded_gimbal_error_deg`` (RMS over
-the log of the angle between the line of sight the log's gimbal record points along
-and the line of sight to the target, :attr:`ReplayResult.recorded_gimbal_error`, where
-the log has a gimbal record the replay can put in the geographic frame; null
-otherwise), ``warnings`` (count),
-``parse_s``, ``replay_s``, ``target_lat_deg``, ``target_lon_deg``, ``target_alt_m``
-and ``error``.
+:func:`find_logs` lists every regular file under the paths (the format is detected from
+the content by :func:`steadyaim.io.logs.load_log`); :func:`replay_one` loads and replays
+one log against its target (:func:`target_for`, from
+:func:`steadyaim.io.targets.read_targets`) and returns its row: a file that cannot be read,
+is not a log, or has no usable attitude is a row with ``error`` set, never an exception.
+:func:`run_fleet` maps it over the logs on a scheduler (:mod:`steadyaim.analysis._dask`)
+into ``fleet.parquet`` (:func:`steadyaim.io.results.write_parquet`); its columns,
+:data:`COLUMNS`, are described in docs/scaling.md.
 """
 
 from __future__ import annotations

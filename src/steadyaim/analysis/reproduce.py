@@ -31,6 +31,7 @@ the sudden gust included), for the pipelines of :data:`PIPELINES`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -144,16 +145,17 @@ def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None, mo
     return np.stack([np.asarray(res[0]), np.asarray(res[1])], axis=-1)
 
 
-def boresight_geo(flight: Flight, command) -> np.ndarray:
+def boresight_geo(flight: Flight, command, *, rows=None) -> np.ndarray:
     """Geographic unit vector (N, 3) the turntable points along for a command (N, 2), rad.
 
-    ``b_geo = C_body_from_geo_trueᵀ L3ᵀ I(az, el)``, with the true attitude.
+    ``b_geo = C_body_from_geo_trueᵀ L3ᵀ I(az, el)``, with the true attitude (of the flight's
+    samples ``rows`` when given: one per command row).
     """
     cmd = np.asarray(command, dtype=float)
     b_tt = los_vector(cmd[..., 0], cmd[..., 1])
     b_body = b_tt @ flight.C_turntable_from_body  # L3ᵀ b  (row-vector form)
-    # C_body_from_geo_trueᵀ b_body, per sample
-    return np.matmul(b_body[:, None, :], flight.C_body_from_geo_true)[:, 0, :]
+    C = flight.C_body_from_geo_true if rows is None else flight.C_body_from_geo_true[rows]
+    return np.matmul(b_body[:, None, :], C)[:, 0, :]  # C_body_from_geo_trueᵀ b_body
 
 
 def _geo_angles(v) -> np.ndarray:
@@ -164,20 +166,6 @@ def _geo_angles(v) -> np.ndarray:
 def _unwrap_near(a, ref):
     """Put azimuths on the 2π branch nearest ``ref``."""
     return ref + wrap_angle(a - ref)
-
-
-def _paper_filter(z_deg, x0_deg, scn: Scenario):
-    est, std = filter_angles(
-        z_deg,
-        model="paper",
-        x0=x0_deg,
-        degrees=True,
-        return_std=True,
-        q=scn.kalman_Q,
-        r=scn.kalman_R,
-        p0=scn.kalman_P0,
-    )
-    return est, std
 
 
 @dataclass(frozen=True)
@@ -208,7 +196,8 @@ def table2_run(flight: Flight) -> Table2Run:
     x0 = {"before": z_before[0].copy(), "after": np.degrees(scn.initial_estimate[:2])}
     est, std, comp, ideal, dev = {}, {}, {}, {}, {}
     for kind in ("before", "after"):
-        e, s = _paper_filter(z[kind], x0[kind], scn)
+        e, s = filter_angles(z[kind], model="paper", x0=x0[kind], degrees=True, return_std=True,
+                             q=scn.kalman_Q, r=scn.kalman_R, p0=scn.kalman_P0)
         est[kind], std[kind] = e, s
         comp[kind] = x0[kind] - e[-1]
         ideal[kind] = x0[kind] - tgt
@@ -349,10 +338,9 @@ def run_reproduction(
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     scns = {w: preset_scenario(w) for w in winds}
     single, flights, p_single = {}, {}, {}
-    # wind -> {"before" | "after": [(2,) ndarray per Monte-Carlo run]}
-    comp: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
-    ideal: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
-    devs: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
+    # quantity -> wind -> {"before" | "after": [(2,) ndarray per Monte-Carlo run]}
+    mc = {q: {w: {"before": [], "after": []} for w in winds}
+          for q in ("compensation", "ideal", "deviation")}
     pstats: dict = {w: {} for w in winds}
     tasks = [(w, seed if i == 0 else seed + i, i == 0) for w in winds for i in range(runs + 1)]
     if scheduler == "none":
@@ -379,10 +367,8 @@ def run_reproduction(
             if "table2" in r:
                 single[w], flights[w], p_single[w] = r["table2"], r["flight"], r["pointing"]
                 continue
-            for kind in ("before", "after"):
-                comp[w][kind].append(r["compensation"][kind])
-                ideal[w][kind].append(r["ideal"][kind])
-                devs[w][kind].append(r["deviation"][kind])
+            for q, kind in itertools.product(mc, ("before", "after")):
+                mc[q][w][kind].append(r[q][kind])
             for name, st in r["stats"].items():
                 pstats[w].setdefault(name, []).append(st)
 
@@ -391,9 +377,7 @@ def run_reproduction(
         kind, w = col.split("_")
         if w not in winds:
             continue
-        c = np.array(comp[w][kind])
-        idl = np.array(ideal[w][kind])
-        dv = np.array(devs[w][kind])
+        c, idl, dv = (np.array(mc[q][w][kind]) for q in ("compensation", "ideal", "deviation"))
         entry: dict = {}
         for j, ang in enumerate(("azimuth", "pitch")):
             entry[ang] = {

@@ -1,34 +1,14 @@
 """Parameter sweeps: seeded simulated runs over a grid of scenario and stabilisation settings.
 
-A sweep SPEC (TOML, validated field by field like the scenario files)::
-
-    base = "strong"              # a scenario preset or a scenario file (relative to the SPEC)
-    duration_s = 20.0            # aiming window of every run (optional: the scenario's)
-    seeds = 20                   # seeds 0..19 for every cell
-    pipeline = "closed_loop"     # or "open_loop" (aim + filter, ideal servo)
-    [axes]                       # the grid is the product of these lists
-    filter = ["paper", "cv"]
-    mount_error_deg = [0.0, 0.5]
-    "wind.w20_mps" = [5.0, 15.4] # any scenario key (docs/simulation.md), dotted
-
-One run is :func:`run_one` — a pure function of (cell, seed): the scenario is the
-base with the cell's scenario keys replaced, the flight is
-:func:`steadyaim.sim.simulate_flight` with that seed, and the pipeline is
-:func:`steadyaim.analysis.closed_loop.simulate_closed_loop` (``closed_loop``) or the
-INS angles through a filter and eqs. 14-19 to an ideal servo (``open_loop``, as
-:func:`steadyaim.analysis.closed_loop.paper_open_loop`). The metrics are the
-line-of-sight error over the aiming window (:meth:`PipelineResult.metrics`).
-
-Stabilisation axes (:data:`RUN_SETTINGS`): ``filter``, ``mount_error_deg`` (yaw
-error of the mount the aiming assumes: the scenario's true mount with its yaw
-plus this), ``control_rate_hz``, ``use_gyro`` (closed loop), ``accel_psd_deg2s3``
-(the constant-velocity filter's angular-acceleration density).
-
-:func:`run_sweep` runs every (cell, seed) on a scheduler (:mod:`steadyaim.analysis._dask`),
-handing finished rows as they arrive to a :class:`steadyaim.io.results.SweepStore`,
-which keeps them in the output directory (``results.parquet``; ``summary.csv`` and
-``sweep.png`` come from :mod:`steadyaim.report.sweep`); re-running into the same
-directory skips the rows that finished (rows that raised are run again).
+A sweep SPEC (TOML: ``base``, ``duration_s``, ``seeds``, ``pipeline``, ``[axes]``) is
+validated field by field like the scenario files (:func:`parse_sweep_spec`). One run,
+:func:`run_one`, is a pure function of (cell, seed): the base scenario with the cell's keys
+replaced, :func:`steadyaim.sim.simulate_flight` with that seed, then
+:func:`~steadyaim.analysis.closed_loop.simulate_closed_loop` or the open-loop chain, scored
+by :meth:`~steadyaim.analysis.closed_loop.PipelineResult.metrics`. :func:`run_sweep` runs
+them on a scheduler (:mod:`steadyaim.analysis._dask`) into a
+:class:`steadyaim.io.results.SweepStore`, skipping the rows that finished. The SPEC, the
+axes (:data:`RUN_SETTINGS`) and the outputs: docs/scaling.md#steadyaim-sweep-spectoml---out-dir.
 """
 
 from __future__ import annotations
@@ -54,7 +34,7 @@ import numpy as np
 from steadyaim._validate import MAX_CONFIG_BYTES
 from steadyaim.analysis._progress import Progress, check_progress
 from steadyaim.io.files import read_toml
-from steadyaim.sim.scenario import PRESETS, parse_scenario
+from steadyaim.sim.scenario import PRESETS, _preset_file, parse_scenario
 
 __all__ = ["SweepSpec", "load_sweep_spec", "parse_sweep_spec", "run_one", "run_sweep",
            "METRICS", "PIPELINES", "RUN_SETTINGS", "summarize", "canonical"]
@@ -127,9 +107,8 @@ def _set(data: dict, key: str, value) -> None:
 
 def _base_data(base: str, where: str, spec_dir: Path | None) -> tuple[str, dict]:
     if base in PRESETS:
-        text = resources.files("steadyaim").joinpath("scenarios").joinpath(
-            f"{base}.toml").read_text()
-        return base, tomllib.loads(text)
+        return base, tomllib.loads(resources.files("steadyaim").joinpath(_preset_file(base))
+                                   .read_text())
     p = Path(base)
     if not p.is_absolute() and spec_dir is not None:
         p = spec_dir / p
@@ -297,17 +276,12 @@ def _open_loop(flight, filt: str, mount, accel_psd):
 
 
 def _closed_loop(flight, filt: str, mount, accel_psd, control_rate_hz, use_gyro):
-    from steadyaim.analysis.closed_loop import default_kalman, simulate_closed_loop
+    from steadyaim.analysis.closed_loop import default_kalman, paper_kalman, simulate_closed_loop
 
     if filt == "cv":
         kalman = default_kalman(flight, accel_psd=accel_psd)
     elif filt == "paper":
-        from steadyaim.estimation.kalman import paper_params
-
-        sc = flight.scenario
-        deg2 = (math.pi / 180.0) ** 2
-        kalman = paper_params(3).replace(Q=sc.kalman_Q * deg2 * np.eye(3),
-                                         R=sc.kalman_R * deg2 * np.eye(3))
+        kalman = paper_kalman(flight.scenario)
     else:
         kalman = None
     r = simulate_closed_loop(flight, kalman=kalman, control_rate_hz=control_rate_hz,
@@ -321,7 +295,6 @@ def run_one(task: RunTask) -> dict:
     from steadyaim.sim.flight import simulate_flight
 
     t0 = time.perf_counter()
-    row = {"cell": task.cell_index, **task.cell, "seed": task.seed}
     try:
         sc = _scenario(task.base_data, task.cell)
         cell = task.cell
@@ -340,17 +313,21 @@ def run_one(task: RunTask) -> dict:
                              cell.get("use_gyro", True))
         else:
             m = _open_loop(flight, filt, mount, psd)
-        for k in METRICS:
-            row[k] = float(m.get(k, math.nan))
-        row["error"] = None
+        row = _row(task, None, **{k: float(m.get(k, math.nan)) for k in METRICS})
     except Exception as e:  # noqa: BLE001 - recorded in the row, the sweep goes on
         from steadyaim.analysis._dask import describe_error
 
-        for k in METRICS:
-            row[k] = math.nan
-        row["error"] = describe_error(e)
+        row = _row(task, describe_error(e))
     row["runtime_s"] = time.perf_counter() - t0
     return row
+
+
+def _row(task: RunTask, error, **metrics) -> dict:
+    """A row of results.parquet: the run's cell and seed, ``metrics`` (NaN when missing),
+    ``runtime_s`` (NaN until set) and ``error``."""
+    return {"cell": task.cell_index, **task.cell, "seed": task.seed,
+            **{m: metrics.get(m, math.nan) for m in METRICS}, "runtime_s": math.nan,
+            "error": error}
 
 
 def run_batch(tasks: list[RunTask]) -> list[dict]:
@@ -449,9 +426,7 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
 
     def got(i, res):
         if isinstance(res, TaskFailed):  # the worker died too often: record it, go on
-            res = [{"cell": t.cell_index, **t.cell, "seed": t.seed,
-                    **{m: math.nan for m in METRICS}, "runtime_s": math.nan,
-                    "error": res.error} for t in batches[i]]
+            res = [_row(t, res.error) for t in batches[i]]
         for r in res:
             new.append(r)
             buf.append(r)

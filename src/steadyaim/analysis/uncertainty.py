@@ -1,26 +1,11 @@
 r"""Per-sample pointing uncertainty on simulated flights, and what it is checked against.
 
 :func:`error_terms` turns a scenario's sensor model and the attitude filter into the
-inputs of :func:`steadyaim.geometry.uncertainty.pointing_covariance`:
-
-* the filter's own covariance (angle block of ``P``) — white errors as the filter
-  models them;
-* the **model mismatch** of each measurement channel of the constant-velocity filter
-  (angles and gyro Euler rates, :func:`steadyaim.analysis.closed_loop.default_kalman`):
-  ``Σ_c [(w_c − R_cc) Σh² + g_c hᵀ T(φ_c) h]`` with ``w_c`` the channel's true white
-  variance, ``g_c`` its Gauss–Markov variance and ``h`` the steady-state impulse
-  response from the channel to the angle (:mod:`steadyaim.estimation.coloured`). The
-  gyro's body-axis noise and bias reach the Euler-rate channels through ``B⁻¹``
-  (which doubles the yaw-rate noise at 60° pitch);
-* the INS misalignment as a body-axis rotation (the filter cannot see it);
-* the mount-knowledge σ (``MOUNT.toml`` 1σ) and the position σ at the target range;
-* the latency that is not compensated (all of it without compensation:
-  ``√(L² + J²/12)`` for a constant ``L`` plus uniform jitter ``J``; none with it, the
-  samples are time-stamped).
-
-:func:`open_loop_uncertainty` runs the filter + latency compensation + an ideal servo
-on a flight and returns the true 2-D pointing error next to its predicted covariance
-— the pair the coverage test (``tests/test_uncertainty.py``) compares.
+inputs of :func:`steadyaim.geometry.uncertainty.pointing_covariance` (the filter's model
+mismatch per channel, misalignment, mount and position σ, uncompensated latency: see
+docs/simulation.md#pointing-uncertainty-steadyaimgeometryuncertainty-steadyaimanalysisuncertainty).
+:func:`open_loop_uncertainty` and :func:`closed_loop_uncertainty` return the true 2-D pointing
+error of a flight next to its predicted covariance, the pair the coverage tests compare.
 """
 
 from __future__ import annotations
@@ -29,11 +14,24 @@ import math
 
 import numpy as np
 
+from steadyaim.analysis.closed_loop import (
+    _aim_series,
+    assumed_mount,
+    compensated_attitude,
+    default_kalman,
+    known_target,
+    simulate_closed_loop,
+)
+from steadyaim.analysis.reproduce import boresight_geo
+from steadyaim.geometry.aiming import aim
+from steadyaim.geometry.rotations import euler_from_matrix
 from steadyaim.geometry.uncertainty import (
     PointingUncertainty,
+    _summarise,
     body_rotation_jacobian,
     pointing_covariance,
     pointing_error_vector,
+    sky_axes,
 )
 
 __all__ = ["error_terms", "open_loop_uncertainty", "filter_inputs", "replay_uncertainty",
@@ -133,6 +131,53 @@ def filter_inputs(flight, *, latency_compensation: bool = True, rate_attitude=No
     return np.concatenate([flight.attitude_ins, euler_rates_zxy(ra, g)], axis=1)
 
 
+def _state_index(params):
+    """State indices of the three angles of ``params`` and, for a (angle, rate) state of 6,
+    of their rates (else None)."""
+    ang = [int(np.flatnonzero(np.asarray(params.H)[i])[0]) for i in range(3)]
+    if params.n != 6:
+        return ang, None
+    return ang, [int([j for j in np.flatnonzero(np.asarray(params.Phi)[a]) if j != a][0])
+                 for a in ang]
+
+
+def _filter_run(flight, p, *, latency_compensation: bool, stop=None, prediction: bool = True):
+    """The batch cv(+gyro) filter over ``flight``'s samples ``[:stop]``, from its first
+    measurement. With gyro rates (k = 6) and ``prediction``, a causal second pass: the
+    Euler rates from the filter's prediction for each sample (previous estimate advanced by
+    its rates; known before the sample arrives), not from the noisy INS angles of it."""
+    from steadyaim.estimation.kalman import KalmanFilter, KalmanState
+
+    Hp = np.linalg.pinv(p.H)
+
+    def run(Z):
+        return KalmanFilter(p, KalmanState(Hp @ Z[0], Hp @ p.R @ Hp.T)).run(Z)
+
+    res = run(filter_inputs(flight, latency_compensation=latency_compensation)[:stop])
+    if p.k != 6 or not prediction:
+        return res
+    ang, rt = _state_index(p)
+    xp = res.x[:, ang] + res.x[:, rt] * flight.dt
+    prev = np.vstack([res.x[:1, ang], xp[:-1], np.zeros((len(flight) - xp.shape[0], 3))])
+    return run(filter_inputs(flight, latency_compensation=latency_compensation,
+                             rate_attitude=prev)[:stop])
+
+
+def _motion_share(flight, p, ang, process: str) -> np.ndarray:
+    """The angle block of :func:`process_calibration` (``process="calibrated"``) or zeros
+    (``"model"``: the filter's ``Q`` kept)."""
+    if process == "calibrated":
+        return process_calibration(flight.scenario, p, flight.dt)[np.ix_(ang, ang)]
+    if process != "model":
+        raise ValueError(f"process must be 'calibrated' or 'model'; got {process!r}")
+    return np.zeros((3, 3))
+
+
+def _known_mount_angles(flight) -> np.ndarray:
+    """The zxy angles (rad) of the mount the aiming assumes."""
+    return np.array(euler_from_matrix(assumed_mount(flight), sequence="zxy"), dtype=float)
+
+
 _PROCESS_CACHE: dict = {}
 
 #: Seeds of the calibration flights of :func:`process_calibration` (disjoint from the
@@ -185,16 +230,12 @@ def process_calibration(scenario, params, dt: float, *, seeds=CALIBRATION_SEEDS)
 def _true_increments(flight, params) -> np.ndarray:
     from steadyaim.control.stepper import euler_rates_zxy
 
-    H = np.asarray(params.H)
-    Phi = np.asarray(params.Phi)
-    n = params.n
-    ang = [int(np.flatnonzero(H[i])[0]) for i in range(3)]
-    x = np.zeros((len(flight), n))
+    ang, rate_idx = _state_index(params)
+    x = np.zeros((len(flight), params.n))
     x[:, ang] = flight.attitude_true
-    if n == 6:
-        rate_idx = [int([j for j in np.flatnonzero(Phi[a]) if j != a][0]) for a in ang]
+    if rate_idx is not None:
         x[:, rate_idx] = euler_rates_zxy(flight.attitude_true, flight.rates_body_true)
-    return x[1:] - x[:-1] @ Phi.T
+    return x[1:] - x[:-1] @ np.asarray(params.Phi).T
 
 
 def open_loop_uncertainty(flight, *, latency_compensation: bool = True, kalman=None,
@@ -214,34 +255,9 @@ def open_loop_uncertainty(flight, *, latency_compensation: bool = True, kalman=N
         (:class:`PointingUncertainty`); ``attitude`` (N, 3) the aimed attitude;
         ``terms`` (:func:`error_terms`); ``window`` slice.
     """
-    from steadyaim.analysis.closed_loop import (
-        _aim_series,
-        assumed_mount,
-        compensated_attitude,
-        default_kalman,
-        known_target,
-    )
-    from steadyaim.analysis.reproduce import boresight_geo
-    from steadyaim.estimation.kalman import KalmanFilter, KalmanState
-
     p = default_kalman(flight) if kalman is None else kalman
-    ang = [int(np.flatnonzero(p.H[i])[0]) for i in range(3)]
-    Hp = np.linalg.pinv(p.H)
-
-    def run(Z):
-        return KalmanFilter(p, KalmanState(Hp @ Z[0], Hp @ p.R @ Hp.T)).run(Z)
-
-    Z = filter_inputs(flight, latency_compensation=latency_compensation)
-    res = run(Z)
-    if p.k == 6:
-        # causal second pass: Euler rates from the filter's prediction for this sample
-        # (previous estimate advanced by its rates; known before the sample arrives), not
-        # from the noisy INS angles of the same sample
-        rt = [int([j for j in np.flatnonzero(p.Phi[a]) if j != a][0]) for a in ang]
-        xp = res.x[:, ang] + res.x[:, rt] * flight.dt
-        prev = np.vstack([res.x[:1, ang], xp[:-1]])
-        res = run(filter_inputs(flight, latency_compensation=latency_compensation,
-                                rate_attitude=prev))
+    ang, _ = _state_index(p)
+    res = _filter_run(flight, p, latency_compensation=latency_compensation)
     rate = [int(np.flatnonzero(p.H[3 + i])[0]) for i in range(3)] if p.k == 6 else None
     x = res.x[:, ang]
     x = compensated_attitude(flight, x, latency_compensation=latency_compensation)
@@ -250,24 +266,17 @@ def open_loop_uncertainty(flight, *, latency_compensation: bool = True, kalman=N
                               (flight.target_azimuth, flight.target_pitch))
     terms = error_terms(flight.scenario, p, flight.dt, latency_compensation=latency_compensation)
     P = res.P[:, ang][:, :, ang] + terms["attitude_excess_cov"]
-    if process == "calibrated":
-        P = P + process_calibration(flight.scenario, p, flight.dt)[np.ix_(ang, ang)]
-    elif process != "model":
-        raise ValueError(f"process must be 'calibrated' or 'model'; got {process!r}")
+    P = P + _motion_share(flight, p, ang, process)
     mcov = terms["mount_cov"]
     if mount_std is not None:
         mcov = np.diag(np.asarray(mount_std, dtype=float) ** 2)
-    L3k = assumed_mount(flight)
-    from steadyaim.geometry.rotations import euler_from_matrix
-
-    m_angles = np.array(euler_from_matrix(L3k, sequence="zxy"), dtype=float)
     rates = res.x[:, rate] if rate is not None else None
     taz, tel = known_target(flight)
     u: PointingUncertainty = pointing_covariance(
-        x, target=(taz, tel), mount=m_angles, attitude_cov=P, body_cov=terms["body_cov"],
-        mount_cov=mcov if np.any(mcov) else None, attitude_rates=rates,
-        latency_std=terms["latency_std"], position_cov=terms["position_cov"],
-        target_range=terms["target_range"])
+        x, target=(taz, tel), mount=_known_mount_angles(flight), attitude_cov=P,
+        body_cov=terms["body_cov"], mount_cov=mcov if np.any(mcov) else None,
+        attitude_rates=rates, latency_std=terms["latency_std"],
+        position_cov=terms["position_cov"], target_range=terms["target_range"])
     return {"error": e, "uncertainty": u, "attitude": x, "terms": terms,
             "window": flight.window}
 
@@ -291,7 +300,7 @@ def replay_uncertainty(result, *, attitude_std, mount=(0.0, 0.0, 0.0), mount_std
     n = v.shape[0]
     att = np.stack([result.body_yaw, result.body_pitch, result.body_roll], axis=-1)
     sd = np.broadcast_to(np.asarray(attitude_std, dtype=float), (n, 3))
-    cov = np.zeros((n, 2, 2)) * np.nan
+    cov = np.full((n, 2, 2), np.nan)
     idx = np.flatnonzero(v & np.all(np.isfinite(att), axis=1))
     if idx.size:
         a = att[idx]
@@ -303,7 +312,6 @@ def replay_uncertainty(result, *, attitude_std, mount=(0.0, 0.0, 0.0), mount_std
             rates = np.gradient(np.unwrap(att, axis=0), t, axis=0)[idx]
         m = np.asarray(mount, dtype=float)
         mcov = None if mount_std is None else np.diag(np.asarray(mount_std, dtype=float) ** 2)
-        out = np.full((idx.size, 2, 2), np.nan)
         rng = np.asarray(result.range_m, dtype=float)[idx]
         # position σ scales with 1/range: evaluate per row
         base = pointing_covariance(a, target=(result.target_azimuth[idx],
@@ -312,15 +320,11 @@ def replay_uncertainty(result, *, attitude_std, mount=(0.0, 0.0, 0.0), mount_std
                                    latency_std=latency_std)
         out = base.cov.copy()
         if position_std is not None:
-            from steadyaim.geometry.uncertainty import sky_axes
-
             E = sky_axes(result.target_azimuth[idx], result.target_pitch[idx])
             Pp = np.diag(np.asarray(position_std, dtype=float) ** 2)
             G = np.swapaxes(E, -1, -2) / rng[:, None, None]
             out = out + G @ Pp @ np.swapaxes(G, -1, -2)
         cov[idx] = out
-    from steadyaim.geometry.uncertainty import _summarise
-
     good = np.all(np.isfinite(cov.reshape(n, -1)), axis=1)
     safe = np.where(good[:, None, None], cov, 0.0)
     u = _summarise(safe)
@@ -416,15 +420,6 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
     """
     import dataclasses
 
-    from steadyaim.analysis.closed_loop import (
-        assumed_mount,
-        default_kalman,
-        known_target,
-        simulate_closed_loop,
-    )
-    from steadyaim.geometry.aiming import aim
-    from steadyaim.geometry.rotations import euler_from_matrix
-
     samples = np.asarray(samples, dtype=int)
     if samples.ndim != 1 or samples.size == 0 or samples.min() <= start \
             or samples.max() >= len(flight):
@@ -438,18 +433,13 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
             cut[f.name] = v[start:]
     sub = dataclasses.replace(flight, window_start=0, **cut)
     p = default_kalman(flight)
-    ang = [int(np.flatnonzero(p.H[i])[0]) for i in range(3)]
+    ang, _ = _state_index(p)
     terms = error_terms(flight.scenario, p, flight.dt,
                         latency_compensation=latency_compensation)
-    X = terms["attitude_excess_cov"]
-    if process == "calibrated":
-        X = X + process_calibration(flight.scenario, p, flight.dt)[np.ix_(ang, ang)]
-    elif process != "model":
-        raise ValueError(f"process must be 'calibrated' or 'model'; got {process!r}")
-    L3k = assumed_mount(flight)
-    m_angles = np.array(euler_from_matrix(L3k, sequence="zxy"), dtype=float)
+    X = terms["attitude_excess_cov"] + _motion_share(flight, p, ang, process)
+    m_angles = _known_mount_angles(flight)
     mcov = terms["mount_cov"]
-    taz, tel = known_target(sub)
+    taz, tel = (np.broadcast_to(x, (len(sub),)) for x in known_target(sub))
     settle = int(round(0.2 / flight.dt))  # the servo's start-up transient is not tracking
     lat = terms["latency_std"]
     if control_lag:  # the joints at t_k follow the command of the step before (t_k − h)
@@ -461,21 +451,10 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
     att_at: dict = {}
     warm = None
     if warm_start and start > 0:
-        from steadyaim.estimation.kalman import KalmanFilter, KalmanState
+        from steadyaim.estimation.kalman import KalmanState
 
-        Hp = np.linalg.pinv(p.H)
-        Z = filter_inputs(flight, latency_compensation=latency_compensation)[: start + 1]
-        r0 = KalmanFilter(p, KalmanState(Hp @ Z[0], Hp @ p.R @ Hp.T)).run(Z)
-        if euler_rates_from == "prediction":  # as the stepper does (a causal second pass)
-            rt = [int([j for j in np.flatnonzero(p.Phi[a]) if j != a][0]) for a in ang]
-            xp = r0.x[:, ang] + r0.x[:, rt] * flight.dt
-            prev = np.vstack([r0.x[:1, ang], xp[:-1]])
-            Z = filter_inputs(flight, latency_compensation=latency_compensation)[: start + 1]
-            Z[:, 3:] = filter_inputs(flight, latency_compensation=latency_compensation,
-                                     rate_attitude=np.vstack(
-                                         [prev, np.zeros((len(flight) - start - 1, 3))])
-                                     )[: start + 1, 3:]
-            r0 = KalmanFilter(p, KalmanState(Hp @ Z[0], Hp @ p.R @ Hp.T)).run(Z)
+        r0 = _filter_run(flight, p, latency_compensation=latency_compensation, stop=start + 1,
+                         prediction=euler_rates_from == "prediction")  # as the stepper does
         warm = KalmanState(r0.x[-1].copy(), r0.P[-1].copy())
 
     track = [0.0, 0.0, 0]
@@ -496,11 +475,10 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
             if servo_std == "measured":
                 sstd = (np.sqrt(np.array(track[:2]) / track[2]) if track[2]
                         else np.zeros(2))
-            tgt = (float(np.broadcast_to(taz, (len(sub),))[k]),
-                   float(np.broadcast_to(tel, (len(sub),))[k]))
             got[k] = stepper.pointing_uncertainty(
-                tgt, attitude_excess_cov=X, body_cov=terms["body_cov"], mount_angles=m_angles,
-                mount_cov=mcov if np.any(mcov) else None, position_cov=terms["position_cov"],
+                (float(taz[k]), float(tel[k])), attitude_excess_cov=X, body_cov=terms["body_cov"],
+                mount_angles=m_angles, mount_cov=mcov if np.any(mcov) else None,
+                position_cov=terms["position_cov"],
                 target_range=terms["target_range"], latency_std=lat,
                 servo_std=sstd).cov[0]
             att_at[k] = stepper.attitude
@@ -510,27 +488,14 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
                                euler_rates_from=euler_rates_from, **closed_loop_kw)
     idx = samples - start
     q = np.stack([res.azimuth[idx], res.pitch[idx]], axis=-1)
-    e = pointing_error_vector(_boresight_rows(sub, q, idx),
-                              (flight.target_azimuth, flight.target_pitch))
-    from steadyaim.geometry.uncertainty import _summarise
-
+    target = (flight.target_azimuth, flight.target_pitch)
+    e = pointing_error_vector(boresight_geo(sub, q, rows=idx), target)
     u = _summarise(np.stack([got[int(k)] for k in idx]))
     att = np.stack([att_at[int(k)] for k in idx])
     # the same estimate through an ideal servo: what the servo's tracking adds is the rest
-    a, b = aim(att[:, 0], att[:, 1], att[:, 2], np.broadcast_to(taz, (len(sub),))[idx],
-               np.broadcast_to(tel, (len(sub),))[idx], mount=L3k, sequence="zxy")[:2]
+    a, b = aim(att[:, 0], att[:, 1], att[:, 2], taz[idx], tel[idx], mount=assumed_mount(flight),
+               sequence="zxy")[:2]
     e_ideal = pointing_error_vector(
-        _boresight_rows(sub, np.stack([np.asarray(a), np.asarray(b)], -1), idx),
-        (flight.target_azimuth, flight.target_pitch))
+        boresight_geo(sub, np.stack([np.asarray(a), np.asarray(b)], -1), rows=idx), target)
     return {"error": e, "uncertainty": u, "samples": samples, "attitude": att,
             "error_ideal_servo": e_ideal}
-
-
-def _boresight_rows(flight, command, idx) -> np.ndarray:
-    """Geographic boresight (M, 3) of joint angles ``command`` (M, 2) at flight rows ``idx``
-    (true attitude and true mount, as :func:`steadyaim.analysis.reproduce.boresight_geo`)."""
-    from steadyaim.geometry.aiming import los_vector
-
-    b_tt = los_vector(command[:, 0], command[:, 1])
-    b_body = b_tt @ flight.C_turntable_from_body
-    return np.matmul(b_body[:, None, :], flight.C_body_from_geo_true[idx])[:, 0, :]
