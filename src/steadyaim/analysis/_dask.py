@@ -1,19 +1,12 @@
 """Dask plumbing shared by ``sweep``, ``fleet``, ``reproduce --scheduler`` and ``stabilize``.
 
-One function, :func:`run_tasks`, maps a picklable task function over items on
-
-* ``"none"``: serially, in this process (no Dask at all);
-* ``"local"``: a :class:`distributed.LocalCluster` on 127.0.0.1 with one single-threaded
-  worker *process* per core (``workers=`` to change), started and closed here;
-* ``"tcp://HOST:PORT"`` (or ``tls://``, ``ws://``...): an existing Dask scheduler
-  (``dask scheduler`` + ``dask worker`` on other machines, see ``docs/scaling.md``);
-* a :class:`distributed.Client` you already hold (tests kill its workers).
-
-Results come back as they finish (``on_result`` is called in the caller's thread, in
-completion order), so the caller can save them as it goes: a crash or Ctrl-C loses
-only the runs in flight. Tasks whose worker dies are re-run by the scheduler
-(up to Dask's ``allowed-failures``); a task that still cannot run (it kills every
-worker it lands on) comes back as a :class:`TaskFailed` instead of aborting the others.
+:func:`run_tasks` maps a picklable task function over items on ``"none"`` (serially, here),
+``"local"`` (a :class:`distributed.LocalCluster` on 127.0.0.1, one single-threaded worker
+process per core, forked warm: docs/scaling.md#how-local-starts-its-workers), an address
+``"tcp://HOST:PORT"`` (``tls://``, ``ws://``...) of an existing scheduler, or a
+:class:`distributed.Client` you hold. Results come back as they finish (``on_result`` in
+the caller's thread), so a crash loses only the runs in flight; a task whose worker dies is
+re-run by the scheduler, and one that still cannot run comes back as a :class:`TaskFailed`.
 """
 
 from __future__ import annotations

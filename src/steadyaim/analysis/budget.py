@@ -1,29 +1,11 @@
 r"""The pointing-error budget: what each error source adds, by switching it off in turn.
 
-For a scenario and its sensor model (:attr:`steadyaim.sim.Scenario.error_model`; the
-``[ins]`` table of the shipped presets becomes the equivalent
-:func:`~steadyaim.sim.sensors.legacy_sensor_model`), :func:`error_budget` simulates the
-same seeds with everything on, then once per contribution with that one source off:
-
-==================  ===============================================================
-``attitude_noise``  white attitude error (incl. a Gauss–Markov part with τ = 0)
-``attitude_bias``   coloured attitude error (Gauss–Markov, τ > 0) and misalignment
-``gyro``            gyro noise density, bias instability, scale factor
-``mount``           mount-knowledge error (the aiming's L3 ≠ the true one)
-``latency``         attitude and gyro latency and jitter
-``position``        own-position error at the target range
-``servo``           the gimbal's tracking error (plant + controller) → an ideal servo
-                    that sits on the stepper's reference
-``wind``            turbulence and the discrete gust → a calm flight
-==================  ===============================================================
-
-Each flight component has its own random stream (:mod:`steadyaim.sim.sensors`), so with
-the same seed switching one off leaves every other draw bit-identical. The pooled RMS over
-the seeds' aiming windows is ``RMS_all``; the contribution of source ``c`` is the variance
-it removes, ``v_c = RMS_all² − RMS_without_c²`` (reported also as ``√|v_c|`` with v_c's
-sign). The sources interact (e.g. latency costs nothing without motion), so the ``v_c``
-need not add up to ``RMS_all²``: the remainder is reported as ``interaction``, and
-``floor`` is the RMS with every source off.
+:func:`error_budget` simulates the same seeds with every source on, then once per source of
+:data:`CONTRIBUTIONS` off (:func:`switch_off`), and reports each source's variance
+``v_c = RMS_all² − RMS_without_c²``, the remainder ``interaction`` and the ``floor`` with
+all off (docs/simulation.md#error-budget-steadyaim-budget). Each flight component has its
+own random stream (:mod:`steadyaim.sim.sensors`), so with the same seed switching one source
+off leaves every other draw bit-identical.
 """
 
 from __future__ import annotations

@@ -1,32 +1,11 @@
 """Reproduction of the paper's Section IV (Table 2, Figs. 2-17), and pointing errors beyond it.
 
-What is computed (``docs/reproduction.md`` says the same with the measured numbers):
-
-Table 2, per wind case (weak, strong) and per column (before / after the
-coordinate transformation), over the 60 s aiming window of a simulated flight:
-
-* **before**: the observations are the INS's yaw and pitch (the body attitude
-  "directly used for the control of the turntable"); the filter starts from the
-  first observation.
-* **after**: the observations are the azimuth and pitch, in the geographic frame,
-  of the boresight the turntable actually points along when it is commanded by
-  the coordinate transformation (eqs. 14-19, sequence ``"zxy"``, the scenario's
-  mount L3) from the INS attitude; the filter starts from Table 1's initial
-  estimate ((120.2°, 60.1°) weak, (120.5°, 60.4°) strong).
-* filter: the paper's (eqs. 24-30, Table 1: P0 = 1, Q = 1e-4, R = 0.09 deg²),
-  :func:`steadyaim.estimation.kalman.filter_angles` with ``model="paper"``, one step per
-  INS sample.
-* **error compensation** ``ε = x̂_0 − x̂_N``: the filter's initial estimate minus
-  its final optimal estimate (the amount by which the filter corrected its
-  starting value). **ideal compensation** ``x̂_0 − (target azimuth, pitch)``: the
-  correction that would bring the initial estimate onto the true line of sight
-  (120°, 60°).
-* **deviation estimate**: the filter's final error covariance ``P_N`` (deg²),
-  the quantity of the paper's Figs. 3, 5, 7, ... (data-independent).
-
-Pointing error (beyond the paper): the angle between the true line of sight and
-the boresight the turntable points along, over the whole flight (lead-in with
-the sudden gust included), for the pipelines of :data:`PIPELINES`.
+Table 2 per wind case and column: the paper's filter (eqs. 24-30, Table 1) on the INS yaw
+and pitch (**before** the coordinate transformation) or on the geographic angles of the
+boresight the turntable points along when commanded by eqs. 14-19 (**after**); the error
+compensation ``x̂_0 − x̂_N``, the ideal compensation ``x̂_0 − target`` and the deviation
+estimate ``P_N`` (definitions: docs/reproduction.md#what-is-computed-definitions). Beyond
+the paper, the pointing error of the pipelines of :data:`PIPELINES` over the whole flight.
 """
 
 from __future__ import annotations

@@ -387,27 +387,19 @@ def closed_loop_uncertainty(flight, samples, *, start: int = 0, process: str = "
                             latency_compensation: bool = True, servo_std=0.0,
                             warm_start: bool = True, euler_rates_from: str = "prediction",
                             control_lag: bool = True, **closed_loop_kw) -> dict:
-    """The closed loop (:func:`steadyaim.analysis.closed_loop.simulate_closed_loop`) on
-    ``flight`` from sample ``start`` on, with the :class:`StabilizationStepper`'s own
+    """The closed loop (:func:`~steadyaim.analysis.closed_loop.simulate_closed_loop`) on
+    ``flight`` from sample ``start`` on (the flight cut there), with the stepper's own
     :meth:`~steadyaim.control.stepper.StabilizationStepper.pointing_uncertainty` read at
-    flight ``samples`` (indices > ``start``) next to the true 2-D pointing error of the
-    plant's joint angles there.
+    flight ``samples`` (indices > ``start``) next to the true 2-D pointing error there.
 
-    The stepper is given the error terms its filter does not model (:func:`error_terms`:
-    coloured errors, misalignment, mount knowledge, position, uncompensated latency) and,
-    with ``process="calibrated"``, the motion share of :func:`process_calibration`, as
-    :func:`open_loop_uncertainty` is. ``servo_std``: the servo's tracking 1σ (rad, scalar
-    or per sky axis), or ``"measured"``: the RMS, per sky axis, of the stepper's last
-    reference against the encoders at every sample after a 0.2 s start-up (what a stepper
-    can measure itself). ``control_lag`` adds one control period to the latency term (the
-    joints at ``t_k`` follow the command of ``t_k − h``). ``euler_rates_from`` is the
-    stepper's (``"prediction"``: the gyro's Euler rates from the filter's prediction,
-    which the estimate assumes; ``"measurement"``: the stepper's default, INS angles).
-    Starting at ``start`` (the flight cut there; the stepper and the plant start on it)
-    skips the lead-in cheaply: the simulated wind and sensors are those of the full flight.
-    With ``warm_start`` the stepper's filter continues from the state the same filter
-    reaches over samples ``0..start`` (batch run), not from a fresh start: the cv filter's
-    ``P`` settles with a ~3 s time constant, longer than the closed loop needs.
+    The stepper gets :func:`error_terms` and, with ``process="calibrated"``, the motion
+    share of :func:`process_calibration`, as :func:`open_loop_uncertainty` does.
+    ``servo_std``: the servo's tracking 1σ (rad, scalar or per sky axis), or
+    ``"measured"`` (the RMS of the stepper's reference against the encoders after a 0.2 s
+    start-up). ``control_lag`` adds one control period to the latency term;
+    ``euler_rates_from`` is the stepper's; ``warm_start`` continues the stepper's filter
+    from the state the batch filter reaches over samples ``0..start``. See
+    docs/simulation.md#in-the-closed-loop-the-steppers-own-estimate.
 
     Returns
     -------

@@ -65,57 +65,43 @@ def write_replay_csv(result, path, *, uncertainty=None) -> None:
     n = len(r)
     alt_src = r.alt_source if r.alt_source is not None else np.full(n, "")
     session = r.session if r.session is not None else np.zeros(n, dtype=int)
-    numeric = [
-        ("time", r.time, "%.6f"), ("lat", r.lat_deg, "%.8f"), ("lon", r.lon_deg, "%.8f"),
-        ("alt", r.alt_m, "%.3f"), ("azimuth_deg", d(r.azimuth), "%.6f"),
-        ("pitch_deg", d(r.pitch), "%.6f"),
-        ("azimuth_filtered_deg", d(r.azimuth_filtered), "%.6f"),
-        ("pitch_filtered_deg", d(r.pitch_filtered), "%.6f"),
-    ]
-    rest = [
-        ("target_azimuth_deg", d(r.target_azimuth), "%.6f"),
-        ("target_pitch_deg", d(r.target_pitch), "%.6f"), ("range_m", r.range_m, "%.6f"),
-        ("body_yaw_deg", d(r.body_yaw), "%.4f"), ("body_pitch_deg", d(r.body_pitch), "%.4f"),
-        ("body_roll_deg", d(r.body_roll), "%.4f"), ("target_lat", r.target_lat_deg, "%.8f"),
-        ("target_lon", r.target_lon_deg, "%.8f"), ("target_alt", r.target_alt_m, "%.3f"),
-    ]
-    if r.gimbal_error is not None:
-        rest.append(("gimbal_error_deg", d(r.gimbal_error), "%.6f"))
-    extra = []
-    if r.recorded_gimbal_error is not None:
-        extra.append(("recorded_gimbal_error_deg", d(r.recorded_gimbal_error), "%.6f"))
-    if uncertainty is not None:
-        u = uncertainty
-        extra += [("sigma_mrad", u.sigma * 1e3, "%.6f"),
-                  ("sigma_az_mrad", u.sigma_az * 1e3, "%.6f"),
-                  ("sigma_el_mrad", u.sigma_el * 1e3, "%.6f"),
-                  ("ellipse_major_mrad", u.major * 1e3, "%.6f"),
-                  ("ellipse_minor_mrad", u.minor * 1e3, "%.6f"),
-                  ("ellipse_orientation_deg", d(u.orientation), "%.3f")]
 
-    def fmt_col(a, f):
+    def num(a, f):
         return ["" if not np.isfinite(x) else f % x for x in np.asarray(a, float).tolist()]
 
-    cols: list[str] = []
-    columns: list[list[str]] = []
-    for name, a, f in numeric:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
-    cols += ["valid", "singular"]
-    columns.append(["true" if x else "false" for x in r.valid.tolist()])
-    columns.append(["true" if x else "false" for x in (r.singular & r.valid).tolist()])
-    for name, a, f in rest:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
-    cols += ["alt_source", "session"]
-    columns.append([str(s) if v else "none" for s, v in zip(alt_src.tolist(), r.valid.tolist())])
-    columns.append([str(int(s)) for s in session.tolist()])
-    for name, a, f in extra:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
+    def flag(a):
+        return ["true" if x else "false" for x in a.tolist()]
+
+    cols = [
+        ("time", num(r.time, "%.6f")), ("lat", num(r.lat_deg, "%.8f")),
+        ("lon", num(r.lon_deg, "%.8f")), ("alt", num(r.alt_m, "%.3f")),
+        ("azimuth_deg", num(d(r.azimuth), "%.6f")), ("pitch_deg", num(d(r.pitch), "%.6f")),
+        ("azimuth_filtered_deg", num(d(r.azimuth_filtered), "%.6f")),
+        ("pitch_filtered_deg", num(d(r.pitch_filtered), "%.6f")),
+        ("valid", flag(r.valid)), ("singular", flag(r.singular & r.valid)),
+        ("target_azimuth_deg", num(d(r.target_azimuth), "%.6f")),
+        ("target_pitch_deg", num(d(r.target_pitch), "%.6f")), ("range_m", num(r.range_m, "%.6f")),
+        ("body_yaw_deg", num(d(r.body_yaw), "%.4f")),
+        ("body_pitch_deg", num(d(r.body_pitch), "%.4f")),
+        ("body_roll_deg", num(d(r.body_roll), "%.4f")),
+        ("target_lat", num(r.target_lat_deg, "%.8f")),
+        ("target_lon", num(r.target_lon_deg, "%.8f")), ("target_alt", num(r.target_alt_m, "%.3f")),
+    ]
+    if r.gimbal_error is not None:
+        cols.append(("gimbal_error_deg", num(d(r.gimbal_error), "%.6f")))
+    cols += [("alt_source", [str(s) if v else "none" for s, v in zip(alt_src.tolist(),
+                                                                   r.valid.tolist())]),
+             ("session", [str(int(s)) for s in session.tolist()])]
+    if r.recorded_gimbal_error is not None:
+        cols.append(("recorded_gimbal_error_deg", num(d(r.recorded_gimbal_error), "%.6f")))
+    if uncertainty is not None:
+        u = uncertainty
+        cols += [(name, num(a * 1e3, "%.6f")) for name, a in zip(UNCERTAINTY_COLUMNS[:5], (
+            u.sigma, u.sigma_az, u.sigma_el, u.major, u.minor))]
+        cols.append(("ellipse_orientation_deg", num(d(u.orientation), "%.3f")))
     with open(path, "w", newline="") as fh:
-        fh.write(",".join(cols) + "\n")
-        fh.writelines(",".join(row) + "\n" for row in zip(*columns))
+        fh.write(",".join(name for name, _ in cols) + "\n")
+        fh.writelines(",".join(row) + "\n" for row in zip(*(c for _, c in cols)))
 
 
 def plot_replay(result, path, *, title: str = ""):

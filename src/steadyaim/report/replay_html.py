@@ -133,34 +133,22 @@ def _figures(log, result, max_points: int):
     fig = make_subplots(
         rows=nrows, cols=1, shared_xaxes=True, vertical_spacing=0.035, subplot_titles=titles
     )
-    dashes = {"raw": "solid", "filtered": "dash"}
-    for name, a, dash in (
-        ("yaw", result.body_yaw, "solid"),
-        ("pitch", result.body_pitch, "dash"),
-        ("roll", result.body_roll, "dot"),
-    ):
-        fig.add_trace(
-            go.Scatter(x=ts, y=_finite_or_none(deg(a[sl])), name=f"body {name}",
-                         line={"dash": dash, "width": 1.2}, legendgroup="att"),
-            row=1, col=1,
-        )
+
+    def series(row, y, name, dash="solid", width=1.2, **kw):  # y in rad, drawn in degrees
+        fig.add_trace(go.Scatter(x=ts, y=_finite_or_none(deg(y[sl])), name=name,
+                                 line={"dash": dash, "width": width}, **kw), row=row, col=1)
+
+    for name, a, dash in (("yaw", result.body_yaw, "solid"), ("pitch", result.body_pitch, "dash"),
+                          ("roll", result.body_roll, "dot")):
+        series(1, a, f"body {name}", dash, legendgroup="att")
     for row, (raw, filt, label) in enumerate(
         ((result.azimuth, result.azimuth_filtered, "azimuth"),
          (result.pitch, result.pitch_filtered, "pitch")),
         start=2,
-    ):
-        fig.add_trace(
-            go.Scatter(x=ts, y=_finite_or_none(deg(raw[sl])), name=f"{label} command, raw",
-                         line={"dash": dashes["raw"], "width": 1.2}),
-            row=row, col=1,
-        )
+    ):  # raw solid, filtered dashed
+        series(row, raw, f"{label} command, raw")
         if result.filter != "none":
-            fig.add_trace(
-                go.Scatter(x=ts, y=_finite_or_none(deg(filt[sl])),
-                             name=f"{label} command, {result.filter} filter",
-                             line={"dash": dashes["filtered"], "width": 1.6}),
-                row=row, col=1,
-            )
+            series(row, filt, f"{label} command, {result.filter} filter", "dash", 1.6)
     row = 4
     if rec_err is not None:  # has_gimbal
         fig.add_trace(
@@ -171,17 +159,11 @@ def _figures(log, result, max_points: int):
         row += 1
     if gps is not None and len(gps.time):
         kg = _stride(len(gps.time), max_points)
-        fig.add_trace(
-            go.Scatter(x=gps.time[::kg], y=np.asarray(gps.n_sats[::kg], float),
-                         name="GPS satellites", mode="lines", line={"width": 1.2}),
-            row=row, col=1,
-        )
-        fig.add_trace(
-            go.Scatter(x=gps.time[::kg], y=np.asarray(gps.fix_type[::kg], float),
-                         name="GPS fix type (3 = 3-D)", mode="lines",
-                         line={"dash": "dash", "width": 1.2}),
-            row=row, col=1,
-        )
+        for y, name, line in ((gps.n_sats, "GPS satellites", {"width": 1.2}),
+                              (gps.fix_type, "GPS fix type (3 = 3-D)",
+                               {"dash": "dash", "width": 1.2})):
+            fig.add_trace(go.Scatter(x=gps.time[::kg], y=np.asarray(y[::kg], float), name=name,
+                                     mode="lines", line=line), row=row, col=1)
     # shade position gaps on the last row (and say how many)
     invalid = ~np.asarray(result.valid, bool)
     edges = np.flatnonzero(np.diff(np.r_[0, invalid.astype(np.int8), 0]))
@@ -213,9 +195,7 @@ def _figures(log, result, max_points: int):
         e, n, u = _local_enu(result.lat_deg, result.lon_deg, result.alt_m, lat0, lon0, alt0)
         te, tn, tu = _local_enu(result.target_lat_deg, result.target_lon_deg,
                                 result.target_alt_m, lat0, lon0, alt0)
-        track = {"e": _finite_or_none(e[sl]), "n": _finite_or_none(n[sl]),
-                 "u": _finite_or_none(u[sl]), "te": _finite_or_none(te[sl]),
-                 "tn": _finite_or_none(tn[sl]), "tu": _finite_or_none(tu[sl])}
+        track = {k: _finite_or_none(a[sl]) for k, a in zip(track, (e, n, u, te, tn, tu))}
         fig_t.add_trace(go.Scatter(x=track["e"], y=track["n"], mode="lines",
                                      name="track", line={"width": 1.5, "color": "#1f77b4"}))
         thin = max(1, int(v.sum()) // 200)  # a fixed target is one point; look points move

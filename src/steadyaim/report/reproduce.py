@@ -19,26 +19,20 @@ _COL_TEXT = {
 }
 
 
+def _cells(table2: dict, suffix: str = "") -> list[tuple]:
+    """``(column, angle, entry)`` of every Table 2 cell (``suffix="_deviation"``: its
+    deviation estimate)."""
+    return [(col, ang, entry[ang + suffix]) for col, entry in table2.items()
+            for ang in ("azimuth", "pitch")]
+
+
 def table2_rows(table2: dict) -> list[dict]:
     """Flat rows (column, angle, quantity, paper, single_run, mc_mean, mc_std, ideal)."""
-    rows = []
-    for col, entry in table2.items():
-        for ang in ("azimuth", "pitch"):
-            for qty, key in (("compensation_deg", ang), ("deviation_P_deg2", f"{ang}_deviation")):
-                e = entry[key]
-                rows.append(
-                    {
-                        "column": col,
-                        "angle": ang,
-                        "quantity": qty,
-                        "paper": e["paper"],
-                        "single_run": e["single_run"],
-                        "mc_mean": e["mc_mean"],
-                        "mc_std": e["mc_std"],
-                        "ideal": e["ideal"],
-                    }
-                )
-    return rows
+    keys = ("paper", "single_run", "mc_mean", "mc_std", "ideal")
+    return [{"column": col, "angle": ang, "quantity": qty, **{k: e[k] for k in keys}}
+            for col, entry in table2.items() for ang in ("azimuth", "pitch")
+            for qty, e in (("compensation_deg", entry[ang]),
+                           ("deviation_P_deg2", entry[f"{ang}_deviation"]))]
 
 
 def format_table2(table2: dict, runs: int) -> str:
@@ -48,23 +42,19 @@ def format_table2(table2: dict, runs: int) -> str:
         f"{'MC mean ± std (N=' + str(runs) + ')':>24s} {'ideal (ours)':>13s} {'ideal (paper)':>14s}"
     )
     lines = ["Error compensation x0 − x_N (deg):", head, "-" * len(head)]
-    for col, entry in table2.items():
-        for ang in ("azimuth", "pitch"):
-            e = entry[ang]
-            mc = f"{e['mc_mean']:+.3f} ± {e['mc_std']:.3f}"
-            lines.append(
-                f"{_COL_TEXT[col]:24s} {ang:8s} {e['paper']:8.3f} {e['single_run']:+9.3f} "
-                f"{mc:>24s} {e['ideal']:+13.3f} {e['paper_ideal']:14.1f}"
-            )
+    for col, ang, e in _cells(table2):
+        mc = f"{e['mc_mean']:+.3f} ± {e['mc_std']:.3f}"
+        lines.append(
+            f"{_COL_TEXT[col]:24s} {ang:8s} {e['paper']:8.3f} {e['single_run']:+9.3f} "
+            f"{mc:>24s} {e['ideal']:+13.3f} {e['paper_ideal']:14.1f}"
+        )
     lines.append("")
     lines.append("Deviation estimate = final error covariance P_N of the paper filter (deg²):")
-    for col, entry in table2.items():
-        for ang in ("azimuth", "pitch"):
-            e = entry[f"{ang}_deviation"]
-            lines.append(
-                f"{_COL_TEXT[col]:24s} {ang:8s} paper {e['paper']:.3f}   ours "
-                f"{e['mc_mean']:.5f} (identical in every run: P does not depend on the data)"
-            )
+    for col, ang, e in _cells(table2, "_deviation"):
+        lines.append(
+            f"{_COL_TEXT[col]:24s} {ang:8s} paper {e['paper']:.3f}   ours "
+            f"{e['mc_mean']:.5f} (identical in every run: P does not depend on the data)"
+        )
     return "\n".join(lines)
 
 
@@ -100,21 +90,17 @@ def _md_table2(table2: dict, runs: int) -> str:
         "| ideal (ours, MC mean) | ideal (paper text) |",
         "|---|---|---:|---:|---:|---:|---:|",
     ]
-    for col, entry in table2.items():
-        for ang in ("azimuth", "pitch"):
-            e = entry[ang]
-            out.append(
-                f"| {_COL_TEXT[col]} | {ang} | {e['paper']:.3f}° | {e['single_run']:+.3f}° | "
-                f"{e['mc_mean']:+.3f}° ± {e['mc_std']:.3f}° | {e['ideal']:+.3f}° "
-                f"(± {e['ideal_mc_std']:.3f}) | {e['paper_ideal']:g}° |"
-            )
+    for col, ang, e in _cells(table2):
+        out.append(
+            f"| {_COL_TEXT[col]} | {ang} | {e['paper']:.3f}° | {e['single_run']:+.3f}° | "
+            f"{e['mc_mean']:+.3f}° ± {e['mc_std']:.3f}° | {e['ideal']:+.3f}° "
+            f"(± {e['ideal_mc_std']:.3f}) | {e['paper_ideal']:g}° |"
+        )
     out.append("")
     out.append("| Table 2 column | angle | deviation, paper | deviation P_N, ours (deg²) |")
     out.append("|---|---|---:|---:|")
-    for col, entry in table2.items():
-        for ang in ("azimuth", "pitch"):
-            e = entry[f"{ang}_deviation"]
-            out.append(f"| {_COL_TEXT[col]} | {ang} | {e['paper']:.3f} | {e['mc_mean']:.5f} |")
+    for col, ang, e in _cells(table2, "_deviation"):
+        out.append(f"| {_COL_TEXT[col]} | {ang} | {e['paper']:.3f} | {e['mc_mean']:.5f} |")
     return "\n".join(out)
 
 

@@ -43,11 +43,9 @@ def plot_sweep(summary: list[dict], spec: SweepSpec, path, *,
                metric: str = "los_error_rms_mrad") -> Path:
     """One panel per axis pair: the mean ``metric`` over seeds (and the other axes) as a
     heat map; a single axis gives one panel with the mean and its 95 % interval."""
-    import matplotlib
+    from steadyaim.report._figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     path = Path(path)
     names = list(spec.axes)
     pairs = list(itertools.combinations(names, 2))
@@ -56,12 +54,10 @@ def plot_sweep(summary: list[dict], spec: SweepSpec, path, *,
         n = names[0]
         x = np.arange(len(spec.axes[n]))
         by = {json.dumps(canonical(s[n])): s for s in summary}
-        mean = np.array([by.get(json.dumps(canonical(v)), {}).get(f"{metric}_mean", np.nan)
-                         for v in spec.axes[n]], dtype=float)
-        lo = np.array([by.get(json.dumps(canonical(v)), {}).get(f"{metric}_ci95_lo", np.nan)
-                       for v in spec.axes[n]], dtype=float)
-        hi = np.array([by.get(json.dumps(canonical(v)), {}).get(f"{metric}_ci95_hi", np.nan)
-                       for v in spec.axes[n]], dtype=float)
+        mean, lo, hi = (np.array([by.get(json.dumps(canonical(v)), {}).get(f"{metric}_{q}",
+                                                                          np.nan)
+                                  for v in spec.axes[n]], dtype=float)
+                        for q in ("mean", "ci95_lo", "ci95_hi"))
         ax.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o-", capsize=4)
         ax.set_xticks(x, [_label(v) for v in spec.axes[n]])
         ax.set_xlabel(n)
@@ -100,6 +96,5 @@ def plot_sweep(summary: list[dict], spec: SweepSpec, path, *,
             fig.colorbar(im, ax=ax, label=f"{metric} (mean)")
     fig.suptitle(f"sweep of {spec.base} ({spec.pipeline}, {spec.seeds} seeds per cell)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)
     return path
