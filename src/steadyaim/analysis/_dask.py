@@ -188,9 +188,9 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         Called in this thread after each result (:data:`steadyaim.analysis.Progress`;
         the command line draws it).
 
-    A task whose worker dies mid-run is re-run on another worker by the scheduler
-    (Dask's ``distributed.scheduler.allowed-failures``, default 3, before it gives
-    up on it with ``KilledWorker``, which comes back as a :class:`TaskFailed`).
+    A task whose worker dies is re-run by the scheduler (Dask's
+    ``distributed.scheduler.allowed-failures``, 3) before it comes back as a
+    :class:`TaskFailed`.
     """
     check_scheduler(scheduler)
     items = list(items)

@@ -192,19 +192,14 @@ def base_motion(t, attitude, *, target, mount=(0.0, 0.0, 0.0), attitude_rates=No
         window_start=int(window_start))
 
 
-def _target_los(flight) -> np.ndarray:
-    return los_vector(flight.target_azimuth, flight.target_pitch)
-
-
 def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
     """Line-of-sight error (rad, (N,)) of joint angles (N,) over ``flight``'s true attitude.
 
     With ``follow`` the target azimuth is relative to the true heading.
     """
-    if follow:
-        los = los_vector(flight.target_azimuth + flight.attitude_true[:, 0], flight.target_pitch)
-    else:
-        los = _target_los(flight)
+    # follow: the target azimuth is relative to the true heading
+    los = los_vector(flight.target_azimuth + (flight.attitude_true[:, 0] if follow else 0.0),
+                     flight.target_pitch)
     return _los_error(azimuth, pitch, flight.C_turntable_from_body, flight.C_body_from_geo_true,
                       los)
 
@@ -354,20 +349,15 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     progress : callable(done, total), optional
         Called after each flight sample (:data:`steadyaim.analysis.Progress`).
     mount : array_like, shape (3,) or (3, 3), optional
-        The L3 the stepper assumes (its mount matrix, hence its aim and the
-        body-to-turntable rotation of its gyro feed-forward) and the start
-        joint angles are computed with (:func:`assumed_mount`); default the true
-        one. The plant always moves on the true mount.
+        The L3 the stepper (its aim and gyro feed-forward) and the start joint angles
+        assume (:func:`assumed_mount`); default the true one, which the plant moves on.
     latency_compensation : bool
-        The stepper gets each INS sample with its validity time
-        (``flight.attitude_time``) and, if True, predicts it to the command time
-        (:class:`StabilizationStepper`); no effect on a flight without latency.
+        The stepper predicts each INS sample from its validity time
+        (``flight.attitude_time``) to the command time (:class:`StabilizationStepper`).
     on_sample : callable, optional
-        ``on_sample(k, stepper, joints)`` at the start of flight sample ``k`` (k >= 1), before
-        its INS sample is given to the stepper: the stepper's state then matches the joint
-        angles ``joints`` (azimuth, pitch, rad) recorded for sample ``k`` (where
-        :func:`steadyaim.analysis.uncertainty.closed_loop_uncertainty` reads the pointing
-        uncertainty).
+        ``on_sample(k, stepper, joints)`` at the start of flight sample ``k >= 1``, before
+        its INS sample, when the stepper's state matches the joint angles ``joints``
+        (azimuth, pitch, rad) recorded for it.
     euler_rates_from : "measurement" or "prediction"
         Passed to the :class:`StabilizationStepper`.
 

@@ -173,11 +173,8 @@ def replay_angles(
     """Turntable angles for a batch of attitudes and target directions, raw and filtered.
 
     The work of :func:`replay` after parsing (what the benchmark times). The filtered
-    angles are the aim of the **filtered attitude**: the attitude (yaw, pitch, roll) of
-    every row is filtered first (:func:`_filter_stage`, the batch form of the stepper's
-    :class:`~steadyaim.estimation.attitude.AttitudeFilter`), then aimed along the same
-    line of sight as the raw angles (eqs. 15-19). The line of sight itself (from the
-    logged positions) is not filtered.
+    angles aim the **filtered attitude** (:func:`_filter_stage`) along the same, unfiltered,
+    line of sight as the raw angles (eqs. 15-19).
 
     Parameters
     ----------
@@ -248,15 +245,9 @@ _STAGE_OWN = frozenset({"model", "dt", "t", "x0", "degrees", "return_std", "smoo
 
 def _filter_stage(yaw, pitch, roll, filter: str, *, dt=None, t=None, filter_params=None,
                   sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
-    """The filter stage of :func:`replay_angles`: the filtered attitude, (N, 3) rad.
-
-    ``yaw``, ``pitch``, ``roll`` (N,) in ``sequence`` (NaN: a dropout); ``filter`` one of
-    the models of :data:`FILTERS` (not ``"none"``). Returns (N, 3) (yaw, pitch, roll),
-    each wrapped into (-π, π], from
-    :func:`steadyaim.estimation.attitude.filter_attitude` (the filter writes its
-    estimates into the one (N, 3) array it reads). Separate so that the benchmark times
-    exactly this.
-    """
+    """The filter stage of :func:`replay_angles` (separate so that the benchmark times it):
+    the (N, 3) attitude filtered in place by
+    :func:`~steadyaim.estimation.attitude.filter_attitude`, each angle in (-π, π]."""
     from steadyaim.estimation.attitude import filter_attitude
 
     own = set(filter_params or {}) & _STAGE_OWN
@@ -707,10 +698,8 @@ def recorded_gimbal_error(log: FlightLog, result: ReplayResult, *, gimbal=None) 
     """The recorded gimbal's real pointing error: angle between its line of sight and the
     line of sight to the target, rad, on the replay's rows.
 
-    The gimbal's geographic line of sight (``GimbalSeries.azimuth_geo``,
-    ``pitch_geo``, formed by the loader from the log's frame: earth frame as
-    logged; vehicle frame with the vehicle's heading added) is interpolated onto
-    the attitude times and compared with the target direction of ``result``.
+    The gimbal's geographic line of sight (``GimbalSeries.azimuth_geo``, ``pitch_geo``,
+    from the loader) on the attitude times against the target direction of ``result``.
 
     Returns
     -------

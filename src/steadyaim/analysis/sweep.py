@@ -366,10 +366,7 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
     ----------
     spec : SweepSpec
     out : path or steadyaim.io.results.SweepStore
-        Where the rows are kept (a path is the directory of a
-        :class:`~steadyaim.io.results.SweepStore`): ``sweep.json`` (the spec),
-        ``parts/`` (rows saved as they finish) and ``results.parquet`` (the report,
-        :mod:`steadyaim.report.sweep`, adds ``summary.csv`` and ``sweep.png``). Rows
+        Where the rows are kept (a path: the store's directory, docs/scaling.md). Rows
         the store already holds without an error are not run again.
     scheduler : "none", "local", "tcp://HOST:PORT" or a distributed.Client
     workers : int, optional

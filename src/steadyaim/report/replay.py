@@ -29,16 +29,11 @@ UNCERTAINTY_COLUMNS = (
 def write_replay_csv(result, path, *, uncertainty=None) -> None:
     """Write the replay as CSV: one row per attitude sample, angles in degrees.
 
-    Columns :data:`CSV_COLUMNS` (angle fields empty on invalid rows), then
-    ``gimbal_error_deg`` (replayed command vs the recorded earth-frame gimbal
-    direction) where the log has it, ``alt_source`` (where each position's altitude
-    came from), ``session`` (the boot session) and ``recorded_gimbal_error_deg`` (the
-    recorded gimbal direction vs the line of sight to the target: what the real
-    gimbal missed by) where the log has a gimbal attitude in a known frame. With
-    ``--target gimbal`` the target columns are the look points.
-    ``uncertainty`` (a :class:`steadyaim.geometry.uncertainty.PointingUncertainty` from
+    Columns :data:`CSV_COLUMNS` and the optional ones its comment names (docs/replay.md,
+    "CSV columns"); angle fields are empty on invalid rows. ``uncertainty`` (a
+    :class:`~steadyaim.geometry.uncertainty.PointingUncertainty` from
     :func:`steadyaim.analysis.uncertainty.replay_uncertainty`) appends
-    :data:`UNCERTAINTY_COLUMNS` (1σ, mrad; orientation deg; empty on invalid rows) last.
+    :data:`UNCERTAINTY_COLUMNS` last.
 
     Examples
     --------
@@ -163,11 +158,7 @@ def plot_replay(result, path, *, title: str = ""):
     if v.any():
         import pymap3d
 
-        ref = (
-            float(np.median(r.target_lat_deg[v])),
-            float(np.median(r.target_lon_deg[v])),
-            float(np.median(r.target_alt_m[v])),
-        )
+        ref = [float(np.median(a[v])) for a in (r.target_lat_deg, r.target_lon_deg, r.target_alt_m)]
         e, nn, _ = pymap3d.geodetic2enu(r.lat_deg[v], r.lon_deg[v], r.alt_m[v], *ref)
         sc = ax.scatter(e, nn, c=r.time[v], s=4, cmap="viridis", label="track", zorder=3)
         fig.colorbar(sc, ax=ax, label="time (s)")

@@ -1,20 +1,8 @@
 """A replayed flight as one self-contained, interactive HTML page (``replay --html``).
 
-The page works offline: plotly's JavaScript bundle (shipped inside the ``plotly``
-package) is embedded once, nothing is fetched. It holds
-
-* a header table: file, format, vehicle / firmware where the log says, duration,
-  stream rates, boot sessions, warnings;
-* the track in local East-North-Up metres around the first valid position, with
-  the target and the line of sight at the hovered time;
-* time series on one linked time axis: attitude, the commanded turntable azimuth
-  and pitch (raw and filtered), the recorded gimbal's pointing error where the
-  log has a gimbal record, GPS satellites and fix type, and the position gaps.
-
-Hovering any time series moves the vehicle marker and the line of sight on the
-track to that time (a small script on plotly's ``plotly_hover`` event).
-Raw and filtered curves differ by dash pattern as well as colour, so the page
-reads without colour.
+Offline (plotly's bundle embedded), with the flight's facts, its track in local ENU and the
+time series on one linked axis; hovering a series moves the vehicle and its line of sight on
+the track. What the page holds: docs/replay.md (``--html``).
 """
 
 from __future__ import annotations
