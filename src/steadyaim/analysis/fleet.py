@@ -34,11 +34,7 @@ COLUMNS = (
     "recorded_gimbal_error_deg", "warnings", "parse_s", "replay_s", "target_lat_deg",
     "target_lon_deg", "target_alt_m", "error",
 )
-_FLOAT = {"duration_s", "attitude_rate_hz", "gps_usable_fraction", "gps_sats_median",
-          "azimuth_rate_rms_deg_s", "azimuth_rate_max_deg_s", "pitch_rate_rms_deg_s",
-          "pitch_rate_max_deg_s", "pitch_min_deg", "pitch_max_deg", "range_min_m",
-          "range_max_m", "recorded_gimbal_error_deg", "parse_s", "replay_s", "target_lat_deg",
-          "target_lon_deg", "target_alt_m"}
+_STRING = {"file", "format", "error"}  # the columns neither these nor _INT: float64
 _INT = {"size_bytes", "sessions", "attitude_samples", "gps_fixes", "rows", "rows_valid",
         "warnings"}
 
@@ -192,7 +188,7 @@ def replay_one(task: FleetTask) -> dict:
 def column_types() -> dict[str, str]:
     """The Arrow type of each column of ``fleet.parquet`` (:data:`COLUMNS`): nulls where a
     value is missing, so every column keeps its type."""
-    return {c: "float64" if c in _FLOAT else "int64" if c in _INT else "string"
+    return {c: "string" if c in _STRING else "int64" if c in _INT else "float64"
             for c in COLUMNS}
 
 

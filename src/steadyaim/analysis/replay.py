@@ -469,9 +469,7 @@ def replay(
     # per-row targets (look points): NaN marks a row invalid; out of range is an error
     check_geodetic_arrays("target", tla, tlo, tal, finite=False)
     valid = pv & np.isfinite(tla) & np.isfinite(tlo) & np.isfinite(tal)
-    taz = np.full(n, np.nan)
-    tel = np.full(n, np.nan)
-    rng = np.full(n, np.nan)
+    taz, tel, rng = (np.full(n, np.nan) for _ in range(3))
     if valid.any():
         a, e, r = geodetic_los(la[valid], lo[valid], al[valid], tla[valid], tlo[valid], tal[valid])
         taz[valid], tel[valid], rng[valid] = a, e, r

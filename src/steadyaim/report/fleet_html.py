@@ -34,8 +34,7 @@ def write_fleet_index(rows: list[dict], path) -> Path:
     out = Path(path)
     shown = []
     for r in rows:
-        d = {k: r.get(k) for k in INDEX_COLUMNS}
-        d = {k: ("" if v is None else v) for k, v in d.items()}
+        d = {k: "" if r.get(k) is None else r[k] for k in INDEX_COLUMNS}
         if r.get("html"):
             d["html"] = os.path.relpath(r["html"], out.parent)
         shown.append(d)

@@ -77,12 +77,11 @@ def _header_rows(log, result) -> list[tuple[str, str]]:
         rows.append(("stream rates", ", ".join(rates)))
     sessions = getattr(log, "sessions", None) or []
     if sessions:
-        parts: list[str] = []
-        for ses in sessions:
-            parts.append(f"#{ses.get('index', len(parts))}: {ses.get('start_s', float('nan')):.1f}–"
-                         f"{ses.get('end_s', float('nan')):.1f} s, "
-                         f"{ses.get('attitude_samples', '?')} attitude samples"
-                         + (f", placed by {ses['placed_by']}" if ses.get("placed_by") else ""))
+        parts = [f"#{ses.get('index', i)}: {ses.get('start_s', float('nan')):.1f}–"
+                 f"{ses.get('end_s', float('nan')):.1f} s, "
+                 f"{ses.get('attitude_samples', '?')} attitude samples"
+                 + (f", placed by {ses['placed_by']}" if ses.get("placed_by") else "")
+                 for i, ses in enumerate(sessions)]
         rows.append((f"boot sessions ({len(sessions)})", "; ".join(parts)))
     alt_src = getattr(result, "alt_source", None)
     if alt_src is None:
@@ -327,11 +326,7 @@ def fleet_index_html(rows: list[dict], path, *, title: str = "steadyaim fleet") 
     """
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    keys: list[str] = []
-    for r in rows:
-        for k2 in r:
-            if k2 not in keys and k2 != "html":
-                keys.append(k2)
+    keys = [k2 for k2 in dict.fromkeys(k2 for r in rows for k2 in r) if k2 != "html"]
     head = "".join(f'<th scope="col">{html.escape(k2)}</th>' for k2 in keys)
     body = []
     for r in rows:
