@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from steadyaim.analysis._progress import Progress, check_progress
-from steadyaim.analysis.reproduce import assumed_mount
+from steadyaim.analysis.reproduce import _stats, assumed_mount
 from steadyaim.control.controller import ControllerParams
 from steadyaim.control.plant import GimbalParams, GimbalPlant
 from steadyaim.control.stepper import StabilizationStepper
@@ -84,12 +84,8 @@ class PipelineResult:
 
     def metrics(self) -> dict:
         """``los_error_rms_mrad``, ``_p95_mrad``, ``_max_mrad`` (+ saturation for closed loop)."""
-        e = self.los_error[self.window] * 1e3
-        out = {
-            "los_error_rms_mrad": float(np.sqrt(np.mean(e * e))),
-            "los_error_p95_mrad": float(np.percentile(e, 95)),
-            "los_error_max_mrad": float(np.max(e)),
-        }
+        stats = _stats(self.los_error[self.window] * 1e3)
+        out = {f"los_error_{k}_mrad": v for k, v in stats.items()}
         if self.torque_saturated is not None:
             out["torque_saturation_fraction"] = float(
                 np.mean(self.torque_saturated[self.control_window]))
