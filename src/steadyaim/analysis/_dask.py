@@ -12,6 +12,7 @@ re-run by the scheduler, and one that still cannot run comes back as a :class:`T
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import re
@@ -169,7 +170,8 @@ def _connect(scheduler: str, workers: int | None):
 
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
               on_result: Callable[[int, object], None] | None = None,
-              progress: Progress | None = None, key_prefix: str = "steadyaim") -> list:
+              progress: Progress | None = None, key_prefix: str = "steadyaim",
+              batch: int = 1) -> list:
     """``[fn(item) for item in items]``, on the given scheduler, results in item order.
 
     Parameters
@@ -187,6 +189,9 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
     progress : callable(done, total), optional
         Called in this thread after each result (:data:`steadyaim.analysis.Progress`;
         the command line draws it).
+    batch : int
+        Items per Dask task (the client's own cost per task stays small against short
+        runs); a failed task is a :class:`TaskFailed` for each of its items.
 
     A task whose worker dies is re-run by the scheduler (Dask's
     ``distributed.scheduler.allowed-failures``, 3) before it comes back as a
@@ -217,8 +222,22 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
                 r = TaskFailed(describe_error(e))
             done(i, r)
         return out
-    _run_dask(fn, items, scheduler, workers, done, key_prefix)
+    k = max(1, batch)
+    chunks = [range(j, min(j + k, len(items))) for j in range(0, len(items), k)]
+
+    def chunk_done(c, res):
+        for i, r in zip(chunks[c], [res] * k if k == 1 or isinstance(res, TaskFailed) else res):
+            done(i, r)
+
+    _run_dask(fn if k == 1 else functools.partial(_each, fn),
+              items if k == 1 else [[items[i] for i in c] for c in chunks], scheduler, workers,
+              chunk_done, key_prefix)
     return out
+
+
+def _each(fn, items) -> list:
+    """``fn`` of each item: one Dask task of several items."""
+    return [fn(it) for it in items]
 
 
 def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:

@@ -400,12 +400,10 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                                    euler_rates_from=euler_rates_from)
     wT = flight.rates_body_true @ L3.T  # (N, 3) true base rate, turntable axes
     follow = controller.mode == "follow"
-    yaw0, pitch0, roll0 = flight.attitude_true[0]
-    res0 = aim(yaw0, pitch0, roll0, flight.target_azimuth
-               + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
-               mount=L3_cmd, sequence="zxy")
-    az0, el0 = [res0[0]], [res0[1]]
-    pl = GimbalPlant(plant_params, q0=(float(az0[0]), float(el0[0])))
+    az0, el0 = aim(*flight.attitude_true[0], flight.target_azimuth
+                   + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
+                   mount=L3_cmd, sequence="zxy")
+    pl = GimbalPlant(plant_params, q0=(float(az0), float(el0)))
     pl.set_base_rate(wT[0])
     n = len(flight)
     q_log = np.empty((n, 2))

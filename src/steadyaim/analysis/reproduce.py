@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from steadyaim.analysis._progress import Progress, check_progress
+from steadyaim.analysis._progress import Progress
 from steadyaim.estimation.kalman import filter_angles
 from steadyaim.geometry.aiming import aim, los_error, los_vector, turntable_angles
 from steadyaim.geometry.rotations import mount_matrix, wrap_angle
 from steadyaim.sim.flight import Flight, simulate_flight
-from steadyaim.sim.scenario import Scenario, preset_scenario
+from steadyaim.sim.scenario import preset_scenario
 
 __all__ = [
     "PAPER_TABLE2",
@@ -137,16 +137,6 @@ def boresight_geo(flight: Flight, command, *, rows=None) -> np.ndarray:
     return np.matmul(b_body[:, None, :], C)[:, 0, :]  # C_body_from_geo_trueᵀ b_body
 
 
-def _geo_angles(v) -> np.ndarray:
-    ta = turntable_angles(v)
-    return np.stack([np.asarray(ta.azimuth), np.asarray(ta.pitch)], axis=-1)
-
-
-def _unwrap_near(a, ref):
-    """Put azimuths on the 2π branch nearest ``ref``."""
-    return ref + wrap_angle(a - ref)
-
-
 @dataclass(frozen=True)
 class Table2Run:
     """One flight's Table 2 quantities (degrees; arrays over the window for the figures)."""
@@ -169,8 +159,10 @@ def table2_run(flight: Flight) -> Table2Run:
     tgt = np.degrees([flight.target_azimuth, flight.target_pitch])
     z_before = np.degrees(flight.attitude_ins[w, :2])
     cmd = commanded_angles(flight)
-    z_after = np.degrees(_geo_angles(boresight_geo(flight, cmd)[w]))
-    z_after[:, 0] = np.degrees(_unwrap_near(np.radians(z_after[:, 0]), math.radians(tgt[0])))
+    ta = turntable_angles(boresight_geo(flight, cmd)[w])  # the boresight's geographic angles
+    z_after = np.degrees(np.stack([np.asarray(ta.azimuth), np.asarray(ta.pitch)], axis=-1))
+    ref = math.radians(tgt[0])  # azimuths on the 2π branch nearest the target's
+    z_after[:, 0] = np.degrees(ref + wrap_angle(np.radians(z_after[:, 0]) - ref))
     z = {"before": z_before, "after": z_after}
     x0 = {"before": z_before[0].copy(), "after": np.degrees(scn.initial_estimate[:2])}
     est, std, comp, ideal, dev = {}, {}, {}, {}, {}
@@ -258,10 +250,6 @@ class Reproduction:
     pointing_single: dict  # wind -> {pipeline: (N,) rad}
 
 
-def _static(scn: Scenario) -> Scenario:
-    return scn.replace(turbulence=False, gust_amplitude=(0.0, 0.0, 0.0))
-
-
 def _flight_task(task) -> dict:
     """One seeded flight of a wind case (a task of :func:`run_reproduction`): the Table 2
     quantities and the pointing statistics; the single run also keeps its full series."""
@@ -269,7 +257,8 @@ def _flight_task(task) -> dict:
     scn = preset_scenario(w)
     fl = simulate_flight(scn, seed=s)
     tr = table2_run(fl)
-    static = simulate_flight(_static(scn), seed=s)
+    static = simulate_flight(scn.replace(turbulence=False, gust_amplitude=(0.0, 0.0, 0.0)),
+                             seed=s)  # the same flight without wind
     pe = pointing_errors(fl, static_flight=static)
     out: dict = {"wind": w, "seed": s}
     if single:
@@ -278,10 +267,6 @@ def _flight_task(task) -> dict:
         out.update(compensation=tr.compensation, ideal=tr.ideal, deviation=tr.deviation,
                    stats={name: _stats(err) for name, err in pe.items()})
     return out
-
-
-def _flight_batch(tasks) -> list:
-    return [_flight_task(t) for t in tasks]
 
 
 def run_reproduction(
@@ -322,34 +307,20 @@ def run_reproduction(
           for q in ("compensation", "ideal", "deviation")}
     pstats: dict = {w: {} for w in winds}
     tasks = [(w, seed if i == 0 else seed + i, i == 0) for w in winds for i in range(runs + 1)]
-    if scheduler == "none":
-        batches = [[t] for t in tasks]
-    else:  # a few flights per task: the per-task overhead stays small against the work
-        k = 8
-        batches = [tasks[j:j + k] for j in range(0, len(tasks), k)]
-    progress = check_progress(progress)
-    flights_done = 0
-
-    def got(i, res):
-        nonlocal flights_done
-        flights_done += len(batches[i])
-        if progress is not None:
-            progress(flights_done, len(tasks))
-
-    results = run_tasks(_flight_batch, batches, scheduler=scheduler, workers=workers,
-                        on_result=got, key_prefix="reproduce")
-    for b, res in zip(batches, results):
-        if isinstance(res, TaskFailed):
-            raise RuntimeError(f"flights {b[0][:2]}..{b[-1][:2]} failed: {res.error}")
-        for r in res:
-            w = r["wind"]
-            if "table2" in r:
-                single[w], flights[w], p_single[w] = r["table2"], r["flight"], r["pointing"]
-                continue
-            for q, kind in itertools.product(mc, ("before", "after")):
-                mc[q][w][kind].append(r[q][kind])
-            for name, st in r["stats"].items():
-                pstats[w].setdefault(name, []).append(st)
+    # a few flights per task on a cluster: the per-task overhead stays small against the work
+    results = run_tasks(_flight_task, tasks, scheduler=scheduler, workers=workers,
+                        progress=progress, key_prefix="reproduce", batch=8)
+    for t, r in zip(tasks, results):
+        if isinstance(r, TaskFailed):
+            raise RuntimeError(f"flight {t[:2]} failed: {r.error}")
+        w = r["wind"]
+        if "table2" in r:
+            single[w], flights[w], p_single[w] = r["table2"], r["flight"], r["pointing"]
+            continue
+        for q, kind in itertools.product(mc, ("before", "after")):
+            mc[q][w][kind].append(r[q][kind])
+        for name, st in r["stats"].items():
+            pstats[w].setdefault(name, []).append(st)
 
     table2: dict = {}
     for col in COLUMNS:

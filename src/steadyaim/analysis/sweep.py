@@ -330,11 +330,6 @@ def _row(task: RunTask, error, **metrics) -> dict:
             "error": error}
 
 
-def run_batch(tasks: list[RunTask]) -> list[dict]:
-    """:func:`run_one` of each task (one Dask task of a large sweep)."""
-    return [run_one(t) for t in tasks]
-
-
 # ----------------------------------------------------------------------------------------
 # the sweep
 
@@ -416,27 +411,20 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
             buf.clear()
         last[0] = time.monotonic()
 
-    # a few runs per task when there are many: the client's own cost per task (submit,
-    # collect, save) stays small against the runs; one run per task for small sweeps
-    k = 1 if scheduler == "none" else max(1, min(8, len(todo) // 100))
-    batches = [todo[j:j + k] for j in range(0, len(todo), k)]
-
-    def got(i, res):
-        if isinstance(res, TaskFailed):  # the worker died too often: record it, go on
-            res = [_row(t, res.error) for t in batches[i]]
-        for r in res:
-            new.append(r)
-            buf.append(r)
-            if on_row is not None:
-                on_row(r)
-        if progress is not None:
-            progress(len(new), len(todo))
+    def got(i, r):
+        if isinstance(r, TaskFailed):  # the worker died too often: record it, go on
+            r = _row(todo[i], r.error)
+        new.append(r)
+        buf.append(r)
+        if on_row is not None:
+            on_row(r)
         if len(buf) >= 256 or time.monotonic() - last[0] > 2.0:
             flush()
 
-    try:
-        run_tasks(run_batch, batches, scheduler=scheduler, workers=workers, on_result=got,
-                  key_prefix="sweep")
+    try:  # a few runs per task when there are many, one per task for small sweeps
+        run_tasks(run_one, todo, scheduler=scheduler, workers=workers, on_result=got,
+                  progress=progress, key_prefix="sweep",
+                  batch=max(1, min(8, len(todo) // 100)))
     finally:
         flush()
     elapsed = time.perf_counter() - t0

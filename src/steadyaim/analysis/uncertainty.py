@@ -69,9 +69,8 @@ def error_terms(scenario, params, dt: float, *, latency_compensation: bool = Tru
         return hit
     Binv = np.linalg.inv(body_rotation_jacobian(att))
     BB = Binv @ Binv.T  # isotropic body-rate noise -> Euler-rate covariance
-    H = np.asarray(params.H)
-    k = H.shape[0]
-    ang = [int(np.flatnonzero(H[i])[0]) for i in range(3)]
+    k = np.asarray(params.H).shape[0]
+    ang, _ = _state_index(params)
     W = np.zeros((k, k))
     gm: list = []
     wa = np.asarray(m.attitude_white_std) ** 2
