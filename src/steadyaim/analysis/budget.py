@@ -67,16 +67,14 @@ def _ideal_servo(flight, *, kalman, control_rate_hz, latency_compensation):
     taz, tel = known_target(flight)
     per = bool(np.ndim(taz))
     n = len(flight)
-    az = np.empty(n)
-    el = np.empty(n)
+    q = np.empty((n, 2))  # (azimuth, pitch) reference per sample
     for k in range(n):
         tgt = (float(taz[k]), float(tel[k])) if per else (taz, tel)
         out = st.step(flight.t[k], *flight.attitude_ins[k], gyro=flight.gyro_body[k],
                       target=tgt, attitude_time=float(flight.attitude_time[k]),
                       gyro_time=float(flight.gyro_time[k]))
-        az[k] = out[0]
-        el[k] = out[1]
-    return los_error(flight, az, el)
+        q[k] = out[0], out[1]
+    return los_error(flight, q[:, 0], q[:, 1])
 
 
 def pipeline_error(flight, *, pipeline: str = "closed_loop", ideal_servo: bool = False,

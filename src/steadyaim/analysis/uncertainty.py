@@ -266,9 +266,8 @@ def open_loop_uncertainty(flight, *, latency_compensation: bool = True, kalman=N
     terms = error_terms(flight.scenario, p, flight.dt, latency_compensation=latency_compensation)
     P = res.P[:, ang][:, :, ang] + terms["attitude_excess_cov"]
     P = P + _motion_share(flight, p, ang, process)
-    mcov = terms["mount_cov"]
-    if mount_std is not None:
-        mcov = np.diag(np.asarray(mount_std, dtype=float) ** 2)
+    mcov = (terms["mount_cov"] if mount_std is None
+            else np.diag(np.asarray(mount_std, dtype=float) ** 2))
     rates = res.x[:, rate] if rate is not None else None
     taz, tel = known_target(flight)
     u: PointingUncertainty = pointing_covariance(
