@@ -250,10 +250,8 @@ def no_stabilization(flight, *, mount=None) -> PipelineResult:
 
     ``mount``: the L3 the aiming assumes (:func:`assumed_mount`); default the true one.
     """
-    nominal = np.broadcast_to(np.asarray(flight.scenario.attitude, dtype=float), (len(flight), 3))
-    az, el = _aim_series(flight, nominal[:1], mount)
-    az = np.full(len(flight), az[0])
-    el = np.full(len(flight), el[0])
+    nominal = np.asarray(flight.scenario.attitude, dtype=float)[None]  # (1, 3)
+    az, el = (np.full(len(flight), a[0]) for a in _aim_series(flight, nominal, mount))
     return PipelineResult("no_stabilization", flight.t, az, el, los_error(flight, az, el),
                           flight.window)
 
