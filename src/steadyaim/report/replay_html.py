@@ -251,10 +251,9 @@ def replay_html(log, result, path, *, title: str | None = None,
         if warns
         else "<p class='note'>No warnings from the loader or the replay.</p>"
     )
-    series_div = fig.to_html(full_html=False, include_plotlyjs=False, div_id="series",
-                             config={"displaylogo": False, "responsive": True})
-    track_div = fig_t.to_html(full_html=False, include_plotlyjs=False, div_id="track",
-                              config={"displaylogo": False, "responsive": True})
+    series_div, track_div = (f.to_html(full_html=False, include_plotlyjs=False, div_id=div,
+                                       config={"displaylogo": False, "responsive": True})
+                             for f, div in ((fig, "series"), (fig_t, "track")))
     data = json.dumps({"t": [float(x) for x in ts], **track})
     script = r"""
 (function(){
