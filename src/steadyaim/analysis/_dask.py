@@ -1,24 +1,18 @@
 """Dask plumbing shared by ``sweep``, ``fleet``, ``reproduce --scheduler`` and ``stabilize``.
 
-One function, :func:`run_tasks`, maps a picklable task function over items on
-
-* ``"none"``: serially, in this process (no Dask at all);
-* ``"local"``: a :class:`distributed.LocalCluster` on 127.0.0.1 with one single-threaded
-  worker *process* per core (``workers=`` to change), started and closed here;
-* ``"tcp://HOST:PORT"`` (or ``tls://``, ``ws://``...): an existing Dask scheduler
-  (``dask scheduler`` + ``dask worker`` on other machines, see ``docs/scaling.md``);
-* a :class:`distributed.Client` you already hold (tests kill its workers).
-
-Results come back as they finish (``on_result`` is called in the caller's thread, in
-completion order), so the caller can save them as it goes: a crash or Ctrl-C loses
-only the runs in flight. Tasks whose worker dies are re-run by the scheduler
-(up to Dask's ``allowed-failures``); a task that still cannot run (it kills every
-worker it lands on) comes back as a :class:`TaskFailed` instead of aborting the others.
+:func:`run_tasks` maps a picklable task function over items on ``"none"`` (serially, here),
+``"local"`` (a :class:`distributed.LocalCluster` on 127.0.0.1, one single-threaded worker
+process per core, forked warm: docs/scaling.md#how-local-starts-its-workers), an address
+``"tcp://HOST:PORT"`` (``tls://``, ``ws://``...) of an existing scheduler, or a
+:class:`distributed.Client` you hold. Results come back as they finish (``on_result`` in
+the caller's thread), so a crash loses only the runs in flight; a task whose worker dies is
+re-run by the scheduler, and one that still cannot run comes back as a :class:`TaskFailed`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import re
@@ -60,11 +54,10 @@ def default_workers() -> int:
 
 def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
     """ValueError naming ``name`` unless ``scheduler`` is none, local, an address or a Client."""
-    if not isinstance(scheduler, str):
-        if type(scheduler).__name__ == "Client":
+    if isinstance(scheduler, str):
+        if scheduler in SCHEDULERS or _ADDRESS.match(scheduler):
             return
-        raise ValueError(f"{name} must be 'none', 'local' or tcp://HOST:PORT; got {scheduler!r}")
-    if scheduler in SCHEDULERS or _ADDRESS.match(scheduler):
+    elif type(scheduler).__name__ == "Client":
         return
     raise ValueError(f"{name} must be 'none', 'local' or tcp://HOST:PORT; got {scheduler!r}")
 
@@ -177,7 +170,8 @@ def _connect(scheduler: str, workers: int | None):
 
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
               on_result: Callable[[int, object], None] | None = None,
-              progress: Progress | None = None, key_prefix: str = "steadyaim") -> list:
+              progress: Progress | None = None, key_prefix: str = "steadyaim",
+              batch: int = 1) -> list:
     """``[fn(item) for item in items]``, on the given scheduler, results in item order.
 
     Parameters
@@ -195,10 +189,13 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
     progress : callable(done, total), optional
         Called in this thread after each result (:data:`steadyaim.analysis.Progress`;
         the command line draws it).
+    batch : int
+        Items per Dask task (the client's own cost per task stays small against short
+        runs); a failed task is a :class:`TaskFailed` for each of its items.
 
-    A task whose worker dies mid-run is re-run on another worker by the scheduler
-    (Dask's ``distributed.scheduler.allowed-failures``, default 3, before it gives
-    up on it with ``KilledWorker``, which comes back as a :class:`TaskFailed`).
+    A task whose worker dies is re-run by the scheduler (Dask's
+    ``distributed.scheduler.allowed-failures``, 3) before it comes back as a
+    :class:`TaskFailed`.
     """
     check_scheduler(scheduler)
     items = list(items)
@@ -225,8 +222,22 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
                 r = TaskFailed(describe_error(e))
             done(i, r)
         return out
-    _run_dask(fn, items, scheduler, workers, done, key_prefix)
+    k = max(1, batch)
+    chunks = [range(j, min(j + k, len(items))) for j in range(0, len(items), k)]
+
+    def chunk_done(c, res):
+        for i, r in zip(chunks[c], [res] * k if k == 1 or isinstance(res, TaskFailed) else res):
+            done(i, r)
+
+    _run_dask(fn if k == 1 else functools.partial(_each, fn),
+              items if k == 1 else [[items[i] for i in c] for c in chunks], scheduler, workers,
+              chunk_done, key_prefix)
     return out
+
+
+def _each(fn, items) -> list:
+    """``fn`` of each item: one Dask task of several items."""
+    return [fn(it) for it in items]
 
 
 def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
@@ -234,13 +245,7 @@ def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
 
     from distributed import as_completed
 
-    cluster = None
-    own_client = isinstance(scheduler, str)
-    if own_client:
-        client, cluster = _connect(scheduler, workers)
-    else:
-        client = scheduler
-    try:
+    with scheduler_session(scheduler, workers) as client:
         tag = uuid.uuid4().hex[:8]
         futures = {}
         for i, it in enumerate(items):
@@ -254,8 +259,3 @@ def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
                 r = TaskFailed(describe_error(e))
             done(i, r)
             f.release()
-    finally:
-        if own_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()

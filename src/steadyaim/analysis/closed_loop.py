@@ -1,35 +1,14 @@
 r"""Closed-loop stabilisation on a simulated flight, and the pipelines it is compared with.
 
-Pipelines (all use the scenario's mount L3 as known, i.e. after the paper's
-coordinate transformation, unless ``mount=`` gives the mount the aiming
-*assumes*; the line-of-sight error is measured against the *true* attitude and
-the *true* mount, so an assumed mount that differs from the true one shows as
-line-of-sight error):
-
-``no_stabilization``
-    The turntable is fixed to the body: the joints are set once to the eq. 14-19
-    angles for the undisturbed attitude and held.
-``paper_open_loop``
-    The paper's filter (Φ = H = I, Table 1 Q, R, P0 and initial estimate) on the
-    INS angles, eqs. 14-19, sent straight to an ideal servo (the joints are at
-    the commanded angles at every sample).
-``closed_loop``
-    :class:`~steadyaim.control.stepper.StabilizationStepper` (constant-velocity
-    Kalman filter fusing the INS angles and the gyro, aiming, cascaded
-    controller with gyro feed-forward) driving :class:`~steadyaim.control.plant.GimbalPlant`
-    at ``control_rate_hz``; the plant sees the true base motion (body rates
-    interpolated linearly between the flight's samples), the stepper sees the
-    INS attitude at the flight's rate and the gyro held between its samples.
-``sensor_floor`` (reference, not a pipeline)
-    The raw INS angles through eqs. 14-19 to an ideal servo: what any pipeline
-    that trusts this INS gets at best without filtering, dominated by the INS
-    attitude-angle error (Table 1: 0.3°). ``white_noise_floor`` is the same with
-    only the INS white noise (Table 1: 0.01°) on the true attitude. The floors
-    always use the true mount (they are the sensors' limits).
-
-The error is the angle between the boresight ``C_body_from_geo^T L3^T b_T(q)``
-(eq. 15 in turntable axes, :func:`steadyaim.geometry.aiming.los_vector`) and the target line of
-sight (eq. 15), over the aiming window of the flight.
+:data:`PIPELINES`: ``no_stabilization`` (joints held at the undisturbed command),
+``paper_open_loop`` (the paper's filter on the INS angles, eqs. 14-19, an ideal servo) and
+``closed_loop`` (:class:`~steadyaim.control.stepper.StabilizationStepper` driving
+:class:`~steadyaim.control.plant.GimbalPlant`); :func:`sensor_floor` is the reference of the
+raw INS angles through an ideal servo. Each aims with the mount it *assumes* (``mount=``,
+default the true one); the line-of-sight error, the angle between the boresight
+``C_body_from_geo_trueᵀ L3ᵀ b_T(q)`` and the target line of sight over the aiming window,
+is always measured on the true attitude and mount. See
+docs/stabilization.md#pipelines-compared-by-steadyaim-stabilize.
 """
 
 from __future__ import annotations
@@ -40,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from steadyaim.analysis._progress import Progress, check_progress
+from steadyaim.analysis.reproduce import _stats, assumed_mount
 from steadyaim.control.controller import ControllerParams
 from steadyaim.control.plant import GimbalParams, GimbalPlant
 from steadyaim.control.stepper import StabilizationStepper
@@ -104,12 +84,8 @@ class PipelineResult:
 
     def metrics(self) -> dict:
         """``los_error_rms_mrad``, ``_p95_mrad``, ``_max_mrad`` (+ saturation for closed loop)."""
-        e = self.los_error[self.window] * 1e3
-        out = {
-            "los_error_rms_mrad": float(np.sqrt(np.mean(e * e))),
-            "los_error_p95_mrad": float(np.percentile(e, 95)),
-            "los_error_max_mrad": float(np.max(e)),
-        }
+        stats = _stats(self.los_error[self.window] * 1e3)
+        out = {f"los_error_{k}_mrad": v for k, v in stats.items()}
         if self.torque_saturated is not None:
             out["torque_saturation_fraction"] = float(
                 np.mean(self.torque_saturated[self.control_window]))
@@ -212,37 +188,16 @@ def base_motion(t, attitude, *, target, mount=(0.0, 0.0, 0.0), attitude_rates=No
         window_start=int(window_start))
 
 
-def _target_los(flight) -> np.ndarray:
-    return los_vector(flight.target_azimuth, flight.target_pitch)
-
-
 def los_error(flight, azimuth, pitch, *, follow: bool = False) -> np.ndarray:
     """Line-of-sight error (rad, (N,)) of joint angles (N,) over ``flight``'s true attitude.
 
     With ``follow`` the target azimuth is relative to the true heading.
     """
-    if follow:
-        los = los_vector(flight.target_azimuth + flight.attitude_true[:, 0], flight.target_pitch)
-    else:
-        los = _target_los(flight)
+    # follow: the target azimuth is relative to the true heading
+    los = los_vector(flight.target_azimuth + (flight.attitude_true[:, 0] if follow else 0.0),
+                     flight.target_pitch)
     return _los_error(azimuth, pitch, flight.C_turntable_from_body, flight.C_body_from_geo_true,
                       los)
-
-
-def assumed_mount(flight, mount=None) -> np.ndarray:
-    """``C_turntable_from_body`` (3, 3) the aiming assumes: ``mount``, or the flight's true one.
-
-    Parameters
-    ----------
-    flight : Flight or BaseMotion
-    mount : array_like, shape (3,) or (3, 3), optional
-        (yaw, pitch, roll) of the turntable relative to the body, rad, sequence
-        ``"zxy"``, or the matrix (checked to be a rotation). None:
-        ``flight.C_turntable_from_body``.
-    """
-    from steadyaim.analysis.reproduce import assumed_mount as _assumed
-
-    return _assumed(flight, mount)
 
 
 def known_target(flight) -> tuple[np.ndarray, np.ndarray] | tuple[float, float]:
@@ -295,10 +250,8 @@ def no_stabilization(flight, *, mount=None) -> PipelineResult:
 
     ``mount``: the L3 the aiming assumes (:func:`assumed_mount`); default the true one.
     """
-    nominal = np.broadcast_to(np.asarray(flight.scenario.attitude, dtype=float), (len(flight), 3))
-    az, el = _aim_series(flight, nominal[:1], mount)
-    az = np.full(len(flight), az[0])
-    el = np.full(len(flight), el[0])
+    nominal = np.asarray(flight.scenario.attitude, dtype=float)[None]  # (1, 3)
+    az, el = (np.full(len(flight), a[0]) for a in _aim_series(flight, nominal, mount))
     return PipelineResult("no_stabilization", flight.t, az, el, los_error(flight, az, el),
                           flight.window)
 
@@ -311,16 +264,24 @@ def paper_open_loop(flight, *, mount=None, latency_compensation: bool = True) ->
     times to the command times with the gyro (:func:`compensated_attitude`; no effect
     without latency).
     """
-    from steadyaim.estimation.kalman import KalmanFilter, paper_params, paper_state
+    from steadyaim.estimation.kalman import KalmanFilter, paper_state
 
     sc = flight.scenario
-    deg2 = (math.pi / 180.0) ** 2
-    p = paper_params(3).replace(Q=sc.kalman_Q * deg2 * np.eye(3), R=sc.kalman_R * deg2 * np.eye(3))
     st = paper_state(np.asarray(sc.initial_estimate))
-    st = type(st)(st.x, sc.kalman_P0 * deg2 * np.eye(3))
-    x = KalmanFilter(p, st).run(flight.attitude_ins).x
+    st = type(st)(st.x, sc.kalman_P0 * (math.pi / 180.0) ** 2 * np.eye(3))
+    x = KalmanFilter(paper_kalman(sc), st).run(flight.attitude_ins).x
     x = compensated_attitude(flight, x, latency_compensation=latency_compensation)
     return ideal_servo_pipeline("paper_open_loop", flight, x, mount)
+
+
+def paper_kalman(scenario):
+    """The paper's filter (eqs. 24-30) on (yaw, pitch, roll) with the scenario's Table 1
+    ``Q`` and ``R`` (deg², as the scenario files give them)."""
+    from steadyaim.estimation.kalman import paper_params
+
+    deg2 = (math.pi / 180.0) ** 2
+    return paper_params(3).replace(Q=scenario.kalman_Q * deg2 * np.eye(3),
+                                   R=scenario.kalman_R * deg2 * np.eye(3))
 
 
 def sensor_floor(flight) -> dict:
@@ -382,20 +343,15 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
     progress : callable(done, total), optional
         Called after each flight sample (:data:`steadyaim.analysis.Progress`).
     mount : array_like, shape (3,) or (3, 3), optional
-        The L3 the stepper assumes (its mount matrix, hence its aim and the
-        body-to-turntable rotation of its gyro feed-forward) and the start
-        joint angles are computed with (:func:`assumed_mount`); default the true
-        one. The plant always moves on the true mount.
+        The L3 the stepper (its aim and gyro feed-forward) and the start joint angles
+        assume (:func:`assumed_mount`); default the true one, which the plant moves on.
     latency_compensation : bool
-        The stepper gets each INS sample with its validity time
-        (``flight.attitude_time``) and, if True, predicts it to the command time
-        (:class:`StabilizationStepper`); no effect on a flight without latency.
+        The stepper predicts each INS sample from its validity time
+        (``flight.attitude_time``) to the command time (:class:`StabilizationStepper`).
     on_sample : callable, optional
-        ``on_sample(k, stepper, joints)`` at the start of flight sample ``k`` (k >= 1), before
-        its INS sample is given to the stepper: the stepper's state then matches the joint
-        angles ``joints`` (azimuth, pitch, rad) recorded for sample ``k`` (where
-        :func:`steadyaim.analysis.uncertainty.closed_loop_uncertainty` reads the pointing
-        uncertainty).
+        ``on_sample(k, stepper, joints)`` at the start of flight sample ``k >= 1``, before
+        its INS sample, when the stepper's state matches the joint angles ``joints``
+        (azimuth, pitch, rad) recorded for it.
     euler_rates_from : "measurement" or "prediction"
         Passed to the :class:`StabilizationStepper`.
 
@@ -442,12 +398,10 @@ def simulate_closed_loop(flight, *, gimbal: GimbalParams | None = None,
                                    euler_rates_from=euler_rates_from)
     wT = flight.rates_body_true @ L3.T  # (N, 3) true base rate, turntable axes
     follow = controller.mode == "follow"
-    yaw0, pitch0, roll0 = flight.attitude_true[0]
-    res0 = aim(yaw0, pitch0, roll0, flight.target_azimuth
-               + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
-               mount=L3_cmd, sequence="zxy")
-    az0, el0 = [res0[0]], [res0[1]]
-    pl = GimbalPlant(plant_params, q0=(float(az0[0]), float(el0[0])))
+    az0, el0 = aim(*flight.attitude_true[0], flight.target_azimuth
+                   + (flight.attitude_true[0, 0] if follow else 0.0), flight.target_pitch,
+                   mount=L3_cmd, sequence="zxy")
+    pl = GimbalPlant(plant_params, q0=(float(az0), float(el0)))
     pl.set_base_rate(wT[0])
     n = len(flight)
     q_log = np.empty((n, 2))
@@ -540,19 +494,25 @@ def compare_pipelines(flight, *, progress: Progress | None = None, mount=None,
     .. [2] J. M. Hilkert, "Inertially stabilized platform technology: concepts and
        principles", IEEE Control Systems Magazine 28(1), 26-46, 2008.
     """
-    results = {
-        "no_stabilization": no_stabilization(flight, mount=mount),
-        "paper_open_loop": paper_open_loop(flight, mount=mount,
-                                           latency_compensation=latency_compensation),
-        "closed_loop": simulate_closed_loop(flight, progress=progress, mount=mount,
-                                            latency_compensation=latency_compensation,
-                                            **closed_loop_kw),
-    }
-    return {
-        "results": results,
-        "metrics": {k: v.metrics() for k, v in results.items()},
-        "floors": sensor_floor(flight),
-    }
+    results = {n: _pipeline(n, flight, mount=mount, progress=progress,
+                            latency_compensation=latency_compensation, **closed_loop_kw)
+               for n in PIPELINES}
+    return _comparison(results, sensor_floor(flight))
+
+
+def _pipeline(name, flight, *, mount, latency_compensation: bool = True, **closed_loop_kw):
+    """The pipeline ``name`` of :data:`PIPELINES` on ``flight``."""
+    if name == "no_stabilization":
+        return no_stabilization(flight, mount=mount)
+    if name == "paper_open_loop":
+        return paper_open_loop(flight, mount=mount, latency_compensation=latency_compensation)
+    return simulate_closed_loop(flight, mount=mount, latency_compensation=latency_compensation,
+                                **closed_loop_kw)
+
+
+def _comparison(results: dict, floors: dict) -> dict:
+    return {"results": results, "metrics": {k: v.metrics() for k, v in results.items()},
+            "floors": floors}
 
 
 def _pipeline_task(task):
@@ -561,14 +521,7 @@ def _pipeline_task(task):
 
     scenario, seed, duration, name, mount, kw = task
     flight = simulate_flight(scenario, seed=seed, duration=duration)
-    if name == "floors":
-        return sensor_floor(flight)
-    if name == "no_stabilization":
-        return no_stabilization(flight, mount=mount)
-    if name == "paper_open_loop":
-        return paper_open_loop(flight, mount=mount,
-                               latency_compensation=kw.get("latency_compensation", True))
-    return simulate_closed_loop(flight, mount=mount, **kw)
+    return sensor_floor(flight) if name == "floors" else _pipeline(name, flight, mount=mount, **kw)
 
 
 def compare_pipelines_on(scenario, *, seed: int, duration: float | None = None, mount=None,
@@ -591,9 +544,4 @@ def compare_pipelines_on(scenario, *, seed: int, duration: float | None = None, 
     for n, r in zip(names, out):
         if isinstance(r, TaskFailed):
             raise RuntimeError(f"pipeline {n} failed: {r.error}")
-    results = dict(zip(PIPELINES, out[:-1]))
-    return {
-        "results": results,
-        "metrics": {k: v.metrics() for k, v in results.items()},
-        "floors": out[-1],
-    }
+    return _comparison(dict(zip(PIPELINES, out[:-1])), out[-1])

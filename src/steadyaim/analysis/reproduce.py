@@ -1,47 +1,27 @@
 """Reproduction of the paper's Section IV (Table 2, Figs. 2-17), and pointing errors beyond it.
 
-What is computed (``docs/reproduction.md`` says the same with the measured numbers):
-
-Table 2, per wind case (weak, strong) and per column (before / after the
-coordinate transformation), over the 60 s aiming window of a simulated flight:
-
-* **before**: the observations are the INS's yaw and pitch (the body attitude
-  "directly used for the control of the turntable"); the filter starts from the
-  first observation.
-* **after**: the observations are the azimuth and pitch, in the geographic frame,
-  of the boresight the turntable actually points along when it is commanded by
-  the coordinate transformation (eqs. 14-19, sequence ``"zxy"``, the scenario's
-  mount L3) from the INS attitude; the filter starts from Table 1's initial
-  estimate ((120.2°, 60.1°) weak, (120.5°, 60.4°) strong).
-* filter: the paper's (eqs. 24-30, Table 1: P0 = 1, Q = 1e-4, R = 0.09 deg²),
-  :func:`steadyaim.estimation.kalman.filter_angles` with ``model="paper"``, one step per
-  INS sample.
-* **error compensation** ``ε = x̂_0 − x̂_N``: the filter's initial estimate minus
-  its final optimal estimate (the amount by which the filter corrected its
-  starting value). **ideal compensation** ``x̂_0 − (target azimuth, pitch)``: the
-  correction that would bring the initial estimate onto the true line of sight
-  (120°, 60°).
-* **deviation estimate**: the filter's final error covariance ``P_N`` (deg²),
-  the quantity of the paper's Figs. 3, 5, 7, ... (data-independent).
-
-Pointing error (beyond the paper): the angle between the true line of sight and
-the boresight the turntable points along, over the whole flight (lead-in with
-the sudden gust included), for the pipelines of :data:`PIPELINES`.
+Table 2 per wind case and column: the paper's filter (eqs. 24-30, Table 1) on the INS yaw
+and pitch (**before** the coordinate transformation) or on the geographic angles of the
+boresight the turntable points along when commanded by eqs. 14-19 (**after**); the error
+compensation ``x̂_0 − x̂_N``, the ideal compensation ``x̂_0 − target`` and the deviation
+estimate ``P_N`` (definitions: docs/reproduction.md#what-is-computed-definitions). Beyond
+the paper, the pointing error of the pipelines of :data:`PIPELINES` over the whole flight.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from steadyaim.analysis._progress import Progress, check_progress
+from steadyaim.analysis._progress import Progress
 from steadyaim.estimation.kalman import filter_angles
 from steadyaim.geometry.aiming import aim, los_error, los_vector, turntable_angles
 from steadyaim.geometry.rotations import mount_matrix, wrap_angle
 from steadyaim.sim.flight import Flight, simulate_flight
-from steadyaim.sim.scenario import Scenario, preset_scenario
+from steadyaim.sim.scenario import preset_scenario
 
 __all__ = [
     "PAPER_TABLE2",
@@ -144,40 +124,17 @@ def commanded_angles(flight: Flight, *, sequence: str = "zxy", attitude=None, mo
     return np.stack([np.asarray(res[0]), np.asarray(res[1])], axis=-1)
 
 
-def boresight_geo(flight: Flight, command) -> np.ndarray:
+def boresight_geo(flight: Flight, command, *, rows=None) -> np.ndarray:
     """Geographic unit vector (N, 3) the turntable points along for a command (N, 2), rad.
 
-    ``b_geo = C_body_from_geo_trueᵀ L3ᵀ I(az, el)``, with the true attitude.
+    ``b_geo = C_body_from_geo_trueᵀ L3ᵀ I(az, el)``, with the true attitude (of the flight's
+    samples ``rows`` when given: one per command row).
     """
     cmd = np.asarray(command, dtype=float)
     b_tt = los_vector(cmd[..., 0], cmd[..., 1])
     b_body = b_tt @ flight.C_turntable_from_body  # L3ᵀ b  (row-vector form)
-    # C_body_from_geo_trueᵀ b_body, per sample
-    return np.matmul(b_body[:, None, :], flight.C_body_from_geo_true)[:, 0, :]
-
-
-def _geo_angles(v) -> np.ndarray:
-    ta = turntable_angles(v)
-    return np.stack([np.asarray(ta.azimuth), np.asarray(ta.pitch)], axis=-1)
-
-
-def _unwrap_near(a, ref):
-    """Put azimuths on the 2π branch nearest ``ref``."""
-    return ref + wrap_angle(a - ref)
-
-
-def _paper_filter(z_deg, x0_deg, scn: Scenario):
-    est, std = filter_angles(
-        z_deg,
-        model="paper",
-        x0=x0_deg,
-        degrees=True,
-        return_std=True,
-        q=scn.kalman_Q,
-        r=scn.kalman_R,
-        p0=scn.kalman_P0,
-    )
-    return est, std
+    C = flight.C_body_from_geo_true if rows is None else flight.C_body_from_geo_true[rows]
+    return np.matmul(b_body[:, None, :], C)[:, 0, :]  # C_body_from_geo_trueᵀ b_body
 
 
 @dataclass(frozen=True)
@@ -202,13 +159,16 @@ def table2_run(flight: Flight) -> Table2Run:
     tgt = np.degrees([flight.target_azimuth, flight.target_pitch])
     z_before = np.degrees(flight.attitude_ins[w, :2])
     cmd = commanded_angles(flight)
-    z_after = np.degrees(_geo_angles(boresight_geo(flight, cmd)[w]))
-    z_after[:, 0] = np.degrees(_unwrap_near(np.radians(z_after[:, 0]), math.radians(tgt[0])))
+    ta = turntable_angles(boresight_geo(flight, cmd)[w])  # the boresight's geographic angles
+    z_after = np.degrees(np.stack([np.asarray(ta.azimuth), np.asarray(ta.pitch)], axis=-1))
+    ref = math.radians(tgt[0])  # azimuths on the 2π branch nearest the target's
+    z_after[:, 0] = np.degrees(ref + wrap_angle(np.radians(z_after[:, 0]) - ref))
     z = {"before": z_before, "after": z_after}
     x0 = {"before": z_before[0].copy(), "after": np.degrees(scn.initial_estimate[:2])}
     est, std, comp, ideal, dev = {}, {}, {}, {}, {}
     for kind in ("before", "after"):
-        e, s = _paper_filter(z[kind], x0[kind], scn)
+        e, s = filter_angles(z[kind], model="paper", x0=x0[kind], degrees=True, return_std=True,
+                             q=scn.kalman_Q, r=scn.kalman_R, p0=scn.kalman_P0)
         est[kind], std[kind] = e, s
         comp[kind] = x0[kind] - e[-1]
         ideal[kind] = x0[kind] - tgt
@@ -290,10 +250,6 @@ class Reproduction:
     pointing_single: dict  # wind -> {pipeline: (N,) rad}
 
 
-def _static(scn: Scenario) -> Scenario:
-    return scn.replace(turbulence=False, gust_amplitude=(0.0, 0.0, 0.0))
-
-
 def _flight_task(task) -> dict:
     """One seeded flight of a wind case (a task of :func:`run_reproduction`): the Table 2
     quantities and the pointing statistics; the single run also keeps its full series."""
@@ -301,7 +257,8 @@ def _flight_task(task) -> dict:
     scn = preset_scenario(w)
     fl = simulate_flight(scn, seed=s)
     tr = table2_run(fl)
-    static = simulate_flight(_static(scn), seed=s)
+    static = simulate_flight(scn.replace(turbulence=False, gust_amplitude=(0.0, 0.0, 0.0)),
+                             seed=s)  # the same flight without wind
     pe = pointing_errors(fl, static_flight=static)
     out: dict = {"wind": w, "seed": s}
     if single:
@@ -310,10 +267,6 @@ def _flight_task(task) -> dict:
         out.update(compensation=tr.compensation, ideal=tr.ideal, deviation=tr.deviation,
                    stats={name: _stats(err) for name, err in pe.items()})
     return out
-
-
-def _flight_batch(tasks) -> list:
-    return [_flight_task(t) for t in tasks]
 
 
 def run_reproduction(
@@ -349,51 +302,32 @@ def run_reproduction(
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     scns = {w: preset_scenario(w) for w in winds}
     single, flights, p_single = {}, {}, {}
-    # wind -> {"before" | "after": [(2,) ndarray per Monte-Carlo run]}
-    comp: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
-    ideal: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
-    devs: dict[str, dict[str, list[np.ndarray]]] = {w: {"before": [], "after": []} for w in winds}
+    # quantity -> wind -> {"before" | "after": [(2,) ndarray per Monte-Carlo run]}
+    mc = {q: {w: {"before": [], "after": []} for w in winds}
+          for q in ("compensation", "ideal", "deviation")}
     pstats: dict = {w: {} for w in winds}
     tasks = [(w, seed if i == 0 else seed + i, i == 0) for w in winds for i in range(runs + 1)]
-    if scheduler == "none":
-        batches = [[t] for t in tasks]
-    else:  # a few flights per task: the per-task overhead stays small against the work
-        k = 8
-        batches = [tasks[j:j + k] for j in range(0, len(tasks), k)]
-    progress = check_progress(progress)
-    flights_done = 0
-
-    def got(i, res):
-        nonlocal flights_done
-        flights_done += len(batches[i])
-        if progress is not None:
-            progress(flights_done, len(tasks))
-
-    results = run_tasks(_flight_batch, batches, scheduler=scheduler, workers=workers,
-                        on_result=got, key_prefix="reproduce")
-    for b, res in zip(batches, results):
-        if isinstance(res, TaskFailed):
-            raise RuntimeError(f"flights {b[0][:2]}..{b[-1][:2]} failed: {res.error}")
-        for r in res:
-            w = r["wind"]
-            if "table2" in r:
-                single[w], flights[w], p_single[w] = r["table2"], r["flight"], r["pointing"]
-                continue
-            for kind in ("before", "after"):
-                comp[w][kind].append(r["compensation"][kind])
-                ideal[w][kind].append(r["ideal"][kind])
-                devs[w][kind].append(r["deviation"][kind])
-            for name, st in r["stats"].items():
-                pstats[w].setdefault(name, []).append(st)
+    # a few flights per task on a cluster: the per-task overhead stays small against the work
+    results = run_tasks(_flight_task, tasks, scheduler=scheduler, workers=workers,
+                        progress=progress, key_prefix="reproduce", batch=8)
+    for t, r in zip(tasks, results):
+        if isinstance(r, TaskFailed):
+            raise RuntimeError(f"flight {t[:2]} failed: {r.error}")
+        w = r["wind"]
+        if "table2" in r:
+            single[w], flights[w], p_single[w] = r["table2"], r["flight"], r["pointing"]
+            continue
+        for q, kind in itertools.product(mc, ("before", "after")):
+            mc[q][w][kind].append(r[q][kind])
+        for name, st in r["stats"].items():
+            pstats[w].setdefault(name, []).append(st)
 
     table2: dict = {}
     for col in COLUMNS:
         kind, w = col.split("_")
         if w not in winds:
             continue
-        c = np.array(comp[w][kind])
-        idl = np.array(ideal[w][kind])
-        dv = np.array(devs[w][kind])
+        c, idl, dv = (np.array(mc[q][w][kind]) for q in ("compensation", "ideal", "deviation"))
         entry: dict = {}
         for j, ang in enumerate(("azimuth", "pitch")):
             entry[ang] = {

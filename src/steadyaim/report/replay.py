@@ -29,16 +29,11 @@ UNCERTAINTY_COLUMNS = (
 def write_replay_csv(result, path, *, uncertainty=None) -> None:
     """Write the replay as CSV: one row per attitude sample, angles in degrees.
 
-    Columns :data:`CSV_COLUMNS` (angle fields empty on invalid rows), then
-    ``gimbal_error_deg`` (replayed command vs the recorded earth-frame gimbal
-    direction) where the log has it, ``alt_source`` (where each position's altitude
-    came from), ``session`` (the boot session) and ``recorded_gimbal_error_deg`` (the
-    recorded gimbal direction vs the line of sight to the target: what the real
-    gimbal missed by) where the log has a gimbal attitude in a known frame. With
-    ``--target gimbal`` the target columns are the look points.
-    ``uncertainty`` (a :class:`steadyaim.geometry.uncertainty.PointingUncertainty` from
+    Columns :data:`CSV_COLUMNS` and the optional ones its comment names (docs/replay.md,
+    "CSV columns"); angle fields are empty on invalid rows. ``uncertainty`` (a
+    :class:`~steadyaim.geometry.uncertainty.PointingUncertainty` from
     :func:`steadyaim.analysis.uncertainty.replay_uncertainty`) appends
-    :data:`UNCERTAINTY_COLUMNS` (1σ, mrad; orientation deg; empty on invalid rows) last.
+    :data:`UNCERTAINTY_COLUMNS` last.
 
     Examples
     --------
@@ -65,57 +60,43 @@ def write_replay_csv(result, path, *, uncertainty=None) -> None:
     n = len(r)
     alt_src = r.alt_source if r.alt_source is not None else np.full(n, "")
     session = r.session if r.session is not None else np.zeros(n, dtype=int)
-    numeric = [
-        ("time", r.time, "%.6f"), ("lat", r.lat_deg, "%.8f"), ("lon", r.lon_deg, "%.8f"),
-        ("alt", r.alt_m, "%.3f"), ("azimuth_deg", d(r.azimuth), "%.6f"),
-        ("pitch_deg", d(r.pitch), "%.6f"),
-        ("azimuth_filtered_deg", d(r.azimuth_filtered), "%.6f"),
-        ("pitch_filtered_deg", d(r.pitch_filtered), "%.6f"),
-    ]
-    rest = [
-        ("target_azimuth_deg", d(r.target_azimuth), "%.6f"),
-        ("target_pitch_deg", d(r.target_pitch), "%.6f"), ("range_m", r.range_m, "%.6f"),
-        ("body_yaw_deg", d(r.body_yaw), "%.4f"), ("body_pitch_deg", d(r.body_pitch), "%.4f"),
-        ("body_roll_deg", d(r.body_roll), "%.4f"), ("target_lat", r.target_lat_deg, "%.8f"),
-        ("target_lon", r.target_lon_deg, "%.8f"), ("target_alt", r.target_alt_m, "%.3f"),
-    ]
-    if r.gimbal_error is not None:
-        rest.append(("gimbal_error_deg", d(r.gimbal_error), "%.6f"))
-    extra = []
-    if r.recorded_gimbal_error is not None:
-        extra.append(("recorded_gimbal_error_deg", d(r.recorded_gimbal_error), "%.6f"))
-    if uncertainty is not None:
-        u = uncertainty
-        extra += [("sigma_mrad", u.sigma * 1e3, "%.6f"),
-                  ("sigma_az_mrad", u.sigma_az * 1e3, "%.6f"),
-                  ("sigma_el_mrad", u.sigma_el * 1e3, "%.6f"),
-                  ("ellipse_major_mrad", u.major * 1e3, "%.6f"),
-                  ("ellipse_minor_mrad", u.minor * 1e3, "%.6f"),
-                  ("ellipse_orientation_deg", d(u.orientation), "%.3f")]
 
-    def fmt_col(a, f):
+    def num(a, f):
         return ["" if not np.isfinite(x) else f % x for x in np.asarray(a, float).tolist()]
 
-    cols: list[str] = []
-    columns: list[list[str]] = []
-    for name, a, f in numeric:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
-    cols += ["valid", "singular"]
-    columns.append(["true" if x else "false" for x in r.valid.tolist()])
-    columns.append(["true" if x else "false" for x in (r.singular & r.valid).tolist()])
-    for name, a, f in rest:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
-    cols += ["alt_source", "session"]
-    columns.append([str(s) if v else "none" for s, v in zip(alt_src.tolist(), r.valid.tolist())])
-    columns.append([str(int(s)) for s in session.tolist()])
-    for name, a, f in extra:
-        cols.append(name)
-        columns.append(fmt_col(a, f))
+    def flag(a):
+        return ["true" if x else "false" for x in a.tolist()]
+
+    cols = [
+        ("time", num(r.time, "%.6f")), ("lat", num(r.lat_deg, "%.8f")),
+        ("lon", num(r.lon_deg, "%.8f")), ("alt", num(r.alt_m, "%.3f")),
+        ("azimuth_deg", num(d(r.azimuth), "%.6f")), ("pitch_deg", num(d(r.pitch), "%.6f")),
+        ("azimuth_filtered_deg", num(d(r.azimuth_filtered), "%.6f")),
+        ("pitch_filtered_deg", num(d(r.pitch_filtered), "%.6f")),
+        ("valid", flag(r.valid)), ("singular", flag(r.singular & r.valid)),
+        ("target_azimuth_deg", num(d(r.target_azimuth), "%.6f")),
+        ("target_pitch_deg", num(d(r.target_pitch), "%.6f")), ("range_m", num(r.range_m, "%.6f")),
+        ("body_yaw_deg", num(d(r.body_yaw), "%.4f")),
+        ("body_pitch_deg", num(d(r.body_pitch), "%.4f")),
+        ("body_roll_deg", num(d(r.body_roll), "%.4f")),
+        ("target_lat", num(r.target_lat_deg, "%.8f")),
+        ("target_lon", num(r.target_lon_deg, "%.8f")), ("target_alt", num(r.target_alt_m, "%.3f")),
+    ]
+    if r.gimbal_error is not None:
+        cols.append(("gimbal_error_deg", num(d(r.gimbal_error), "%.6f")))
+    cols += [("alt_source", [str(s) if v else "none" for s, v in zip(alt_src.tolist(),
+                                                                   r.valid.tolist())]),
+             ("session", [str(int(s)) for s in session.tolist()])]
+    if r.recorded_gimbal_error is not None:
+        cols.append(("recorded_gimbal_error_deg", num(d(r.recorded_gimbal_error), "%.6f")))
+    if uncertainty is not None:
+        u = uncertainty
+        cols += [(name, num(a * 1e3, "%.6f")) for name, a in zip(UNCERTAINTY_COLUMNS[:5], (
+            u.sigma, u.sigma_az, u.sigma_el, u.major, u.minor))]
+        cols.append(("ellipse_orientation_deg", num(d(u.orientation), "%.3f")))
     with open(path, "w", newline="") as fh:
-        fh.write(",".join(cols) + "\n")
-        fh.writelines(",".join(row) + "\n" for row in zip(*columns))
+        fh.write(",".join(name for name, _ in cols) + "\n")
+        fh.writelines(",".join(row) + "\n" for row in zip(*(c for _, c in cols)))
 
 
 def plot_replay(result, path, *, title: str = ""):
@@ -177,11 +158,7 @@ def plot_replay(result, path, *, title: str = ""):
     if v.any():
         import pymap3d
 
-        ref = (
-            float(np.median(r.target_lat_deg[v])),
-            float(np.median(r.target_lon_deg[v])),
-            float(np.median(r.target_alt_m[v])),
-        )
+        ref = [float(np.median(a[v])) for a in (r.target_lat_deg, r.target_lon_deg, r.target_alt_m)]
         e, nn, _ = pymap3d.geodetic2enu(r.lat_deg[v], r.lon_deg[v], r.alt_m[v], *ref)
         sc = ax.scatter(e, nn, c=r.time[v], s=4, cmap="viridis", label="track", zorder=3)
         fig.colorbar(sc, ax=ax, label="time (s)")

@@ -1,20 +1,8 @@
 """A replayed flight as one self-contained, interactive HTML page (``replay --html``).
 
-The page works offline: plotly's JavaScript bundle (shipped inside the ``plotly``
-package) is embedded once, nothing is fetched. It holds
-
-* a header table: file, format, vehicle / firmware where the log says, duration,
-  stream rates, boot sessions, warnings;
-* the track in local East-North-Up metres around the first valid position, with
-  the target and the line of sight at the hovered time;
-* time series on one linked time axis: attitude, the commanded turntable azimuth
-  and pitch (raw and filtered), the recorded gimbal's pointing error where the
-  log has a gimbal record, GPS satellites and fix type, and the position gaps.
-
-Hovering any time series moves the vehicle marker and the line of sight on the
-track to that time (a small script on plotly's ``plotly_hover`` event).
-Raw and filtered curves differ by dash pattern as well as colour, so the page
-reads without colour.
+Offline (plotly's bundle embedded), with the flight's facts, its track in local ENU and the
+time series on one linked axis; hovering a series moves the vehicle and its line of sight on
+the track. What the page holds: docs/replay.md (``--html``).
 """
 
 from __future__ import annotations
@@ -89,12 +77,11 @@ def _header_rows(log, result) -> list[tuple[str, str]]:
         rows.append(("stream rates", ", ".join(rates)))
     sessions = getattr(log, "sessions", None) or []
     if sessions:
-        parts: list[str] = []
-        for ses in sessions:
-            parts.append(f"#{ses.get('index', len(parts))}: {ses.get('start_s', float('nan')):.1f}–"
-                         f"{ses.get('end_s', float('nan')):.1f} s, "
-                         f"{ses.get('attitude_samples', '?')} attitude samples"
-                         + (f", placed by {ses['placed_by']}" if ses.get("placed_by") else ""))
+        parts = [f"#{ses.get('index', i)}: {ses.get('start_s', float('nan')):.1f}–"
+                 f"{ses.get('end_s', float('nan')):.1f} s, "
+                 f"{ses.get('attitude_samples', '?')} attitude samples"
+                 + (f", placed by {ses['placed_by']}" if ses.get("placed_by") else "")
+                 for i, ses in enumerate(sessions)]
         rows.append((f"boot sessions ({len(sessions)})", "; ".join(parts)))
     alt_src = getattr(result, "alt_source", None)
     if alt_src is None:
@@ -133,34 +120,22 @@ def _figures(log, result, max_points: int):
     fig = make_subplots(
         rows=nrows, cols=1, shared_xaxes=True, vertical_spacing=0.035, subplot_titles=titles
     )
-    dashes = {"raw": "solid", "filtered": "dash"}
-    for name, a, dash in (
-        ("yaw", result.body_yaw, "solid"),
-        ("pitch", result.body_pitch, "dash"),
-        ("roll", result.body_roll, "dot"),
-    ):
-        fig.add_trace(
-            go.Scatter(x=ts, y=_finite_or_none(deg(a[sl])), name=f"body {name}",
-                         line={"dash": dash, "width": 1.2}, legendgroup="att"),
-            row=1, col=1,
-        )
+
+    def series(row, y, name, dash="solid", width=1.2, **kw):  # y in rad, drawn in degrees
+        fig.add_trace(go.Scatter(x=ts, y=_finite_or_none(deg(y[sl])), name=name,
+                                 line={"dash": dash, "width": width}, **kw), row=row, col=1)
+
+    for name, a, dash in (("yaw", result.body_yaw, "solid"), ("pitch", result.body_pitch, "dash"),
+                          ("roll", result.body_roll, "dot")):
+        series(1, a, f"body {name}", dash, legendgroup="att")
     for row, (raw, filt, label) in enumerate(
         ((result.azimuth, result.azimuth_filtered, "azimuth"),
          (result.pitch, result.pitch_filtered, "pitch")),
         start=2,
-    ):
-        fig.add_trace(
-            go.Scatter(x=ts, y=_finite_or_none(deg(raw[sl])), name=f"{label} command, raw",
-                         line={"dash": dashes["raw"], "width": 1.2}),
-            row=row, col=1,
-        )
+    ):  # raw solid, filtered dashed
+        series(row, raw, f"{label} command, raw")
         if result.filter != "none":
-            fig.add_trace(
-                go.Scatter(x=ts, y=_finite_or_none(deg(filt[sl])),
-                             name=f"{label} command, {result.filter} filter",
-                             line={"dash": dashes["filtered"], "width": 1.6}),
-                row=row, col=1,
-            )
+            series(row, filt, f"{label} command, {result.filter} filter", "dash", 1.6)
     row = 4
     if rec_err is not None:  # has_gimbal
         fig.add_trace(
@@ -171,17 +146,11 @@ def _figures(log, result, max_points: int):
         row += 1
     if gps is not None and len(gps.time):
         kg = _stride(len(gps.time), max_points)
-        fig.add_trace(
-            go.Scatter(x=gps.time[::kg], y=np.asarray(gps.n_sats[::kg], float),
-                         name="GPS satellites", mode="lines", line={"width": 1.2}),
-            row=row, col=1,
-        )
-        fig.add_trace(
-            go.Scatter(x=gps.time[::kg], y=np.asarray(gps.fix_type[::kg], float),
-                         name="GPS fix type (3 = 3-D)", mode="lines",
-                         line={"dash": "dash", "width": 1.2}),
-            row=row, col=1,
-        )
+        for y, name, line in ((gps.n_sats, "GPS satellites", {"width": 1.2}),
+                              (gps.fix_type, "GPS fix type (3 = 3-D)",
+                               {"dash": "dash", "width": 1.2})):
+            fig.add_trace(go.Scatter(x=gps.time[::kg], y=np.asarray(y[::kg], float), name=name,
+                                     mode="lines", line=line), row=row, col=1)
     # shade position gaps on the last row (and say how many)
     invalid = ~np.asarray(result.valid, bool)
     edges = np.flatnonzero(np.diff(np.r_[0, invalid.astype(np.int8), 0]))
@@ -213,9 +182,7 @@ def _figures(log, result, max_points: int):
         e, n, u = _local_enu(result.lat_deg, result.lon_deg, result.alt_m, lat0, lon0, alt0)
         te, tn, tu = _local_enu(result.target_lat_deg, result.target_lon_deg,
                                 result.target_alt_m, lat0, lon0, alt0)
-        track = {"e": _finite_or_none(e[sl]), "n": _finite_or_none(n[sl]),
-                 "u": _finite_or_none(u[sl]), "te": _finite_or_none(te[sl]),
-                 "tn": _finite_or_none(tn[sl]), "tu": _finite_or_none(tu[sl])}
+        track = {k: _finite_or_none(a[sl]) for k, a in zip(track, (e, n, u, te, tn, tu))}
         fig_t.add_trace(go.Scatter(x=track["e"], y=track["n"], mode="lines",
                                      name="track", line={"width": 1.5, "color": "#1f77b4"}))
         thin = max(1, int(v.sum()) // 200)  # a fixed target is one point; look points move
@@ -284,10 +251,9 @@ def replay_html(log, result, path, *, title: str | None = None,
         if warns
         else "<p class='note'>No warnings from the loader or the replay.</p>"
     )
-    series_div = fig.to_html(full_html=False, include_plotlyjs=False, div_id="series",
-                             config={"displaylogo": False, "responsive": True})
-    track_div = fig_t.to_html(full_html=False, include_plotlyjs=False, div_id="track",
-                              config={"displaylogo": False, "responsive": True})
+    series_div, track_div = (f.to_html(full_html=False, include_plotlyjs=False, div_id=div,
+                                       config={"displaylogo": False, "responsive": True})
+                             for f, div in ((fig, "series"), (fig_t, "track")))
     data = json.dumps({"t": [float(x) for x in ts], **track})
     script = r"""
 (function(){
@@ -359,11 +325,7 @@ def fleet_index_html(rows: list[dict], path, *, title: str = "steadyaim fleet") 
     """
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    keys: list[str] = []
-    for r in rows:
-        for k2 in r:
-            if k2 not in keys and k2 != "html":
-                keys.append(k2)
+    keys = [k2 for k2 in dict.fromkeys(k2 for r in rows for k2 in r) if k2 != "html"]
     head = "".join(f'<th scope="col">{html.escape(k2)}</th>' for k2 in keys)
     body = []
     for r in rows:
