@@ -5,9 +5,9 @@ takes ``progress=None`` or a callable ``progress(done: int, total: int)``, calle
 the caller's thread with the number of units finished so far (runs, logs,
 flights, samples) out of ``total``. The analyses never draw anything: the
 command line turns the callback into a tqdm bar on stderr
-(:func:`steadyaim.cli._common.counting_bar`). (The flight-log readers of
-:mod:`steadyaim.io.logs` report a fraction, ``progress(fraction)``, instead: a
-reader knows how far through the file it is, not how many units it holds.)
+(:func:`steadyaim.cli._common.counting_bar`). The flight-log readers of
+:mod:`steadyaim.io.logs` use the same protocol, in percent of the file read
+(``total`` = 100).
 """
 
 from __future__ import annotations
