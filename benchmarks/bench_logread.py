@@ -25,7 +25,8 @@ from pathlib import Path
 
 from _timing import median_time, row
 
-from steadyaim.io.logs.dataflash_fast import REPLAY_TYPES, read_records
+from steadyaim.io.logs.dataflash import REPLAY_TYPES
+from steadyaim.io.logs.dataflash_fast import read_records
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "ardupilot"

@@ -13,7 +13,8 @@ import pytest
 from pymavlink import DFReader
 
 from steadyaim.io.logs import LogFormatError
-from steadyaim.io.logs.dataflash_fast import REPLAY_TYPES, decode, read_records
+from steadyaim.io.logs.dataflash import REPLAY_TYPES
+from steadyaim.io.logs.dataflash_fast import decode, read_records
 
 DATA = Path(__file__).parent / "data" / "ardupilot"
 _ROOT = Path(__file__).resolve().parents[1]

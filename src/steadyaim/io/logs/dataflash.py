@@ -39,12 +39,14 @@ from steadyaim.io.logs._assemble import (
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
-__all__ = ["load_dataflash", "read_dataflash", "READERS", "READER_ENV"]
+__all__ = ["load_dataflash", "read_dataflash", "READERS", "READER_ENV", "REPLAY_TYPES"]
 
-_TYPES = [
+#: The message types the replay reads (either reader).
+REPLAY_TYPES = (
     "ATT", "XKQ", "XKQ1", "XKQ2", "XKQ3", "NKQ", "NKQ1", "NKQ2", "XKF4", "NKF4",
     "GPS", "IMU", "POS", "MNT", "PARM", "VER", "MSG",
-]
+)
+_TYPES = list(REPLAY_TYPES)
 #: how a MSG record that names the firmware starts
 _FIRMWARES = ("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")
 _GPS_EPOCH_WEEK_S = 604800.0

@@ -18,12 +18,9 @@ import numpy as np
 from numba import njit
 
 from steadyaim.io.logs._series import LogFormatError
-from steadyaim.io.logs.dataflash import _TYPES
 
-__all__ = ["DataFlashRecords", "FmtInfo", "read_records", "decode", "REPLAY_TYPES"]
+__all__ = ["DataFlashRecords", "FmtInfo", "read_records", "decode"]
 
-#: The message types :func:`steadyaim.io.logs.dataflash.read_dataflash` reads.
-REPLAY_TYPES = tuple(_TYPES)
 
 HEAD1, HEAD2, FMT_TYPE, FMT_LEN = 0xA3, 0x95, 0x80, 89
 #: Skipped bytes in the last this many bytes of a file are end-of-log garbage (pymavlink:
@@ -245,7 +242,7 @@ def _columns(rec: np.ndarray, scale: dict) -> dict:
     return out
 
 
-def read_records(path, types=REPLAY_TYPES) -> DataFlashRecords:
+def read_records(path, types=None) -> DataFlashRecords:
     """Read the records of ``types`` (message names; None = all) from a DataFlash ``.bin``.
 
     Raises
