@@ -24,9 +24,6 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 
 from steadyaim.cli.serve import listening_ports  # noqa: E402
 
-#: steadyaim's GIMBAL_MANAGER_STATUS bit for "no vehicle attitude" (docs/live.md)
-FLAG_NO_ATTITUDE = 1 << 16
-
 
 def bound_udp_socket() -> socket.socket:
     """A UDP socket bound to a free port of 127.0.0.1 (port 0: the system's choice), kept

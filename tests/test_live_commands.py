@@ -233,7 +233,7 @@ def test_roi_sysid_follows_another_vehicle(rig):
                                                int(other_pos[1] * 1e7), int(other_pos[2] * 1e3),
                                                0, 0, 0, 0, 0)
             time.sleep(0.05)
-        assert a.command(198, 0, 2).result == M.MAV_RESULT_ACCEPTED
+        assert a.command(198, 2, 0).result == M.MAV_RESULT_ACCEPTED  # system 2, all gimbals
         _, st = _boresight_after(a, 3.0, _on(other_pos))
         assert _direction_error_deg(st.q, other_pos, POS) < 0.1
         other_pos[1] = 8.5430  # it moves west
@@ -244,6 +244,6 @@ def test_roi_sysid_follows_another_vehicle(rig):
             time.sleep(0.05)
         _, st = _boresight_after(a, 3.0, _on(other_pos))
         assert _direction_error_deg(st.q, other_pos, POS) < 0.1
-        assert a.command(198, 0, 300).result == M.MAV_RESULT_FAILED
+        assert a.command(198, 300, 0).result == M.MAV_RESULT_FAILED
     finally:
         other.close()

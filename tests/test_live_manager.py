@@ -8,7 +8,7 @@ import numpy as np
 from _live import M, q_ned_from_frd
 
 from steadyaim.io.mavlink.codec import new_encoder
-from steadyaim.live import FLAG_NO_ATTITUDE, GimbalManager, ManagerConfig
+from steadyaim.live import GimbalManager, ManagerConfig
 
 NAN = float("nan")
 VEH = new_encoder(1, 1)
@@ -29,6 +29,13 @@ def _cmd(*p, command=1000):
     return m
 
 
+def _manager(**kw):
+    """A manager with the test's ground station (245/190) in primary control."""
+    mgr = GimbalManager(ManagerConfig(**kw))
+    mgr.handle(_cmd(-2, -2, -1, -1, command=1001), 0.0)
+    return mgr
+
+
 def _setpoints(out):
     return [m for m in out if m.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE"]
 
@@ -39,7 +46,7 @@ def test_attitude_is_taken_at_its_own_time_stamp_not_at_arrival():
     # at the moment the set-point is made, however late each sample arrived
     rng = np.random.default_rng(0)
     w = 1.0
-    mgr = GimbalManager(ManagerConfig(rate=1000.0))
+    mgr = _manager(rate=1000.0)
     mgr.handle(_cmd(-10, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
     errs, naive = [], []
     for k in range(300):
@@ -59,7 +66,7 @@ def test_attitude_is_taken_at_its_own_time_stamp_not_at_arrival():
 
 
 def test_attitude_loss_neutral_flags_and_recovers():
-    mgr = GimbalManager(ManagerConfig(on_attitude_loss="neutral", rate=50.0))
+    mgr = _manager(on_attitude_loss="neutral", rate=50.0)
     mgr.handle(_cmd(-30, 20, NAN, NAN, 0), 0.0)
     out = []
     for k in range(50):
@@ -72,12 +79,12 @@ def test_attitude_loss_neutral_flags_and_recovers():
     texts = [m.text for m in out if m.get_type() == "STATUSTEXT"]
     assert any("no vehicle attitude" in t for t in texts)
     st = [m for m in out if m.get_type() == "GIMBAL_MANAGER_STATUS"][-1]
-    assert st.flags & FLAG_NO_ATTITUDE and st.flags & M.GIMBAL_MANAGER_FLAGS_NEUTRAL
+    assert mgr.attitude_lost and st.flags & M.GIMBAL_MANAGER_FLAGS_NEUTRAL
     assert _setpoints(out)[-1].flags & M.GIMBAL_DEVICE_FLAGS_NEUTRAL
     out = mgr.handle(_att(1.5, 0.4), 1.5) + mgr.update(1.52)
     assert any("attitude received" in m.text for m in out if m.get_type() == "STATUSTEXT")
     st = [m for m in out if m.get_type() == "GIMBAL_MANAGER_STATUS"]
-    assert not mgr.attitude_lost and (not st or not st[-1].flags & FLAG_NO_ATTITUDE)
+    assert not mgr.attitude_lost
     assert not _setpoints(mgr.update(1.6) + mgr.handle(_att(1.6, 0.4), 1.6))[-1].flags & \
         M.GIMBAL_DEVICE_FLAGS_NEUTRAL
 
@@ -88,7 +95,7 @@ def test_filters_smooth_a_noisy_attitude():
     noise = np.radians(0.3) * rng.standard_normal((400, 3))
     spread = {}
     for kind in ("none", "paper", "cv"):
-        mgr = GimbalManager(ManagerConfig(filter=kind, rate=100.0))
+        mgr = _manager(filter=kind, rate=100.0)
         mgr.handle(_cmd(-20, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
         el = []
         for k in range(400):
@@ -121,7 +128,7 @@ def test_roi_relative_to_home_without_home_fails_with_a_reason_and_asks_for_it()
     mgr.handle(h, 0.1)
     out = mgr.handle(m, 0.2)
     assert [o.result for o in out if o.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
-    assert mgr.target.alt == 510.0  # home 500 m MSL + 10 m
+    assert mgr.control.alt == 510.0  # home 500 m MSL + 10 m
 
 
 def test_status_line_and_json(tmp_path, capsys):
@@ -149,7 +156,7 @@ def _closed_loop(mgr_mount, dev_mount, seconds=1.0):
     """Manager + sim device in process on a manual clock; the device's last boresight (ENU)."""
     from steadyaim.live import SimGimbalDevice
 
-    mgr = GimbalManager(ManagerConfig(mount=mgr_mount, pitch_min=-2.3, pitch_max=2.3))
+    mgr = _manager(mount=mgr_mount, pitch_min=-2.3, pitch_max=2.3)
     dev = SimGimbalDevice(mount=dev_mount)
     enc_m, enc_d = new_encoder(1, 191), new_encoder(1, 154)
     mgr.handle(_cmd(-20, 70, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)

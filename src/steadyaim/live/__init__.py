@@ -4,7 +4,17 @@ Modules
 -------
 manager
     :class:`GimbalManager`: the I/O-free gimbal-manager state machine (``handle(msg, now)``
-    and ``update(now)`` return the messages to send).
+    and ``update(now)`` return the messages to send), built from
+inputs
+    every pointing message or command -> one immutable :class:`Control`;
+arbitration
+    primary and secondary control;
+pointing
+    vehicle state + control -> joint set-point (pure functions);
+outputs
+    the messages sent, and :func:`~steadyaim.live.outputs.pack_next` (sequence numbers);
+attitude
+    the vehicle attitude at its own time stamp, shared by the manager and the device.
 device
     :class:`SimGimbalDevice`: ``--gimbal sim``, a MAVLink gimbal device running the
     two-joint servo plant at 1 kHz.
@@ -20,8 +30,9 @@ See ``docs/live.md``.
 from __future__ import annotations
 
 from .device import SimGimbalDevice
-from .manager import FLAG_NO_ATTITUDE, GimbalManager, ManagerConfig, Target
+from .inputs import Control
+from .manager import GimbalManager, ManagerConfig
 from .service import Service, ServiceConfig
 
-__all__ = ["GimbalManager", "ManagerConfig", "Target", "FLAG_NO_ATTITUDE", "SimGimbalDevice",
-           "Service", "ServiceConfig"]
+__all__ = ["GimbalManager", "ManagerConfig", "Control", "SimGimbalDevice", "Service",
+           "ServiceConfig"]

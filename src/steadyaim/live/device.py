@@ -27,18 +27,25 @@ from ..control.plant import GimbalParams, GimbalPlant
 from ..geometry.aiming import Aimer, los_vector
 from ..geometry.rotations import Lx, Lz, attitude_from_quat, euler_from_matrix, quat_from_attitude
 from ..io.mavlink.codec import mavlink2 as M
+from . import outputs as out_
+from .attitude import VehicleAttitude, read_attitude
+from .inputs import yaw_frame
 
 __all__ = ["SimGimbalDevice"]
 
 _NAN = float("nan")
+#: Two joints (azimuth, pitch); pitch is always from the horizon (no pitch follow); yaw in
+#: the earth or the vehicle frame; no roll axis.
 _CAPS = (
     M.GIMBAL_DEVICE_CAP_FLAGS_HAS_NEUTRAL | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_RETRACT
-    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_PITCH_AXIS | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_PITCH_FOLLOW
-    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_PITCH_LOCK | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_AXIS
-    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_FOLLOW | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_LOCK
-    | M.GIMBAL_DEVICE_CAP_FLAGS_SUPPORTS_INFINITE_YAW
+    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_PITCH_AXIS | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_PITCH_LOCK
+    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_AXIS | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_FOLLOW
+    | M.GIMBAL_DEVICE_CAP_FLAGS_HAS_YAW_LOCK | M.GIMBAL_DEVICE_CAP_FLAGS_SUPPORTS_INFINITE_YAW
     | M.GIMBAL_DEVICE_CAP_FLAGS_SUPPORTS_YAW_IN_EARTH_FRAME
 )
+_STOP = M.GIMBAL_DEVICE_FLAGS_NEUTRAL | M.GIMBAL_DEVICE_FLAGS_RETRACT
+MSG_GIMBAL_DEVICE_INFORMATION = 283
+MSG_GIMBAL_DEVICE_ATTITUDE_STATUS = 285
 
 
 class SimGimbalDevice:
@@ -59,7 +66,7 @@ class SimGimbalDevice:
     dt : float
         Control and plant period, s (1 ms).
     status_rate : float
-        GIMBAL_DEVICE_ATTITUDE_STATUS rate, Hz.
+        GIMBAL_DEVICE_ATTITUDE_STATUS rate, Hz (MAV_CMD_SET_MESSAGE_INTERVAL changes it).
     """
 
     def __init__(self, sysid: int = 1, compid: int = 154, *, mount=(0.0, 0.0, 0.0),
@@ -81,16 +88,13 @@ class SimGimbalDevice:
         self.L3_assumed = self.aimer.C_turntable_from_body
         self.L3 = Aimer(mount, sequence=mount_sequence).C_turntable_from_body
         self.dt = dt
-        self._status_period = 1.0 / status_rate
+        self._default_status_period = 1.0 / status_rate
+        self._status_period: float | None = self._default_status_period
         self.t: float | None = None  # plant time (local clock)
         self._next_status = 0.0
         self._next_hb = 0.0
         self._t0: float | None = None
-        # vehicle truth as heard
-        self.C_vehicle: np.ndarray | None = None
-        self.rates = (0.0, 0.0, 0.0)
-        self.t_sample = -1.0
-        self._offset = _NAN
+        self.vehicle = VehicleAttitude("none")  # vehicle truth as heard
         self._last_quat = -1e9
         # set-point
         self.q_target: tuple | None = None
@@ -98,53 +102,59 @@ class SimGimbalDevice:
         self.steps = 0
 
     # -------------------------------------------------------------- messages
-    def _sample_time(self, boot_s, now):
-        off = now - boot_s
-        if not math.isfinite(self._offset) or off < self._offset or off > self._offset + 2.0:
-            self._offset = off
-        return boot_s + self._offset
-
     def handle(self, msg, now: float) -> list:
         out: list = []
         t = msg.get_type()
         hdr = msg._header
+        own_system = hdr.srcSystem == self.sysid
         try:
-            if t == "ATTITUDE_QUATERNION" and hdr.srcSystem == self.sysid and \
-                    hdr.srcComponent == 1:
-                C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
-                if np.all(np.isfinite(C)):
-                    self.C_vehicle = C
-                    r = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)
-                    self.rates = r if all(math.isfinite(x) for x in r) else (0.0, 0.0, 0.0)
-                    self.t_sample = self._sample_time(msg.time_boot_ms * 1e-3, now)
-                    self._last_quat = now
-            elif t == "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE" and now - self._last_quat > 1.0 \
-                    and msg.target_component in (0, self.compid):
+            if t == "ATTITUDE_QUATERNION" and own_system and hdr.srcComponent == 1:
+                ang, w, boot_s = read_attitude(msg)
+                self.vehicle.take(ang, w, boot_s, now)
+                self._last_quat = now
+            elif t == "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE" and own_system and \
+                    now - self._last_quat > 1.0 and msg.target_component in (0, self.compid):
                 if all(math.isfinite(x) for x in msg.q):
-                    self.C_vehicle = attitude_from_quat(msg.q, check=False)
-                    self.rates = (0.0, 0.0, 0.0)
-                    self.t_sample = now - msg.q_estimated_delay_us * 1e-6
-            elif t == "GIMBAL_DEVICE_SET_ATTITUDE" and msg.target_component in (0, self.compid) \
-                    and msg.target_system in (0, self.sysid):
+                    C = attitude_from_quat(msg.q, check=False)
+                    wz = msg.angular_velocity_z
+                    w = (0.0, 0.0, -wz if math.isfinite(wz) else 0.0)
+                    self.vehicle.take(np.array(euler_from_matrix(C, check=False)), w,
+                                      msg.time_boot_us * 1e-6, now)
+            elif t == "GIMBAL_DEVICE_SET_ATTITUDE" and own_system and \
+                    msg.target_component in (0, self.compid) and \
+                    msg.target_system in (0, self.sysid):
                 q = tuple(msg.q)
-                if msg.flags & (M.GIMBAL_DEVICE_FLAGS_NEUTRAL | M.GIMBAL_DEVICE_FLAGS_RETRACT):
+                if msg.flags & _STOP:
                     self.flags_target = msg.flags
-                elif all(math.isfinite(x) for x in q) and sum(x * x for x in q) > 0.5:
+                elif yaw_frame(msg.flags) is not None and all(math.isfinite(x) for x in q) \
+                        and sum(x * x for x in q) > 0.5:
                     self.q_target = q
                     self.flags_target = msg.flags
             elif t == "COMMAND_LONG" and msg.target_system in (0, self.sysid) and \
                     msg.target_component == self.compid:
-                if msg.command == 512 and int(msg.param1) == 283:
-                    out.append(M.MAVLink_command_ack_message(512, M.MAV_RESULT_ACCEPTED, 0, 0,
-                                                             hdr.srcSystem, hdr.srcComponent))
-                    out.append(self.information_message(now))
-                else:
-                    out.append(M.MAVLink_command_ack_message(msg.command,
-                                                             M.MAV_RESULT_UNSUPPORTED, 0, 0,
-                                                             hdr.srcSystem, hdr.srcComponent))
+                out.extend(self._command(msg, now))
         except (ValueError, TypeError, OverflowError):
             pass  # a malformed field: ignore the message
         return out
+
+    def _command(self, msg, now):
+        hdr = msg._header
+        to = (hdr.srcSystem, hdr.srcComponent)
+        mid = int(msg.param1) if math.isfinite(msg.param1) else -1
+        if msg.command == M.MAV_CMD_REQUEST_MESSAGE and mid in (MSG_GIMBAL_DEVICE_INFORMATION,
+                                                              MSG_GIMBAL_DEVICE_ATTITUDE_STATUS):
+            m = self.information_message(now) if mid == MSG_GIMBAL_DEVICE_INFORMATION else \
+                self.status_message(now)
+            return [out_.ack(msg.command, M.MAV_RESULT_ACCEPTED, to), m]
+        if msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL and \
+                mid == MSG_GIMBAL_DEVICE_ATTITUDE_STATUS and math.isfinite(msg.param2) and \
+                msg.param2 >= -1:
+            us = msg.param2
+            self._status_period = (None if us < 0 else self._default_status_period if us == 0
+                                   else max(us * 1e-6, self.dt))
+            self._next_status = now
+            return [out_.ack(msg.command, M.MAV_RESULT_ACCEPTED, to)]
+        return [out_.ack(msg.command, M.MAV_RESULT_UNSUPPORTED, to)]
 
     def information_message(self, now):
         p = self.params.pitch
@@ -158,29 +168,21 @@ class SimGimbalDevice:
         return int((now - self._t0) * 1000) & 0xFFFFFFFF
 
     # -------------------------------------------------------------- simulation
+    @property
+    def C_vehicle(self):
+        """The vehicle attitude of the last sample heard (None before any)."""
+        return self.vehicle.matrix_at(self.vehicle.t_sample)
+
     def _vehicle_at(self, t):
-        C = self.C_vehicle
-        dt = t - self.t_sample
-        if not (0.0 < dt < 0.2):
-            return C
-        wx, wy, wz = self.rates
-        th = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-        if th < 1e-12:
-            return C
-        kx, ky, kz = wx * dt / th, wy * dt / th, wz * dt / th
-        K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-        R = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * (K @ K)
-        return R.T @ C
+        return self.vehicle.matrix_at(t)
 
     def _reference(self, C):
         """Joint reference (az, el, singular) for the current set-point."""
         f = self.flags_target
-        if f & (M.GIMBAL_DEVICE_FLAGS_NEUTRAL | M.GIMBAL_DEVICE_FLAGS_RETRACT) or \
-                self.q_target is None:
+        if f & _STOP or self.q_target is None:
             return 0.0, 0.0, False
         b = attitude_from_quat(self.q_target, check=False)[1]  # forward axis y, ENU
-        if f & M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME or not (
-                f & (M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME | M.GIMBAL_DEVICE_FLAGS_YAW_LOCK)):
+        if yaw_frame(f) == "vehicle":
             h = euler_from_matrix(C, check=False)[0]
             az = math.atan2(b[0], b[1]) + h
             b = los_vector(az, math.atan2(b[2], math.hypot(b[0], b[1])), check=False)
@@ -192,9 +194,8 @@ class SimGimbalDevice:
             self._t0 = now
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + 1.0, now + 0.5)
-            out.append(M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, M.MAV_AUTOPILOT_INVALID,
-                                                   0, 0, M.MAV_STATE_ACTIVE, 3))
-        if self.C_vehicle is None:
+            out.append(out_.heartbeat(M.MAV_TYPE_GIMBAL))
+        if not self.vehicle.known:
             self.t = now
             return out
         if self.t is None or now - self.t > 1.0:
@@ -206,8 +207,7 @@ class SimGimbalDevice:
             self.t += dt
             C = self._vehicle_at(self.t)
             a, e, sing = self._reference(C)
-            wb = self.rates
-            wv = np.array([wb[0], wb[1], wb[2]])
+            wv = self.vehicle.rates
             w_ff = self.L3_assumed @ wv  # what the device believes (its gyro feed-forward)
             enc = self.plant.encoders()
             control_step(self._coef, self._cst, a, e, bool(sing), float(enc[0]),
@@ -215,7 +215,7 @@ class SimGimbalDevice:
                          self.ctrl.rate_feedforward, dt, self._cout)
             self.plant.advance(self._cout[4:6], self.L3 @ wv, dt)  # the true base rate
             self.steps += 1
-        if now >= self._next_status:
+        if self._status_period is not None and now >= self._next_status:
             self._next_status = max(self._next_status + self._status_period,
                                     now + 0.5 * self._status_period)
             out.append(self.status_message(now))
@@ -230,10 +230,12 @@ class SimGimbalDevice:
     def status_message(self, now):
         C_cam = self.camera_attitude()
         q = quat_from_attitude(C_cam, check=False)
-        f = self.flags_target & (M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_NEUTRAL
-                                 | M.GIMBAL_DEVICE_FLAGS_RETRACT)
-        f |= (M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
-              | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
+        # q is the camera's attitude in the earth frame; pitch is held from the horizon, roll
+        # is not controlled (two joints: no ROLL_LOCK), yaw locked as commanded
+        f = self.flags_target & _STOP
+        if self.q_target is not None and not f and yaw_frame(self.flags_target) == "earth":
+            f |= M.GIMBAL_DEVICE_FLAGS_YAW_LOCK
+        f |= M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
         fwd = C_cam[1]
         yaw_cam = math.atan2(fwd[0], fwd[1])
         dyaw = math.remainder(yaw_cam - euler_from_matrix(self._vehicle_at(self.t), check=False)[0],

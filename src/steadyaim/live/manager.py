@@ -3,86 +3,91 @@
 :class:`GimbalManager` takes parsed pymavlink messages through :meth:`~GimbalManager.handle`
 and the passage of time through :meth:`~GimbalManager.update`; both return the messages
 it wants sent (pymavlink message objects, unpacked — the service packs them with the
-manager's component ids and signing key and routes them). It never touches a socket
-or the clock, so tests drive it message by message, like PX4's attitude controller.
+manager's component ids and signing key and routes them). It never touches a socket or
+the clock, so tests drive it message by message.
 
-Pointing chain (every output tick, and at once when a fresh vehicle attitude arrives
-after the output period has elapsed):
+Built the way PX4's ``src/modules/gimbal`` is:
 
-1. the vehicle attitude ``C_body_from_geo`` from ATTITUDE_QUATERNION (ATTITUDE as
-   fallback), optionally Kalman-filtered, propagated with the body rates from the
-   sample's own timestamp (mapped onto the local clock) to the output time;
-2. the wanted line of sight in ENU: angles (earth-locked azimuth, or relative to the
-   heading in follow), rates integrated, a location (exact WGS-84 via pymap3d, ROI
-   altitude frames honoured), another system's GLOBAL_POSITION_INT, or neutral;
-3. eqs. 14-19 (:class:`steadyaim.Aimer` with the mount ``L3``): turntable azimuth and
-   pitch, the azimuth held where the line of sight is at the turntable's nadir or
-   zenith (no NaN, no flip), pitch clipped into the device's limits;
-4. GIMBAL_DEVICE_SET_ATTITUDE (earth frame, ``q_ned_from_frd`` wxyz): by default the
-   attitude a perfectly installed gimbal has at those joint angles,
-   ``Lx(el) Lz(az) C_body_from_geo``, so a turntable that assumes a perfect installation
-   reaches exactly the joints that compensate ``L3``; with ``setpoint="camera"`` the
-   camera's attitude ``Lx(el) Lz(az) L3 C_body_from_geo`` (for IMU-stabilised devices).
+* **inputs** (:mod:`steadyaim.live.inputs`): every pointing message and command becomes one
+  immutable :class:`~steadyaim.live.inputs.Control`; the handlers are found in two explicit
+  tables (:data:`MESSAGE_HANDLERS`, :data:`COMMAND_HANDLERS`);
+* **arbitration** (:mod:`steadyaim.live.arbitration`): primary and secondary control;
+* **pointing** (:mod:`steadyaim.live.pointing`): vehicle state + control -> joint set-point,
+  pure functions over the vehicle attitude of :class:`steadyaim.live.attitude.VehicleAttitude`
+  (the attitude at its own time stamp, propagated to the output time);
+* **outputs** (:mod:`steadyaim.live.outputs`): GIMBAL_DEVICE_SET_ATTITUDE, GIMBAL_MANAGER_STATUS
+  and _INFORMATION, MOUNT_STATUS, and AUTOPILOT_STATE_FOR_GIMBAL_DEVICE only while the
+  autopilot does not send its own.
+
+docs/live.md has the conformance table: every message and command, the rule, the test.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.controller import COEF_QMAX as _CQMAX
-from ..control.controller import COEF_QMIN as _CQMIN
-from ..control.controller import N_CTRL_COEF, select_reference
 from ..geometry.aiming import Aimer, los_vector
-from ..geometry.rotations import Lx, Lz, attitude_from_quat, euler_from_matrix, quat_from_attitude
+from ..geometry.rotations import (
+    attitude_from_quat,
+    attitude_matrix,
+    euler_from_matrix,
+    quat_from_attitude,
+)
 from ..io.mavlink.codec import mavlink2 as M
+from . import outputs as out_
+from .arbitration import Controllers, configure, may_command
+from .attitude import VehicleAttitude, read_attitude
+from .inputs import (
+    NEUTRAL,
+    Control,
+    Refused,
+    mount_control,
+    pointing,
+    pointing_from_quat,
+    roi_location,
+    yaw_frame,
+)
+from .pointing import (
+    Position,
+    device_quaternion,
+    heading,
+    joint_limits,
+    joint_setpoint,
+    wanted_los,
+)
 
-__all__ = ["ManagerConfig", "GimbalManager", "FLAG_NO_ATTITUDE", "Target"]
-
-#: steadyaim's own GIMBAL_MANAGER_STATUS flag bit: no vehicle attitude for ``attitude_timeout``.
-FLAG_NO_ATTITUDE = 1 << 16
+__all__ = ["ManagerConfig", "GimbalManager", "MESSAGE_HANDLERS", "COMMAND_HANDLERS",
+           "DEFAULT_INTERVALS"]
 
 _NAN = float("nan")
 _D2R = math.pi / 180.0
-
-# MAV_CMD ids
-CMD_REQUEST_MESSAGE = 512
-CMD_PITCHYAW = 1000
-CMD_CONFIGURE = 1001
-CMD_ROI_LOCATION = 195
-CMD_ROI_NONE = 197
-CMD_ROI_SYSID = 198
-CMD_SET_MESSAGE_INTERVAL = 511
-
-MSG_GIMBAL_MANAGER_INFORMATION = 280
-MSG_GIMBAL_MANAGER_STATUS = 281
-MSG_GIMBAL_DEVICE_INFORMATION = 283
-MSG_HOME_POSITION = 242
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 DENIED = M.MAV_RESULT_DENIED
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 FAILED = M.MAV_RESULT_FAILED
 
-F_RETRACT = M.GIMBAL_MANAGER_FLAGS_RETRACT
-F_NEUTRAL = M.GIMBAL_MANAGER_FLAGS_NEUTRAL
-F_ROLL_LOCK = M.GIMBAL_MANAGER_FLAGS_ROLL_LOCK
-F_PITCH_LOCK = M.GIMBAL_MANAGER_FLAGS_PITCH_LOCK
-F_YAW_LOCK = M.GIMBAL_MANAGER_FLAGS_YAW_LOCK
-F_YAW_IN_VEHICLE = M.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME
-F_YAW_IN_EARTH = M.GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME
+MSG_HEARTBEAT = 0
+MSG_MOUNT_STATUS = 158
+MSG_HOME_POSITION = 242
+MSG_GIMBAL_MANAGER_INFORMATION = 280
+MSG_GIMBAL_MANAGER_STATUS = 281
+MSG_GIMBAL_DEVICE_INFORMATION = 283
+MSG_GIMBAL_DEVICE_ATTITUDE_STATUS = 285
+MSG_AUTOPILOT_STATE = 286
+_DEVICE_MESSAGES = (MSG_GIMBAL_DEVICE_INFORMATION, MSG_GIMBAL_DEVICE_ATTITUDE_STATUS)
 
-_MANAGER_CAPS = (
-    M.GIMBAL_MANAGER_CAP_FLAGS_HAS_NEUTRAL | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_RETRACT
-    | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_AXIS | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_FOLLOW
-    | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_LOCK | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS
-    | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW | M.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_LOCK
-    | M.GIMBAL_MANAGER_CAP_FLAGS_SUPPORTS_INFINITE_YAW
-    | M.GIMBAL_MANAGER_CAP_FLAGS_SUPPORTS_YAW_IN_EARTH_FRAME
-    | M.GIMBAL_MANAGER_CAP_FLAGS_CAN_POINT_LOCATION_GLOBAL
-)
+#: Default period (s) of the manager's streamed messages (MAV_CMD_SET_MESSAGE_INTERVAL
+#: changes them; None: not streamed).
+DEFAULT_INTERVALS = {MSG_GIMBAL_MANAGER_STATUS: 0.2, MSG_MOUNT_STATUS: 1.0,
+                     MSG_GIMBAL_MANAGER_INFORMATION: None, MSG_HEARTBEAT: 1.0}
+
+#: The device's set-point flags: every axis of ``q`` is in the earth frame.
+_SETPOINT_EARTH = (M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
+                   | M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
 
 
 @dataclass(frozen=True)
@@ -107,15 +112,14 @@ class ManagerConfig:
     pitch_min, pitch_max : float
         Turntable pitch limits used until the device reports its own, rad.
     autopilot_state_rate : float
-        AUTOPILOT_STATE_FOR_GIMBAL_DEVICE rate, Hz.
+        AUTOPILOT_STATE_FOR_GIMBAL_DEVICE rate, Hz (sent only while the autopilot does not
+        send its own).
     setpoint : {"turntable", "camera"}
         What GIMBAL_DEVICE_SET_ATTITUDE carries. ``"turntable"`` (default): the joint
         angles computed with ``L3``, as the attitude a *perfectly installed* gimbal would
-        have at those angles — a device that turns an earth-frame attitude into joint
-        angles assuming a perfect installation (an encoder turntable) then reaches exactly
-        those joints, and the installation error is compensated. ``"camera"``: the
-        camera's wanted attitude itself, for a device that stabilises the camera with its
-        own IMU (the installation does not matter to it).
+        have at those angles (an encoder turntable that assumes a perfect installation
+        then reaches exactly those joints). ``"camera"``: the camera's wanted attitude
+        itself, for a device that stabilises the camera with its own IMU.
     """
 
     sysid: int = 1
@@ -148,45 +152,26 @@ class ManagerConfig:
                 raise ValueError(f"{n} must be within 1..255; got {v}")
 
 
-@dataclass
-class Target:
-    """What the gimbal is asked to do.
+@dataclass(frozen=True)
+class _Request:
+    """A COMMAND_LONG / COMMAND_INT, its parameters in the order of common.xml (x, y, z as
+    params 5-7; ``frame`` None for COMMAND_LONG)."""
 
-    ``kind``: "neutral", "angles", "rates", "location", "sysid". Angles/rates in rad and
-    rad/s; ``yaw_lock``: yaw is an earth azimuth (else relative to the heading).
-    """
-
-    kind: str = "neutral"
-    pitch: float = 0.0
-    yaw: float = 0.0
-    pitch_rate: float = 0.0
-    yaw_rate: float = 0.0
-    yaw_lock: bool = False
-    lat: float = _NAN  # deg
-    lon: float = _NAN  # deg
-    alt: float = _NAN  # m MSL
-    sysid: int = 0
-    retract: bool = False
+    msg: object
+    command: int
+    p: tuple
+    frame: int | None
+    sender: tuple
+    broadcast: bool
 
 
-@dataclass
-class _Vehicle:
-    C: np.ndarray | None = None  # C_body_from_geo of the last sample
-    rates: tuple = (0.0, 0.0, 0.0)  # body rates RFU, rad/s
-    t_sample: float = -1.0  # local time of the sample (from its own time stamp)
-    t_arrival: float = -1.0
-    boot_offset: float = _NAN  # local time - vehicle boot time (minimum seen)
-    last_boot_ms: int = -1
-    source: str = ""
-    last_quat_arrival: float = -1e9
-    lat: float = _NAN
-    lon: float = _NAN
-    alt: float = _NAN  # MSL
-    vel_ned: tuple = (0.0, 0.0, 0.0)
-    t_pos: float = -1.0
-    home: tuple | None = None  # lat, lon, alt MSL
-    delay: float = _NAN  # measured attitude delay (age at use), s
-    delays: list = field(default_factory=list)
+def _sender(msg) -> tuple:
+    h = msg._header
+    return (h.srcSystem, h.srcComponent)
+
+
+def _int_or(v, default=0) -> int:
+    return int(v) if isinstance(v, (int, float)) and math.isfinite(v) else default
 
 
 class GimbalManager:
@@ -198,31 +183,37 @@ class GimbalManager:
     """
 
     def __init__(self, config: ManagerConfig | None = None):
-        self.cfg = config or ManagerConfig()
-        self.aimer = Aimer(self.cfg.mount, sequence=self.cfg.mount_sequence)
+        cfg = self.cfg = config or ManagerConfig()
+        self.aimer = Aimer(cfg.mount, sequence=cfg.mount_sequence)
         self.L3 = self.aimer.C_turntable_from_body
-        self.vehicle = _Vehicle()
-        self.target = Target()
-        self.primary = (0, 0)
-        self.secondary = (0, 0)
+        self.vehicle = VehicleAttitude(cfg.filter)
+        self.attitude_source = ""
+        self.position = Position()
+        self.home: tuple | None = None  # lat, lon, alt MSL
+        self.others: dict[int, Position] = {}  # sysid -> position
+        self.control: Control = NEUTRAL
+        self.remembered: dict[str, Control] = {}  # last control of each kind (DO_MOUNT_CONFIGURE)
+        self.controllers = Controllers()
         self.device_info = None  # last GIMBAL_DEVICE_INFORMATION
         self.device_status = None  # last GIMBAL_DEVICE_ATTITUDE_STATUS
         self.device_status_time = -1.0
-        self.pitch_limits = (self.cfg.pitch_min, self.cfg.pitch_max)
-        self.others: dict[int, tuple] = {}  # sysid -> (lat, lon, alt MSL, t)
+        self.device_seen = -math.inf
+        self.pitch_limits = (cfg.pitch_min, cfg.pitch_max)
+        self.yaw_limits = (-math.pi, math.pi)
+        self.device_caps = out_.DEFAULT_DEVICE_CAPS
+        self.intervals = dict(DEFAULT_INTERVALS)
+        self.autopilot_state_heard = -math.inf
         self.attitude_lost = True
         self._ever_attitude = False
-        self._period = 1.0 / self.cfg.rate
-        self._next_out = 0.0
-        self._next_hb = 0.0
-        self._next_status = 0.0
-        self._next_aps = 0.0
-        self._last_tick: float | None = None
+        self._last_quat = -math.inf
+        self._period = 1.0 / cfg.rate
+        self._next = {k: 0.0 for k in self.intervals} | {"setpoint": 0.0, MSG_AUTOPILOT_STATE: 0.0}
         self._t0: float | None = None
         self._home_requested = -1e9
         self._info_requested = -1e9
         self._intervals_asked = 0
         self._intervals_time = -1e9
+        self._limits = joint_limits(self.pitch_limits)
         self.last_q = (1.0, 0.0, 0.0, 0.0)
         self.last_flags = 0
         self.last_los = None  # wanted LOS in ENU
@@ -231,536 +222,473 @@ class GimbalManager:
         self.denied = 0
         self.errors = 0
         self.statustexts: list[str] = []
-        self._filter = _AttitudeFilter(self.cfg.filter)
-        self._limits = np.zeros((2, N_CTRL_COEF))  # joint limits in the controller's layout
-        self._limits[0, _CQMIN], self._limits[0, _CQMAX] = -math.inf, math.inf
         self.last_output_trigger: float | None = None  # arrival time of a triggering sample
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def primary(self) -> tuple:
+        return self.controllers.primary
+
+    @property
+    def secondary(self) -> tuple:
+        return self.controllers.secondary
+
+    @property
+    def device(self) -> tuple:
+        return (self.cfg.sysid, self.cfg.device_compid)
+
     def _boot_ms(self, now: float) -> int:
         if self._t0 is None:
             self._t0 = now
         return int((now - self._t0) * 1000) & 0xFFFFFFFF
 
-    def _ack(self, msg, result, out, command=None):
-        hdr = msg._header
-        out.append(M.MAVLink_command_ack_message(
-            command if command is not None else msg.command, result, 0, 0,
-            hdr.srcSystem, hdr.srcComponent))
-
     def _text(self, text: str, out, severity=M.MAV_SEVERITY_WARNING):
         self.statustexts.append(text)
         del self.statustexts[:-20]
-        out.append(M.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+        out.append(out_.statustext(text, severity))
 
-    @property
-    def flags(self) -> int:
-        t = self.target
-        f = F_ROLL_LOCK | F_PITCH_LOCK
-        if t.retract:
-            f |= F_RETRACT
-        elif t.kind == "neutral" or (self.attitude_lost and self.cfg.on_attitude_loss ==
-                                     "neutral" and self._ever_attitude):
-            f |= F_NEUTRAL
-        if t.kind in ("location", "sysid") or t.yaw_lock:
-            f |= F_YAW_LOCK
-        return f
+    def _from_vehicle(self, msg) -> bool:
+        return _sender(msg) == (self.cfg.sysid, 1)
 
-    def _is_allowed(self, msg) -> bool:
-        """Only the primary controller may move the gimbal (anyone while nobody is); a
-        message from anyone else is counted in ``denied``."""
-        if self.primary == (0, 0):
-            return True
-        hdr = msg._header
-        if (hdr.srcSystem, hdr.srcComponent) == self.primary:
-            return True
-        self.denied += 1
-        return False
-
-    def _device_id_ok(self, v) -> bool:
-        try:
-            i = int(v)
-        except (TypeError, ValueError):
-            return True  # NaN: "all gimbals"
-        return i in (0, self.cfg.device_compid) or 1 <= i <= 6
-
-    # ------------------------------------------------------------------ messages
-    def handle(self, msg, now: float) -> list:
-        """Take one message (from any link); the messages to send in response."""
-        out: list = []
-        t = msg.get_type()
-        h = getattr(self, "_on_" + t, None)
-        if h is None:
-            return out
-        try:
-            h(msg, now, out)
-        except (ValueError, TypeError, ZeroDivisionError, OverflowError) as e:
-            # a malformed field (NaN where a number must be, a zero quaternion...)
-            self.errors += 1
-            if t in ("COMMAND_LONG", "COMMAND_INT") and self._for_me(msg):
-                self._ack(msg, FAILED, out)
-                self._text(f"gimbal: rejected {t}: {e}", out)
-        return out
+    def _from_device(self, msg) -> bool:
+        return _sender(msg) == self.device
 
     def _for_me(self, msg) -> bool:
         return (msg.target_system in (0, self.cfg.sysid)
                 and msg.target_component in (0, self.cfg.compid))
 
-    def _from_vehicle(self, msg) -> bool:
-        hdr = msg._header
-        return hdr.srcSystem == self.cfg.sysid and hdr.srcComponent == 1
+    def _device_ok(self, v) -> bool:
+        """A gimbal_device_id field or parameter addresses our device: 0 (all) or its
+        component id (1-6 would be non-MAVLink gimbals the manager drives itself: none)."""
+        return _int_or(v, 0) in (0, self.cfg.device_compid)
 
-    def _on_HEARTBEAT(self, msg, now, out):
-        hdr = msg._header
-        if (hdr.srcSystem, hdr.srcComponent) == (self.cfg.sysid, 1) and \
-                now - self.vehicle.last_quat_arrival > 2.0 and self._intervals_asked < 3 and \
-                now - self._intervals_time > 5.0:
+    def _lost_neutral(self) -> bool:
+        return self.attitude_lost and self._ever_attitude and self.cfg.on_attitude_loss == \
+            "neutral"
+
+    @property
+    def flags(self) -> int:
+        """GIMBAL_MANAGER_FLAGS currently applied."""
+        if self._lost_neutral() and self.control.kind != "retract":
+            return NEUTRAL.manager_flags
+        return self.control.manager_flags
+
+    @property
+    def mode(self) -> str:
+        c = self.control
+        if c.kind == "pointing":
+            rate = (not math.isfinite(c.pitch.target) and c.pitch.rate) or \
+                (not math.isfinite(c.yaw.target) and c.yaw.rate)
+            return ("rates" if rate else "angles") + (" lock" if c.earth else " follow")
+        return c.kind
+
+    def target_summary(self, now: float) -> dict:
+        c = self.control
+        p, y = c.angles(now) if c.kind == "pointing" else (_NAN, _NAN)
+        return {"pitch_deg": math.degrees(p), "yaw_deg": math.degrees(y), "lat": c.lat,
+                "lon": c.lon, "alt_msl": c.alt, "sysid": c.sysid}
+
+    def _current(self, now: float):
+        """``current(earth)``: (pitch, yaw) the gimbal is pointed at now, in that frame."""
+        def current(earth: bool):
+            C = self.vehicle.matrix_at(now)
+            h = heading(C) if C is not None else 0.0
+            los = self.last_los
+            if los is None:
+                return 0.0, (h if earth else 0.0)
+            pitch = math.atan2(los[2], math.hypot(los[0], los[1]))
+            yaw = math.atan2(los[0], los[1])
+            return pitch, math.remainder(yaw if earth else yaw - h, 2 * math.pi)
+        return current
+
+    def _set_control(self, c: Control, now: float) -> None:
+        self.control = c
+        self.remembered[c.kind] = c
+        self._next["setpoint"] = now  # the new set-point at once
+
+    def request_local(self, kind: str, now: float, **v) -> str | None:
+        """A control from the manager's own user interface (the live page): ``kind``
+        ``"angles"`` (``pitch``, ``yaw`` rad, earth frame), ``"location"`` (``lat``,
+        ``lon`` deg, ``alt`` m MSL) or ``"neutral"``. Refused (the reason returned) while a
+        MAVLink controller holds control."""
+        if self.primary != (0, 0):
+            return (f"system {self.primary[0]} component {self.primary[1]} is the primary "
+                    "controller")
+        if kind == "angles":
+            c = pointing(M.GIMBAL_MANAGER_FLAGS_YAW_LOCK, v["pitch"], v["yaw"], _NAN, _NAN,
+                         current=self._current(now), now=now)
+        elif kind == "location":
+            c = roi_location(v["lat"], v["lon"], v["alt"], M.MAV_FRAME_GLOBAL, home=self.home,
+                             now=now)
+        else:
+            c = NEUTRAL
+        self._set_control(c, now)
+        self.statustexts.append(f"live page: target {kind}")
+        return None
+
+    # ------------------------------------------------------------------ messages
+    def handle(self, msg, now: float) -> list:
+        """Take one message (from any link); the messages to send in response."""
+        out: list = []
+        h = MESSAGE_HANDLERS.get(msg.get_type())
+        if h is None:
+            return out
+        try:
+            h(self, msg, now, out)
+        except (ValueError, TypeError, ZeroDivisionError, OverflowError, IndexError) as e:
+            # a malformed field (NaN where a number must be, a zero quaternion...)
+            self.errors += 1
+            if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT") and self._for_me(msg) and \
+                    msg.target_component != 0:
+                out.append(out_.ack(msg.command, FAILED, _sender(msg)))
+                self._text(f"gimbal: rejected {msg.get_type()}: {e}", out)
+        return out
+
+    def _on_heartbeat(self, msg, now, out):
+        s = _sender(msg)
+        if s == (self.cfg.sysid, 1) and now - self._last_quat > 2.0 and \
+                self._intervals_asked < 3 and now - self._intervals_time > 5.0:
             # ask the autopilot for ATTITUDE_QUATERNION at 100 Hz and positions at 10 Hz
             # (ArduPilot does not stream ATTITUDE_QUATERNION by default)
             self._intervals_asked += 1
             self._intervals_time = now
             for mid, us in ((31, 10_000), (33, 100_000)):
-                out.append(M.MAVLink_command_long_message(
-                    self.cfg.sysid, 1, CMD_SET_MESSAGE_INTERVAL, 0, mid, us, 0, 0, 0, 0, 0))
-        if (hdr.srcSystem, hdr.srcComponent) == (self.cfg.sysid, self.cfg.device_compid) and \
-                self.device_info is None and now - self._info_requested > 2.0:
-            self._info_requested = now
-            out.append(M.MAVLink_command_long_message(
-                self.cfg.sysid, self.cfg.device_compid, CMD_REQUEST_MESSAGE, 0,
-                MSG_GIMBAL_DEVICE_INFORMATION, 0, 0, 0, 0, 0, 0))
+                out.append(out_.command_long((self.cfg.sysid, 1), 511, mid, us))
+        if s == self.device:
+            self.device_seen = now
+            if self.device_info is None and now - self._info_requested > 2.0:
+                self._info_requested = now
+                out.append(out_.command_long(self.device, 512, MSG_GIMBAL_DEVICE_INFORMATION))
 
-    def _sample_time(self, boot_ms: int, now: float) -> float:
-        """Local time of a vehicle sample from its own boot-time stamp (minimum offset)."""
-        v = self.vehicle
-        tb = boot_ms * 1e-3
-        off = now - tb
-        if not math.isfinite(v.boot_offset) or boot_ms + 2000 < v.last_boot_ms:
-            v.boot_offset = off  # first sample, or the vehicle rebooted
-        elif off < v.boot_offset:
-            v.boot_offset = off
-        else:
-            v.boot_offset += min(off - v.boot_offset, 1e-5)  # follow a slow clock drift
-        v.last_boot_ms = boot_ms
-        return tb + v.boot_offset
-
-    def _take_attitude(self, C, rates, boot_ms, now, source, out):
-        v = self.vehicle
-        ts = self._sample_time(boot_ms, now)
-        v.C = self._filter.step(C, ts)
-        v.rates = rates
-        v.t_sample = ts
-        v.t_arrival = now
-        v.source = source
+    def _on_attitude(self, msg, now, out):
+        if not self._from_vehicle(msg):
+            return
+        quat = msg.get_type() == "ATTITUDE_QUATERNION"
+        if not quat and now - self._last_quat < 1.0:
+            return  # ATTITUDE_QUATERNION is flowing: that one is used
+        ang, w, boot_s = read_attitude(msg)  # ValueError if not finite
+        if quat:
+            self._last_quat = now
+        self.vehicle.take(ang, w, boot_s, now)
+        self.attitude_source = msg.get_type()
         self._ever_attitude = True
         if self.attitude_lost:
             self.attitude_lost = False
             self._text("gimbal: vehicle attitude received", out, M.MAV_SEVERITY_INFO)
-        if now >= self._next_out:
+        if now >= self._next["setpoint"]:
             self.last_output_trigger = now
             out.extend(self._output(now))
 
-    def _on_ATTITUDE_QUATERNION(self, msg, now, out):
-        if not self._from_vehicle(msg):
-            return
-        # ValueError if not finite
-        C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
-        rates = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)  # FRD -> RFU
-        if not all(math.isfinite(r) for r in rates):
-            rates = (0.0, 0.0, 0.0)
-        self.vehicle.last_quat_arrival = now
-        self._take_attitude(C, rates, msg.time_boot_ms, now, "ATTITUDE_QUATERNION", out)
-
-    def _on_ATTITUDE(self, msg, now, out):
-        if not self._from_vehicle(msg):
-            return
-        if now - self.vehicle.last_quat_arrival < 1.0:
-            return  # ATTITUDE_QUATERNION is flowing: that one is used
-        vals = (msg.roll, msg.pitch, msg.yaw)
-        if not all(math.isfinite(x) for x in vals):
-            raise ValueError("non-finite ATTITUDE")
-        from ..geometry.rotations import attitude_matrix
-
-        C = attitude_matrix(msg.yaw, msg.pitch, msg.roll)
-        rates = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)
-        if not all(math.isfinite(r) for r in rates):
-            rates = (0.0, 0.0, 0.0)
-        self._take_attitude(C, rates, msg.time_boot_ms, now, "ATTITUDE", out)
-
-    def _on_GLOBAL_POSITION_INT(self, msg, now, out):
-        hdr = msg._header
+    def _on_global_position(self, msg, now, out):
         lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
         if not (abs(lat) <= 90 and abs(lon) <= 180):
             raise ValueError("GLOBAL_POSITION_INT out of range")
-        if hdr.srcSystem != self.cfg.sysid:
-            self.others[hdr.srcSystem] = (lat, lon, alt, now)
+        s = _sender(msg)
+        pos = Position(lat, lon, alt, (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01), now)
+        if s[0] != self.cfg.sysid:
+            self.others[s[0]] = pos
             return
-        if hdr.srcComponent != 1:
+        if s[1] != 1:
             return
-        v = self.vehicle
-        v.lat, v.lon, v.alt = lat, lon, alt
-        v.vel_ned = (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
-        v.t_pos = now
-        if v.home is None and now - self._home_requested > 2.0:
+        self.position = pos
+        if self.home is None and now - self._home_requested > 2.0:
             self._home_requested = now
             out.append(self._request_home())
 
     def _request_home(self):
-        return M.MAVLink_command_long_message(self.cfg.sysid, 1, CMD_REQUEST_MESSAGE, 0,
-                                              MSG_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+        return out_.command_long((self.cfg.sysid, 1), 512, MSG_HOME_POSITION)
 
-    def _on_HOME_POSITION(self, msg, now, out):
-        if msg._header.srcSystem != self.cfg.sysid:
+    def _on_home(self, msg, now, out):
+        if not self._from_vehicle(msg):
             return
         lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
         if not (abs(lat) <= 90 and abs(lon) <= 180):
             raise ValueError("HOME_POSITION out of range")
-        self.vehicle.home = (lat, lon, msg.altitude * 1e-3)
+        self.home = (lat, lon, msg.altitude * 1e-3)
 
-    def _on_GIMBAL_DEVICE_INFORMATION(self, msg, now, out):
-        if msg._header.srcSystem != self.cfg.sysid:
+    def _on_autopilot_state(self, msg, now, out):
+        if self._from_vehicle(msg):
+            self.autopilot_state_heard = now  # the autopilot sends its own: ours stops
+
+    def _on_device_information(self, msg, now, out):
+        if not self._from_device(msg):
             return
         self.device_info = msg
+        self.device_seen = now
+        self.device_caps = int(msg.cap_flags)
         lo, hi = msg.pitch_min, msg.pitch_max
         if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
             self.pitch_limits = (lo, hi)
+            self._limits = joint_limits(self.pitch_limits)
+        lo, hi = msg.yaw_min, msg.yaw_max
+        if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
+            self.yaw_limits = (lo, hi)
 
-    def _on_GIMBAL_DEVICE_ATTITUDE_STATUS(self, msg, now, out):
-        if msg._header.srcSystem != self.cfg.sysid:
+    def _on_device_status(self, msg, now, out):
+        if not self._from_device(msg):
             return
         self.device_status = msg
-        self.device_status_time = now
+        self.device_status_time = self.device_seen = now
 
-    def _on_GIMBAL_MANAGER_SET_ATTITUDE(self, msg, now, out):
-        if not (self._for_me(msg) and self._is_allowed(msg)):
+    def _on_set_attitude(self, msg, now, out):
+        if not (self._for_me(msg) and self._device_ok(msg.gimbal_device_id)):
             return
-        q = msg.q
-        lock = bool(msg.flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
-        if all(math.isfinite(x) for x in q):
-            C = attitude_from_quat(q, check=False)  # the camera's attitude (roll ignored: 2 axes)
-            fwd = C[1]
-            pitch = math.atan2(fwd[2], math.hypot(fwd[0], fwd[1]))
-            yaw = math.atan2(fwd[0], fwd[1])
-            self._set_angles(pitch, yaw, lock, msg.flags, now)
-        else:
-            wp = msg.angular_velocity_y
-            wy = msg.angular_velocity_z
-            if not (math.isfinite(wp) and math.isfinite(wy)):
-                raise ValueError("SET_ATTITUDE with neither a quaternion nor rates")
-            self._set_rates(wp, wy, lock, msg.flags, now)
-
-    def _on_GIMBAL_MANAGER_SET_PITCHYAW(self, msg, now, out):
-        if not (self._for_me(msg) and self._is_allowed(msg)):
+        if not may_command(self.controllers, _sender(msg)):
+            self.denied += 1
             return
-        lock = bool(msg.flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
-        if math.isfinite(msg.pitch) and math.isfinite(msg.yaw):
-            self._set_angles(msg.pitch, msg.yaw, lock, msg.flags, now)
-        elif math.isfinite(msg.pitch_rate) and math.isfinite(msg.yaw_rate):
-            self._set_rates(msg.pitch_rate, msg.yaw_rate, lock, msg.flags, now)
-        else:
-            raise ValueError("SET_PITCHYAW with neither angles nor rates")
+        try:
+            c = pointing_from_quat(msg.flags, tuple(msg.q), msg.angular_velocity_y,
+                                   msg.angular_velocity_z, current=self._current(now), now=now,
+                                   source=_sender(msg))
+        except Refused:
+            self.denied += 1
+            return
+        self._set_control(c, now)
 
-    def _current_joint_los(self, lock: bool):
-        """(pitch, yaw) of the current wanted LOS: yaw earth or relative to the heading."""
-        los = self.last_los
-        if los is None:
-            return 0.0, 0.0
-        pitch = math.atan2(los[2], math.hypot(los[0], los[1]))
-        yaw = math.atan2(los[0], los[1])
-        if not lock and self.vehicle.C is not None:
-            yaw -= euler_from_matrix(self.vehicle.C, check=False)[0]
-        return pitch, math.remainder(yaw, 2 * math.pi)
+    def _on_set_pitchyaw(self, msg, now, out):
+        if not (self._for_me(msg) and self._device_ok(msg.gimbal_device_id)):
+            return
+        if not may_command(self.controllers, _sender(msg)):
+            self.denied += 1
+            return
+        try:
+            c = pointing(msg.flags, msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate,
+                         current=self._current(now), now=now, source=_sender(msg))
+        except Refused:
+            self.denied += 1
+            return
+        self._set_control(c, now)
 
-    def _set_angles(self, pitch, yaw, lock, flags, now):
-        self.target = Target("angles", pitch=max(-math.pi / 2, min(math.pi / 2, pitch)),
-                             yaw=yaw, yaw_lock=lock, retract=bool(flags & F_RETRACT))
-        if flags & F_NEUTRAL:
-            self.target = Target("neutral")
-        self._next_out = now
-
-    def _set_rates(self, pitch_rate, yaw_rate, lock, flags, now):
-        p, y = self._current_joint_los(lock)
-        self.target = Target("rates", pitch=p, yaw=y, pitch_rate=pitch_rate,
-                             yaw_rate=yaw_rate, yaw_lock=lock, retract=bool(flags & F_RETRACT))
-        self._last_tick = now
-
-    def _on_COMMAND_LONG(self, msg, now, out):
+    def _on_command(self, msg, now, out):
         if not self._for_me(msg):
             return
-        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._command(msg, msg.command, p, None, now, out)
+        if msg.get_type() == "COMMAND_LONG":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                 msg.param7)
+            frame = None
+        else:
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+            frame = msg.frame
+        req = _Request(msg, msg.command, p, frame, _sender(msg), msg.target_component == 0)
+        h = COMMAND_HANDLERS.get(msg.command)
+        if h is None:
+            result = None if req.broadcast else UNSUPPORTED
+        else:
+            try:
+                result = h(self, req, now, out)
+            except Refused as r:
+                result = r.result
+                self._text(f"gimbal: {r.reason}", out)
+                if r.need_home:
+                    out.append(self._request_home())
+        if result is not None:
+            out.insert(0, out_.ack(msg.command, result, req.sender))
 
-    def _on_COMMAND_INT(self, msg, now, out):
-        if not self._for_me(msg):
-            return
-        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
-        self._command(msg, msg.command, p, msg.frame, now, out)
+    # ------------------------------------------------------------------ commands
+    def _device_param(self, req, index):
+        """None when the command's gimbal device id is ours, else the result to send."""
+        if self._device_ok(req.p[index]):
+            return None
+        if req.broadcast:
+            return -1  # someone else's gimbal: not ours to answer
+        raise Refused(FAILED, f"no gimbal device {req.p[index]:g}")
 
-    def _command(self, msg, cmd, p, frame, now, out):
-        broadcast = msg.target_component == 0
-        if cmd == CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if math.isfinite(p[0]) else -1
-            if mid == MSG_GIMBAL_MANAGER_INFORMATION:
-                self._ack(msg, ACCEPTED, out)
-                out.append(self.information_message(now))
-            elif mid == MSG_GIMBAL_DEVICE_INFORMATION:  # the device answers (broadcast)
-                self._ack(msg, ACCEPTED, out)
-                out.append(M.MAVLink_command_long_message(
-                    self.cfg.sysid, self.cfg.device_compid, CMD_REQUEST_MESSAGE, 0,
-                    MSG_GIMBAL_DEVICE_INFORMATION, 0, 0, 0, 0, 0, 0))
-            elif mid == MSG_GIMBAL_MANAGER_STATUS:
-                self._ack(msg, ACCEPTED, out)
-                out.append(self.status_message(now))
-            elif not broadcast:
-                self._ack(msg, UNSUPPORTED, out)
-            return
-        if cmd == CMD_CONFIGURE:
-            self._configure(msg, p, now, out)
-            return
-        if cmd in (CMD_PITCHYAW, CMD_ROI_LOCATION, CMD_ROI_NONE, CMD_ROI_SYSID):
-            dev = p[6] if cmd == CMD_PITCHYAW else p[0]
-            if not self._device_id_ok(dev):
-                if not broadcast:
-                    self._ack(msg, FAILED, out)
-                    self._text(f"gimbal: no gimbal device {dev:g}", out)
-                return
-            if not self._is_allowed(msg):
-                self._ack(msg, DENIED, out)
-                return
-            if cmd == CMD_PITCHYAW:
-                self._pitchyaw(msg, p, now, out)
-            elif cmd == CMD_ROI_LOCATION:
-                self._roi_location(msg, p, frame, now, out)
-            elif cmd == CMD_ROI_NONE:
-                self.target = Target("neutral")
-                self._ack(msg, ACCEPTED, out)
-            else:
-                sysid = int(p[1]) if math.isfinite(p[1]) else -1
-                if not 1 <= sysid <= 255:
-                    self._ack(msg, FAILED, out)
-                    self._text("gimbal: ROI_SYSID needs a system id 1..255", out)
-                    return
-                self.target = Target("sysid", sysid=sysid)
-                self._ack(msg, ACCEPTED, out)
-                if sysid not in self.others:
-                    self._text(f"gimbal: no position from system {sysid} yet", out,
-                               M.MAV_SEVERITY_INFO)
-            self._next_out = now
-            return
-        if not broadcast:
-            self._ack(msg, UNSUPPORTED, out)
+    def _cmd_request_message(self, req, now, out):
+        mid = _int_or(req.p[0], -1)
+        own = {MSG_GIMBAL_MANAGER_INFORMATION: self.information_message,
+               MSG_GIMBAL_MANAGER_STATUS: self.status_message,
+               MSG_MOUNT_STATUS: self.mount_status_message,
+               MSG_HEARTBEAT: lambda now: out_.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER)}
+        if mid in own:
+            out.append(own[mid](now))
+            return ACCEPTED
+        if mid in _DEVICE_MESSAGES:
+            return self._relay_to_device(req, now, out)
+        return None if req.broadcast else UNSUPPORTED
 
-    def _configure(self, msg, p, now, out):
-        hdr = msg._header
-        me = (hdr.srcSystem, hdr.srcComponent)
+    def _relay_to_device(self, req, now, out):
+        """Pass a request for the device's own messages on to the device (it answers)."""
+        if now - self.device_seen > 5.0:
+            raise Refused(FAILED, "no gimbal device heard")
+        out.append(out_.command_long(self.device, req.command, *req.p))
+        return ACCEPTED
 
-        def new(cur, sys_v, comp_v):
-            s = int(sys_v) if math.isfinite(sys_v) else -1
-            c = int(comp_v) if math.isfinite(comp_v) else -1
-            if s == -1:
-                return cur  # leave unchanged
-            if s == -2:
-                return me  # set itself in control
-            if s == -3:
-                return (0, 0) if cur == me else cur  # release if in control
-            if s == 0:
-                return (0, 0)
-            if not (1 <= s <= 255 and 0 <= c <= 255):
-                raise ValueError(f"bad control ids {s}/{c}")
-            return (s, c)
+    def _cmd_set_message_interval(self, req, now, out):
+        mid = _int_or(req.p[0], -1)
+        us = req.p[1]
+        if not (isinstance(us, (int, float)) and math.isfinite(us) and us >= -1):
+            raise Refused(FAILED, "message interval must be -1, 0 or > 0 us")
+        if mid in _DEVICE_MESSAGES:
+            return self._relay_to_device(req, now, out)
+        if mid not in DEFAULT_INTERVALS and mid != MSG_AUTOPILOT_STATE:
+            return None if req.broadcast else UNSUPPORTED
+        default = (1.0 / self.cfg.autopilot_state_rate if mid == MSG_AUTOPILOT_STATE
+                   else DEFAULT_INTERVALS[mid])
+        self.intervals[mid] = None if us < 0 else (default if us == 0 else us * 1e-6)
+        self._next[mid] = now
+        return ACCEPTED
 
-        dev = p[6]
-        if not self._device_id_ok(dev):
-            self._ack(msg, FAILED, out)
-            self._text(f"gimbal: no gimbal device {dev:g}", out)
-            return
-        self.primary = new(self.primary, p[0], p[1])
-        self.secondary = new(self.secondary, p[2], p[3])
-        self._ack(msg, ACCEPTED, out)
+    def _cmd_configure(self, req, now, out):
+        if self._device_param(req, 6) is not None:
+            return None
+        self.controllers = configure(self.controllers, req.sender, *req.p[:4])
         out.append(self.status_message(now))  # the new control at once
+        return ACCEPTED
 
-    def _pitchyaw(self, msg, p, now, out):
-        pitch, yaw, prate, yrate, flags = p[0], p[1], p[2], p[3], p[4]
-        flags = int(flags) if math.isfinite(flags) else 0
-        lock = bool(flags & (F_YAW_LOCK | F_YAW_IN_EARTH))
-        if flags & F_RETRACT or flags & F_NEUTRAL:
-            self.target = Target("neutral", retract=bool(flags & F_RETRACT))
-        elif math.isfinite(pitch) and math.isfinite(yaw):
-            self._set_angles(pitch * _D2R, yaw * _D2R, lock, flags, now)
-        elif math.isfinite(prate) and math.isfinite(yrate):
-            self._set_rates(prate * _D2R, yrate * _D2R, lock, flags, now)
-        elif math.isfinite(pitch) and math.isfinite(yrate):
-            self._set_rates(0.0, yrate * _D2R, lock, flags, now)
-            self.target.pitch = pitch * _D2R
-        elif math.isfinite(prate) and math.isfinite(yaw):
-            self._set_rates(prate * _D2R, 0.0, lock, flags, now)
-            self.target.yaw = yaw * _D2R
-        else:
-            self._ack(msg, FAILED, out)
-            self._text("gimbal: PITCHYAW needs angles or rates", out)
-            return
-        self._ack(msg, ACCEPTED, out)
+    def _cmd_pitchyaw(self, req, now, out):
+        if self._device_param(req, 6) is not None:
+            return None
+        if not may_command(self.controllers, req.sender):
+            self.denied += 1
+            return DENIED
+        p = req.p
+        c = pointing(p[4], p[0] * _D2R, p[1] * _D2R, p[2] * _D2R, p[3] * _D2R,
+                     current=self._current(now), now=now, source=req.sender)
+        self._set_control(c, now)
+        return ACCEPTED
 
-    def _roi_location(self, msg, p, frame, now, out):
-        if frame is None:  # COMMAND_LONG: lat/lon in degrees, alt MSL
-            lat, lon, alt = p[4], p[5], p[6]
-            frame = M.MAV_FRAME_GLOBAL
-        else:
-            lat, lon, alt = p[4] * 1e-7, p[5] * 1e-7, p[6]
-        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)
-                and abs(lat) <= 90 and abs(lon) <= 180):
-            self._ack(msg, FAILED, out)
-            self._text("gimbal: ROI location out of range", out)
-            return
-        if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
-            alt_msl = alt
-        elif frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-            home = self.vehicle.home
-            if home is None:
-                out.append(self._request_home())
-                self._ack(msg, FAILED, out)
-                self._text("gimbal: ROI relative to home, but no home yet", out)
-                return
-            alt_msl = home[2] + alt
-        else:
-            self._ack(msg, FAILED, out)
-            self._text(f"gimbal: ROI frame {frame} not supported (MSL or rel. home)", out)
-            return
-        self.target = Target("location", lat=lat, lon=lon, alt=alt_msl)
-        self._ack(msg, ACCEPTED, out)
+    def _roi_from(self, req, lat, lon, alt, now):
+        if req.frame is None:  # COMMAND_LONG: degrees, MSL
+            return roi_location(lat, lon, alt, M.MAV_FRAME_GLOBAL, home=self.home, now=now,
+                                source=req.sender)
+        return roi_location(lat * 1e-7, lon * 1e-7, alt, req.frame, home=self.home, now=now,
+                            source=req.sender)
+
+    def _cmd_roi_location(self, req, now, out):
+        if self._device_param(req, 0) is not None:
+            return None
+        self._set_control(self._roi_from(req, req.p[4], req.p[5], req.p[6], now), now)
+        return ACCEPTED
+
+    def _cmd_roi_none(self, req, now, out):
+        if self._device_param(req, 0) is not None:
+            return None
+        self._set_control(Control("neutral", t0=now, source=req.sender), now)
+        return ACCEPTED
+
+    def _cmd_roi_sysid(self, req, now, out):
+        if self._device_param(req, 1) is not None:
+            return None
+        sysid = _int_or(req.p[0], -1)
+        if not 1 <= sysid <= 255:
+            raise Refused(FAILED, "ROI_SYSID needs a system id 1..255")
+        self._set_control(Control("sysid", sysid=sysid, t0=now, source=req.sender), now)
+        if sysid not in self.others:
+            self._text(f"gimbal: no position from system {sysid} yet", out, M.MAV_SEVERITY_INFO)
+        return ACCEPTED
+
+    def _cmd_set_roi(self, req, now, out):
+        """MAV_CMD_DO_SET_ROI (201): MAV_ROI_NONE, or MAV_ROI_LOCATION at params 5-7 (an
+        all-zero location clears the ROI, as ArduPilot reads it)."""
+        mode = _int_or(req.p[0], -1)
+        loc = req.p[4:7]
+        if mode == M.MAV_ROI_NONE or (mode == M.MAV_ROI_LOCATION and
+                                      all(x == 0 for x in loc)):
+            self._set_control(Control("neutral", t0=now, source=req.sender), now)
+            return ACCEPTED
+        if mode == M.MAV_ROI_LOCATION:
+            self._set_control(self._roi_from(req, *loc, now), now)
+            return ACCEPTED
+        raise Refused(UNSUPPORTED, f"ROI mode {req.p[0]:g} not supported (none, location)")
+
+    def _cmd_mount_configure(self, req, now, out):
+        """MAV_CMD_DO_MOUNT_CONFIGURE (204): the mount mode of param1 (ArduPilot; the
+        stabilise flags are not used: pitch is always from the horizon)."""
+        mode = _int_or(req.p[0], -1)
+        kinds = {v: k for k, v in (("retract", 0), ("neutral", 1), ("pointing", 2),
+                                   ("location", 4), ("sysid", 5))}
+        if mode == M.MAV_MOUNT_MODE_HOME_LOCATION:
+            self._set_control(mount_control((0,) * 6 + (mode,), home=self.home, now=now,
+                                            source=req.sender), now)
+            return ACCEPTED
+        kind = kinds.get(mode)
+        if kind is None:
+            raise Refused(UNSUPPORTED, f"mount mode {req.p[0]:g} not supported")
+        c = self.remembered.get(kind)
+        if c is None:
+            if kind in ("location", "sysid"):
+                raise Refused(FAILED, f"no {kind} target set yet")
+            c = Control(kind, t0=now, source=req.sender) if kind != "pointing" else pointing(
+                0, _NAN, _NAN, 0.0, 0.0, current=self._current(now), now=now, source=req.sender)
+        self._set_control(c, now)
+        return ACCEPTED
+
+    def _cmd_mount_control(self, req, now, out):
+        self._set_control(mount_control(req.p, home=self.home, now=now, source=req.sender), now)
+        return ACCEPTED
 
     # ------------------------------------------------------------------ output
     def information_message(self, now):
         lo, hi = max(self.pitch_limits[0], -math.pi / 2), min(self.pitch_limits[1], math.pi / 2)
-        return M.MAVLink_gimbal_manager_information_message(
-            self._boot_ms(now), _MANAGER_CAPS, self.cfg.device_compid, 0.0, 0.0, lo, hi,
-            -math.pi, math.pi)
+        return out_.manager_information(self._boot_ms(now), self.device_caps,
+                                        self.cfg.device_compid, (lo, hi), self.yaw_limits)
 
     def status_message(self, now):
-        return M.MAVLink_gimbal_manager_status_message(
-            self._boot_ms(now), self.flags | (FLAG_NO_ATTITUDE if self.attitude_lost else 0),
-            self.cfg.device_compid, self.primary[0], self.primary[1], self.secondary[0],
-            self.secondary[1])
+        return out_.manager_status(self._boot_ms(now), self.flags, self.cfg.device_compid,
+                                   self.controllers)
 
-    def heartbeat_message(self):
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
-                                           0, 0, M.MAV_STATE_ACTIVE, 3)
+    def reported_angles(self):
+        """(pitch, roll, yaw relative to the vehicle) of the device's reported attitude, rad
+        (NaN while nothing is reported)."""
+        s = self.device_status
+        if s is None or not all(math.isfinite(x) for x in s.q):
+            return _NAN, _NAN, _NAN
+        yaw, pitch, roll = euler_from_matrix(attitude_from_quat(s.q, check=False), check=False)
+        if yaw_frame(s.flags) == "earth":
+            C = self.vehicle.matrix_at(self.device_status_time)
+            yaw = yaw - heading(C) if C is not None else _NAN
+        return float(pitch), float(roll), math.remainder(float(yaw), 2 * math.pi)
 
-    def _attitude_now(self, now):
-        """Vehicle attitude propagated from its sample time to ``now`` with the body rates."""
-        v = self.vehicle
-        if v.C is None:
-            return None
-        dt = now - v.t_sample
-        if self.attitude_lost or not (0.0 < dt < 0.2):
-            return v.C
-        wx, wy, wz = v.rates
-        # dC/dt = -[w x] C (body rates in body axes), one first-order step, re-orthonormalised
-        th = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-        if th < 1e-12:
-            return v.C
-        kx, ky, kz = wx * dt / th, wy * dt / th, wz * dt / th
-        K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-        R = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * (K @ K)  # active, body axes
-        return R.T @ v.C
-
-    def _wanted_los(self, C, now):
-        t = self.target
-        v = self.vehicle
-        if t.retract or t.kind == "neutral":
-            return None
-        if t.kind == "rates":
-            dt = 0.0 if self._last_tick is None else max(0.0, min(now - self._last_tick, 0.1))
-            t.pitch = max(-math.pi / 2, min(math.pi / 2, t.pitch + t.pitch_rate * dt))
-            t.yaw = math.remainder(t.yaw + t.yaw_rate * dt, 2 * math.pi)
-        self._last_tick = now
-        if t.kind in ("angles", "rates"):
-            az = t.yaw if t.yaw_lock else t.yaw + euler_from_matrix(C, check=False)[0]
-            return los_vector(az, t.pitch, check=False)
-        if t.kind == "location":
-            return self._los_to(t.lat, t.lon, t.alt, now)
-        if t.kind == "sysid":
-            o = self.others.get(t.sysid)
-            if o is None or not math.isfinite(v.lat):
-                return self.last_los
-            return self._los_to(o[0], o[1], o[2], now)
-        return None
-
-    def _los_to(self, lat, lon, alt, now):
-        import pymap3d
-
-        v = self.vehicle
-        if not math.isfinite(v.lat):
-            return self.last_los
-        dt = max(0.0, min(now - v.t_pos, 1.0))
-        vn, ve, vd = v.vel_ned
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, v.lat, v.lon, v.alt)
-        e, n, u = e - ve * dt, n - vn * dt, u + vd * dt
-        r = math.sqrt(e * e + n * n + u * u)
-        if r < 1e-3:
-            return self.last_los
-        return np.array([e / r, n / r, u / r])
+    def mount_status_message(self, now):
+        p, r, y = self.reported_angles()
+        mode = NEUTRAL.mount_mode if self._lost_neutral() else self.control.mount_mode
+        return out_.mount_status((0, 0), p, r, y, mode)
 
     def _output(self, now) -> list:
         """One GIMBAL_DEVICE_SET_ATTITUDE (and the next output time)."""
-        self._next_out = max(self._next_out + self._period, now + 0.5 * self._period)
-        C = self._attitude_now(now)
-        flags = self.flags
+        self._next["setpoint"] = max(self._next["setpoint"] + self._period,
+                                     now + 0.5 * self._period)
+        C = self.vehicle.matrix_at(now, propagate=not self.attitude_lost)
+        if C is None:
+            return []
         lost = self.attitude_lost and self._ever_attitude
-        if C is None or (lost and self.cfg.on_attitude_loss == "hold"):
-            if C is None:
-                return []
-            # hold: the last earth-frame set-point, unchanged
-            q = self.last_q
-        elif flags & (F_NEUTRAL | F_RETRACT):
+        kind = "neutral" if self._lost_neutral() and self.control.kind != "retract" else \
+            self.control.kind
+        if lost and self.cfg.on_attitude_loss == "hold":
+            q, flags = self.last_q, self.last_flags  # the last earth-frame set-point, unchanged
+        elif kind in ("neutral", "retract"):
             q = (1.0, 0.0, 0.0, 0.0)  # forward, level, yaw in the vehicle frame
-            self.last_q = q
-            self.last_flags = flags | F_YAW_IN_VEHICLE
-            self.setpoints_sent += 1
-            return [self._set_attitude_message(q, self.last_flags)]
+            flags = (M.GIMBAL_DEVICE_FLAGS_RETRACT if kind == "retract" else
+                     M.GIMBAL_DEVICE_FLAGS_NEUTRAL) | M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+            self.last_los = los_vector(heading(C), 0.0, check=False)
         else:
-            los = self._wanted_los(C, now)
+            los = wanted_los(self.control, now, C, self.position, self.others)
+            if los is None:
+                los = self.last_los  # not computable (yet): hold the last line of sight
             if los is None:
                 return []
             self.last_los = los
-            a, e, sing = self.aimer.step_vector(C, los)  # eqs. 14-19, azimuth held at nadir
-            # the joint pair nearest the last one (through the nadir rather than an azimuth
-            # flip), clipped into the limits: the servo controller's own selection
-            self._limits[1, _CQMIN], self._limits[1, _CQMAX] = self.pitch_limits
-            az, el = select_reference(self._limits, a, e, sing, *self.last_joint)
+            az, el = joint_setpoint(self.aimer, self._limits, C, los, self.last_joint)
             self.last_joint = (az, el)
-            if self.cfg.setpoint == "turntable":
-                # the joints on a perfectly installed gimbal
-                C_cam = Lx(el, check=False) @ Lz(az, check=False) @ C
-            else:  # the camera attitude itself
-                C_cam = Lx(el, check=False) @ Lz(az, check=False) @ self.L3 @ C
-            q = quat_from_attitude(C_cam, check=False)
-            self.last_q = q
-        self.last_flags = (flags & ~F_NEUTRAL) | F_YAW_IN_EARTH
+            q = device_quaternion(az, el, C, self.L3 if self.cfg.setpoint == "camera" else None)
+            flags = _SETPOINT_EARTH
+        self.last_q, self.last_flags = q, flags
         self.setpoints_sent += 1
-        return [self._set_attitude_message(q, self.last_flags)]
-
-    def _set_attitude_message(self, q, flags):
-        return M.MAVLink_gimbal_device_set_attitude_message(
-            self.cfg.sysid, self.cfg.device_compid, flags, q, _NAN, _NAN, _NAN)
+        return [out_.device_set_attitude(self.device, flags, q)]
 
     def autopilot_state_message(self, now):
         v = self.vehicle
-        q = quat_from_attitude(v.C, check=False) if v.C is not None else (_NAN,) * 4
-        t_boot_us = int(max(v.t_sample - v.boot_offset, 0.0) * 1e6) if v.C is not None else 0
-        delay = v.delay if math.isfinite(v.delay) else 0.0
-        vn, ve, vd = v.vel_ned
-        wz_ned = -v.rates[2]
-        ff = _NAN
-        if self.target.kind == "rates" and not self.target.yaw_lock:
-            ff = self.target.yaw_rate
-        status = 0 if self.attitude_lost else (M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ)
-        return M.MAVLink_autopilot_state_for_gimbal_device_message(
-            self.cfg.sysid, self.cfg.device_compid, t_boot_us, q,
-            int(min(delay * 1e6, 2**32 - 1)), vn, ve, vd, 0, ff, status,
-            M.MAV_LANDED_STATE_UNDEFINED, wz_ned)
+        a = v.raw_angles  # the autopilot's attitude as received, not filtered
+        q = quat_from_attitude(attitude_matrix(*(float(x) for x in a), check=False), check=False)
+        pos = self.position
+        vel = pos.vel_ned if now - pos.t < 1.0 else (_NAN, _NAN, _NAN)
+        return out_.autopilot_state(self.device, v.boot_s * 1e6, tuple(float(x) for x in q),
+                                    (now - v.t_sample) * 1e6, vel, -float(v.rates[2]),
+                                    not self.attitude_lost)
 
     def update(self, now: float) -> list:
-        """Everything due at ``now``: heartbeat, status, set-point, autopilot state."""
+        """Everything due at ``now``: heartbeat, status, MOUNT_STATUS, set-point, autopilot
+        state."""
         out: list = []
         v = self.vehicle
         if self._t0 is None:
@@ -771,18 +699,21 @@ class GimbalManager:
             what = "holding" if self.cfg.on_attitude_loss == "hold" else "neutral"
             self._text(f"gimbal: no vehicle attitude for {self.cfg.attitude_timeout:g} s, "
                        f"{what}", out)
-        if v.C is not None:
-            v.delay = max(now - v.t_sample, 0.0)
-        if now >= self._next_hb:
-            self._next_hb = max(self._next_hb + 1.0, now + 0.5)
-            out.append(self.heartbeat_message())
-        if now >= self._next_status:
-            self._next_status = max(self._next_status + 0.2, now + 0.1)
-            out.append(self.status_message(now))
-        if now >= self._next_aps and v.C is not None:
-            self._next_aps = max(self._next_aps + 1.0 / self.cfg.autopilot_state_rate,
-                                 now + 0.5 / self.cfg.autopilot_state_rate)
-            out.append(self.autopilot_state_message(now))
+        streams = {MSG_HEARTBEAT: lambda t: out_.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER),
+                   MSG_GIMBAL_MANAGER_STATUS: self.status_message,
+                   MSG_MOUNT_STATUS: self.mount_status_message,
+                   MSG_GIMBAL_MANAGER_INFORMATION: self.information_message}
+        for mid, make in streams.items():
+            period = self.intervals.get(mid)
+            if period is not None and now >= self._next[mid]:
+                self._next[mid] = max(self._next[mid] + period, now + 0.5 * period)
+                out.append(make(now))
+        aps_period = self.intervals.get(MSG_AUTOPILOT_STATE, 1.0 / self.cfg.autopilot_state_rate)
+        if aps_period is not None and now >= self._next[MSG_AUTOPILOT_STATE] and v.known:
+            self._next[MSG_AUTOPILOT_STATE] = max(self._next[MSG_AUTOPILOT_STATE] + aps_period,
+                                                  now + 0.5 * aps_period)
+            if now - self.autopilot_state_heard > 1.0:  # the autopilot does not send its own
+                out.append(self.autopilot_state_message(now))
         if now >= self._timer_out(now):
             out.extend(self._output(now))
         return out
@@ -791,11 +722,21 @@ class GimbalManager:
         """When the timer emits a set-point: while attitude streams, a little after the
         period, so the next attitude sample triggers it (fresh, measured latency)."""
         fresh = now - self.vehicle.t_arrival < 0.1
-        return self._next_out + (min(0.5 * self._period, 0.005) if fresh else 0.0)
+        return self._next["setpoint"] + (min(0.5 * self._period, 0.005) if fresh else 0.0)
 
     def next_deadline(self, now: float = 0.0) -> float:
         """Earliest time :meth:`update` has something to do."""
-        return min(self._timer_out(now), self._next_hb, self._next_status, self._next_aps)
+        ts = [self._timer_out(now)]
+        ts += [self._next[k] for k, p in self.intervals.items() if p is not None]
+        if self.vehicle.known and self.intervals.get(MSG_AUTOPILOT_STATE, 1.0) is not None:
+            ts.append(self._next[MSG_AUTOPILOT_STATE])
+        return min(ts)
+
+    @property
+    def attitude_delay(self) -> float:
+        """Age of the attitude in use when it was last taken (s; NaN before any)."""
+        v = self.vehicle
+        return v.t_arrival - v.t_sample if v.known else _NAN
 
     def pointing_error(self) -> float:
         """Angle (rad) between the wanted LOS and the device's reported boresight (NaN)."""
@@ -806,62 +747,47 @@ class GimbalManager:
             b = attitude_from_quat(s.q, check=False)[1]  # the camera's forward axis y, ENU
         except ValueError:
             return _NAN
-        if not (s.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME or s.flags & F_YAW_LOCK):
-            # yaw relative to the vehicle: rotate by the heading
-            if self.vehicle.C is None:
+        frame = yaw_frame(s.flags)
+        if frame is None or not np.all(np.isfinite(b)):
+            return _NAN
+        if frame == "vehicle":  # yaw relative to the vehicle: rotate by the heading
+            C = self.vehicle.matrix_at(self.device_status_time)
+            if C is None:
                 return _NAN
-            h = euler_from_matrix(self.vehicle.C, check=False)[0]
+            h = heading(C)
             c, sn = math.cos(h), math.sin(h)
             b = np.array([c * b[0] + sn * b[1], -sn * b[0] + c * b[1], b[2]])
         d = float(np.clip(np.dot(b, self.last_los), -1.0, 1.0))
         return math.acos(d)
 
 
-class _AttitudeFilter:
-    """Optional Kalman filter (steadyaim.estimation.kalman) on the vehicle's yaw, pitch, roll.
+#: The manager's message handlers, by message type (explicit: nothing is found by name).
+MESSAGE_HANDLERS = {
+    "HEARTBEAT": GimbalManager._on_heartbeat,
+    "ATTITUDE_QUATERNION": GimbalManager._on_attitude,
+    "ATTITUDE": GimbalManager._on_attitude,
+    "GLOBAL_POSITION_INT": GimbalManager._on_global_position,
+    "HOME_POSITION": GimbalManager._on_home,
+    "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE": GimbalManager._on_autopilot_state,
+    "GIMBAL_DEVICE_INFORMATION": GimbalManager._on_device_information,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": GimbalManager._on_device_status,
+    "GIMBAL_MANAGER_SET_ATTITUDE": GimbalManager._on_set_attitude,
+    "GIMBAL_MANAGER_SET_PITCHYAW": GimbalManager._on_set_pitchyaw,
+    "COMMAND_LONG": GimbalManager._on_command,
+    "COMMAND_INT": GimbalManager._on_command,
+}
 
-    ``paper``: the paper's random-walk model (Table 1); ``cv``: constant velocity per
-    axis with the sample time measured from the first 10 samples (unfiltered until then).
-    Yaw is unwrapped before filtering.
-    """
-
-    def __init__(self, kind: str):
-        self.kind = kind
-        self.kf = None
-        self._times: list = []
-        self._yaw = None
-
-    def step(self, C, t):
-        if self.kind == "none":
-            return C
-        from ..estimation.kalman import (
-            KalmanFilter,
-            KalmanState,
-            cv_params,
-            paper_params,
-            paper_state,
-        )
-        from ..geometry.rotations import attitude_matrix, euler_from_matrix
-
-        y, p, r = (float(a) for a in euler_from_matrix(C))
-        if self._yaw is not None:
-            y = self._yaw + math.remainder(y - self._yaw, 2 * math.pi)
-        self._yaw = y
-        z = np.array([y, p, r])
-        if self.kf is None:
-            self._times.append(t)
-            if self.kind == "paper":
-                self.kf = KalmanFilter(paper_params(3), paper_state(z))
-            elif len(self._times) >= 10:
-                dt = max(float(np.median(np.diff(self._times))), 1e-4)
-                kp = cv_params(dt, accel_psd=1.0, r=(0.3 * _D2R) ** 2)
-                x0 = np.zeros(kp.n)
-                x0[0::2] = z
-                self.kf = KalmanFilter(kp, KalmanState(x0, np.eye(kp.n) * 1e-3))
-            return C
-        x = self.kf.step(z)
-        if self.kind == "paper":
-            ya, pa, ra = x[0], x[1], x[2]
-        else:
-            ya, pa, ra = x[0], x[2], x[4]
-        return attitude_matrix(float(ya), float(pa), float(ra))
+#: The manager's command handlers, by MAV_CMD (each returns the MAV_RESULT, None for no
+#: ACK, or raises :class:`~steadyaim.live.inputs.Refused`).
+COMMAND_HANDLERS = {
+    M.MAV_CMD_REQUEST_MESSAGE: GimbalManager._cmd_request_message,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: GimbalManager._cmd_set_message_interval,
+    M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: GimbalManager._cmd_configure,
+    M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: GimbalManager._cmd_pitchyaw,
+    M.MAV_CMD_DO_SET_ROI_LOCATION: GimbalManager._cmd_roi_location,
+    M.MAV_CMD_DO_SET_ROI_NONE: GimbalManager._cmd_roi_none,
+    M.MAV_CMD_DO_SET_ROI_SYSID: GimbalManager._cmd_roi_sysid,
+    M.MAV_CMD_DO_SET_ROI: GimbalManager._cmd_set_roi,
+    M.MAV_CMD_DO_MOUNT_CONFIGURE: GimbalManager._cmd_mount_configure,
+    M.MAV_CMD_DO_MOUNT_CONTROL: GimbalManager._cmd_mount_control,
+}

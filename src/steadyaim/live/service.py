@@ -5,7 +5,8 @@ link first, each link at most :data:`READ_BUDGET` bytes per round so a flooded
 ground-station link cannot starve the control output), routes every message by the
 MAVLink rules, hands those addressed to (or broadcast past) the in-process components
 to them, and then lets the components emit what is due. Messages the service itself
-originates are packed (and signed, with a key) by each component's own encoder.
+originates are packed (and signed, with a key) by each component's own encoder, one per
+link it sends on, so each link sees that component's sequence numbers count up by one.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
 from .manager import GimbalManager, ManagerConfig
+from .outputs import pack_next
 
 __all__ = ["Service", "ServiceConfig", "READ_BUDGET"]
 
@@ -59,12 +61,12 @@ def _warm_up(mc: ManagerConfig) -> None:
     enc = new_encoder(mc.sysid, 1)
     att = M.MAVLink_attitude_quaternion_message(0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                                                 [0.0] * 4)
-    att.pack(enc)
+    pack_next(att, enc)
     mgr = GimbalManager(mc)
     dev = SimGimbalDevice(mc.sysid, mc.device_compid, mount=mc.mount,
                           mount_sequence=mc.mount_sequence)
     for m in (mgr.handle(att, 0.0) + mgr.update(0.01)):
-        m.pack(enc)
+        pack_next(m, enc)
         dev.handle(m, 0.01)
     dev.handle(att, 0.0)
     dev.update(0.0)
@@ -77,7 +79,17 @@ class _Internal:
     def __init__(self, name, component, sysid, compid, key, link_id):
         self.name = name
         self.component = component
+        self._ids = (sysid, compid, key, link_id)
         self.encoder = new_encoder(sysid, compid, key=key, link_id=link_id)
+        self._per_link: dict = {}
+
+    def frame_for(self, link, msg) -> bytes:
+        """``msg`` packed with this component's encoder for ``link`` (its own sequence)."""
+        enc = self._per_link.get(link)
+        if enc is None:
+            sysid, compid, key, link_id = self._ids
+            enc = self._per_link[link] = new_encoder(sysid, compid, key=key, link_id=link_id)
+        return pack_next(msg, enc)
 
     def __repr__(self):
         return f"<internal {self.name}>"
@@ -164,12 +176,14 @@ class Service:
             self._rec.write(msg.get_msgbuf())
 
     def dispatch(self, msg, source, now: float, depth: int = 0) -> None:
-        """Route ``msg`` from ``source``; in-process recipients handle it at once."""
+        """Route ``msg`` from ``source``; in-process recipients handle it at once. A message
+        an in-process component originated is packed anew for each link it goes to."""
         self.msg_count += 1
         self._record(msg)
+        own = isinstance(source, _Internal)
         for d in self.router.destinations(msg, source):
             if isinstance(d, Link):
-                d.send(msg.get_msgbuf())
+                d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
             elif depth < 4:
                 try:
                     outs = d.component.handle(msg, now)
@@ -181,7 +195,7 @@ class Service:
 
     def emit(self, endpoint: _Internal, msg, now: float, depth: int = 0) -> None:
         """Pack ``msg`` as ``endpoint``'s component and route it."""
-        msg.pack(endpoint.encoder)
+        pack_next(msg, endpoint.encoder)
         t = msg.get_type()
         if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.last_output_trigger is not None:
             self.latencies.append(time.perf_counter() - self._read_time)
@@ -275,7 +289,6 @@ class Service:
         """Everything the status line and ``--status-json`` show (plain JSON types)."""
         now = time.monotonic() if now is None else now
         m = self.manager
-        t = m.target
         err = m.pointing_error()
         links = {}
         for ln in self.links:
@@ -284,25 +297,21 @@ class Service:
             d["connected"] = ln.connected
             d["require_signing"] = ln.require_signing
             links[ln.name] = d
-        mode = t.kind + (" retract" if t.retract else "")
-        if t.kind in ("angles", "rates"):
-            mode += " lock" if t.yaw_lock else " follow"
         j = m.last_joint
+        delay = m.attitude_delay
         return {
             "uptime_s": round(now - self.started, 3),
             "links": links,
-            "mode": mode,
+            "mode": m.mode,
             "primary": list(m.primary),
             "secondary": list(m.secondary),
-            "target": {"pitch_deg": math.degrees(t.pitch), "yaw_deg": math.degrees(t.yaw),
-                       "lat": t.lat, "lon": t.lon, "alt_msl": t.alt, "sysid": t.sysid},
+            "target": m.target_summary(now),
             "joint_setpoint_deg": [math.degrees(j[0]), math.degrees(j[1])],
             "pointing_error_deg": math.degrees(err) if math.isfinite(err) else None,
             "attitude_lost": m.attitude_lost,
-            "attitude_source": m.vehicle.source,
-            "attitude_delay_ms": (m.vehicle.delay * 1e3 if math.isfinite(m.vehicle.delay)
-                                  else None),
-            "home": list(m.vehicle.home) if m.vehicle.home else None,
+            "attitude_source": m.attitude_source,
+            "attitude_delay_ms": delay * 1e3 if math.isfinite(delay) else None,
+            "home": list(m.home) if m.home else None,
             "setpoints_sent": m.setpoints_sent,
             "setpoint_latency_us": self._latency_summary(),
             "setpoint_rate_hz": round(self._rate_sp, 1),
@@ -328,7 +337,7 @@ class Service:
         """:meth:`status` plus what the live page draws (positions, reported angles, history)."""
         st = self.status(now)
         m = self.manager
-        v = m.vehicle
+        v = m.position
         st["vehicle"] = {"lat": v.lat, "lon": v.lon, "alt_msl": v.alt}
         rep = None
         ds = m.device_status
@@ -349,25 +358,23 @@ class Service:
         return st
 
     def _page_commands(self, http: StatusServer, now: float) -> None:
-        """Apply targets set on the live page (token already checked by the server)."""
-        from .manager import Target
-
+        """Pass targets set on the live page (token already checked by the server) to the
+        manager, which refuses them while a MAVLink controller holds control."""
         for cmd, reply in http.commands():
-            m = self.manager
-            if m.primary != (0, 0):
-                reply(409, f"refused: system {m.primary[0]} component {m.primary[1]} is the "
-                      "primary controller")
-                continue
-            if cmd["kind"] == "angles":
-                m.target = Target("angles", pitch=math.radians(cmd["pitch_deg"]),
-                                  yaw=math.radians(cmd["yaw_deg"]), yaw_lock=True)
-            elif cmd["kind"] == "location":
-                m.target = Target("location", lat=cmd["lat"], lon=cmd["lon"],
-                                  alt=cmd["alt_msl"])
+            kind = cmd["kind"]
+            if kind == "angles":
+                why = self.manager.request_local("angles", now,
+                                                 pitch=math.radians(cmd["pitch_deg"]),
+                                                 yaw=math.radians(cmd["yaw_deg"]))
+            elif kind == "location":
+                why = self.manager.request_local("location", now, lat=cmd["lat"],
+                                                 lon=cmd["lon"], alt=cmd["alt_msl"])
             else:
-                m.target = Target("neutral")
-            m.statustexts.append(f"live page: target {cmd['kind']}")
-            reply(200, "accepted")
+                why = self.manager.request_local("neutral", now)
+            if why is None:
+                reply(200, "accepted")
+            else:
+                reply(409, f"refused: {why}")
 
     def _status(self, now: float, final: bool = False) -> None:
         dt = now - self._last_status if self._last_status else 1.0

@@ -19,6 +19,7 @@ import numpy as np
 from ..geometry.rotations import quat_from_attitude
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
+from .outputs import pack_next
 
 __all__ = ["VehiclePlayer", "play", "player_from_log", "player_from_flight"]
 
@@ -237,11 +238,11 @@ def play(player: VehiclePlayer, url: str, *, speed: float = 1.0, loop: bool = Fa
                 break
             t_play = (now - t_wall0) * speed - base
             for m in player.due(t_play):
-                link.send(m.pack(enc))
+                link.send(pack_next(m, enc))
                 sent += 1
             for m in link.read():
                 for r in player.handle(m, t_play):
-                    link.send(r.pack(enc))
+                    link.send(pack_next(r, enc))
                     sent += 1
             if progress is not None:
                 progress(min(t_play / max(player.duration, 1e-9), 1.0))

@@ -1,0 +1,148 @@
+"""The vehicle attitude as the manager and the simulated device both hear it (one home).
+
+* :class:`BootClock` maps a sender's boot-time stamps (``time_boot_ms``) onto the local
+  clock: the smallest offset seen (the least-delayed sample), following a slow drift,
+  restarting when the sender reboots.
+* :class:`VehicleAttitude` keeps the last sample (optionally through the Kalman filter of
+  :class:`steadyaim.estimation.attitude.AttitudeFilter`) at its own time stamp and gives
+  the attitude at any later time, propagated with the sample's body rates
+  (:func:`steadyaim.geometry.latency.predict_one`, constant-rate ``"zxy"`` steps).
+* :func:`read_attitude` turns ATTITUDE_QUATERNION / ATTITUDE into angles and body rates.
+
+Angles are the ``"zxy"`` (yaw, pitch, roll) of ``C_body_from_geo`` in radians; body rates
+rad/s about x right, y forward, z up (MAVLink's FRD rates are converted here).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..estimation.attitude import AttitudeFilter, AttitudeFilterParams
+from ..geometry.latency import predict_one
+from ..geometry.rotations import attitude_from_quat, attitude_matrix, euler_from_matrix
+
+__all__ = ["BootClock", "VehicleAttitude", "read_attitude", "PROPAGATE_MAX"]
+
+#: Longest propagation of a sample (s); an older sample is used as it is.
+PROPAGATE_MAX = 0.2
+
+
+class BootClock:
+    """Local time of a sender's boot-time stamps (minimum offset; see the module docstring)."""
+
+    __slots__ = ("offset", "last_boot")
+
+    def __init__(self):
+        self.offset = math.nan  # local time - boot time of the least-delayed sample
+        self.last_boot = -math.inf
+
+    def local(self, boot_s: float, now: float) -> float:
+        """The local time of a sample stamped ``boot_s`` (s since the sender's boot) that
+        arrived at ``now``."""
+        off = now - boot_s
+        if not math.isfinite(self.offset) or boot_s + 2.0 < self.last_boot:
+            self.offset = off  # first sample, or the sender rebooted
+        elif off < self.offset:
+            self.offset = off
+        else:
+            self.offset += min(off - self.offset, 1e-5)  # follow a slow clock drift
+        self.last_boot = boot_s
+        return boot_s + self.offset
+
+
+def read_attitude(msg):
+    """``(angles (3,), rates (3,), boot_s)`` of an ATTITUDE_QUATERNION or ATTITUDE message.
+
+    Raises ValueError for a non-finite attitude; non-finite rates read as zero.
+    """
+    if msg.get_type() == "ATTITUDE_QUATERNION":
+        C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
+        if not np.all(np.isfinite(C)):
+            raise ValueError("non-finite ATTITUDE_QUATERNION")
+        ang = np.array(euler_from_matrix(C, check=False), dtype=float)
+    else:
+        ang = np.array([msg.yaw, msg.pitch, msg.roll], dtype=float)
+        if not np.all(np.isfinite(ang)):
+            raise ValueError("non-finite ATTITUDE")
+    w = np.array([msg.pitchspeed, msg.rollspeed, -msg.yawspeed], dtype=float)  # FRD -> RFU
+    if not np.all(np.isfinite(w)):
+        w[:] = 0.0
+    return ang, w, msg.time_boot_ms * 1e-3
+
+
+def _filter_params(kind: str, dt: float | None):
+    from ..estimation.kalman import cv_params, paper_params
+
+    if kind == "paper":
+        return AttitudeFilterParams(kalman=paper_params(3), latency_compensation=False)
+    return AttitudeFilterParams(kalman=cv_params(dt, accel_psd=1.0, r=math.radians(0.3) ** 2),
+                                latency_compensation=False)
+
+
+class VehicleAttitude:
+    """The vehicle's attitude from its samples (see the module docstring).
+
+    Parameters
+    ----------
+    filter : {"none", "paper", "cv"}
+        ``paper``: the paper's random-walk Kalman filter (Table 1); ``cv``: constant
+        velocity per axis, its sample time measured from the first 10 samples (unfiltered
+        until then); ``none``: the samples as they come.
+    """
+
+    def __init__(self, filter: str = "none"):
+        if filter not in ("none", "paper", "cv"):
+            raise ValueError(f"filter must be none, paper or cv; got {filter!r}")
+        self.kind = filter
+        self.clock = BootClock()
+        self._filter = None if filter != "paper" else AttitudeFilter(_filter_params("paper", None))
+        self._times: list = []
+        self.angles: np.ndarray | None = None  # (yaw, pitch, roll) at t_sample (filtered)
+        self.raw_angles: np.ndarray | None = None  # the last sample as received
+        self.rates = np.zeros(3)
+        self.t_sample = -math.inf  # local time of the last sample
+        self.t_arrival = -math.inf
+        self.boot_s = 0.0  # the last sample's own time stamp
+
+    @property
+    def known(self) -> bool:
+        return self.angles is not None
+
+    def take(self, angles, rates, boot_s: float, now: float) -> float:
+        """Take a sample stamped ``boot_s`` arriving at ``now``; its local time."""
+        ts = self.clock.local(boot_s, now)
+        self.raw_angles = np.asarray(angles, dtype=float)
+        a = self.raw_angles
+        if self.kind == "cv" and self._filter is None:
+            self._times.append(ts)
+            if len(self._times) >= 10:
+                dt = max(float(np.median(np.diff(self._times))), 1e-4)
+                self._filter = AttitudeFilter(_filter_params("cv", dt))
+        if self._filter is not None:
+            a = self._filter.update(a).copy()
+        self.angles = a
+        self.rates = np.asarray(rates, dtype=float)
+        self.t_sample, self.t_arrival, self.boot_s = ts, now, boot_s
+        return ts
+
+    def angles_at(self, t: float, *, propagate: bool = True) -> np.ndarray | None:
+        """(yaw, pitch, roll) at local time ``t``: the sample propagated with its body rates
+        (not past :data:`PROPAGATE_MAX`, never backwards)."""
+        a = self.angles
+        if a is None:
+            return None
+        dt = t - self.t_sample
+        if not propagate or not (0.0 < dt < PROPAGATE_MAX):
+            return a
+        w = self.rates
+        return np.array(predict_one(float(a[0]), float(a[1]), float(a[2]), float(w[0]),
+                                    float(w[1]), float(w[2]), dt))
+
+    def matrix_at(self, t: float, *, propagate: bool = True) -> np.ndarray | None:
+        """``C_body_from_geo`` at local time ``t`` (see :meth:`angles_at`)."""
+        a = self.angles_at(t, propagate=propagate)
+        if a is None:
+            return None
+        return attitude_matrix(float(a[0]), float(a[1]), float(a[2]), check=False)
