@@ -63,7 +63,7 @@ def _angdiff(a, b):
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-def test_information_status_heartbeat_and_unsupported_requests(rig):
+def test_information_and_unsupported_requests(rig):
     _, _, a, _ = rig
     t0 = time.monotonic()
     ack = a.command(512, 280)
@@ -75,19 +75,7 @@ def test_information_status_heartbeat_and_unsupported_requests(rig):
     assert time.monotonic() - t0 < 1.0
     ack = a.command(31337)  # unknown command
     assert ack.result == M.MAV_RESULT_UNSUPPORTED
-    counts = {"HEARTBEAT": 0, "GIMBAL_MANAGER_STATUS": 0, "GIMBAL_DEVICE_ATTITUDE_STATUS": 0}
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.0:
-        m = a.conn.recv_match(blocking=True, timeout=0.05)
-        if m is None or m.get_type() not in counts:
-            continue
-        if m.get_srcSystem() == 1 and m.get_srcComponent() in (191, 154):
-            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() != 191:
-                continue
-            counts[m.get_type()] += 1
-    assert 1 <= counts["HEARTBEAT"] <= 3  # 1 Hz
-    assert 8 <= counts["GIMBAL_MANAGER_STATUS"] <= 12  # 5 Hz
-    assert 80 <= counts["GIMBAL_DEVICE_ATTITUDE_STATUS"] <= 110  # 50 Hz
+    # the streams' rates are tested in process (test_gimbal_manager_protocol.py)
 
 
 def test_only_the_primary_moves_the_gimbal(rig):

@@ -68,8 +68,7 @@ def test_setpoints_and_autopilot_state_reach_the_device(rig):
                               "ATTITUDE_QUATERNION"))
     sp = got["GIMBAL_DEVICE_SET_ATTITUDE"]
     aps = got["AUTOPILOT_STATE_FOR_GIMBAL_DEVICE"]
-    assert 150 <= len(sp) <= 210  # --rate 100 over 2 s (a loaded machine may lag)
-    assert len(aps) >= 20  # >= 10 Hz
+    assert sp and aps  # their rates are tested in process (test_gimbal_manager_protocol.py)
     assert all(m.target_component == 154 for _, m in sp)
     assert len(got["ATTITUDE_QUATERNION"]) > 100  # broadcasts are routed to the device link
     m = aps[-1][1]
