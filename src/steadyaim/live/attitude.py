@@ -53,23 +53,26 @@ class BootClock:
 
 
 def read_attitude(msg):
-    """``(angles (3,), rates (3,), boot_s)`` of an ATTITUDE_QUATERNION or ATTITUDE message.
+    """``(angles (3,), rates (3,), boot_s, C)`` of an ATTITUDE_QUATERNION or ATTITUDE message
+    (``C``: its ``C_body_from_geo``, or None for ATTITUDE).
 
     Raises ValueError for a non-finite attitude; non-finite rates read as zero.
     """
+    C = None
     if msg.get_type() == "ATTITUDE_QUATERNION":
-        C = attitude_from_quat((msg.q1, msg.q2, msg.q3, msg.q4), check=False)
-        if not np.all(np.isfinite(C)):
+        q = (msg.q1, msg.q2, msg.q3, msg.q4)
+        if not all(math.isfinite(x) for x in q) or q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + \
+                q[3] * q[3] < 1e-6:
             raise ValueError("non-finite ATTITUDE_QUATERNION")
+        C = attitude_from_quat(q, check=False)
         ang = np.array(euler_from_matrix(C, check=False), dtype=float)
     else:
         ang = np.array([msg.yaw, msg.pitch, msg.roll], dtype=float)
-        if not np.all(np.isfinite(ang)):
+        if not all(math.isfinite(x) for x in ang):
             raise ValueError("non-finite ATTITUDE")
-    w = np.array([msg.pitchspeed, msg.rollspeed, -msg.yawspeed], dtype=float)  # FRD -> RFU
-    if not np.all(np.isfinite(w)):
-        w[:] = 0.0
-    return ang, w, msg.time_boot_ms * 1e-3
+    w = (msg.pitchspeed, msg.rollspeed, -msg.yawspeed)  # FRD -> RFU
+    w = np.array(w if all(math.isfinite(x) for x in w) else (0.0, 0.0, 0.0))
+    return ang, w, msg.time_boot_ms * 1e-3, C
 
 
 def _filter_params(kind: str, dt: float | None):
@@ -105,13 +108,15 @@ class VehicleAttitude:
         self.t_sample = -math.inf  # local time of the last sample
         self.t_arrival = -math.inf
         self.boot_s = 0.0  # the last sample's own time stamp
+        self._C = None  # C_body_from_geo of self.angles (cached)
 
     @property
     def known(self) -> bool:
         return self.angles is not None
 
-    def take(self, angles, rates, boot_s: float, now: float) -> float:
-        """Take a sample stamped ``boot_s`` arriving at ``now``; its local time."""
+    def take(self, angles, rates, boot_s: float, now: float, C=None) -> float:
+        """Take a sample stamped ``boot_s`` arriving at ``now`` (``C``: its matrix, when the
+        caller has it); its local time."""
         ts = self.clock.local(boot_s, now)
         self.raw_angles = np.asarray(angles, dtype=float)
         a = self.raw_angles
@@ -122,7 +127,9 @@ class VehicleAttitude:
                 self._filter = AttitudeFilter(_filter_params("cv", dt))
         if self._filter is not None:
             a = self._filter.update(a).copy()
+            C = None
         self.angles = a
+        self._C = C
         self.rates = np.asarray(rates, dtype=float)
         self.t_sample, self.t_arrival, self.boot_s = ts, now, boot_s
         return ts
@@ -142,7 +149,14 @@ class VehicleAttitude:
 
     def matrix_at(self, t: float, *, propagate: bool = True) -> np.ndarray | None:
         """``C_body_from_geo`` at local time ``t`` (see :meth:`angles_at`)."""
-        a = self.angles_at(t, propagate=propagate)
+        a = self.angles
         if a is None:
             return None
+        dt = t - self.t_sample
+        still = not propagate or not (0.0 < dt < PROPAGATE_MAX) or not self.rates.any()
+        if still:
+            if self._C is None:
+                self._C = attitude_matrix(float(a[0]), float(a[1]), float(a[2]), check=False)
+            return self._C
+        a = self.angles_at(t)
         return attitude_matrix(float(a[0]), float(a[1]), float(a[2]), check=False)

@@ -109,8 +109,8 @@ class SimGimbalDevice:
         own_system = hdr.srcSystem == self.sysid
         try:
             if t == "ATTITUDE_QUATERNION" and own_system and hdr.srcComponent == 1:
-                ang, w, boot_s = read_attitude(msg)
-                self.vehicle.take(ang, w, boot_s, now)
+                ang, w, boot_s, C = read_attitude(msg)
+                self.vehicle.take(ang, w, boot_s, now, C)
                 self._last_quat = now
             elif t == "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE" and own_system and \
                     now - self._last_quat > 1.0 and msg.target_component in (0, self.compid):

@@ -366,10 +366,10 @@ class GimbalManager:
         quat = msg.get_type() == "ATTITUDE_QUATERNION"
         if not quat and now - self._last_quat < 1.0:
             return  # ATTITUDE_QUATERNION is flowing: that one is used
-        ang, w, boot_s = read_attitude(msg)  # ValueError if not finite
+        ang, w, boot_s, C = read_attitude(msg)  # ValueError if not finite
         if quat:
             self._last_quat = now
-        self.vehicle.take(ang, w, boot_s, now)
+        self.vehicle.take(ang, w, boot_s, now, C)
         self.attitude_source = msg.get_type()
         self._ever_attitude = True
         if self.attitude_lost:
