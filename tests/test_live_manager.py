@@ -202,3 +202,40 @@ def test_the_mount_file_installation_is_compensated(tmp_path):
     assert math.degrees(mgr.pointing_error()) < 0.1
     st, _ = _closed_loop((0.0, 0.0, 0.0), mount)  # it does not: off by about the mount
     assert 1.0 < err(st) < 5.0
+
+
+def _event_loop(att_hz, rate, seconds=10.0, jitter=0.002, drift=1e-4, seed=0):
+    """The service's loop on a manual clock: samples arrive (late by 1-3 ms, the vehicle's
+    clock 1e-4 slow), update() runs at next_deadline(); a command at an odd moment sets the
+    schedule's phase. (set-points from samples, from the timer)."""
+    rng = np.random.default_rng(seed)
+    mgr = _manager(rate=rate)
+    stamps = np.arange(0.0, seconds, 1.0 / att_hz) * (1 + drift)
+    arrivals = stamps + 0.001 + rng.uniform(0.0, jitter, stamps.size)
+    cmd_at, i, now, by_sample, by_timer = 0.0137, 0, 0.0, 0, 0
+    while now < seconds:
+        nxt = mgr.next_deadline(now)
+        arr = arrivals[i] if i < arrivals.size else math.inf
+        if cmd_at is not None and cmd_at <= min(arr, nxt):
+            now, cmd_at = cmd_at, None
+            mgr.handle(_cmd(-10, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), now)
+        elif arr <= nxt:
+            now = arr
+            by_sample += len(_setpoints(mgr.handle(_att(stamps[i], 0.0, yaw_rate=0.1), now)))
+            i += 1
+        else:
+            now = max(nxt, now + 1e-5)
+            by_timer += len(_setpoints(mgr.update(now)))
+    return by_sample, by_timer
+
+
+def test_setpoints_are_computed_on_the_sample_that_makes_them_due():
+    # issue 22 item 9: with the timer's phase set by a command, 94-99 % of the set-points
+    # waited for the timer; the sample that makes one due computes it now, at the rate
+    for att_hz, rate in ((50, 50), (100, 50), (60, 50), (100, 100)):
+        s, t = _event_loop(att_hz, rate)
+        assert s / (s + t) > 0.99, (att_hz, rate, s, t)
+        assert abs((s + t) / 10.0 - rate) < 0.02 * rate
+    # attitude slower than the rate: the timer interpolates between samples, at the rate
+    s, t = _event_loop(50, 1000, seconds=2.0)
+    assert abs((s + t) / 2.0 - 1000) < 10

@@ -207,6 +207,7 @@ class GimbalManager:
         self._ever_attitude = False
         self._last_quat = -math.inf
         self._period = 1.0 / cfg.rate
+        self._sample_interval = math.inf  # smoothed interval between attitude arrivals
         self._next = {k: 0.0 for k in self.intervals} | {"setpoint": 0.0, MSG_AUTOPILOT_STATE: 0.0}
         self._t0: float | None = None
         self._home_requested = -1e9
@@ -369,13 +370,20 @@ class GimbalManager:
         ang, w, boot_s, C = read_attitude(msg)  # ValueError if not finite
         if quat:
             self._last_quat = now
-        self.vehicle.take(ang, w, boot_s, now, C)
+        v = self.vehicle
+        if v.known:
+            dt = min(max(now - v.t_arrival, 0.0), 1.0)
+            si = self._sample_interval
+            self._sample_interval = dt if not math.isfinite(si) else 0.9 * si + 0.1 * dt
+        v.take(ang, w, boot_s, now, C)
         self.attitude_source = msg.get_type()
         self._ever_attitude = True
         if self.attitude_lost:
             self.attitude_lost = False
             self._text("gimbal: vehicle attitude received", out, M.MAV_SEVERITY_INFO)
-        if now >= self._next["setpoint"]:
+        # the sample that makes a set-point due computes it: up to a quarter period early
+        # (so an arrival jittering around the schedule never loses to the timer)
+        if now >= self._next["setpoint"] - 0.25 * self._period:
             self.last_output_trigger = now
             out.extend(self._output(now))
 
@@ -719,10 +727,16 @@ class GimbalManager:
         return out
 
     def _timer_out(self, now: float) -> float:
-        """When the timer emits a set-point: while attitude streams, a little after the
-        period, so the next attitude sample triggers it (fresh, measured latency)."""
-        fresh = now - self.vehicle.t_arrival < 0.1
-        return self._next["setpoint"] + (min(0.5 * self._period, 0.005) if fresh else 0.0)
+        """When the timer emits a set-point. While attitude streams at least as fast as the
+        set-point rate, the samples drive the output and the timer only stands in for a
+        missing one (1.5 sample intervals late); while it streams slower, the timer runs
+        at the rate, a little late so that a sample arriving on time triggers it."""
+        if now - self.vehicle.t_arrival >= 0.1:
+            return self._next["setpoint"]
+        si = self._sample_interval
+        if si <= 1.05 * self._period:
+            return self._next["setpoint"] + 1.5 * si
+        return self._next["setpoint"] + min(0.5 * self._period, 0.005)
 
     def next_deadline(self, now: float = 0.0) -> float:
         """Earliest time :meth:`update` has something to do."""
