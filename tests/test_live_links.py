@@ -145,3 +145,28 @@ def test_replay_loop_restarts_with_increasing_boot_time():
         s.close()
     assert len(ms) >= 12  # at least four passes of three samples
     assert all(b > a for a, b in zip(ms, ms[1:]))  # the clock never goes back
+
+
+def test_one_round_reads_a_burst_until_the_socket_is_empty(monkeypatch):
+    # issue 22 item 10: a round read at most 4 KB per link, so a burst beyond that waited
+    # in the kernel buffer (and overflowed it under load); a round now drains the socket
+    # (within READ_TIME, lifted here so that a loaded machine cannot cut the round short)
+    import socket
+
+    from steadyaim.io.mavlink.codec import new_encoder
+    from steadyaim.live import Service, ServiceConfig, service
+    from steadyaim.live.outputs import pack_next
+
+    monkeypatch.setattr(service, "READ_TIME", 60.0)
+    svc = Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gimbal=None))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        enc = new_encoder(1, 1)
+        for k in range(300):
+            m = M.MAVLink_attitude_message(k, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03)  # 40 B frames
+            tx.sendto(pack_next(m, enc), ("127.0.0.1", svc.autopilot.port))
+        svc.step(0.0)
+        assert svc.autopilot.stats.rx_msgs == 300
+    finally:
+        tx.close()
+        svc.close()

@@ -1,8 +1,9 @@
 """The ``steadyaim serve`` loop: links + router + gimbal manager (+ simulated device).
 
-One thread, one ``select()``: every wake-up reads what the links hold (the autopilot
-link first, each link at most :data:`READ_BUDGET` bytes per round so a flooded
-ground-station link cannot starve the control output), routes every message by the
+One thread, one ``select()``: every wake-up reads the links until they are empty (in
+passes of at most :data:`READ_BUDGET` bytes per link, the autopilot link first in each,
+so a flooded ground-station link cannot hold up the autopilot's; for at most
+:data:`READ_TIME` s, so the components' output stays on time), routes every message by the
 MAVLink rules, hands those addressed to (or broadcast past) the in-process components
 to them, and then lets the components emit what is due. Messages the service itself
 originates are packed (and signed, with a key) by each component's own encoder, one per
@@ -31,9 +32,11 @@ from .http import finite as _finite
 from .manager import GimbalManager, ManagerConfig
 from .outputs import pack_next
 
-__all__ = ["Service", "ServiceConfig", "READ_BUDGET"]
+__all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME"]
 
 READ_BUDGET = 4096
+#: Longest time one round spends reading before the components run (s).
+READ_TIME = 0.005
 
 
 @dataclass
@@ -228,14 +231,19 @@ class Service:
                 pass
         elif timeout > 0:
             time.sleep(timeout)
-        for ln in self.links:
-            msgs = ln.read(READ_BUDGET)
-            if not msgs:
-                continue
-            self._read_time = time.perf_counter()
-            now = time.monotonic()
-            for m in msgs:
-                self.dispatch(m, ln, now)
+        end = time.perf_counter() + READ_TIME
+        busy = True
+        while busy and time.perf_counter() < end:  # drain the sockets, fairly, bounded
+            busy = False
+            for ln in self.links:
+                msgs = ln.read(READ_BUDGET)
+                if not msgs:
+                    continue
+                busy = True
+                self._read_time = time.perf_counter()
+                now = time.monotonic()
+                for m in msgs:
+                    self.dispatch(m, ln, now)
         now = time.monotonic()
         self._read_time = time.perf_counter()
         for ep in self.internals:
