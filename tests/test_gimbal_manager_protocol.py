@@ -704,3 +704,22 @@ def test_sim_device_status_rate_follows_set_message_interval():
     assert out[0].result == ACCEPTED
     n = sum(len(_device_status(dev, k * 0.01)) for k in range(1, 201))
     assert abs(n - 20) <= 1  # 10 Hz over 2 s
+
+
+# ------------------------------------------------------------------ snapshot
+@pytest.mark.parametrize("filter", ["none", "cv"])
+def test_a_restored_snapshot_continues_exactly(filter):
+    # the manager keeps no I/O: its state is a snapshot; a new manager restored from it
+    # answers the same inputs with the same outputs
+    rig = Rig(filter=filter)
+    _pitchyaw(rig, NAN, NAN, 0.0, 15.0, flags=LOCK)  # turning: time-dependent
+    rig.run(0.5)
+    snap = rig.mgr.state
+    other = Rig(control=False, filter=filter)
+    other.mgr.restore(snap)
+    other.t, other.k = rig.t, rig.k
+    a, b = rig.run(1.0), other.run(1.0)
+    qa = [m.q for m in a if m.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE"]
+    qb = [m.q for m in b if m.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE"]
+    assert len(qa) == len(qb) > 40 and np.array_equal(qa, qb)
+    assert [m.get_type() for m in a] == [m.get_type() for m in b]

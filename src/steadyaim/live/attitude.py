@@ -15,6 +15,7 @@ rad/s about x right, y forward, z up (MAVLink's FRD rates are converted here).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -113,6 +114,23 @@ class VehicleAttitude:
     @property
     def known(self) -> bool:
         return self.angles is not None
+
+    @property
+    def state(self) -> tuple:
+        """A snapshot (copied) of everything that evolves; :meth:`restore` continues from it."""
+        f = self._filter
+        d = {k: copy.deepcopy(v) for k, v in vars(self).items() if k != "_filter"}
+        return d, None if f is None else (f.params, f.state)
+
+    def restore(self, state: tuple) -> None:
+        d, f = state
+        for k, v in d.items():
+            setattr(self, k, copy.deepcopy(v))
+        if f is None:
+            self._filter = None
+        else:
+            self._filter = AttitudeFilter(f[0])
+            self._filter.restore(f[1])
 
     def take(self, angles, rates, boot_s: float, now: float, C=None) -> float:
         """Take a sample stamped ``boot_s`` arriving at ``now`` (``C``: its matrix, when the

@@ -24,6 +24,7 @@ docs/live.md has the conformance table: every message and command, the rule, the
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -59,8 +60,8 @@ from .pointing import (
     wanted_los,
 )
 
-__all__ = ["ManagerConfig", "GimbalManager", "MESSAGE_HANDLERS", "COMMAND_HANDLERS",
-           "DEFAULT_INTERVALS"]
+__all__ = ["ManagerConfig", "GimbalManager", "ManagerState", "MESSAGE_HANDLERS",
+           "COMMAND_HANDLERS", "DEFAULT_INTERVALS"]
 
 _NAN = float("nan")
 _D2R = math.pi / 180.0
@@ -153,6 +154,19 @@ class ManagerConfig:
 
 
 @dataclass(frozen=True)
+class ManagerState:
+    """A snapshot of everything a :class:`GimbalManager` evolves (copies): ``values`` by
+    attribute name, ``vehicle`` the :class:`~steadyaim.live.attitude.VehicleAttitude`'s."""
+
+    values: dict
+    vehicle: tuple
+
+
+#: What a manager is made of, not what it evolves (not in a ManagerState).
+_FIXED = frozenset({"cfg", "aimer", "L3", "_period", "vehicle"})
+
+
+@dataclass(frozen=True)
 class _Request:
     """A COMMAND_LONG / COMMAND_INT, its parameters in the order of common.xml (x, y, z as
     params 5-7; ``frame`` None for COMMAND_LONG)."""
@@ -224,6 +238,18 @@ class GimbalManager:
         self.errors = 0
         self.statustexts: list[str] = []
         self.last_output_trigger: float | None = None  # arrival time of a triggering sample
+
+    @property
+    def state(self) -> ManagerState:
+        """A snapshot of the manager; :meth:`restore` (on this or another manager of the
+        same config) continues exactly from it."""
+        return ManagerState({k: copy.deepcopy(v) for k, v in vars(self).items()
+                             if k not in _FIXED}, self.vehicle.state)
+
+    def restore(self, state: ManagerState) -> None:
+        for k, v in state.values.items():
+            setattr(self, k, copy.deepcopy(v))
+        self.vehicle.restore(state.vehicle)
 
     # ------------------------------------------------------------------ helpers
     @property
