@@ -723,3 +723,18 @@ def test_a_restored_snapshot_continues_exactly(filter):
     qb = [m.q for m in b if m.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE"]
     assert len(qa) == len(qb) > 40 and np.array_equal(qa, qb)
     assert [m.get_type() for m in a] == [m.get_type() for m in b]
+
+
+@pytest.mark.parametrize("msgid, with_attitude, result", [
+    (283, False, ACCEPTED), (285, True, ACCEPTED), (285, False, FAILED), (147, True, UNSUPPORTED)])
+def test_sim_device_answers_requests_for_its_messages(msgid, with_attitude, result):
+    dev = SimGimbalDevice()
+    if with_attitude:
+        dev.handle(_pack(M.MAVLink_attitude_quaternion_message(0, 1, 0, 0, 0, 0, 0, 0, [0] * 4),
+                         VEHICLE), 0.0)
+    out = dev.handle(_pack(M.MAVLink_command_long_message(
+        1, 154, S.command_id("MAV_CMD_REQUEST_MESSAGE"), 0,
+        *S.params("MAV_CMD_REQUEST_MESSAGE", Message_ID=msgid)), MANAGER), 0.0)
+    assert out[0].result == result
+    want = {283: "GIMBAL_DEVICE_INFORMATION", 285: "GIMBAL_DEVICE_ATTITUDE_STATUS"}
+    assert [m.get_type() for m in out[1:]] == ([want[msgid]] if result == ACCEPTED else [])

@@ -30,6 +30,7 @@ from ..io.mavlink.codec import mavlink2 as M
 from . import outputs as out_
 from .attitude import VehicleAttitude, read_attitude
 from .inputs import yaw_frame
+from .pointing import heading
 
 __all__ = ["SimGimbalDevice"]
 
@@ -141,11 +142,12 @@ class SimGimbalDevice:
         hdr = msg._header
         to = (hdr.srcSystem, hdr.srcComponent)
         mid = int(msg.param1) if math.isfinite(msg.param1) else -1
-        if msg.command == M.MAV_CMD_REQUEST_MESSAGE and mid in (MSG_GIMBAL_DEVICE_INFORMATION,
-                                                              MSG_GIMBAL_DEVICE_ATTITUDE_STATUS):
-            m = self.information_message(now) if mid == MSG_GIMBAL_DEVICE_INFORMATION else \
-                self.status_message(now)
-            return [out_.ack(msg.command, M.MAV_RESULT_ACCEPTED, to), m]
+        if msg.command == M.MAV_CMD_REQUEST_MESSAGE and mid == MSG_GIMBAL_DEVICE_INFORMATION:
+            return [out_.ack(msg.command, M.MAV_RESULT_ACCEPTED, to), self.information_message(now)]
+        if msg.command == M.MAV_CMD_REQUEST_MESSAGE and mid == MSG_GIMBAL_DEVICE_ATTITUDE_STATUS:
+            if not self.vehicle.known:  # no attitude to report yet
+                return [out_.ack(msg.command, M.MAV_RESULT_FAILED, to)]
+            return [out_.ack(msg.command, M.MAV_RESULT_ACCEPTED, to), self.status_message(now)]
         if msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL and \
                 mid == MSG_GIMBAL_DEVICE_ATTITUDE_STATUS and math.isfinite(msg.param2) and \
                 msg.param2 >= -1:
@@ -168,14 +170,6 @@ class SimGimbalDevice:
         return int((now - self._t0) * 1000) & 0xFFFFFFFF
 
     # -------------------------------------------------------------- simulation
-    @property
-    def C_vehicle(self):
-        """The vehicle attitude of the last sample heard (None before any)."""
-        return self.vehicle.matrix_at(self.vehicle.t_sample)
-
-    def _vehicle_at(self, t):
-        return self.vehicle.matrix_at(t)
-
     def _reference(self, C):
         """Joint reference (az, el, singular) for the current set-point."""
         f = self.flags_target
@@ -183,8 +177,7 @@ class SimGimbalDevice:
             return 0.0, 0.0, False
         b = attitude_from_quat(self.q_target, check=False)[1]  # forward axis y, ENU
         if yaw_frame(f) == "vehicle":
-            h = euler_from_matrix(C, check=False)[0]
-            az = math.atan2(b[0], b[1]) + h
+            az = math.atan2(b[0], b[1]) + heading(C)
             b = los_vector(az, math.atan2(b[2], math.hypot(b[0], b[1])), check=False)
         return self.aimer.step_vector(C, b)
 
@@ -205,7 +198,7 @@ class SimGimbalDevice:
         dt = self.dt
         while self.t + dt <= now:
             self.t += dt
-            C = self._vehicle_at(self.t)
+            C = self.vehicle.matrix_at(self.t)
             a, e, sing = self._reference(C)
             wv = self.vehicle.rates
             w_ff = self.L3_assumed @ wv  # what the device believes (its gyro feed-forward)
@@ -223,12 +216,13 @@ class SimGimbalDevice:
 
     def camera_attitude(self, t=None):
         """``C_camera_from_geo`` (camera x right, y boresight, z up) of the true joints."""
-        C = self._vehicle_at(self.t if t is None else t)
+        C = self.vehicle.matrix_at(self.t if t is None else t)
         q = self.plant.q
         return Lx(q[1], check=False) @ Lz(q[0], check=False) @ self.L3 @ C
 
     def status_message(self, now):
-        C_cam = self.camera_attitude()
+        t = now if self.t is None else self.t  # the plant's time (now before it ran)
+        C_cam = self.camera_attitude(t)
         q = quat_from_attitude(C_cam, check=False)
         # q is the camera's attitude in the earth frame; pitch is held from the horizon, roll
         # is not controlled (two joints: no ROLL_LOCK), yaw locked as commanded
@@ -238,7 +232,6 @@ class SimGimbalDevice:
         f |= M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
         fwd = C_cam[1]
         yaw_cam = math.atan2(fwd[0], fwd[1])
-        dyaw = math.remainder(yaw_cam - euler_from_matrix(self._vehicle_at(self.t), check=False)[0],
-                              2 * math.pi)
+        dyaw = math.remainder(yaw_cam - heading(self.vehicle.matrix_at(t)), 2 * math.pi)
         return M.MAVLink_gimbal_device_attitude_status_message(
             0, 0, self._boot_ms(now), f, q, _NAN, _NAN, _NAN, 0, dyaw, _NAN, 0)
