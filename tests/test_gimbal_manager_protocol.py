@@ -649,6 +649,17 @@ def test_setpoints_at_the_configured_rate_and_streams_at_theirs(rate):
     assert abs(n["MOUNT_STATUS"] - 4) <= 1 and abs(n["AUTOPILOT_STATE_FOR_GIMBAL_DEVICE"] - 80) <= 1
 
 
+def test_a_zero_quaternion_from_the_device_reports_nothing():
+    # ArduPilot sends GIMBAL_DEVICE_ATTITUDE_STATUS with q = 0 before any gimbal exists
+    rig = Rig()
+    rig.send(M.MAVLink_gimbal_device_attitude_status_message(
+        0, 0, 0, 0, [0, 0, 0, 0], NAN, NAN, NAN, 0, NAN, NAN, 0), DEVICE)
+    assert math.isnan(rig.mgr.pointing_error())
+    ms = [m for m in rig.cmd("MAV_CMD_REQUEST_MESSAGE", Message_ID=158)
+          if m.get_type() == "MOUNT_STATUS"][0]
+    assert (ms.pointing_a, ms.pointing_b, ms.pointing_c) == (0, 0, 0)
+
+
 def test_setpoints_are_earth_frame_flags_per_spec():
     rig = Rig()
     _pitchyaw(rig, -10.0, 0.0, flags=LOCK)

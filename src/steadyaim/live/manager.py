@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -42,6 +42,7 @@ from . import outputs as out_
 from .arbitration import Controllers, configure, may_command
 from .attitude import VehicleAttitude, read_attitude
 from .inputs import (
+    MOUNT_MODE,
     NEUTRAL,
     Control,
     Refused,
@@ -465,33 +466,26 @@ class GimbalManager:
         self.device_status_time = self.device_seen = now
 
     def _on_set_attitude(self, msg, now, out):
-        if not (self._for_me(msg) and self._device_ok(msg.gimbal_device_id)):
-            return
-        if not may_command(self.controllers, _sender(msg)):
-            self.denied += 1
-            return
-        try:
-            c = pointing_from_quat(msg.flags, tuple(msg.q), msg.angular_velocity_y,
-                                   msg.angular_velocity_z, current=self._current(now), now=now,
-                                   source=_sender(msg))
-        except Refused:
-            self.denied += 1
-            return
-        self._set_control(c, now)
+        self._message_control(msg, now, lambda cur: pointing_from_quat(
+            msg.flags, tuple(msg.q), msg.angular_velocity_y, msg.angular_velocity_z,
+            current=cur, now=now, source=_sender(msg)))
 
     def _on_set_pitchyaw(self, msg, now, out):
+        self._message_control(msg, now, lambda cur: pointing(
+            msg.flags, msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate, current=cur, now=now,
+            source=_sender(msg)))
+
+    def _message_control(self, msg, now, decode):
+        """A GIMBAL_MANAGER_SET_* message for our device: its control, from a controller
+        (refused ones are counted in ``denied``: messages get no ACK)."""
         if not (self._for_me(msg) and self._device_ok(msg.gimbal_device_id)):
             return
-        if not may_command(self.controllers, _sender(msg)):
-            self.denied += 1
-            return
         try:
-            c = pointing(msg.flags, msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate,
-                         current=self._current(now), now=now, source=_sender(msg))
+            if not may_command(self.controllers, _sender(msg)):
+                raise Refused(DENIED, "not in control")
+            self._set_control(decode(self._current(now)), now)
         except Refused:
             self.denied += 1
-            return
-        self._set_control(c, now)
 
     def _on_command(self, msg, now, out):
         if not self._for_me(msg):
@@ -626,22 +620,19 @@ class GimbalManager:
         raise Refused(UNSUPPORTED, f"ROI mode {req.p[0]:g} not supported (none, location)")
 
     def _cmd_mount_configure(self, req, now, out):
-        """MAV_CMD_DO_MOUNT_CONFIGURE (204): the mount mode of param1 (ArduPilot; the
-        stabilise flags are not used: pitch is always from the horizon)."""
+        """MAV_CMD_DO_MOUNT_CONFIGURE (204): the mount mode of param1, back to the last
+        target of that kind (ArduPilot; the stabilise flags are not used: pitch is always
+        from the horizon)."""
         mode = _int_or(req.p[0], -1)
-        kinds = {v: k for k, v in (("retract", 0), ("neutral", 1), ("pointing", 2),
-                                   ("location", 4), ("sysid", 5))}
         if mode == M.MAV_MOUNT_MODE_HOME_LOCATION:
-            self._set_control(mount_control((0,) * 6 + (mode,), home=self.home, now=now,
-                                            source=req.sender), now)
-            return ACCEPTED
-        kind = kinds.get(mode)
+            return self._cmd_mount_control(replace(req, p=(0,) * 6 + (mode,)), now, out)
+        kind = {v: k for k, v in MOUNT_MODE.items()}.get(mode)
         if kind is None:
             raise Refused(UNSUPPORTED, f"mount mode {req.p[0]:g} not supported")
         c = self.remembered.get(kind)
+        if c is None and kind in ("location", "sysid"):
+            raise Refused(FAILED, f"no {kind} target set yet")
         if c is None:
-            if kind in ("location", "sysid"):
-                raise Refused(FAILED, f"no {kind} target set yet")
             c = Control(kind, t0=now, source=req.sender) if kind != "pointing" else pointing(
                 0, _NAN, _NAN, 0.0, 0.0, current=self._current(now), now=now, source=req.sender)
         self._set_control(c, now)
@@ -661,16 +652,25 @@ class GimbalManager:
         return out_.manager_status(self._boot_ms(now), self.flags, self.cfg.device_compid,
                                    self.controllers)
 
+    def _reported(self):
+        """(C_camera_from_geo, yaw frame, the vehicle's heading then) of the device's last
+        GIMBAL_DEVICE_ATTITUDE_STATUS; None while there is none usable."""
+        s = self.device_status
+        C_veh = self.vehicle.matrix_at(self.device_status_time)
+        frame = None if s is None else yaw_frame(s.flags)
+        if frame is None or C_veh is None or not all(math.isfinite(x) for x in s.q) or \
+                sum(x * x for x in s.q) < 1e-6:  # ArduPilot sends q = 0 before any gimbal
+            return None
+        return attitude_from_quat(s.q, check=False), frame, heading(C_veh)
+
     def reported_angles(self):
         """(pitch, roll, yaw relative to the vehicle) of the device's reported attitude, rad
         (NaN while nothing is reported)."""
-        s = self.device_status
-        if s is None or not all(math.isfinite(x) for x in s.q):
+        r = self._reported()
+        if r is None:
             return _NAN, _NAN, _NAN
-        yaw, pitch, roll = euler_from_matrix(attitude_from_quat(s.q, check=False), check=False)
-        if yaw_frame(s.flags) == "earth":
-            C = self.vehicle.matrix_at(self.device_status_time)
-            yaw = yaw - heading(C) if C is not None else _NAN
+        yaw, pitch, roll = euler_from_matrix(r[0], check=False)
+        yaw = yaw - r[2] if r[1] == "earth" else yaw
         return float(pitch), float(roll), math.remainder(float(yaw), 2 * math.pi)
 
     def mount_status_message(self, now):
@@ -780,25 +780,14 @@ class GimbalManager:
 
     def pointing_error(self) -> float:
         """Angle (rad) between the wanted LOS and the device's reported boresight (NaN)."""
-        s = self.device_status
-        if s is None or self.last_los is None:
+        r = self._reported()
+        if r is None or self.last_los is None:
             return _NAN
-        try:
-            b = attitude_from_quat(s.q, check=False)[1]  # the camera's forward axis y, ENU
-        except ValueError:
-            return _NAN
-        frame = yaw_frame(s.flags)
-        if frame is None or not np.all(np.isfinite(b)):
-            return _NAN
-        if frame == "vehicle":  # yaw relative to the vehicle: rotate by the heading
-            C = self.vehicle.matrix_at(self.device_status_time)
-            if C is None:
-                return _NAN
-            h = heading(C)
-            c, sn = math.cos(h), math.sin(h)
+        b = r[0][1]  # the camera's forward axis y, ENU
+        if r[1] == "vehicle":  # yaw relative to the vehicle: rotate by the heading
+            c, sn = math.cos(r[2]), math.sin(r[2])
             b = np.array([c * b[0] + sn * b[1], -sn * b[0] + c * b[1], b[2]])
-        d = float(np.clip(np.dot(b, self.last_los), -1.0, 1.0))
-        return math.acos(d)
+        return math.acos(float(np.clip(np.dot(b, self.last_los), -1.0, 1.0)))
 
 
 #: The manager's message handlers, by message type (explicit: nothing is found by name).
