@@ -29,6 +29,7 @@ from ..io.mavlink.codec import new_encoder
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
+from .inputs import yaw_frame
 from .manager import GimbalManager, ManagerConfig
 from .outputs import pack_next
 
@@ -59,8 +60,6 @@ class ServiceConfig:
 
 def _warm_up(mc: ManagerConfig) -> None:
     """Run the manager and a sim device once on a throwaway vehicle sample (JIT, caches)."""
-    from ..io.mavlink.codec import mavlink2 as M
-
     enc = new_encoder(mc.sysid, 1)
     att = M.MAVLink_attitude_quaternion_message(0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                                                 [0.0] * 4)
@@ -349,9 +348,10 @@ class Service:
         st["vehicle"] = {"lat": v.lat, "lon": v.lon, "alt_msl": v.alt}
         rep = None
         ds = m.device_status
-        if ds is not None and all(math.isfinite(x) for x in ds.q):
+        if ds is not None and all(math.isfinite(x) for x in ds.q) and \
+                sum(x * x for x in ds.q) > 1e-6:  # (ArduPilot sends q = 0 before a gimbal)
             yaw, pitch, _ = euler_from_matrix(attitude_from_quat(ds.q, check=False), check=False)
-            earth = bool(ds.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
+            earth = yaw_frame(ds.flags) == "earth"
             rep = {"pitch": math.degrees(pitch), "yaw": math.degrees(yaw),
                    "yaw_frame": "earth" if earth else "vehicle",
                    "age_s": now - m.device_status_time}
