@@ -15,6 +15,7 @@ import os
 import random
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -55,12 +56,18 @@ print(n_flood, k)
 """
 
 
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux
+
+
 class RawDevice:
-    """The gimbal link as a raw UDP socket: counts GIMBAL_DEVICE_SET_ATTITUDE frames."""
+    """The gimbal link as a raw UDP socket: GIMBAL_DEVICE_SET_ATTITUDE frames and their
+    arrival times as the kernel stamped them (SO_TIMESTAMPNS), so that this process
+    waiting for a CPU on a loaded machine does not show up as gaps in serve's output."""
 
     def __init__(self, port):
         self.s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.s.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
         self.s.settimeout(0.02)
         self.addr = ("127.0.0.1", port)
         enc = new_encoder(1, 154, key=KEY)
@@ -80,13 +87,18 @@ class RawDevice:
                 self.s.sendto(self.hb, self.addr)
                 next_hb = time.monotonic() + 0.5
             try:
-                data = self.s.recv(65536)
+                data, anc, _flags, _addr = self.s.recvmsg(65536, 256)
             except TimeoutError:
                 continue
+            stamp = time.time()
+            for level, kind, raw in anc:
+                if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(raw) >= 16:
+                    sec, nsec = struct.unpack("qq", raw[:16])
+                    stamp = sec + nsec * 1e-9
             # one datagram = one frame here; v2 header: magic fd, msgid at bytes 7..9
             if len(data) > 10 and data[0] == 0xFD and \
                     int.from_bytes(data[7:10], "little") == 284:
-                out.append(time.monotonic())
+                out.append(stamp)
         return out
 
     def close(self):
