@@ -8,7 +8,7 @@ import numpy as np
 from _live import M, q_ned_from_frd
 
 from steadyaim.io.mavlink.codec import new_encoder
-from steadyaim.live import FLAG_NO_ATTITUDE, GimbalManager, ManagerConfig
+from steadyaim.live import GimbalManager, ManagerConfig
 
 NAN = float("nan")
 VEH = new_encoder(1, 1)
@@ -29,6 +29,13 @@ def _cmd(*p, command=1000):
     return m
 
 
+def _manager(**kw):
+    """A manager with the test's ground station (245/190) in primary control."""
+    mgr = GimbalManager(ManagerConfig(**kw))
+    mgr.handle(_cmd(-2, -2, -1, -1, command=1001), 0.0)
+    return mgr
+
+
 def _setpoints(out):
     return [m for m in out if m.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE"]
 
@@ -39,7 +46,7 @@ def test_attitude_is_taken_at_its_own_time_stamp_not_at_arrival():
     # at the moment the set-point is made, however late each sample arrived
     rng = np.random.default_rng(0)
     w = 1.0
-    mgr = GimbalManager(ManagerConfig(rate=1000.0))
+    mgr = _manager(rate=1000.0)
     mgr.handle(_cmd(-10, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
     errs, naive = [], []
     for k in range(300):
@@ -59,7 +66,7 @@ def test_attitude_is_taken_at_its_own_time_stamp_not_at_arrival():
 
 
 def test_attitude_loss_neutral_flags_and_recovers():
-    mgr = GimbalManager(ManagerConfig(on_attitude_loss="neutral", rate=50.0))
+    mgr = _manager(on_attitude_loss="neutral", rate=50.0)
     mgr.handle(_cmd(-30, 20, NAN, NAN, 0), 0.0)
     out = []
     for k in range(50):
@@ -72,12 +79,12 @@ def test_attitude_loss_neutral_flags_and_recovers():
     texts = [m.text for m in out if m.get_type() == "STATUSTEXT"]
     assert any("no vehicle attitude" in t for t in texts)
     st = [m for m in out if m.get_type() == "GIMBAL_MANAGER_STATUS"][-1]
-    assert st.flags & FLAG_NO_ATTITUDE and st.flags & M.GIMBAL_MANAGER_FLAGS_NEUTRAL
+    assert mgr.attitude_lost and st.flags & M.GIMBAL_MANAGER_FLAGS_NEUTRAL
     assert _setpoints(out)[-1].flags & M.GIMBAL_DEVICE_FLAGS_NEUTRAL
     out = mgr.handle(_att(1.5, 0.4), 1.5) + mgr.update(1.52)
     assert any("attitude received" in m.text for m in out if m.get_type() == "STATUSTEXT")
     st = [m for m in out if m.get_type() == "GIMBAL_MANAGER_STATUS"]
-    assert not mgr.attitude_lost and (not st or not st[-1].flags & FLAG_NO_ATTITUDE)
+    assert not mgr.attitude_lost
     assert not _setpoints(mgr.update(1.6) + mgr.handle(_att(1.6, 0.4), 1.6))[-1].flags & \
         M.GIMBAL_DEVICE_FLAGS_NEUTRAL
 
@@ -88,7 +95,7 @@ def test_filters_smooth_a_noisy_attitude():
     noise = np.radians(0.3) * rng.standard_normal((400, 3))
     spread = {}
     for kind in ("none", "paper", "cv"):
-        mgr = GimbalManager(ManagerConfig(filter=kind, rate=100.0))
+        mgr = _manager(filter=kind, rate=100.0)
         mgr.handle(_cmd(-20, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
         el = []
         for k in range(400):
@@ -121,7 +128,7 @@ def test_roi_relative_to_home_without_home_fails_with_a_reason_and_asks_for_it()
     mgr.handle(h, 0.1)
     out = mgr.handle(m, 0.2)
     assert [o.result for o in out if o.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_ACCEPTED]
-    assert mgr.target.alt == 510.0  # home 500 m MSL + 10 m
+    assert mgr.control.alt == 510.0  # home 500 m MSL + 10 m
 
 
 def test_status_line_and_json(tmp_path, capsys):
@@ -149,7 +156,7 @@ def _closed_loop(mgr_mount, dev_mount, seconds=1.0):
     """Manager + sim device in process on a manual clock; the device's last boresight (ENU)."""
     from steadyaim.live import SimGimbalDevice
 
-    mgr = GimbalManager(ManagerConfig(mount=mgr_mount, pitch_min=-2.3, pitch_max=2.3))
+    mgr = _manager(mount=mgr_mount, pitch_min=-2.3, pitch_max=2.3)
     dev = SimGimbalDevice(mount=dev_mount)
     enc_m, enc_d = new_encoder(1, 191), new_encoder(1, 154)
     mgr.handle(_cmd(-20, 70, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
@@ -195,3 +202,40 @@ def test_the_mount_file_installation_is_compensated(tmp_path):
     assert math.degrees(mgr.pointing_error()) < 0.1
     st, _ = _closed_loop((0.0, 0.0, 0.0), mount)  # it does not: off by about the mount
     assert 1.0 < err(st) < 5.0
+
+
+def _event_loop(att_hz, rate, seconds=10.0, jitter=0.002, drift=1e-4, seed=0):
+    """The service's loop on a manual clock: samples arrive (late by 1-3 ms, the vehicle's
+    clock 1e-4 slow), update() runs at next_deadline(); a command at an odd moment sets the
+    schedule's phase. (set-points from samples, from the timer)."""
+    rng = np.random.default_rng(seed)
+    mgr = _manager(rate=rate)
+    stamps = np.arange(0.0, seconds, 1.0 / att_hz) * (1 + drift)
+    arrivals = stamps + 0.001 + rng.uniform(0.0, jitter, stamps.size)
+    cmd_at, i, now, by_sample, by_timer = 0.0137, 0, 0.0, 0, 0
+    while now < seconds:
+        nxt = mgr.next_deadline(now)
+        arr = arrivals[i] if i < arrivals.size else math.inf
+        if cmd_at is not None and cmd_at <= min(arr, nxt):
+            now, cmd_at = cmd_at, None
+            mgr.handle(_cmd(-10, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), now)
+        elif arr <= nxt:
+            now = arr
+            by_sample += len(_setpoints(mgr.handle(_att(stamps[i], 0.0, yaw_rate=0.1), now)))
+            i += 1
+        else:
+            now = max(nxt, now + 1e-5)
+            by_timer += len(_setpoints(mgr.update(now)))
+    return by_sample, by_timer
+
+
+def test_setpoints_are_computed_on_the_sample_that_makes_them_due():
+    # issue 22 item 9: with the timer's phase set by a command, 94-99 % of the set-points
+    # waited for the timer; the sample that makes one due computes it now, at the rate
+    for att_hz, rate in ((50, 50), (100, 50), (60, 50), (100, 100)):
+        s, t = _event_loop(att_hz, rate)
+        assert s / (s + t) > 0.99, (att_hz, rate, s, t)
+        assert abs((s + t) / 10.0 - rate) < 0.02 * rate
+    # attitude slower than the rate: the timer interpolates between samples, at the rate
+    s, t = _event_loop(50, 1000, seconds=2.0)
+    assert abs((s + t) / 2.0 - 1000) < 10
