@@ -31,7 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "aim", "calibrate", "replay", "info", "simulate", "reproduce", "stabilize", "filter",
     "sweep", "fleet", "ahrs",
     "budget", "bench",
-    "serve",
+    "serve", "gimbal",
 )
 
 

@@ -14,7 +14,7 @@ from ._common import CLIError, add_mount_args, assumed_mount_matrix
 
 #: Printed on stderr at start-up for each listening link whose URL asked for port 0.
 LISTENING = "steadyaim serve: {name} listening on {kind}:{host}:{port}"
-_LISTENING_RE = re.compile(rb"steadyaim serve: (\S+) listening on \w+:\S+:(\d+)$")
+_LISTENING_RE = re.compile(rb"steadyaim (?:serve|gimbal): (\S+) listening on \w+:\S+:(\d+)$")
 
 
 def listening_ports(fd: int, count: int, timeout: float = 60.0) -> dict[str, int]:
