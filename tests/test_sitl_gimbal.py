@@ -25,11 +25,9 @@ import time
 from pathlib import Path
 
 import pytest
-
-from tests._live import M, bound_udp_socket, listening_ports
+from _live import M, bound_udp_socket, elevation_azimuth_deg, listening_ports
 
 pymap3d = pytest.importorskip("pymap3d")
-from scipy.spatial.transform import Rotation  # noqa: E402
 
 SITL = Path(__file__).resolve().parents[1].parent / "shared" / "sitl" / "arducopter-4.6.2"
 pytestmark = pytest.mark.skipif(not (SITL / "run-copter.sh").exists(),
@@ -129,14 +127,6 @@ def _free_instance() -> int:
     pytest.skip("no free SITL instance")
 
 
-def _boresight(q):
-    """(pitch, yaw) of a GP v2 quaternion's forward axis, degrees (q_ned_from_frd, wxyz)."""
-    w, x, y, z = q
-    f = Rotation.from_quat([x, y, z, w]).apply([1.0, 0.0, 0.0])  # NED
-    return math.degrees(math.asin(max(-1.0, min(1.0, -f[2])))), math.degrees(
-        math.atan2(f[1], f[0]))
-
-
 def _angdiff(a, b):
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
@@ -194,7 +184,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
 
         def reported():
             s = gcs.last[("GIMBAL_DEVICE_ATTITUDE_STATUS", 154)]
-            return s, _boresight(s.q)
+            return s, elevation_azimuth_deg(s.q)
 
         def heading():
             return math.degrees(gcs.last[("ATTITUDE", 1)].yaw)
