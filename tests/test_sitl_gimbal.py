@@ -146,7 +146,8 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
     gcs = Gcs()
     spare = bound_udp_socket()  # SERIAL1 goes here (nothing listens on TCP)
     parm = tmp_path / "extra.parm"
-    parm.write_text("SR0_EXTRA1 10\nSR0_POSITION 5\nSR0_EXTRA3 2\n")
+    # boot-time stream rates for this ground station; log while disarmed too (MNT records)
+    parm.write_text("SR0_EXTRA1 10\nSR0_POSITION 5\nSR0_EXTRA3 2\nLOG_DISARMED 1\n")
     gimbal = sitl = None
     try:
         gimbal = subprocess.Popen(
@@ -227,6 +228,16 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
 
         t_roi = follows(lambda: roi()[0], lambda: roi()[1] - heading(), tol=0.5,
                         what="the ROI")
+        errs = []  # angle between the reported and the true line of sight, for 2 s
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            gcs.pump(0.1)
+            s, (p, y) = reported()
+            p0, y0 = roi()
+            errs.append(_angle(p, y + heading(), p0, y0))
+        errs.sort()
+        roi_median, roi_max = errs[len(errs) // 2], errs[-1]
+        assert roi_median < 0.3, errs
         # 5. retract: the joints stowed at zero (not stabilised), flagged RETRACT
         r = gcs.command(M.MAV_CMD_DO_MOUNT_CONTROL, 0, 0, 0, 0, 0, 0,
                         M.MAV_MOUNT_MODE_RETRACT)
@@ -245,12 +256,41 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
                         M.MAV_MOUNT_MODE_NEUTRAL)
         assert r == M.MAV_RESULT_ACCEPTED
         follows(lambda: 0.0, lambda: 0.0, what="neutral")
+        # 7. a rate, RC-free: pitch -10 deg/s (ArduPilot sends rate set-points, q NaN)
+        r = gcs.command(M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, math.nan, math.nan, -10.0, 0.0,
+                        0, 0, 0)
+        assert r == M.MAV_RESULT_ACCEPTED
+        gcs.pump(0.5)
+        t0, p0 = time.monotonic(), reported()[1][0]
+        gcs.pump(1.5)
+        rate = (reported()[1][0] - p0) / (time.monotonic() - t0)
+        assert abs(rate + 10.0) < 1.5, rate
         wall = time.monotonic() - t_start
         print(f"\nSITL gimbal: discovered {t_found:.1f} s, armed {t_armed:.1f} s, angle "
-              f"reached in {t_angle:.2f} s, ROI in {t_roi:.2f} s, whole test {wall:.1f} s")
+              f"reached in {t_angle:.2f} s, ROI in {t_roi:.2f} s (error median "
+              f"{roi_median:.3f}, max {roi_max:.3f} deg over {len(errs)} samples), pitch "
+              f"rate {rate:.2f} deg/s, whole test {wall:.1f} s")
     finally:
         _stop(sitl)
         _stop(gimbal)
         gcs.close()
         spare.close()
     assert gimbal.returncode == 0 or gimbal.returncode == -15
+    # the DataFlash log has MNT records of the moving gimbal (the device's own attitude)
+    from pymavlink import DFReader
+
+    logs = sorted((tmp_path / "sitl" / "logs").glob("*.BIN"))
+    assert logs, "no DataFlash log"
+    log = DFReader.DFReader_binary(str(logs[-1]))
+    pitch = []
+    while (m := log.recv_match(type="MNT")) is not None:
+        pitch.append(m.Pitch)
+    print(f"MNT records: {len(pitch)}, pitch {min(pitch):.1f}..{max(pitch):.1f} deg")
+    assert len(pitch) > 100 and min(pitch) < -30 and max(pitch) > -5  # it moved
+
+
+def _angle(p1, y1, p2, y2):
+    """Angle between two lines of sight given as (pitch, yaw) in degrees, degrees."""
+    p1, y1, p2, y2 = map(math.radians, (p1, y1, p2, y2))
+    c = math.sin(p1) * math.sin(p2) + math.cos(p1) * math.cos(p2) * math.cos(y1 - y2)
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
