@@ -18,6 +18,8 @@ attitude
 device
     :class:`SimGimbalDevice`: ``--gimbal sim``, a MAVLink gimbal device running the
     two-joint servo plant at 1 kHz.
+gimbal
+    :class:`DeviceLink`: that device alone on a link (``steadyaim gimbal --link URL``).
 vehicle
     :class:`VehiclePlayer`: a flight log or a simulated flight played as a MAVLink vehicle
     (``steadyaim replay LOG --mavlink URL``, ``steadyaim simulate SCENARIO --mavlink URL``).
