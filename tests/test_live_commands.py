@@ -149,24 +149,16 @@ def test_neutral_and_retract_flags(rig):
     _take(a)
     ack = a.command(1000, -30, 30, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_NEUTRAL, 0, 0)
     assert ack.result == M.MAV_RESULT_ACCEPTED
-    # neutral: joints at zero, i.e. the boresight is the vehicle's nose
-    fwd = boresight_ned(_live_q(YAW, PITCH, ROLL))
-    nose_el = math.degrees(math.atan2(-fwd[2], math.hypot(fwd[0], fwd[1])))
-    (el, az), st = _boresight_after(a, 2.0, _near(nose_el, math.degrees(YAW)))
+    # neutral: "commonly forward-facing and horizontal" (common.xml), held level
+    (el, az), st = _boresight_after(a, 2.0, _near(0.0, math.degrees(YAW)))
     assert st.flags & M.GIMBAL_DEVICE_FLAGS_NEUTRAL
-    assert abs(el - nose_el) < 0.1 and _angdiff(az, math.degrees(YAW)) < 0.1
+    assert abs(el) < 0.1 and _angdiff(az, math.degrees(YAW)) < 0.1
     ack = a.command(1000, NAN, NAN, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_RETRACT, 0, 0)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     _, st = _boresight_after(a, 0.3)
     assert st.flags & M.GIMBAL_DEVICE_FLAGS_RETRACT
     st = a.wait(lambda m: m.get_type() == "GIMBAL_MANAGER_STATUS", 1.0)
     assert st.flags & M.GIMBAL_MANAGER_FLAGS_RETRACT
-
-
-def _live_q(y, p, r):
-    from _live import q_ned_from_frd
-
-    return q_ned_from_frd(y, p, r)
 
 
 def _direction_error_deg(q, target_lla, vehicle_lla):
