@@ -76,7 +76,8 @@ class SimGimbalDevice:
     Parameters
     ----------
     sysid, compid : int
-        MAVLink ids (the vehicle's system id, MAV_COMP_ID_GIMBAL = 154).
+        MAVLink ids (the vehicle's system id, MAV_COMP_ID_GIMBAL = 154); ``sysid`` None:
+        the first autopilot HEARTBEAT's (the device is silent until then).
     mount : tuple or ndarray
         The device's true installation ``C_turntable_from_body`` (angles rad, or matrix):
         the physics, and the reported camera attitude (as a camera IMU would measure it).
