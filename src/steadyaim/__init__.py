@@ -4,8 +4,8 @@ Implements and corrects "Development of Steady Aiming System Based on Kalman
 Filter and Coordinate Transformation" (IEEE Access). Conventions are declared in
 :mod:`steadyaim.conventions` and ``docs/conventions.md``.
 
-The core (rotations and aiming) is imported eagerly; the heavier subsystems are
-imported on first use of one of their names.
+Every public name is imported on its first use (PEP 562), so ``import steadyaim`` (and
+the CLI's ``--version`` / ``--help``) loads neither numpy nor numba.
 """
 
 from __future__ import annotations
@@ -16,32 +16,27 @@ from steadyaim._jitcache import purge_stale_cache
 
 purge_stale_cache()  # before any kernel module is imported
 
-from steadyaim.geometry.aiming import (  # noqa: E402
-    Aimer,
-    AimResult,
-    aim,
-    los_vector,
-    target_direction_geodetic,
-    turntable_angles,
-)
-from steadyaim.geometry.rotations import (  # noqa: E402
-    Lx,
-    Ly,
-    Lz,
-    attitude_from_quat,
-    attitude_matrix,
-    euler_from_matrix,
-    matrix_from_quat,
-    mount_matrix,
-    mounting_matrix,
-    quat_from_attitude,
-    quat_from_matrix,
-)
-
 __version__ = "0.1.0"
 
 # name -> the module (or the package around it) that defines it, imported lazily (PEP 562)
 _LAZY: dict[str, str] = {
+    "aim": "steadyaim.geometry.aiming",
+    "AimResult": "steadyaim.geometry.aiming",
+    "Aimer": "steadyaim.geometry.aiming",
+    "los_vector": "steadyaim.geometry.aiming",
+    "turntable_angles": "steadyaim.geometry.aiming",
+    "target_direction_geodetic": "steadyaim.geometry.aiming",
+    "attitude_matrix": "steadyaim.geometry.rotations",
+    "euler_from_matrix": "steadyaim.geometry.rotations",
+    "mount_matrix": "steadyaim.geometry.rotations",
+    "mounting_matrix": "steadyaim.geometry.rotations",
+    "quat_from_matrix": "steadyaim.geometry.rotations",
+    "matrix_from_quat": "steadyaim.geometry.rotations",
+    "attitude_from_quat": "steadyaim.geometry.rotations",
+    "quat_from_attitude": "steadyaim.geometry.rotations",
+    "Lx": "steadyaim.geometry.rotations",
+    "Ly": "steadyaim.geometry.rotations",
+    "Lz": "steadyaim.geometry.rotations",
     "load_mount_file": "steadyaim.io.mountfile",
     "write_mount_file": "steadyaim.io.mountfile",
     "MountSpec": "steadyaim.geometry.mount_spec",
@@ -100,26 +95,7 @@ _LAZY: dict[str, str] = {
     "SimGimbalDevice": "steadyaim.live",
 }
 
-__all__ = [
-    "aim",
-    "AimResult",
-    "Aimer",
-    "los_vector",
-    "turntable_angles",
-    "target_direction_geodetic",
-    "attitude_matrix",
-    "euler_from_matrix",
-    "mount_matrix",
-    "mounting_matrix",
-    "quat_from_matrix",
-    "matrix_from_quat",
-    "attitude_from_quat",
-    "quat_from_attitude",
-    "Lx",
-    "Ly",
-    "Lz",
-    *_LAZY,
-]
+__all__ = list(_LAZY)
 
 
 def __getattr__(name: str):

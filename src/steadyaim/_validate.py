@@ -12,12 +12,16 @@ import math as _math
 import os as _os
 import stat as _stat
 from pathlib import Path as _Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy is imported by the checks that use it: the CLI's parsing needs none
+    import numpy as np
 
 
 def as_float_array(name: str, value, *, finite: bool = True) -> np.ndarray:
     """``value`` as float64; ``ValueError`` naming ``name`` if it is not numeric or finite."""
+    import numpy as np
+
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -29,6 +33,7 @@ def as_float_array(name: str, value, *, finite: bool = True) -> np.ndarray:
 
 def as_vectors(name: str, value, *, finite: bool = True) -> np.ndarray:
     """A float64 array of shape ``(..., 3)``."""
+
     arr = as_float_array(name, value, finite=finite)
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (..., 3); got {arr.shape}")
@@ -46,6 +51,8 @@ def check_rotation_matrix(
     no meaningful nearest rotation and still raises. Otherwise a matrix further
     than ``atol`` from orthonormal, or with determinant -1, raises ``ValueError``.
     """
+    import numpy as np
+
     arr = as_float_array(name, value)
     if arr.ndim < 2 or arr.shape[-2:] != (3, 3):
         raise ValueError(f"{name} must have shape (..., 3, 3); got {arr.shape}")
@@ -79,6 +86,8 @@ def check_fields(obj, positive=(), nonnegative=()) -> None:
 
 def project_to_rotation(C: np.ndarray) -> np.ndarray:
     """Nearest proper rotation (Frobenius norm) to each ``(..., 3, 3)`` matrix, by SVD."""
+    import numpy as np
+
     U, _, Vt = np.linalg.svd(C)
     d = np.sign(np.linalg.det(U @ Vt))
     D = np.ones(C.shape[:-2] + (3,))
@@ -175,6 +184,8 @@ def reduce_degrees(value):
         elif v <= -180.0:
             v += 360.0
         return v
+    import numpy as np
+
     a = np.fmod(np.asarray(value, dtype=np.float64), 360.0)
     a = np.where(a > 180.0, a - 360.0, a)
     return np.where(a <= -180.0, a + 360.0, a)
@@ -193,6 +204,8 @@ def check_pitch(name: str, value, *, degrees: bool) -> None:
 
     Radians are compared with a margin of 1e-12 rad (``deg2rad(90)`` rounds up).
     """
+    import numpy as np
+
     lim = 90.0 if degrees else _math.pi / 2 + 1e-12
     a = np.asarray(value, dtype=np.float64)
     if a.ndim == 0:
@@ -222,6 +235,8 @@ def geodetic_point(lat, lon, alt, name: str = "position") -> tuple[float, float,
 def check_geodetic_arrays(name: str, lat, lon, alt, *, degrees: bool = True,
                           finite: bool = True) -> None:
     """InputError if latitude/longitude (arrays) leave their ranges, or (``finite``) are NaN."""
+    import numpy as np
+
     f = 1.0 if degrees else _math.pi / 180.0
     bounds: tuple[tuple[str, object, tuple[float, float] | None], ...] = (
         ("latitude", lat, (-90.0, 90.0)), ("longitude", lon, (-180.0, 360.0)),

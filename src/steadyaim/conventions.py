@@ -16,9 +16,10 @@ docs/conventions.md).
 
 from __future__ import annotations
 
-from typing import Final, Literal
+from typing import TYPE_CHECKING, Final, Literal
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 Sequence = Literal["zxy", "paper", "ned-zyx"]
 QuatOrder = Literal["wxyz", "xyzw"]
@@ -36,14 +37,24 @@ GEO_FRAME: Final[str] = "ENU"
 BODY_AXES: Final[str] = "x right, y forward, z up"
 TURNTABLE_AXES: Final[str] = BODY_AXES
 
-#: Passive permutation between ENU and NED coordinates (it is its own inverse):
-#: ``v_enu = C_ENU_FROM_NED @ v_ned``.
-C_ENU_FROM_NED: Final[np.ndarray] = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-#: Passive permutation between body FRD and body RFU: ``v_rfu = C_RFU_FROM_FRD @ v_frd``.
-C_RFU_FROM_FRD: Final[np.ndarray] = C_ENU_FROM_NED.copy()
+#: The passive permutations (each its own inverse), read-only (3, 3) arrays made on first
+#: use (PEP 562: importing the conventions loads no numpy): ``C_ENU_FROM_NED`` between ENU
+#: and NED coordinates, ``v_enu = C_ENU_FROM_NED @ v_ned``; ``C_RFU_FROM_FRD`` the same
+#: between body FRD and body RFU, ``v_rfu = C_RFU_FROM_FRD @ v_frd``.
+C_ENU_FROM_NED: np.ndarray
+C_RFU_FROM_FRD: np.ndarray
+_PERMUTATIONS = ("C_ENU_FROM_NED", "C_RFU_FROM_FRD")
 
-C_ENU_FROM_NED.setflags(write=False)
-C_RFU_FROM_FRD.setflags(write=False)
+
+def __getattr__(name: str):
+    if name not in _PERMUTATIONS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import numpy as np
+
+    C = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    C.setflags(write=False)
+    globals()[name] = C  # one array per name, made once
+    return C
 
 
 def sequence_code(sequence: str) -> int:

@@ -10,8 +10,10 @@ import json
 import math
 import sys
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class CLIError(ValueError):
@@ -33,6 +35,8 @@ def floats(text: str, n: int, name: str) -> tuple[float, ...]:
 
 
 def _default(o):
+    import numpy as np
+
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -42,6 +46,8 @@ def _default(o):
 
 def _first_non_finite(o, path="$"):
     """JSON path of the first NaN/inf in ``o`` (after numpy conversion), or None."""
+    import numpy as np
+
     if isinstance(o, np.ndarray):
         o = o.tolist()
     elif isinstance(o, np.generic):
@@ -171,6 +177,8 @@ def assumed_mount_matrix(args, sequence: str = "zxy") -> np.ndarray | None:
     sequence. Used by the simulation commands, where None means "the aiming
     assumes the scenario's true mount".
     """
+    import numpy as np
+
     if getattr(args, "mount", None) is None and getattr(args, "mount_file", None) is None:
         return None
     from steadyaim.geometry.rotations import mount_matrix

@@ -25,7 +25,6 @@ from steadyaim._validate import (
     reduce_degrees,
     regular_file,
 )
-from steadyaim.io.logs._assemble import group_printed
 
 #: Set to 1 to see the traceback of an unexpected error instead of one line.
 DEBUG_ENV = "STEADYAIM_DEBUG"
@@ -204,6 +203,8 @@ def captured_output(source: str, sink: list, *, fds: bool = False):
             lines += [" ".join(str(w.message).split()) for w in caught]
             for chunk in fd_text:
                 lines += [x.strip() for x in chunk.splitlines() if x.strip()]
+            from steadyaim.io.logs._assemble import group_printed
+
             sink.extend(group_printed(lines, source))
 
 

@@ -15,11 +15,8 @@ import csv
 import sys
 import time
 
-import numpy as np
-
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_path
-from steadyaim.report.ahrs import euler_deg
 
 
 def register(sub) -> None:
@@ -45,9 +42,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
     import steadyaim.estimation.ahrs as ahrs
     from steadyaim.cli._inputs import call_quietly, print_warnings
     from steadyaim.io.imu import load_imu
+    from steadyaim.report.ahrs import euler_deg
 
     t0 = time.perf_counter()
     # a regular file; what the log parsers print becomes warnings (stdout stays ours)
@@ -124,6 +124,8 @@ def run(args) -> int:
 
 
 def _write_csv(path, t, res) -> None:
+    from steadyaim.report.ahrs import euler_deg
+
     eul = euler_deg(res.q)
     try:
         f = open(path, "w", newline="")

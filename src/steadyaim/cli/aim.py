@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from steadyaim.cli._common import (
     CLIError,
     add_mount_args,
@@ -21,7 +19,6 @@ from steadyaim.cli._inputs import (
     parse_triple,
 )
 from steadyaim.conventions import SEQUENCES
-from steadyaim.geometry.aiming import aim, target_direction_geodetic
 
 
 def register(sub) -> None:
@@ -63,6 +60,8 @@ def register(sub) -> None:
 
 def _uncertainty(args, yaw, pitch, roll, taz, tel, mount, mseq, range_m) -> dict | None:
     """The 1σ pointing ellipse (mrad) for --attitude-std / --position-std, or None."""
+    import numpy as np
+
     if getattr(args, "attitude_std", None) is None and getattr(args, "position_std", None) is None:
         return None
     if args.sequence != "zxy":
@@ -102,6 +101,10 @@ def _uncertainty(args, yaw, pitch, roll, taz, tel, mount, mseq, range_m) -> dict
 
 
 def run(args) -> int:
+    import numpy as np
+
+    from steadyaim.geometry.aiming import aim, target_direction_geodetic
+
     yaw, pitch, roll = parse_attitude(args.attitude, "--attitude")
     mount, mseq = resolve_mount_args(args, args.sequence)
     out: dict = {}

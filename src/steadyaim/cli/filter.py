@@ -14,11 +14,8 @@ import math
 import sys
 import warnings as _warnings
 
-import numpy as np
-
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_path, print_warnings
-from steadyaim.io.files import read_csv
 
 #: Relative spread of the sample interval above which the per-sample models (paper,
 #: adaptive) warn; the cv model follows the time stamps.
@@ -73,6 +70,10 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
     an angle beyond ±1e6° is refused (no float that large is a meaningful angle
     in degrees: its fraction of a turn is gone).
     """
+    import numpy as np
+
+    from steadyaim.io.files import read_csv
+
     tab = read_csv(path, "input file")
     header, rows = tab.header, tab.rows
     for w in tab.warnings:
@@ -130,6 +131,8 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
 
 
 def run(args) -> int:
+    import numpy as np
+
     from steadyaim.estimation.kalman.api import _filter_angles
     from steadyaim.geometry.rotations import wrap_angle
 

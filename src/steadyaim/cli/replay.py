@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 import time
 
-import numpy as np
-
 from steadyaim.cli._common import CLIError, add_mount_args, print_json, resolve_mount_args
 from steadyaim.cli._inputs import check_option, out_path, parse_geodetic
 
@@ -68,6 +66,8 @@ def _mount(args):
     """``(spec, C_turntable_from_body, angles)`` from ``--mount-file`` (read here, once:
     ``spec`` is its record, ``angles`` None) or ``--mount`` (``spec`` None, ``angles`` its
     zxy angles in radians, zero without the option)."""
+    import numpy as np
+
     from steadyaim.geometry.rotations import mount_matrix
 
     if args.mount_file is not None:  # "" too: an empty path is an error
@@ -120,6 +120,8 @@ def play_mavlink(player, args) -> int:
     """Run a :class:`steadyaim.live.vehicle.VehiclePlayer` per the ``--mavlink`` options."""
     import signal
 
+    import numpy as np
+
     from ..io.mavlink import parse_url
     from ..live.vehicle import play
 
@@ -146,6 +148,8 @@ def play_mavlink(player, args) -> int:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from steadyaim.analysis.replay import gimbal_look_points, replay, replay_warnings
     from steadyaim.cli.info import finite_json, load_with_progress
     from steadyaim.io.mountfile import pitch_encoder_zero_deg

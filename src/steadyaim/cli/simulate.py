@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from steadyaim.cli._common import (
     CLIError,
     add_mount_args,
@@ -93,6 +91,8 @@ def _load(arg: str):
 
 
 def run(args) -> int:
+    import numpy as np
+
     from steadyaim.analysis.reproduce import pointing_errors
 
     if args.seed < 0:

@@ -3,7 +3,8 @@
 One scalar kernel, :func:`aim_one`, does the arithmetic; the batch kernels loop
 over it (serial and multi-threaded), so the real-time stepper and the batch
 path compute the same numbers bit for bit. Compiled code is cached on disk
-(``cache=True``) so a CLI start does not recompile.
+(``cache=True``) so a CLI start does not recompile. The plain-Python twin of the
+scalar kernels, for one answer without numba, is :mod:`steadyaim.geometry._scalar`.
 """
 
 from __future__ import annotations
@@ -13,9 +14,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: Below this hypot(x2, y2) the line of sight is at the turntable's zenith or
-#: nadir and its azimuth is undefined.
-SINGULAR_EPS = 1e-12
+from steadyaim.geometry._scalar import SINGULAR_EPS
 
 
 @njit(cache=True, inline="always")

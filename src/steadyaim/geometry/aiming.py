@@ -9,6 +9,7 @@ quadrants) and divides by zero at ``y2 = 0``.
 from __future__ import annotations
 
 import math
+import sys
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -22,8 +23,18 @@ from steadyaim._validate import (
     reduce_degrees,
 )
 from steadyaim.conventions import sequence_code
-from steadyaim.geometry import _kernels
+from steadyaim.geometry import _scalar
 from steadyaim.geometry.rotations import mount_matrix
+
+#: The compiled kernels' module; imported on first use (numba costs a process ~0.5 s).
+_KERNELS = "steadyaim.geometry._kernels"
+
+
+def _kernels():
+    """:mod:`steadyaim.geometry._kernels`, imported on first use."""
+    import steadyaim.geometry._kernels as k
+
+    return k
 
 __all__ = [
     "los_vector",
@@ -107,7 +118,7 @@ def turntable_angles(v, *, degrees: bool = False) -> TurntableAngles:
     v = as_vectors("v", v)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     h = np.hypot(x, y)
-    singular = h < _kernels.SINGULAR_EPS * np.maximum(np.linalg.norm(v, axis=-1), 1e-300)
+    singular = h < _scalar.SINGULAR_EPS * np.maximum(np.linalg.norm(v, axis=-1), 1e-300)
     if np.any(np.linalg.norm(v, axis=-1) == 0):
         raise ValueError("v has a zero-length vector")
     az = np.where(singular, SINGULAR_AZIMUTH, np.arctan2(x, y))
@@ -276,7 +287,15 @@ def aim(
         and type(target_azimuth) in _SCALAR
         and type(target_pitch) in _SCALAR
     ):
-        # one-sample fast path (no arrays); a sum of finite numbers is finite
+        # one-sample fast path (no arrays); a sum of finite numbers is finite. Until the
+        # compiled kernels are loaded (by anything) their plain-Python twin answers, so one
+        # answer (`steadyaim aim`) needs no numba; once loaded, the kernel is faster
+        # (they agree to 1e-12: tests/test_rotations.py)
+        k = sys.modules.get(_KERNELS)
+        if k is None:
+            one, L3 = _scalar.aim_one, L3.tolist()
+        else:
+            one = k.aim_one
         if not math.isfinite(yaw + pitch + roll + target_azimuth + target_pitch):
             _check_finite_scalars(args)
         if abs(pitch) > _PITCH_LIM[degrees] or abs(target_pitch) > _PITCH_LIM[degrees]:
@@ -286,7 +305,7 @@ def aim(
             if abs(yaw) + abs(roll) + abs(target_azimuth) > _BIG_DEG:
                 yaw, roll = reduce_degrees(float(yaw)), reduce_degrees(float(roll))
                 target_azimuth = reduce_degrees(float(target_azimuth))
-            az, el, sing = _kernels.aim_one(
+            az, el, sing = one(
                 yaw * _D2R,
                 pitch * _D2R,
                 roll * _D2R,
@@ -296,7 +315,7 @@ def aim(
                 code,
             )
             return AimResult(az * _R2D, el * _R2D, sing)
-        az, el, sing = _kernels.aim_one(yaw, pitch, roll, target_azimuth, target_pitch, L3, code)
+        az, el, sing = one(yaw, pitch, roll, target_azimuth, target_pitch, L3, code)
         return AimResult(az, el, sing)
 
     arrs = [as_float_array(n, a, finite=False) for n, a in zip(_ARG_NAMES, args)]
@@ -317,7 +336,7 @@ def aim(
     if L3.ndim > 2:
         L3 = np.ascontiguousarray(np.broadcast_to(L3, shape + (3, 3))).reshape(-1, 3, 3)
     y_, p_, r_, a_, e_ = flat
-    az, el, sing, n_bad = _kernels.aim_batch(y_, p_, r_, a_, e_, L3, code)
+    az, el, sing, n_bad = _kernels().aim_batch(y_, p_, r_, a_, e_, L3, code)
     if n_bad:  # the kernel counted non-finite inputs; name the first offending argument
         for name, a in zip(_ARG_NAMES, arrs):
             if not np.all(np.isfinite(a)):
@@ -352,6 +371,8 @@ class Aimer:
         if L3.ndim != 2:
             raise ValueError("mount must be a single mount for a stepper")
         self.C_turntable_from_body = np.ascontiguousarray(L3)
+        k = _kernels()
+        self._aim_one, self._angles_of = k.aim_one, k.angles_of
         self.degrees = degrees
         self.sequence = sequence
         self.last_azimuth = 0.0
@@ -383,7 +404,7 @@ class Aimer:
                         reduce_degrees(args[3]), args[4])
             args = (math.radians(args[0]), math.radians(args[1]), math.radians(args[2]),
                     math.radians(args[3]), math.radians(args[4]))
-        az, el, sing = _kernels.aim_one(*args, self.C_turntable_from_body, self._code)
+        az, el, sing = self._aim_one(*args, self.C_turntable_from_body, self._code)
         if sing:
             az = self.last_azimuth
         else:
@@ -402,7 +423,7 @@ class Aimer:
             as_vectors("I0", I0)
             raise ValueError(f"C_body_from_geo must be (3, 3) and I0 (3,); got "
                              f"{np.shape(C_body_from_geo)} and {np.shape(I0)}")
-        az, el, sing = _kernels.angles_of(float(v[0]), float(v[1]), float(v[2]))
+        az, el, sing = self._angles_of(float(v[0]), float(v[1]), float(v[2]))
         if sing:
             az = self.last_azimuth
         else:
@@ -568,5 +589,5 @@ def los_error(azimuth, pitch, C_turntable_from_body, C_body_from_geo, los) -> np
         raise ValueError(f"los must be (3,) or ({n}, 3); got {lv.shape}")
     lv = np.ascontiguousarray(lv.reshape(-1, 3))  # (1, 3): one line of sight for all
     out = np.empty(n)
-    _kernels.los_error_batch(az, el, L3, C, lv, out)
+    _kernels().los_error_batch(az, el, L3, C, lv, out)
     return out

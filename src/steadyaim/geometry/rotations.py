@@ -16,12 +16,15 @@ References
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from steadyaim._validate import as_float_array, as_vectors, check_rotation_matrix
 from steadyaim.conventions import check_quat_order, sequence_code
+
+if TYPE_CHECKING:  # scipy's import costs ~0.3 s: the functions that use it import it
+    from scipy.spatial.transform import Rotation
 
 __all__ = [
     "angle_between",
@@ -416,6 +419,8 @@ def quat_from_matrix(C_a_from_b, *, order: str, check: bool = True):
             (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = C.tolist()
             w, x, y, z = _q_of_r(m00, m01, m02, m10, m11, m12, m20, m21, m22)
             return (w, x, y, z) if order == "wxyz" else (x, y, z, w)
+    from scipy.spatial.transform import Rotation
+
     q = Rotation.from_matrix(C.reshape(-1, 3, 3)).as_quat()  # xyzw
     q = np.where(q[:, 3:4] < 0, -q, q).reshape(C.shape[:-2] + (4,))
     return q if order == "xyzw" else q[..., [3, 0, 1, 2]]
@@ -439,6 +444,8 @@ def matrix_from_quat(q_a_from_b, *, order: str, check: bool = True) -> np.ndarra
     if r is not None:
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
         return np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
+    from scipy.spatial.transform import Rotation
+
     xyzw = q if order == "xyzw" else q[..., [1, 2, 3, 0]]
     return Rotation.from_quat(xyzw.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
@@ -601,24 +608,32 @@ def matrix_from_rotvec(rotvec, *, check: bool = True) -> np.ndarray:
     >>> bool(np.allclose(matrix_from_rotvec([0.0, 0.0, 0.3]), sa.Lz(0.3)))  # eq. 2 = active Rz
     True
     """
+    from scipy.spatial.transform import Rotation
+
     r = as_vectors("rotvec", rotvec) if check else np.asarray(rotvec, dtype=np.float64)
     return Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix().reshape(r.shape + (3,))
 
 
 def rotvec_from_matrix(C_a_from_b, *, check: bool = True) -> np.ndarray:
     """Inverse of :func:`matrix_from_rotvec` (angle in ``[0, π]``)."""
+    from scipy.spatial.transform import Rotation
+
     C = check_rotation_matrix("C_a_from_b", C_a_from_b) if check else np.asarray(C_a_from_b)
     return Rotation.from_matrix(C.reshape(-1, 3, 3)).as_rotvec().reshape(C.shape[:-1])
 
 
 def rotation_from_matrix(C_a_from_b) -> Rotation:
     """scipy ``Rotation`` whose ``apply(v_b)`` gives ``v_a`` (shape ``(N,)`` or single)."""
+    from scipy.spatial.transform import Rotation
+
     C = check_rotation_matrix("C_a_from_b", C_a_from_b)
     return Rotation.from_matrix(C)
 
 
 def matrix_from_rotation(rotation: Rotation) -> np.ndarray:
     """``C_a_from_b`` of a scipy ``Rotation`` that maps ``b`` coordinates to ``a``."""
+    from scipy.spatial.transform import Rotation
+
     if not isinstance(rotation, Rotation):
         raise ValueError(f"rotation must be a scipy Rotation; got {type(rotation).__name__}")
     return rotation.as_matrix()
