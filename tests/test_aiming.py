@@ -269,3 +269,76 @@ def test_los_error_bad_shapes():
         los_error(np.zeros(2), np.zeros(2), np.eye(3), C[:1], (0, 1, 0))
     with pytest.raises(ValueError, match="los must be"):
         los_error(np.zeros(2), np.zeros(2), np.eye(3), C, np.zeros((3, 3)))
+
+
+def _scipy_body_from_geo(yaw, pitch, roll, code):
+    """L1 from scipy's intrinsic rotations: zxy is Z(-yaw) X(pitch) Y(roll) transposed; the
+    paper's Lz(yaw) Lx(pitch) Ly(roll) is Z(yaw) X(-pitch) Y(-roll) as it stands."""
+    if code == 0:
+        return Rotation.from_euler("ZXY", [-yaw, pitch, roll]).as_matrix().T
+    return Rotation.from_euler("ZXY", [yaw, -pitch, -roll]).as_matrix()
+
+
+def test_scalar_twin_equals_the_batch_kernel_and_scipy():
+    """The plain-Python aiming chain (one answer without numba) against the compiled batch
+    kernel to 1e-12 rad, and both against scipy: the turntable line of sight rebuilt from
+    the angles is ``L3 L1 I0``. Random attitudes, targets and mounts, with pitch and target
+    pitch at exactly ±90° and yaw and azimuth at exactly ±180° among them."""
+    from steadyaim.geometry import _kernels, _scalar
+
+    rng = np.random.default_rng(27)
+    n = 4000
+    half = math.pi / 2
+    yaw, az0 = rng.uniform(-math.pi, math.pi, (2, n))
+    pitch, el0 = rng.uniform(-half, half, (2, n))
+    roll = rng.uniform(-math.pi, math.pi, n)
+    edges = rng.random((4, n)) < 0.1  # the edges, exactly
+    pitch[edges[0]] = rng.choice([-half, half], edges[0].sum())
+    el0[edges[1]] = rng.choice([-half, half], edges[1].sum())
+    yaw[edges[2]] = rng.choice([-math.pi, math.pi], edges[2].sum())
+    az0[edges[3]] = rng.choice([-math.pi, math.pi], edges[3].sum())
+    mounts = Rotation.random(8, random_state=5).as_matrix()
+    for code in (0, 1):
+        for L3 in mounts:
+            L3 = np.ascontiguousarray(L3)
+            b_az, b_el, b_sing, bad = _kernels.aim_batch(yaw, pitch, roll, az0, el0, L3, code)
+            assert bad == 0
+            rows = L3.tolist()
+            s = np.array([_scalar.aim_one(*args, rows, code)
+                          for args in zip(yaw, pitch, roll, az0, el0)])
+            np.testing.assert_array_equal(s[:, 2].astype(bool), b_sing)
+            np.testing.assert_allclose(s[:, 1], b_el, rtol=0, atol=1e-12)
+            d_az = np.remainder(s[:, 0] - b_az + math.pi, 2 * math.pi) - math.pi
+            np.testing.assert_allclose(d_az, 0.0, atol=1e-12)
+            assert np.all((s[:, 0] > -math.pi) & (s[:, 0] <= math.pi))
+            C = np.stack([_scipy_body_from_geo(*a, code) for a in zip(yaw, pitch, roll)])
+            I2 = np.einsum("ij,njk,nk->ni", L3, C, sa.los_vector(az0, el0))
+            for a, e in ((s[:, 0], s[:, 1]), (b_az, b_el)):
+                np.testing.assert_allclose(sa.los_vector(a, e), I2, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("sequence", ["zxy", "paper"])
+def test_aim_of_one_sample_is_the_same_with_or_without_the_kernels_loaded(sequence,
+                                                                         monkeypatch):
+    """aim() on scalars answers with the plain-Python twin until the compiled kernels are
+    loaded (what `steadyaim aim` gets) and with the kernel after: the same answers."""
+    import sys
+
+    from steadyaim.geometry import _kernels
+
+    rng = np.random.default_rng(3)
+    cases = [(*rng.uniform(-180, 180, 1), *rng.uniform(-90, 90, 1), *rng.uniform(-180, 180, 2),
+              *rng.uniform(-90, 90, 1)) for _ in range(200)]
+    cases += [(180.0, 90.0, -180.0, -180.0, -90.0), (-180.0, -90.0, 0.0, 180.0, 90.0),
+              (1e20, 45.0, -1e19, 3e18, 10.0)]
+    mount = (1.5, -0.7, 2.0)
+    compiled = [sa.aim(*c, mount=mount, sequence=sequence, degrees=True) for c in cases]
+    radians = [sa.aim(*np.radians(c[:5]).tolist(), sequence=sequence) for c in cases[:50]]
+    monkeypatch.delitem(sys.modules, _kernels.__name__)
+    twin = [sa.aim(*c, mount=mount, sequence=sequence, degrees=True) for c in cases]
+    twin_rad = [sa.aim(*np.radians(c[:5]).tolist(), sequence=sequence) for c in cases[:50]]
+    assert _kernels.__name__ not in sys.modules  # the twin answered: nothing imported it
+    for k, t in zip(compiled + radians, twin + twin_rad):
+        assert type(t[0]) is float and t.singular == k.singular
+        assert t[1] == pytest.approx(k[1], abs=1e-10)  # degrees: 1e-12 rad
+        assert math.remainder(t[0] - k[0], 360.0) == pytest.approx(0.0, abs=1e-10)

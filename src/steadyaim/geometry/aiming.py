@@ -290,7 +290,7 @@ def aim(
         # one-sample fast path (no arrays); a sum of finite numbers is finite. Until the
         # compiled kernels are loaded (by anything) their plain-Python twin answers, so one
         # answer (`steadyaim aim`) needs no numba; once loaded, the kernel is faster
-        # (they agree to 1e-12: tests/test_rotations.py)
+        # (they agree to 1e-12: tests/test_aiming.py)
         k = sys.modules.get(_KERNELS)
         if k is None:
             one, L3 = _scalar.aim_one, L3.tolist()
