@@ -136,3 +136,59 @@ def test_reads_the_types_the_dataflash_loader_reads():
     from steadyaim.io.logs import dataflash
 
     assert set(REPLAY_TYPES) == set(dataflash._TYPES)
+
+
+def _damaged(raw: np.ndarray, rng) -> list[np.ndarray]:
+    """Copies of ``raw`` cut, with junk or zeros inserted or written over records, an
+    undefined type, garbage at the end (in and beyond the quiet tail), and tiny files."""
+    def junk(k):
+        return rng.integers(0, 256, k).astype(np.uint8)
+
+    cat = np.concatenate
+    out = [raw[:k] for k in (0, 2, 3, 4, 7, 90, 150, 5003)]
+    for _ in range(12):
+        at, k = int(rng.integers(100, raw.size - 700)), int(rng.integers(1, 600))
+        over = raw.copy()
+        over[at:at + k] = junk(k)
+        zero = raw.copy()
+        zero[at:at + k] = 0
+        out += [raw[:at], cat([raw[:at], junk(k), raw[at:]]), over, zero]
+    out += [cat([raw[:5000], np.frombuffer(b"\xa3\x95\xfe" + bytes(20), np.uint8), raw[5000:]]),
+            cat([raw, junk(100)]), cat([raw, junk(900)]), cat([raw, np.zeros(8192, np.uint8)]),
+            cat([raw[:4000], np.frombuffer(b"\xa3\x95" * 40, np.uint8), raw[4000:]]),
+            np.frombuffer(b"\xa3\x95\x80abc", np.uint8), junk(5000)]
+    return out
+
+
+def test_python_scan_equals_the_compiled_scan():
+    """The reader's two scans (``_scan_py`` for one small log in a fresh process, without
+    loading numba's kernels; ``_scan`` compiled) give the same records, skipped bytes, stop
+    and bad-byte tallies on every log and on damaged copies; the gathers the same bytes."""
+    from steadyaim.io.logs import dataflash_fast as dff
+
+    rng = np.random.default_rng(27)
+    for path in LOGS:
+        raw = np.fromfile(path, dtype=np.uint8)
+        for data in [raw, *(_damaged(raw, rng) if path == TRIMMED else [])]:
+            py = dff._scan_py(data, dff.FMT_LEN, dff.QUIET_TAIL)
+            nb = dff._scan(data, dff.FMT_LEN, dff.QUIET_TAIL)
+            for name, a, b in zip(("offsets", "types", "end", "skipped", "stop", "bad"), py, nb):
+                assert np.array_equal(a, b), (path.name, data.size, name)
+            offs = py[0][py[0] + 40 <= data.size]
+            assert np.array_equal(dff._gather_np(data, offs, 37), dff._gather(data, offs, 37))
+
+
+def test_read_records_is_the_same_on_either_scan(monkeypatch):
+    from steadyaim.io.logs import dataflash_fast as dff
+
+    monkeypatch.setattr(dff, "_compiled_loaded", lambda: False)  # as in a fresh process
+    py = read_records(TRIMMED)
+    monkeypatch.setattr(dff, "PY_SCAN_MAX_BYTES", -1)  # the compiled scan and gather
+    nb = read_records(TRIMMED)
+    assert (py.end, py.skipped, py.counts, py.formats, py.stopped_at, py.bad_bytes) == \
+        (nb.end, nb.skipped, nb.counts, nb.formats, nb.stopped_at, nb.bad_bytes)
+    for t in nb.messages:
+        assert np.array_equal(py.offsets[t], nb.offsets[t])
+        for c, v in nb.messages[t].items():
+            assert py.messages[t][c].dtype == v.dtype
+            assert np.array_equal(py.messages[t][c], v, equal_nan=v.dtype.kind == "f"), (t, c)

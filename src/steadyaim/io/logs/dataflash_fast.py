@@ -98,6 +98,78 @@ def _scan(data, fmt_len, quiet_tail):  # pragma: no cover - compiled
     return offs[:k], typ[:k], end, skipped, stop, bad
 
 
+#: Logs up to this size are scanned by :func:`_scan_py` while numba's kernels are not loaded
+#: in the process: loading them (numba's target, and scipy.linalg that it imports) costs a
+#: fresh process ~0.5 s, the Python scan ~15 ns a byte of a sound log (0.02 s for the
+#: shared 1.4 MB log, `steadyaim info`'s case); beyond, or once loaded, the kernel.
+PY_SCAN_MAX_BYTES = 8 * 2**20
+
+
+def _scan_py(data: np.ndarray, fmt_len, quiet_tail):
+    """:func:`_scan` in Python: a record a step, a run of skipped bytes at once (numpy
+    counts their pairs); the same outputs (tests/test_dataflash_fast.py holds them equal on
+    every shared log and on damaged copies)."""
+    raw = data.tobytes()
+    n = len(raw)
+    lengths = [-1] * 256
+    lengths[0x80] = fmt_len
+    offs: list[int] = []
+    typ: list[int] = []
+    spans: list[tuple[int, int]] = []  # [lo, hi) of skipped bytes that count as bad
+    tail = n if n < quiet_tail else n - quiet_tail + 1  # bad bytes start before this
+    ofs = skipped = end = 0
+    stop = -1
+    while ofs + 3 < n:
+        if raw[ofs] != 0xA3 or raw[ofs + 1] != 0x95:  # skip to the next header
+            nxt = raw.find(b"\xa3\x95", ofs + 1)
+            to = n - 3 if nxt < 0 or nxt > n - 3 else nxt
+            if ofs < tail:
+                spans.append((ofs, min(to, tail)))
+            skipped += to - ofs
+            ofs = to
+            continue
+        t = raw[ofs + 2]
+        ln = lengths[t]
+        if ln == -1:  # a type no FMT defined (yet): pymavlink's indexer stops here
+            stop = ofs
+            break
+        if ln < 3:
+            ofs += 1
+            skipped += 1
+            continue
+        if t == 0x80:
+            if ofs + 5 > n:
+                break
+            lengths[raw[ofs + 3]] = raw[ofs + 4]
+        offs.append(ofs)
+        typ.append(t)
+        if ofs + ln <= n:
+            end = ofs + ln
+        ofs += ln
+    bad = np.zeros((3, 65536), dtype=np.int64)
+    bad[1, :] = -1
+    bad[2, 1] = -1
+    if spans:
+        pos = np.concatenate([np.arange(lo, hi, dtype=np.int64) for lo, hi in spans])
+        codes = data[pos].astype(np.int64) * 256 + data[pos + 1]
+        bad[0] = np.bincount(codes, minlength=65536)
+        seen, first = np.unique(codes, return_index=True)
+        bad[1, seen] = pos[first]
+        bad[2, :3] = pos.size, pos[0], pos[-1]
+    return (np.array(offs, dtype=np.int64), np.array(typ, dtype=np.uint8), end, skipped, stop,
+            bad)
+
+
+def _compiled_loaded() -> bool:
+    """Whether this process has loaded (or compiled) the compiled scan already."""
+    return bool(_scan.signatures)
+
+
+def _gather_np(data: np.ndarray, offs: np.ndarray, size: int) -> np.ndarray:
+    """:func:`_gather` with numpy indexing."""
+    return data[(offs + 3)[:, None] + np.arange(size)]
+
+
 @njit(cache=True)
 def _gather(data, offs, size):  # pragma: no cover - compiled
     """(n, size) bytes: the bodies (after the 3-byte header) of the records at ``offs``."""
@@ -189,9 +261,9 @@ _FMT_DTYPE = np.dtype([("type", "u1"), ("length", "u1"), ("name", "S4"), ("forma
                        ("columns", "S64")])
 
 
-def _fmt_records(data: np.ndarray, offs: np.ndarray) -> list[FmtInfo]:
+def _fmt_records(data: np.ndarray, offs: np.ndarray, gather=_gather) -> list[FmtInfo]:
     offs = offs[offs + FMT_LEN <= data.shape[0]]
-    rec = _gather(data, offs, FMT_LEN - 3).view(_FMT_DTYPE).reshape(-1)
+    rec = gather(data, offs, FMT_LEN - 3).view(_FMT_DTYPE).reshape(-1)
     out = []
     for t, ln, name, fmt, cols in zip(rec["type"].tolist(), rec["length"].tolist(),
                                       rec["name"].tolist(), rec["format"].tolist(),
@@ -258,8 +330,13 @@ def read_records(path, types=REPLAY_TYPES) -> DataFlashRecords:
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise LogFormatError(f"{p}: empty file")
-    offs, typ, end, skipped, stop, bad = _scan(data, FMT_LEN, QUIET_TAIL)
-    fmts = _fmt_records(data, offs[typ == FMT_TYPE])
+    gather = _gather
+    if data.size <= PY_SCAN_MAX_BYTES and not _compiled_loaded():  # see PY_SCAN_MAX_BYTES
+        offs, typ, end, skipped, stop, bad = _scan_py(data, FMT_LEN, QUIET_TAIL)
+        gather = _gather_np
+    else:
+        offs, typ, end, skipped, stop, bad = _scan(data, FMT_LEN, QUIET_TAIL)
+    fmts = _fmt_records(data, offs[typ == FMT_TYPE], gather)
     if not fmts:
         raise LogFormatError(f"{p}: no DataFlash FMT records")
     by_type: dict[int, FmtInfo] = {}
@@ -294,7 +371,7 @@ def read_records(path, types=REPLAY_TYPES) -> DataFlashRecords:
                 f"{p}: DataFlash format {f.name}: {f.format!r} is {size} bytes, the FMT "
                 f"says {f.length - 3}")
         o = offs[typ == t]
-        rec = _gather(data, o, size).view(dt).reshape(-1)
+        rec = gather(data, o, size).view(dt).reshape(-1)
         out.messages[f.name] = _columns(rec, scale)
         out.offsets[f.name] = o
     return out
