@@ -6,10 +6,16 @@ messages, its attitude from the component that sent most of them (a gimbal contr
 with the vehicle's system id may send its own ``ATTITUDE``). What is read from which
 message, the time base of messages without ``time_boot_ms`` and the boot sessions (placed
 by the wall clock): docs/replay.md#what-is-read-from-each-format and the sections after it.
+
+Two message readers, one result (``reader=``, else ``$STEADYAIM_TLOG_READER``, else
+``"auto"``): ``"fast"`` (:func:`steadyaim.io.logs.tlog_fast.read_records`, compiled, the
+same messages as pymavlink's), ``"pymavlink"`` (its ``mavmmaplog``, message by message)
+and ``"auto"`` (the fast reader; pymavlink where it refuses or fails).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import struct
@@ -30,7 +36,7 @@ from steadyaim.io.logs._assemble import (
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
-__all__ = ["load_tlog", "read_tlog", "walk_tlog"]
+__all__ = ["load_tlog", "read_tlog", "walk_tlog", "READERS", "READER_ENV"]
 
 _TYPES = [
     "ATTITUDE",
@@ -44,6 +50,10 @@ _TYPES = [
 ]
 _ATT = ("ATTITUDE", "ATTITUDE_QUATERNION")
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+#: Values of ``reader=``.
+READERS = ("auto", "fast", "pymavlink")
+#: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
+READER_ENV = "STEADYAIM_TLOG_READER"
 
 
 def _packet_size(data: bytes, off: int) -> int | None:
@@ -118,20 +128,42 @@ def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
     return rows, n
 
 
-def read_tlog(path, *, progress=None) -> LogRecords:
+def _choice(reader) -> str:
+    how = reader if reader is not None else (os.environ.get(READER_ENV) or "auto")
+    if how not in READERS:
+        src = "reader=" if reader is not None else f"${READER_ENV}"
+        raise ValueError(f"tlog reader {how!r} ({src}): choose one of {', '.join(READERS)}")
+    return how
+
+
+def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
     """Record reader: the vehicle's needed MAVLink messages of a tlog, on one timeline.
 
     The stages, in order: check the stamp + packet sequence (:func:`_check_packets`),
-    decode the messages (:func:`_decode`), keep the vehicle's (:func:`_vehicle_rows`),
-    put every row on one timeline (:func:`_timeline`), then the streams from the rows
-    of each type (:func:`_attitude`, :func:`_gyro`, :func:`_positions`,
-    :func:`_gimbal_devices`, :func:`_mounts`).
+    decode the messages (:func:`_decode_fast` or :func:`_decode`, by ``reader``: module
+    doc), keep the vehicle's (:func:`_vehicle_rows`), put every row on one timeline
+    (:func:`_timeline`), then the streams from the rows of each type (:func:`_attitude`,
+    :func:`_gyro`, :func:`_positions`, :func:`_gimbal_devices`, :func:`_mounts`).
     """
     p = os.fspath(path)
+    how = _choice(reader)
     with open(p, "rb") as f:
         data = f.read()
-    walk, warns = _check_packets(p, data)
-    rows, n = _decode(p, data, walk, progress)
+    walk, warns = _check_packets(p, data, fast=how != "pymavlink")
+    rows = None
+    if how != "pymavlink":
+        try:
+            rows, n = _decode_fast(p, progress)
+        except LogFormatError:  # refused: pymavlink reads it (auto), or says why
+            if how == "fast":
+                raise
+        except Exception as e:  # a failure of the fast reader itself: say so, read it anyway
+            if how == "fast":
+                raise
+            warns.append(f"the fast tlog reader failed ({type(e).__name__}: {e}); "
+                         "read with pymavlink")
+    if rows is None:
+        rows, n = _decode(p, data, walk, progress)
     rows, sysid, compid = _vehicle_rows(p, rows, warns)
     time, session, sessions = _timeline(p, rows, compid)
     meta: dict = {"system_id": int(sysid), "component_id": int(compid), "messages_read": n,
@@ -163,10 +195,18 @@ def read_tlog(path, *, progress=None) -> LogRecords:
     )
 
 
-def _check_packets(p: str, data: bytes) -> tuple[dict, list[str]]:
-    """:func:`walk_tlog` of the file's bytes and the warnings it gives (truncation,
+def _check_packets(p: str, data: bytes, fast: bool = False) -> tuple[dict, list[str]]:
+    """:func:`walk_tlog` of the file's bytes (``fast``: its compiled twin
+    :func:`steadyaim.io.logs.tlog_fast.walk`) and the warnings it gives (truncation,
     corruption); :class:`LogFormatError` if not one packet is complete."""
-    walk = walk_tlog(data)
+    if fast:
+        from steadyaim.io.logs.tlog_fast import walk as walk_fast
+
+        packets, end, corrupt = walk_fast(np.frombuffer(data, dtype=np.uint8))
+        walk = {"packets": int(packets), "end": int(end), "truncated": len(data) - int(end),
+                "corrupt": [tuple(c) for c in corrupt.tolist()]}
+    else:
+        walk = walk_tlog(data)
     if walk["packets"] == 0:
         raise LogFormatError(
             f"{p}: telemetry log too short or damaged: no complete MAVLink packet in "
@@ -203,6 +243,29 @@ def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[list[tuple], int
         return _messages(m, max(len(data), 1), progress)
     finally:
         m.close()
+
+
+def _decode_fast(p: str, progress) -> tuple[list[tuple], int]:
+    """The rows of :func:`_decode` (the same messages, values and order) through
+    :func:`steadyaim.io.logs.tlog_fast.read_records`; each ``msg`` is a named tuple of
+    the message's fields."""
+    from collections import namedtuple
+
+    from steadyaim.io.logs.tlog_fast import read_records
+
+    r = read_records(p, _TYPES)
+    if progress:
+        progress(50, 100)
+    rows: list = [None] * len(r.order)
+    for typ, cols in r.messages.items():
+        names = [k for k in cols if not k.startswith("_")]
+        msgs = map(namedtuple(typ, names)._make, zip(*(cols[k].tolist() for k in names)))
+        boot = (cols["time_boot_ms"] / 1e3).tolist() if "time_boot_ms" in cols else None
+        for j, (i, s, c, t, m) in enumerate(zip(cols["_seq"].tolist(), cols["_sysid"].tolist(),
+                                                cols["_compid"].tolist(),
+                                                cols["_timestamp"].tolist(), msgs)):
+            rows[i] = (typ, s, c, t, boot[j] if boot is not None else math.nan, m)
+    return rows, len(rows)
 
 
 def _vehicle_rows(p: str, rows: list[tuple], warns: list[str]) -> tuple[list[tuple], int, int]:
@@ -364,9 +427,10 @@ def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> l
     return out
 
 
-def load_tlog(path, *, progress=None) -> FlightLog:
+def load_tlog(path, *, progress=None, reader=None) -> FlightLog:
     """MAVLink ``.tlog`` -> :class:`FlightLog` (``progress`` as in
-    :func:`~steadyaim.io.logs.load_log`).
+    :func:`~steadyaim.io.logs.load_log`; ``reader`` as in :func:`read_tlog`, the result
+    is the same).
 
     Examples
     --------
@@ -382,4 +446,6 @@ def load_tlog(path, *, progress=None) -> FlightLog:
     >>> bool(log.time[0] == first.time_boot_ms / 1e3), bool(log.pitch[0] == first.pitch)
     (True, True)
     """
-    return read_log(path, "MAVLink telemetry log", read_tlog, progress=progress)
+    _choice(reader)  # an unknown reader is the caller's error, not a damaged log
+    return read_log(path, "MAVLink telemetry log", functools.partial(read_tlog, reader=reader),
+                    progress=progress)
