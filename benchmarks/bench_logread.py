@@ -15,6 +15,12 @@ GPS screening, positions on the attitude times — identical either way
 
 Throughput is MB of log file per second; the ratio is fast / pymavlink (goal for
 the record reader >= 10x, issue 14).
+
+tlog (issue 25): the tlogs in tests/data, then the SITL tlogs in ../shared (bigger),
+each set in the same run: a bare pymavlink loop (``mavlink_connection(path)`` +
+``recv_match()`` until None, every message), the tlog stage's pymavlink reader
+(``mavmmaplog`` + ``recv_match(type=...)``), ``tlog_fast.read_records`` (the same
+messages, tests/test_tlog_fast.py), and the whole ``load_tlog`` on either reader.
 """
 
 from __future__ import annotations
@@ -83,6 +89,85 @@ def run(quick: bool = False) -> list[dict]:
     print(f"  fast reader: {t_pm / t_fast:.1f}x pymavlink's throughput "
           f"({t_pmf / t_fast:.1f}x with the fields read); goal >= 10x")
     out += _loader(files, mb, rep)
+    for label, tlogs in _tlogs():
+        out += _tlog(label, tlogs, rep)
+    return out
+
+
+def _tlogs() -> list[tuple[str, list[Path]]]:
+    """(label, files): the tests/data tlogs, and the shared SITL ones where present."""
+    sets = [("tests/data tlogs", sorted((ROOT / "tests" / "data").rglob("*.tlog")))]
+    for d in (ROOT.parent / "shared" / "sitl", ROOT.parent.parent / "shared" / "sitl"):
+        if d.is_dir():
+            sets.append(("shared SITL tlogs", sorted(d.rglob("*.tlog"))))
+            break
+    return [(label, files) for label, files in sets if files]
+
+
+def _tlog(label: str, files: list[Path], rep: int) -> list[dict]:
+    """tlog reading on one set of files: pymavlink loops against the fast reader, then the
+    loader on each reader (interleaved repeats)."""
+    import statistics
+    import time
+
+    from pymavlink import mavutil
+
+    from steadyaim.io.logs._series import LogFormatError
+    from steadyaim.io.logs.tlog import _TYPES, load_tlog
+    from steadyaim.io.logs.tlog_fast import read_records
+
+    mb = sum(p.stat().st_size for p in files) / 1e6
+    print(f"  {label}: {len(files)} files, {mb:.2f} MB: {', '.join(p.name for p in files)}")
+
+    def bare():
+        for p in files:
+            m = mavutil.mavlink_connection(str(p))
+            while m.recv_match() is not None:
+                pass
+            m.close()
+
+    def mmap():
+        for p in files:
+            m = mavutil.mavmmaplog(str(p))
+            while m.recv_match(type=_TYPES) is not None:
+                pass
+            m.close()
+
+    def load(reader):
+        t0 = time.perf_counter()
+        for p in files:
+            try:
+                load_tlog(p, reader=reader)
+            except LogFormatError:  # a tlog without vehicle attitude (a gimbal's link)
+                pass
+        return time.perf_counter() - t0
+
+    read_records(files[0], _TYPES)  # compile / load the kernels
+    reps = max(3, rep // 2)
+    t_bare = median_time(bare, repeat=reps)
+    t_mmap = median_time(mmap, repeat=reps)
+    t_fast = median_time(lambda: [read_records(p, _TYPES) for p in files], repeat=rep)
+    load("fast")
+    times: dict[str, list[float]] = {"fast": [], "pymavlink": []}
+    for _ in range(reps):
+        for reader in ("pymavlink", "fast"):
+            times[reader].append(load(reader))
+    t_lpm, t_lf = statistics.median(times["pymavlink"]), statistics.median(times["fast"])
+    out = [
+        row(f"{label}: bare pymavlink loop (every message)", t_bare, per="all files",
+            mb_per_s=mb / t_bare),
+        row(f"{label}: pymavlink mavmmaplog recv_match(type)", t_mmap, per="all files",
+            mb_per_s=mb / t_mmap),
+        row(f"{label}: steadyaim tlog_fast.read_records", t_fast, per="all files",
+            mb_per_s=mb / t_fast, ratio_vs_mmaplog=t_mmap / t_fast,
+            ratio_vs_bare=t_bare / t_fast),
+        row(f"{label}: load_tlog(reader='pymavlink')", t_lpm, per="all files",
+            mb_per_s=mb / t_lpm),
+        row(f"{label}: load_tlog(reader='fast') (default)", t_lf, per="all files",
+            mb_per_s=mb / t_lf, ratio_vs_pymavlink=t_lpm / t_lf),
+    ]
+    print(f"  {label}: loader {mb / t_lf:.1f} MB/s on the fast reader, {mb / t_lpm:.1f} MB/s "
+          f"on pymavlink ({t_lpm / t_lf:.1f}x); goal >= 20 MB/s")
     return out
 
 

@@ -245,12 +245,17 @@ def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[list[tuple], int
         m.close()
 
 
+@functools.lru_cache(maxsize=32)
+def _record_type(typ: str, names: tuple):
+    from collections import namedtuple
+
+    return namedtuple(typ, names)
+
+
 def _decode_fast(p: str, progress) -> tuple[list[tuple], int]:
     """The rows of :func:`_decode` (the same messages, values and order) through
     :func:`steadyaim.io.logs.tlog_fast.read_records`; each ``msg`` is a named tuple of
     the message's fields."""
-    from collections import namedtuple
-
     from steadyaim.io.logs.tlog_fast import read_records
 
     r = read_records(p, _TYPES)
@@ -259,7 +264,8 @@ def _decode_fast(p: str, progress) -> tuple[list[tuple], int]:
     rows: list = [None] * len(r.order)
     for typ, cols in r.messages.items():
         names = [k for k in cols if not k.startswith("_")]
-        msgs = map(namedtuple(typ, names)._make, zip(*(cols[k].tolist() for k in names)))
+        msgs = map(_record_type(typ, tuple(names))._make,
+                   zip(*(cols[k].tolist() for k in names)))
         boot = (cols["time_boot_ms"] / 1e3).tolist() if "time_boot_ms" in cols else None
         for j, (i, s, c, t, m) in enumerate(zip(cols["_seq"].tolist(), cols["_sysid"].tolist(),
                                                 cols["_compid"].tolist(),

@@ -321,6 +321,24 @@ def _dialect(name: str):
     return mod, known, crcx, inst
 
 
+@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=8)
+def _tables(dialect: str, types: tuple):
+    """:func:`_dialect`'s tables, the classes by name, which ids are read (``sel``: 2 =
+    returned, 1 = read by pymavlink, not returned), the wanted types the dialect has and
+    the names by id."""
+    mod, known, crcx, inst = _dialect(dialect)
+    by_name = {cls.msgname: (k, cls) for k, cls in mod.mavlink_map.items() if k < _NIDS}
+    sel = np.zeros(_NIDS, dtype=np.uint8)
+    for name in ("HEARTBEAT", "PARAM_VALUE"):  # pymavlink's skip_to_type reads these too
+        if name in by_name:
+            sel[by_name[name][0]] = 1
+    wanted = [t for t in types if t in by_name]
+    for t in wanted:
+        sel[by_name[t][0]] = 2
+    return known, crcx, inst, by_name, sel, wanted, {k: n for n, (k, _) in by_name.items()}
+
+
 def _dtype(cls) -> np.dtype:
     """The wire layout of a pymavlink message class (its ``unpacker`` format)."""
     fmt = cls.unpacker.format
@@ -380,21 +398,13 @@ def read_records(path, types) -> TlogRecords:
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise LogFormatError(f"{p}: empty file")
-    mod, known, crcx, inst = _dialect(mavutil.current_dialect)
-    by_name = {cls.msgname: (k, cls) for k, cls in mod.mavlink_map.items() if k < _NIDS}
-    sel = np.zeros(_NIDS, dtype=np.uint8)
-    for name in ("HEARTBEAT", "PARAM_VALUE"):  # pymavlink's skip_to_type reads these too
-        if name in by_name:
-            sel[by_name[name][0]] = 1
-    wanted = [t for t in types if t in by_name]
-    for t in wanted:
-        sel[by_name[t][0]] = 2
+    known, crcx, inst, by_name, sel, wanted, id_of = _tables(mavutil.current_dialect,
+                                                             tuple(types))
     ids, src, stamps, starts, lens, store, fail = _read(data, known, crcx, sel, inst)
     if fail >= 0:
         raise LogFormatError(
             f"{p}: telemetry log damaged: the first message of a type at offset {fail} "
             "cannot be read (pymavlink's indexer fails there)")
-    id_of = {k: name for name, (k, _) in by_name.items()}
     out = TlogRecords(path=p, order=np.array([id_of[i] for i in ids.tolist()], dtype=object))
     for t in wanted:
         k, cls = by_name[t]
