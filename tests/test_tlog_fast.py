@@ -201,3 +201,65 @@ def test_reader_choice(monkeypatch, tmp_path):
     p.write_bytes(SMALL.read_bytes()[:40])
     with pytest.raises(LogFormatError, match="too short or damaged"):
         load_tlog(p)
+
+
+def _written_tlog(p, signed_every: int = 2) -> dict:
+    """A tlog written with pymavlink's own MAVLink 2 packer: every second frame signed,
+    payloads truncated where their trailing bytes are zero, MAVLink 1 frames between;
+    how many frames of each kind it wrote."""
+    from pymavlink.dialects.v20 import all as v20
+
+    signer = v20.MAVLink(None, srcSystem=1, srcComponent=1)
+    signer.signing.secret_key = bytes(range(32))
+    signer.signing.sign_outgoing = True
+    plain = v20.MAVLink(None, srcSystem=1, srcComponent=1)
+    rng = np.random.default_rng(5)
+    out = bytearray()
+    t_us = 1_700_000_000_000_000
+    kinds = {"signed": 0, "truncated": 0, "v1": 0}
+    for i in range(300):
+        q = rng.normal(size=4)
+        msgs = [
+            v20.MAVLink_attitude_message(100 * i, *(rng.normal(size=6) * (i % 3 != 0))),
+            v20.MAVLink_attitude_quaternion_message(100 * i, *(q / np.linalg.norm(q)), 0, 0,
+                                                     0, [0.0] * 4),
+            v20.MAVLink_global_position_int_message(100 * i, 473977000 + i, 85455000, 500000,
+                                                     0, 0, 0, 0, 0),
+            v20.MAVLink_gimbal_device_attitude_status_message(
+                0, 0, 100 * i, 12, list(q / np.linalg.norm(q)), 0, 0, 0, 0,
+                float("nan") if i % 5 else 0.1, 0.0, i % 2),
+        ]
+        for j, m in enumerate(msgs):
+            mav = signer if (i + j) % signed_every == 0 else plain
+            buf = m.pack(mav, force_mavlink1=(j == 2 and i % 4 == 0))
+            t_us += 5000
+            out += t_us.to_bytes(8, "big") + buf
+            if buf[0] == 0xFE:
+                kinds["v1"] += 1
+            else:
+                kinds["signed"] += buf[2] & 1
+                kinds["truncated"] += buf[1] < m.unpacker.size
+    p.write_bytes(bytes(out))
+    return kinds
+
+
+def test_signed_truncated_and_mixed_frames_read_as_pymavlink(v2, tmp_path):
+    p = tmp_path / "written.tlog"
+    kinds = _written_tlog(p)
+    assert kinds["signed"] > 500 and kinds["truncated"] > 300 and kinds["v1"] > 50, kinds
+    raw = p.read_bytes()
+    ref = pymavlink_messages(p)
+    assert sum(getattr(m, "_signed", False) is False for m in ref) == len(ref)  # no key set
+    assert assert_same_messages(ref, p) == 1200
+    r = read_records(p, tl._TYPES)
+    assert np.all(r.messages["ATTITUDE"]["roll"][::3] == 0.0)
+    rng = np.random.default_rng(2)
+    for i in range(10):
+        kind, data = _damaged(raw, [raw], rng)
+        q = tmp_path / f"{i}_{kind}.tlog"
+        q.write_bytes(data)
+        try:
+            ref = pymavlink_messages(q)
+        except (AttributeError, IndexError):
+            continue
+        assert_same_messages(ref, q)
