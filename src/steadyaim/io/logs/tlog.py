@@ -10,7 +10,8 @@ by the wall clock): docs/replay.md#what-is-read-from-each-format and the section
 Two message readers, one result (``reader=``, else ``$STEADYAIM_TLOG_READER``, else
 ``"auto"``): ``"fast"`` (:func:`steadyaim.io.logs.tlog_fast.read_records`, compiled, the
 same messages as pymavlink's), ``"pymavlink"`` (its ``mavmmaplog``, message by message)
-and ``"auto"`` (the fast reader; pymavlink where it refuses or fails).
+and ``"auto"`` (the fast reader; pymavlink where it refuses or fails, and for a file of at
+most :data:`PY_READ_MAX_BYTES` while the fast reader's kernels are not loaded in the process).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import functools
 import math
 import os
 import struct
+import sys
 from collections import Counter, defaultdict
 
 import numpy as np
@@ -54,6 +56,10 @@ _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 READERS = ("auto", "fast", "pymavlink")
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_TLOG_READER"
+#: ``"auto"`` reads a tlog up to this size with pymavlink while the fast reader's kernels are
+#: not loaded: loading them costs a fresh process ~0.5 s, pymavlink ~0.3-0.7 µs a byte (as
+#: :data:`steadyaim.io.logs.dataflash_fast.PY_SCAN_MAX_BYTES` does for DataFlash).
+PY_READ_MAX_BYTES = 2**19
 
 
 def _packet_size(data: bytes, off: int) -> int | None:
@@ -136,6 +142,12 @@ def _choice(reader) -> str:
     return how
 
 
+def _fast_loaded() -> bool:
+    """Whether this process has loaded (or compiled) the fast reader's kernels already."""
+    mod = sys.modules.get("steadyaim.io.logs.tlog_fast")
+    return mod is not None and bool(mod._read.signatures)
+
+
 def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
     """Record reader: the vehicle's needed MAVLink messages of a tlog, on one timeline.
 
@@ -149,6 +161,8 @@ def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
     how = _choice(reader)
     with open(p, "rb") as f:
         data = f.read()
+    if how == "auto" and len(data) <= PY_READ_MAX_BYTES and not _fast_loaded():
+        how = "pymavlink"
     walk, warns = _check_packets(p, data, fast=how != "pymavlink")
     rows = None
     if how != "pymavlink":
