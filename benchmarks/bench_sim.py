@@ -30,7 +30,7 @@ from _timing import median_time, row
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete, lfilter
 
-from steadyaim.analysis.reproduce import _static, pointing_errors, table2_run
+from steadyaim.analysis.reproduce import pointing_errors, table2_run
 from steadyaim.geometry.rotations import attitude_matrix
 from steadyaim.sim import preset_scenario, simulate_flight
 from steadyaim.sim.uav import (
@@ -151,7 +151,8 @@ def run(quick: bool) -> list[dict]:
     def mc_iteration():
         fl = simulate_flight(scn, seed=1)
         table2_run(fl)
-        pointing_errors(fl, static_flight=simulate_flight(_static(scn), seed=1))
+        pointing_errors(fl, static_flight=simulate_flight(
+            scn.replace(turbulence=False, gust_amplitude=(0.0, 0.0, 0.0)), seed=1))
 
     rows.append(row("one reproduce Monte-Carlo iteration", median_time(mc_iteration, repeat=rep)))
     return rows
