@@ -202,6 +202,11 @@ class GimbalManager:
         self.aimer = Aimer(cfg.mount, sequence=cfg.mount_sequence)
         self.L3 = self.aimer.C_turntable_from_body
         self.vehicle = VehicleAttitude(cfg.filter)
+        #: Whose attitude, position, home and autopilot state are the vehicle's:
+        #: ``(sysid, compid)``, None for nobody's. ``(cfg.sysid, 1)`` by default; the service
+        #: sets None and then the identity of the first autopilot heartbeat on the link
+        #: named by ``--autopilot`` (so no other link's messages are ever believed).
+        self.autopilot: tuple | None = (cfg.sysid, 1)
         self.attitude_source = ""
         self.position = Position()
         self.home: tuple | None = None  # lat, lon, alt MSL
@@ -276,7 +281,11 @@ class GimbalManager:
         out.append(out_.statustext(text, severity))
 
     def _from_vehicle(self, msg) -> bool:
-        return _sender(msg) == (self.cfg.sysid, 1)
+        return self.autopilot is not None and _sender(msg) == self.autopilot
+
+    @property
+    def _vehicle_cmd_target(self) -> tuple:
+        return self.autopilot or (self.cfg.sysid, 1)
 
     def _from_device(self, msg) -> bool:
         return _sender(msg) == self.device
@@ -374,14 +383,14 @@ class GimbalManager:
 
     def _on_heartbeat(self, msg, now, out):
         s = _sender(msg)
-        if s == (self.cfg.sysid, 1) and now - self._last_quat > 2.0 and \
+        if s == self.autopilot and now - self._last_quat > 2.0 and \
                 self._intervals_asked < 3 and now - self._intervals_time > 5.0:
             # ask the autopilot for ATTITUDE_QUATERNION at 100 Hz and positions at 10 Hz
             # (ArduPilot does not stream ATTITUDE_QUATERNION by default)
             self._intervals_asked += 1
             self._intervals_time = now
             for mid, us in ((31, 10_000), (33, 100_000)):
-                out.append(out_.command_long((self.cfg.sysid, 1), 511, mid, us))
+                out.append(out_.command_long(s, 511, mid, us))
         if s == self.device:
             self.device_seen = now
             if self.device_info is None and now - self._info_requested > 2.0:
@@ -420,10 +429,9 @@ class GimbalManager:
             raise ValueError("GLOBAL_POSITION_INT out of range")
         s = _sender(msg)
         pos = Position(lat, lon, alt, (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01), now)
-        if s[0] != self.cfg.sysid:
-            self.others[s[0]] = pos
-            return
-        if s[1] != 1:
+        if not self._from_vehicle(msg):
+            if s[0] != self._vehicle_cmd_target[0]:
+                self.others[s[0]] = pos  # another system (MAV_CMD_DO_SET_ROI_SYSID)
             return
         self.position = pos
         if self.home is None and now - self._home_requested > 2.0:
@@ -431,7 +439,7 @@ class GimbalManager:
             out.append(self._request_home())
 
     def _request_home(self):
-        return out_.command_long((self.cfg.sysid, 1), 512, MSG_HOME_POSITION)
+        return out_.command_long(self._vehicle_cmd_target, 512, MSG_HOME_POSITION)
 
     def _on_home(self, msg, now, out):
         if not self._from_vehicle(msg):

@@ -5,7 +5,17 @@ passes of at most :data:`READ_BUDGET` bytes per link, the autopilot link first i
 so a flooded ground-station link cannot hold up the autopilot's; for at most
 :data:`READ_TIME` s, so the components' output stays on time), routes every message by the
 MAVLink rules, hands those addressed to (or broadcast past) the in-process components
-to them, and then lets the components emit what is due. Messages the service itself
+to them, and then lets the components emit what is due.
+
+Who is believed (docs/security.md): the router keeps one link per component. The identity
+of the first autopilot HEARTBEAT on the ``--autopilot`` link is pinned there (the manager
+takes attitude, position, home and autopilot state from it alone); the gimbal device's
+identity is pinned to the device's link (``--gimbal``, else the autopilot's; the
+in-process device with ``sim``); the in-process components' to themselves. A message
+claiming an identity that lives on another link is dropped before routing (it is never
+routed as that component, nor handed to one), counted in the link's ``identity_dropped``
+and reported once per identity and link (a STATUSTEXT and ``identity_conflicts`` in the
+status). Messages the service itself
 originates are packed (and signed, with a key) by each component's own encoder, one per
 link it sends on, so each link sees that component's sequence numbers count up by one.
 """
@@ -31,9 +41,12 @@ from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
 from .inputs import yaw_frame
 from .manager import GimbalManager, ManagerConfig
-from .outputs import pack_next
+from .outputs import pack_next, statustext
 
-__all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME"]
+__all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICTS"]
+
+#: Identity conflicts reported one by one (each further one is only counted).
+MAX_CONFLICTS = 64
 
 READ_BUDGET = 4096
 #: Longest time one round spends reading before the components run (s).
@@ -125,9 +138,12 @@ class Service:
             self.close()
             raise
         self.manager = GimbalManager(mc)
+        self.manager.autopilot = None  # nobody's vehicle state until the autopilot's heartbeat
+        self.vehicle_id: tuple | None = None
+        self.conflicts: dict = {}  # (sysid, compid, link name) -> report
         self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, 30)
         self.router.add(self._mgr)
-        self.router.learn(mc.sysid, mc.compid, self._mgr)
+        self.router.pin(mc.sysid, mc.compid, self._mgr)
         self.internals = [self._mgr]
         if config.gimbal == "sim":
             true_mount = mc.mount if config.sim_mount is None else config.sim_mount
@@ -139,8 +155,11 @@ class Service:
             self._dev = _Internal("gimbal(sim)", self.device, mc.sysid, mc.device_compid, key,
                                   31)
             self.router.add(self._dev)
-            self.router.learn(mc.sysid, mc.device_compid, self._dev)
+            self.router.pin(mc.sysid, mc.device_compid, self._dev)
             self.internals.append(self._dev)
+        else:  # the device lives on its own link, or behind the autopilot
+            dev_link = self.links[-1] if config.gimbal else self.autopilot
+            self.router.pin(mc.sysid, mc.device_compid, dev_link)
         # in-process components first (a set-point leaves before the forwarded copies)
         for ln in self.links:
             self.router.add(ln)
@@ -156,6 +175,7 @@ class Service:
         self._rate_sp = 0.0
         self._sp_last = 0
         self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
+        self._read_time = time.perf_counter()
         self.http = None
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
@@ -181,9 +201,11 @@ class Service:
         """Route ``msg`` from ``source``; in-process recipients handle it at once. A message
         an in-process component originated is packed anew for each link it goes to."""
         self.msg_count += 1
-        self._record(msg)
         own = isinstance(source, _Internal)
-        for d in self.router.destinations(msg, source):
+        if not own and not self._believed(msg, source, now):
+            return
+        self._record(msg)
+        for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
             elif depth < 4:
@@ -194,6 +216,40 @@ class Service:
                     continue
                 for o in outs:
                     self.emit(d, o, now, depth + 1)
+
+    def _believed(self, msg, source, now: float) -> bool:
+        """Whether ``msg``'s source identity lives on ``source`` (pinning the autopilot's
+        at its first heartbeat on the autopilot link); a conflict is counted and reported."""
+        hdr = msg._header
+        ident = (hdr.srcSystem, hdr.srcComponent)
+        if self.vehicle_id is None and source is self.autopilot and \
+                msg.get_type() == "HEARTBEAT" and msg.autopilot != M.MAV_AUTOPILOT_INVALID:
+            self.vehicle_id = ident
+            self.router.pin(ident[0], ident[1], source, now)
+            self.manager.autopilot = ident
+            if ident[0] != self.cfg.manager.sysid:
+                self._report(f"autopilot is system {ident[0]}, not {self.cfg.manager.sysid}",
+                             now)
+        if self.router.admit(ident[0], ident[1], source, now):
+            return True
+        source.stats.identity_dropped += 1
+        key = (ident[0], ident[1], source.name)
+        c = self.conflicts.get(key)
+        if c is not None:
+            c["dropped"] += 1
+        elif len(self.conflicts) < MAX_CONFLICTS:
+            owner = self.router.owner(*ident)
+            self.conflicts[key] = {"sysid": ident[0], "compid": ident[1], "link": source.name,
+                                   "owner": getattr(owner, "name", str(owner)), "dropped": 1}
+            self._report(f"{ident[0]}/{ident[1]} on {source.name} dropped: on "
+                         f"{getattr(owner, 'name', owner)}", now)
+        return False
+
+    def _report(self, text: str, now: float) -> None:
+        """A STATUSTEXT from the manager (and in the status' ``statustext``)."""
+        self.manager.statustexts.append(text)
+        del self.manager.statustexts[:-20]
+        self.emit(self._mgr, statustext(text), now)
 
     def emit(self, endpoint: _Internal, msg, now: float, depth: int = 0) -> None:
         """Pack ``msg`` as ``endpoint``'s component and route it."""
@@ -326,6 +382,8 @@ class Service:
             "messages_routed": self.router.routed,
             "errors": self.errors + m.errors,
             "signing": self.cfg.key is not None,
+            "autopilot_id": list(self.vehicle_id) if self.vehicle_id else None,
+            "identity_conflicts": list(self.conflicts.values()),
             "statustext": m.statustexts[-5:],
             "record": getattr(self, "record_path", None),
         }

@@ -80,6 +80,7 @@ class LinkStats:
     bad_frames: int = 0  #: bad CRC, bad prefix, unknown id, truncated, malformed
     unsigned_dropped: int = 0  #: unsigned messages dropped by --require-signing
     badsig_dropped: int = 0  #: wrongly signed messages dropped by --require-signing
+    identity_dropped: int = 0  #: messages claiming a component that lives on another link
     last_rx: float = -1.0  #: time.monotonic() of the last good message (-1: never)
     by_type: dict = field(default_factory=dict)
 
