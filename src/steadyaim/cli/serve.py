@@ -85,6 +85,9 @@ def register(sub) -> None:
                    "MAVProxy)")
     p.add_argument("--require-signing", choices=("gcs", "all"),
                    help="drop unsigned/wrongly signed messages on these links")
+    p.add_argument("--udp-peer-timeout", type=float, default=10.0, metavar="S",
+                   help="a peer heard on a udpin link is sent to until it has been silent "
+                   "for S seconds (default 10)")
     p.add_argument("--status-json", metavar="FILE", help="rewrite FILE with the status each second")
     p.add_argument("--record", metavar="DIR", help="write the session as a .tlog into DIR")
     p.add_argument("--http", metavar="HOST:PORT",
@@ -119,6 +122,8 @@ def run(args) -> int:
             raise CLIError(f"--{name.replace('_', '-')} must be within 1..255; got {v}")
     if args.require_signing and not args.signing_key:
         raise CLIError("--require-signing needs --signing-key")
+    if not (args.udp_peer_timeout > 0 and math.isfinite(args.udp_peer_timeout)):
+        raise CLIError(f"--udp-peer-timeout must be > 0 s; got {args.udp_peer_timeout:g}")
     if args.duration is not None and not (args.duration > 0):
         raise CLIError(f"--duration must be > 0; got {args.duration:g}")
     http = None
@@ -156,7 +161,8 @@ def run(args) -> int:
                         manager=mc, key=key, require_signing=args.require_signing,
                         status_json=args.status_json, record=args.record,
                         status_line=not args.quiet and sys.stderr.isatty(),
-                        sim_mount=sim_mount, http=http)
+                        sim_mount=sim_mount, http=http,
+                        udp_peer_timeout=args.udp_peer_timeout)
     if args.realtime:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))

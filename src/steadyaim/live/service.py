@@ -36,6 +36,7 @@ from ..geometry.rotations import attitude_from_quat, euler_from_matrix
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
+from ..io.mavlink.link import UDP_PEER_TIMEOUT
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
@@ -69,6 +70,7 @@ class ServiceConfig:
     sim_mount: object = None  # the simulated device's true installation (None: the mount)
     http: tuple | None = None  # (host, port) of the live page, None: no page
     http_token: str | None = None  # the page's POST token (default: a random one)
+    udp_peer_timeout: float = UDP_PEER_TIMEOUT  # a udpin peer silent this long expires (s)
 
 
 def _warm_up(mc: ManagerConfig) -> None:
@@ -124,16 +126,17 @@ class Service:
             raise ValueError("--require-signing needs --signing-key")
         _warm_up(mc)  # compile the numba kernels before any link is open
         try:
-            self.autopilot = Link(config.autopilot, "autopilot", key=key,
-                                  require_signing=req == "all", link_id=1)
+            lk = {"key": key, "peer_timeout": config.udp_peer_timeout}
+            self.autopilot = Link(config.autopilot, "autopilot", require_signing=req == "all",
+                                  link_id=1, **lk)
             self.links.append(self.autopilot)
             for i, u in enumerate(config.gcs):
-                self.links.append(Link(u, f"gcs{i}", key=key, require_signing=req in ("gcs", "all"),
-                                       link_id=2 + i))
+                self.links.append(Link(u, f"gcs{i}", require_signing=req in ("gcs", "all"),
+                                       link_id=2 + i, **lk))
             self.device = None
             if config.gimbal and config.gimbal != "sim":
-                self.links.append(Link(config.gimbal, "gimbal", key=key,
-                                       require_signing=req == "all", link_id=20))
+                self.links.append(Link(config.gimbal, "gimbal", require_signing=req == "all",
+                                       link_id=20, **lk))
         except Exception:
             self.close()
             raise

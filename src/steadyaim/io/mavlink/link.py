@@ -3,11 +3,15 @@
 URL forms (pymavlink's):
 
 ``udpin:HOST:PORT`` (also ``udp:``)
-    bind and listen; replies go to every peer heard (at most :data:`MAX_UDP_PEERS`).
+    bind and listen; replies go to every peer heard (at most :data:`MAX_UDP_PEERS`) within
+    the last ``peer_timeout`` s (:data:`UDP_PEER_TIMEOUT` unless told; ``steadyaim serve
+    --udp-peer-timeout``): a peer silent for longer expires and is sent nothing more.
     Port 0 (also for ``tcpin``): the system picks a free port; :attr:`Link.port` is the
     one bound (``steadyaim serve`` prints it), so no port has to be guessed free.
 ``udpout:HOST:PORT``
-    send to HOST:PORT from an ephemeral port; replies are read from it.
+    send to HOST:PORT from an ephemeral port; replies are read from it, and only from
+    HOST:PORT: a datagram from any other address is dropped and counted
+    (``foreign_dropped``).
 ``tcp:HOST:PORT``
     TCP client; reconnects every second while the server is away.
 ``tcpin:HOST:PORT``
@@ -30,9 +34,12 @@ from dataclasses import dataclass, field
 
 from .codec import mavlink2
 
-__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS"]
+__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS",
+           "UDP_PEER_TIMEOUT"]
 
 MAX_UDP_PEERS = 16
+#: A udpin peer silent for this long (s) is no longer sent to.
+UDP_PEER_TIMEOUT = 10.0
 _READ_CHUNK = 65536
 
 
@@ -81,6 +88,8 @@ class LinkStats:
     unsigned_dropped: int = 0  #: unsigned messages dropped by --require-signing
     badsig_dropped: int = 0  #: wrongly signed messages dropped by --require-signing
     identity_dropped: int = 0  #: messages claiming a component that lives on another link
+    foreign_dropped: int = 0  #: udpout datagrams from an address other than the one sent to
+    peers_expired: int = 0  #: udpin peers dropped after UDP_PEER_TIMEOUT s of silence
     last_rx: float = -1.0  #: time.monotonic() of the last good message (-1: never)
     by_type: dict = field(default_factory=dict)
 
@@ -177,6 +186,10 @@ class Link:
         Signing key: incoming signatures are checked with it.
     require_signing : bool
         Drop (and count) unsigned or wrongly signed messages on this link.
+    peer_timeout : float
+        udpin: a peer silent this long (s) expires (:data:`UDP_PEER_TIMEOUT`).
+    clock : callable
+        Monotonic seconds for the peers' expiry (``time.monotonic``; tests pass their own).
 
     Attributes
     ----------
@@ -186,8 +199,14 @@ class Link:
     """
 
     def __init__(self, url: str, name: str, *, key: bytes | None = None,
-                 require_signing: bool = False, link_id: int = 0):
+                 require_signing: bool = False, link_id: int = 0,
+                 peer_timeout: float = UDP_PEER_TIMEOUT, clock=time.monotonic):
+        if not peer_timeout > 0:
+            raise ValueError(f"link {url!r}: peer timeout must be > 0 s; got {peer_timeout}")
         self.url = url
+        self.peer_timeout = float(peer_timeout)
+        self._clock = clock
+        self._peer_heard: dict = {}  # udpin peer address -> clock() when last heard
         self.name = name
         self.kind, self.host, self.port = parse_url(url)
         self.stats = LinkStats()
@@ -317,9 +336,12 @@ class Link:
                 return None
             elif k in ("udpin", "udpout"):
                 data, addr = sock.recvfrom(_READ_CHUNK)
-                if k == "udpin" and addr not in self._peers:
-                    self._peers.append(addr)
-                    del self._peers[:-MAX_UDP_PEERS]
+                if k == "udpout":
+                    if addr != self._peers[0]:  # only the address we send to may answer
+                        self.stats.foreign_dropped += 1
+                        return data
+                else:
+                    self._heard(addr)
             elif k == "tcp":
                 data = sock.recv(_READ_CHUNK)
                 if not data:
@@ -338,6 +360,33 @@ class Link:
         self.stats.rx_bytes += len(data)
         out.extend(parse_frames(self.parser, data, self.stats))
         return data
+
+    def _heard(self, addr) -> None:
+        """A udpin datagram from ``addr``: (re)start its peer's clock."""
+        self._peer_heard[addr] = self._clock()
+        if addr not in self._peers:
+            self._peers.append(addr)
+            for old in self._peers[:-MAX_UDP_PEERS]:
+                self._peer_heard.pop(old, None)
+            del self._peers[:-MAX_UDP_PEERS]
+
+    def _expire_peers(self) -> None:
+        """Forget the udpin peers silent for longer than :attr:`peer_timeout`."""
+        now = self._clock()
+        keep = [a for a in self._peers if now - self._peer_heard.get(a, now) <= self.peer_timeout]
+        if len(keep) != len(self._peers):
+            for a in self._peers:
+                if a not in keep:
+                    self._peer_heard.pop(a, None)
+                    self.stats.peers_expired += 1
+            self._peers = keep
+
+    @property
+    def peers(self) -> list:
+        """udp peer addresses sent to (udpin: those heard within :attr:`peer_timeout`)."""
+        if self.kind == "udpin":
+            self._expire_peers()
+        return list(self._peers) if self.kind in ("udpin", "udpout") else []
 
     def _recv_tcpin(self, out: list):
         if self._sock is None:
@@ -387,6 +436,8 @@ class Link:
                 if self._sock is None:
                     self.stats.tx_dropped += 1
                     return
+                if k == "udpin":
+                    self._expire_peers()
                 for addr in self._peers:
                     try:
                         self._sock.sendto(buf, addr)
@@ -420,6 +471,8 @@ class Link:
             return True
         if self.kind == "tcp":
             return self._sock is not None
+        if self.kind == "udpin":
+            self._expire_peers()
         return bool(self._peers)
 
     def close(self) -> None:
