@@ -1,6 +1,6 @@
 """Faults and security of ``steadyaim serve``: signing, fuzzed frames, a flood, signals, --record.
 
-One signed service (``--signing-key PASSPHRASE --require-signing gcs``) with an external
+One signed service (``STEADYAIM_SIGNING_KEY=PASSPHRASE --require-signing gcs``) with an external
 gimbal link read as raw UDP (frames counted by their header, so the test keeps up with a
 flood), a pymavlink vehicle, and pymavlink ground stations with the right key, a wrong key
 and none.
@@ -26,6 +26,7 @@ from _live import FakeVehicle, Gcs, M, serve
 from steadyaim.io.mavlink import Router, load_signing_key, parse_frames
 from steadyaim.io.mavlink.codec import new_encoder
 from steadyaim.io.mavlink.link import LinkStats, new_parser
+from steadyaim.io.mavlink.signing import key_from_env
 from steadyaim.live import GimbalManager, ManagerConfig, SimGimbalDevice
 
 PASS = "correct horse battery staple"
@@ -109,9 +110,9 @@ class RawDevice:
 def rig(tmp_path_factory):
     d = tmp_path_factory.mktemp("faults")
     status = d / "status.json"
-    with serve("--gimbal", "udpin:127.0.0.1:0", "--signing-key", PASS,
+    with serve("--gimbal", "udpin:127.0.0.1:0",
                "--require-signing", "gcs", "--status-json", str(status),
-               "--record", str(d / "rec"), duration=60.0,
+               "--record", str(d / "rec"), duration=60.0, env={"STEADYAIM_SIGNING_KEY": PASS},
                gcs=2) as (proc, ap, (g1, g2)):
         with FakeVehicle(ap, lambda t: (0.5, 0.02, -0.01), rate=100.0) as veh:
             dev = RawDevice(proc.ports["gimbal"])
@@ -134,7 +135,10 @@ def _status(path):
 
 
 def test_signing_key_from_passphrase_and_file(tmp_path):
-    assert load_signing_key(PASS) == KEY
+    (tmp_path / "k.txt").write_text(PASS + "\n")
+    assert load_signing_key(str(tmp_path / "k.txt")) == KEY
+    assert key_from_env({"STEADYAIM_SIGNING_KEY": PASS}) == KEY
+    assert key_from_env({}) is None
     raw = os.urandom(32)
     (tmp_path / "k.bin").write_bytes(raw)
     assert load_signing_key(str(tmp_path / "k.bin")) == raw
@@ -150,10 +154,10 @@ def test_signing_key_path_that_is_no_regular_file_is_refused(tmp_path):
     os.mkfifo(tmp_path / "fifo")
     for path, kind in (("/dev/zero", "a device"), (str(tmp_path), "a directory"),
                        (str(tmp_path / "fifo"), "a FIFO")):
-        with pytest.raises(ValueError, match=f"--signing-key {path} is {kind}, not a"):
+        with pytest.raises(ValueError, match=f"--signing-key-file {path} is {kind}, not a"):
             load_signing_key(path)
     with unreadable("k.bin", os.urandom(32)) as p:
-        with pytest.raises(ValueError, match=f"--signing-key {p}: permission denied"):
+        with pytest.raises(ValueError, match=f"--signing-key-file {p}: permission denied"):
             load_signing_key(str(p))
 
 
@@ -340,8 +344,9 @@ def test_require_signing_all_drops_an_unsigned_autopilot_and_takes_a_signed_one(
     attitude is dropped and counted (the manager keeps reporting no attitude); the same
     vehicle signed with the key is taken."""
     status = tmp_path / "status.json"
-    with serve("--signing-key", PASS, "--require-signing", "all", "--status-json",
-               str(status), duration=30.0) as (proc, ap, (g1,)):
+    (tmp_path / "key").write_text(PASS)
+    with serve("--signing-key-file", str(tmp_path / "key"), "--require-signing", "all",
+               "--status-json", str(status), duration=30.0) as (proc, ap, (g1,)):
         with FakeVehicle(ap, lambda t: (0.3, 0.0, 0.0), rate=50.0):
             time.sleep(2.5)  # the status file is rewritten each second
             st = _status(status)

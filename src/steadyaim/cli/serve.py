@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import re
@@ -80,9 +81,15 @@ def register(sub) -> None:
                    help="gimbal device component id (default 154, MAV_COMP_ID_GIMBAL)")
     p.add_argument("--on-attitude-loss", choices=("hold", "neutral"), default="hold",
                    help="what to do after 0.5 s without vehicle attitude (default hold)")
-    p.add_argument("--signing-key", metavar="FILE|PASSPHRASE",
-                   help="MAVLink 2 signing key: a 32-byte file, or a passphrase (SHA-256, as "
-                   "MAVProxy)")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help="MAVLink 2 signing key: a file of 32 bytes, 64 hex digits or a "
+                   "passphrase (SHA-256, as MAVProxy); or set STEADYAIM_SIGNING_KEY (64 hex "
+                   "digits or a passphrase). See docs/security.md")
+    p.add_argument("--signing-key", metavar="...", help=argparse.SUPPRESS)  # refused: see run
+    p.add_argument("--signing-state", metavar="FILE",
+                   help="where the signed streams' last time stamps are kept across restarts "
+                   "(default: FILE.timestamps beside --signing-key-file; none with "
+                   "STEADYAIM_SIGNING_KEY: then only the clock refuses old captures)")
     p.add_argument("--require-signing", choices=("gcs", "all"),
                    help="drop unsigned/wrongly signed messages on these links")
     p.add_argument("--udp-peer-timeout", type=float, default=10.0, metavar="S",
@@ -106,6 +113,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..io.mavlink import load_signing_key, parse_url
+    from ..io.mavlink.signing import KEY_ENV, key_from_env, state_path_for
     from ..live import ManagerConfig, Service, ServiceConfig
 
     for name, u in [("--autopilot", args.autopilot)] + [("--gcs", g) for g in args.gcs] + (
@@ -120,8 +128,19 @@ def run(args) -> int:
         v = getattr(args, name)
         if not 1 <= v <= 255:
             raise CLIError(f"--{name.replace('_', '-')} must be within 1..255; got {v}")
-    if args.require_signing and not args.signing_key:
-        raise CLIError("--require-signing needs --signing-key")
+    if args.signing_key is not None:
+        raise CLIError("--signing-key is no longer accepted: a secret on the command line is "
+                       "in the process list (ps). Put the key or passphrase in a file "
+                       f"(--signing-key-file FILE) or in the {KEY_ENV} environment variable")
+    try:
+        key = load_signing_key(args.signing_key_file) if args.signing_key_file else \
+            key_from_env()
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    if args.require_signing and key is None:
+        raise CLIError(f"--require-signing needs --signing-key-file or {KEY_ENV}")
+    sign_state = args.signing_state or (state_path_for(args.signing_key_file)
+                                        if args.signing_key_file else None)
     if not (args.udp_peer_timeout > 0 and math.isfinite(args.udp_peer_timeout)):
         raise CLIError(f"--udp-peer-timeout must be > 0 s; got {args.udp_peer_timeout:g}")
     if args.duration is not None and not (args.duration > 0):
@@ -146,7 +165,6 @@ def run(args) -> int:
         if not loopback:
             print(f"steadyaim serve: warning: the live page on {args.http} is reachable from "
                   "other machines; anyone with the token can move the gimbal", file=sys.stderr)
-    key = load_signing_key(args.signing_key) if args.signing_key else None
     mount = assumed_mount_matrix(args, "zxy")
     mc = ManagerConfig(sysid=args.sysid, compid=args.compid, device_compid=args.device_compid,
                        rate=args.rate, mount=(0.0, 0.0, 0.0) if mount is None else mount,
@@ -162,7 +180,8 @@ def run(args) -> int:
                         status_json=args.status_json, record=args.record,
                         status_line=not args.quiet and sys.stderr.isatty(),
                         sim_mount=sim_mount, http=http,
-                        udp_peer_timeout=args.udp_peer_timeout)
+                        udp_peer_timeout=args.udp_peer_timeout,
+                        signing_state=sign_state if key is not None else None)
     if args.realtime:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))

@@ -37,6 +37,7 @@ from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
 from ..io.mavlink.link import UDP_PEER_TIMEOUT
+from ..io.mavlink.signing import SigningState
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
@@ -71,6 +72,7 @@ class ServiceConfig:
     http: tuple | None = None  # (host, port) of the live page, None: no page
     http_token: str | None = None  # the page's POST token (default: a random one)
     udp_peer_timeout: float = UDP_PEER_TIMEOUT  # a udpin peer silent this long expires (s)
+    signing_state: str | None = None  # the incoming streams' last time stamps (a file)
 
 
 def _warm_up(mc: ManagerConfig) -> None:
@@ -93,19 +95,21 @@ def _warm_up(mc: ManagerConfig) -> None:
 class _Internal:
     """An in-process component as a routing endpoint."""
 
-    def __init__(self, name, component, sysid, compid, key, link_id):
+    def __init__(self, name, component, sysid, compid, key, clock):
         self.name = name
         self.component = component
-        self._ids = (sysid, compid, key, link_id)
-        self.encoder = new_encoder(sysid, compid, key=key, link_id=link_id)
+        self._ids = (sysid, compid, key, clock)
+        self.encoder = new_encoder(sysid, compid)  # the header of what it emits (unsigned)
         self._per_link: dict = {}
 
     def frame_for(self, link, msg) -> bytes:
-        """``msg`` packed with this component's encoder for ``link`` (its own sequence)."""
+        """``msg`` packed with this component's encoder for ``link`` (its own sequence and,
+        signed, its own strictly increasing time stamps on the link's signing link id)."""
         enc = self._per_link.get(link)
         if enc is None:
-            sysid, compid, key, link_id = self._ids
-            enc = self._per_link[link] = new_encoder(sysid, compid, key=key, link_id=link_id)
+            sysid, compid, key, clock = self._ids
+            enc = self._per_link[link] = new_encoder(sysid, compid, key=key,
+                                                     link_id=link.link_id, clock=clock)
         return pack_next(msg, enc)
 
     def __repr__(self):
@@ -115,8 +119,9 @@ class _Internal:
 class Service:
     """Run the gimbal manager service (see the module docstring)."""
 
-    def __init__(self, config: ServiceConfig):
+    def __init__(self, config: ServiceConfig, *, clock=time.time):
         self.cfg = config
+        self.clock = clock  # wall time (Unix s) of the signing time stamps
         mc = config.manager
         self.router = Router()
         self.links: list[Link] = []
@@ -126,7 +131,9 @@ class Service:
             raise ValueError("--require-signing needs --signing-key")
         _warm_up(mc)  # compile the numba kernels before any link is open
         try:
-            lk = {"key": key, "peer_timeout": config.udp_peer_timeout}
+            self.signing = SigningState(config.signing_state, clock=clock)
+            self._signing_save_failed = False
+            lk = {"key": key, "peer_timeout": config.udp_peer_timeout, "signing": self.signing}
             self.autopilot = Link(config.autopilot, "autopilot", require_signing=req == "all",
                                   link_id=1, **lk)
             self.links.append(self.autopilot)
@@ -144,7 +151,7 @@ class Service:
         self.manager.autopilot = None  # nobody's vehicle state until the autopilot's heartbeat
         self.vehicle_id: tuple | None = None
         self.conflicts: dict = {}  # (sysid, compid, link name) -> report
-        self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, 30)
+        self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
         self.router.add(self._mgr)
         self.router.pin(mc.sysid, mc.compid, self._mgr)
         self.internals = [self._mgr]
@@ -156,7 +163,7 @@ class Service:
                 # device ("camera" set-points) effectively knows its true one
                 assumed_mount=None if mc.setpoint == "turntable" else true_mount)
             self._dev = _Internal("gimbal(sim)", self.device, mc.sysid, mc.device_compid, key,
-                                  31)
+                                  clock)
             self.router.add(self._dev)
             self.router.pin(mc.sysid, mc.device_compid, self._dev)
             self.internals.append(self._dev)
@@ -346,9 +353,24 @@ class Service:
             self.http = None
         for ln in self.links:
             ln.close()
+        self._save_signing()
         if self._rec is not None:
             self._rec.close()
             self._rec = None
+
+    def _save_signing(self) -> None:
+        """Keep the incoming streams' time stamps (a failure is said once, on stderr)."""
+        st = getattr(self, "signing", None)
+        if st is None:
+            return
+        try:
+            st.save()
+        except OSError as e:
+            if not self._signing_save_failed:
+                self._signing_save_failed = True
+                sys.stderr.write(f"steadyaim serve: cannot write the signing state "
+                                 f"{st.path}: {e.strerror or e} (the clock alone guards "
+                                 "against replays after a restart)\n")
 
     # ------------------------------------------------------------------ status
     def status(self, now: float | None = None) -> dict:
@@ -450,6 +472,7 @@ class Service:
         self._rate_sp = (self.manager.setpoints_sent - self._sp_last) / max(dt, 1e-6)
         self._sp_last = self.manager.setpoints_sent
         self._last_status = now
+        self._save_signing()
         st = None
         if self.cfg.status_json:
             st = self.status(now)

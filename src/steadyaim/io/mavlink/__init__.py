@@ -13,7 +13,9 @@ router
     :class:`Router`: the MAVLink routing table (broadcast to every other link, addressed
     messages to the link where the target was heard, never echoed back).
 signing
-    Signing keys from a 32-byte file or a passphrase (SHA-256, as MAVProxy does).
+    Signing keys from a key file or the environment (never the command line), the clock's
+    time stamps and :class:`SigningState`, the spec's replay rules per stream, kept across
+    restarts.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from __future__ import annotations
 from .codec import mavlink2, new_encoder
 from .link import Link, LinkStats, open_link, parse_frames, parse_url
 from .router import Router, target_of
-from .signing import load_signing_key, signing_timestamp
+from .signing import SigningState, key_from_env, load_signing_key, signing_timestamp
 
 __all__ = [
     "Link",
@@ -32,6 +34,8 @@ __all__ = [
     "Router",
     "target_of",
     "load_signing_key",
+    "key_from_env",
+    "SigningState",
     "signing_timestamp",
     "mavlink2",
     "new_encoder",

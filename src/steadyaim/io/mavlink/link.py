@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, field
 
 from .codec import mavlink2
+from .signing import SigningState
 
 __all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS",
            "UDP_PEER_TIMEOUT"]
@@ -98,47 +99,52 @@ class LinkStats:
 
 
 class _Parser(mavlink2.MAVLink):
-    """pymavlink's parser with a signature check that cannot be used to lock a sender out.
+    """pymavlink's parser with the signature checked by the spec's rules (a
+    :class:`~steadyaim.io.mavlink.signing.SigningState` shared by every parser of a service).
 
-    pymavlink (2.4.x) records a stream's timestamp *before* it compares the signature, so one
-    forged frame with a far-future timestamp makes every later genuine frame of that stream
-    "old" and rejected. Here the timestamp is recorded only for a frame whose signature
-    is right.
+    * The time stamp is recorded only for a frame whose signature is right (pymavlink 2.4.x
+      records it first, so one forged far-future frame locked the stream out).
+    * A new stream is compared with the clock (pymavlink's receive-side time stamp starts at
+      zero, so any old capture passed on a new connection).
+    * A frame that carries a signature and fails the check is dropped on every link with
+      the key, also where unsigned frames are allowed (pymavlink lets it through as
+      "unsigned").
     """
+
+    state: SigningState
+    _sig_bad = False
+
+    def decode(self, msgbuf):
+        self._sig_bad = False
+        return super().decode(msgbuf)
 
     def check_signature(self, msgbuf, srcSystem, srcComponent):
         import hashlib
 
-        sig = self.signing
-        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
-        timestamp = tlow + (thigh << 32)
-        stream_key = (msgbuf[-13], srcSystem, srcComponent)
         h = hashlib.new("sha256")
-        h.update(sig.secret_key)
+        h.update(self.signing.secret_key)
         h.update(msgbuf[:-6])
-        if h.digest()[:6] != msgbuf[-6:]:
-            return False
-        last = sig.stream_timestamps.get(stream_key)
-        if last is not None:
-            if timestamp <= last:
-                return False  # a replayed frame
-        elif timestamp + 6000 * 1000 < sig.timestamp:
-            return False  # a new stream more than a minute behind
-        sig.stream_timestamps[stream_key] = timestamp
-        sig.timestamp = max(sig.timestamp, timestamp)
-        return True
+        ok = h.digest()[:6] == msgbuf[-6:]
+        if ok:
+            tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+            ok = self.state.accept(msgbuf[-13], srcSystem, srcComponent, tlow + (thigh << 32))
+        self._sig_bad = not ok
+        return ok
 
 
-def new_parser(*, key: bytes | None = None, require_signing: bool = False, link_id: int = 0):
-    """A receive-side pymavlink ``MAVLink`` object (robust parsing; signing check if keyed)."""
+def new_parser(*, key: bytes | None = None, require_signing: bool = False, link_id: int = 0,
+               state: SigningState | None = None):
+    """A receive-side pymavlink ``MAVLink`` object (robust parsing; signing check if keyed,
+    against ``state``: a fresh :class:`SigningState` on the wall clock if None)."""
     mav = _Parser(None, srcSystem=0, srcComponent=0)
     mav.robust_parsing = True
+    mav.state = state if state is not None else SigningState()
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.link_id = link_id
         mav.signing.sign_outgoing = False
         allow = not require_signing
-        mav.signing.allow_unsigned_callback = lambda _m, _id: allow
+        mav.signing.allow_unsigned_callback = lambda m, _id: allow and not m._sig_bad
     return mav
 
 
@@ -190,6 +196,10 @@ class Link:
         udpin: a peer silent this long (s) expires (:data:`UDP_PEER_TIMEOUT`).
     clock : callable
         Monotonic seconds for the peers' expiry (``time.monotonic``; tests pass their own).
+    signing : SigningState or None
+        The incoming streams' time stamps, shared by every parser of the link (TCP clients
+        and reconnections too) and, given by a service, by all its links. None: one of the
+        link's own on the wall clock.
 
     Attributes
     ----------
@@ -200,7 +210,8 @@ class Link:
 
     def __init__(self, url: str, name: str, *, key: bytes | None = None,
                  require_signing: bool = False, link_id: int = 0,
-                 peer_timeout: float = UDP_PEER_TIMEOUT, clock=time.monotonic):
+                 peer_timeout: float = UDP_PEER_TIMEOUT, clock=time.monotonic,
+                 signing: SigningState | None = None):
         if not peer_timeout > 0:
             raise ValueError(f"link {url!r}: peer timeout must be > 0 s; got {peer_timeout}")
         self.url = url
@@ -213,8 +224,8 @@ class Link:
         self.require_signing = bool(require_signing and key is not None)
         self._key = key
         self._link_id = link_id
-        self.parser = new_parser(key=key, require_signing=self.require_signing,
-                                 link_id=link_id)
+        self.signing = signing if signing is not None else SigningState()
+        self.parser = self._new_parser()
         self._sock: socket.socket | None = None
         self._fd: int | None = None
         self._peers: list = []  # udp peers (addresses) or tcp client sockets
@@ -396,8 +407,7 @@ class Link:
             c.setblocking(False)
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._peers.append(c)
-            self._tcp_parsers[c] = new_parser(key=self._key, require_signing=self.require_signing,
-                                              link_id=self._link_id)
+            self._tcp_parsers[c] = self._new_parser()
         except (BlockingIOError, InterruptedError, OSError):
             pass
         total = b""
@@ -422,8 +432,16 @@ class Link:
         if self._sock is not None:
             self._sock.close()
         self._sock = None
-        self.parser = new_parser(key=self._key, require_signing=self.require_signing,
-                                 link_id=self._link_id)
+        self.parser = self._new_parser()
+
+    def _new_parser(self):
+        return new_parser(key=self._key, require_signing=self.require_signing,
+                          link_id=self._link_id, state=self.signing)
+
+    @property
+    def link_id(self) -> int:
+        """The MAVLink 2 signing link id of what is sent on this link."""
+        return self._link_id
 
     # -- writing -------------------------------------------------------------------
     def send(self, buf: bytes) -> None:
