@@ -25,8 +25,9 @@ from _live import serve
 LOG = Path(__file__).parent / "data" / "ardupilot" / "uob_2023-07-06_10-12-18_first1200k.bin"
 
 
-def _get(url, timeout=5.0):
-    with urllib.request.urlopen(url, timeout=timeout) as r:
+def _get(url, token, timeout=5.0):
+    req = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"})
+    with urllib.request.urlopen(req, timeout=timeout) as r:
         return r.status, r.read()
 
 
@@ -49,9 +50,9 @@ def _page(proc, timeout=20.0) -> tuple[str, str]:
         chunk = proc.stderr.read()
         if chunk:
             buf += chunk
-            m = re.search(rb"live page (http://\S+) \(token (\S+)\)", buf)
+            m = re.search(rb"live page (http://\S+?)/\?token=(\S+)", buf)
             if m:
-                return m.group(1).decode().rstrip("/"), m.group(2).decode()
+                return m.group(1).decode(), m.group(2).decode()
         time.sleep(0.05)
     raise AssertionError(f"no token printed: {buf[-500:]!r}")
 
@@ -67,7 +68,7 @@ def running():
         try:
             end = time.monotonic() + 20.0
             while time.monotonic() < end:  # until the vehicle's attitude has arrived
-                st = json.loads(_get(base + "/status.json")[1] or b"{}")
+                st = json.loads(_get(base + "/status.json", token)[1] or b"{}")
                 if st.get("attitude_lost") is False and st.get("vehicle", {}).get("lat"):
                     break
                 time.sleep(0.2)
@@ -87,15 +88,16 @@ def test_http_refuses_a_non_loopback_address_without_http_bind(capsys):
 
 
 def test_status_json_and_events(running):
-    base, _ = running
-    code, body = _get(base + "/status.json")
+    base, token = running
+    code, body = _get(base + "/status.json", token)
     st = json.loads(body)
     assert code == 200 and st["links"]["autopilot"]["rx_msgs"] > 0
     assert st["vehicle"]["lat"] == pytest.approx(st["vehicle"]["lat"])  # finite
     # Server-Sent Events at >= 5 Hz (timed from the second event: the first is the
     # snapshot already there when the stream opens)
     stamps = []
-    with urllib.request.urlopen(base + "/events", timeout=5.0) as r:
+    req = urllib.request.Request(base + "/events", headers={"Authorization": f"Bearer {token}"})
+    with urllib.request.urlopen(req, timeout=5.0) as r:
         while len(stamps) < 21:
             line = r.readline()
             if line.startswith(b"data: "):
@@ -116,7 +118,7 @@ def test_target_needs_the_token(running):
     assert code == 200, body
     end = time.monotonic() + 2.0  # the snapshot is republished every 0.1 s
     while time.monotonic() < end:
-        st = json.loads(_get(base + "/status.json")[1])
+        st = json.loads(_get(base + "/status.json", token)[1])
         if st["mode"].startswith("angles"):
             break
         time.sleep(0.05)
@@ -139,12 +141,12 @@ def test_page_shows_changing_angles_that_match_the_json(running, browser):
     from selenium.webdriver.common.by import By
 
     base, token = running
-    v = json.loads(_get(base + "/status.json")[1])["vehicle"]
+    v = json.loads(_get(base + "/status.json", token)[1])["vehicle"]
     lat, lon, alt = pymap3d.enu2geodetic(80.0, 60.0, -30.0, v["lat"], v["lon"], v["alt_msl"])
     code, _ = _post(base + "/target", {"token": token, "kind": "location", "lat": float(lat),
                                        "lon": float(lon), "alt_msl": float(alt)})
     assert code == 200
-    browser.get(base + "/")
+    browser.get(f"{base}/?token={token}")  # the printed URL: sets the cookie, shows the page
     end = time.monotonic() + 15
     while time.monotonic() < end and int(browser.find_element(By.TAG_NAME, "body")
                                          .get_attribute("data-updates") or 0) < 5:
@@ -156,7 +158,7 @@ def test_page_shows_changing_angles_that_match_the_json(running, browser):
                 "return [document.getElementById('cmd-yaw').textContent,"
                 " document.getElementById('cmd-pitch').textContent,"
                 " document.body.getAttribute('data-uptime')]")
-            st = json.loads(_get(base + "/status.json")[1])
+            st = json.loads(_get(base + "/status.json", token)[1])
             if abs(st["uptime_s"] - float(page[2])) <= 0.25:
                 break
             time.sleep(0.05)

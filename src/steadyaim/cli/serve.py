@@ -196,8 +196,8 @@ def run(args) -> int:
             print(LISTENING.format(name=link.name, kind=link.kind, host=link.host,
                                    port=link.port), file=sys.stderr, flush=True)
     if svc.http is not None:
-        print(f"steadyaim serve: live page {svc.http.url} (token {svc.http.token})",
-              file=sys.stderr, flush=True)
+        print(f"steadyaim serve: live page {svc.http.login_url} (the token is its cookie "
+              "once opened)", file=sys.stderr, flush=True)
 
     def _stop(signum, frame):
         svc.stop = True

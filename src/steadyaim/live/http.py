@@ -8,19 +8,32 @@ A small HTTP server on its own thread (the standard library's
 * a target set from the page is queued (:meth:`StatusServer.commands`) and the
   loop applies it between two rounds, like any other command.
 
-Endpoints
+Endpoints (every one needs the token printed at start-up: docs/security.md)
 
+``GET /?token=T``     sets the token as a cookie (HttpOnly, SameSite=Strict) and redirects
+                      to ``/``: the URL serve prints (:attr:`StatusServer.login_url`)
 ``GET /``             the page (self-contained: no script or style is fetched)
 ``GET /status.json``  the latest snapshot
 ``GET /events``       Server-Sent Events: the snapshot at :data:`PUBLISH_HZ`
 ``POST /target``      ``{"token": ..., "kind": "angles", "pitch_deg": .., "yaw_deg": ..}``
                       or ``{"token": ..., "kind": "location", "lat": .., "lon": .., "alt_msl": ..}``
-                      or ``{"token": ..., "kind": "neutral"}``; the token is printed at start-up.
+                      or ``{"token": ..., "kind": "neutral"}``.
+
+The token is taken from the cookie, an ``Authorization: Bearer T`` header or ``?token=T``
+(the POST from its body); without it a GET is 401. The ``Host`` header must name the bind
+address (``localhost`` and the loopback literals too when bound to loopback; any address
+literal when bound to every address), never a DNS name, and an ``Origin`` header, where
+there is one, the same origin: a web page in the pilot's browser cannot reach the server
+through DNS rebinding. At most :data:`MAX_CONNECTIONS` connections are served at once (a
+thread each; one more is answered 503 and closed), of which :data:`MAX_STREAMS` event
+streams; a connection idle for :data:`IDLE_TIMEOUT` s is closed. A malformed or truncated
+request gets a 400 and one line through ``log`` (no traceback).
 """
 
 from __future__ import annotations
 
 import hmac
+import ipaddress
 import json
 import math
 import queue
@@ -29,7 +42,8 @@ import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
-__all__ = ["StatusServer", "PUBLISH_HZ", "parse_bind", "PAGE"]
+__all__ = ["StatusServer", "PUBLISH_HZ", "parse_bind", "PAGE", "MAX_CONNECTIONS", "MAX_STREAMS",
+           "IDLE_TIMEOUT", "COOKIE"]
 
 #: Snapshots per second pushed to the page (the issue asks for >= 5 Hz).
 PUBLISH_HZ = 10.0
@@ -37,6 +51,49 @@ PUBLISH_HZ = 10.0
 MAX_BODY = 4096
 #: The page closes an SSE stream after this long (it reconnects by itself), s.
 SSE_MAX_S = 600.0
+#: Connections served at once (one thread each).
+MAX_CONNECTIONS = 32
+#: Of those, event streams.
+MAX_STREAMS = 8
+#: A connection that sends nothing (or does not read) for this long is closed, s.
+IDLE_TIMEOUT = 10.0
+#: The cookie that carries the token.
+COOKIE = "steadyaim_token"
+#: Log lines about bad requests before they are only counted.
+MAX_LOG_LINES = 100
+
+
+def allowed_hosts(host: str, port: int) -> set[str] | None:
+    """The ``Host`` header values a server bound to ``host:port`` answers (None: any IP
+    address literal with that port, for a server bound to every address)."""
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        ip = None
+    if ip is not None and ip.is_unspecified:
+        return None
+    names = {host}
+    if host == "localhost" or (ip is not None and ip.is_loopback):
+        names |= {"localhost", "127.0.0.1", "[::1]"}
+    if ip is not None and ip.version == 6:
+        names.add(f"[{host}]")
+    return {f"{n}:{port}" for n in names}
+
+
+def _host_ok(value: str | None, port: int, allowed: set[str] | None) -> bool:
+    if not value:
+        return False
+    v = value.strip().lower()
+    if allowed is not None:
+        return v in allowed
+    h, sep, p = v.rpartition(":")
+    if not sep or p != str(port):
+        return False
+    try:
+        ipaddress.ip_address(h.strip("[]"))
+    except ValueError:
+        return False  # a DNS name: maybe rebound to us
+    return True
 
 
 def parse_bind(text: str) -> tuple[str, int]:
@@ -96,24 +153,80 @@ class StatusServer:
     host, port : str, int
         Where to listen (port 0: any free port, see :attr:`port`).
     token : str, optional
-        The secret a POST must carry; default a fresh random one (:attr:`token`).
+        The secret every request must carry; default a fresh random one (:attr:`token`).
+    max_connections, max_streams : int
+        :data:`MAX_CONNECTIONS`, :data:`MAX_STREAMS` unless told.
+    log : callable, optional
+        ``log(line)`` for each bad request (at most :data:`MAX_LOG_LINES`); None: silent.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, token: str | None = None):
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, token: str | None = None, *,
+                 max_connections: int = MAX_CONNECTIONS, max_streams: int = MAX_STREAMS,
+                 idle_timeout: float = IDLE_TIMEOUT, log=None):
         self.token = token or secrets.token_urlsafe(16)
         self._snapshot: bytes = b"{}"
         self._version = 0
         self._cond = threading.Condition()
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self.rejected_posts = 0
+        self.rejected_requests = 0  #: no token, foreign Host/Origin, malformed, over the limit
         self.closing = False
+        self._log = log
+        self._log_lines = 0
+        self._slots = threading.BoundedSemaphore(max_connections)
+        self._streams = threading.BoundedSemaphore(max_streams)
+        self._lock = threading.Lock()
         server = self
 
         class Handler(BaseHTTPRequestHandler):
             protocol_version = "HTTP/1.1"
+            default_request_version = "HTTP/1.0"  # a garbage request line: a real 400 reply
+            timeout = idle_timeout
 
             def log_message(self, fmt, *args):  # quiet: the status line is the service's
                 pass
+
+            def log_error(self, fmt, *args):  # http.server's own 400s (bad request line...)
+                server._bad(self.client_address, fmt % args)
+
+            def _authorised(self) -> bool:
+                """Host, Origin and token checked; the refusal sent where they fail."""
+                if not _host_ok(self.headers.get("Host"), server.port, server._allowed):
+                    self._refuse(403, "foreign Host header")
+                    return False
+                origin = self.headers.get("Origin")
+                if origin is not None and not (
+                        origin.lower().startswith("http://") and
+                        _host_ok(origin[7:], server.port, server._allowed)):
+                    self._refuse(403, "foreign Origin header")
+                    return False
+                if self.command == "POST":
+                    return True  # the token is in the body
+                if server._token_ok(self._token()):
+                    return True
+                self._refuse(401, "token missing or wrong: open the URL steadyaim serve "
+                                  "printed")
+                return False
+
+            def _token(self) -> str | None:
+                q = self.path.partition("?")[2]
+                for part in q.split("&"):
+                    k, _, v = part.partition("=")
+                    if k == "token":
+                        return v
+                auth = self.headers.get("Authorization", "")
+                if auth.startswith("Bearer "):
+                    return auth[7:].strip()
+                for c in self.headers.get("Cookie", "").split(";"):
+                    k, _, v = c.strip().partition("=")
+                    if k == COOKIE:
+                        return v
+                return None
+
+            def _refuse(self, code, why):
+                with server._lock:
+                    server.rejected_requests += 1
+                self._send(code, json.dumps({"error": why}).encode())
 
             def _send(self, code, body: bytes, ctype="application/json"):
                 self.send_response(code)
@@ -125,13 +238,30 @@ class StatusServer:
                 self.wfile.write(body)
 
             def do_GET(self):  # noqa: N802 - http.server's naming
-                path = self.path.split("?", 1)[0]
-                if path in ("/", "/index.html"):
+                if not self._authorised():
+                    return
+                path, _, query = self.path.partition("?")
+                if path in ("/", "/index.html") and "token=" in query:
+                    # the printed URL: the token becomes a cookie, the address bar loses it
+                    self.send_response(303)
+                    self.send_header("Location", "/")
+                    self.send_header("Set-Cookie", f"{COOKIE}={server.token}; HttpOnly; "
+                                     "SameSite=Strict; Path=/")
+                    self.send_header("Content-Length", "0")
+                    self.send_header("Cache-Control", "no-store")
+                    self.end_headers()
+                elif path in ("/", "/index.html"):
                     self._send(200, PAGE.encode(), "text/html; charset=utf-8")
                 elif path == "/status.json":
                     self._send(200, server._snapshot)
                 elif path == "/events":
-                    self._events()
+                    if not server._streams.acquire(blocking=False):
+                        self._refuse(503, "too many event streams")
+                        return
+                    try:
+                        self._events()
+                    finally:
+                        server._streams.release()
                 else:
                     self._send(404, b'{"error": "not found"}')
 
@@ -156,6 +286,8 @@ class StatusServer:
                     pass
 
             def do_POST(self):  # noqa: N802
+                if not self._authorised():
+                    return
                 path = self.path.split("?", 1)[0]
                 if path != "/target":
                     self._send(404, b'{"error": "not found"}')
@@ -169,7 +301,16 @@ class StatusServer:
                     self._send(413 if n > MAX_BODY else 400,
                                b'{"error": "body missing or too large"}')
                     return
-                raw = self.rfile.read(n)
+                try:
+                    raw = self.rfile.read(n)
+                except OSError:  # the idle timeout, a reset
+                    raw = b""
+                if len(raw) < n:
+                    server.rejected_posts += 1
+                    server._bad(self.client_address, f"truncated body ({len(raw)} of {n} bytes)")
+                    self.close_connection = True
+                    self._send(400, b'{"error": "truncated body"}')
+                    return
                 try:
                     body = json.loads(raw)
                     if not isinstance(body, dict):
@@ -179,7 +320,9 @@ class StatusServer:
                     self._send(400, json.dumps({"error": f"bad JSON: {e}"}).encode())
                     return
                 tok = body.get("token")
-                if not isinstance(tok, str) or not hmac.compare_digest(tok, server.token):
+                if tok is None:
+                    tok = self._token()  # the page's cookie (SameSite=Strict, Origin checked)
+                if not server._token_ok(tok):
                     server.rejected_posts += 1
                     self._send(403, b'{"error": "wrong or missing token"}')
                     return
@@ -197,12 +340,13 @@ class StatusServer:
                     code, msg = 503, "the service did not take the command in time"
                 self._send(code, json.dumps({"result": msg, **cmd}).encode())
 
-        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        self.httpd = _BoundedHTTPServer((host, port), Handler, self)
         self.httpd.daemon_threads = True
         bound_host, self.port = self.httpd.server_address[:2]
         # an AF_INET server's address is (str, int); typeshed also allows bytes (AF_UNIX)
         assert isinstance(bound_host, str)
         self.host = bound_host
+        self._allowed = allowed_hosts(host if host == "localhost" else bound_host, self.port)
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="steadyaim-http",
                                         kwargs={"poll_interval": 0.2}, daemon=True)
         self._thread.start()
@@ -210,6 +354,28 @@ class StatusServer:
     @property
     def url(self) -> str:
         return f"http://{self.host}:{self.port}/"
+
+    @property
+    def login_url(self) -> str:
+        """:attr:`url` with the token: visiting it sets the cookie."""
+        return f"{self.url}?token={self.token}"
+
+    def _token_ok(self, tok) -> bool:
+        return isinstance(tok, str) and hmac.compare_digest(tok.encode(), self.token.encode())
+
+    def _bad(self, client_address, what: str) -> None:
+        """One line for a bad request (the first :data:`MAX_LOG_LINES`), counted."""
+        with self._lock:
+            self.rejected_requests += 1
+            self._log_lines += 1
+            n = self._log_lines
+        if self._log is None or n > MAX_LOG_LINES:
+            return
+        client = client_address[0] if client_address else "?"
+        line = f"http: {client}: {what}"
+        if n == MAX_LOG_LINES:
+            line += " (further bad requests are only counted)"
+        self._log(line)
 
     def publish(self, snapshot: dict) -> None:
         """Make ``snapshot`` (plain JSON types) the page's current data."""
@@ -235,6 +401,49 @@ class StatusServer:
         self.httpd.shutdown()
         self.httpd.server_close()
         self._thread.join(timeout=2.0)
+
+
+class _BoundedHTTPServer(ThreadingHTTPServer):
+    """``ThreadingHTTPServer`` with at most ``owner``'s slots of threads: a connection
+    beyond them is answered 503 and closed at once; a handler's failure is one log line."""
+
+    request_queue_size = 128  # a burst of connections waits in the kernel, not in SYN retries
+
+    def __init__(self, addr, handler, owner: StatusServer):
+        self.owner = owner
+        super().__init__(addr, handler)
+
+    def process_request(self, request, client_address):
+        if not self.owner._slots.acquire(blocking=False):
+            with self.owner._lock:
+                self.owner.rejected_requests += 1
+            try:
+                request.setblocking(False)
+                request.send(b"HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\n"
+                             b"Connection: close\r\n\r\n")
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except Exception:
+            self.owner._slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.owner._slots.release()
+
+    def handle_error(self, request, client_address):
+        import sys
+
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError, OSError)):
+            return  # the client went away or idled out: nothing to say
+        self.owner._bad(client_address, f"{type(exc).__name__}: {exc}")
 
 
 PAGE = r"""<!DOCTYPE html>
@@ -313,7 +522,8 @@ step="0.1" min="-360" max="360" required><br><button type="submit">point</button
 <button type="submit">point at location</button></fieldset></form>
 <label for="in-token">token</label><input id="in-token" type="password" autocomplete="off"
 aria-describedby="tok-help"><div id="tok-help" style="font-size:.8rem">printed by
-<code>steadyaim serve</code> at start-up</div>
+<code>steadyaim serve</code> at start-up (not needed when the page was opened from the
+printed URL)</div>
 <p id="cmd-result" role="status" aria-live="polite"></p></section>
 </main>
 <script>
@@ -380,7 +590,8 @@ aria-describedby="tok-help"><div id="tok-help" style="font-size:.8rem">printed b
     $('age').textContent = last ? ((Date.now() - last) / 1000).toFixed(1) + ' s ago' : '–';
   }, 250);
   function post(body){
-    body.token = $('in-token').value;
+    var tok = $('in-token').value;
+    if (tok) body.token = tok;  // else the cookie set by the printed URL
     fetch('/target', {method: 'POST', headers: {'Content-Type': 'application/json'},
                       body: JSON.stringify(body)})
       .then(function(r){ return r.json().then(function(j){ return [r.status, j]; }); })

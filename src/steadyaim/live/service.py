@@ -191,7 +191,8 @@ class Service:
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
         if config.http is not None:
             try:
-                self.http = StatusServer(config.http[0], config.http[1], token=config.http_token)
+                self.http = StatusServer(config.http[0], config.http[1], token=config.http_token,
+                                         log=self._http_log)
             except Exception:
                 self.close()
                 raise
@@ -200,6 +201,10 @@ class Service:
             name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
             self.record_path = os.path.join(config.record, name)
             self._rec = open(self.record_path, "wb")
+
+    @staticmethod
+    def _http_log(line: str) -> None:
+        sys.stderr.write(f"steadyaim serve: {line}\n")
 
     # ------------------------------------------------------------------ routing
     def _record(self, msg):
@@ -445,7 +450,8 @@ class Service:
             "yaw": math.degrees(math.atan2(los[0], los[1]))}
         self._err_history.append((st["uptime_s"], st["pointing_error_deg"]))
         st["error_history"] = list(self._err_history)
-        st["rejected_page_requests"] = self.http.rejected_posts if self.http else 0
+        st["rejected_page_requests"] = (self.http.rejected_posts + self.http.rejected_requests
+                                        if self.http else 0)
         return st
 
     def _page_commands(self, http: StatusServer, now: float) -> None:
