@@ -5,7 +5,17 @@ passes of at most :data:`READ_BUDGET` bytes per link, the autopilot link first i
 so a flooded ground-station link cannot hold up the autopilot's; for at most
 :data:`READ_TIME` s, so the components' output stays on time), routes every message by the
 MAVLink rules, hands those addressed to (or broadcast past) the in-process components
-to them, and then lets the components emit what is due. Messages the service itself
+to them, and then lets the components emit what is due.
+
+Who is believed (docs/security.md): the router keeps one link per component. The identity
+of the first autopilot HEARTBEAT on the ``--autopilot`` link is pinned there (the manager
+takes attitude, position, home and autopilot state from it alone); the gimbal device's
+identity is pinned to the device's link (``--gimbal``, else the autopilot's; the
+in-process device with ``sim``); the in-process components' to themselves. A message
+claiming an identity that lives on another link is dropped before routing (it is never
+routed as that component, nor handed to one), counted in the link's ``identity_dropped``
+and reported once per identity and link (a STATUSTEXT and ``identity_conflicts`` in the
+status). Messages the service itself
 originates are packed (and signed, with a key) by each component's own encoder, one per
 link it sends on, so each link sees that component's sequence numbers count up by one.
 """
@@ -26,14 +36,19 @@ from ..geometry.rotations import attitude_from_quat, euler_from_matrix
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
+from ..io.mavlink.link import UDP_PEER_TIMEOUT
+from ..io.mavlink.signing import SigningState
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
 from .inputs import yaw_frame
 from .manager import GimbalManager, ManagerConfig
-from .outputs import pack_next
+from .outputs import pack_next, statustext
 
-__all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME"]
+__all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICTS"]
+
+#: Identity conflicts reported one by one (each further one is only counted).
+MAX_CONFLICTS = 64
 
 READ_BUDGET = 4096
 #: Longest time one round spends reading before the components run (s).
@@ -56,6 +71,8 @@ class ServiceConfig:
     sim_mount: object = None  # the simulated device's true installation (None: the mount)
     http: tuple | None = None  # (host, port) of the live page, None: no page
     http_token: str | None = None  # the page's POST token (default: a random one)
+    udp_peer_timeout: float = UDP_PEER_TIMEOUT  # a udpin peer silent this long expires (s)
+    signing_state: str | None = None  # the incoming streams' last time stamps (a file)
 
 
 def _warm_up(mc: ManagerConfig) -> None:
@@ -78,19 +95,21 @@ def _warm_up(mc: ManagerConfig) -> None:
 class _Internal:
     """An in-process component as a routing endpoint."""
 
-    def __init__(self, name, component, sysid, compid, key, link_id):
+    def __init__(self, name, component, sysid, compid, key, clock):
         self.name = name
         self.component = component
-        self._ids = (sysid, compid, key, link_id)
-        self.encoder = new_encoder(sysid, compid, key=key, link_id=link_id)
+        self._ids = (sysid, compid, key, clock)
+        self.encoder = new_encoder(sysid, compid)  # the header of what it emits (unsigned)
         self._per_link: dict = {}
 
     def frame_for(self, link, msg) -> bytes:
-        """``msg`` packed with this component's encoder for ``link`` (its own sequence)."""
+        """``msg`` packed with this component's encoder for ``link`` (its own sequence and,
+        signed, its own strictly increasing time stamps on the link's signing link id)."""
         enc = self._per_link.get(link)
         if enc is None:
-            sysid, compid, key, link_id = self._ids
-            enc = self._per_link[link] = new_encoder(sysid, compid, key=key, link_id=link_id)
+            sysid, compid, key, clock = self._ids
+            enc = self._per_link[link] = new_encoder(sysid, compid, key=key,
+                                                     link_id=link.link_id, clock=clock)
         return pack_next(msg, enc)
 
     def __repr__(self):
@@ -100,8 +119,9 @@ class _Internal:
 class Service:
     """Run the gimbal manager service (see the module docstring)."""
 
-    def __init__(self, config: ServiceConfig):
+    def __init__(self, config: ServiceConfig, *, clock=time.time):
         self.cfg = config
+        self.clock = clock  # wall time (Unix s) of the signing time stamps
         mc = config.manager
         self.router = Router()
         self.links: list[Link] = []
@@ -111,23 +131,29 @@ class Service:
             raise ValueError("--require-signing needs --signing-key")
         _warm_up(mc)  # compile the numba kernels before any link is open
         try:
-            self.autopilot = Link(config.autopilot, "autopilot", key=key,
-                                  require_signing=req == "all", link_id=1)
+            self.signing = SigningState(config.signing_state, clock=clock)
+            self._signing_save_failed = False
+            lk = {"key": key, "peer_timeout": config.udp_peer_timeout, "signing": self.signing}
+            self.autopilot = Link(config.autopilot, "autopilot", require_signing=req == "all",
+                                  link_id=1, **lk)
             self.links.append(self.autopilot)
             for i, u in enumerate(config.gcs):
-                self.links.append(Link(u, f"gcs{i}", key=key, require_signing=req in ("gcs", "all"),
-                                       link_id=2 + i))
+                self.links.append(Link(u, f"gcs{i}", require_signing=req in ("gcs", "all"),
+                                       link_id=2 + i, **lk))
             self.device = None
             if config.gimbal and config.gimbal != "sim":
-                self.links.append(Link(config.gimbal, "gimbal", key=key,
-                                       require_signing=req == "all", link_id=20))
+                self.links.append(Link(config.gimbal, "gimbal", require_signing=req == "all",
+                                       link_id=20, **lk))
         except Exception:
             self.close()
             raise
         self.manager = GimbalManager(mc)
-        self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, 30)
+        self.manager.autopilot = None  # nobody's vehicle state until the autopilot's heartbeat
+        self.vehicle_id: tuple | None = None
+        self.conflicts: dict = {}  # (sysid, compid, link name) -> report
+        self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
         self.router.add(self._mgr)
-        self.router.learn(mc.sysid, mc.compid, self._mgr)
+        self.router.pin(mc.sysid, mc.compid, self._mgr)
         self.internals = [self._mgr]
         if config.gimbal == "sim":
             true_mount = mc.mount if config.sim_mount is None else config.sim_mount
@@ -137,10 +163,13 @@ class Service:
                 # device ("camera" set-points) effectively knows its true one
                 assumed_mount=None if mc.setpoint == "turntable" else true_mount)
             self._dev = _Internal("gimbal(sim)", self.device, mc.sysid, mc.device_compid, key,
-                                  31)
+                                  clock)
             self.router.add(self._dev)
-            self.router.learn(mc.sysid, mc.device_compid, self._dev)
+            self.router.pin(mc.sysid, mc.device_compid, self._dev)
             self.internals.append(self._dev)
+        else:  # the device lives on its own link, or behind the autopilot
+            dev_link = self.links[-1] if config.gimbal else self.autopilot
+            self.router.pin(mc.sysid, mc.device_compid, dev_link)
         # in-process components first (a set-point leaves before the forwarded copies)
         for ln in self.links:
             self.router.add(ln)
@@ -156,12 +185,14 @@ class Service:
         self._rate_sp = 0.0
         self._sp_last = 0
         self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
+        self._read_time = time.perf_counter()
         self.http = None
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
         if config.http is not None:
             try:
-                self.http = StatusServer(config.http[0], config.http[1], token=config.http_token)
+                self.http = StatusServer(config.http[0], config.http[1], token=config.http_token,
+                                         log=self._http_log)
             except Exception:
                 self.close()
                 raise
@@ -170,6 +201,10 @@ class Service:
             name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
             self.record_path = os.path.join(config.record, name)
             self._rec = open(self.record_path, "wb")
+
+    @staticmethod
+    def _http_log(line: str) -> None:
+        sys.stderr.write(f"steadyaim serve: {line}\n")
 
     # ------------------------------------------------------------------ routing
     def _record(self, msg):
@@ -181,9 +216,11 @@ class Service:
         """Route ``msg`` from ``source``; in-process recipients handle it at once. A message
         an in-process component originated is packed anew for each link it goes to."""
         self.msg_count += 1
-        self._record(msg)
         own = isinstance(source, _Internal)
-        for d in self.router.destinations(msg, source):
+        if not own and not self._believed(msg, source, now):
+            return
+        self._record(msg)
+        for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
             elif depth < 4:
@@ -194,6 +231,40 @@ class Service:
                     continue
                 for o in outs:
                     self.emit(d, o, now, depth + 1)
+
+    def _believed(self, msg, source, now: float) -> bool:
+        """Whether ``msg``'s source identity lives on ``source`` (pinning the autopilot's
+        at its first heartbeat on the autopilot link); a conflict is counted and reported."""
+        hdr = msg._header
+        ident = (hdr.srcSystem, hdr.srcComponent)
+        if self.vehicle_id is None and source is self.autopilot and \
+                msg.get_type() == "HEARTBEAT" and msg.autopilot != M.MAV_AUTOPILOT_INVALID:
+            self.vehicle_id = ident
+            self.router.pin(ident[0], ident[1], source, now)
+            self.manager.autopilot = ident
+            if ident[0] != self.cfg.manager.sysid:
+                self._report(f"autopilot is system {ident[0]}, not {self.cfg.manager.sysid}",
+                             now)
+        if self.router.admit(ident[0], ident[1], source, now):
+            return True
+        source.stats.identity_dropped += 1
+        key = (ident[0], ident[1], source.name)
+        c = self.conflicts.get(key)
+        if c is not None:
+            c["dropped"] += 1
+        elif len(self.conflicts) < MAX_CONFLICTS:
+            owner = self.router.owner(*ident)
+            self.conflicts[key] = {"sysid": ident[0], "compid": ident[1], "link": source.name,
+                                   "owner": getattr(owner, "name", str(owner)), "dropped": 1}
+            self._report(f"{ident[0]}/{ident[1]} on {source.name} dropped: on "
+                         f"{getattr(owner, 'name', owner)}", now)
+        return False
+
+    def _report(self, text: str, now: float) -> None:
+        """A STATUSTEXT from the manager (and in the status' ``statustext``)."""
+        self.manager.statustexts.append(text)
+        del self.manager.statustexts[:-20]
+        self.emit(self._mgr, statustext(text), now)
 
     def emit(self, endpoint: _Internal, msg, now: float, depth: int = 0) -> None:
         """Pack ``msg`` as ``endpoint``'s component and route it."""
@@ -287,9 +358,24 @@ class Service:
             self.http = None
         for ln in self.links:
             ln.close()
+        self._save_signing()
         if self._rec is not None:
             self._rec.close()
             self._rec = None
+
+    def _save_signing(self) -> None:
+        """Keep the incoming streams' time stamps (a failure is said once, on stderr)."""
+        st = getattr(self, "signing", None)
+        if st is None:
+            return
+        try:
+            st.save()
+        except OSError as e:
+            if not self._signing_save_failed:
+                self._signing_save_failed = True
+                sys.stderr.write(f"steadyaim serve: cannot write the signing state "
+                                 f"{st.path}: {e.strerror or e} (the clock alone guards "
+                                 "against replays after a restart)\n")
 
     # ------------------------------------------------------------------ status
     def status(self, now: float | None = None) -> dict:
@@ -326,6 +412,8 @@ class Service:
             "messages_routed": self.router.routed,
             "errors": self.errors + m.errors,
             "signing": self.cfg.key is not None,
+            "autopilot_id": list(self.vehicle_id) if self.vehicle_id else None,
+            "identity_conflicts": list(self.conflicts.values()),
             "statustext": m.statustexts[-5:],
             "record": getattr(self, "record_path", None),
         }
@@ -362,7 +450,8 @@ class Service:
             "yaw": math.degrees(math.atan2(los[0], los[1]))}
         self._err_history.append((st["uptime_s"], st["pointing_error_deg"]))
         st["error_history"] = list(self._err_history)
-        st["rejected_page_requests"] = self.http.rejected_posts if self.http else 0
+        st["rejected_page_requests"] = (self.http.rejected_posts + self.http.rejected_requests
+                                        if self.http else 0)
         return st
 
     def _page_commands(self, http: StatusServer, now: float) -> None:
@@ -389,6 +478,7 @@ class Service:
         self._rate_sp = (self.manager.setpoints_sent - self._sp_last) / max(dt, 1e-6)
         self._sp_last = self.manager.setpoints_sent
         self._last_status = now
+        self._save_signing()
         st = None
         if self.cfg.status_json:
             st = self.status(now)

@@ -3,11 +3,15 @@
 URL forms (pymavlink's):
 
 ``udpin:HOST:PORT`` (also ``udp:``)
-    bind and listen; replies go to every peer heard (at most :data:`MAX_UDP_PEERS`).
+    bind and listen; replies go to every peer heard (at most :data:`MAX_UDP_PEERS`) within
+    the last ``peer_timeout`` s (:data:`UDP_PEER_TIMEOUT` unless told; ``steadyaim serve
+    --udp-peer-timeout``): a peer silent for longer expires and is sent nothing more.
     Port 0 (also for ``tcpin``): the system picks a free port; :attr:`Link.port` is the
     one bound (``steadyaim serve`` prints it), so no port has to be guessed free.
 ``udpout:HOST:PORT``
-    send to HOST:PORT from an ephemeral port; replies are read from it.
+    send to HOST:PORT from an ephemeral port; replies are read from it, and only from
+    HOST:PORT: a datagram from any other address is dropped and counted
+    (``foreign_dropped``).
 ``tcp:HOST:PORT``
     TCP client; reconnects every second while the server is away.
 ``tcpin:HOST:PORT``
@@ -29,10 +33,14 @@ import time
 from dataclasses import dataclass, field
 
 from .codec import mavlink2
+from .signing import SigningState
 
-__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS"]
+__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS",
+           "UDP_PEER_TIMEOUT"]
 
 MAX_UDP_PEERS = 16
+#: A udpin peer silent for this long (s) is no longer sent to.
+UDP_PEER_TIMEOUT = 10.0
 _READ_CHUNK = 65536
 
 
@@ -80,6 +88,9 @@ class LinkStats:
     bad_frames: int = 0  #: bad CRC, bad prefix, unknown id, truncated, malformed
     unsigned_dropped: int = 0  #: unsigned messages dropped by --require-signing
     badsig_dropped: int = 0  #: wrongly signed messages dropped by --require-signing
+    identity_dropped: int = 0  #: messages claiming a component that lives on another link
+    foreign_dropped: int = 0  #: udpout datagrams from an address other than the one sent to
+    peers_expired: int = 0  #: udpin peers dropped after UDP_PEER_TIMEOUT s of silence
     last_rx: float = -1.0  #: time.monotonic() of the last good message (-1: never)
     by_type: dict = field(default_factory=dict)
 
@@ -88,47 +99,52 @@ class LinkStats:
 
 
 class _Parser(mavlink2.MAVLink):
-    """pymavlink's parser with a signature check that cannot be used to lock a sender out.
+    """pymavlink's parser with the signature checked by the spec's rules (a
+    :class:`~steadyaim.io.mavlink.signing.SigningState` shared by every parser of a service).
 
-    pymavlink (2.4.x) records a stream's timestamp *before* it compares the signature, so one
-    forged frame with a far-future timestamp makes every later genuine frame of that stream
-    "old" and rejected. Here the timestamp is recorded only for a frame whose signature
-    is right.
+    * The time stamp is recorded only for a frame whose signature is right (pymavlink 2.4.x
+      records it first, so one forged far-future frame locked the stream out).
+    * A new stream is compared with the clock (pymavlink's receive-side time stamp starts at
+      zero, so any old capture passed on a new connection).
+    * A frame that carries a signature and fails the check is dropped on every link with
+      the key, also where unsigned frames are allowed (pymavlink lets it through as
+      "unsigned").
     """
+
+    state: SigningState
+    _sig_bad = False
+
+    def decode(self, msgbuf):
+        self._sig_bad = False
+        return super().decode(msgbuf)
 
     def check_signature(self, msgbuf, srcSystem, srcComponent):
         import hashlib
 
-        sig = self.signing
-        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
-        timestamp = tlow + (thigh << 32)
-        stream_key = (msgbuf[-13], srcSystem, srcComponent)
         h = hashlib.new("sha256")
-        h.update(sig.secret_key)
+        h.update(self.signing.secret_key)
         h.update(msgbuf[:-6])
-        if h.digest()[:6] != msgbuf[-6:]:
-            return False
-        last = sig.stream_timestamps.get(stream_key)
-        if last is not None:
-            if timestamp <= last:
-                return False  # a replayed frame
-        elif timestamp + 6000 * 1000 < sig.timestamp:
-            return False  # a new stream more than a minute behind
-        sig.stream_timestamps[stream_key] = timestamp
-        sig.timestamp = max(sig.timestamp, timestamp)
-        return True
+        ok = h.digest()[:6] == msgbuf[-6:]
+        if ok:
+            tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+            ok = self.state.accept(msgbuf[-13], srcSystem, srcComponent, tlow + (thigh << 32))
+        self._sig_bad = not ok
+        return ok
 
 
-def new_parser(*, key: bytes | None = None, require_signing: bool = False, link_id: int = 0):
-    """A receive-side pymavlink ``MAVLink`` object (robust parsing; signing check if keyed)."""
+def new_parser(*, key: bytes | None = None, require_signing: bool = False, link_id: int = 0,
+               state: SigningState | None = None):
+    """A receive-side pymavlink ``MAVLink`` object (robust parsing; signing check if keyed,
+    against ``state``: a fresh :class:`SigningState` on the wall clock if None)."""
     mav = _Parser(None, srcSystem=0, srcComponent=0)
     mav.robust_parsing = True
+    mav.state = state if state is not None else SigningState()
     if key is not None:
         mav.signing.secret_key = key
         mav.signing.link_id = link_id
         mav.signing.sign_outgoing = False
         allow = not require_signing
-        mav.signing.allow_unsigned_callback = lambda _m, _id: allow
+        mav.signing.allow_unsigned_callback = lambda m, _id: allow and not m._sig_bad
     return mav
 
 
@@ -176,6 +192,14 @@ class Link:
         Signing key: incoming signatures are checked with it.
     require_signing : bool
         Drop (and count) unsigned or wrongly signed messages on this link.
+    peer_timeout : float
+        udpin: a peer silent this long (s) expires (:data:`UDP_PEER_TIMEOUT`).
+    clock : callable
+        Monotonic seconds for the peers' expiry (``time.monotonic``; tests pass their own).
+    signing : SigningState or None
+        The incoming streams' time stamps, shared by every parser of the link (TCP clients
+        and reconnections too) and, given by a service, by all its links. None: one of the
+        link's own on the wall clock.
 
     Attributes
     ----------
@@ -185,16 +209,23 @@ class Link:
     """
 
     def __init__(self, url: str, name: str, *, key: bytes | None = None,
-                 require_signing: bool = False, link_id: int = 0):
+                 require_signing: bool = False, link_id: int = 0,
+                 peer_timeout: float = UDP_PEER_TIMEOUT, clock=time.monotonic,
+                 signing: SigningState | None = None):
+        if not peer_timeout > 0:
+            raise ValueError(f"link {url!r}: peer timeout must be > 0 s; got {peer_timeout}")
         self.url = url
+        self.peer_timeout = float(peer_timeout)
+        self._clock = clock
+        self._peer_heard: dict = {}  # udpin peer address -> clock() when last heard
         self.name = name
         self.kind, self.host, self.port = parse_url(url)
         self.stats = LinkStats()
         self.require_signing = bool(require_signing and key is not None)
         self._key = key
         self._link_id = link_id
-        self.parser = new_parser(key=key, require_signing=self.require_signing,
-                                 link_id=link_id)
+        self.signing = signing if signing is not None else SigningState()
+        self.parser = self._new_parser()
         self._sock: socket.socket | None = None
         self._fd: int | None = None
         self._peers: list = []  # udp peers (addresses) or tcp client sockets
@@ -316,9 +347,12 @@ class Link:
                 return None
             elif k in ("udpin", "udpout"):
                 data, addr = sock.recvfrom(_READ_CHUNK)
-                if k == "udpin" and addr not in self._peers:
-                    self._peers.append(addr)
-                    del self._peers[:-MAX_UDP_PEERS]
+                if k == "udpout":
+                    if addr != self._peers[0]:  # only the address we send to may answer
+                        self.stats.foreign_dropped += 1
+                        return data
+                else:
+                    self._heard(addr)
             elif k == "tcp":
                 data = sock.recv(_READ_CHUNK)
                 if not data:
@@ -338,6 +372,33 @@ class Link:
         out.extend(parse_frames(self.parser, data, self.stats))
         return data
 
+    def _heard(self, addr) -> None:
+        """A udpin datagram from ``addr``: (re)start its peer's clock."""
+        self._peer_heard[addr] = self._clock()
+        if addr not in self._peers:
+            self._peers.append(addr)
+            for old in self._peers[:-MAX_UDP_PEERS]:
+                self._peer_heard.pop(old, None)
+            del self._peers[:-MAX_UDP_PEERS]
+
+    def _expire_peers(self) -> None:
+        """Forget the udpin peers silent for longer than :attr:`peer_timeout`."""
+        now = self._clock()
+        keep = [a for a in self._peers if now - self._peer_heard.get(a, now) <= self.peer_timeout]
+        if len(keep) != len(self._peers):
+            for a in self._peers:
+                if a not in keep:
+                    self._peer_heard.pop(a, None)
+                    self.stats.peers_expired += 1
+            self._peers = keep
+
+    @property
+    def peers(self) -> list:
+        """udp peer addresses sent to (udpin: those heard within :attr:`peer_timeout`)."""
+        if self.kind == "udpin":
+            self._expire_peers()
+        return list(self._peers) if self.kind in ("udpin", "udpout") else []
+
     def _recv_tcpin(self, out: list):
         if self._sock is None:
             return None
@@ -346,8 +407,7 @@ class Link:
             c.setblocking(False)
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._peers.append(c)
-            self._tcp_parsers[c] = new_parser(key=self._key, require_signing=self.require_signing,
-                                              link_id=self._link_id)
+            self._tcp_parsers[c] = self._new_parser()
         except (BlockingIOError, InterruptedError, OSError):
             pass
         total = b""
@@ -372,8 +432,16 @@ class Link:
         if self._sock is not None:
             self._sock.close()
         self._sock = None
-        self.parser = new_parser(key=self._key, require_signing=self.require_signing,
-                                 link_id=self._link_id)
+        self.parser = self._new_parser()
+
+    def _new_parser(self):
+        return new_parser(key=self._key, require_signing=self.require_signing,
+                          link_id=self._link_id, state=self.signing)
+
+    @property
+    def link_id(self) -> int:
+        """The MAVLink 2 signing link id of what is sent on this link."""
+        return self._link_id
 
     # -- writing -------------------------------------------------------------------
     def send(self, buf: bytes) -> None:
@@ -386,6 +454,8 @@ class Link:
                 if self._sock is None:
                     self.stats.tx_dropped += 1
                     return
+                if k == "udpin":
+                    self._expire_peers()
                 for addr in self._peers:
                     try:
                         self._sock.sendto(buf, addr)
@@ -419,6 +489,8 @@ class Link:
             return True
         if self.kind == "tcp":
             return self._sock is not None
+        if self.kind == "udpin":
+            self._expire_peers()
         return bool(self._peers)
 
     def close(self) -> None:
