@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import signal
 import sys
@@ -32,13 +33,17 @@ def register(sub) -> None:
                    "ArduPilot reads it; both are flagged per common.xml)")
     p.add_argument("--status-rate", type=float, default=50.0, metavar="HZ",
                    help="GIMBAL_DEVICE_ATTITUDE_STATUS rate (default 50)")
-    p.add_argument("--signing-key", metavar="FILE|PASSPHRASE", help="sign what it sends")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help="sign what it sends with this MAVLink 2 key (as serve's option; or set "
+                   "STEADYAIM_SIGNING_KEY). See docs/security.md")
+    p.add_argument("--signing-key", metavar="...", help=argparse.SUPPRESS)  # refused: see run
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..io.mavlink import load_signing_key, parse_url
+    from ..io.mavlink.signing import KEY_ENV, key_from_env
     from ..live.device import SimGimbalDevice
     from ..live.gimbal import DeviceLink
     from ._common import floats
@@ -56,7 +61,14 @@ def run(args) -> int:
     if args.duration is not None and not (args.duration > 0):
         raise CLIError(f"--duration must be > 0; got {args.duration:g}")
     mount = tuple(math.radians(v) for v in floats(args.mount, 3, "--mount"))
-    key = load_signing_key(args.signing_key) if args.signing_key else None
+    if args.signing_key is not None:
+        raise CLIError("--signing-key is not accepted: a secret on the command line is in the "
+                       f"process list (ps). Use --signing-key-file FILE or {KEY_ENV}")
+    try:
+        key = load_signing_key(args.signing_key_file) if args.signing_key_file else \
+            key_from_env()
+    except ValueError as e:
+        raise CLIError(str(e)) from None
     # its own IMU: the device knows its true installation (assumed = true mount)
     dev = SimGimbalDevice(args.sysid, args.compid, mount=mount, assumed_mount=mount,
                           status_rate=args.status_rate, report_frame=args.report_yaw)
