@@ -208,3 +208,36 @@ def pitch_encoder_zero_deg(args) -> float | None:
     from steadyaim.io.mountfile import pitch_encoder_zero_deg as zero_of
 
     return zero_of(load_mount_file(args.mount_file))
+
+
+def signing_key(args) -> bytes | None:
+    """The MAVLink 2 signing key of ``--signing-key-file`` or ``$STEADYAIM_SIGNING_KEY``
+    (None: unsigned); ``--signing-key`` on the command line is refused, with the reason."""
+    from ..io.mavlink import load_signing_key
+    from ..io.mavlink.signing import KEY_ENV, key_from_env
+
+    if args.signing_key is not None:
+        raise CLIError("--signing-key is no longer accepted: a secret on the command line is "
+                       "in the process list (ps). Put the key or passphrase in a file "
+                       f"(--signing-key-file FILE) or in the {KEY_ENV} environment variable")
+    try:
+        return load_signing_key(args.signing_key_file) if args.signing_key_file else \
+            key_from_env()
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
+def run_until_signalled(runner, duration: float | None) -> None:
+    """``runner.run(duration)`` with SIGINT/SIGTERM setting ``runner.stop`` (a clean end:
+    links closed, files written), the previous handlers restored afterwards."""
+    import signal
+
+    def _stop(signum, frame):
+        runner.stop = True
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        runner.run(duration)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

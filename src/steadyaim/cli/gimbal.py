@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 
-from ._common import CLIError
+from ._common import CLIError, run_until_signalled, signing_key
 
 
 def register(sub) -> None:
@@ -42,8 +41,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..io.mavlink import load_signing_key, parse_url
-    from ..io.mavlink.signing import KEY_ENV, key_from_env
+    from ..io.mavlink import parse_url
     from ..live.device import SimGimbalDevice
     from ..live.gimbal import DeviceLink
     from ._common import floats
@@ -61,14 +59,7 @@ def run(args) -> int:
     if args.duration is not None and not (args.duration > 0):
         raise CLIError(f"--duration must be > 0; got {args.duration:g}")
     mount = tuple(math.radians(v) for v in floats(args.mount, 3, "--mount"))
-    if args.signing_key is not None:
-        raise CLIError("--signing-key is not accepted: a secret on the command line is in the "
-                       f"process list (ps). Use --signing-key-file FILE or {KEY_ENV}")
-    try:
-        key = load_signing_key(args.signing_key_file) if args.signing_key_file else \
-            key_from_env()
-    except ValueError as e:
-        raise CLIError(str(e)) from None
+    key = signing_key(args)
     # its own IMU: the device knows its true installation (assumed = true mount)
     dev = SimGimbalDevice(args.sysid, args.compid, mount=mount, assumed_mount=mount,
                           status_rate=args.status_rate, report_frame=args.report_yaw)
@@ -81,15 +72,7 @@ def run(args) -> int:
         print(f"steadyaim gimbal: link listening on {ln.kind}:{ln.host}:{ln.port}",
               file=sys.stderr, flush=True)
 
-    def _stop(signum, frame):
-        runner.stop = True
-
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        runner.run(args.duration)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    run_until_signalled(runner, args.duration)
     print(f"steadyaim gimbal: {runner.received} messages in, {runner.sent} out, "
           f"{dev.steps} plant steps", file=sys.stderr)
     return 0

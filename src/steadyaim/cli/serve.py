@@ -7,11 +7,16 @@ import math
 import os
 import re
 import select
-import signal
 import sys
 import time
 
-from ._common import CLIError, add_mount_args, assumed_mount_matrix
+from ._common import (
+    CLIError,
+    add_mount_args,
+    assumed_mount_matrix,
+    run_until_signalled,
+    signing_key,
+)
 
 #: Printed on stderr at start-up for each listening link whose URL asked for port 0.
 LISTENING = "steadyaim serve: {name} listening on {kind}:{host}:{port}"
@@ -112,8 +117,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..io.mavlink import load_signing_key, parse_url
-    from ..io.mavlink.signing import KEY_ENV, key_from_env, state_path_for
+    from ..io.mavlink import parse_url
+    from ..io.mavlink.signing import KEY_ENV, state_path_for
     from ..live import ManagerConfig, Service, ServiceConfig
 
     for name, u in [("--autopilot", args.autopilot)] + [("--gcs", g) for g in args.gcs] + (
@@ -128,15 +133,7 @@ def run(args) -> int:
         v = getattr(args, name)
         if not 1 <= v <= 255:
             raise CLIError(f"--{name.replace('_', '-')} must be within 1..255; got {v}")
-    if args.signing_key is not None:
-        raise CLIError("--signing-key is no longer accepted: a secret on the command line is "
-                       "in the process list (ps). Put the key or passphrase in a file "
-                       f"(--signing-key-file FILE) or in the {KEY_ENV} environment variable")
-    try:
-        key = load_signing_key(args.signing_key_file) if args.signing_key_file else \
-            key_from_env()
-    except ValueError as e:
-        raise CLIError(str(e)) from None
+    key = signing_key(args)
     if args.require_signing and key is None:
         raise CLIError(f"--require-signing needs --signing-key-file or {KEY_ENV}")
     sign_state = args.signing_state or (state_path_for(args.signing_key_file)
@@ -199,15 +196,7 @@ def run(args) -> int:
         print(f"steadyaim serve: live page {svc.http.login_url} (the token is its cookie "
               "once opened)", file=sys.stderr, flush=True)
 
-    def _stop(signum, frame):
-        svc.stop = True
-
-    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        svc.run(args.duration)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    run_until_signalled(svc, args.duration)
     if getattr(svc, "record_path", None):
         print(f"steadyaim serve: recorded {svc.record_path}", file=sys.stderr)
     return 0
