@@ -138,22 +138,34 @@ def test_report_renders_and_hover_moves_the_line_of_sight(browser, report, dji):
     browser.save_screenshot(str(ARTIFACTS / "replay_report_dji.png"))
 
 
-def test_fleet_index_links_every_flights_report(tmp_path, capsys):
-    """``fleet --html``: an index row per file, a working link per replayed flight, the
-    junk file's row says why it has none."""
+@pytest.fixture(scope="module")
+def fleet_site(tmp_path_factory):
+    """``fleet --html`` over a DJI CSV, a PX4 ULog and a junk file: the index's path."""
     import shutil as sh
-    from html.parser import HTMLParser
 
-    logs = tmp_path / "logs"
+    tmp = tmp_path_factory.mktemp("fleet")
+    logs = tmp / "logs"
     logs.mkdir()
     sh.copy(DJI, logs)
     sh.copy(DATA / "px4" / "sample_log_small.ulg", logs)
     (logs / "junk.txt").write_text("not a log\n")
-    index = tmp_path / "site" / "index.html"
+    index = tmp / "site" / "index.html"
     rc = main(["fleet", str(logs), "--target", "55.5075,10.7175,30", "--out",
-               str(tmp_path / "out"), "--scheduler", "none", "--html", str(index), "--json"])
+               str(tmp / "out"), "--scheduler", "none", "--html", str(index), "--json"])
     assert rc == 0
-    capsys.readouterr()
+    return index
+
+
+def _fleet_pages(index):
+    return sorted(index.parent.glob("*_flights/*.html"))
+
+
+def test_fleet_index_links_every_flights_report(fleet_site):
+    """``fleet --html``: an index row per file, a working link per replayed flight, the
+    junk file's row says why it has none."""
+    from html.parser import HTMLParser
+
+    index = fleet_site
 
     class Links(HTMLParser):
         def __init__(self):
@@ -185,3 +197,46 @@ def test_fleet_index_links_every_flights_report(tmp_path, capsys):
         assert re.search(r"<title>[^<]+ — steadyaim replay</title>", page.read_text())
     junk = [r for r in p.rows if "junk.txt" in r]
     assert len(junk) == 1 and "LogFormatError" in junk[0]  # the reason, in its row
+
+
+def test_fleet_pages_share_one_local_plotly(fleet_site):
+    """The flights' pages load plotly from the one copy beside the index (relative, offline)
+    instead of each embedding the bundle; the copy is the installed plotly's script."""
+    from plotly.offline import get_plotlyjs
+
+    index = fleet_site
+    shared = sorted(index.parent.rglob("*.js"))
+    assert shared == [index.parent / "plotly.min.js"]  # exactly one script file, once
+    assert shared[0].read_text(encoding="utf-8") == get_plotlyjs()
+    pages = _fleet_pages(index)
+    assert len(pages) == 2
+    bundle_probe = get_plotlyjs()[-2000:]  # a piece of the bundle a copy would contain
+    for page in pages:
+        text = page.read_text(encoding="utf-8")
+        srcs = re.findall(r"<script[^>]+src=[\"']([^\"']+)", text)
+        assert len(srcs) == 1 and (page.parent / srcs[0]).resolve() == shared[0].resolve()
+        assert not re.search(r"https?://", srcs[0])
+        assert not re.search(r"""<script[^>]+src=["']?https?://""", text)
+        assert bundle_probe not in text and len(text) < len(bundle_probe) + 1_000_000
+
+
+def test_fleet_page_renders_with_the_shared_script(browser, fleet_site):
+    """A fleet page, opened from disk, draws both plots with plotly from the shared copy."""
+    from selenium.webdriver.common.by import By
+
+    page = [p for p in _fleet_pages(fleet_site) if p.name.endswith(DJI.name + ".html")][0]
+    browser.get(page.as_uri())
+    _wait(lambda: browser.execute_script(
+        "var s=document.getElementById('series'), t=document.getElementById('track');"
+        "return !!(window.Plotly && s && t && s._fullLayout && t._fullLayout);"))
+    assert len(browser.find_elements(By.CSS_SELECTOR, "#series .main-svg")) >= 1
+    names = browser.execute_script(
+        "return document.getElementById('track').data.map(function(d){return d.name})")
+    assert names == ["track", "target", "line of sight (hovered time)", "vehicle (hovered time)"]
+    assert browser.execute_script(  # the series carry the flight's samples
+        "return document.getElementById('series')._fullData"
+        ".some(function(d){return d.x.length > 100})")
+    severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not severe, severe
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    browser.save_screenshot(str(ARTIFACTS / "fleet_report_dji.png"))

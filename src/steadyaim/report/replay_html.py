@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["replay_html", "fleet_index_html", "MAX_POINTS"]
+__all__ = ["replay_html", "fleet_index_html", "write_plotly_js", "MAX_POINTS"]
 
 #: Time series longer than this are decimated (every k-th sample) for the page.
 MAX_POINTS = 6_000
@@ -210,7 +210,7 @@ def _figures(log, result, max_points: int):
 
 
 def replay_html(log, result, path, *, title: str | None = None,
-                max_points: int = MAX_POINTS) -> Path:
+                max_points: int = MAX_POINTS, plotly_src: str | None = None) -> Path:
     """Write the interactive report of one replayed flight.
 
     Parameters
@@ -225,6 +225,9 @@ def replay_html(log, result, path, *, title: str | None = None,
         Page title; default the log's file name.
     max_points : int
         Longer series are decimated to about this many samples for the page.
+    plotly_src : str, optional
+        A relative URL of a shared local copy of plotly's script (``fleet --html``, see
+        :func:`write_plotly_js`); default: plotly's bundle is embedded, the page stands alone.
 
     Returns
     -------
@@ -289,12 +292,15 @@ def replay_html(log, result, path, *, title: str | None = None,
         f"The series show every {k}th sample (the CSV of <code>--out</code> has them all). "
         if k > 1 else ""
     )
+    plotly_tag = (f'<script type="text/javascript">{get_plotlyjs()}</script>'
+                  if plotly_src is None else
+                  f'<script type="text/javascript" src="{html.escape(plotly_src)}"></script>')
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>{html.escape(name)} — steadyaim replay</title>
 <style>{_CSS}</style>
-<script type="text/javascript">{get_plotlyjs()}</script>
+{plotly_tag}
 </head><body>
 <header><h1>{html.escape(name)}: steadyaim replay</h1></header>
 <main>
@@ -313,6 +319,17 @@ dashed; the shaded spans on the last panel have no usable position.</p>
 </body></html>
 """
     out.write_text(doc, encoding="utf-8")
+    return out
+
+
+def write_plotly_js(path) -> Path:
+    """Write the installed plotly's script (the bundle :func:`replay_html` embeds) to ``path``,
+    for pages that reference it with ``plotly_src`` instead of carrying a copy each."""
+    from plotly.offline import get_plotlyjs
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(get_plotlyjs(), encoding="utf-8")
     return out
 
 
