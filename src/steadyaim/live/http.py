@@ -128,11 +128,18 @@ def _target_command(body: dict) -> dict:
 
     def num(key, lo, hi):
         v = body.get(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{key} must be a finite number; got {v!r}")
+        try:
+            f = float(v)
+        except OverflowError:  # an integer of hundreds of digits: no float holds it
+            raise ValueError(f"{key} must be within [{lo}, {hi}]; got an integer of "
+                             f"{len(str(abs(v)))} digits") from None
+        if not math.isfinite(f):
             raise ValueError(f"{key} must be a finite number; got {v!r}")
         if not lo <= v <= hi:
             raise ValueError(f"{key} must be within [{lo}, {hi}]; got {v}")
-        return float(v)
+        return f
 
     if kind == "angles":
         return {"kind": "angles", "pitch_deg": num("pitch_deg", -90.0, 90.0),
@@ -315,6 +322,10 @@ class StatusServer:
                     body = json.loads(raw)
                     if not isinstance(body, dict):
                         raise ValueError("a JSON object is expected")
+                except RecursionError:  # arrays or objects nested a thousand deep
+                    server.rejected_posts += 1
+                    self._send(400, b'{"error": "bad JSON: nested too deep"}')
+                    return
                 except ValueError as e:
                     server.rejected_posts += 1
                     self._send(400, json.dumps({"error": f"bad JSON: {e}"}).encode())
