@@ -132,7 +132,7 @@ def _valid(port) -> int:
     return int(reply.split()[1])
 
 
-@fuzz_settings(150)
+@fuzz_settings(400)
 @given(data=requests())
 def test_fuzz_http_requests_get_an_answer_and_the_server_stays_up(page, capfd, data):
     capfd.readouterr()
@@ -147,6 +147,7 @@ def test_fuzz_http_requests_get_an_answer_and_the_server_stays_up(page, capfd, d
     lines = [x for x in err.splitlines() if x.strip()]
     assert len(lines) <= max(1, answers), (data[:200], err[:2000])
     assert all(x.startswith("steadyaim serve: http: ") for x in lines), err[:2000]
+    assert _valid(page.port) == 200, data[:200]  # still up, still serving
 
 
 numbers = st.one_of(st.integers(1, 4000).map(lambda n: "9" * n),
@@ -164,7 +165,7 @@ post_bodies = st.one_of(
 )
 
 
-@fuzz_settings(150)
+@fuzz_settings(300)
 @given(body=post_bodies, cut=st.sampled_from([0, 0, 0, 1, 7]))
 def test_fuzz_well_formed_posts_with_hostile_bodies_get_an_http_answer(page, capfd, body,
                                                                       cut):
@@ -246,12 +247,22 @@ def _mutate(valid, spec) -> bytes:
     return bytes(v)
 
 
-@fuzz_settings(300)
+@fuzz_settings(600)
 @given(spec=link_bytes())
 def test_fuzz_link_bytes_never_raise_in_the_service(service, capfd, spec):
     data = spec if isinstance(spec, bytes) else _mutate(service.valid, spec)
     _feed(service, data)
     assert service.errors == 0 and service.manager.errors == 0, capfd.readouterr().err
+
+
+def test_the_hostile_frames_of_the_fault_suite_never_raise_in_the_service(service):
+    # the corpus of test_live_faults (random, truncated, bad-CRC, mutated signed frames;
+    # signed with a key this service does not hold) through the service's input path
+    from test_live_faults import _frames
+
+    for data in _frames(4000, 23):
+        _feed(service, data)
+    assert service.errors == 0 and service.manager.errors == 0
 
 
 def test_a_valid_attitude_still_yields_a_set_point_after_the_fuzz(service):
