@@ -36,6 +36,11 @@ QUAT_ORDERS: Final[tuple[str, ...]] = ("wxyz", "xyzw")
 GEO_FRAME: Final[str] = "ENU"
 BODY_AXES: Final[str] = "x right, y forward, z up"
 TURNTABLE_AXES: Final[str] = BODY_AXES
+#: The ellipsoid of every geodetic conversion (WGS-84): semi-major axis (m), flattening and
+#: first eccentricity squared.
+WGS84_A: Final[float] = 6378137.0
+WGS84_F: Final[float] = 1.0 / 298.257223563
+WGS84_E2: Final[float] = WGS84_F * (2.0 - WGS84_F)
 
 #: The passive permutations (each its own inverse), read-only (3, 3) arrays made on first
 #: use (PEP 562: importing the conventions loads no numpy): ``C_ENU_FROM_NED`` between ENU

@@ -28,15 +28,13 @@ figures of a replay are in :mod:`steadyaim.report.replay`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange
 
 from steadyaim._validate import check_geodetic_arrays, finite_number, geodetic_point
 from steadyaim.conventions import DEFAULT_SEQUENCE
-from steadyaim.geometry.aiming import aim, los_vector
+from steadyaim.geometry.aiming import aim, geodetic_los, los_vector
 from steadyaim.geometry.rotations import angle_between, mount_matrix, wrap_angle
 from steadyaim.io.logs import FlightLog
 from steadyaim.io.logs._series import sample_interval
@@ -56,86 +54,6 @@ __all__ = [
 
 #: ``filter=`` choices of :func:`replay` (``"none"`` or a :mod:`steadyaim.estimation.kalman` model).
 FILTERS = ("none", "paper", "cv", "adaptive")
-
-_A = 6378137.0
-_F = 1.0 / 298.257223563
-_E2 = _F * (2.0 - _F)
-
-
-def _ecef(lat, lon, h):
-    """WGS-84 geodetic (rad, rad, m) -> ECEF (m), numpy."""
-    sl, cl = np.sin(lat), np.cos(lat)
-    n = _A / np.sqrt(1.0 - _E2 * sl * sl)
-    return (n + h) * cl * np.cos(lon), (n + h) * cl * np.sin(lon), (n * (1.0 - _E2) + h) * sl
-
-
-@njit(cache=True, inline="always")
-def _los_one(lat, lon, h, x1, y1, z1):
-    """ENU line of sight at the platform (rad, rad, m) to an ECEF point: (azimuth, pitch, range)."""
-    sp, cp = math.sin(lat), math.cos(lat)
-    slo, clo = math.sin(lon), math.cos(lon)
-    n = _A / math.sqrt(1.0 - _E2 * sp * sp)
-    dx = x1 - (n + h) * cp * clo
-    dy = y1 - (n + h) * cp * slo
-    dz = z1 - (n * (1.0 - _E2) + h) * sp
-    e = -slo * dx + clo * dy
-    t = clo * dx + slo * dy
-    nn = -sp * t + cp * dz
-    u = cp * t + sp * dz
-    hz = math.sqrt(e * e + nn * nn)
-    return math.atan2(e, nn), math.atan2(u, hz), math.sqrt(hz * hz + u * u)
-
-
-@njit(cache=True)
-def _los_serial(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
-    for i in range(lat.shape[0]):
-        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])
-
-
-@njit(cache=True, parallel=True)
-def _los_parallel(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
-    for i in prange(lat.shape[0]):
-        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])
-
-
-#: Logs at least this long run the line-of-sight kernel on all cores.
-PARALLEL_MIN = 20_000
-
-
-def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m):
-    """Azimuth, pitch (rad) and range (m) from platform positions to targets (WGS-84, ENU).
-
-    The same quantity as :func:`steadyaim.geometry.aiming.target_direction_geodetic`
-    (pymap3d) in one compiled pass, about 10x faster on long logs; the tests
-    check the two agree.
-
-    Parameters
-    ----------
-    lat_deg, lon_deg, alt_m : array_like, shape (N,)
-        Platform, degrees and metres (same altitude datum as the target).
-    target_lat_deg, target_lon_deg, target_alt_m : array_like, broadcastable to (N,)
-
-    Returns
-    -------
-    azimuth, pitch, range : ndarray, shape (N,)
-        Azimuth clockwise from North in ``(-π, π]``, pitch above the local
-        horizontal, slant range in metres.
-    """
-    plat = [np.asarray(a, dtype=np.float64) for a in (lat_deg, lon_deg, alt_m)]
-    targ = [np.asarray(a, dtype=np.float64) for a in (target_lat_deg, target_lon_deg, target_alt_m)]
-    shape = np.broadcast_shapes(*(a.shape for a in plat + targ))
-    # the target's ECEF once per distinct target (a fixed target: once)
-    tx, ty, tz = _ecef(np.deg2rad(targ[0]), np.deg2rad(targ[1]), targ[2])
-    tgt = [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (tx, ty, tz)]
-    la, lo, h = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in plat)
-    la, lo = np.deg2rad(la), np.deg2rad(lo)
-    n = la.shape[0]
-    az, el, rng = np.empty(n), np.empty(n), np.empty(n)
-    if n:
-        kernel = _los_parallel if n >= PARALLEL_MIN else _los_serial
-        kernel(la, lo, h, *tgt, az, el, rng)
-    return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
-
 
 def _span(a) -> dict:
     """``{"min", "max"}`` of an array (NaN ignored), as floats."""

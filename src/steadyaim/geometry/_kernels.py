@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from steadyaim.conventions import WGS84_A, WGS84_E2
 from steadyaim.geometry._scalar import SINGULAR_EPS
 
 
@@ -151,3 +152,35 @@ def los_error_batch(az, el, L3, C_body_from_geo, los, out):  # pragma: no cover 
         c1 = g2 * l0 - g0 * l2
         c2 = g0 * l1 - g1 * l0
         out[i] = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), g0 * l0 + g1 * l1 + g2 * l2)
+
+
+# The line-of-sight kernels of steadyaim.geometry.aiming.geodetic_los (WGS-84).
+
+
+@njit(cache=True, inline="always")
+def _los_one(lat, lon, h, x1, y1, z1):
+    """ENU line of sight at the platform (rad, rad, m) to an ECEF point: (azimuth, pitch, range)."""
+    sp, cp = math.sin(lat), math.cos(lat)
+    slo, clo = math.sin(lon), math.cos(lon)
+    n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sp * sp)
+    dx = x1 - (n + h) * cp * clo
+    dy = y1 - (n + h) * cp * slo
+    dz = z1 - (n * (1.0 - WGS84_E2) + h) * sp
+    e = -slo * dx + clo * dy
+    t = clo * dx + slo * dy
+    nn = -sp * t + cp * dz
+    u = cp * t + sp * dz
+    hz = math.sqrt(e * e + nn * nn)
+    return math.atan2(e, nn), math.atan2(u, hz), math.sqrt(hz * hz + u * u)
+
+
+@njit(cache=True)
+def los_serial(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
+    for i in range(lat.shape[0]):
+        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])
+
+
+@njit(cache=True, parallel=True)
+def los_parallel(lat, lon, h, x1, y1, z1, out_az, out_el, out_rng):
+    for i in prange(lat.shape[0]):
+        out_az[i], out_el[i], out_rng[i] = _los_one(lat[i], lon[i], h[i], x1[i], y1[i], z1[i])

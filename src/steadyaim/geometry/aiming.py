@@ -22,7 +22,7 @@ from steadyaim._validate import (
     check_rotation_matrix,
     reduce_degrees,
 )
-from steadyaim.conventions import sequence_code
+from steadyaim.conventions import WGS84_A, WGS84_E2, sequence_code
 from steadyaim.geometry import _scalar
 from steadyaim.geometry.rotations import mount_matrix
 
@@ -44,6 +44,7 @@ __all__ = [
     "AimResult",
     "Aimer",
     "target_direction_geodetic",
+    "geodetic_los",
     "SINGULAR_AZIMUTH",
     "los_error",
 ]
@@ -446,6 +447,52 @@ class TargetDirection(NamedTuple):
     pitch: np.ndarray
     range: np.ndarray
     los_enu: np.ndarray
+
+
+
+
+def _ecef(lat, lon, h):
+    """WGS-84 geodetic (rad, rad, m) -> ECEF (m), numpy."""
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * sl * sl)
+    z = (n * (1.0 - WGS84_E2) + h) * sl
+    return (n + h) * cl * np.cos(lon), (n + h) * cl * np.sin(lon), z
+
+
+def geodetic_los(lat_deg, lon_deg, alt_m, target_lat_deg, target_lon_deg, target_alt_m):
+    """Azimuth, pitch (rad) and range (m) from platform positions to targets (WGS-84, ENU).
+
+    The same quantity as :func:`target_direction_geodetic` (pymap3d) in one compiled pass,
+    about 10x faster on long logs; the tests check the two agree.
+
+    Parameters
+    ----------
+    lat_deg, lon_deg, alt_m : array_like, shape (N,)
+        Platform, degrees and metres (same altitude datum as the target).
+    target_lat_deg, target_lon_deg, target_alt_m : array_like, broadcastable to (N,)
+
+    Returns
+    -------
+    azimuth, pitch, range : ndarray, shape (N,)
+        Azimuth clockwise from North in ``(-π, π]``, pitch above the local
+        horizontal, slant range in metres.
+    """
+    plat = [np.asarray(a, dtype=np.float64) for a in (lat_deg, lon_deg, alt_m)]
+    targ = [np.asarray(a, dtype=np.float64) for a in (target_lat_deg, target_lon_deg, target_alt_m)]
+    shape = np.broadcast_shapes(*(a.shape for a in plat + targ))
+    # the target's ECEF once per distinct target (a fixed target: once)
+    tx, ty, tz = _ecef(np.deg2rad(targ[0]), np.deg2rad(targ[1]), targ[2])
+    tgt = [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (tx, ty, tz)]
+    la, lo, h = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in plat)
+    la, lo = np.deg2rad(la), np.deg2rad(lo)
+    n = la.shape[0]
+    az, el, rng = np.empty(n), np.empty(n), np.empty(n)
+    if n:
+        from steadyaim.geometry import _kernels as k
+
+        kernel = k.los_parallel if n >= k.PARALLEL_MIN else k.los_serial
+        kernel(la, lo, h, *tgt, az, el, rng)
+    return az.reshape(shape), el.reshape(shape), rng.reshape(shape)
 
 
 def target_direction_geodetic(
