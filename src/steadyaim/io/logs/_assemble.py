@@ -209,6 +209,20 @@ def captured_output() -> Iterator[list[str]]:
             lines.extend(ln.strip() for ln in text.splitlines() if ln.strip())
 
 
+#: Values of a format's ``reader=`` (DataFlash and tlog: a compiled reader and pymavlink).
+READERS = ("auto", "fast", "pymavlink")
+
+
+def reader_choice(reader, env: str, fmt: str) -> str:
+    """``reader`` (None: ``$env``, else ``"auto"``), checked against :data:`READERS`;
+    ``ValueError`` naming ``fmt`` and where the bad value came from."""
+    how = reader if reader is not None else (os.environ.get(env) or "auto")
+    if how not in READERS:
+        src = "reader=" if reader is not None else f"${env}"
+        raise ValueError(f"{fmt} reader {how!r} ({src}): choose one of {', '.join(READERS)}")
+    return how
+
+
 def read_log(
     path,
     what: str,

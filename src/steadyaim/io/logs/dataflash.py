@@ -29,12 +29,14 @@ from steadyaim.geometry.rotations import (
     euler_from_matrix,
 )
 from steadyaim.io.logs._assemble import (
+    READERS,
     LogRecords,
     boot_sessions,
     construct_closing,
     group_printed,
     place_sessions,
     read_log,
+    reader_choice,
     shift_times,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
@@ -50,8 +52,6 @@ _TYPES = list(REPLAY_TYPES)
 #: how a MSG record that names the firmware starts
 _FIRMWARES = ("ArduCopter", "ArduPlane", "ArduRover", "ArduSub", "Rover")
 _GPS_EPOCH_WEEK_S = 604800.0
-#: Values of ``reader=``.
-READERS = ("auto", "fast", "pymavlink")
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_DATAFLASH_READER"
 
@@ -334,14 +334,6 @@ def _collect_fast(p: str, progress) -> _Collected:
     )
 
 
-def _choice(reader) -> str:
-    how = reader if reader is not None else (os.environ.get(READER_ENV) or "auto")
-    if how not in READERS:
-        src = "reader=" if reader is not None else f"${READER_ENV}"
-        raise ValueError(f"DataFlash reader {how!r} ({src}): choose one of {', '.join(READERS)}")
-    return how
-
-
 def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
     """Record reader: the needed DataFlash messages of ``path`` (binary or text) as arrays.
 
@@ -365,7 +357,7 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
         An unknown ``reader``.
     """
     p = os.fspath(path)
-    how = _choice(reader)
+    how = reader_choice(reader, READER_ENV, "DataFlash")
     with open(p, "rb") as f:
         text = f.read(2) != b"\xa3\x95"
     col = None
@@ -662,7 +654,8 @@ def load_dataflash(path, *, progress=None, reader=None) -> FlightLog:
     >>> bool(np.allclose(np.degrees(log.pitch), att, atol=1e-4))
     True
     """
-    _choice(reader)  # an unknown reader is the caller's error, not a damaged log
+    # an unknown reader is the caller's error, not a damaged log
+    reader_choice(reader, READER_ENV, "DataFlash")
     return read_log(
         path, "DataFlash log", functools.partial(read_dataflash, reader=reader),
         progress=progress, summarize=summarize_pymavlink,

@@ -28,12 +28,14 @@ import numpy as np
 from steadyaim.conventions import C_RFU_FROM_FRD
 from steadyaim.geometry.rotations import attitude_from_quat, attitude_matrix
 from steadyaim.io.logs._assemble import (
+    READERS,
     LogRecords,
     boot_sessions,
     construct_closing,
     gimbal_device_record,
     place_sessions,
     read_log,
+    reader_choice,
     shift_times,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
@@ -52,8 +54,6 @@ _TYPES = [
 ]
 _ATT = ("ATTITUDE", "ATTITUDE_QUATERNION")
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-#: Values of ``reader=``.
-READERS = ("auto", "fast", "pymavlink")
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_TLOG_READER"
 #: ``"auto"`` reads a tlog up to this size with pymavlink while the fast reader's kernels are
@@ -134,14 +134,6 @@ def _messages(m, size: int, progress) -> tuple[list[tuple], int]:
     return rows, n
 
 
-def _choice(reader) -> str:
-    how = reader if reader is not None else (os.environ.get(READER_ENV) or "auto")
-    if how not in READERS:
-        src = "reader=" if reader is not None else f"${READER_ENV}"
-        raise ValueError(f"tlog reader {how!r} ({src}): choose one of {', '.join(READERS)}")
-    return how
-
-
 def _fast_loaded() -> bool:
     """Whether this process has loaded (or compiled) the fast reader's kernels already."""
     mod = sys.modules.get("steadyaim.io.logs.tlog_fast")
@@ -158,7 +150,7 @@ def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
     :func:`_gyro`, :func:`_positions`, :func:`_gimbal_devices`, :func:`_mounts`).
     """
     p = os.fspath(path)
-    how = _choice(reader)
+    how = reader_choice(reader, READER_ENV, "tlog")
     with open(p, "rb") as f:
         data = f.read()
     if how == "auto" and len(data) <= PY_READ_MAX_BYTES and not _fast_loaded():
@@ -466,6 +458,7 @@ def load_tlog(path, *, progress=None, reader=None) -> FlightLog:
     >>> bool(log.time[0] == first.time_boot_ms / 1e3), bool(log.pitch[0] == first.pitch)
     (True, True)
     """
-    _choice(reader)  # an unknown reader is the caller's error, not a damaged log
+    # an unknown reader is the caller's error, not a damaged log
+    reader_choice(reader, READER_ENV, "tlog")
     return read_log(path, "MAVLink telemetry log", functools.partial(read_tlog, reader=reader),
                     progress=progress)
