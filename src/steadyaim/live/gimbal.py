@@ -8,11 +8,11 @@ one thread, one ``select()`` on the link, the plant stepped at 1 kHz.
 
 from __future__ import annotations
 
-import select
 import time
 
 from ..io.mavlink import Link
 from ..io.mavlink.codec import new_encoder
+from ..io.mavlink.link import wait_readable
 from .device import SimGimbalDevice
 from .outputs import pack_next
 
@@ -47,14 +47,7 @@ class DeviceLink:
 
     def step(self, timeout: float) -> None:
         """Wait at most ``timeout`` s for the link, take what came, run the plant."""
-        fds = self.link.filenos()
-        if fds:
-            try:
-                select.select(fds, [], [], max(timeout, 0.0))
-            except (InterruptedError, ValueError, OSError):
-                pass
-        elif timeout > 0:
-            time.sleep(timeout)
+        wait_readable([self.link], timeout)
         now = time.monotonic()
         for m in self.link.read():
             self.received += 1

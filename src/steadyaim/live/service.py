@@ -26,7 +26,6 @@ import collections
 import json
 import math
 import os
-import select
 import struct
 import sys
 import time
@@ -36,7 +35,7 @@ from ..geometry.rotations import attitude_from_quat, euler_from_matrix
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
-from ..io.mavlink.link import UDP_PEER_TIMEOUT
+from ..io.mavlink.link import UDP_PEER_TIMEOUT, wait_readable
 from ..io.mavlink.signing import SigningState
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
@@ -291,16 +290,7 @@ class Service:
     # ------------------------------------------------------------------ loop
     def step(self, timeout: float) -> None:
         """One round: wait at most ``timeout`` s, read, route, run the components."""
-        fds = []
-        for ln in self.links:
-            fds.extend(ln.filenos())
-        if fds:
-            try:
-                select.select(fds, [], [], max(timeout, 0.0))
-            except (InterruptedError, ValueError, OSError):
-                pass
-        elif timeout > 0:
-            time.sleep(timeout)
+        wait_readable(self.links, timeout)
         end = time.perf_counter() + READ_TIME
         busy = True
         while busy and time.perf_counter() < end:  # drain the sockets, fairly, bounded

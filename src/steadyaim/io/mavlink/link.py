@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 import socket
 import time
 from dataclasses import dataclass, field
@@ -35,13 +36,26 @@ from dataclasses import dataclass, field
 from .codec import mavlink2
 from .signing import SigningState
 
-__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "MAX_UDP_PEERS",
-           "UDP_PEER_TIMEOUT"]
+__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "wait_readable",
+           "MAX_UDP_PEERS", "UDP_PEER_TIMEOUT"]
 
 MAX_UDP_PEERS = 16
 #: A udpin peer silent for this long (s) is no longer sent to.
 UDP_PEER_TIMEOUT = 10.0
 _READ_CHUNK = 65536
+
+
+def wait_readable(links, timeout: float) -> None:
+    """Wait at most ``timeout`` s until one of ``links`` has data (a link without sockets
+    yet, e.g. an unconnected tcpout: sleep); an interrupted or closed socket ends the wait."""
+    fds = [fd for ln in links for fd in ln.filenos()]
+    if fds:
+        try:
+            select.select(fds, [], [], max(timeout, 0.0))
+        except (InterruptedError, ValueError, OSError):
+            pass
+    elif timeout > 0:
+        time.sleep(timeout)
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
