@@ -278,7 +278,7 @@ def test_cli_target_gimbal_reports_reproduction(data_dir, tmp_path, capsys):
 
 def test_cli_errors_are_one_line_exit_2(data_dir, capsys):
     cases = [
-        (["replay", str(data_dir / ULOG), "--target", "gimbal"], "earth-frame gimbal"),
+        (["replay", str(data_dir / ULOG), "--target", "gimbal"], "gimbal attitude in a known"),
         (["replay", str(data_dir / DJI), "--target", "55.5,10.7"], "--target needs 3"),
         (["replay", str(data_dir / DJI), "--target", "95,10.7,0"], "latitude"),
         (

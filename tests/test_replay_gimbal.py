@@ -316,3 +316,87 @@ def test_px4_gimbal_device_attitude_status_two_gimbal_ids(data_dir, tmp_path):
     ref = np.rad2deg(np.interp(g2.time, att["timestamp"] / 1e6, yaw)) + 15.0
     d = (np.rad2deg(g2.azimuth_geo) - ref + 180) % 360 - 180
     assert np.abs(d).max() < 1e-3
+
+
+def _swinging_tlog(path, *, rel_yaw=0.3, pitch=-0.4):
+    """A vehicle swinging its heading 60° at 0.4 Hz (ATTITUDE_QUATERNION at 20 Hz, GPS fix
+    and fused position at 5 Hz, 60 m up) with a gimbal fixed to the body in yaw
+    (vehicle-frame GIMBAL_DEVICE_ATTITUDE_STATUS at ~3 Hz: yaw ``rel_yaw`` right of the
+    nose, ``pitch`` to the horizon, no ``delta_yaw``). Truth on every attitude row: the
+    camera's azimuth is that row's heading + ``rel_yaw``."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = {c: mavlink2.MAVLink(None, srcSystem=1, srcComponent=c) for c in (1, 154)}
+    out = bytearray()
+    lat, lon, alt = 47.0, 8.0, 510.0
+
+    def put(comp, msg, tb, j=0):
+        out.extend(struct.pack(">Q", 1_700_000_000_000_000 + tb * 1000 + 10 * j))
+        out.extend(msg.pack(mav[comp]))
+
+    for k in range(200):  # 10 s
+        tb = 1000 + 50 * k
+        heading = np.deg2rad(60.0) * np.sin(2 * np.pi * 0.4 * tb / 1e3)
+        q = Rotation.from_euler("ZYX", [heading, 0.0, 0.0]).as_quat()
+        put(1, mav[1].attitude_quaternion_encode(tb, q[3], q[0], q[1], q[2], 0, 0, 0), tb)
+        if k % 4 == 0:
+            put(1, mav[1].gps_raw_int_encode(tb * 1000, 3, int(lat * 1e7), int(lon * 1e7),
+                                             int(alt * 1e3), 100, 100, 0, 0, 12), tb, 1)
+            put(1, mav[1].global_position_int_encode(tb, int(lat * 1e7), int(lon * 1e7),
+                                                     int(alt * 1e3), 60_000, 0, 0, 0, 0),
+                tb, 2)
+        if k % 7 == 0:  # ~2.9 Hz
+            gq = Rotation.from_euler("ZYX", [rel_yaw, pitch, 0.0]).as_quat()
+            put(154, mav[154].gimbal_device_attitude_status_encode(
+                0, 0, tb + 3, 32, [gq[3], gq[0], gq[1], gq[2]], 0, 0, 0, 0,
+                float("nan"), float("nan"), 0), tb, 3)
+    path.write_bytes(bytes(out))
+    return lat, lon, alt
+
+
+def test_body_frame_gimbal_is_combined_with_each_rows_heading(tmp_path):
+    """Issue 25 item 4: the vehicle-frame gimbal's own angles go to the row's time and meet
+    that row's heading there (truth: heading + 0.3 rad on every row); the combination formed
+    at the gimbal's ~3 Hz times and interpolated (the old way) is off by degrees."""
+    from steadyaim.analysis.replay import _gimbal_on_attitude_times
+
+    p = tmp_path / "swing.tlog"
+    _swinging_tlog(p)
+    log = load_log(p)
+    g = log.gimbal
+    assert g.frame == "body"
+    az, el = _gimbal_on_attitude_times(log, g, geo=True)
+    inside = (log.time >= g.time[0]) & (log.time <= g.time[-1])
+    assert inside.sum() > 150
+    # the heading on each row, from the row's own quaternion by scipy
+    truth = np.angle(np.exp(1j * (log.yaw + 0.3)))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (az[inside] - truth[inside]))), 0,
+                               atol=1e-5)
+    np.testing.assert_allclose(el[inside], -0.4, atol=1e-6)
+    old = np.interp(log.time, g.time, np.unwrap(g.azimuth_geo))
+    assert np.rad2deg(np.abs(np.angle(np.exp(1j * (old - truth))))[inside]).max() > 3.0
+
+
+def test_target_gimbal_takes_a_body_frame_record(tmp_path, capsys):
+    """Issue 25 item 5: ``--target gimbal`` on a vehicle-frame record; the look points lie
+    along the gimbal's direction at each row (pymap3d back to ENU) and replaying towards
+    them reproduces it (recorded gimbal error ~0)."""
+    p = tmp_path / "swing.tlog"
+    lat, lon, alt = _swinging_tlog(p)
+    log = load_log(p)
+    ground = alt - 60.0
+    la, lo, al, ok = gimbal_look_points(log, ground_alt_m=ground)
+    assert ok.sum() > 150
+    e, n, u = pymap3d.geodetic2enu(la[ok], lo[ok], al[ok], log.lat_deg[ok], log.lon_deg[ok],
+                                   log.alt_m[ok])
+    v = np.stack([e, n, u], -1)
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    want = _enu(np.rad2deg(log.yaw[ok] + 0.3), np.full(ok.sum(), np.rad2deg(-0.4)))
+    assert np.rad2deg(np.arccos(np.clip((v * want).sum(1), -1, 1))).max() < 1e-4
+    res = replay(log, (la, lo, al))
+    assert np.nanmax(np.rad2deg(res.recorded_gimbal_error[ok])) < 1e-4
+    assert np.nanmax(np.rad2deg(res.gimbal_error[ok])) < 1e-4
+    rc = main(["replay", str(p), "--target", "gimbal", "--ground-alt", str(ground), "--json"])
+    assert rc == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["valid_rows"] > 150 and s["recorded_gimbal_error_deg"]["max"] < 1e-4

@@ -16,10 +16,11 @@ For logs with a recorded gimbal attitude (ArduPilot ``MNT``, MAVLink
 ``GIMBAL_DEVICE_ATTITUDE_STATUS`` / ``MOUNT_STATUS``, PX4
 ``gimbal_device_attitude_status``, DJI ``GIMBAL.*``) that the loader could put in
 the geographic frame, :func:`recorded_gimbal_error` is the real pointing error of
-the gimbal against the target, reported next to steadyaim's command. For an
-earth-frame gimbal, :func:`gimbal_look_points` intersects the recorded line of
-sight with the ground plane, and :func:`gimbal_error` compares any replay with
-the recorded gimbal direction.
+the gimbal against the target, reported next to steadyaim's command,
+:func:`gimbal_look_points` intersects the recorded line of sight with the ground
+plane, and :func:`gimbal_error` compares any replay with the recorded gimbal
+direction. A body-frame record is put over the ground at each row's own time and
+heading (:func:`_gimbal_on_attitude_times`).
 
 A log with several boot sessions (the autopilot restarted) is replayed session by
 session: the filter starts afresh in each, on the log's one timeline. CSV and
@@ -200,8 +201,8 @@ class ReplayResult:
     target_lat_deg, target_lon_deg, target_alt_m : ndarray, shape (N,)
     filter : str
     gimbal_error : ndarray, shape (N,) or None
-        Angle between the replayed line of sight and the log's measured
-        earth-frame gimbal direction, rad.
+        Angle between the replayed line of sight and the log's measured gimbal
+        direction (earth- or body-frame record), rad.
     recorded_gimbal_error : ndarray, shape (N,) or None
         Angle between the recorded gimbal's line of sight (geographic frame) and
         the line of sight to the target, rad: how far the real gimbal pointed off
@@ -450,7 +451,7 @@ def replay(
         ),
         session=session,
     )
-    if log.gimbal is not None and log.gimbal.frame == "earth":
+    if _known_gimbal(log) is not None:
         res.gimbal_error = gimbal_error(log, res, mount=mount)
     devices = [g for g in log.gimbals if g.azimuth_geo is not None]
     if devices:
@@ -468,32 +469,59 @@ def replay(
 def _gimbal_on_attitude_times(log: FlightLog, gimbal=None, *, geo: bool = False):
     """A gimbal's (yaw, pitch) — or its geographic (azimuth, elevation) — on the attitude
     times: linear through the unwrapped angle, NaN outside its samples or across gaps
-    longer than max(1 s, 5 median intervals)."""
+    longer than max(1 s, 5 median intervals).
+
+    Geographic angles of a ``"body"`` gimbal (yaw relative to the vehicle heading) are
+    combined **at each row**: the gimbal's own yaw and pitch are interpolated to the row's
+    time and the yaw added to that row's heading (``log.yaw``). Interpolating the
+    combination formed at the gimbal's (slower) sample times would carry the heading of
+    those times, not the row's (issue 25).
+    """
     g = gimbal if gimbal is not None else log.gimbal
     if g is None:
         return None
-    y, p = (g.azimuth_geo, g.pitch_geo) if geo else (g.yaw, g.pitch)
-    if y is None or p is None:
+    body = geo and g.frame == "body"
+    y, p = (g.azimuth_geo, g.pitch_geo) if geo and not body else (g.yaw, g.pitch)
+    if y is None or p is None or (geo and g.azimuth_geo is None):
         return None
     if g.time.shape == log.time.shape and np.array_equal(g.time, log.time):
-        return y, p
-    t = g.time
+        out_y, out_p = np.asarray(y, float), np.asarray(p, float)
+    else:
+        out_y, out_p = _on_rows(log.time, g.time, y, p)
+    if body:
+        out_y = wrap_angle(np.asarray(log.yaw, float) + out_y)
+    return out_y, out_p
+
+
+def _on_rows(rows, t, y, p):
+    """Angles ``y`` (wrapped) and ``p`` sampled at ``t`` on the times ``rows``: linear
+    through the unwrapped angle, NaN outside the samples or across gaps longer than
+    max(1 s, 5 median intervals)."""
     ok = np.isfinite(y) & np.isfinite(p)
     t, y, p = t[ok], y[ok], p[ok]
-    out_y = np.full(len(log), np.nan)
-    out_p = np.full(len(log), np.nan)
+    out_y = np.full(rows.shape[0], np.nan)
+    out_p = np.full(rows.shape[0], np.nan)
     if t.shape[0] == 0:
         return out_y, out_p
     med = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
-    j = np.searchsorted(t, log.time, side="left")
+    j = np.searchsorted(t, rows, side="left")
     jr = np.clip(j, 0, t.shape[0] - 1)
     jl = np.clip(j - 1, 0, t.shape[0] - 1)
-    inside = (t[jr] == log.time) | (
+    inside = (t[jr] == rows) | (
         (j > 0) & (j < t.shape[0]) & ((t[jr] - t[jl]) <= max(1.0, 5 * med))
     )
-    out_y[inside] = wrap_angle(np.interp(log.time[inside], t, np.unwrap(y)))
-    out_p[inside] = np.interp(log.time[inside], t, p)
+    out_y[inside] = wrap_angle(np.interp(rows[inside], t, np.unwrap(y)))
+    out_p[inside] = np.interp(rows[inside], t, p)
     return out_y, out_p
+
+
+def _known_gimbal(log: FlightLog):
+    """The log's first gimbal whose direction over the ground is known (earth- or
+    body-frame), or None."""
+    g = log.gimbal
+    if g is not None and g.azimuth_geo is not None:
+        return g
+    return next((x for x in log.gimbals if x.azimuth_geo is not None), None)
 
 
 def gimbal_look_points(
@@ -503,7 +531,12 @@ def gimbal_look_points(
     min_depression_deg: float = 1.0,
     max_range_m: float = 5000.0,
 ):
-    """Where the measured gimbal line of sight meets the ground (earth-frame gimbal logs).
+    """Where the measured gimbal line of sight meets the ground.
+
+    Any gimbal record whose direction over the ground is known: an earth-frame one (DJI
+    ``GIMBAL.*``, earth-frame ``GIMBAL_DEVICE_ATTITUDE_STATUS``, ``MNT`` earth yaw) or a
+    body-frame one (``MOUNT_STATUS``, vehicle-frame device status, ``MNT`` ``YawB``),
+    combined with each row's heading (:func:`_gimbal_on_attitude_times`).
 
     The ground is taken as the horizontal plane (tangent to the WGS-84 ellipsoid
     at the aircraft) at ``ground_alt_m`` — by default the takeoff altitude
@@ -534,13 +567,14 @@ def gimbal_look_points(
     """
     import pymap3d
 
-    if log.gimbal is None or log.gimbal.frame != "earth":
-        raise ValueError("log has no earth-frame gimbal attitude (DJI GIMBAL.* columns)")
+    g = _known_gimbal(log)
+    if g is None:
+        raise ValueError("log has no gimbal attitude in a known frame (earth or vehicle)")
     if ground_alt_m is None:
         ground_alt_m = log.meta.get("takeoff_alt_m")
         if ground_alt_m is None or not np.isfinite(ground_alt_m):
             raise ValueError("ground_alt_m is needed: the log has no (finite) takeoff altitude")
-    gy, gp = _gimbal_on_attitude_times(log)
+    gy, gp = _gimbal_on_attitude_times(log, g, geo=True)
     n = len(log)
     # a NaN ground gives no look point and no message: refuse it (issue 11)
     ground_alt_m = finite_number(ground_alt_m, "ground_alt_m")
@@ -587,16 +621,18 @@ def gimbal_error(log: FlightLog, result: ReplayResult, *, mount=(0.0, 0.0, 0.0))
 
     The replayed turntable (azimuth, pitch) is turned back into ENU through the
     mount and the body attitude, ``I0 = L1ᵀ L3ᵀ I2`` (eq. 18 inverted), and
-    compared with the measured earth-frame gimbal (yaw, pitch) direction.
+    compared with the measured gimbal's direction over the ground (earth- or body-frame
+    record, :func:`_gimbal_on_attitude_times`).
 
     Returns
     -------
     ndarray, shape (N,)
         rad; NaN where the replay is invalid or there is no gimbal sample.
     """
-    got = _gimbal_on_attitude_times(log)
-    if got is None or log.gimbal is None or log.gimbal.frame != "earth":
-        raise ValueError("log has no earth-frame gimbal attitude")
+    g = _known_gimbal(log)
+    got = _gimbal_on_attitude_times(log, g, geo=True) if g is not None else None
+    if got is None:
+        raise ValueError("log has no gimbal attitude in a known frame (earth or vehicle)")
     gy, gp = got
     L3 = mount_matrix(mount, sequence=getattr(log, "euler_sequence", DEFAULT_SEQUENCE))
     ok = result.valid & np.isfinite(gy) & np.isfinite(gp)
@@ -636,9 +672,7 @@ def recorded_gimbal_error(log: FlightLog, result: ReplayResult, *, gimbal=None) 
     >>> bool(np.degrees(err[ok]).max() < 1e-6)
     True
     """
-    g = gimbal if gimbal is not None else next(
-        (x for x in log.gimbals if x.azimuth_geo is not None), None
-    )
+    g = gimbal if gimbal is not None else _known_gimbal(log)
     got = _gimbal_on_attitude_times(log, g, geo=True) if g is not None else None
     if got is None:
         raise ValueError("log has no gimbal attitude in a known frame")

@@ -7,7 +7,7 @@ import numpy as np
 __all__ = ["CSV_COLUMNS", "UNCERTAINTY_COLUMNS", "write_replay_csv", "plot_replay"]
 
 #: CSV columns always written, in this order (the first 19 as in earlier versions); after
-#: ``target_alt`` comes ``gimbal_error_deg`` when the log has an earth-frame gimbal (as
+#: ``target_alt`` comes ``gimbal_error_deg`` when the log has a gimbal in a known frame (as
 #: before), then ``alt_source``, ``session`` and, when the log has a gimbal attitude in a
 #: known frame, ``recorded_gimbal_error_deg``.
 CSV_COLUMNS = (
