@@ -41,6 +41,10 @@ TURNTABLE_AXES: Final[str] = BODY_AXES
 WGS84_A: Final[float] = 6378137.0
 WGS84_F: Final[float] = 1.0 / 298.257223563
 WGS84_E2: Final[float] = WGS84_F * (2.0 - WGS84_F)
+#: Imperial units met at the edges (DJI exports in feet and miles per hour): metres per
+#: international foot and metres per second per mile per hour (1609.344 m / 3600 s).
+FT: Final[float] = 0.3048
+MPH: Final[float] = 1609.344 / 3600.0
 
 #: The passive permutations (each its own inverse), read-only (3, 3) arrays made on first
 #: use (PEP 562: importing the conventions loads no numpy): ``C_ENU_FROM_NED`` between ENU

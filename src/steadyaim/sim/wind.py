@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import expm, solve_continuous_lyapunov
 
+from steadyaim.conventions import FT  # metres per foot, re-exported
 from steadyaim.sim._iir import lfilter1, tf2ss_strictly_proper
 from steadyaim.sim.sensors import gauss_markov_series
 
@@ -35,7 +36,6 @@ __all__ = [
     "one_minus_cosine_gust",
 ]
 
-FT = 0.3048  #: metres per foot
 KNOT = 1852.0 / 3600.0  #: m/s per knot
 #: W20 (wind speed at 20 ft) of MIL-HDBK-1797's light / moderate / severe turbulence, m/s.
 W20_LIGHT = 15.0 * KNOT

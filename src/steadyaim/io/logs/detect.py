@@ -14,6 +14,7 @@ import stat
 import struct
 
 from steadyaim.io.logs._series import LogFormatError
+from steadyaim.io.logs.dji import _header_line, sniff_dji_header
 from steadyaim.io.logs.tlog import _packet_size
 
 __all__ = ["detect_format", "FORMATS"]
@@ -23,12 +24,12 @@ FORMATS: dict[str, str] = {
     "ulog": "PX4 ULog",
     "dataflash": "ArduPilot DataFlash log: binary (.bin) or text (.log, FMT lines)",
     "tlog": "MAVLink telemetry log (.tlog: 8-byte time stamp + MAVLink packet)",
-    "dji-csv": "DJI flight record exported as CSV (OSD.* / GIMBAL.* columns)",
+    "dji-csv": "DJI flight exported as CSV: DJI FlightRecord / CsvView / PhantomHelp (OSD.*, "
+    "GIMBAL.* columns), Airdata or Litchi (log.meta['dialect'])",
 }
 
 _ULOG_MAGIC = b"ULog\x01\x12\x35"
 _DF_HEAD = b"\xa3\x95"
-_DJI_COLUMNS = ("OSD.latitude", "OSD.longitude", "OSD.yaw", "OSD.pitch", "OSD.roll")
 #: the FMT line that defines FMT itself, in a DataFlash text log (after a few banner lines)
 _DF_TEXT_FMT = re.compile(rb"^FMT, ?128, ?89, ?FMT,", re.MULTILINE)
 
@@ -91,15 +92,22 @@ def detect_format(path) -> str:
         return "tlog"
     text = head.lstrip(b"\xef\xbb\xbf")
     first_line = text.split(b"\n", 1)[0].decode("utf-8", "replace")
-    if all(c in first_line for c in _DJI_COLUMNS):
+    lines = text.split(b"\n", 2)[:2]
+    header = _header_line(x.decode("utf-8", "replace") for x in lines)
+    dialect, near, missing = sniff_dji_header(header)
+    if dialect is not None:
         return "dji-csv"
     # (issue 11) a DJI export with a needed column missing: say which, not "unsupported"
-    dji_missing = [c for c in _DJI_COLUMNS if c not in first_line]
-    if "OSD." in first_line and len(dji_missing) < len(_DJI_COLUMNS):
+    if "OSD." in first_line and near.name == "dji-flightrecord" and len(missing) < len(
+        near.required
+    ):
         raise LogFormatError(f"{p}: DJI flight-record CSV without the column(s) "
-                             f"{', '.join(dji_missing)} (needed for the attitude and position)")
+                             f"{', '.join(missing)} (needed for the attitude and position)")
     if first_line.startswith("FMT,") or _DF_TEXT_FMT.search(text[:8192]):
         return "dataflash"
+    csv_like = len(header) >= 3 and all(h.strip().isprintable() for h in header)
     raise LogFormatError(
         f"{p}: unsupported log format (not ULog, DataFlash .bin, MAVLink tlog or DJI CSV)"
+        + (f"; as a DJI CSV its header lacks, for the nearest dialect {near.name} "
+           f"({near.what}): {', '.join(missing)}" if csv_like else "")
     )
