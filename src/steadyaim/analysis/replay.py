@@ -660,6 +660,7 @@ def describe_log(log: FlightLog) -> dict:
     out: dict = {
         "path": log.path,
         "format": log.format,
+        "dialect": log.meta.get("dialect"),  # DJI CSV: dji-flightrecord, airdata or litchi
         "duration_s": log.duration,
         "attitude_samples": len(log),
         "attitude_source": log.attitude_source,

@@ -89,7 +89,9 @@ def run(args) -> int:
     if args.json:
         print_json(finite_json(d))
         return 0
-    print(f"{d['path']}: {d['format']}, {d['duration_s']:.1f} s, parsed in {parse_s:.2f} s")
+    fmt = d["format"] + (f" ({d['dialect']}, {d['meta'].get('units')} units)" if d["dialect"]
+                         else "")
+    print(f"{d['path']}: {fmt}, {d['duration_s']:.1f} s, parsed in {parse_s:.2f} s")
     print(f"attitude: {d['attitude_samples']} samples from {d['attitude_source']}")
     for name, s in d["streams"].items():
         rate = f"{s['rate_hz']:.1f} Hz" if s["rate_hz"] else "-"

@@ -211,6 +211,7 @@ def run(args) -> int:
     s.update(
         log=log.path,
         format=log.format,
+        dialect=log.meta.get("dialect"),
         attitude_source=log.attitude_source,
         parse_time_s=parse_s,
         compute_time_s=compute_s,

@@ -208,20 +208,24 @@ class _Table:
         self.path, self.dialect, self.cols, self.rows = path, dialect, cols, rows
         self.used: dict[str, str] = {}  # column -> unit, for meta
 
-    def pick(self, key: str):
+    def pick(self, key: str, *, bare_ok: bool = False):
         """``(column, (quantity, scale, offset))`` holding field ``key``, or None. The first
-        spelling whose unit is of the field's quantity wins; a candidate with a unit the table
-        does not know, or a length without one, is an error naming it when no other fits."""
+        spelling with a column whose unit is of the field's quantity wins (of columns sharing
+        a name, the first that fits); where a spelling's columns have a unit the table does
+        not know, or a quantity without a unit, that is an error naming the column, never a
+        fall-back to the next spelling (``bare_ok``: unit-less columns are the caller's)."""
         f = self.dialect.fields[key]
-        bad = None
         for name in f.names:
+            bad = None
             for c in self.cols:
                 if c.base != name.lower():
                     continue
                 if c.unit is None:
                     if f.bare is not None:
                         return c, UNITS.get(f.bare) or _BARE[f.bare]
-                    bad = bad or (c, f"has no unit: the {f.quantity} unit must be in its name")
+                    if not bare_ok:
+                        bad = bad or (c, f"has no unit: the {f.quantity} unit must be in its "
+                                         "name")
                     continue
                 u = UNITS.get(c.unit.lower())
                 if u is None:
@@ -229,9 +233,9 @@ class _Table:
                                      f"(known: {', '.join(sorted(set(UNITS)))})")
                 elif u[0] == f.quantity:
                     return c, u
-        if bad is not None:
-            c, why = bad
-            raise LogFormatError(f"{self.path}: column {c.name!r} {why}")
+            if bad is not None:
+                c, why = bad
+                raise LogFormatError(f"{self.path}: column {c.name!r} {why}")
         return None
 
     def floats(self, j):
@@ -273,7 +277,7 @@ def _durations(values) -> np.ndarray:
 
 def _time(tab: _Table, p) -> tuple[np.ndarray, str]:
     """Seconds of each row and the column they came from."""
-    got = tab.pick("time")
+    got = tab.pick("time", bare_ok=True)
     if got is not None:
         return tab.si("time"), got[0].name
     d = tab.dialect
@@ -312,7 +316,8 @@ def read_dji_csv(path, *, progress=None) -> LogRecords:
     reader = csv.reader(io.StringIO(text))
     header = None
     for header in reader:
-        if not (len(header) == 1 and header[0].strip().lower().startswith("sep=")):
+        if not (header and header[0].strip().lower().startswith("sep=")
+                and not any(x.strip() for x in header[1:])):
             break
     if header is None:
         raise LogFormatError(f"{p}: empty file")
