@@ -272,3 +272,45 @@ def test_dialect_in_info_and_replay_json(original, tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["format"] == "dji-csv" and s["dialect"] == "airdata"
     assert 20 < s["range_m"]["min"] < s["range_m"]["max"] < 75  # metres, not feet
+
+
+# ---------------------------------------------------------------------------
+# a real Airdata export (tests/data/dji/PROVENANCE.md)
+
+AIRDATA = "dji/airdata_mini2_excerpt.csv"
+
+
+def test_real_airdata_export_altitude_is_its_own_msl_column(data_dir):
+    with open(data_dir / AIRDATA, newline="") as f:
+        rows = list(csv.reader(f))
+    head, body = [h.strip() for h in rows[0]], rows[1:]
+    log = load_log(data_dir / AIRDATA)
+    assert log.meta["dialect"] == "airdata" and log.meta["units"] == "imperial"
+    assert len(log) == len(body) and log.position_valid.all()
+    # the reader builds MSL from height_above_takeoff + one takeoff offset; the export's
+    # altitude_above_seaLevel(feet) is the oracle, in metres
+    msl = _col(head, body, "altitude_above_seaLevel(feet)") * FT
+    np.testing.assert_allclose(log.alt_m, msl, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(log.time, _col(head, body, "time(millisecond)") / 1000, atol=1e-9)
+    yaw = np.deg2rad(_col(head, body, "compass_heading(degrees)"))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - yaw))), 0, atol=1e-9)
+    np.testing.assert_allclose(log.pitch, np.deg2rad(_col(head, body, "pitch(degrees)")),
+                               atol=1e-9)
+
+
+def test_real_airdata_export_relabelled_metric_reads_the_same(data_dir, tmp_path):
+    with open(data_dir / AIRDATA, newline="") as f:
+        rows = list(csv.reader(f))
+    head, body = rows[0], [list(r) for r in rows[1:]]
+    h2 = list(head)
+    for j, h in enumerate(head):
+        for old, new, k in (("(feet)", "(meters)", FT), ("(mph)", "(m/s)", MPH)):
+            if h.endswith(old):
+                h2[j] = h[: -len(old)] + new
+                for r in body:
+                    r[j] = repr(float(r[j]) * k)
+    ref = load_log(data_dir / AIRDATA)
+    log = load_log(_write(tmp_path / "metric.csv", h2, body))
+    assert log.meta["units"] == "metric"
+    np.testing.assert_allclose(log.alt_m, ref.alt_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(log.C_body_from_geo, ref.C_body_from_geo, rtol=0, atol=0)
