@@ -65,8 +65,10 @@ FUSED_ALT_TOLERANCE_M = 10.0
 ALT_SOURCES = {
     "gps_msl": "GPS fix, altitude above mean sea level",
     "fused_msl": "the autopilot's fused position estimate, altitude above mean sea level",
-    "takeoff_msl+height": "DJI: DETAILS.takeOffAltitude + barometric OSD.height",
-    "height_above_takeoff": "DJI without DETAILS.takeOffAltitude: height above the takeoff point",
+    "takeoff_msl+height": "DJI CSV: takeoff altitude (DETAILS.takeOffAltitude; Airdata: "
+    "altitude_above_seaLevel - height_above_takeoff) + barometric height above takeoff",
+    "height_above_takeoff": "DJI CSV without a takeoff altitude (or Litchi): height above the "
+    "takeoff point",
     "none": "no position",
 }
 

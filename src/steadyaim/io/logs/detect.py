@@ -98,9 +98,7 @@ def detect_format(path) -> str:
     if dialect is not None:
         return "dji-csv"
     # (issue 11) a DJI export with a needed column missing: say which, not "unsupported"
-    if "OSD." in first_line and near.name == "dji-flightrecord" and len(missing) < len(
-        near.required
-    ):
+    if near.name == "dji-flightrecord" and any(h.strip().startswith("OSD.") for h in header):
         raise LogFormatError(f"{p}: DJI flight-record CSV without the column(s) "
                              f"{', '.join(missing)} (needed for the attitude and position)")
     if first_line.startswith("FMT,") or _DF_TEXT_FMT.search(text[:8192]):

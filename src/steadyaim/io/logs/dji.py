@@ -46,6 +46,7 @@ UNITS: dict[str, tuple[str, float, float]] = {
     **_units("time", 1.0, 0.0, "s", "sec", "second", "seconds"),
     **_units("time", 1e-3, 0.0, "ms", "millisecond", "milliseconds"),
     **_units("angle", _DEG, 0.0, "deg", "degree", "degrees", "360"),
+    **_units("angle", 1.0, 0.0, "rad", "radian", "radians"),
     **_units("temperature", 1.0, 273.15, "c", "°c", "celsius"),
     **_units("temperature", 5.0 / 9.0, 273.15 - 32.0 * 5.0 / 9.0, "f", "°f", "fahrenheit"),
     **_units("temperature", 1.0, 0.0, "k"),
