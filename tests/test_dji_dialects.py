@@ -119,20 +119,21 @@ def _text_time(s: float) -> str:
     return f"{int(s // 60)}m {s - 60 * (s // 60):.1f}s"
 
 
+@pytest.mark.parametrize("name", ["OSD.flyTime", "OSD.flyTime [formatted]"])
 @pytest.mark.parametrize("keep_numeric", [True, False])
-def test_text_flytime_before_the_numeric_one(original, tmp_path, keep_numeric):
+def test_text_flytime_before_the_numeric_one(original, tmp_path, keep_numeric, name):
     # PhantomHelp / CsvView: "OSD.flyTime" ("1m 2.3s") right before "OSD.flyTime [s]"; the
     # reader took the text one and failed with an IndexError
     head, body, ref = original
     j = head.index("OSD.flyTime [s]")
     t = _col(head, body, "OSD.flyTime [s]")
-    h2 = head[:j] + ["OSD.flyTime"] + head[j:]
+    h2 = head[:j] + [name] + head[j:]
     b2 = [r[:j] + [_text_time(float(r[j]))] + r[j:] for r in body]
     if not keep_numeric:
         h2 = h2[: j + 1] + h2[j + 2:]
         b2 = [r[: j + 1] + r[j + 2:] for r in b2]
     log = load_log(_write(tmp_path / "phantomhelp.csv", h2, b2))
-    assert log.meta["time_column"] == ("OSD.flyTime [s]" if keep_numeric else "OSD.flyTime")
+    assert log.meta["time_column"] == ("OSD.flyTime [s]" if keep_numeric else name)
     np.testing.assert_allclose(log.time, t, rtol=0, atol=1e-9)
     _same_flight(log, ref)
 

@@ -36,7 +36,7 @@ def _units(quantity: str, scale: float, offset: float, *names: str) -> dict:
 #: Every unit spelling the DJI dialects write in a column name (``[..]`` or ``(..)``, compared
 #: in lower case) -> (quantity, SI value of one unit, offset): ``si = value * scale + offset``
 #: (metres, m/s, seconds, radians, kelvin, ...). ``[360]`` is DJI's heading in 0..360 degrees;
-#: ``[local]`` / ``(utc)`` name the clock of a date-time column.
+#: ``[local]`` / ``(utc)`` name the clock of a date-time column, ``[formatted]`` a text.
 UNITS: dict[str, tuple[str, float, float]] = {
     **_units("length", 1.0, 0.0, "m", "meter", "meters", "metre", "metres"),
     **_units("length", FT, 0.0, "ft", "feet", "foot"),
@@ -56,6 +56,7 @@ UNITS: dict[str, tuple[str, float, float]] = {
     **_units("ratio", 0.01, 0.0, "%", "percent"),
     **_units("pressure", 1.0, 0.0, "pa"),
     **_units("clock", math.nan, 0.0, "utc", "local"),
+    **_units("text", math.nan, 0.0, "formatted"),  # CsvView's "OSD.flyTime [formatted]"
 }
 
 _SUFFIX = re.compile(r"^(.*?)\s*(?:\[([^\]]*)\]|\(([^)]*)\))$")
@@ -285,7 +286,8 @@ def _time(tab: _Table, p) -> tuple[np.ndarray, str]:
     # PhantomHelp / CsvView write a formatted OSD.flyTime ("1m 2.3s"); without the numeric
     # twin (``OSD.flyTime [s]``, preferred above) the text is parsed
     for c in tab.cols:
-        if c.base in {n.lower() for n in d.fields["time"].names} and c.unit is None:
+        text = c.unit is None or UNITS.get(c.unit.lower(), ("",))[0] == "text"
+        if c.base in {n.lower() for n in d.fields["time"].names} and text:
             t = _durations(tab.text(c))
             if np.isfinite(t).mean() > 0.5:
                 tab.used[c.name] = "(text duration)"
