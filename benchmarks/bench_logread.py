@@ -186,20 +186,32 @@ def _loader(files: list[Path], mb: float, rep: int) -> list[dict]:
             load_dataflash(p, reader=reader)
         return time.perf_counter() - t0
 
+    def bare_all() -> float:
+        t0 = time.perf_counter()
+        for p in files:
+            _pymavlink(p, False)
+        return time.perf_counter() - t0
+
     load_all("fast")  # warm: compiled kernels, imports
-    times: dict[str, list[float]] = {"fast": [], "pymavlink": []}
-    for _ in range(max(3, rep // 2)):
+    load_all("pymavlink")
+    times: dict[str, list[float]] = {"fast": [], "pymavlink": [], "bare": []}
+    for _ in range(max(5, rep)):
+        times["bare"].append(bare_all())
         for reader in ("pymavlink", "fast"):
             times[reader].append(load_all(reader))
     t_pm, t_fast = statistics.median(times["pymavlink"]), statistics.median(times["fast"])
+    t_bare = statistics.median(times["bare"])
     out = [
         row("load_dataflash(reader='pymavlink') (whole loader)", t_pm, per="all logs",
-            mb_per_s=mb / t_pm),
+            mb_per_s=mb / t_pm, ratio_vs_bare_pymavlink_loop=t_pm / t_bare,
+            bare_pymavlink_loop_s=t_bare),
         row("load_dataflash(reader='fast') (whole loader, default)", t_fast, per="all logs",
             mb_per_s=mb / t_fast, ratio_vs_pymavlink=t_pm / t_fast),
     ]
     print(f"  loader: {t_pm / t_fast:.1f}x with the fast reader "
           f"(pymavlink {mb / t_pm:.0f} MB/s, fast {mb / t_fast:.0f} MB/s)")
+    print(f"  reader='pymavlink' / a bare recv_match loop over the same types, no field "
+          f"access (interleaved): {t_pm / t_bare:.2f} (issue 25: <= 1)")
     return out
 
 

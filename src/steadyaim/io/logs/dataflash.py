@@ -222,7 +222,18 @@ def _collect_fast(p: str, progress) -> _Collected:
     if progress:
         progress(70, 100)
     warns = _damage_words(r.last_end, r.data_len, r.after_last)
-    msgs, offsets = r.messages, r.offsets
+    return _from_columns(r.messages, r.offsets, r.formats, decode, warns,
+                         {"dataflash_form": "binary"}, _fast_printed_words(r))
+
+
+def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, meta: dict,
+                  printed: list) -> _Collected:
+    """The rows of :class:`_Collected` from whole message types as columns, the one home of
+    what is taken from each type (both readers come here).
+
+    ``msgs``: type -> {field: (n,) array}, string fields as ``text(value)`` reads them;
+    ``offsets``: type -> (n,) file order of its records (any increasing key: byte offsets,
+    ranks); ``formats``: type -> its FMT (``.name``, ``.columns``)."""
     present = [t for t in _TYPES if t in msgs]
     # seq: each record's rank among the needed types in file order, as the loop counts it
     seq: dict[str, np.ndarray] = {}
@@ -240,7 +251,7 @@ def _collect_fast(p: str, progress) -> _Collected:
     sb_parts = []
     for t in present:
         cols, n = msgs[t], seq[t].shape[0]
-        g = getters[t] = _time_getter(r.formats[t])
+        g = getters[t] = _time_getter(formats[t])
         if g is None:
             boot[t] = np.full(n, np.nan)
             if t not in ("PARM", "VER", "MSG"):
@@ -312,8 +323,7 @@ def _collect_fast(p: str, progress) -> _Collected:
     params: dict[str, float] = {}
     if "PARM" in msgs:
         for name, value in zip(msgs["PARM"]["Name"].tolist(), msgs["PARM"]["Value"].tolist()):
-            params[decode(name)] = float(value)
-    meta: dict = {"dataflash_form": "binary"}
+            params[text(name)] = float(value)
     # VER and MSG in file order: VER's FWS wins, else the first MSG naming the firmware
     texts = []
     for t, name in (("VER", "FWS"), ("MSG", "Message")):
@@ -322,15 +332,15 @@ def _collect_fast(p: str, progress) -> _Collected:
             texts += [(o, t, v) for o, v in zip(offsets[t].tolist(), vals)]
     for _, t, v in sorted(texts, key=lambda x: x[0]):
         if t == "VER":
-            meta["firmware"] = decode(v) or meta.get("firmware", "")
+            meta["firmware"] = text(v) or meta.get("firmware", "")
         elif "firmware" not in meta:
-            txt = decode(v)
+            txt = text(v)
             if txt.startswith(_FIRMWARES):
                 meta["firmware"] = txt
     return _Collected(
         rec=rec, seq_boot=sb, quat=quat, primary=_first_counter(prim_items), aekf=aekf,
         params=params, meta=meta, getters=getters, untimed=untimed, warns=warns,
-        printed=_fast_printed_words(r),
+        printed=printed,
     )
 
 
@@ -388,12 +398,29 @@ def read_dataflash(path, *, progress=None, reader=None) -> LogRecords:
     return out
 
 
+def _without_clock(cls):
+    """``cls`` (a pymavlink ``DFReader``) without its clock: every record here is timed by
+    its own ``TimeUS``/``TimeMS`` field (:func:`_time_getter`), never by the
+    ``_timestamp`` pymavlink's clock gives it. ``init_clock`` reads the log from the start
+    to find a time base and the clock then stamps every message; skipped, the messages and
+    their fields are the same (``tests/test_logs.py``: both readers equal) at about the
+    cost of a bare ``recv_match`` loop (``benchmarks/bench_logread.py``)."""
+
+    def init_clock(self):
+        self.clock = None
+
+    return type(cls.__name__, (cls,), {"init_clock": init_clock})
+
+
 def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
-    """The needed records through pymavlink's ``DFReader``, message by message."""
+    """The needed records through pymavlink's ``DFReader`` (``recv_match``), gathered per
+    message type and turned into columns as pymavlink's field getter turns each value
+    (:func:`_pymavlink_columns`), then the rows of :func:`_from_columns`."""
     from pymavlink import DFReader
 
     cb = (lambda pct: progress(round(0.3 * pct), 100)) if progress else None
-    m = construct_closing(DFReader.DFReader_text if text else DFReader.DFReader_binary, p,
+    m = construct_closing(_without_clock(DFReader.DFReader_text if text
+                                         else DFReader.DFReader_binary), p,
                           zero_time_base=False, progress_callback=cb)
     with m:  # closes the file (else a ResourceWarning turns up in a later load)
         warns: list[str] = [] if text else _damage_binary(m)
@@ -405,19 +432,11 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                 warns.append(
                     "text log ends mid-line (truncated file); the partial last line is ignored"
                 )
-
-        # one row per needed record: (seq, type, boot s or nan, payload)
-        rec: dict[str, list] = defaultdict(list)
-        seq_boot: list[tuple[int, float, float]] = []  # (seq, boot, gps time)
-        quat: dict[tuple[str, int], list] = defaultdict(list)
-        primary: Counter = Counter()
-        aekf: Counter = Counter()
-        params: dict[str, float] = {}
-        meta: dict = {"dataflash_form": "text" if text else "binary"}
-        getters: dict[str, object] = {}
-        untimed: set[str] = set()
+        # per type: the FMT of each record (a type may be redefined) and its raw elements;
+        # the records of the text types (PARM, VER, MSG: few) themselves, for their strings
+        got: dict[str, list] = defaultdict(list)
+        seqs: dict[str, list] = defaultdict(list)
         seq = 0
-        msg = None
         while True:
             try:
                 msg = m.recv_match(type=_TYPES)
@@ -431,60 +450,65 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
             seq += 1
             if progress and seq % 4096 == 0:
                 progress(30 + round(70 * m.offset / max(m.data_len, 1)), 100)
-            typ = msg.get_type()
-            if typ not in getters:
-                getters[typ] = _time_getter(msg.fmt)
-            g = getters[typ]
-            boot = float(getattr(msg, g[0])) * g[1] if g else float("nan")  # type: ignore[index]
-            if g is None and typ not in ("PARM", "VER", "MSG"):
-                untimed.add(typ)
-            if g is not None:
-                seq_boot.append((seq, boot, _gps_time(msg) if typ == "GPS" else float("nan")))
-            if typ == "ATT":
-                rec["ATT"].append((seq, boot, msg.Roll, msg.Pitch, msg.Yaw))
-                if hasattr(msg, "AEKF"):
-                    aekf[int(msg.AEKF)] += 1
-            elif typ in ("XKQ", "NKQ"):
-                quat[(typ, int(getattr(msg, "C", 0)))].append(
-                    (seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4)
-                )
-            elif typ[:3] in ("XKQ", "NKQ"):
-                quat[(typ[:3], int(typ[3]) - 1)].append((seq, boot, msg.Q1, msg.Q2, msg.Q3, msg.Q4))
-            elif typ in ("XKF4", "NKF4"):
-                if hasattr(msg, "PI"):
-                    primary[(typ[0], int(msg.PI))] += 1
-            elif typ == "GPS":
-                if int(getattr(msg, "I", 0)) != 0:
-                    continue
-                rec["GPS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt, msg.Status, msg.NSats))
-            elif typ == "IMU":
-                if int(getattr(msg, "I", 0)) != 0:
-                    continue
-                rec["IMU"].append((seq, boot, msg.GyrX, msg.GyrY, msg.GyrZ))
-            elif typ == "POS":
-                rec["POS"].append((seq, boot, msg.Lat, msg.Lng, msg.Alt))
-            elif typ == "MNT":
-                mi = int(getattr(msg, "I", 0))
-                if hasattr(msg, "YawE") or hasattr(msg, "YawB"):
-                    ye, yb = getattr(msg, "YawE", float("nan")), getattr(msg, "YawB", float("nan"))
-                    rec[f"MNT{mi}"].append((seq, boot, msg.Roll, msg.Pitch, ye, yb))
-                elif hasattr(msg, "MY"):
-                    rec[f"MNTu{mi}"].append((seq, boot, msg.MR, msg.MP, msg.MY, float("nan")))
-            elif typ == "PARM":
-                params[msg.Name] = float(msg.Value)
-            elif typ == "VER":
-                meta["firmware"] = getattr(msg, "FWS", "") or meta.get("firmware", "")
-            elif typ == "MSG" and "firmware" not in meta:
-                txt = str(getattr(msg, "Message", ""))
-                if txt.startswith(_FIRMWARES):
-                    meta["firmware"] = txt
-        return _Collected(
-            rec={k: np.array(v, dtype=np.float64) for k, v in rec.items() if v},
-            seq_boot=np.array(seq_boot, dtype=np.float64).reshape(-1, 3),
-            quat={k: np.array(v, dtype=np.float64) for k, v in quat.items()},
-            primary=primary, aekf=aekf, params=params, meta=meta, getters=getters,
-            untimed=untimed, warns=warns,
-        )
+            typ = msg.fmt.name
+            got[typ].append(msg if typ in _TEXT_TYPES else (msg.fmt, msg._elements))
+            seqs[typ].append(seq)
+    msgs, formats = {}, {}
+    for typ, items in got.items():
+        msgs[typ], formats[typ] = _pymavlink_columns(typ, items, apply_multiplier=not text)
+    offsets = {t: np.asarray(v, dtype=np.float64) for t, v in seqs.items()}
+    return _from_columns(msgs, offsets, formats, str, warns,
+                         {"dataflash_form": "text" if text else "binary"}, [])
+
+
+#: the types whose string fields are read (through pymavlink's own field getter)
+_TEXT_TYPES = frozenset({"PARM", "VER", "MSG"})
+#: the numeric fields :func:`_from_columns` reads of any type (times, instances, values)
+_FIELDS = frozenset({
+    "TimeUS", "TimeMS", "T", "I", "C", "PI", "AEKF", "Roll", "Pitch", "Yaw",
+    "Q1", "Q2", "Q3", "Q4", "Lat", "Lng", "Alt", "Status", "NSats", "GWk", "GMS", "Week",
+    "GyrX", "GyrY", "GyrZ", "YawE", "YawB", "MR", "MP", "MY",
+})
+
+
+def _pymavlink_columns(typ: str, items: list, *, apply_multiplier: bool):
+    """``({field: (n,) array}, FMT)`` of one type's records as pymavlink returns each value.
+
+    ``items``: the records themselves (:data:`_TEXT_TYPES`: every field through
+    ``DFMessage.__getattr__``) or ``(FMT, elements)`` pairs, whose numeric fields of
+    :data:`_FIELDS` get the getter's arithmetic here, per column: the FMT's conversion
+    (``float``/``int``; elements of a binary log already are those numbers, a text log's
+    are strings), then its multiplier — divided by ``1/m`` for ``0 < m < 1``, else
+    multiplied — where the reader applies multipliers (binary logs). A field missing
+    from a record's FMT (a redefined type) is NaN. The FMT returned is the last record's."""
+    if typ in _TEXT_TYPES:
+        fmt = items[-1].fmt
+        names = list(dict.fromkeys(c for msg in items for c in msg.fmt.columns))
+        return {c: np.array([getattr(msg, c, float("nan")) for msg in items], dtype=object)
+                for c in names}, fmt
+    fmt = items[-1][0]
+    groups: dict[int, list] = {}  # records of each FMT object, in order
+    for k, (f, _) in enumerate(items):
+        groups.setdefault(id(f), [f, []])[1].append(k)
+    names = [c for c in dict.fromkeys(c for f, _ in groups.values() for c in f.columns)
+             if c in _FIELDS]
+    out: dict[str, np.ndarray] = {}
+    for c in names:
+        col = np.full(len(items), np.nan)
+        for f, rows in groups.values():
+            i = f.colhash.get(c)
+            if i is None:
+                continue
+            conv, mult = f.msg_types[i], f.msg_mults[i]
+            if conv not in (float, int):
+                raise KeyError(f"{typ}.{c} is not a number")
+            v = [items[k][1][i] for k in rows]
+            a = np.array(v if apply_multiplier else [conv(x) for x in v], dtype=np.float64)
+            if mult is not None and apply_multiplier:
+                a = a / (1 / mult) if 0.0 < mult < 1.0 else a * mult
+            col[rows] = a
+        out[c] = col
+    return out, fmt
 
 
 def _finish(p: str, col: _Collected) -> LogRecords:
