@@ -493,16 +493,18 @@ def _pymavlink_columns(typ: str, items: list, *, apply_multiplier: bool):
     names = [c for c in dict.fromkeys(c for f, _ in groups.values() for c in f.columns)
              if c in _FIELDS]
     out: dict[str, np.ndarray] = {}
+    # each FMT group's elements transposed once: a tuple per field
+    fields = {g: list(zip(*(items[k][1] for k in rows))) for g, (_, rows) in groups.items()}
     for c in names:
         col = np.full(len(items), np.nan)
-        for f, rows in groups.values():
+        for g, (f, rows) in groups.items():
             i = f.colhash.get(c)
-            if i is None:
+            if i is None or i >= len(fields[g]):
                 continue
             conv, mult = f.msg_types[i], f.msg_mults[i]
             if conv not in (float, int):
                 raise KeyError(f"{typ}.{c} is not a number")
-            v = [items[k][1][i] for k in rows]
+            v = fields[g][i]
             a = np.array(v if apply_multiplier else [conv(x) for x in v], dtype=np.float64)
             if mult is not None and apply_multiplier:
                 a = a / (1 / mult) if 0.0 < mult < 1.0 else a * mult
