@@ -106,5 +106,7 @@ def test_cli_budget_bad_options_exit_2_naming_them(capsys, argv, words):
 
 
 def test_cli_budget_plot_path_checked_before_running(tmp_path, capsys):
-    assert main(["budget", "weak", "--plot", str(tmp_path)]) == 2
-    assert "is a directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as ei:  # the output-path rule, at parse time
+        main(["budget", "weak", "--plot", str(tmp_path)])
+    assert ei.value.code == 2
+    assert "--plot" in (err := capsys.readouterr().err) and "is a directory" in err

@@ -292,14 +292,22 @@ def test_fleet_targets_must_be_a_regular_file(tmp_path, bad):
     ["sweep", "{}.toml", "--out", "OUTDIR"],
     ["fleet", "LOGDIR", "--targets", "{}.csv", "--out", "OUTDIR", "--scheduler", "none"],
 ])
-def test_unreadable_files_are_one_line(tmp_path, command):
+def test_unreadable_files_are_one_line(tmp_path, command, request):
     """A file that exists but may not be read (mode 000; as root, read by ``nobody``):
     exit 2 with one line naming it and saying why, never an internal error."""
+    import shutil
+    import tempfile
+
     ext = next(a for a in command if "{}" in a).split(".")[-1]
     (tmp_path / "logs").mkdir()
+    # the output directory is checked first (at start-up), so it must be writable by whoever
+    # reads the input below (as root: nobody), or that check would answer instead
+    outdir = Path(tempfile.mkdtemp(prefix="steadyaim-out-"))  # tmp_path is its owner's only
+    outdir.chmod(0o777)
+    request.addfinalizer(lambda: shutil.rmtree(outdir, ignore_errors=True))
 
     def argv(path):
-        return [a.replace("{}." + ext, str(path)).replace("OUTDIR", str(tmp_path / "out"))
+        return [a.replace("{}." + ext, str(path)).replace("OUTDIR", str(outdir / "out"))
                 .replace("LOGDIR", str(tmp_path / "logs")) for a in command]
 
     # a missing file first, as the user running the tests: imports every module the

@@ -41,6 +41,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"{self.prog}: error: {' '.join(message.split())} "
                               f"(see {self.prog} --help)\n")
 
+    def _get_value(self, action, arg_string):
+        # One rule for every option of every command: an empty value (`--record=`,
+        # `--http=`, `--plot ''`) is an error naming the option, never "off" or "here".
+        if action.option_strings and isinstance(arg_string, str) and not arg_string.strip():
+            raise argparse.ArgumentError(action, "empty value")
+        return super()._get_value(action, arg_string)
+
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     """``warnings.showwarning`` for the CLI: one line, no source excerpt."""

@@ -83,10 +83,29 @@ def integer(*, lo: int | None = None, hi: int | None = None):
     return _type(conv, "integer")
 
 
-def out_path(text: str) -> str:
-    """``type=`` for an output path: not empty, not only blanks."""
-    if not str(text).strip():
-        raise argparse.ArgumentTypeError("empty path")
+def out_file(text: str) -> str:
+    """``type=`` for an output file (``--out OUT.csv``, ``--plot``, ``--status-json``...):
+    checked at start-up by :func:`steadyaim.io.files.output_file` (a regular file or a new
+    one in an existing, writable folder; never a device, FIFO or directory; not empty)."""
+    from steadyaim.io.files import output_file
+
+    try:
+        output_file(text, "output file")
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return str(text)
+
+
+def out_dir(text: str) -> str:
+    """``type=`` for an output directory (``--out DIR``, ``--record DIR``): checked at
+    start-up by :func:`steadyaim.io.files.output_dir` (a directory, or one that can be made
+    in a writable folder; not empty). The command makes it when it starts writing."""
+    from steadyaim.io.files import output_dir
+
+    try:
+        output_dir(text, "output directory")
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
     return str(text)
 
 

@@ -16,7 +16,7 @@ import sys
 import time
 
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import out_file
 
 
 def register(sub) -> None:
@@ -34,9 +34,10 @@ def register(sub) -> None:
                    help="ignore the magnetometer (6D: heading free)")
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="sample rate (default: from the file's time stamps)")
-    p.add_argument("--out", metavar="OUT.csv", type=out_path,
+    p.add_argument("--out", metavar="OUT.csv", type=out_file,
                    help="write the orientation per sample")
-    p.add_argument("--plot", metavar="OUT.png", help="plot roll/pitch/yaw (and the errors)")
+    p.add_argument("--plot", metavar="OUT.png", type=out_file,
+                   help="plot roll/pitch/yaw (and the errors)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.set_defaults(func=run)
 

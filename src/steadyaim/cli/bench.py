@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from steadyaim.cli._common import CLIError, print_json
+from steadyaim.cli._inputs import out_dir
 
 __all__ = ["DEFAULT_RECORDING", "register", "run"]
 
@@ -33,7 +34,7 @@ def register(sub) -> None:
     p.add_argument("file", nargs="?", metavar="RECORDING",
                    help="recording (default: tests/data/gimbal_bench/"
                    "closed_loop_step_response.txt of a source checkout)")
-    p.add_argument("--out", metavar="DIR", help="write bench_identification.png")
+    p.add_argument("--out", metavar="DIR", type=out_dir, help="write bench_identification.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

@@ -6,7 +6,11 @@ import math
 import sys
 
 from steadyaim.cli._common import CLIError, counting_bar, print_json, with_sensor_options
-from steadyaim.cli._inputs import integer, number, out_path
+from steadyaim.cli._inputs import integer, number, out_file
+
+#: Most latencies of one ``--latency-sweep`` (each one is ``--seeds`` simulated flights with
+#: four pipelines): 300 values were minutes of silent full CPU, like ``reproduce --runs 1e9``.
+MAX_LATENCY_SWEEP = 50
 
 
 def register(sub) -> None:
@@ -43,7 +47,7 @@ def register(sub) -> None:
     p.add_argument("--latency-sweep", metavar="MS,MS,...",
                    help="tabulate closed loop / paper open loop with and without compensation "
                         "at these attitude latencies (ms) instead of the budget")
-    p.add_argument("--plot", nargs="?", const="budget.png", metavar="FILE.png", type=out_path,
+    p.add_argument("--plot", nargs="?", const="budget.png", metavar="FILE.png", type=out_file,
                    help="write the stacked-bar figure (default budget.png)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -69,19 +73,12 @@ def run(args) -> int:
         except ValueError:
             raise CLIError(f"--latency-sweep needs comma-separated numbers (ms); got "
                            f"{args.latency_sweep!r}") from None
+        if len(sweep) > MAX_LATENCY_SWEEP:
+            raise CLIError(f"--latency-sweep takes at most {MAX_LATENCY_SWEEP} latencies (each "
+                           f"is --seeds closed-loop flights); got {len(sweep)}")
         if not all(math.isfinite(x) and 0 <= x <= 1000 for x in sweep):
             raise CLIError(f"--latency-sweep values must be within 0..1000 ms; got "
                            f"{args.latency_sweep!r}")
-    if args.plot:  # now, not after minutes of simulation
-        from pathlib import Path
-
-        from steadyaim.cli.simulate import output_dir
-
-        pp = Path(args.plot)
-        if pp.is_dir():
-            raise CLIError(f"--plot {args.plot}: is a directory (give a file name, e.g. "
-                           f"{pp / 'budget.png'})")
-        output_dir(str(pp.parent), "--plot")
     scn = _scenario(args)
     bar = not args.json and sys.stderr.isatty()
     seeds = range(args.seeds)

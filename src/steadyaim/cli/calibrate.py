@@ -6,7 +6,7 @@ import math
 import warnings
 
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path, print_warnings
+from steadyaim.cli._inputs import out_file, print_warnings
 from steadyaim.conventions import SEQUENCES
 
 
@@ -31,7 +31,7 @@ def register(sub) -> None:
         default="zxy",
         help="Euler sequence of the attitudes in the file and of the mount (default zxy)",
     )
-    p.add_argument("--out", metavar="MOUNT.toml", type=out_path,
+    p.add_argument("--out", metavar="MOUNT.toml", type=out_file,
                    help="write the mount for --mount-file")
     p.add_argument(
         "--joint-pitch-offset",

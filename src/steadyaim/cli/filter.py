@@ -15,7 +15,7 @@ import sys
 import warnings as _warnings
 
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path, print_warnings
+from steadyaim.cli._inputs import out_file, print_warnings
 
 #: Relative spread of the sample interval above which the per-sample models (paper,
 #: adaptive) warn; the cv model follows the time stamps.
@@ -36,9 +36,9 @@ def register(sub) -> None:
     p.add_argument("input", metavar="IN.csv", help="CSV with a header; time in s, angles in deg")
     p.add_argument("--model", choices=("paper", "cv", "adaptive"), default="paper",
                    help="filter model (default paper)")
-    p.add_argument("--out", metavar="OUT.csv", type=out_path,
+    p.add_argument("--out", metavar="OUT.csv", type=out_file,
                    help="output CSV (default: standard output)")
-    p.add_argument("--plot", metavar="OUT.png", type=out_path,
+    p.add_argument("--plot", metavar="OUT.png", type=out_file,
                    help="plot measured vs filtered ±1σ")
     p.add_argument("--time-column", default="time", metavar="NAME",
                    help="name of the time column, seconds (default 'time')")

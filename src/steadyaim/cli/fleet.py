@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from steadyaim.cli._common import CLIError, add_mount_args, counting_bar, print_json
-from steadyaim.cli._inputs import out_path, parse_geodetic
+from steadyaim.cli._inputs import out_dir, out_file, parse_geodetic
 from steadyaim.cli.simulate import output_dir
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
 
@@ -30,13 +30,13 @@ def register(sub) -> None:
     g.add_argument("--targets", metavar="FILE.csv",
                    help="per-log targets: header file,lat,lon,alt; file = path, path relative "
                    "to a PATH, base name, or * for every other log")
-    p.add_argument("--out", metavar="DIR", type=out_path, required=True,
+    p.add_argument("--out", metavar="DIR", type=out_dir, required=True,
                    help="output directory")
     add_mount_args(p, mount_angles=True)
     p.add_argument("--filter", choices=("none", "paper", "cv", "adaptive"), default="none",
                    help="Kalman model of the replay's filtered columns (default none)")
     add_scheduler_args(p)
-    p.add_argument("--html", metavar="INDEX.html", type=out_path,
+    p.add_argument("--html", metavar="INDEX.html", type=out_file,
                    help="also write each flight's interactive report beside INDEX.html (in "
                    "INDEX_flights/) and an index page linking them")
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")

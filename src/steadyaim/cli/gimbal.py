@@ -7,6 +7,8 @@ import math
 import sys
 
 from ._common import CLIError, run_until_signalled, signing_key
+from ._inputs import number
+from .serve import MAX_DURATION_S, check_link_options
 
 
 def register(sub) -> None:
@@ -36,28 +38,26 @@ def register(sub) -> None:
                    help="sign what it sends with this MAVLink 2 key (as serve's option; or set "
                    "STEADYAIM_SIGNING_KEY). See docs/security.md")
     p.add_argument("--signing-key", metavar="...", help=argparse.SUPPRESS)  # refused: see run
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=number(lo=0.0, lo_open=True, hi=MAX_DURATION_S),
+                   metavar="S", help="stop after S seconds (at most "
+                   f"{MAX_DURATION_S:g}; without it: until stopped)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from ..io.mavlink import parse_url
+    from ..io.mavlink import LinkError, parse_url
     from ..live.device import SimGimbalDevice
     from ..live.gimbal import DeviceLink
     from ._common import floats
 
-    try:
-        kind, host, port = parse_url(args.link)
-    except ValueError as e:
-        raise CLIError(f"--link: {e}") from None
+    check_link_options([("--link", args.link)])
+    kind, host, port = parse_url(args.link)
     for name in ("sysid", "compid"):
         v = getattr(args, name)
         if v is not None and not 1 <= v <= 255:
             raise CLIError(f"--{name} must be within 1..255; got {v}")
     if not (0.1 <= args.status_rate <= 1000.0):
         raise CLIError(f"--status-rate must be within 0.1..1000 Hz; got {args.status_rate:g}")
-    if args.duration is not None and not (args.duration > 0):
-        raise CLIError(f"--duration must be > 0; got {args.duration:g}")
     mount = tuple(math.radians(v) for v in floats(args.mount, 3, "--mount"))
     key = signing_key(args)
     # its own IMU: the device knows its true installation (assumed = true mount)
@@ -65,8 +65,8 @@ def run(args) -> int:
                           status_rate=args.status_rate, report_frame=args.report_yaw)
     try:
         runner = DeviceLink(args.link, dev, key=key)
-    except OSError as e:
-        raise CLIError(f"cannot open --link {args.link}: {e}") from None
+    except LinkError as e:
+        raise CLIError(f"--link {args.link}: {e.reason}") from None
     ln = runner.link
     if ln.kind in ("udpin", "tcpin") and port == 0:
         print(f"steadyaim gimbal: link listening on {ln.kind}:{ln.host}:{ln.port}",

@@ -6,7 +6,7 @@ import sys
 import time
 
 from steadyaim.cli._common import CLIError, add_mount_args, print_json, resolve_mount_args
-from steadyaim.cli._inputs import check_option, out_path, parse_geodetic
+from steadyaim.cli._inputs import check_option, out_file, parse_geodetic
 
 
 def register(sub) -> None:
@@ -43,10 +43,10 @@ def register(sub) -> None:
         metavar="M",
         help="ground altitude for --target gimbal (default: the takeoff altitude)",
     )
-    p.add_argument("--out", metavar="OUT.csv", type=out_path, help="write every sample as CSV")
-    p.add_argument("--plot", metavar="OUT.png", type=out_path,
+    p.add_argument("--out", metavar="OUT.csv", type=out_file, help="write every sample as CSV")
+    p.add_argument("--plot", metavar="OUT.png", type=out_file,
                    help="plot angles over time and the track")
-    p.add_argument("--html", metavar="REPORT.html", type=out_path,
+    p.add_argument("--html", metavar="REPORT.html", type=out_file,
                    help="write an interactive, self-contained report (works offline)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.add_argument(
@@ -122,28 +122,41 @@ def play_mavlink(player, args) -> int:
 
     import numpy as np
 
-    from ..io.mavlink import parse_url
+    from ..io.mavlink import Link, LinkError
     from ..live.vehicle import play
+    from .serve import check_link_options
 
-    try:
-        parse_url(args.mavlink)
-    except ValueError as e:
-        raise CLIError(f"--mavlink: {e}") from None
+    check_link_options([("--mavlink", args.mavlink)])
     if not (args.speed > 0 and np.isfinite(args.speed)):
         raise CLIError(f"--speed must be > 0; got {args.speed:g}")
+    try:  # refused, unbindable, not a serial port: an error before anything is played
+        link = Link(args.mavlink, "vehicle")
+    except LinkError as e:
+        raise CLIError(f"--mavlink {args.mavlink}: {e.reason}") from None
     stop = []
     old = {s: signal.signal(s, lambda *_: stop.append(1)) for s in
            (signal.SIGINT, signal.SIGTERM)}
+    stats: dict = {}
+    t0 = time.monotonic()
     try:
-        print(f"steadyaim: playing {player.duration:.1f} s as MAVLink system {player.sysid} on "
-              f"{args.mavlink} (speed {args.speed:g}{', loop' if args.loop else ''})",
-              file=sys.stderr)
-        n = play(player, args.mavlink, speed=args.speed, loop=args.loop,
-                 should_stop=lambda: bool(stop))
+        if not args.json:
+            print(f"steadyaim: playing {player.duration:.1f} s as MAVLink system "
+                  f"{player.sysid} on {args.mavlink} (speed {args.speed:g}"
+                  f"{', loop' if args.loop else ''})", file=sys.stderr)
+        n = play(player, link, speed=args.speed, loop=args.loop,
+                 should_stop=lambda: bool(stop), stats=stats)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    print(f"steadyaim: sent {n} messages", file=sys.stderr)
+    dropped = stats.get("tx_dropped", 0)
+    if args.json:
+        print_json({"mavlink": args.mavlink, "sysid": player.sysid, "speed": args.speed,
+                    "loop": bool(args.loop), "duration_s": float(player.duration),
+                    "wall_time_s": time.monotonic() - t0, "messages_sent": n,
+                    "messages_dropped": dropped, "stopped": bool(stop)})
+    else:
+        print(f"steadyaim: sent {n} messages"
+              + (f" ({dropped} dropped: the link was down)" if dropped else ""), file=sys.stderr)
     return 0
 
 
@@ -156,10 +169,12 @@ def run(args) -> int:
 
     if args.mavlink:
         from ..live.vehicle import player_from_log
+        from .serve import check_link_options
 
-        log, _ = load_with_progress(args.log, True)
+        check_link_options([("--mavlink", args.mavlink)])  # before the log is read
         if not 1 <= args.sysid <= 255:
             raise CLIError(f"--sysid must be within 1..255; got {args.sysid}")
+        log, _ = load_with_progress(args.log, True)
         return play_mavlink(player_from_log(log, sysid=args.sysid), args)
     if not args.target:
         raise CLIError("--target is required (unless --mavlink)")

@@ -6,7 +6,7 @@ import sys
 import time
 
 from steadyaim.cli._common import CLIError, counting_bar, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import out_dir
 from steadyaim.cli.simulate import output_dir
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
 
@@ -33,7 +33,7 @@ def register(sub) -> None:
     p.add_argument(
         "--out",
         metavar="DIR",
-        type=out_path,
+        type=out_dir,
         default="reproduction",
         help="output directory (default ./reproduction)",
     )

@@ -17,6 +17,11 @@ from ._common import (
     run_until_signalled,
     signing_key,
 )
+from ._inputs import number, out_dir, out_file
+
+#: Longest ``--duration`` of ``serve`` and ``gimbal``, s (a week): ``inf`` or ``1e300`` is
+#: refused like ``reproduce --runs 1e9``; to serve until stopped, give no ``--duration``.
+MAX_DURATION_S = 7 * 86400.0
 
 #: Printed on stderr at start-up for each listening link whose URL asked for port 0.
 LISTENING = "steadyaim serve: {name} listening on {kind}:{host}:{port}"
@@ -48,6 +53,44 @@ def listening_ports(fd: int, count: int, timeout: float = 60.0) -> dict[str, int
                 ports[m.group(1).decode()] = int(m.group(2))
             line = b""
     return ports
+
+
+def check_link_options(links) -> None:
+    """``[(option, url), ...]`` of one command checked at start-up: each URL well formed,
+    a serial device a tty (:func:`~steadyaim.io.mavlink.check_serial_device`), and no two
+    links on one endpoint (two listeners on one port, or a link sending to another of
+    the same command: traffic would go to one of them, or in a circle). CLIError naming
+    the option(s)."""
+    import socket
+
+    from ..io.mavlink import LinkError, check_serial_device, parse_url
+
+    seen: dict = {}
+    for opt, url in links:
+        try:
+            kind, host, port = parse_url(url)
+            if kind == "serial":
+                check_serial_device(host, url)
+        except LinkError as e:
+            raise CLIError(f"{opt} {url}: {e.reason}") from None
+        except ValueError as e:
+            raise CLIError(f"{opt}: {e}") from None
+        if kind == "serial":
+            key = ("serial", os.path.realpath(host), 0)
+        elif port == 0:
+            continue  # the system picks a free port: never a clash
+        else:
+            try:
+                addr = socket.gethostbyname(host)
+            except OSError:
+                addr = host
+            if addr.startswith("127.") or addr == "0.0.0.0":
+                addr = "local"
+            key = ("udp" if kind.startswith("udp") else "tcp", addr, port)
+        if key in seen:
+            raise CLIError(f"{opt} {url} and {seen[key][0]} {seen[key][1]} are one endpoint "
+                           "(give each link its own port or device)")
+        seen[key] = (opt, url)
 
 
 def register(sub) -> None:
@@ -91,7 +134,7 @@ def register(sub) -> None:
                    "passphrase (SHA-256, as MAVProxy); or set STEADYAIM_SIGNING_KEY (64 hex "
                    "digits or a passphrase). See docs/security.md")
     p.add_argument("--signing-key", metavar="...", help=argparse.SUPPRESS)  # refused: see run
-    p.add_argument("--signing-state", metavar="FILE",
+    p.add_argument("--signing-state", metavar="FILE", type=out_file,
                    help="where the signed streams' last time stamps are kept across restarts "
                    "(default: FILE.timestamps beside --signing-key-file; none with "
                    "STEADYAIM_SIGNING_KEY: then only the clock refuses old captures)")
@@ -100,14 +143,18 @@ def register(sub) -> None:
     p.add_argument("--udp-peer-timeout", type=float, default=10.0, metavar="S",
                    help="a peer heard on a udpin link is sent to until it has been silent "
                    "for S seconds (default 10)")
-    p.add_argument("--status-json", metavar="FILE", help="rewrite FILE with the status each second")
-    p.add_argument("--record", metavar="DIR", help="write the session as a .tlog into DIR")
+    p.add_argument("--status-json", metavar="FILE", type=out_file,
+                   help="rewrite FILE with the status each second")
+    p.add_argument("--record", metavar="DIR", type=out_dir,
+                   help="write the session as a .tlog into DIR")
     p.add_argument("--http", metavar="HOST:PORT",
                    help="serve a live status page there (loopback only unless --http-bind)")
     p.add_argument("--http-bind", action="store_true",
                    help="allow --http on an address other than loopback (the page can set the "
                    "target with the token printed at start-up)")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=number(lo=0.0, lo_open=True, hi=MAX_DURATION_S),
+                   metavar="S", help="stop after S seconds (at most "
+                   f"{MAX_DURATION_S:g}; without it: until stopped)")
     p.add_argument("--quiet", action="store_true", help="no status line on the terminal")
     p.add_argument("--realtime", action="store_true",
                    help="run at real-time priority (SCHED_FIFO 10; needs root or "
@@ -117,16 +164,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..io.mavlink import parse_url
+    from ..io.mavlink import LinkError, parse_url
     from ..io.mavlink.signing import KEY_ENV, state_path_for
     from ..live import ManagerConfig, Service, ServiceConfig
 
-    for name, u in [("--autopilot", args.autopilot)] + [("--gcs", g) for g in args.gcs] + (
-            [("--gimbal", args.gimbal)] if args.gimbal != "sim" else []):
-        try:
-            parse_url(u)
-        except ValueError as e:
-            raise CLIError(f"{name}: {e}") from None
+    links = [("--autopilot", args.autopilot)] + [("--gcs", g) for g in args.gcs] + (
+        [("--gimbal", args.gimbal)] if args.gimbal != "sim" else [])
+    check_link_options(links)
     if not (1.0 <= args.rate <= 1000.0) or not math.isfinite(args.rate):
         raise CLIError(f"--rate must be within 1..1000 Hz; got {args.rate:g}")
     for name in ("sysid", "compid", "device_compid"):
@@ -138,10 +182,12 @@ def run(args) -> int:
         raise CLIError(f"--require-signing needs --signing-key-file or {KEY_ENV}")
     sign_state = args.signing_state or (state_path_for(args.signing_key_file)
                                         if args.signing_key_file else None)
+    if sign_state is not None and key is not None:
+        from ..io.files import output_file
+
+        output_file(sign_state, "--signing-state")
     if not (args.udp_peer_timeout > 0 and math.isfinite(args.udp_peer_timeout)):
         raise CLIError(f"--udp-peer-timeout must be > 0 s; got {args.udp_peer_timeout:g}")
-    if args.duration is not None and not (args.duration > 0):
-        raise CLIError(f"--duration must be > 0; got {args.duration:g}")
     http = None
     if args.http:
         import ipaddress
@@ -186,8 +232,10 @@ def run(args) -> int:
             raise CLIError(f"--realtime: cannot set SCHED_FIFO ({e})") from None
     try:
         svc = Service(cfg)
-    except OSError as e:
-        raise CLIError(f"cannot open a link or the --http port: {e}") from None
+    except LinkError as e:  # named by its option: "--gcs udpin:...: cannot bind: ..."
+        opt = next((o for o, u in links if u == e.url), "--http" if args.http else "link")
+        raise CLIError(f"{opt} {args.http if opt == '--http' else e.url}: {e.reason}"
+                       ) from None
     for link in svc.links:  # a listener asked for port 0: say which one it got
         if link.kind in ("udpin", "tcpin") and parse_url(link.url)[2] == 0:
             print(LISTENING.format(name=link.name, kind=link.kind, host=link.host,

@@ -11,7 +11,7 @@ from steadyaim.cli._common import (
     mount_report,
     print_json,
 )
-from steadyaim.cli._inputs import check_option, out_path, parse_geodetic
+from steadyaim.cli._inputs import check_option, out_dir, parse_geodetic
 
 
 def simulate_flight_option(scenario, seed: int, duration: float | None):
@@ -28,21 +28,11 @@ def simulate_flight_option(scenario, seed: int, duration: float | None):
 
 
 def output_dir(path: str, option: str = "--out") -> Path:
-    """Create the output directory ``path`` now, before any long computation.
+    """Make the output directory ``path`` now, before any long computation (the rule:
+    :func:`steadyaim.io.files.output_dir`); the error names ``option``."""
+    from steadyaim.io.files import output_dir as make
 
-    :class:`CLIError` (one line, exit 2) naming ``option`` if it is an existing
-    file or cannot be created.
-    """
-    if not str(path).strip():
-        raise CLIError(f"{option}: empty path (give a directory, e.g. {option} .)")
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise CLIError(f"{option} {path}: exists and is not a directory")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CLIError(f"{option} {path}: cannot create the directory ({e.strerror})") from None
-    return p
+    return make(path, option, create=True)
 
 
 def register(sub) -> None:
@@ -70,7 +60,7 @@ def register(sub) -> None:
         help="aiming-window length in s (default: the scenario's)",
     )
     add_mount_args(p)
-    p.add_argument("--out", metavar="DIR", type=out_path,
+    p.add_argument("--out", metavar="DIR", type=out_dir,
                    help="write flight.csv and flight.png here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     from .replay import add_mavlink_args
@@ -98,6 +88,10 @@ def run(args) -> int:
     if args.seed < 0:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
     check_option(args.duration, "--duration", lo=0, lo_open=True, unit="s")
+    if args.mavlink:
+        from .serve import check_link_options
+
+        check_link_options([("--mavlink", args.mavlink)])  # before the simulation
     scn = _load(args.scenario)
     L3_assumed = assumed_mount_matrix(args)  # None: the aiming assumes the true mount
     d = output_dir(args.out) if args.out else None

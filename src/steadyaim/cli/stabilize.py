@@ -14,7 +14,7 @@ from steadyaim.cli._common import (
     print_json,
     with_sensor_options,
 )
-from steadyaim.cli._inputs import check_option, number, out_path
+from steadyaim.cli._inputs import check_option, number, out_dir
 from steadyaim.cli.simulate import output_dir, simulate_flight_option
 from steadyaim.cli.sweep import add_scheduler_args, check_scheduler_args
 
@@ -59,7 +59,7 @@ def register(sub) -> None:
                    help="attitude source: the scenario's INS errors (Table 1, default), or a "
                    "simulated MEMS IMU on the gimbal base through steadyaim.ahrs (imu: with "
                    "magnetometer near the motors; imu-6d: without)")
-    p.add_argument("--out", metavar="DIR", type=out_path,
+    p.add_argument("--out", metavar="DIR", type=out_dir,
                    help="write los_error.png and joint_angles.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_scheduler_args(p, default="none")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from steadyaim.cli._common import CLIError, counting_bar, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import out_dir
 from steadyaim.cli.simulate import output_dir
 
 
@@ -50,7 +50,7 @@ def register(sub) -> None:
         ),
     )
     p.add_argument("spec", metavar="SPEC.toml", help="sweep specification")
-    p.add_argument("--out", metavar="DIR", type=out_path, required=True,
+    p.add_argument("--out", metavar="DIR", type=out_dir, required=True,
                    help="output directory")
     add_scheduler_args(p)
     p.add_argument("--no-figures", action="store_true", help="skip sweep.png")

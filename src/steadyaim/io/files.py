@@ -6,6 +6,12 @@ user's file is opened for reading.
 directory is an :class:`~steadyaim._validate.InputError` naming it, never a hang);
 :func:`read_csv` and :func:`read_toml` parse it, every error naming the file (and the
 line and column).
+
+Output paths have one rule too (docs/errors.md, "Output paths"): :func:`output_file` and
+:func:`output_dir` check a path before anything is computed (a regular file, or a new one
+in an existing writable folder; never a device, FIFO, socket or directory; an empty path is
+an error), and :func:`replace_file` rewrites a file atomically without ever replacing
+anything but a regular file.
 """
 
 from __future__ import annotations
@@ -13,6 +19,8 @@ from __future__ import annotations
 import csv as _csv
 import io as _io
 import math as _math
+import os as _os
+import stat as _stat
 from pathlib import Path as _Path
 
 import numpy as np
@@ -24,7 +32,8 @@ from steadyaim._validate import (
     regular_file,
 )
 
-__all__ = ["CsvTable", "read_bytes", "read_csv", "read_text", "read_toml"]
+__all__ = ["CsvTable", "output_dir", "output_file", "read_bytes", "read_csv", "read_text",
+           "read_toml", "replace_file"]
 
 
 def read_bytes(path, what: str = "input file", *, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
@@ -177,3 +186,122 @@ def read_toml(path, what: str = "TOML file", *, max_bytes: int = MAX_CONFIG_BYTE
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{what} {_Path(path)} is not valid TOML: {e}") from None
+
+
+# --------------------------------------------------------------------------- output paths
+
+
+def _kind(mode: int) -> str:
+    return ("a directory" if _stat.S_ISDIR(mode) else "a FIFO" if _stat.S_ISFIFO(mode)
+            else "a socket" if _stat.S_ISSOCK(mode)
+            else "a device" if _stat.S_ISCHR(mode) or _stat.S_ISBLK(mode) else "not a file")
+
+
+def _out_stat(p: _Path, what: str):
+    """``os.stat`` of ``p`` (following links), None if nothing is there; a dangling link
+    or an unusable path is an InputError."""
+    try:
+        return p.stat()
+    except FileNotFoundError:
+        if p.is_symlink():
+            raise InputError(f"{what} {p} is a dangling symbolic link") from None
+        return None
+    except (OSError, ValueError) as e:  # ENAMETOOLONG, ELOOP, ENOTDIR, NUL in the path
+        raise InputError(f"{what} {p}: cannot be written ({getattr(e, 'strerror', None) or e})"
+                         ) from None
+
+
+def _writable_dir(d: _Path, what: str, p: _Path) -> None:
+    if not _os.access(d, _os.W_OK | _os.X_OK):
+        raise InputError(f"{what} {p}: the folder {d} is not writable (permission denied)")
+
+
+def output_file(path, what: str = "output file") -> _Path:
+    """``path`` checked as a file to write: an existing regular, writable file or a new file
+    in an existing, writable folder. A directory, device (``/dev/full``), FIFO or socket, a
+    missing folder or an empty path is an :class:`InputError` naming ``what`` and the path
+    (before anything is computed; nothing is created)."""
+    if isinstance(path, bytes):
+        path = _os.fsdecode(path)
+    if not str(path).strip():
+        raise InputError(f"{what}: empty path (give a file name)")
+    p = _Path(path)
+    st = _out_stat(p, what)
+    if st is not None:
+        if not _stat.S_ISREG(st.st_mode):
+            raise InputError(f"{what} {p} is {_kind(st.st_mode)}, not a regular file to write")
+        if not _os.access(p, _os.W_OK):
+            raise InputError(f"{what} {p}: not writable (permission denied)")
+        return p
+    d = p.parent
+    dst = _out_stat(d, what)
+    if dst is None:
+        raise InputError(f"{what} {p}: the folder {d} does not exist")
+    if not _stat.S_ISDIR(dst.st_mode):
+        raise InputError(f"{what} {p}: {d} is {_kind(dst.st_mode)}, not a folder")
+    _writable_dir(d, what, p)
+    return p
+
+
+def output_dir(path, what: str = "output directory", *, create: bool = False) -> _Path:
+    """``path`` checked as a directory to write into: an existing, writable directory, or
+    one that can be made (its nearest existing ancestor is a writable directory); made now
+    with ``create=True``. Anything else (a file, a device, an empty path) is an
+    :class:`InputError` naming ``what`` and the path."""
+    if isinstance(path, bytes):
+        path = _os.fsdecode(path)
+    if not str(path).strip():
+        raise InputError(f"{what}: empty path (give a directory, e.g. .)")
+    p = _Path(path)
+    st = _out_stat(p, what)
+    if st is not None:
+        if not _stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{what} {p} exists and is {_kind(st.st_mode)}, not a directory")
+        _writable_dir(p, what, p)
+        return p
+    a = p.parent
+    while True:
+        ast = _out_stat(a, what)
+        if ast is not None:
+            break
+        if a.parent == a:
+            break
+        a = a.parent
+    if ast is None or not _stat.S_ISDIR(ast.st_mode):
+        raise InputError(f"{what} {p}: {a} is {_kind(ast.st_mode) if ast else 'missing'}, "
+                         "not a folder")
+    _writable_dir(a, what, p)
+    if create:
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"{what} {p}: cannot create the directory ({e.strerror or e})"
+                             ) from None
+    return p
+
+
+def replace_file(path, data, what: str = "output file") -> None:
+    """Rewrite ``path`` with ``data`` (str: UTF-8, or bytes) atomically: a temporary file
+    beside it, then ``os.replace``. The target (a symbolic link's target, so the link stays)
+    must be a regular file or absent: a device, FIFO, socket or directory is never replaced
+    (:class:`InputError`; ``/dev/full`` run as root used to become a regular file)."""
+    import tempfile
+
+    real = _Path(_os.path.realpath(path))
+    output_file(real, what)
+    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
+    try:
+        with _os.fdopen(fd, "wb") as f:
+            f.write(raw)
+        st = _out_stat(real, what)  # again, just before: it may have changed meanwhile
+        if st is not None and not _stat.S_ISREG(st.st_mode):
+            raise InputError(f"{what} {real} is {_kind(st.st_mode)}, not a regular file to "
+                             "write")
+        _os.replace(tmp, real)
+    except BaseException:
+        try:
+            _os.unlink(tmp)
+        except OSError:
+            pass
+        raise

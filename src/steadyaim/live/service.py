@@ -32,10 +32,11 @@ import time
 from dataclasses import dataclass, field
 
 from ..geometry.rotations import attitude_from_quat, euler_from_matrix
+from ..io.files import output_dir, output_file, replace_file
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
-from ..io.mavlink.link import UDP_PEER_TIMEOUT, wait_readable
+from ..io.mavlink.link import UDP_PEER_TIMEOUT, LinkError, wait_readable
 from ..io.mavlink.signing import SigningState
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
@@ -123,11 +124,21 @@ class Service:
         self.clock = clock  # wall time (Unix s) of the signing time stamps
         mc = config.manager
         self.router = Router()
+        # what close() releases, set first: a failure anywhere below closes what was opened
         self.links: list[Link] = []
+        self.http = None
+        self._rec = None
         req = config.require_signing
         key = config.key
         if req and key is None:
             raise ValueError("--require-signing needs --signing-key")
+        # the output paths, before any link is opened (docs/errors.md, "Output paths")
+        if config.status_json is not None:
+            output_file(config.status_json, "status file")
+        if config.signing_state is not None:
+            output_file(config.signing_state, "signing state file")
+        if config.record is not None:
+            output_dir(config.record, "record directory")
         _warm_up(mc)  # compile the numba kernels before any link is open
         try:
             self.signing = SigningState(config.signing_state, clock=clock)
@@ -177,7 +188,6 @@ class Service:
         self.msg_count = 0
         self.errors = 0
         self._errors_seen: set = set()
-        self._rec = None
         self._last_status = 0.0
         self._count_att = 0
         self._rate_att = 0.0
@@ -185,21 +195,29 @@ class Service:
         self._sp_last = 0
         self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
         self._read_time = time.perf_counter()
-        self.http = None
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
         if config.http is not None:
             try:
                 self.http = StatusServer(config.http[0], config.http[1], token=config.http_token,
                                          log=self._http_log)
+            except OSError as e:  # busy or not this machine's: a LinkError as for the links
+                self.close()
+                raise LinkError(f"{config.http[0]}:{config.http[1]}",
+                                f"cannot listen: {e.strerror or e}") from None
             except Exception:
                 self.close()
                 raise
-        if config.record:
-            os.makedirs(config.record, exist_ok=True)
-            name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
-            self.record_path = os.path.join(config.record, name)
-            self._rec = open(self.record_path, "wb")
+        if config.record is not None:
+            try:
+                output_dir(config.record, "record directory", create=True)
+                name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
+                self.record_path = os.path.join(config.record, name)
+                output_file(self.record_path, "record file")
+                self._rec = open(self.record_path, "wb")
+            except BaseException:
+                self.close()
+                raise
 
     @staticmethod
     def _http_log(line: str) -> None:
@@ -349,7 +367,7 @@ class Service:
         for ln in self.links:
             ln.close()
         self._save_signing()
-        if self._rec is not None:
+        if getattr(self, "_rec", None) is not None:
             self._rec.close()
             self._rec = None
 
@@ -472,11 +490,9 @@ class Service:
         st = None
         if self.cfg.status_json:
             st = self.status(now)
-            tmp = self.cfg.status_json + ".tmp"
-            try:
-                with open(tmp, "w") as f:
-                    json.dump(_finite(st), f, allow_nan=False, default=str)
-                os.replace(tmp, self.cfg.status_json)
+            try:  # never replaces anything but a regular file (a device stays a device)
+                replace_file(self.cfg.status_json, json.dumps(_finite(st), allow_nan=False,
+                                                              default=str), "status file")
             except (OSError, ValueError):
                 pass
         if self.cfg.status_line:

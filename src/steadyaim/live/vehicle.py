@@ -211,19 +211,23 @@ def player_from_flight(flight, position, *, sysid: int = 1) -> VehiclePlayer:
     return VehiclePlayer(flight.t, C, lat, lon, alt, rates_body=flight.gyro_body, sysid=sysid)
 
 
-def play(player: VehiclePlayer, url: str, *, speed: float = 1.0, loop: bool = False,
+def play(player: VehiclePlayer, url, *, speed: float = 1.0, loop: bool = False,
          duration: float | None = None, key: bytes | None = None, should_stop=None,
-         progress=None) -> int:
-    """Play ``player`` on the link ``url`` at the recorded timing; messages sent.
+         progress=None, stats: dict | None = None) -> int:
+    """Play ``player`` on the link ``url`` (or an open :class:`~steadyaim.io.mavlink.Link`,
+    closed at the end) at the recorded timing; messages sent (those the
+    link took; ``stats``, if given, receives the link's counters, ``tx_dropped`` among them).
 
     Ends at the end of the series (or after ``duration`` s of wall time, or when
-    ``should_stop()`` is true); ``loop`` starts over at the end.
+    ``should_stop()`` is true); ``loop`` starts over at the end. A link that cannot be
+    opened (a refused ``tcp:``, a busy port, a device that is no serial port) is a
+    :class:`~steadyaim.io.mavlink.LinkError` before anything is played.
     """
     from ..io.mavlink import Link
 
     if not (speed > 0 and math.isfinite(speed)):
         raise ValueError(f"speed must be > 0; got {speed}")
-    link = Link(url, "vehicle", key=key)
+    link = url if isinstance(url, Link) else Link(url, "vehicle", key=key)
     enc = new_encoder(player.sysid, player.compid, key=key)
     sent = 0
     t_wall0 = time.monotonic()
@@ -267,4 +271,6 @@ def play(player: VehiclePlayer, url: str, *, speed: float = 1.0, loop: bool = Fa
                 time.sleep(timeout)
     finally:
         link.close()
-    return sent
+        if stats is not None:
+            stats.update(link.stats.as_dict())
+    return min(sent, link.stats.tx_msgs)

@@ -21,13 +21,23 @@ signing
 from __future__ import annotations
 
 from .codec import mavlink2, new_encoder
-from .link import Link, LinkStats, open_link, parse_frames, parse_url
+from .link import (
+    Link,
+    LinkError,
+    LinkStats,
+    check_serial_device,
+    open_link,
+    parse_frames,
+    parse_url,
+)
 from .router import Router, target_of
 from .signing import SigningState, key_from_env, load_signing_key, signing_timestamp
 
 __all__ = [
     "Link",
+    "LinkError",
     "LinkStats",
+    "check_serial_device",
     "open_link",
     "parse_frames",
     "parse_url",

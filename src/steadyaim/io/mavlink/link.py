@@ -13,11 +13,17 @@ URL forms (pymavlink's):
     HOST:PORT: a datagram from any other address is dropped and counted
     (``foreign_dropped``).
 ``tcp:HOST:PORT``
-    TCP client; reconnects every second while the server is away.
+    TCP client: the server must answer at start-up (a refused or unanswered connection is
+    a :class:`LinkError`, within :data:`CONNECT_TIMEOUT` s); it reconnects every second
+    when the server goes away later.
 ``tcpin:HOST:PORT``
     TCP server; every accepted client is a peer.
 ``/dev/ttyXXX[:BAUD]`` (also ``serial:/dev/ttyXXX:BAUD``)
-    a serial port in raw mode (default 57600 baud).
+    a serial port in raw mode (default 57600 baud). It must be a character device that is
+    a terminal (a tty): ``/dev/null``, ``/dev/zero``, a FIFO or a regular file (a user's CSV
+    once received MAVLink) is a :class:`LinkError` (:func:`check_serial_device`).
+
+Every failure to open a link is a :class:`LinkError` (a ``ValueError``) carrying the URL.
 
 Nothing here blocks: reads take what the socket has (at most a byte budget per call,
 so one flooded link cannot starve the others), writes that would block are dropped
@@ -36,13 +42,53 @@ from dataclasses import dataclass, field
 from .codec import mavlink2
 from .signing import SigningState
 
-__all__ = ["Link", "LinkStats", "open_link", "parse_url", "parse_frames", "wait_readable",
-           "MAX_UDP_PEERS", "UDP_PEER_TIMEOUT"]
+__all__ = ["Link", "LinkError", "LinkStats", "check_serial_device", "open_link", "parse_url",
+           "parse_frames", "wait_readable", "CONNECT_TIMEOUT", "MAX_UDP_PEERS",
+           "UDP_PEER_TIMEOUT"]
 
 MAX_UDP_PEERS = 16
 #: A udpin peer silent for this long (s) is no longer sent to.
 UDP_PEER_TIMEOUT = 10.0
 _READ_CHUNK = 65536
+#: Seconds a ``tcp:`` link waits for its server at start-up.
+CONNECT_TIMEOUT = 3.0
+
+
+class LinkError(ValueError):
+    """A link that cannot be opened (bind, connect, device); ``url`` is the link's URL."""
+
+    def __init__(self, url: str, reason: str):
+        super().__init__(f"link {url!r}: {reason}")
+        self.url = url
+        self.reason = reason
+
+
+def check_serial_device(path: str, url: str | None = None) -> None:
+    """:class:`LinkError` unless ``path`` is a character device that is a terminal (a tty:
+    a serial port, a USB adapter, a pty). Opening it touches nothing (no write, no
+    truncation, non-blocking, not as a controlling terminal)."""
+    import stat
+
+    url = path if url is None else url
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise LinkError(url, f"cannot open {path}: {e.strerror or e}") from None
+    if not stat.S_ISCHR(st.st_mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a directory" if stat.S_ISDIR(
+            st.st_mode) else "a regular file" if stat.S_ISREG(st.st_mode) else "a socket"
+            if stat.S_ISSOCK(st.st_mode) else "not a character device")
+        raise LinkError(url, f"{path} is {kind}, not a serial port")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError as e:
+        raise LinkError(url, f"cannot open {path}: {e.strerror or e}") from None
+    try:
+        tty = os.isatty(fd)
+    finally:
+        os.close(fd)
+    if not tty:
+        raise LinkError(url, f"{path} is a character device but not a serial port (a tty)")
 
 
 def wait_readable(links, timeout: float) -> None:
@@ -252,17 +298,19 @@ class Link:
         k = self.kind
         if k in ("udpin", "udpout"):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            # no SO_REUSEADDR: with it a second udpin on a busy port binds as well (another
+            # serve, or two links of one), and the datagrams go to one of them only
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
-            if k == "udpin":
-                try:
+            try:
+                if k == "udpin":
                     s.bind((self.host, self.port))
-                except OSError as e:
-                    s.close()
-                    raise ValueError(f"link {self.url!r}: cannot bind: {e.strerror}") from None
-                self.port = s.getsockname()[1]  # the one the system picked for port 0
-            else:
-                self._peers = [(socket.gethostbyname(self.host), self.port)]
+                    self.port = s.getsockname()[1]  # the one the system picked for port 0
+                else:
+                    self._peers = [(socket.gethostbyname(self.host), self.port)]
+            except OSError as e:
+                s.close()
+                what = "cannot bind" if k == "udpin" else f"unknown host {self.host!r}"
+                raise LinkError(self.url, f"{what}: {e.strerror or e}") from None
             s.setblocking(False)
             self._sock = s
         elif k == "tcpin":
@@ -270,17 +318,32 @@ class Link:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             try:
                 s.bind((self.host, self.port))
+                s.listen(8)
             except OSError as e:
                 s.close()
-                raise ValueError(f"link {self.url!r}: cannot bind: {e.strerror}") from None
+                raise LinkError(self.url, f"cannot bind: {e.strerror or e}") from None
             self.port = s.getsockname()[1]
-            s.listen(8)
             s.setblocking(False)
             self._sock = s
         elif k == "tcp":
-            self._connect()
+            self._connect_first()
         else:
             self._open_serial()
+
+    def _connect_first(self) -> None:
+        """The first connection, waited for: a server that refuses or does not answer is
+        an error at start-up, not messages silently dropped ever after."""
+        self._next_connect = time.monotonic() + 1.0
+        try:
+            s = socket.create_connection((self.host, self.port), timeout=CONNECT_TIMEOUT)
+        except TimeoutError:
+            raise LinkError(self.url, f"cannot connect: no answer within {CONNECT_TIMEOUT:g} s"
+                            ) from None
+        except OSError as e:
+            raise LinkError(self.url, f"cannot connect: {e.strerror or e}") from None
+        s.setblocking(False)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock = s
 
     def _connect(self) -> None:
         self._next_connect = time.monotonic() + 1.0
@@ -300,20 +363,24 @@ class Link:
         import termios
         import tty
 
+        speed = getattr(termios, f"B{self.port}", None)
+        if speed is None:
+            raise LinkError(self.url, f"unsupported baud rate {self.port}")
+        check_serial_device(self.host, self.url)  # a tty, before anything is written to it
         try:
             fd = os.open(self.host, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError as e:
-            raise ValueError(f"link {self.url!r}: cannot open: {e.strerror}") from None
+            raise LinkError(self.url, f"cannot open: {e.strerror or e}") from None
+        if not os.isatty(fd):  # replaced since the check
+            os.close(fd)
+            raise LinkError(self.url, f"{self.host} is not a serial port (a tty)")
         try:
             tty.setraw(fd)
-            speed = getattr(termios, f"B{self.port}", None)
-            if speed is None:
-                raise ValueError(f"link {self.url!r}: unsupported baud rate {self.port}")
             attrs = termios.tcgetattr(fd)
             attrs[4] = attrs[5] = speed
             termios.tcsetattr(fd, termios.TCSANOW, attrs)
         except termios.error:
-            pass  # not a tty (a pipe or pty in tests): raw bytes still work
+            pass  # a pty may refuse the speed: raw bytes still work
         self._fd = fd
 
     # -- select() support --------------------------------------------------------

@@ -26,7 +26,7 @@ import os
 import time
 
 from steadyaim._validate import MAX_CONFIG_BYTES
-from steadyaim.io.files import read_bytes
+from steadyaim.io.files import read_bytes, replace_file
 
 __all__ = ["load_signing_key", "key_from_passphrase", "key_from_env", "signing_timestamp",
            "SigningState", "SIGNING_EPOCH", "NEW_STREAM_WINDOW", "KEY_ENV", "state_path_for"]
@@ -147,9 +147,6 @@ class SigningState:
         ``OSError`` is the caller's to report."""
         if self.path is None or not self._dirty:
             return
-        tmp = self.path + ".tmp"
         data = {"streams": {f"{a},{b},{c}": t for (a, b, c), t in self.streams.items()}}
-        with open(tmp, "w") as f:
-            json.dump(data, f)
-        os.replace(tmp, self.path)
+        replace_file(self.path, json.dumps(data), "signing state file")  # regular files only
         self._dirty = False
