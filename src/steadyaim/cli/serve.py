@@ -182,10 +182,6 @@ def run(args) -> int:
         raise CLIError(f"--require-signing needs --signing-key-file or {KEY_ENV}")
     sign_state = args.signing_state or (state_path_for(args.signing_key_file)
                                         if args.signing_key_file else None)
-    if sign_state is not None and key is not None:
-        from ..io.files import output_file
-
-        output_file(sign_state, "--signing-state")
     if not (args.udp_peer_timeout > 0 and math.isfinite(args.udp_peer_timeout)):
         raise CLIError(f"--udp-peer-timeout must be > 0 s; got {args.udp_peer_timeout:g}")
     http = None

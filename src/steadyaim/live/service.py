@@ -135,8 +135,6 @@ class Service:
         # the output paths, before any link is opened (docs/errors.md, "Output paths")
         if config.status_json is not None:
             output_file(config.status_json, "status file")
-        if config.signing_state is not None:
-            output_file(config.signing_state, "signing state file")
         if config.record is not None:
             output_dir(config.record, "record directory")
         _warm_up(mc)  # compile the numba kernels before any link is open
