@@ -2,7 +2,8 @@
 
 The rules themselves (regular file, bounded size, finite, in range, tables) live in
 :mod:`steadyaim._validate`, shared with the library; this module parses option
-values with them (``parse_attitude``, ``parse_geodetic``, ``check_option``; errors
+values with them (``parse_attitude``, ``parse_geodetic``, ``check_option``, the output
+paths ``out_file`` / ``out_dir``, the links ``check_link_options``; errors
 name the option), captures what third-party code prints so ``--json`` output stays
 pure JSON, and formats the one line the user sees for an error (docs/errors.md).
 """
@@ -150,6 +151,44 @@ def parse_geodetic(text: str, name: str) -> tuple[float, float, float]:
     """``"lat,lon,alt"``: latitude ±90°, longitude -180..360°, altitude finite (m)."""
     la, lo, al = _split(text, 3, name, "lat,lon,alt")
     return geodetic_point(la, lo, al, name)
+
+
+def check_link_options(links) -> None:
+    """``[(option, url), ...]`` of one command checked at start-up: each URL well formed,
+    a serial device a tty (:func:`~steadyaim.io.mavlink.check_serial_device`), and no two
+    links on one endpoint (two listeners on one port, or a link sending to another of
+    the same command: traffic would go to one of them, or in a circle). InputError naming
+    the option(s)."""
+    import socket
+
+    from steadyaim.io.mavlink import LinkError, check_serial_device, parse_url
+
+    seen: dict = {}
+    for opt, url in links:
+        try:
+            kind, host, port = parse_url(url)
+            if kind == "serial":
+                check_serial_device(host, url)
+        except LinkError as e:
+            raise InputError(f"{opt} {url}: {e.reason}") from None
+        except ValueError as e:
+            raise InputError(f"{opt}: {e}") from None
+        if kind == "serial":
+            key = ("serial", os.path.realpath(host), 0)
+        elif port == 0:
+            continue  # the system picks a free port: never a clash
+        else:
+            try:
+                addr = socket.gethostbyname(host)
+            except OSError:
+                addr = host
+            if addr.startswith("127.") or addr == "0.0.0.0":
+                addr = "local"
+            key = ("udp" if kind.startswith("udp") else "tcp", addr, port)
+        if key in seen:
+            raise InputError(f"{opt} {url} and {seen[key][0]} {seen[key][1]} are one endpoint "
+                           "(give each link its own port or device)")
+        seen[key] = (opt, url)
 
 
 # --------------------------------------------------------------------------- library chatter

@@ -7,8 +7,8 @@ import math
 import sys
 
 from ._common import CLIError, run_until_signalled, signing_key
-from ._inputs import number
-from .serve import MAX_DURATION_S, check_link_options
+from ._inputs import check_link_options, number
+from .serve import MAX_DURATION_S
 
 
 def register(sub) -> None:

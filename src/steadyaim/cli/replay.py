@@ -124,7 +124,7 @@ def play_mavlink(player, args) -> int:
 
     from ..io.mavlink import Link, LinkError
     from ..live.vehicle import play
-    from .serve import check_link_options
+    from ._inputs import check_link_options
 
     check_link_options([("--mavlink", args.mavlink)])
     if not (args.speed > 0 and np.isfinite(args.speed)):
@@ -169,7 +169,7 @@ def run(args) -> int:
 
     if args.mavlink:
         from ..live.vehicle import player_from_log
-        from .serve import check_link_options
+        from ._inputs import check_link_options
 
         check_link_options([("--mavlink", args.mavlink)])  # before the log is read
         if not 1 <= args.sysid <= 255:

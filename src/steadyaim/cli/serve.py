@@ -17,7 +17,7 @@ from ._common import (
     run_until_signalled,
     signing_key,
 )
-from ._inputs import number, out_dir, out_file
+from ._inputs import check_link_options, number, out_dir, out_file
 
 #: Longest ``--duration`` of ``serve`` and ``gimbal``, s (a week): ``inf`` or ``1e300`` is
 #: refused like ``reproduce --runs 1e9``; to serve until stopped, give no ``--duration``.
@@ -53,44 +53,6 @@ def listening_ports(fd: int, count: int, timeout: float = 60.0) -> dict[str, int
                 ports[m.group(1).decode()] = int(m.group(2))
             line = b""
     return ports
-
-
-def check_link_options(links) -> None:
-    """``[(option, url), ...]`` of one command checked at start-up: each URL well formed,
-    a serial device a tty (:func:`~steadyaim.io.mavlink.check_serial_device`), and no two
-    links on one endpoint (two listeners on one port, or a link sending to another of
-    the same command: traffic would go to one of them, or in a circle). CLIError naming
-    the option(s)."""
-    import socket
-
-    from ..io.mavlink import LinkError, check_serial_device, parse_url
-
-    seen: dict = {}
-    for opt, url in links:
-        try:
-            kind, host, port = parse_url(url)
-            if kind == "serial":
-                check_serial_device(host, url)
-        except LinkError as e:
-            raise CLIError(f"{opt} {url}: {e.reason}") from None
-        except ValueError as e:
-            raise CLIError(f"{opt}: {e}") from None
-        if kind == "serial":
-            key = ("serial", os.path.realpath(host), 0)
-        elif port == 0:
-            continue  # the system picks a free port: never a clash
-        else:
-            try:
-                addr = socket.gethostbyname(host)
-            except OSError:
-                addr = host
-            if addr.startswith("127.") or addr == "0.0.0.0":
-                addr = "local"
-            key = ("udp" if kind.startswith("udp") else "tcp", addr, port)
-        if key in seen:
-            raise CLIError(f"{opt} {url} and {seen[key][0]} {seen[key][1]} are one endpoint "
-                           "(give each link its own port or device)")
-        seen[key] = (opt, url)
 
 
 def register(sub) -> None:

@@ -89,7 +89,7 @@ def run(args) -> int:
         raise CLIError(f"--seed must be >= 0; got {args.seed}")
     check_option(args.duration, "--duration", lo=0, lo_open=True, unit="s")
     if args.mavlink:
-        from .serve import check_link_options
+        from ._inputs import check_link_options
 
         check_link_options([("--mavlink", args.mavlink)])  # before the simulation
     scn = _load(args.scenario)
