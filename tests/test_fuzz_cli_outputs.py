@@ -300,3 +300,29 @@ def test_dev_full_is_still_a_device():
     assert _is_char_device("/dev/full") and _is_char_device("/dev/null")
     if not os.path.exists("/dev/full"):
         pytest.skip("no /dev/full")
+
+
+def test_replace_file_only_ever_replaces_a_regular_file(tmp_path):
+    """The atomic rewrite (``--status-json``, the signing state): a FIFO or directory is
+    refused and left as it was; a symbolic link's target is rewritten and the link kept;
+    no temporary file is left behind either way."""
+    from steadyaim._validate import InputError
+    from steadyaim.io.files import replace_file
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for bad in (fifo, tmp_path / "sub"):
+        if bad.name == "sub":
+            bad.mkdir()
+        with pytest.raises(InputError, match="not a regular file"):
+            replace_file(bad, "{}", "status file")
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and (tmp_path / "sub").is_dir()
+    real = tmp_path / "status.json"
+    real.write_text("old")
+    link = _link(tmp_path / "link.json", real)
+    replace_file(link, '{"a": 1}')
+    assert link.is_symlink() and json.loads(real.read_text()) == {"a": 1}
+    replace_file(tmp_path / "new.json", b"[]")
+    assert (tmp_path / "new.json").read_bytes() == b"[]"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo", "link.json", "new.json",
+                                                           "status.json", "sub"]

@@ -170,3 +170,52 @@ def test_one_round_reads_a_burst_until_the_socket_is_empty(monkeypatch):
     finally:
         tx.close()
         svc.close()
+
+
+def test_links_that_cannot_open_raise_link_error_and_touch_nothing(tmp_path):
+    """A serial URL must name a tty; a refused tcp: or a busy port is an error at once
+    (issue 28): the file stays as it was, the FIFO a FIFO."""
+    import socket
+    import stat
+
+    from steadyaim.io.mavlink import LinkError
+
+    user = tmp_path / "flight.csv"
+    user.write_text("time,a\n0,1\n")
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for dev in ("/dev/null", "/dev/zero", str(user), str(fifo), str(tmp_path)):
+        with pytest.raises(LinkError, match="serial port|cannot open") as ei:
+            Link(f"{dev}:57600", "x")
+        assert ei.value.url == f"{dev}:57600"
+    assert user.read_text() == "time,a\n0,1\n" and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nobody listens there now
+    with pytest.raises(LinkError, match="cannot connect"):
+        Link(f"tcp:127.0.0.1:{port}", "x")
+    held = bound_udp_socket()
+    try:
+        with pytest.raises(LinkError, match="cannot bind"):
+            Link(f"udpin:127.0.0.1:{held.getsockname()[1]}", "x")
+    finally:
+        held.close()
+
+
+def test_service_that_fails_to_start_closes_what_it_opened(tmp_path):
+    """A busy port of the second link: the first is closed again, the error is the link's
+    (it was ``AttributeError: 'Service' object has no attribute '_rec'``)."""
+    from steadyaim.io.mavlink import LinkError
+    from steadyaim.live import Service, ServiceConfig
+
+    held = bound_udp_socket()
+    try:
+        busy = f"udpin:127.0.0.1:{held.getsockname()[1]}"
+        with pytest.raises(LinkError) as ei:
+            Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=[busy], gimbal="sim",
+                                  record=str(tmp_path / "rec")))
+        assert ei.value.url == busy
+    finally:
+        held.close()
+    assert not (tmp_path / "rec").exists()  # nothing recorded for a service never started

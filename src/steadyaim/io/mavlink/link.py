@@ -63,10 +63,10 @@ class LinkError(ValueError):
         self.reason = reason
 
 
-def check_serial_device(path: str, url: str | None = None) -> None:
+def check_serial_device(path: str, url: str | None = None, *, fd: int | None = None) -> None:
     """:class:`LinkError` unless ``path`` is a character device that is a terminal (a tty:
-    a serial port, a USB adapter, a pty). Opening it touches nothing (no write, no
-    truncation, non-blocking, not as a controlling terminal)."""
+    a serial port, a USB adapter, a pty). ``fd``: the device already open (else it is
+    opened to ask, which touches nothing: read-only, non-blocking, no controlling tty)."""
     import stat
 
     url = path if url is None else url
@@ -79,14 +79,17 @@ def check_serial_device(path: str, url: str | None = None) -> None:
             st.st_mode) else "a regular file" if stat.S_ISREG(st.st_mode) else "a socket"
             if stat.S_ISSOCK(st.st_mode) else "not a character device")
         raise LinkError(url, f"{path} is {kind}, not a serial port")
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
-    except OSError as e:
-        raise LinkError(url, f"cannot open {path}: {e.strerror or e}") from None
-    try:
+    if fd is not None:
         tty = os.isatty(fd)
-    finally:
-        os.close(fd)
+    else:
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as e:
+            raise LinkError(url, f"cannot open {path}: {e.strerror or e}") from None
+        try:
+            tty = os.isatty(fd)
+        finally:
+            os.close(fd)
     if not tty:
         raise LinkError(url, f"{path} is a character device but not a serial port (a tty)")
 
@@ -366,14 +369,15 @@ class Link:
         speed = getattr(termios, f"B{self.port}", None)
         if speed is None:
             raise LinkError(self.url, f"unsupported baud rate {self.port}")
-        check_serial_device(self.host, self.url)  # a tty, before anything is written to it
-        try:
+        try:  # (no O_TRUNC, no O_CREAT: opening a user's file changes nothing)
             fd = os.open(self.host, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError as e:
             raise LinkError(self.url, f"cannot open: {e.strerror or e}") from None
-        if not os.isatty(fd):  # replaced since the check
+        try:  # a tty, before anything is written to it
+            check_serial_device(self.host, self.url, fd=fd)
+        except LinkError:
             os.close(fd)
-            raise LinkError(self.url, f"{self.host} is not a serial port (a tty)")
+            raise
         try:
             tty.setraw(fd)
             attrs = termios.tcgetattr(fd)
