@@ -150,6 +150,7 @@ def fleet_site(tmp_path_factory):
     sh.copy(DATA / "px4" / "sample_log_small.ulg", logs)
     (logs / "junk.txt").write_text("not a log\n")
     index = tmp / "site" / "index.html"
+    index.parent.mkdir()  # an output file goes into an existing folder (docs/errors.md)
     rc = main(["fleet", str(logs), "--target", "55.5075,10.7175,30", "--out",
                str(tmp / "out"), "--scheduler", "none", "--html", str(index), "--json"])
     assert rc == 0

@@ -14,7 +14,9 @@ from steadyaim.sim.uav import MAX_STEP_TIMES_RATE, fastest_mode
 
 def _one_line_error(capsys, words):
     err = capsys.readouterr().err.strip()
-    assert err.startswith("steadyaim: error:") and "\n" not in err, err
+    head = err.split(": error:", 1)[0]  # "steadyaim" or argparse's "steadyaim <command>"
+    assert head.split(" ")[0] == "steadyaim" and len(head.split()) <= 2, err
+    assert ": error:" in err and "\n" not in err, err
     assert "Traceback" not in err
     for w in words:
         assert w in err, (w, err)
@@ -75,11 +77,17 @@ def test_cli_huge_duration_one_line(capsys):
     ],
 )
 def test_out_is_a_file_one_line_exit_2(tmp_path, capsys, argv):
+    def rc(args):  # the output-path rule answers at parse time (argparse's exit 2)
+        try:
+            return main(args)
+        except SystemExit as e:
+            return e.code
+
     f = tmp_path / "a_file"
     f.write_text("x")
-    assert main([*argv, "--out", str(f)]) == 2
+    assert rc([*argv, "--out", str(f)]) == 2
     _one_line_error(capsys, ["--out", "not a directory"])
-    assert main([*argv, "--out", str(f / "sub")]) == 2
+    assert rc([*argv, "--out", str(f / "sub")]) == 2
     _one_line_error(capsys, ["--out", "cannot create"])
 
 

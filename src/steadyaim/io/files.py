@@ -194,7 +194,8 @@ def read_toml(path, what: str = "TOML file", *, max_bytes: int = MAX_CONFIG_BYTE
 def _kind(mode: int) -> str:
     return ("a directory" if _stat.S_ISDIR(mode) else "a FIFO" if _stat.S_ISFIFO(mode)
             else "a socket" if _stat.S_ISSOCK(mode)
-            else "a device" if _stat.S_ISCHR(mode) or _stat.S_ISBLK(mode) else "not a file")
+            else "a device" if _stat.S_ISCHR(mode) or _stat.S_ISBLK(mode)
+            else "a regular file" if _stat.S_ISREG(mode) else "not a file")
 
 
 def _out_stat(p: _Path, what: str):
@@ -207,8 +208,8 @@ def _out_stat(p: _Path, what: str):
             raise InputError(f"{what} {p} is a dangling symbolic link") from None
         return None
     except (OSError, ValueError) as e:  # ENAMETOOLONG, ELOOP, ENOTDIR, NUL in the path
-        raise InputError(f"{what} {p}: cannot be written ({getattr(e, 'strerror', None) or e})"
-                         ) from None
+        raise InputError(f"{what} {p}: cannot create or write it "
+                         f"({getattr(e, 'strerror', None) or e})") from None
 
 
 def _writable_dir(d: _Path, what: str, p: _Path) -> None:
