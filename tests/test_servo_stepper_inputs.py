@@ -84,9 +84,13 @@ def test_bench_cli_bad_input_one_line_exit_2(tmp_path, capsys, kind):
         "empty": [str(f)],
         "out_is_file": ["--out", str(f)],
     }[kind]
-    assert main(["bench", *argv]) == 2
+    try:
+        rc = main(["bench", *argv])
+    except SystemExit as e:  # the output-path rule answers at parse time (argparse's exit 2)
+        rc = e.code
+    assert rc == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("steadyaim: error:") and "\n" not in err, err
+    assert err.startswith(("steadyaim: error:", "steadyaim bench: error:")) and "\n" not in err, err
     assert {"missing": "nope.txt", "directory": "directory", "empty": "too few samples",
             "out_is_file": "--out"}[kind] in err
 
