@@ -101,7 +101,8 @@ class Control:
     ``kind``: ``"neutral"``, ``"retract"``, ``"pointing"`` (pitch from the horizon, yaw in
     the ``earth`` or vehicle frame, each an :class:`Axis` of time since ``t0``),
     ``"location"`` (``lat``, ``lon`` deg, ``alt`` m MSL) or ``"sysid"`` (another system's
-    GLOBAL_POSITION_INT). ``source``: who asked, ``(sysid, compid)``.
+    GLOBAL_POSITION_INT). ``source``: who asked, ``(sysid, compid)``. ``pitch_offset``,
+    ``yaw_offset``: added to a location's elevation and azimuth (rad).
     """
 
     kind: str = "neutral"
@@ -114,6 +115,8 @@ class Control:
     sysid: int = 0
     t0: float = 0.0
     source: tuple = (0, 0)
+    pitch_offset: float = 0.0  # added to a location's line of sight (ROI_WPNEXT_OFFSET), rad
+    yaw_offset: float = 0.0
 
     def angles(self, t: float) -> tuple[float, float]:
         """(pitch, yaw) of a pointing control at time ``t`` (pitch within ±90°)."""

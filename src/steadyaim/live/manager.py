@@ -211,6 +211,9 @@ class GimbalManager:
         self.position = Position()
         self.home: tuple | None = None  # lat, lon, alt MSL
         self.others: dict[int, Position] = {}  # sysid -> position
+        #: The autopilot's mission waypoint flown to, (lat, lon deg * 1e7, alt m, MAV_FRAME)
+        #: (set by :class:`steadyaim.live.mission.MissionFollower`; None: none known).
+        self.next_waypoint: tuple | None = None
         self.control: Control = NEUTRAL
         self.remembered: dict[str, Control] = {}  # last control of each kind (DO_MOUNT_CONFIGURE)
         self.controllers = Controllers()
@@ -506,19 +509,30 @@ class GimbalManager:
             p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
             frame = msg.frame
         req = _Request(msg, msg.command, p, frame, _sender(msg), msg.target_component == 0)
-        h = COMMAND_HANDLERS.get(msg.command)
-        if h is None:
-            result = None if req.broadcast else UNSUPPORTED
-        else:
-            try:
-                result = h(self, req, now, out)
-            except Refused as r:
-                result = r.result
-                self._text(f"gimbal: {r.reason}", out)
-                if r.need_home:
-                    out.append(self._request_home())
+        result = self._run_command(req, now, out)
         if result is not None:
             out.insert(0, out_.ack(msg.command, result, req.sender))
+
+    def _run_command(self, req, now, out):
+        """The MAV_RESULT of one command (None: no ACK); a refusal said in a STATUSTEXT."""
+        h = COMMAND_HANDLERS.get(req.command)
+        if h is None:
+            return None if req.broadcast else UNSUPPORTED
+        try:
+            return h(self, req, now, out)
+        except Refused as r:
+            self._text(f"gimbal: {r.reason}", out)
+            if r.need_home:
+                out.append(self._request_home())
+            return r.result
+
+    def mission_command(self, command: int, p: tuple, frame: int, now: float) -> tuple:
+        """A mission item the autopilot executes (:mod:`steadyaim.live.mission`), run by the
+        same handler as its COMMAND_INT form (``p``: params 1-4, x, y as in
+        MISSION_ITEM_INT, z), from the autopilot; no ACK. (MAV_RESULT, messages to send)."""
+        out: list = []
+        req = _Request(None, command, tuple(p), frame, self._vehicle_cmd_target, False)
+        return self._run_command(req, now, out), out
 
     # ------------------------------------------------------------------ commands
     def _device_param(self, req, index):
@@ -594,6 +608,20 @@ class GimbalManager:
         if self._device_param(req, 0) is not None:
             return None
         self._set_control(self._roi_from(req, req.p[4], req.p[5], req.p[6], now), now)
+        return ACCEPTED
+
+    def _cmd_roi_wpnext_offset(self, req, now, out):
+        """MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET (196): the next waypoint of the autopilot's
+        mission (:attr:`next_waypoint`, kept by :mod:`steadyaim.live.mission`), its line of
+        sight offset by p5 pitch and p7 yaw (deg; p6 roll: no roll axis), as PX4 does."""
+        if self._device_param(req, 0) is not None:
+            return None
+        if self.next_waypoint is None:
+            raise Refused(FAILED, "ROI next waypoint: no mission waypoint known")
+        lat, lon, alt, frame = self.next_waypoint
+        c = self._roi_from(replace(req, frame=frame), lat, lon, alt, now)
+        p5, p7 = (x if math.isfinite(x) else 0.0 for x in (req.p[4], req.p[6]))
+        self._set_control(replace(c, pitch_offset=p5 * _D2R, yaw_offset=p7 * _D2R), now)
         return ACCEPTED
 
     def _cmd_roi_none(self, req, now, out):
@@ -822,6 +850,7 @@ COMMAND_HANDLERS = {
     M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: GimbalManager._cmd_configure,
     M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: GimbalManager._cmd_pitchyaw,
     M.MAV_CMD_DO_SET_ROI_LOCATION: GimbalManager._cmd_roi_location,
+    M.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET: GimbalManager._cmd_roi_wpnext_offset,
     M.MAV_CMD_DO_SET_ROI_NONE: GimbalManager._cmd_roi_none,
     M.MAV_CMD_DO_SET_ROI_SYSID: GimbalManager._cmd_roi_sysid,
     M.MAV_CMD_DO_SET_ROI: GimbalManager._cmd_set_roi,

@@ -80,7 +80,12 @@ def wanted_los(control, t: float, C_body_from_geo, vehicle: Position, others: di
         az = yaw if control.earth else yaw + heading(C_body_from_geo)
         return los_vector(az, pitch, check=False)
     if k == "location":
-        return los_to(control.lat, control.lon, control.alt, vehicle, t)
+        los = los_to(control.lat, control.lon, control.alt, vehicle, t)
+        if los is None or not (control.pitch_offset or control.yaw_offset):
+            return los
+        el = math.atan2(los[2], math.hypot(los[0], los[1])) + control.pitch_offset
+        az = math.atan2(los[0], los[1]) + control.yaw_offset
+        return los_vector(az, max(-math.pi / 2, min(math.pi / 2, el)), check=False)
     if k == "sysid":
         o = others.get(control.sysid)
         return None if o is None else los_to(o.lat, o.lon, o.alt, vehicle, t)

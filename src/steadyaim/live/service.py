@@ -42,6 +42,7 @@ from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
 from .inputs import yaw_frame
 from .manager import GimbalManager, ManagerConfig
+from .mission import MissionFollower
 from .outputs import pack_next, statustext
 
 __all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICTS"]
@@ -153,6 +154,7 @@ class Service:
         self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
         self.router.add(self._mgr)
         self.router.pin(mc.sysid, mc.compid, self._mgr)
+        self.mission = MissionFollower(self.manager)  # emits as the manager
         self.internals = [self._mgr]
         if config.gimbal == "sim":
             true_mount = mc.mount if config.sim_mount is None else config.sim_mount
@@ -219,6 +221,10 @@ class Service:
         if not own and not self._believed(msg, source, now):
             return
         self._record(msg)
+        if not own and msg.get_type().startswith("MISSION_"):
+            # the mission follower sees the mission traffic to anyone (uploads included)
+            for o in self._guarded(self._mgr, self.mission.handle, msg, now):
+                self.emit(self._mgr, o, now, depth + 1)
         for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
@@ -275,6 +281,14 @@ class Service:
             del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
+    def _guarded(self, endpoint, fn, *args) -> list:
+        """``fn(*args)``'s messages; an exception counted as ``endpoint``'s error."""
+        try:
+            return fn(*args)
+        except Exception as e:  # noqa: BLE001 - one bad message must not end the service
+            self._error(endpoint, e)
+            return []
+
     def _error(self, endpoint, exc) -> None:
         """Count an internal error; the first of each kind is reported on stderr."""
         self.errors += 1
@@ -314,6 +328,8 @@ class Service:
                 continue
             for o in outs:
                 self.emit(ep, o, now)
+        for o in self._guarded(self._mgr, self.mission.update, now):
+            self.emit(self._mgr, o, now)
         if now - self._last_status >= 1.0:
             self._status(now)
         if self.http is not None:
