@@ -234,9 +234,11 @@ def test_downloaded_again_after_an_upload_or_another_total(trigger):
         # nothing while the upload runs (it would be read half-written)
         assert not [m for m in ap.tick(1.0) if m.get_type().startswith("MISSION_")]
         ap.send(M.MAVLink_mission_ack_message(*GCS, ACCEPTED_M, MISSION))
-    else:
-        ap.current(1, len(items) + 2, state=S.enum("MISSION_STATE")[
-            "MISSION_STATE_NOT_STARTED"])
+    else:  # ArduPilot's total leaves out home (seq == total on the last item): no change
+        idle = S.enum("MISSION_STATE")["MISSION_STATE_NOT_STARTED"]
+        ap.current(1, len(items) - 1, state=idle)
+        assert not [m for m in ap.tick(1.0) if m.get_type().startswith("MISSION_")]
+        ap.current(1, len(items), state=idle)  # another mission
     out = [m for m in ap.tick(0.01) if m.get_type().startswith("MISSION_")]
     assert [m.get_type() for m in out] == ["MISSION_REQUEST_LIST"]
     ap.serve(items + [_item(len(items), "MAV_CMD_NAV_WAYPOINT", loc=C)], out)
@@ -294,7 +296,7 @@ def test_not_applied_while_the_mission_is_not_running():
     assert rig.mgr.control.kind == "neutral" and ap.f.applied == []
 
 
-def test_do_set_roi_201_as_ardupilot_stores_roi_location():
+def test_do_set_roi_201_the_older_form_in_a_mission():
     loc = lambda seq: _item(seq, "MAV_CMD_DO_SET_ROI", loc=A,  # noqa: E731
                             ROI_mode=M.MAV_ROI_LOCATION)
     rig, ap, items = _flying(takeoff, loc, wp(B))

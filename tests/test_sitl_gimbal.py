@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
-import socket
 import subprocess
 import sys
 import time
@@ -26,119 +24,13 @@ from pathlib import Path
 
 import pytest
 from _live import M, bound_udp_socket, elevation_azimuth_deg, listening_ports
+from _sitl import SITL, SKIP_WITHOUT_SITL, Gcs, angdiff, free_instance, los_angle, stop
 
 pymap3d = pytest.importorskip("pymap3d")
 
-SITL = Path(__file__).resolve().parents[1].parent / "shared" / "sitl" / "arducopter-4.6.2"
-pytestmark = pytest.mark.skipif(not (SITL / "run-copter.sh").exists(),
-                                reason=f"ArduCopter SITL not found at {SITL}")
-GCS_IDS = (255, 190)
+pytestmark = SKIP_WITHOUT_SITL
 GDF_RETRACT = M.GIMBAL_DEVICE_FLAGS_RETRACT
 GDF_VEHICLE = M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
-
-
-class Gcs:
-    """A ground station on a bound UDP socket (ArduPilot's SERIAL0 sends to it)."""
-
-    def __init__(self):
-        self.sock = bound_udp_socket()
-        self.sock.settimeout(0.05)
-        self.port = self.sock.getsockname()[1]
-        self.peer = None
-        self.parser = M.MAVLink(None)
-        self.parser.robust_parsing = True
-        self.enc = M.MAVLink(None, srcSystem=GCS_IDS[0], srcComponent=GCS_IDS[1])
-        self.last: dict = {}  # (type, src component) -> newest message
-        self.texts: list[str] = []
-        self.acks: list = []
-        self._next_hb = 0.0
-
-    def close(self):
-        self.sock.close()
-
-    def pump(self, seconds=0.0, until=None, what="condition"):
-        """Read for ``seconds``, or until ``until()`` is true (AssertionError after
-        ``seconds``: every wait has its deadline)."""
-        end = time.monotonic() + seconds
-        while True:
-            if until is not None and until():
-                return
-            if self.peer is not None and time.monotonic() >= self._next_hb:
-                # ArduPilot forwards (the device's status) only to links it heard a system on
-                self._next_hb = time.monotonic() + 1.0
-                self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID,
-                                                      0, 0, M.MAV_STATE_ACTIVE, 3))
-            if time.monotonic() >= end:
-                if until is not None:
-                    raise AssertionError(f"timed out after {seconds:g} s waiting for {what}; "
-                                         f"statustext: {self.texts[-8:]}")
-                return
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except TimeoutError:
-                continue
-            self.peer = addr
-            for m in self.parser.parse_buffer(data) or []:
-                t = m.get_type()
-                self.last[(t, m.get_srcComponent())] = m
-                if t == "STATUSTEXT":
-                    self.texts.append(m.text)
-                elif t == "COMMAND_ACK":
-                    self.acks.append(m)
-
-    def send(self, msg):
-        self.sock.sendto(msg.pack(self.enc, force_mavlink1=False), self.peer)
-        self.enc.seq = (self.enc.seq + 1) % 256
-
-    def command(self, cmd, *p, timeout=3.0):
-        """COMMAND_LONG to 1/1; its ACK's result (None: no ACK)."""
-        p = list(p) + [0.0] * (7 - len(p))
-        self.acks.clear()
-        self.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
-        try:
-            self.pump(timeout, lambda: any(a.command == cmd for a in self.acks), f"ACK {cmd}")
-        except AssertionError:
-            return None
-        return next(a.result for a in self.acks if a.command == cmd)
-
-    def command_int(self, cmd, frame, p1, p2, p3, p4, x, y, z, timeout=3.0):
-        self.acks.clear()
-        self.send(M.MAVLink_command_int_message(1, 1, frame, cmd, 0, 0, p1, p2, p3, p4, x, y, z))
-        self.pump(timeout, lambda: any(a.command == cmd for a in self.acks), f"ACK {cmd}")
-        return next(a.result for a in self.acks if a.command == cmd)
-
-    def param(self, name, value):
-        self.send(M.MAVLink_param_set_message(1, 1, name.encode(), float(value),
-                                              M.MAV_PARAM_TYPE_REAL32))
-
-
-def _free_instance() -> int:
-    """A SITL instance whose RC-input UDP port (5501 + 10 N, SITL binds it on every
-    interface) is free now; TCP is not used (every serial port is a udpclient)."""
-    for n in random.sample(range(1, 60), 59):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            s.bind(("127.0.0.1", 5501 + 10 * n))
-            return n
-        except OSError:
-            continue
-        finally:
-            s.close()
-    pytest.skip("no free SITL instance")
-
-
-def _angdiff(a, b):
-    return abs((a - b + 180.0) % 360.0 - 180.0)
-
-
-def _stop(proc):
-    if proc is not None and proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
@@ -158,7 +50,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
         gport = listening_ports(gimbal.stderr.fileno(), 1)["link"]
         sitl = subprocess.Popen(
             [str(SITL / "run-copter.sh"), "--loopback-only", "--wipe", "-I",
-             str(_free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
+             str(free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
              "--serial0", f"udpclient:127.0.0.1:{gcs.port}",
              "--serial1", f"udpclient:127.0.0.1:{spare.getsockname()[1]}",
              "--gimbal-udp", str(gport), "--params", str(parm)],
@@ -194,7 +86,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
             def ok():
                 s, (p, y) = reported()
                 return s.flags & GDF_VEHICLE and abs(p - pitch()) < tol and \
-                    _angdiff(y, yaw_vehicle()) < tol
+                    angdiff(y, yaw_vehicle()) < tol
             t0 = time.monotonic()
             gcs.pump(10, ok, what)
             return time.monotonic() - t0
@@ -234,7 +126,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
             gcs.pump(0.1)
             s, (p, y) = reported()
             p0, y0 = roi()
-            errs.append(_angle(p, y + heading(), p0, y0))
+            errs.append(los_angle(p, y + heading(), p0, y0))
         errs.sort()
         roi_median, roi_max = errs[len(errs) // 2], errs[-1]
         assert roi_median < 0.3, errs
@@ -247,7 +139,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
             s, (p, y) = reported()
             a = gcs.last[("ATTITUDE", 1)]
             return s.flags & GDF_RETRACT and abs(p - math.degrees(a.pitch)) < 0.5 and \
-                _angdiff(y, 0.0) < 0.5
+                angdiff(y, 0.0) < 0.5
         gcs.pump(10, retracted, "retracted")
         gcs.pump(1.0)
         assert retracted()  # it stays there (ArduPilot's zero attitude sent with RETRACT)
@@ -271,8 +163,8 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
               f"{roi_median:.3f}, max {roi_max:.3f} deg over {len(errs)} samples), pitch "
               f"rate {rate:.2f} deg/s, whole test {wall:.1f} s")
     finally:
-        _stop(sitl)
-        _stop(gimbal)
+        stop(sitl)
+        stop(gimbal)
         gcs.close()
         spare.close()
     assert gimbal.returncode == 0 or gimbal.returncode == -15
@@ -288,9 +180,3 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
     print(f"MNT records: {len(pitch)}, pitch {min(pitch):.1f}..{max(pitch):.1f} deg")
     assert len(pitch) > 100 and min(pitch) < -30 and max(pitch) > -5  # it moved
 
-
-def _angle(p1, y1, p2, y2):
-    """Angle between two lines of sight given as (pitch, yaw) in degrees, degrees."""
-    p1, y1, p2, y2 = map(math.radians, (p1, y1, p2, y2))
-    c = math.sin(p1) * math.sin(p2) + math.cos(p1) * math.cos(p2) * math.cos(y1 - y2)
-    return math.degrees(math.acos(max(-1.0, min(1.0, c))))

@@ -10,7 +10,8 @@ autopilot executes a mission's DO_SET_ROI_* items itself and nothing reaches the
    MISSION_ACK): each request is repeated after :data:`TIMEOUT` s without its answer, at
    most :data:`RETRIES` times, then the download is abandoned (a STATUSTEXT) and tried again
    :data:`RETRY_AFTER` s later. It downloads once the autopilot is known, again when
-   MISSION_CURRENT's ``total`` differs from the downloaded count, and after an upload is
+   MISSION_CURRENT's ``total`` changes (not compared with the count: the spec lets an
+   autopilot leave out its home item, and ArduPilot does), and after an upload is
    seen (a MISSION_COUNT to the autopilot from someone else, or the autopilot's MISSION_ACK
    to someone else: the ground station's upload going through serve's router);
 2. **follows** it: ArduPilot runs the DO items between two NAV items when it starts the
@@ -21,8 +22,8 @@ autopilot executes a mission's DO_SET_ROI_* items itself and nothing reaches the
    NAV item and before ``s`` are applied, in order;
 3. **applies** each through the manager's own command handler
    (:meth:`GimbalManager.mission_command`: the code path of its COMMAND_INT form), as
-   the autopilot: DO_SET_ROI_LOCATION, DO_SET_ROI (ArduPilot stores DO_SET_ROI_LOCATION
-   and DO_SET_ROI_NONE as DO_SET_ROI), DO_SET_ROI_NONE, DO_SET_ROI_SYSID,
+   the autopilot: DO_SET_ROI_LOCATION (ArduCopter 4.6.2 hands it back as 195), the older
+   DO_SET_ROI (201), DO_SET_ROI_NONE, DO_SET_ROI_SYSID,
    DO_SET_ROI_WPNEXT_OFFSET (the waypoint flown to, :attr:`GimbalManager.next_waypoint`,
    kept up to date as the mission goes on, PX4's reading), DO_MOUNT_CONTROL and
    DO_GIMBAL_MANAGER_PITCHYAW (which needs control: while nobody is primary the
@@ -128,6 +129,13 @@ class MissionFollower:
         self.failures = 0
         self.applied: list[tuple] = []
 
+    def summary(self) -> dict:
+        """What the status shows: items, MISSION_CURRENT seq, downloads, failures, the last
+        items applied ``[seq, command, MAV_RESULT]``."""
+        return {"items": None if self.items is None else len(self.items),
+                "current": self.current, "downloads": self.downloads,
+                "failures": self.failures, "applied": [list(a) for a in self.applied[-5:]]}
+
     # ------------------------------------------------------------------ helpers
     @property
     def autopilot(self) -> tuple | None:
@@ -200,11 +208,10 @@ class MissionFollower:
 
     def _on_current(self, msg, now) -> list:
         self._current_heard = now
-        total = getattr(msg, "total", 0)
+        total = getattr(msg, "total", 0)  # 0: not supported; ArduPilot excludes home
         self.mission_state = getattr(msg, "mission_state", 0)
-        if total and self.items is not None and total != len(self.items) and \
-                self.state == "idle" and self._due == math.inf:
-            self._due = now  # MISSION_CURRENT shows another mission
+        if total and self.total and total != self.total and self._due == math.inf:
+            self._due = now  # MISSION_CURRENT shows another mission: read it again
         self.total = total or self.total
         seq = int(msg.seq)
         changed = seq != self.current

@@ -421,6 +421,7 @@ class Service:
             "autopilot_id": list(self.vehicle_id) if self.vehicle_id else None,
             "identity_conflicts": list(self.conflicts.values()),
             "statustext": m.statustexts[-5:],
+            "mission": self.mission.summary(),
             "record": getattr(self, "record_path", None),
         }
 
