@@ -35,6 +35,7 @@ class Gcs:
         self.parser.robust_parsing = True
         self.enc = M.MAVLink(None, srcSystem=GCS_IDS[0], srcComponent=GCS_IDS[1])
         self.last: dict = {}  # (type, src component) -> newest message
+        self.of: dict = {}  # (type, src system, src component) -> newest message
         self.texts: list[str] = []
         self.acks: list = []
         self._next_hb = 0.0
@@ -67,6 +68,7 @@ class Gcs:
             for m in self.parser.parse_buffer(data) or []:
                 t = m.get_type()
                 self.last[(t, m.get_srcComponent())] = m
+                self.of[(t, m.get_srcSystem(), m.get_srcComponent())] = m
                 if t == "STATUSTEXT":
                     self.texts.append(m.text)
                 elif t == "COMMAND_ACK":
@@ -76,16 +78,20 @@ class Gcs:
         self.sock.sendto(msg.pack(self.enc, force_mavlink1=False), self.peer)
         self.enc.seq = (self.enc.seq + 1) % 256
 
-    def command(self, cmd, *p, timeout=3.0):
-        """COMMAND_LONG to 1/1; its ACK's result (None: no ACK)."""
+    def command(self, cmd, *p, timeout=3.0, target=(1, 1)):
+        """COMMAND_LONG to ``target``; the result of its ACK from that system (None: no
+        ACK)."""
         p = list(p) + [0.0] * (7 - len(p))
         self.acks.clear()
-        self.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+        self.send(M.MAVLink_command_long_message(*target, cmd, 0, *p))
+
+        def mine(a):
+            return a.command == cmd and a.get_srcSystem() == target[0]
         try:
-            self.pump(timeout, lambda: any(a.command == cmd for a in self.acks), f"ACK {cmd}")
+            self.pump(timeout, lambda: any(mine(a) for a in self.acks), f"ACK {cmd}")
         except AssertionError:
             return None
-        return next(a.result for a in self.acks if a.command == cmd)
+        return next(a.result for a in self.acks if mine(a))
 
     def command_int(self, cmd, frame, p1, p2, p3, p4, x, y, z, timeout=3.0):
         self.acks.clear()
@@ -93,28 +99,42 @@ class Gcs:
         self.pump(timeout, lambda: any(a.command == cmd for a in self.acks), f"ACK {cmd}")
         return next(a.result for a in self.acks if a.command == cmd)
 
-    def upload_mission(self, items, timeout=10.0):
-        """Upload ``items`` (MAVLink_mission_item_int_message each, target 1/1) by the
-        mission protocol, answering the autopilot's requests; its MISSION_ACK type."""
-        self.last.pop(("MISSION_ACK", 1), None)
-        self.send(M.MAVLink_mission_count_message(1, 1, len(items),
+    def upload_mission(self, items, timeout=10.0, target=(1, 1)):
+        """Upload ``items`` (MAVLink_mission_item_int_message each, addressed to ``target``)
+        by the mission protocol, answering the autopilot's requests; its MISSION_ACK type."""
+        ack_key = ("MISSION_ACK", *target)
+        self.of.pop(ack_key, None)
+        self.send(M.MAVLink_mission_count_message(*target, len(items),
                                                   M.MAV_MISSION_TYPE_MISSION))
         answered = None
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            req = self.last.get(("MISSION_REQUEST_INT", 1)) or \
-                self.last.get(("MISSION_REQUEST", 1))
+            req = self.of.get(("MISSION_REQUEST_INT", *target)) or \
+                self.of.get(("MISSION_REQUEST", *target))
             if req is not None and req is not answered and req.target_system == GCS_IDS[0]:
                 answered = req
                 self.send(items[req.seq])
-            ack = self.last.get(("MISSION_ACK", 1))
+            ack = self.of.get(ack_key)
             if ack is not None and ack.target_system == GCS_IDS[0]:
                 return ack.type
             self.pump(0.05)
         raise AssertionError(f"mission upload timed out; statustext: {self.texts[-8:]}")
 
-    def param(self, name, value):
-        self.send(M.MAVLink_param_set_message(1, 1, name.encode(), float(value),
+    def arm(self, target=(1, 1), within=40.0):
+        """GUIDED, then arming retried every second while EKF3 does not yet use GPS (the
+        README's recipe); AssertionError when not armed ``within`` s."""
+        assert self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4,
+                            target=target) == M.MAV_RESULT_ACCEPTED
+        armed = None
+        end = time.monotonic() + within
+        while armed != M.MAV_RESULT_ACCEPTED and time.monotonic() < end:
+            armed = self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=target)
+            if armed != M.MAV_RESULT_ACCEPTED:
+                self.pump(1.0)
+        assert armed == M.MAV_RESULT_ACCEPTED, self.texts[-10:]
+
+    def param(self, name, value, target=(1, 1)):
+        self.send(M.MAVLink_param_set_message(*target, name.encode(), float(value),
                                               M.MAV_PARAM_TYPE_REAL32))
 
 

@@ -405,6 +405,21 @@ def test_roi_sysid_param1_is_the_system_param2_the_device(sysid, device, result)
         assert _direction_error_deg(rig.setpoint().q, other) < 0.05
 
 
+def test_roi_sysid_extrapolates_the_other_system_with_its_velocity():
+    # GLOBAL_POSITION_INT vx, vy, vz (cm/s, NED): the set-point leads the last report
+    rig = Rig()
+    other, v_ned = (47.3960, 8.5480, 480.0), (3.0, -4.0, 1.0)
+    t_fix = rig.t
+    rig.send(M.MAVLink_global_position_int_message(
+        0, int(other[0] * 1e7), int(other[1] * 1e7), int(other[2] * 1e3), 0,
+        *(int(v * 100) for v in v_ned), 0), (2, 1))
+    assert Rig.result(rig.cmd("MAV_CMD_DO_SET_ROI_SYSID", System_ID=2)) == ACCEPTED
+    q = rig.setpoint(0.5).q
+    dt = rig.t - t_fix
+    moved = pymap3d.ned2geodetic(*(v * dt for v in v_ned), *other)
+    assert _direction_error_deg(q, moved) < 0.05 < _direction_error_deg(q, other)
+
+
 @pytest.mark.parametrize("mode, result, kind", [
     ("MAV_ROI_LOCATION", ACCEPTED, "location"),
     ("MAV_ROI_NONE", ACCEPTED, "neutral"),

@@ -62,14 +62,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
         gcs.pump(5, lambda: ("GIMBAL_DEVICE_ATTITUDE_STATUS", 154) in gcs.last,
                  "the device's attitude status, forwarded")
         # 2. healthy: arming is allowed (GUIDED; retry while EKF3 is not yet using GPS)
-        assert gcs.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == 0
-        armed = None
-        end = time.monotonic() + 40
-        while armed != M.MAV_RESULT_ACCEPTED and time.monotonic() < end:
-            armed = gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            if armed != M.MAV_RESULT_ACCEPTED:
-                gcs.pump(1.0)
-        assert armed == M.MAV_RESULT_ACCEPTED, gcs.texts[-10:]
+        gcs.arm()
         t_armed = time.monotonic() - t_start
         assert not any("Mount" in t and "PreArm" in t for t in gcs.texts), gcs.texts
         gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)

@@ -82,16 +82,7 @@ def test_mission_roi_flown_in_auto(tmp_path):
             def downloaded():
                 return (served().get("mission") or {}).get("items") == len(items)
             gcs.pump(15, downloaded, "serve's download of the uploaded mission")
-            # GUIDED, arm (retry while EKF3 is not yet using GPS), take off to 20 m
-            assert gcs.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                               4) == 0
-            armed = None
-            end = time.monotonic() + 40
-            while armed != M.MAV_RESULT_ACCEPTED and time.monotonic() < end:
-                armed = gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                if armed != M.MAV_RESULT_ACCEPTED:
-                    gcs.pump(1.0)
-            assert armed == M.MAV_RESULT_ACCEPTED, gcs.texts[-10:]
+            gcs.arm()  # GUIDED, then take off to 20 m
             assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
             gcs.pump(30, lambda: gcs.last[("GLOBAL_POSITION_INT", 1)].relative_alt > 18500,
                      "20 m")

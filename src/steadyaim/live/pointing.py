@@ -3,7 +3,7 @@
 1. :func:`wanted_los`: the line of sight in ENU a :class:`~steadyaim.live.inputs.Control`
    asks for at time ``t`` (angles: earth azimuth or relative to the heading; a location by
    exact WGS-84 through pymap3d, the vehicle's position extrapolated with its velocity;
-   another system's position; None for neutral and retract);
+   another system's position, extrapolated with its own; None for neutral and retract);
 2. :func:`joint_setpoint`: eqs. 14-19 (:class:`steadyaim.Aimer` with the mount ``L3``) and
    the servo controller's :func:`~steadyaim.control.controller.select_reference`: of the
    joint pairs giving that line of sight, the one nearest the last set-point within the
@@ -53,18 +53,30 @@ def heading(C_body_from_geo) -> float:
     return float(euler_from_matrix(C_body_from_geo, check=False)[0])
 
 
-def los_to(lat, lon, alt, vehicle: Position, t: float):
-    """Unit line of sight (ENU) from ``vehicle`` (extrapolated to ``t``, at most 1 s, with its
-    velocity when known) to the point; None when either position is unknown or they meet."""
+def _moved(p: Position, t: float) -> tuple:
+    """(east, north, up) m that ``p`` moved from its time stamp to ``t`` (at most 1 s) with
+    its velocity; zeros when the velocity is unknown."""
+    vn, ve, vd = p.vel_ned
+    if not math.isfinite(vn + ve + vd):
+        return 0.0, 0.0, 0.0
+    dt = max(0.0, min(t - p.t, 1.0))
+    return ve * dt, vn * dt, -vd * dt
+
+
+def los_to(lat, lon, alt, vehicle: Position, t: float, target: Position | None = None):
+    """Unit line of sight (ENU) from ``vehicle`` to the point, both extrapolated to ``t``
+    (at most 1 s) with their velocities when known (the point's: ``target``'s, another
+    system); None when either position is unknown or they meet."""
     import pymap3d
 
     if not vehicle.known or not math.isfinite(lat):
         return None
     e, n, u = pymap3d.geodetic2enu(lat, lon, alt, vehicle.lat, vehicle.lon, vehicle.alt)
-    vn, ve, vd = vehicle.vel_ned
-    if math.isfinite(vn + ve + vd):
-        dt = max(0.0, min(t - vehicle.t, 1.0))
-        e, n, u = e - ve * dt, n - vn * dt, u + vd * dt
+    me, mn, mu = _moved(vehicle, t)
+    e, n, u = e - me, n - mn, u - mu
+    if target is not None:
+        te, tn, tu = _moved(target, t)
+        e, n, u = e + te, n + tn, u + tu
     r = math.sqrt(e * e + n * n + u * u)
     if r < 1e-3:
         return None
@@ -88,7 +100,7 @@ def wanted_los(control, t: float, C_body_from_geo, vehicle: Position, others: di
         return los_vector(az, max(-math.pi / 2, min(math.pi / 2, el)), check=False)
     if k == "sysid":
         o = others.get(control.sysid)
-        return None if o is None else los_to(o.lat, o.lon, o.alt, vehicle, t)
+        return None if o is None else los_to(o.lat, o.lon, o.alt, vehicle, t, o)
     return None
 
 
