@@ -17,7 +17,7 @@ import pytest
 from _live import M, boresight_ned
 from test_gimbal_manager_protocol import GCS, HOME_ALT, MANAGER, POS, VEHICLE, Rig, _pack
 
-from steadyaim.live.mission import RETRIES, RETRY_AFTER, TIMEOUT, MissionFollower
+from steadyaim.live.mission import RETRIES, RETRY_AFTER, TIMEOUT, UPLOAD_WAIT, MissionFollower
 
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 MISSION = S.enum("MAV_MISSION_TYPE")["MAV_MISSION_TYPE_MISSION"]
@@ -243,6 +243,25 @@ def test_downloaded_again_after_an_upload_or_another_total(trigger):
     assert [m.get_type() for m in out] == ["MISSION_REQUEST_LIST"]
     ap.serve(items + [_item(len(items), "MAV_CMD_NAV_WAYPOINT", loc=C)], out)
     assert ap.f.downloads == 2 and len(ap.f.items) == len(items) + 1
+
+
+def test_an_upload_without_an_ack_is_read_after_the_wait_and_stops_our_download():
+    items = _mission(takeoff, wp(B))
+    ap = Autopilot(Rig(control=False))
+    ap.serve(items)
+    ap.current(1, len(items) + 3)  # a total that changes: a download of ours begins
+    ap.current(1, len(items) + 4)
+    assert [m.get_type() for m in ap.tick(0.01) if m.get_type().startswith("MISSION_")] == [
+        "MISSION_REQUEST_LIST"]
+    t_up = ap.rig.t
+    ap.send(M.MAVLink_mission_count_message(*VEHICLE, 4, MISSION), sender=GCS)
+    assert ap.f.state == "idle"  # ours stopped: the autopilot serves one transfer
+    quiet = []
+    while ap.rig.t < t_up + UPLOAD_WAIT - 0.5:
+        quiet += [m for m in ap.tick(0.5) if m.get_type().startswith("MISSION_")]
+    assert quiet == []
+    later = [m for m in ap.tick(1.0) if m.get_type().startswith("MISSION_")]
+    assert [m.get_type() for m in later] == ["MISSION_REQUEST_LIST"]
 
 
 # ------------------------------------------------------------------ following

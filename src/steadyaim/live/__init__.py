@@ -15,6 +15,9 @@ outputs
     the messages sent, and :func:`~steadyaim.live.outputs.pack_next` (sequence numbers);
 attitude
     the vehicle attitude at its own time stamp, shared by the manager and the device.
+mission
+    :class:`~steadyaim.live.mission.MissionFollower`: the autopilot's mission downloaded
+    and its ROI items applied by the manager.
 device
     :class:`SimGimbalDevice`: ``--gimbal sim``, a MAVLink gimbal device running the
     two-joint servo plant at 1 kHz.

@@ -12,8 +12,9 @@ autopilot executes a mission's DO_SET_ROI_* items itself and nothing reaches the
    :data:`RETRY_AFTER` s later. It downloads once the autopilot is known, again when
    MISSION_CURRENT's ``total`` changes (not compared with the count: the spec lets an
    autopilot leave out its home item, and ArduPilot does), and after an upload is
-   seen (a MISSION_COUNT to the autopilot from someone else, or the autopilot's MISSION_ACK
-   to someone else: the ground station's upload going through serve's router);
+   seen (a MISSION_COUNT or MISSION_CLEAR_ALL to the autopilot from someone else: the
+   ground station's upload going through serve's router; read once the autopilot ACKs it
+   to them, at the latest :data:`UPLOAD_WAIT` s later);
 2. **follows** it: ArduPilot runs the DO items between two NAV items when it starts the
    second NAV item (``AP_Mission::advance_current_nav_cmd`` starts the first DO found on
    the way to the next NAV command, ``advance_current_do_cmd`` the others up to that NAV
@@ -39,7 +40,7 @@ from ..io.mavlink.codec import mavlink2 as M
 from . import outputs as out_
 
 __all__ = ["MissionFollower", "MissionItem", "ROI_COMMANDS", "TIMEOUT", "RETRIES",
-           "RETRY_AFTER", "is_nav"]
+           "RETRY_AFTER", "UPLOAD_WAIT", "is_nav"]
 
 #: Seconds without the answer to a mission request before it is sent again (the mission
 #: protocol's default item timeout, QGroundControl's and MAVSDK's: 1.5 s... 2.5 s).
@@ -48,6 +49,8 @@ TIMEOUT = 1.5
 RETRIES = 5
 #: Seconds before an abandoned download is tried again.
 RETRY_AFTER = 10.0
+#: Longest wait for the autopilot's MISSION_ACK of an upload seen (s); then it is read.
+UPLOAD_WAIT = 30.0
 
 MISSION = M.MAV_MISSION_TYPE_MISSION
 
@@ -116,6 +119,7 @@ class MissionFollower:
         self._deadline = math.inf
         self._tries = 0
         self._due = 0.0  # when a download should start (inf: not wanted)
+        self._upload_until = -math.inf  # someone's upload runs: no download before then
         self.current: int | None = None  # MISSION_CURRENT seq
         self.total: int | None = None
         self.mission_state = 0
@@ -176,12 +180,19 @@ class MissionFollower:
             return out  # fence and rally points are not the mission
         if t in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and not self._from_autopilot(msg) \
                 and (msg.target_system, msg.target_component) == self.autopilot:
-            self._due = math.inf  # an upload (or clear) has begun: wait for its ACK
+            # an upload (or clear) has begun: read the mission once the autopilot ACKs it
+            # (or UPLOAD_WAIT s later); a download of ours under way would mix two missions
+            self._upload_until = now + UPLOAD_WAIT
+            self._due = min(self._due, now)
+            if self.state != "idle":
+                self.state, self._got, self._deadline = "idle", [], math.inf
             return out
         if not self._from_autopilot(msg):
             return out
         if t == "MISSION_ACK" and not self._to_me(msg):
-            self._due = min(self._due, now)  # someone's upload ended: read the mission back
+            if now < self._upload_until:  # someone's upload ended: read the mission back
+                self._upload_until = -math.inf
+                self._due = min(self._due, now)
         elif t == "MISSION_COUNT" and self._to_me(msg) and self.state == "count":
             self._count, self._got, self._tries = int(msg.count), [], 0
             self.state = "items"
@@ -210,8 +221,8 @@ class MissionFollower:
         self._current_heard = now
         total = getattr(msg, "total", 0)  # 0: not supported; ArduPilot excludes home
         self.mission_state = getattr(msg, "mission_state", 0)
-        if total and self.total and total != self.total and self._due == math.inf:
-            self._due = now  # MISSION_CURRENT shows another mission: read it again
+        if total and self.total and total != self.total:
+            self._due = min(self._due, now)  # MISSION_CURRENT shows another mission
         self.total = total or self.total
         seq = int(msg.seq)
         changed = seq != self.current
@@ -249,7 +260,7 @@ class MissionFollower:
         out: list = []
         if self.autopilot is None:
             return out
-        if self.state == "idle" and now >= self._due:
+        if self.state == "idle" and now >= self._due and now >= self._upload_until:
             out += self._ask_count(now)
         elif self.state != "idle" and now >= self._deadline:
             if self._tries >= self.retries:
