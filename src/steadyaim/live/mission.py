@@ -42,8 +42,8 @@ from . import outputs as out_
 __all__ = ["MissionFollower", "MissionItem", "ROI_COMMANDS", "TIMEOUT", "RETRIES",
            "RETRY_AFTER", "UPLOAD_WAIT", "is_nav"]
 
-#: Seconds without the answer to a mission request before it is sent again (the mission
-#: protocol's default item timeout, QGroundControl's and MAVSDK's: 1.5 s... 2.5 s).
+#: Seconds without the answer to a mission request before it is sent again (the spec asks
+#: for a timeout and a bounded number of repeats without fixing them: a choice).
 TIMEOUT = 1.5
 #: Repeats of one request before the download is abandoned.
 RETRIES = 5
