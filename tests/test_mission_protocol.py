@@ -374,3 +374,50 @@ def test_mission_pitchyaw_takes_free_control_as_px4s_navigator_does(gcs_primary,
     else:
         assert rig.mgr.primary == GCS and any("not applied" in t
                                               for t in rig.mgr.statustexts)
+
+
+def test_hostile_mission_fields_never_raise_and_set_points_stay_finite():
+    # valid frames from the autopilot with NaN, inf and huge values in every field
+    import random
+
+    rng = random.Random(24)
+    vals = [math.nan, math.inf, -math.inf, 0.0, 1e38, -1e38, -1.0, 3.0, 154.0]
+
+    def f():
+        return rng.choice(vals) if rng.random() < 0.6 else rng.uniform(-1e3, 1e3)
+
+    cmds = sorted(S.command_id(n) for n in (
+        "MAV_CMD_DO_SET_ROI_LOCATION", "MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET",
+        "MAV_CMD_DO_SET_ROI_NONE", "MAV_CMD_DO_SET_ROI_SYSID", "MAV_CMD_DO_SET_ROI",
+        "MAV_CMD_DO_MOUNT_CONTROL", "MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW",
+        "MAV_CMD_NAV_WAYPOINT", "MAV_CMD_NAV_TAKEOFF"))
+    rig = Rig(control=False)
+    ap = Autopilot(rig)
+    n = 12
+    for i in range(3000):
+        k = i % 4
+        if k == 0:
+            m = M.MAVLink_mission_count_message(*MANAGER, n, MISSION)
+        elif k == 1:
+            seq = rng.randrange(n)
+            if rng.random() < 0.5:
+                m = M.MAVLink_mission_item_int_message(
+                    *MANAGER, seq, rng.randrange(12), rng.choice(cmds), 0, 1, f(), f(), f(), f(),
+                    rng.randrange(-2**31, 2**31), rng.randrange(-2**31, 2**31), f(), MISSION)
+            else:
+                m = M.MAVLink_mission_item_message(
+                    *MANAGER, seq, rng.randrange(12), rng.choice(cmds), 0, 1, f(), f(), f(), f(),
+                    f(), f(), f(), MISSION)
+        elif k == 2:
+            m = M.MAVLink_mission_current_message(rng.randrange(n + 2), rng.randrange(n + 2),
+                                                  rng.randrange(6), 0)
+        else:
+            m = M.MAVLink_mission_item_reached_message(rng.randrange(n + 2))
+        out = ap.send(m)
+        out += ap.tick(0.01)
+        if ap.f.state == "count":  # answer a download at once: items get applied
+            out += ap.send(M.MAVLink_mission_count_message(*MANAGER, n, MISSION))
+        for o in out + rig.mgr.update(rig.t):
+            if o.get_type() == "GIMBAL_DEVICE_SET_ATTITUDE":
+                assert all(math.isfinite(x) for x in o.q)
+    assert ap.f.downloads > 0 and ap.f.applied  # the fuzz reached the items

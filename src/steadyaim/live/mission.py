@@ -89,8 +89,9 @@ class MissionItem:
 
 def _item(msg) -> MissionItem:
     x, y = msg.x, msg.y
-    if msg.get_type() == "MISSION_ITEM":  # the float form: degrees
-        x, y = int(round(x * 1e7)), int(round(y * 1e7))
+    if msg.get_type() == "MISSION_ITEM":  # the float form: degrees (a non-finite one: 0)
+        x, y = (int(round(v * 1e7)) if math.isfinite(v) and abs(v) <= 360 else 0
+                for v in (x, y))
     return MissionItem(int(msg.seq), int(msg.frame), int(msg.command),
                        (msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z))
 
