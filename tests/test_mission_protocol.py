@@ -315,6 +315,21 @@ def test_not_applied_while_the_mission_is_not_running():
     assert rig.mgr.control.kind == "neutral" and ap.f.applied == []
 
 
+def test_applied_when_the_mission_starts_at_an_unchanged_item_and_again_on_a_rerun():
+    rig, ap, items = _flying(takeoff, roi(A), wp(B), roi_none, wp(C))
+    states = S.enum("MISSION_STATE")
+    ap.current(3, len(items), state=states["MISSION_STATE_NOT_STARTED"])
+    assert rig.mgr.control.kind == "neutral"
+    ap.current(3, len(items))  # AUTO: the mission runs from item 3, as it was current
+    assert rig.mgr.control.kind == "location"
+    ap.current(5, len(items))
+    assert rig.mgr.control.kind == "neutral"
+    ap.current(3, len(items), state=states["MISSION_STATE_COMPLETE"])
+    ap.current(3, len(items))  # flown again
+    assert rig.mgr.control.kind == "location"
+    assert [a[0] for a in ap.f.applied] == [2, 4, 2]
+
+
 def test_do_set_roi_201_the_older_form_in_a_mission():
     loc = lambda seq: _item(seq, "MAV_CMD_DO_SET_ROI", loc=A,  # noqa: E731
                             ROI_mode=M.MAV_ROI_LOCATION)

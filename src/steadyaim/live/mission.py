@@ -124,6 +124,7 @@ class MissionFollower:
         self.current: int | None = None  # MISSION_CURRENT seq
         self.total: int | None = None
         self.mission_state = 0
+        self._active = False
         self._block_for: int | None = None  # the NAV item whose DO block was applied last
         self._wpnext: MissionItem | None = None  # the WPNEXT_OFFSET item in force
         self._wpnext_control = None
@@ -226,9 +227,13 @@ class MissionFollower:
             self._due = min(self._due, now)  # MISSION_CURRENT shows another mission
         self.total = total or self.total
         seq = int(msg.seq)
+        active = self.mission_state in (0, M.MISSION_STATE_ACTIVE)  # 0: not reported
+        began = active and not self._active  # e.g. AUTO entered at the current item
         changed = seq != self.current
-        self.current = seq
-        if not changed or self.mission_state not in (0, M.MISSION_STATE_ACTIVE):
+        self.current, self._active = seq, active
+        if self.mission_state in (M.MISSION_STATE_NOT_STARTED, M.MISSION_STATE_COMPLETE):
+            self._block_for = None  # a new run of the mission runs its items again
+        if not active or not (changed or began):
             return []
         return self._enter(seq, now)
 
