@@ -14,8 +14,18 @@ import _mavlink_spec as S
 import numpy as np
 import pymap3d
 import pytest
-from _live import M, boresight_ned
-from test_gimbal_manager_protocol import GCS, HOME_ALT, MANAGER, POS, VEHICLE, Rig, _pack
+from _live import M, boresight_ned, elevation_azimuth_deg
+from test_gimbal_manager_protocol import (
+    GCS,
+    HOME_ALT,
+    MANAGER,
+    POS,
+    VEHICLE,
+    YAW,
+    Rig,
+    _angdiff,
+    _pack,
+)
 
 from steadyaim.live.mission import RETRIES, RETRY_AFTER, TIMEOUT, UPLOAD_WAIT, MissionFollower
 
@@ -328,6 +338,18 @@ def test_applied_when_the_mission_starts_at_an_unchanged_item_and_again_on_a_rer
     ap.current(3, len(items))  # flown again
     assert rig.mgr.control.kind == "location"
     assert [a[0] for a in ap.f.applied] == [2, 4, 2]
+
+
+def test_mission_mount_control_points_at_its_angles_as_ardupilot_reads_it():
+    # ArduPilot keeps pitch, roll, yaw of a mission DO_MOUNT_CONTROL, not its mode (param7
+    # comes back 0, which as a command would be RETRACT)
+    mc = lambda seq: _item(seq, "MAV_CMD_DO_MOUNT_CONTROL",  # noqa: E731
+                           frame=M.MAV_FRAME_MISSION, pitch=-35.0, yaw=40.0)
+    rig, ap, items = _flying(takeoff, mc, wp(B))
+    assert items[2][9] == 0.0  # param7 (z)
+    ap.current(3, len(items))
+    el, az = elevation_azimuth_deg(rig.setpoint().q)
+    assert abs(el + 35.0) < 0.05 and _angdiff(az, math.degrees(YAW) + 40.0) < 0.05
 
 
 def test_do_set_roi_201_the_older_form_in_a_mission():

@@ -26,7 +26,8 @@ autopilot executes a mission's DO_SET_ROI_* items itself and nothing reaches the
    the autopilot: DO_SET_ROI_LOCATION (ArduCopter 4.6.2 hands it back as 195), the older
    DO_SET_ROI (201), DO_SET_ROI_NONE, DO_SET_ROI_SYSID,
    DO_SET_ROI_WPNEXT_OFFSET (the waypoint flown to, :attr:`GimbalManager.next_waypoint`,
-   kept up to date as the mission goes on, PX4's reading), DO_MOUNT_CONTROL and
+   kept up to date as the mission goes on, PX4's reading), DO_MOUNT_CONTROL (as angles:
+   ArduPilot's mission does not keep its mode) and
    DO_GIMBAL_MANAGER_PITCHYAW (which needs control: while nobody is primary the
    autopilot takes it first, as PX4's navigator does for its mission).
 """
@@ -329,7 +330,12 @@ class MissionFollower:
             _, o = mgr.mission_command(M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
                                        (-2, -2, -1, -1, 0, 0, 0), M.MAV_FRAME_MISSION, now)
             out += o
-        result, o = mgr.mission_command(it.command, it.p, it.frame, now)
+        p = it.p
+        if it.command == M.MAV_CMD_DO_MOUNT_CONTROL:
+            # ArduPilot's mission keeps only pitch, roll, yaw (AP_Mission: the mode, param7,
+            # is not stored; it comes back 0 = RETRACT) and points at those angles
+            p = (*p[:6], M.MAV_MOUNT_MODE_MAVLINK_TARGETING)
+        result, o = mgr.mission_command(it.command, p, it.frame, now)
         out += o
         self.applied.append((it.seq, it.command, result))
         del self.applied[:-50]
