@@ -300,6 +300,15 @@ def test_roi_items_become_active_as_the_current_sequence_passes_them():
     assert rig.mgr.control.source == VEHICLE  # applied as the autopilot's
 
 
+def test_a_zero_roi_location_clears_as_ardupilot_reads_it():
+    zero = lambda seq: _item(seq, "MAV_CMD_DO_SET_ROI_LOCATION")  # noqa: E731
+    rig, ap, items = _flying(takeoff, roi(A), wp(B), zero, wp(C))
+    ap.current(3, len(items))
+    assert rig.mgr.control.kind == "location"
+    ap.current(5, len(items))
+    assert rig.mgr.control.kind == "neutral"  # not the point 0 N 0 E
+
+
 def test_mission_item_reached_applies_the_block_before_the_next_nav_item_once():
     rig, ap, items = _flying(takeoff, roi(A), wp(B))
     ap.send(M.MAVLink_mission_item_reached_message(1))  # the takeoff done: on to 3

@@ -330,12 +330,14 @@ class MissionFollower:
             _, o = mgr.mission_command(M.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
                                        (-2, -2, -1, -1, 0, 0, 0), M.MAV_FRAME_MISSION, now)
             out += o
-        p = it.p
-        if it.command == M.MAV_CMD_DO_MOUNT_CONTROL:
+        p, command = it.p, it.command
+        if command == M.MAV_CMD_DO_SET_ROI_LOCATION and not any(p[4:7]):
+            command = M.MAV_CMD_DO_SET_ROI_NONE  # ArduCopter's do_roi: a zero location clears
+        elif command == M.MAV_CMD_DO_MOUNT_CONTROL:
             # ArduPilot's mission keeps only pitch, roll, yaw (AP_Mission: the mode, param7,
             # is not stored; it comes back 0 = RETRACT) and points at those angles
             p = (*p[:6], M.MAV_MOUNT_MODE_MAVLINK_TARGETING)
-        result, o = mgr.mission_command(it.command, p, it.frame, now)
+        result, o = mgr.mission_command(command, p, it.frame, now)
         out += o
         self.applied.append((it.seq, it.command, result))
         del self.applied[:-50]
