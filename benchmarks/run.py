@@ -27,7 +27,7 @@ sys.path.insert(0, str(HERE))
 
 #: Sections in the order they run.
 SECTIONS: tuple[str, ...] = ("aim", "replay", "stepper", "kalman", "sim", "logread", "sweep",
-                             "ahrs", "live", "startup")
+                             "ahrs", "live", "startup", "reports")
 
 
 def main(argv=None) -> int:

@@ -47,8 +47,23 @@ def test_report_is_self_contained(report):
     assert not re.search(r"<link[^>]+href=", text)
     markup = re.sub(r"<script[^>]*>.*?</script>", "", text, flags=re.S)  # the page itself
     assert not re.search(r"""(src|href)=["']?https?://""", markup)
-    assert "Plotly" in text and len(text) > 1_000_000  # the bundle itself is embedded
     assert '<html lang="en">' in text
+
+
+def test_the_embedded_bundle_is_the_installed_plotly(report):
+    """The page carries plotly's whole script, gzip-compressed (the browser unpacks it):
+    unpacked here it is byte for byte the installed plotly's, and the whole page is smaller
+    than half the script as text."""
+    import base64
+    import gzip
+
+    from plotly.offline import get_plotlyjs
+
+    text = report.read_text()
+    packed = re.search(r'<script type="application/gzip;base64" id="plotly-gz">([^<]+)</script>',
+                       text).group(1)
+    assert gzip.decompress(base64.b64decode(packed)).decode() == get_plotlyjs()
+    assert len(text) < len(get_plotlyjs()) // 2
 
 
 def test_header_states_the_logs_own_facts(report, dji):
@@ -64,6 +79,49 @@ def test_cli_writes_the_report_and_names_it(tmp_path, capsys):
     rc = main(["replay", str(DJI), "--target", "gimbal", "--html", str(out), "--json"])
     assert rc == 0 and out.stat().st_size > 1_000_000
     assert f'"html": "{out}"' in capsys.readouterr().out
+
+
+def _samples_table(text: str) -> dict[str, list[int]]:
+    """The page's "samples per trace" table: trace name -> its numbers."""
+    from html.parser import HTMLParser
+
+    class Rows(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.rows, self._row, self._in = [], None, False
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "table" and ("aria-label", "samples per trace") in attrs:
+                self._in = True
+            if self._in and tag == "tr":
+                self._row = []
+
+        def handle_data(self, data):
+            if self._row is not None:
+                self._row.append(data)
+
+        def handle_endtag(self, tag):
+            if tag == "tr" and self._row is not None:
+                self.rows.append(self._row)
+                self._row = None
+            if tag == "table":
+                self._in = False
+
+    p = Rows()
+    p.feed(text)
+    return {r[0]: [int(x.replace(",", "")) for x in r[1:]] for r in p.rows[1:]}
+
+
+def test_a_short_flight_is_drawn_whole_and_says_nothing_of_decimation(report, dji):
+    """Below the threshold every sample is drawn: no decimation sentence; the table gives
+    each trace's samples, the log's own counts."""
+    log, res = dji
+    text = report.read_text()
+    assert "min/max" not in text and "Long flight" not in text and "decimat" not in text
+    table = _samples_table(text)
+    assert len(table) == 10
+    assert table["body yaw"] == [len(res)] and table["recorded gimbal vs target"] == [len(res)]
+    assert table["GPS satellites"] == [len(log.gps.time)]
 
 
 def test_max_points_is_checked(dji, tmp_path):
@@ -240,3 +298,75 @@ def test_fleet_page_renders_with_the_shared_script(browser, fleet_site):
     assert not severe, severe
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(ARTIFACTS / "fleet_report_dji.png"))
+
+
+# ---------------------------------------------------------------- a 1-hour 400 Hz flight
+
+
+@pytest.fixture(scope="module")
+def long_page(tmp_path_factory):
+    """``replay --html`` of the benchmark's synthetic 1-hour 400 Hz flight, with its log and
+    replay (1,440,000 rows; ~1 min to build on a loaded 2-core machine)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        from bench_reports import TARGET, long_flight
+    finally:
+        sys.path.pop(0)
+    log = long_flight()
+    res = replay(log, TARGET, filter="cv")
+    return replay_html(log, res, tmp_path_factory.mktemp("long") / "long.html"), log, res
+
+
+def test_a_long_flight_states_its_decimation_and_each_traces_samples(long_page):
+    page, log, res = long_page
+    text = page.read_text()
+    n = len(log.time)
+    assert n == 1_440_000
+    size = -(-n // 2000)  # ceil(n / (DISPLAY_POINTS // 2))
+    assert re.search(rf"showing at most [\d,]+ of {n:,} samples per trace, min/max per "
+                     rf"bucket of {size:,}", text)
+    table = _samples_table(text)
+    assert table["body roll"][0] == n and table["GPS satellites"][0] == len(log.gps.time)
+    assert table["body roll"][1] <= 4_000  # no gap: two points per bucket at most
+    # a bucket holding a gap draws up to two NaN points more, to break the line
+    nan = np.isnan(res.pitch)
+    gap_buckets = np.add.reduceat(nan, np.arange(0, n, size)).astype(bool).sum()
+    assert 0 < gap_buckets and table["pitch command, raw"][1] <= 4_000 + 2 * gap_buckets
+
+
+def test_a_long_flights_page_draws_every_peak(browser, long_page):
+    """The page of the 1-hour flight draws in headless Chromium; each trace holds the points
+    the table says, and its extremes are the raw series' (the one-sample roll spikes)."""
+    from selenium.webdriver.common.by import By
+
+    page, log, res = long_page
+    browser.get(page.as_uri())
+    _wait(lambda: browser.execute_script(
+        "var s=document.getElementById('series'), t=document.getElementById('track');"
+        "return !!(s && t && s._fullLayout && t._fullLayout);"), timeout=60)
+    assert len(browser.find_elements(By.CSS_SELECTOR, "#series .main-svg")) >= 1
+    assert len(browser.find_elements(By.CSS_SELECTOR, "#series path.js-line")) >= 10
+    got = browser.execute_script(
+        "return document.getElementById('series')._fullData.map(function(d){"
+        "var lo=Infinity, hi=-Infinity, gaps=0; for (var i=0;i<d.y.length;i++){"
+        "var v=d.y[i]; if (v===null||isNaN(v)) {gaps++; continue;}"
+        "if (v<lo) lo=v; if (v>hi) hi=v;} return [d.name, d.x.length, lo, hi, gaps];})")
+    table = _samples_table(page.read_text())
+    raw = {"body roll": res.body_roll, "pitch command, raw": res.pitch,
+           "azimuth command, cv filter": res.azimuth_filtered,
+           "recorded gimbal vs target": res.recorded_gimbal_error}
+    for name, length, lo, hi, _ in got:
+        assert length == table[name][1]
+        if name in raw:
+            deg = np.degrees(raw[name])
+            assert hi == pytest.approx(np.nanmax(deg), rel=1e-6)  # float32 on the page
+            assert lo == pytest.approx(np.nanmin(deg), rel=1e-6)
+    by_name = {g[0]: g for g in got}
+    assert by_name["body roll"][3] > 30  # the 25-degree spikes on 12 degrees of bank
+    assert by_name["pitch command, raw"][4] > 0  # the GPS dropouts stay gaps
+    severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not severe, severe
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    browser.save_screenshot(str(ARTIFACTS / "replay_report_1h_400hz.png"))

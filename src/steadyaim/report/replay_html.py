@@ -7,6 +7,7 @@ the track. What the page holds: docs/replay.md (``--html``).
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 import math
@@ -14,10 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["replay_html", "fleet_index_html", "write_plotly_js", "MAX_POINTS"]
+from steadyaim.report._decimate import DISPLAY_POINTS, minmax_indices
 
-#: Time series longer than this are decimated (every k-th sample) for the page.
-MAX_POINTS = 6_000
+__all__ = ["replay_html", "fleet_index_html", "write_plotly_js"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
@@ -98,15 +98,29 @@ def _header_rows(log, result) -> list[tuple[str, str]]:
     return rows
 
 
+def _merged_spans(t, mask, min_gap: float) -> list[tuple[float, float]]:
+    """``(t0, t1)`` of each run of ``mask``; runs closer than ``min_gap`` s are merged (a
+    flickering fix of a long flight would otherwise be thousands of shapes, each drawn on
+    every pan, all narrower than a pixel)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    a, b = edges[::2], edges[1::2] - 1
+    if a.size == 0:
+        return []
+    keep = np.r_[True, t[a[1:]] - t[b[:-1]] >= min_gap]  # a run that starts a merged span
+    starts = a[keep]
+    ends = b[np.r_[np.flatnonzero(keep)[1:] - 1, a.size - 1]]
+    return [(float(t[i]), float(t[j])) for i, j in zip(starts, ends)]
+
+
 def _figures(log, result, max_points: int):
+    """The series figure, the track figure, the hover data, the samples of each series
+    trace (``(name, samples, points drawn, bucket size)``) and the track's stride."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
     t = np.asarray(result.time, float)
-    k = _stride(t.size, max_points)
+    k = _stride(t.size, max_points)  # the track and the hover data: every k-th row
     sl = slice(None, None, k)
-    ts = t[sl]
-    deg = np.degrees
     rec_err = getattr(result, "recorded_gimbal_error", None)
     if rec_err is None:
         rec_err = getattr(result, "gimbal_error", None)
@@ -120,42 +134,45 @@ def _figures(log, result, max_points: int):
     fig = make_subplots(
         rows=nrows, cols=1, shared_xaxes=True, vertical_spacing=0.035, subplot_titles=titles
     )
+    counts: list[tuple[str, int, int, int]] = []
 
-    def series(row, y, name, dash="solid", width=1.2, **kw):  # y in rad, drawn in degrees
-        fig.add_trace(go.Scatter(x=ts, y=_finite_or_none(deg(y[sl])), name=name,
-                                 line={"dash": dash, "width": width}, **kw), row=row, col=1)
+    def series(row, x, y, name, line, **kw):
+        """One time-series trace, min/max-decimated (:func:`minmax_indices`)."""
+        y = np.asarray(y, float)
+        idx, size = minmax_indices(y, max_points)
+        counts.append((name, int(y.size), int(idx.size), size))
+        fig.add_trace(go.Scatter(x=np.asarray(x, float)[idx], y=y[idx].astype(np.float32),
+                                 name=name, mode="lines", line=line, **kw), row=row, col=1)
+
+    def angle(row, y, name, dash="solid", width=1.2, **kw):  # y in rad, drawn in degrees
+        series(row, t, np.degrees(y), name, {"dash": dash, "width": width}, **kw)
 
     for name, a, dash in (("yaw", result.body_yaw, "solid"), ("pitch", result.body_pitch, "dash"),
                           ("roll", result.body_roll, "dot")):
-        series(1, a, f"body {name}", dash, legendgroup="att")
+        angle(1, a, f"body {name}", dash, legendgroup="att")
     for row, (raw, filt, label) in enumerate(
         ((result.azimuth, result.azimuth_filtered, "azimuth"),
          (result.pitch, result.pitch_filtered, "pitch")),
         start=2,
     ):  # raw solid, filtered dashed
-        series(row, raw, f"{label} command, raw")
+        angle(row, raw, f"{label} command, raw")
         if result.filter != "none":
-            series(row, filt, f"{label} command, {result.filter} filter", "dash", 1.6)
+            angle(row, filt, f"{label} command, {result.filter} filter", "dash", 1.6)
     row = 4
     if rec_err is not None:  # has_gimbal
-        fig.add_trace(
-            go.Scatter(x=ts, y=_finite_or_none(deg(rec_err[sl])),
-                         name="recorded gimbal vs target", line={"width": 1.2}),
-            row=row, col=1,
-        )
+        angle(row, rec_err, "recorded gimbal vs target")
         row += 1
     if gps is not None and len(gps.time):
-        kg = _stride(len(gps.time), max_points)
         for y, name, line in ((gps.n_sats, "GPS satellites", {"width": 1.2}),
                               (gps.fix_type, "GPS fix type (3 = 3-D)",
                                {"dash": "dash", "width": 1.2})):
-            fig.add_trace(go.Scatter(x=gps.time[::kg], y=np.asarray(y[::kg], float), name=name,
-                                     mode="lines", line=line), row=row, col=1)
-    # shade position gaps on the last row (and say how many)
+            series(row, gps.time, y, name, line)
+    # shade position gaps on the last row, merged below the resolution of a decimated trace
     invalid = ~np.asarray(result.valid, bool)
-    edges = np.flatnonzero(np.diff(np.r_[0, invalid.astype(np.int8), 0]))
-    for a, b in zip(edges[::2], edges[1::2]):
-        fig.add_vrect(x0=float(t[a]), x1=float(t[b - 1]), fillcolor="#888", opacity=0.25,
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    min_gap = span / (max_points // 2) if t.size > max_points else 0.0
+    for x0, x1 in _merged_spans(t, invalid, min_gap):
+        fig.add_vrect(x0=x0, x1=x1, fillcolor="#888", opacity=0.25,
                       line_width=0, row=row, col=1)
     sessions = getattr(log, "sessions", None) or []
     for ses in sessions[1:]:  # a reboot: a dotted line through every panel, labelled
@@ -182,9 +199,11 @@ def _figures(log, result, max_points: int):
         e, n, u = _local_enu(result.lat_deg, result.lon_deg, result.alt_m, lat0, lon0, alt0)
         te, tn, tu = _local_enu(result.target_lat_deg, result.target_lon_deg,
                                 result.target_alt_m, lat0, lon0, alt0)
-        track = {k: _finite_or_none(a[sl]) for k, a in zip(track, (e, n, u, te, tn, tu))}
-        fig_t.add_trace(go.Scatter(x=track["e"], y=track["n"], mode="lines",
-                                     name="track", line={"width": 1.5, "color": "#1f77b4"}))
+        track = {key: _finite_or_none(np.round(a[sl], 3))
+                 for key, a in zip(track, (e, n, u, te, tn, tu))}
+        fig_t.add_trace(go.Scatter(x=e[sl].astype(np.float32), y=n[sl].astype(np.float32),
+                                   mode="lines", name="track",
+                                   line={"width": 1.5, "color": "#1f77b4"}))
         thin = max(1, int(v.sum()) // 200)  # a fixed target is one point; look points move
         fig_t.add_trace(go.Scatter(x=_finite_or_none(te[v][::thin]),
                                      y=_finite_or_none(tn[v][::thin]),
@@ -206,11 +225,38 @@ def _figures(log, result, max_points: int):
         legend={"orientation": "h", "y": -0.15},
     )
     fig_t.update_yaxes(scaleanchor="x", scaleratio=1)
-    return fig, fig_t, ts, track, k
+    return fig, fig_t, t[sl], track, counts, k
+
+
+def _samples_html(counts, k: int, n_rows: int) -> tuple[str, str]:
+    """The note on decimation (empty when no trace is) and the table of each trace's
+    samples."""
+    cut = [c for c in counts if c[3] > 1]
+    if cut:
+        shown = max(c[2] for c in cut)
+        total = max(c[1] for c in cut)
+        sizes = sorted({c[3] for c in cut}, reverse=True)
+        note = (f"Long flight: showing at most {shown:,} of {total:,} samples per trace, "
+                f"min/max per bucket of {' or '.join(f'{s:,}' for s in sizes)} samples (every "
+                "bucket's lowest and highest sample is drawn, so no peak is lost; a gap "
+                "stays a gap); the track and the hover show every "
+                f"{k:,}th of {n_rows:,} rows. The CSV of <code>--out</code> has them all. ")
+        head = "<tr><th>trace</th><th>samples</th><th>drawn</th></tr>"
+        body = "".join(f"<tr><td>{html.escape(nm)}</td><td>{n:,}</td><td>{m:,}</td></tr>"
+                       for nm, n, m, _ in counts)
+    else:
+        note = ""
+        head = "<tr><th>trace</th><th>samples</th></tr>"
+        body = "".join(f"<tr><td>{html.escape(nm)}</td><td>{n:,}</td></tr>"
+                       for nm, n, _, _ in counts)
+    table = (f'<details id="samples"><summary class="note">samples per trace</summary>'
+             f'<table class="meta" aria-label="samples per trace">{head}{body}</table>'
+             "</details>")
+    return note, table
 
 
 def replay_html(log, result, path, *, title: str | None = None,
-                max_points: int = MAX_POINTS, plotly_src: str | None = None) -> Path:
+                max_points: int = DISPLAY_POINTS, plotly_src: str | None = None) -> Path:
     """Write the interactive report of one replayed flight.
 
     Parameters
@@ -224,7 +270,9 @@ def replay_html(log, result, path, *, title: str | None = None,
     title : str, optional
         Page title; default the log's file name.
     max_points : int
-        Longer series are decimated to about this many samples for the page.
+        Longer time series are decimated for the page to about this many points each, the
+        min/max of each bucket (:func:`steadyaim.report._decimate.minmax_indices`); the
+        track and the hover data keep every k-th row, about as many.
     plotly_src : str, optional
         A relative URL of a shared local copy of plotly's script (``fleet --html``, see
         :func:`write_plotly_js`); default: plotly's bundle is embedded, the page stands alone.
@@ -234,13 +282,11 @@ def replay_html(log, result, path, *, title: str | None = None,
     Path
         ``path``.
     """
-    from plotly.offline import get_plotlyjs
-
     if max_points < 2:
         raise ValueError(f"max_points must be >= 2; got {max_points}")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig, fig_t, ts, track, k = _figures(log, result, max_points)
+    fig, fig_t, ts, track, counts, k = _figures(log, result, max_points)
     name = title or Path(log.path).name
     rows = "".join(
         f'<tr><th scope="row">{html.escape(a)}</th><td>{html.escape(b)}</td></tr>'
@@ -254,12 +300,15 @@ def replay_html(log, result, path, *, title: str | None = None,
         if warns
         else "<p class='note'>No warnings from the loader or the replay.</p>"
     )
-    series_div, track_div = (f.to_html(full_html=False, include_plotlyjs=False, div_id=div,
-                                       config={"displaylogo": False, "responsive": True})
-                             for f, div in ((fig, "series"), (fig_t, "track")))
+    figs = {div: _json_for_script(f.to_json()) for f, div in ((fig, "series"), (fig_t, "track"))}
     data = json.dumps({"t": [float(x) for x in ts], **track})
     script = r"""
-(function(){
+window.steadyaimPlotly.then(function(Plotly){
+  var config = {displaylogo: false, responsive: true};
+  return Promise.all([__FIGS__].map(function(f){
+    return Plotly.newPlot(f[0], f[1].data, f[1].layout, config);
+  }));
+}).then(function(){
   var D = __DATA__;
   var series = document.getElementById('series');
   var trackDiv = document.getElementById('track');
@@ -286,15 +335,20 @@ def replay_html(log, result, path, *, title: str | None = None,
     show(nearest(Number(ev.points[0].x)));
   });
   window.steadyaimShowTime = function(t){ show(nearest(t)); };
-})();
-""".replace("__DATA__", data)
-    decimated = (
-        f"The series show every {k}th sample (the CSV of <code>--out</code> has them all). "
-        if k > 1 else ""
-    )
-    plotly_tag = (f'<script type="text/javascript">{get_plotlyjs()}</script>'
-                  if plotly_src is None else
-                  f'<script type="text/javascript" src="{html.escape(plotly_src)}"></script>')
+}).catch(function(err){
+  document.getElementById('readout').textContent = 'The plots could not be drawn: ' + err;
+  console.error(err);
+});
+""".replace("__DATA__", data).replace(
+        "__FIGS__", ", ".join(f"['{div}', {js}]" for div, js in figs.items()))
+    decimated, samples = _samples_html(counts, k, len(result.time))
+    if plotly_src is None:
+        plotly_tag = (f'<script type="application/gzip;base64" id="plotly-gz">{_plotly_gz()}'
+                      f'</script>\n<script type="text/javascript">{_UNPACK_JS}</script>')
+    else:
+        plotly_tag = (f'<script type="text/javascript" src="{html.escape(plotly_src)}"></script>'
+                      '\n<script type="text/javascript">'
+                      'window.steadyaimPlotly = Promise.resolve(window.Plotly);</script>')
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
@@ -309,10 +363,13 @@ def replay_html(log, result, path, *, title: str | None = None,
 <p class="note">Hover a time series: the track shows the vehicle and its line of sight to
 the target at that time. {decimated}Raw commands are solid lines, filtered ones
 dashed; the shaded spans on the last panel have no usable position.</p>
+{samples}
 <p id="readout" role="status" aria-live="polite"></p>
 <div class="grid">
-<section aria-label="track in local east-north-up metres" id="track-section">{track_div}</section>
-<section aria-label="time series on one time axis" id="series-section">{series_div}</section>
+<section aria-label="track in local east-north-up metres" id="track-section">
+<div id="track" class="plotly-graph-div"></div></section>
+<section aria-label="time series on one time axis" id="series-section">
+<div id="series" class="plotly-graph-div"></div></section>
 </div>
 </main>
 <script type="text/javascript">{script}</script>
@@ -320,6 +377,46 @@ dashed; the shaded spans on the last panel have no usable position.</p>
 """
     out.write_text(doc, encoding="utf-8")
     return out
+
+
+#: Unpacks the embedded bundle (:func:`_plotly_gz`) with the browser's own gzip
+#: (``DecompressionStream``: Chromium 80, Firefox 113, Safari 16.4) and runs it; the plots
+#: are drawn when ``window.steadyaimPlotly`` resolves.
+_UNPACK_JS = r"""
+window.steadyaimPlotly = (function(){
+  if (typeof DecompressionStream === 'undefined')
+    return Promise.reject(new Error('this browser cannot unpack the embedded plotly ' +
+      '(it needs DecompressionStream: Chromium 80, Firefox 113, Safari 16.4 or newer)'));
+  var b = atob(document.getElementById('plotly-gz').textContent.trim());
+  var u = new Uint8Array(b.length);
+  for (var i = 0; i < b.length; i++) u[i] = b.charCodeAt(i);
+  var s = new Blob([u]).stream().pipeThrough(new DecompressionStream('gzip'));
+  return new Response(s).text().then(function(code){
+    var el = document.createElement('script');
+    el.textContent = code;
+    document.head.appendChild(el);
+    return window.Plotly;
+  });
+})();
+"""
+
+
+@functools.lru_cache(maxsize=1)
+def _plotly_gz() -> str:
+    """The installed plotly's script (:func:`write_plotly_js`), gzip-compressed, base64: the
+    standalone page embeds this, ~2.0 MB instead of the 4.8 MB bundle itself (plotly 7.2;
+    the ``plotly`` package ships only the full bundle, no partial one)."""
+    import base64
+    import gzip
+
+    from plotly.offline import get_plotlyjs
+
+    return base64.b64encode(gzip.compress(get_plotlyjs().encode(), 9, mtime=0)).decode()
+
+
+def _json_for_script(text: str) -> str:
+    """JSON safe inside a ``<script>`` element (no ``</`` to end it early)."""
+    return text.replace("</", "<\\/")
 
 
 def write_plotly_js(path) -> Path:
