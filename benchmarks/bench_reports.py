@@ -8,8 +8,10 @@
 * ``replay_html`` of :func:`long_flight` (3,600 s at 400 Hz: 1,440,000 attitude rows,
   10 Hz GPS with two dropouts, a 50 Hz gimbal, spikes): the page's bytes (goal <= 3 MB,
   plotly's bundle included) and how long Debian's headless Chromium takes to load it and
-  paint (``chromium --headless --screenshot``, a fresh browser each time, median of 3;
-  the same for an empty page is the yardstick: browser start-up, not our page).
+  draw (``chromium --headless --dump-dom``, a fresh browser each time, median of 3; the
+  same for an empty page is the yardstick: browser start-up, not our page); and, from
+  inside, the page's own navigation-to-drawn time (``window.steadyaimDrawnMs``, Selenium),
+  beside the same flight as a fleet page (plotly's script a separate file, not packed).
 """
 
 from __future__ import annotations
@@ -74,14 +76,12 @@ def long_flight(duration_s: float = 3600.0, rate_hz: float = 400.0, seed: int = 
                                gimbals=[gimbal]))
 
 
-def long_flight_page(path, duration_s: float = 3600.0, rate_hz: float = 400.0) -> Path:
-    """:func:`long_flight` replayed towards :data:`TARGET` (``cv`` filter) as a
-    ``replay --html`` page at ``path``."""
+def long_flight_replay(duration_s: float = 3600.0, rate_hz: float = 400.0):
+    """:func:`long_flight` and its replay towards :data:`TARGET` (``cv`` filter)."""
     from steadyaim.analysis.replay import replay
-    from steadyaim.report.replay_html import replay_html
 
     log = long_flight(duration_s, rate_hz)
-    return replay_html(log, replay(log, TARGET, filter="cv"), path)
+    return log, replay(log, TARGET, filter="cv")
 
 
 def _shared_logs() -> list[Path]:
@@ -94,20 +94,53 @@ def _shared_logs() -> list[Path]:
 
 
 def _render_s(page: Path, chromium: str, tmp: Path) -> float:
-    """Seconds for a fresh headless Chromium to load ``page`` and write a screenshot."""
-    shot = tmp / "shot.png"
-    shot.unlink(missing_ok=True)
+    """Seconds for a fresh headless Chromium to load ``page``, run its scripts and dump the
+    DOM (checked: both plots drew their SVG)."""
     t0 = time.perf_counter()
-    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
-                    "--disable-dev-shm-usage", "--no-first-run", "--disable-sync",
-                    "--disable-background-networking", "--disable-component-update",
-                    f"--user-data-dir={tmp / 'profile'}", "--window-size=1280,1600",
-                    f"--screenshot={shot}", page.as_uri()],
-                   check=True, capture_output=True, timeout=120)
+    dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
+                          "--disable-dev-shm-usage", "--no-first-run", "--disable-sync",
+                          "--disable-background-networking", "--disable-component-update",
+                          f"--user-data-dir={tmp / 'profile'}", "--window-size=1280,1600",
+                          "--dump-dom", page.as_uri()],
+                         check=True, capture_output=True, text=True, timeout=120).stdout
     dt = time.perf_counter() - t0
-    if not shot.is_file():
-        raise RuntimeError(f"chromium wrote no screenshot of {page}")
+    if "plotly" in page.read_text()[:100_000] and dom.count('class="main-svg"') < 4:
+        raise RuntimeError(f"chromium did not draw the plots of {page}")
     return dt
+
+
+def _drawn_ms(pages: list[Path], repeat: int) -> list[float]:
+    """Per page, the median over ``repeat`` loads (one Selenium-driven headless Chromium) of
+    the page's own ``window.steadyaimDrawnMs``: navigation start to both plots drawn."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    opts = Options()
+    for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+              "--window-size=1280,800"):
+        opts.add_argument(a)
+    opts.binary_location = shutil.which("chromium")
+    d = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    d.set_page_load_timeout(120)
+    try:
+        out = []
+        for page in pages:
+            got = []
+            for _ in range(repeat):
+                d.get(page.as_uri())
+                end = time.monotonic() + 120
+                ms = None
+                while ms is None and time.monotonic() < end:
+                    ms = d.execute_script("return window.steadyaimDrawnMs || null")
+                    time.sleep(0.05)
+                if ms is None:
+                    raise RuntimeError(f"{page} did not draw in 120 s")
+                got.append(float(ms))
+            out.append(statistics.median(got))
+        return out
+    finally:
+        d.quit()
 
 
 def run(quick: bool) -> list[dict]:
@@ -143,14 +176,18 @@ def run(quick: bool) -> list[dict]:
                            largest_page_bytes=max(p.stat().st_size for p in pages),
                            within_goal=bool(total <= FLEET_GOAL)))
         # the replay page of a 1-hour 400 Hz flight
-        t0 = time.perf_counter()
-        page = long_flight_page(tmp / "long.html")
-        gen = time.perf_counter() - t0
         from plotly.offline import get_plotlyjs
+
+        from steadyaim.report.replay_html import replay_html, write_plotly_js
+
+        log, res = long_flight_replay()
+        t0 = time.perf_counter()
+        page = replay_html(log, res, tmp / "long.html")
+        gen = time.perf_counter() - t0
 
         size = page.stat().st_size
         bundle = len(get_plotlyjs().encode())
-        out.append(row("replay --html page, 1 h at 400 Hz: load + replay + write", gen,
+        out.append(row("replay_html of the 1-hour 400 Hz flight (write the page)", gen,
                        per="page", page_bytes=size, plotly_bundle_bytes=bundle,
                        page_without_bundle_bytes=size - bundle, goal_bytes=PAGE_GOAL,
                        within_goal=bool(size <= PAGE_GOAL)))
@@ -160,8 +197,20 @@ def run(quick: bool) -> list[dict]:
             empty.write_text("<!DOCTYPE html><html><body>empty</body></html>")
             base = statistics.median(_render_s(empty, chromium, tmp) for _ in range(repeat))
             secs = statistics.median(_render_s(page, chromium, tmp) for _ in range(repeat))
-            out.append(row("chromium --headless --screenshot, empty page (yardstick)", base,
+            out.append(row("chromium --headless --dump-dom, empty page (yardstick)", base,
                            per="launch"))
-            out.append(row("chromium --headless --screenshot, the 1-hour page", secs,
+            out.append(row("chromium --headless --dump-dom, the 1-hour page", secs,
                            per="launch", minus_empty_page_s=secs - base, goal_s=3.0))
+            if shutil.which("chromedriver"):
+                # the same flight as a fleet page (plotly's script as a file beside it, not
+                # packed): what unpacking the embedded bundle costs in the browser
+                write_plotly_js(tmp / "plotly.min.js")
+                shared = replay_html(log, res, tmp / "flights" / "long.html",
+                                     plotly_src="../plotly.min.js")
+                packed_ms, shared_ms = _drawn_ms([page, shared], repeat)
+                out.append(row("in the page: navigation to both plots drawn, the 1-hour page",
+                               packed_ms / 1e3, per="load"))
+                out.append(row("in the page: same, plotly as a separate file (fleet page)",
+                               shared_ms / 1e3, per="load",
+                               page_bytes=shared.stat().st_size))
     return out

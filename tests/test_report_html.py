@@ -311,11 +311,10 @@ def long_page(tmp_path_factory):
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     try:
-        from bench_reports import TARGET, long_flight
+        from bench_reports import long_flight_replay
     finally:
         sys.path.pop(0)
-    log = long_flight()
-    res = replay(log, TARGET, filter="cv")
+    log, res = long_flight_replay()
     return replay_html(log, res, tmp_path_factory.mktemp("long") / "long.html"), log, res
 
 

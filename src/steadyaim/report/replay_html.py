@@ -335,6 +335,7 @@ window.steadyaimPlotly.then(function(Plotly){
     show(nearest(Number(ev.points[0].x)));
   });
   window.steadyaimShowTime = function(t){ show(nearest(t)); };
+  window.steadyaimDrawnMs = performance.now();  // both plots drawn (bench_reports reads it)
 }).catch(function(err){
   document.getElementById('readout').textContent = 'The plots could not be drawn: ' + err;
   console.error(err);
