@@ -9,7 +9,8 @@
   10 Hz GPS with two dropouts, a 50 Hz gimbal, spikes): the page's bytes (goal <= 3 MB,
   plotly's bundle included) and how long Debian's headless Chromium takes to load it and
   draw (``chromium --headless --dump-dom``, a fresh browser each time, median of 3; the
-  same for an empty page is the yardstick: browser start-up, not our page); and, from
+  same for an empty page and for the page of a short flight drawn whole are the
+  yardsticks: browser start-up, and plotly's own start-up); and, from
   inside, the page's own navigation-to-drawn time (``window.steadyaimDrawnMs``, Selenium),
   beside the same flight as a fleet page (plotly's script a separate file, not packed).
 """
@@ -82,6 +83,19 @@ def long_flight_replay(duration_s: float = 3600.0, rate_hz: float = 400.0):
 
     log = long_flight(duration_s, rate_hz)
     return log, replay(log, TARGET, filter="cv")
+
+
+def _short_flight_page(path) -> Path:
+    """The ``replay --html`` page of the tests' DJI flight (1,585 rows at 10 Hz, drawn whole:
+    the yardstick of a page whose flight needs no decimation)."""
+    import steadyaim as sa
+    from steadyaim.analysis.replay import gimbal_look_points, replay
+    from steadyaim.report.replay_html import replay_html
+
+    log = sa.load_log(ROOT / "tests" / "data" / "dji" / "phantom4pro_flight_part1.csv")
+    la, lo, al, _ = gimbal_look_points(log)
+    return replay_html(log, replay(log, (la, lo, al), filter="cv"),
+                       Path(path).with_name("short_flight_dji_1585_rows.html"))
 
 
 def _shared_logs() -> list[Path]:
@@ -186,31 +200,42 @@ def run(quick: bool) -> list[dict]:
         gen = time.perf_counter() - t0
 
         size = page.stat().st_size
-        bundle = len(get_plotlyjs().encode())
+        text = page.read_text(encoding="utf-8")
+        packed = text.index("</script>", text.index('id="plotly-gz"')) - text.index(
+            'id="plotly-gz"')
         out.append(row("replay_html of the 1-hour 400 Hz flight (write the page)", gen,
-                       per="page", page_bytes=size, plotly_bundle_bytes=bundle,
-                       page_without_bundle_bytes=size - bundle, goal_bytes=PAGE_GOAL,
-                       within_goal=bool(size <= PAGE_GOAL)))
+                       per="page", page_bytes=size, goal_bytes=PAGE_GOAL,
+                       within_goal=bool(size <= PAGE_GOAL),
+                       plotly_bundle_bytes=len(get_plotlyjs().encode()),
+                       embedded_packed_bundle_bytes=packed,
+                       page_without_bundle_bytes=size - packed))
+        short = _short_flight_page(tmp / "short.html")
         chromium = shutil.which("chromium")
         if chromium:
             empty = tmp / "empty.html"
             empty.write_text("<!DOCTYPE html><html><body>empty</body></html>")
             base = statistics.median(_render_s(empty, chromium, tmp) for _ in range(repeat))
+            small = statistics.median(_render_s(short, chromium, tmp) for _ in range(repeat))
             secs = statistics.median(_render_s(page, chromium, tmp) for _ in range(repeat))
             out.append(row("chromium --headless --dump-dom, empty page (yardstick)", base,
                            per="launch"))
+            out.append(row(f"chromium --headless --dump-dom, {short.stem} (yardstick)", small,
+                           per="launch", page_bytes=short.stat().st_size))
             out.append(row("chromium --headless --dump-dom, the 1-hour page", secs,
-                           per="launch", minus_empty_page_s=secs - base, goal_s=3.0))
+                           per="launch", minus_empty_page_s=secs - base,
+                           minus_short_flight_s=secs - small, goal_s=3.0))
             if shutil.which("chromedriver"):
                 # the same flight as a fleet page (plotly's script as a file beside it, not
                 # packed): what unpacking the embedded bundle costs in the browser
                 write_plotly_js(tmp / "plotly.min.js")
                 shared = replay_html(log, res, tmp / "flights" / "long.html",
                                      plotly_src="../plotly.min.js")
-                packed_ms, shared_ms = _drawn_ms([page, shared], repeat)
+                packed_ms, shared_ms, short_ms = _drawn_ms([page, shared, short], repeat)
                 out.append(row("in the page: navigation to both plots drawn, the 1-hour page",
                                packed_ms / 1e3, per="load"))
                 out.append(row("in the page: same, plotly as a separate file (fleet page)",
                                shared_ms / 1e3, per="load",
                                page_bytes=shared.stat().st_size))
+                out.append(row(f"in the page: same, {short.stem} (yardstick)", short_ms / 1e3,
+                               per="load"))
     return out
