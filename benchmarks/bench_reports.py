@@ -109,16 +109,19 @@ def _shared_logs() -> list[Path]:
 
 def _render_s(page: Path, chromium: str, tmp: Path) -> float:
     """Seconds for a fresh headless Chromium to load ``page``, run its scripts and dump the
-    DOM (checked: both plots drew their SVG)."""
+    DOM (checked: both plots drew their SVG). The virtual time budget lets the page's
+    pending work finish before the dump; idle time is skipped, not waited."""
     t0 = time.perf_counter()
     dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
                           "--disable-dev-shm-usage", "--no-first-run", "--disable-sync",
                           "--disable-background-networking", "--disable-component-update",
                           f"--user-data-dir={tmp / 'profile'}", "--window-size=1280,1600",
-                          "--dump-dom", page.as_uri()],
+                          # without it the DOM may be dumped before the promise that
+                          # unpacks plotly and draws has run (seen: no plot in the dump)
+                          "--virtual-time-budget=60000", "--dump-dom", page.as_uri()],
                          check=True, capture_output=True, text=True, timeout=120).stdout
     dt = time.perf_counter() - t0
-    if "plotly" in page.read_text()[:100_000] and dom.count('class="main-svg"') < 4:
+    if "plotly" in page.read_text() and dom.count('class="main-svg"') < 4:
         raise RuntimeError(f"chromium did not draw the plots of {page}")
     return dt
 
