@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv as _csv
 import io as _io
 import math as _math
+import re
 from pathlib import Path as _Path
 
 import numpy as np
@@ -24,7 +25,53 @@ from steadyaim._validate import (
     regular_file,
 )
 
-__all__ = ["CsvTable", "read_bytes", "read_csv", "read_text", "read_toml"]
+__all__ = ["CsvTable", "read_bytes", "read_csv", "read_text", "read_toml", "check_nesting",
+           "MAX_NESTING", "MAX_CSV_COLUMNS"]
+
+#: Deepest nesting of arrays and tables (TOML: inline ones and dotted keys too; JSON: arrays
+#: and objects) accepted in a configuration file or a request body. Real ones nest 2 or 3
+#: deep; the parsers recurse once per level, so a hostile file nested thousands deep would
+#: end in a RecursionError instead of a message.
+MAX_NESTING = 64
+#: Most columns in a CSV input's header (the widest real one, a DJI export, has 237).
+MAX_CSV_COLUMNS = 1024
+
+_JSON_TOKENS = re.compile(r'"(?:\\.|[^"\\])*"?|[\[\]{}]')
+_TOML_TOKENS = re.compile(
+    r'"""(?:\\[\s\S]|[^\\])*?(?:"""|$)|\'\'\'[\s\S]*?(?:\'\'\'|$)'
+    r'|"(?:\\.|[^"\\\n])*"?|\'[^\'\n]*\'?|#[^\n]*|[\[\]{}]')
+
+
+def check_nesting(text: str, what: str, *, lang: str = "toml", limit: int = MAX_NESTING) -> None:
+    """Refuse ``text`` (TOML or JSON, by ``lang``) whose brackets nest deeper than ``limit``,
+    before any parser recurses into it: one regular-expression pass that skips strings
+    (and TOML comments) and counts ``[``/``{`` against ``]``/``}``. An InputError names
+    ``what`` and the limit."""
+    depth = 0
+    for m in (_TOML_TOKENS if lang == "toml" else _JSON_TOKENS).finditer(text):
+        c = m.group()
+        if c in ("[", "{"):
+            depth += 1
+            if depth > limit:
+                raise InputError(f"{what} nests arrays or tables deeper than the limit of "
+                                 f"{limit} levels (at character {m.start()})")
+        elif c in ("]", "}"):
+            depth = max(depth - 1, 0)
+
+
+def _depth(obj, what: str, limit: int) -> None:
+    """:func:`check_nesting` for a parsed document (dotted TOML keys nest without brackets),
+    walked without recursion."""
+    stack = [(obj, 1)]
+    while stack:
+        o, d = stack.pop()
+        if d > limit:
+            raise InputError(f"{what} nests arrays or tables deeper than the limit of {limit} "
+                             "levels")
+        if isinstance(o, dict):
+            stack.extend((v, d + 1) for v in o.values() if isinstance(v, (dict, list)))
+        elif isinstance(o, list):
+            stack.extend((v, d + 1) for v in o if isinstance(v, (dict, list)))
 
 
 def read_bytes(path, what: str = "input file", *, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
@@ -128,6 +175,9 @@ def read_csv(path, what: str = "CSV file", *, max_bytes: int = MAX_TEXT_BYTES) -
             raise InputError(f"{what} {p}: empty file (no header line)") from None
         if not any(header):
             raise InputError(f"{what} {p}: the header line (line 1) has no column names")
+        if len(header) > MAX_CSV_COLUMNS:
+            raise InputError(f"{what} {p}: the header has {len(header)} columns; the limit is "
+                             f"{MAX_CSV_COLUMNS}")
         seen: dict[str, int] = {}
         for k, h in enumerate(header):
             if h and h in seen:
@@ -140,6 +190,9 @@ def read_csv(path, what: str = "CSV file", *, max_bytes: int = MAX_TEXT_BYTES) -
         for row in reader:
             if not row or all(not c.strip() for c in row):
                 continue
+            if len(row) > MAX_CSV_COLUMNS and len(row) > width + 1:
+                raise InputError(f"{what} {p} line {reader.line_num}: {len(row)} cells; the "
+                                 f"limit is {MAX_CSV_COLUMNS} (and the header has {width})")
             cells = [c.strip() for c in row]
             if len(cells) > width:
                 extra = cells[width:]
@@ -164,7 +217,8 @@ def read_csv(path, what: str = "CSV file", *, max_bytes: int = MAX_TEXT_BYTES) -
 
 
 def read_toml(path, what: str = "TOML file", *, max_bytes: int = MAX_CONFIG_BYTES) -> dict:
-    """A TOML file as a dict: regular, bounded, UTF-8, valid TOML; errors name the file."""
+    """A TOML file as a dict: regular, bounded, UTF-8, valid TOML nested at most
+    :data:`MAX_NESTING` deep; errors name the file."""
     import sys as _sys
 
     if _sys.version_info >= (3, 11):
@@ -173,7 +227,14 @@ def read_toml(path, what: str = "TOML file", *, max_bytes: int = MAX_CONFIG_BYTE
         import tomli as tomllib
 
     text = read_text(path, what, max_bytes=max_bytes, kind="text TOML file")
+    where = f"{what} {_Path(path)}"
+    check_nesting(text, where)
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{what} {_Path(path)} is not valid TOML: {e}") from None
+        raise InputError(f"{where} is not valid TOML: {e}") from None
+    except RecursionError:  # a nesting the scan did not see (it skips what looks a string)
+        raise InputError(f"{where} nests arrays or tables deeper than the limit of "
+                         f"{MAX_NESTING} levels") from None
+    _depth(data, where, MAX_NESTING)
+    return data

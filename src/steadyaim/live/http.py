@@ -42,6 +42,8 @@ import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
+from steadyaim.io.files import check_nesting
+
 __all__ = ["StatusServer", "PUBLISH_HZ", "parse_bind", "PAGE", "MAX_CONNECTIONS", "MAX_STREAMS",
            "IDLE_TIMEOUT", "COOKIE"]
 
@@ -61,6 +63,25 @@ IDLE_TIMEOUT = 10.0
 COOKIE = "steadyaim_token"
 #: Log lines about bad requests before they are only counted.
 MAX_LOG_LINES = 100
+#: Longest description of a bad request in a log line, characters.
+MAX_LOG_CHARS = 200
+
+
+def content_length(values: list[str]) -> int:
+    """The body length the ``Content-Length`` header(s) ``values`` give: 0 without one, -1
+    for anything but one plain decimal number (``٢`` and ``+5`` are not; two different
+    values are a smuggling attempt), capped at ``MAX_BODY + 1`` (a thousand digits is
+    "too large", never a huge integer)."""
+    if not values:
+        return 0
+    v = {x.strip() for x in values}
+    if len(v) != 1:
+        return -1
+    (x,) = v
+    if not (x.isascii() and x.isdigit()):
+        return -1
+    x = x.lstrip("0") or "0"
+    return MAX_BODY + 1 if len(x) > 6 else int(x)
 
 
 def allowed_hosts(host: str, port: int) -> set[str] | None:
@@ -235,14 +256,65 @@ class StatusServer:
                     server.rejected_requests += 1
                 self._send(code, json.dumps({"error": why}).encode())
 
-            def _send(self, code, body: bytes, ctype="application/json"):
+            def _send(self, code, body: bytes, ctype="application/json", close=False):
+                """The answer; ``close`` (or a POST whose body was not read: its bytes
+                must not be taken for the next request) closes the connection after it."""
+                self._answered = True
                 self.send_response(code)
                 self.send_header("Content-Type", ctype)
                 self.send_header("Content-Length", str(len(body)))
                 self.send_header("Cache-Control", "no-store")
                 self.send_header("X-Content-Type-Options", "nosniff")
+                if close or (self.command == "POST" and not self._body_read):
+                    self.send_header("Connection", "close")  # sets close_connection
                 self.end_headers()
                 self.wfile.write(body)
+
+            def handle_one_request(self):
+                """http.server's, with every request answered: a request cut by the idle
+                timeout gets a 408, a failure of a handler a 500 (each one log line); a
+                connection that sent nothing is closed quietly (browsers open spare ones)."""
+                self._answered = self._body_read = False
+                self.command = self.requestline = ""
+                self.request_version = "HTTP/1.0"
+                try:
+                    if not self.rfile.peek(1):  # the client closed the connection
+                        self.close_connection = True
+                        return
+                except (TimeoutError, OSError):  # idle (kept alive, or never used)
+                    self.close_connection = True
+                    return
+                try:
+                    self.raw_requestline = self.rfile.readline(65537)
+                    if len(self.raw_requestline) > 65536:
+                        self.send_error(414)
+                        return
+                    if not self.parse_request():
+                        return  # http.server sent its 400 (and logged one line)
+                    method = getattr(self, "do_" + self.command, None)
+                    if method is None:
+                        self.send_error(501, f"Unsupported method ({self.command[:20]!r})")
+                        return
+                    method()
+                    self.wfile.flush()
+                except TimeoutError:
+                    self._fail(408, "request timed out (incomplete request)")
+                except (ConnectionError, BrokenPipeError):
+                    self.close_connection = True
+                except Exception as e:  # a bug: one line, an answer, the server stays up
+                    self._fail(500, f"internal error: {type(e).__name__}: {e}")
+
+            def _fail(self, code, why):
+                self.close_connection = True
+                server._bad(self.client_address, why)
+                if self._answered:
+                    return
+                try:
+                    self._send(code, json.dumps({"error": why.split(":")[0]}).encode(),
+                               close=True)
+                    self.wfile.flush()
+                except OSError:
+                    pass
 
             def do_GET(self):  # noqa: N802 - http.server's naming
                 if not self._authorised():
@@ -299,30 +371,34 @@ class StatusServer:
                 if path != "/target":
                     self._send(404, b'{"error": "not found"}')
                     return
-                try:
-                    n = int(self.headers.get("Content-Length", "0"))
-                except ValueError:
-                    n = -1
+                n = content_length(self.headers.get_all("Content-Length") or [])
                 if not 0 < n <= MAX_BODY:
                     server.rejected_posts += 1
                     self._send(413 if n > MAX_BODY else 400,
-                               b'{"error": "body missing or too large"}')
+                               b'{"error": "body missing or too large (Content-Length must '
+                               b'be one decimal number of at most 4096 bytes)"}')
                     return
+                timed_out = False
                 try:
                     raw = self.rfile.read(n)
-                except OSError:  # the idle timeout, a reset
+                except TimeoutError:  # the client stopped sending
+                    raw, timed_out = b"", True
+                except OSError:  # a reset
                     raw = b""
+                self._body_read = True
                 if len(raw) < n:
                     server.rejected_posts += 1
-                    server._bad(self.client_address, f"truncated body ({len(raw)} of {n} bytes)")
-                    self.close_connection = True
-                    self._send(400, b'{"error": "truncated body"}')
+                    server._bad(self.client_address, f"truncated body ({len(raw)} of {n} bytes"
+                                + (", timed out)" if timed_out else ")"))
+                    self._send(408 if timed_out else 400, b'{"error": "truncated body"}',
+                               close=True)
                     return
                 try:
+                    check_nesting(raw.decode("utf-8", "replace"), "the body", lang="json")
                     body = json.loads(raw)
                     if not isinstance(body, dict):
                         raise ValueError("a JSON object is expected")
-                except RecursionError:  # arrays or objects nested a thousand deep
+                except RecursionError:  # a nesting the scan missed (a UTF-16 body)
                     server.rejected_posts += 1
                     self._send(400, b'{"error": "bad JSON: nested too deep"}')
                     return
@@ -372,7 +448,9 @@ class StatusServer:
         return f"{self.url}?token={self.token}"
 
     def _token_ok(self, tok) -> bool:
-        return isinstance(tok, str) and hmac.compare_digest(tok.encode(), self.token.encode())
+        # surrogatepass: a JSON body may carry a lone surrogate ("\\ud800"), no error
+        return isinstance(tok, str) and hmac.compare_digest(
+            tok.encode("utf-8", "surrogatepass"), self.token.encode("utf-8", "surrogatepass"))
 
     def _bad(self, client_address, what: str) -> None:
         """One line for a bad request (the first :data:`MAX_LOG_LINES`), counted."""
@@ -383,6 +461,10 @@ class StatusServer:
         if self._log is None or n > MAX_LOG_LINES:
             return
         client = client_address[0] if client_address else "?"
+        # one short printable line, whatever the request held (a 64 KiB path, control bytes)
+        what = what if what.isprintable() and what.isascii() else ascii(what)[1:-1]
+        if len(what) > MAX_LOG_CHARS:
+            what = what[:MAX_LOG_CHARS] + f"... ({len(what)} characters)"
         line = f"http: {client}: {what}"
         if n == MAX_LOG_LINES:
             line += " (further bad requests are only counted)"
