@@ -58,7 +58,7 @@ def run(args) -> int:
         raise CLIError(f"--rate must be a positive number of Hz; got {args.rate}")
     mag = None if args.no_mag else rec.mag
     dt = np.diff(rec.time)
-    notes = []
+    notes = list(rec.warnings)
     if dt.size and np.std(dt) > 0.2 * np.median(dt):
         notes.append(f"irregular sampling (dt std {np.std(dt) * 1e3:.2f} ms, median "
                      f"{np.median(dt) * 1e3:.2f} ms): the filter assumes {rate:.4g} Hz")

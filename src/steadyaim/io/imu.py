@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,7 @@ class ImuRecording:
     movement: np.ndarray | None = None  #: (N,) bool: samples to score (BROAD)
     frame: str = "sensor"
     source: str = ""
+    warnings: list = field(default_factory=list)  #: what the reader noticed (padding, ...)
 
 
 def _rate(t: np.ndarray, what: str) -> float:
@@ -258,8 +259,17 @@ def load_imu(path) -> ImuRecording:
                             f"BROAD {t.name}")
     if ext == ".csv":
         return load_imu_csv(p)
-    if ext == ".ulg":
-        return load_imu_ulog(p)
-    if ext == ".bin":
-        return load_imu_dataflash(p)
+    if ext in (".ulg", ".bin"):
+        # the flight-log readers' rules: a regular file, read up to the first run of padding
+        from steadyaim._validate import regular_file
+        from steadyaim.io.logs._assemble import without_padding
+
+        regular_file(p, "input file")
+        with without_padding(p, "PX4 ULog" if ext == ".ulg" else "DataFlash log") as (src,
+                                                                                    pad):
+            rec = (load_imu_ulog if ext == ".ulg" else load_imu_dataflash)(src)
+        if src != str(p):
+            rec.source = rec.source.replace(Path(src).name, p.name)
+        rec.warnings[:0] = pad
+        return rec
     raise ValueError(f"{p}: unsupported input (expected .hdf5/.mat BROAD, .csv, .ulg or .bin)")

@@ -54,9 +54,20 @@ __all__ = [
     "boot_sessions",
     "place_sessions",
     "gimbal_device_record",
+    "padding_offset",
+    "without_padding",
+    "PADDING_RUN",
     "FUSED_ALT_TOLERANCE_M",
     "ALT_SOURCES",
 ]
+
+#: A run of at least this many zero bytes is padding (a file preallocated, or zero-filled to
+#: a size: a card image, a sparse copy): no log format holds one (every DataFlash record and
+#: MAVLink packet starts with a magic byte, a ULog message with its non-zero size). Readers
+#: stop at the first one (:func:`without_padding`).
+PADDING_RUN = 1 << 16
+#: :func:`padding_offset` reads this much at a time, bytes.
+_PADDING_CHUNK = 1 << 22
 
 #: A fused altitude further than this (median, m) from the GPS altitude is not MSL: rejected.
 FUSED_ALT_TOLERANCE_M = 10.0
@@ -223,6 +234,65 @@ def reader_choice(reader, env: str, fmt: str) -> str:
     return how
 
 
+def padding_offset(path, *, run: int = PADDING_RUN) -> int | None:
+    """Offset of the first run of at least ``run`` zero bytes in the file ``path`` (None:
+    none). Read in chunks up to there: a valid log padded to 1 GiB costs its own size plus
+    one chunk, a sparse file's hole is never read through."""
+    zeros = bytes(run)
+    with open(os.fspath(path), "rb", buffering=0) as f:
+        pos = 0
+        while True:
+            f.seek(pos)
+            chunk = f.read(_PADDING_CHUNK + run - 1)  # overlapping: a run across chunks too
+            i = chunk.find(zeros)
+            if i >= 0:
+                return pos + i
+            if len(chunk) < _PADDING_CHUNK + run - 1:
+                return None
+            pos += _PADDING_CHUNK
+
+
+@contextlib.contextmanager
+def without_padding(path, what: str = "log") -> Iterator[tuple[str, list[str]]]:
+    """``(file to read, warnings)`` for the log ``path``: ``path`` itself, or where a run of
+    padding (:data:`PADDING_RUN` zero bytes) starts at offset X, a temporary copy of its
+    first X bytes (removed afterwards) and the warning that says what was left unread — the
+    one rule every log reader (``info``, ``replay``, ``ahrs``) applies. A file that is
+    padding from its first byte is a :class:`LogFormatError`."""
+    p = os.fspath(path)
+    at = padding_offset(p)
+    if at is None:
+        yield p, []
+        return
+    size = os.path.getsize(p)
+    if at == 0:
+        raise LogFormatError(f"{p}: no {what} data: the file starts with a run of zero bytes "
+                             f"(padding; {size} bytes in all)")
+    warn = (f"padding: the {size - at} byte(s) from offset {at} on start with a run of "
+            f"{PADDING_RUN} or more zero bytes and are not read (a preallocated or zero-filled "
+            "file); the log ends there")
+    suffix = os.path.splitext(p)[1]
+    fd, tmp = tempfile.mkstemp(prefix="steadyaim-log-", suffix=suffix)
+    try:
+        with open(p, "rb") as src, os.fdopen(fd, "wb") as dst:
+            left = at
+            while left > 0:
+                buf = src.read(min(left, _PADDING_CHUNK))
+                if not buf:
+                    break
+                dst.write(buf)
+                left -= len(buf)
+        try:
+            yield tmp, [warn]
+        except ValueError as e:  # LogFormatError too: the messages name the file given
+            if tmp not in str(e):
+                raise
+            raise type(e)(str(e).replace(tmp, p)) from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+
+
 def read_log(
     path,
     what: str,
@@ -243,10 +313,13 @@ def read_log(
     if not os.path.exists(p):
         raise FileNotFoundError(f"no such file: {p}")
     try:
-        with captured_output() as printed:
-            rec = reader(p, progress=progress)
+        with without_padding(p, what) as (src, pad), captured_output() as printed:
+            rec = reader(src, progress=progress)
             if progress:
                 progress(100, 100)
+            if src != p:
+                rec.path = p
+                rec.warnings[:0] = pad
     except LogFormatError:
         raise
     except Exception as e:  # the libraries raise anything on damaged input
