@@ -58,7 +58,7 @@ def flag_gps_reference(t, la, lo, al, ft, max_speed=150.0, max_climb=60.0, recov
     return flag
 
 
-def boot_sessions_reference(b, min_drop_s=2.0):
+def boot_sessions_reference(b, min_drop_s=2.0, restart=None, near_zero_s=120.0):
     """boot_sessions' documented rule, stamp by stamp."""
     out = np.zeros(b.shape[0], dtype=np.int64)
     k, top, last = 0, -np.inf, 0
@@ -67,7 +67,8 @@ def boot_sessions_reference(b, min_drop_s=2.0):
         t = b[i]
         if t < top - min_drop_s:
             nxt = b[fin[j + 1]] if j + 1 < len(fin) else t
-            if nxt < top - min_drop_s:
+            evidence = t <= near_zero_s if restart is None else restart[i]
+            if nxt < top - min_drop_s and evidence:
                 k, top = k + 1, t
         elif t > top:
             top = t
@@ -127,7 +128,12 @@ def test_boot_sessions_on_random_clocks(seed):
         b[rng.integers(0, b.shape[0], 3)] -= rng.choice([1.9, 2.0, 2.1, 50.0])
     if seed % 4 == 0:
         b[rng.integers(0, b.shape[0], 4)] = np.nan
+    if seed % 5 == 0:  # a boot far from zero: no restart without a log header
+        b[b.shape[0] // 2:] += 200.0
     np.testing.assert_array_equal(boot_sessions(b), boot_sessions_reference(b))
+    restart = rng.random(b.shape[0]) < 0.3
+    np.testing.assert_array_equal(boot_sessions(b, restart=restart),
+                                  boot_sessions_reference(b, restart=restart))
 
 
 def test_boot_sessions_on_real_stamps_and_two_logs(data_dir):

@@ -52,6 +52,7 @@ __all__ = [
     "read_log",
     "captured_output",
     "boot_sessions",
+    "unexplained_drops",
     "place_sessions",
     "gimbal_device_record",
     "padding_offset",
@@ -419,13 +420,23 @@ def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source:
 # boot sessions
 
 
-def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
+#: Without a log header to show it (a tlog), a boot clock that falls back restarts only if it
+#: lands within this many seconds of zero: an autopilot's first messages after a reboot.
+NEAR_ZERO_S = 120.0
+
+
+def boot_sessions(boot, *, min_drop_s: float = 2.0, restart=None,
+                  near_zero_s: float = NEAR_ZERO_S) -> np.ndarray:
     """Boot-session index (M,) of each boot-clock stamp ``boot`` (M,) s in file order (NaN:
     no time; such a record joins the session of the latest timed one before it).
 
     A new session starts where the boot clock falls more than ``min_drop_s`` below the
     latest time of the current session **and stays there** (the next stamp is below it
-    too): an autopilot reboot, not a single bad stamp (left to :func:`clean_times`).
+    too) **with evidence of a restart**: ``restart`` (M,) bool, where the reader saw a new
+    log begin just before the stamp (DataFlash: the FMT record that defines FMT, the first
+    record of every log), or without such a mask (None) the clock landing within
+    ``near_zero_s`` of zero. A fall without that evidence is damage, not a reboot: it is
+    left to :func:`clean_times` (and counted by :func:`unexplained_drops`).
     """
     b = np.asarray(boot, dtype=np.float64)
     m = b.shape[0]
@@ -436,12 +447,14 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
         # no stamp falls min_drop_s below every earlier one: one session (the loop below
         # would find none: its running top is this running maximum until a session starts)
         return out
+    ok = (np.ones(m, dtype=bool) if restart is None else np.asarray(restart, dtype=bool)) & (
+        (b <= near_zero_s) if restart is None else True)
     k, top = 0, -np.inf
     for j, i in enumerate(fin.tolist()):
         t = b[i]
         if t < top - min_drop_s:
             nxt = b[fin[j + 1]] if j + 1 < fin.shape[0] else t
-            if nxt < top - min_drop_s:
+            if nxt < top - min_drop_s and ok[i]:
                 k += 1
                 top = t
         elif t > top:
@@ -452,6 +465,20 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
         idx = np.maximum(np.searchsorted(fin, np.arange(m), side="right") - 1, 0)
         out = out[fin[idx]]
     return out
+
+
+def unexplained_drops(boot, session, *, min_drop_s: float = 2.0) -> int:
+    """How often the boot clock ``boot`` (M,) s falls more than ``min_drop_s`` below the
+    previous stamp of the same boot ``session`` (M,) and stays there: a clock that jumped
+    (damage: flipped bytes in a time field), not a restart (:func:`boot_sessions`)."""
+    b = np.asarray(boot, dtype=np.float64)
+    s = np.asarray(session)
+    fin = np.isfinite(b)
+    b, s = b[fin], s[fin]
+    if b.shape[0] < 3:
+        return 0
+    fall = (b[1:-1] < b[:-2] - min_drop_s) & (b[2:] < b[:-2] - min_drop_s)
+    return int((fall & (s[1:-1] == s[:-2])).sum())
 
 
 def place_sessions(session, boot, ref=None, *, min_gap_s: float = 1.0) -> list[dict]:

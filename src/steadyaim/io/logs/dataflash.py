@@ -38,6 +38,7 @@ from steadyaim.io.logs._assemble import (
     read_log,
     reader_choice,
     shift_times,
+    unexplained_drops,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -178,8 +179,11 @@ class _Collected:
 
     ``rec``: name -> (n, 2 + k) float64 rows ``seq, boot s (NaN: untimed), payload...``,
     ``seq`` the record's rank among the needed types in file order (1, 2, ...);
-    ``quat``: (family, core) -> rows ``seq, boot, Q1..Q4``; ``seq_boot``: (m, 3) rows
-    ``seq, boot, GPS time`` of every timed record; the Counters in order of first appearance.
+    ``quat``: (family, core) -> rows ``seq, boot, Q1..Q4``; ``seq_boot``: (m, 4) rows
+    ``seq, boot, GPS time, log start`` of every timed record (log start 1: a new log's
+    header lies between the previous timed record and this one, see
+    :attr:`~steadyaim.io.logs.dataflash_fast.DataFlashRecords.log_starts`); the Counters in
+    order of first appearance.
     """
 
     rec: dict
@@ -248,9 +252,12 @@ def _collect_fast(p: str, progress) -> _Collected:
             continue
         boot[t] = cols[g[0]].astype(np.float64) * g[1]
         gt = _gps_times(cols, n) if t == "GPS" else np.full(n, np.nan)
-        sb_parts.append(np.column_stack([seq[t], boot[t], gt]))
-    sb = np.concatenate(sb_parts) if sb_parts else np.empty((0, 3))
+        sb_parts.append(np.column_stack([seq[t], boot[t], gt, offsets[t]]))
+    sb = np.concatenate(sb_parts) if sb_parts else np.empty((0, 4))
     sb = sb[np.argsort(sb[:, 0], kind="stable")]
+    # a log header between the previous timed record and this one
+    starts = np.searchsorted(np.sort(r.log_starts), sb[:, 3])
+    sb[:, 3] = np.diff(starts, prepend=0) > 0
 
     def rows(t: str, sel, names) -> np.ndarray:
         """``seq, boot, fields...`` rows of type ``t`` (a None field: NaN), ``sel`` of them."""
@@ -408,7 +415,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
 
         # one row per needed record: (seq, type, boot s or nan, payload)
         rec: dict[str, list] = defaultdict(list)
-        seq_boot: list[tuple[int, float, float]] = []  # (seq, boot, gps time)
+        seq_boot: list[tuple[int, float, float, float]] = []  # (seq, boot, gps, log start)
         quat: dict[tuple[str, int], list] = defaultdict(list)
         primary: Counter = Counter()
         aekf: Counter = Counter()
@@ -418,9 +425,11 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         untimed: set[str] = set()
         seq = 0
         msg = None
+        log_start = False  # a log header (see DataFlashRecords.log_starts) since the last
+        fmt_types: set = set()  # timed record; the types FMT records defined so far
         while True:
             try:
-                msg = m.recv_match(type=_TYPES)
+                msg = m.recv_match(type=_TYPES + ["FMT"])
             except Exception as e:  # a corrupt record in the middle
                 warns.append(f"parse stopped at offset {m.offset}: {type(e).__name__}: {e}")
                 break
@@ -428,6 +437,11 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                 break
             if text and m.offset > m.data_len and warns and "mid-line" in warns[-1]:
                 break  # the partial last line of a truncated text log
+            if msg.get_type() == "FMT":  # a log header: FMT of FMT, or a format defined again
+                ft = getattr(msg, "Type", None)
+                log_start = log_start or ft == 0x80 or ft in fmt_types
+                fmt_types.add(ft)
+                continue
             seq += 1
             if progress and seq % 4096 == 0:
                 progress(30 + round(70 * m.offset / max(m.data_len, 1)), 100)
@@ -439,7 +453,9 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
             if g is None and typ not in ("PARM", "VER", "MSG"):
                 untimed.add(typ)
             if g is not None:
-                seq_boot.append((seq, boot, _gps_time(msg) if typ == "GPS" else float("nan")))
+                seq_boot.append((seq, boot, _gps_time(msg) if typ == "GPS" else float("nan"),
+                                 float(log_start)))
+                log_start = False
             if typ == "ATT":
                 rec["ATT"].append((seq, boot, msg.Roll, msg.Pitch, msg.Yaw))
                 if hasattr(msg, "AEKF"):
@@ -480,7 +496,7 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                     meta["firmware"] = txt
         return _Collected(
             rec={k: np.array(v, dtype=np.float64) for k, v in rec.items() if v},
-            seq_boot=np.array(seq_boot, dtype=np.float64).reshape(-1, 3),
+            seq_boot=np.array(seq_boot, dtype=np.float64).reshape(-1, 4),
             quat={k: np.array(v, dtype=np.float64) for k, v in quat.items()},
             primary=primary, aekf=aekf, params=params, meta=meta, getters=getters,
             untimed=untimed, warns=warns,
@@ -500,7 +516,13 @@ def _finish(p: str, col: _Collected) -> LogRecords:
             "TimeMS, GPS.T: ArduCopter 3.0-era format): the attitude cannot be time-aligned "
             "with the GPS fixes; not supported"
         )
-    sess_all = boot_sessions(sb[:, 1])
+    sess_all = boot_sessions(sb[:, 1], restart=sb[:, 3] > 0)
+    jumps = unexplained_drops(sb[:, 1], sess_all)
+    if jumps:
+        warns.append(
+            f"damaged time stamps: {jumps} implausible jump(s) of the boot clock (it falls "
+            "back and stays there with no new log header: corrupted time fields, not a "
+            "reboot); the records out of order are dropped, not made a boot session")
     sessions = place_sessions(sess_all, sb[:, 1], sb[:, 2])
     tl_all = shift_times(sb[:, 1], sess_all, sessions)
     if col.untimed:

@@ -223,6 +223,10 @@ class DataFlashRecords:
     stopped_at : tuple of (int, int) or None
         ``(type, offset)`` of a record of a type no ``FMT`` defined, where reading
         stopped (as pymavlink's indexer does); None if it read to the end.
+    log_starts : ndarray
+        Offsets of the FMT records that begin a log: the one defining FMT itself (every
+        log's first record) and any defining again a type an earlier FMT defined (a log
+        writes each format once; two logs in one file: the second log's FMTs).
     bad_bytes : dict
         The skipped bytes outside the file's last :data:`QUIET_TAIL` bytes (those
         pymavlink reports as ``bad header``; it is quiet about trailing garbage):
@@ -242,6 +246,7 @@ class DataFlashRecords:
     after_last: bytes = b""
     stopped_at: tuple | None = None
     bad_bytes: dict = field(default_factory=dict)
+    log_starts: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
 
 
 def decode(b: bytes) -> str:
@@ -333,13 +338,21 @@ def read_records(path, types=None) -> DataFlashRecords:
         gather = _gather_np
     else:
         offs, typ, end, skipped, stop, bad = _scan(data, FMT_LEN, QUIET_TAIL)
-    fmts = _fmt_records(data, offs[typ == FMT_TYPE], gather)
+    fo = offs[typ == FMT_TYPE]
+    fo = fo[fo + 3 < data.size]
+    fmts = _fmt_records(data, fo, gather)
     if not fmts:
         raise LogFormatError(f"{p}: no DataFlash FMT records")
     by_type: dict[int, FmtInfo] = {}
     for f in fmts:
         by_type[f.type] = f  # a later FMT for the same type replaces the earlier one
     out = DataFlashRecords(path=p, data_len=int(data.size), end=int(end), skipped=int(skipped))
+    # a log begins with the FMT of FMT; where the previous log's cut last record swallowed
+    # that one, its FMTs still define again the types the previous log had defined
+    defined = data[fo + 3]
+    again = np.ones(fo.shape[0], dtype=bool)
+    again[np.unique(defined, return_index=True)[1]] = False
+    out.log_starts = fo[(defined == FMT_TYPE) | again]
     out.formats = {f.name: f for f in by_type.values()}
     # complete records only (a record running past the end of the file is not one)
     lens = np.zeros(256, dtype=np.int64)
