@@ -54,12 +54,14 @@ def page():
     srv.close()
 
 
-def _exchange(port, data: bytes, timeout=5.0) -> bytes:
-    """Send ``data`` on a fresh connection, half-close, read until the server closes."""
+def _exchange(port, data: bytes, timeout=5.0, half_close=True) -> bytes:
+    """Send ``data`` on a fresh connection, half-close (unless told: a client that stays
+    silent), read until the server closes."""
     with socket.create_connection(("127.0.0.1", port), timeout=timeout) as s:
         try:
             s.sendall(data)
-            s.shutdown(socket.SHUT_WR)
+            if half_close:
+                s.shutdown(socket.SHUT_WR)
         except OSError:  # the server may close first on a request it refuses early
             pass
         out = b""
@@ -183,6 +185,76 @@ def test_fuzz_well_formed_posts_with_hostile_bodies_get_an_http_answer(page, cap
     out, err = capfd.readouterr()
     assert "Traceback" not in out + err, err
     assert len([x for x in err.splitlines() if x.strip()]) <= 1, err[:2000]
+
+
+# issue 28 (class 9): what still went unanswered or printed a traceback: non-ASCII and
+# lone-surrogate tokens, numbers of thousands of digits, a Content-Length that is no plain
+# number (or two of them, or too large), a client that sends part of a request and waits
+_odd = st.sampled_from(["é", "ü" * 40, "\u2603", "\U0001F600", "\x7f", "\x00", "a\x1bb",
+                        "\\ud800", "\\udcff", "\\ud83d\\ude00", "%ff%fe", "%00"])
+
+
+@st.composite
+def hostile_requests(draw):
+    """``(bytes, half_close)``: one request of the kinds above."""
+    host = "Host: 127.0.0.1:{port}\r\n"
+    # a silent client costs the idle timeout (1 s here): one example in eight
+    kind = draw(st.sampled_from(["token", "token", "token", "length", "length", "length",
+                                 "digits", "half-open"]))
+    tok = draw(st.lists(_odd, min_size=1, max_size=3).map("".join))
+    if kind == "token":
+        where = draw(st.sampled_from(["query", "auth", "cookie", "body"]))
+        if where == "body":
+            body = ('{"token":"' + tok + '","kind":"neutral"}').encode()
+            return (f"POST /target HTTP/1.1\r\n{host}Content-Length: {len(body)}\r\n\r\n"
+                    .encode() + body, True)
+        raw = tok.replace("\\", "").encode("utf-8", "surrogatepass")  # raw bytes
+        head = {"query": b"GET /status.json?token=" + raw + b" HTTP/1.1\r\n" + host.encode(),
+                "auth": b"GET /status.json HTTP/1.1\r\n" + host.encode() +
+                        b"Authorization: Bearer " + raw + b"\r\n",
+                "cookie": b"GET / HTTP/1.1\r\n" + host.encode() + COOKIE.encode() + b"=" +
+                          raw + b"\r\n"}[where]
+        return head + b"\r\n", True
+    if kind == "length":
+        vals = draw(st.lists(st.one_of(
+            st.integers(1, 6000).map(lambda n: "9" * n), st.integers(0, 10**12).map(str),
+            st.sampled_from(["abc", "", " ", "-1", "+5", "٢", "５", "1e3", "0x10", "1.5",
+                             "4097", "00000000000000000000012"])), min_size=1, max_size=2))
+        body = draw(st.sampled_from([b"", b"{}", b'{"kind":"neutral"}']))
+        heads = "".join(f"Content-Length: {v}\r\n" for v in vals)
+        return (f"POST /target HTTP/1.1\r\n{host}{heads}\r\n".encode() + body,
+                draw(st.booleans()))
+    if kind == "digits":
+        n = draw(st.integers(300, 4000))
+        num = draw(st.sampled_from(["9" * n, "-" + "1" * n, "0." + "3" * n, "1" + "0" * n +
+                                    "e-" + str(n)]))
+        body = (f'{{"token":"{TOKEN}","kind":"angles","pitch_deg":{num},"yaw_deg":1}}'
+                .encode())
+        return (f"POST /target HTTP/1.1\r\n{host}Content-Length: {len(body)}\r\n\r\n"
+                .encode() + body, True)
+    full = (f"POST /target HTTP/1.1\r\n{host}Content-Length: 18\r\n\r\n"
+            '{"kind":"neutral"}').encode()
+    return full[: draw(st.integers(1, len(full) - 1))], False  # then silence
+
+
+@fuzz_settings(32)
+@given(req=hostile_requests())
+def test_fuzz_odd_tokens_lengths_numbers_and_silent_clients_get_an_answer(page, capfd, req):
+    data, half_close = req
+    data = data.replace(b"{port}", str(page.port).encode())
+    capfd.readouterr()
+    t0 = time.monotonic()
+    reply = _exchange(page.port, data, half_close=half_close)
+    assert time.monotonic() - t0 < 8.0, data[:200]
+    assert _STATUS.match(reply), (data[:300], reply[:200])  # an answer, never only a close
+    if not half_close and b"\r\n\r\n" not in data:
+        assert int(reply.split()[1]) == 408, reply[:200]  # the request timed out
+    out, err = capfd.readouterr()
+    assert "Traceback" not in out + err, err
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) <= max(1, reply.count(b"HTTP/1.")), (data[:200], err[:2000])
+    assert all(len(x) < 400 and x.isascii() for x in lines), err[:2000]
+    assert _valid(page.port) == 200
 
 
 def test_http_server_still_answers_after_the_fuzz(page, capfd):
