@@ -84,7 +84,7 @@ _CSV = {
 
 
 @fuzz_settings(10)
-@given(cmd=st.sampled_from(sorted(_CSV)), width=st.integers(1025, 6000),
+@given(cmd=st.sampled_from(sorted(_CSV)), width=st.integers(513, 6000),
        rows=st.integers(2, 8), wide_row=st.booleans())
 def test_fuzz_very_wide_csv_is_refused_at_once(tmp_path_factory, cmd, width, rows, wide_row):
     need, argv = _CSV[cmd]
@@ -102,7 +102,7 @@ def test_fuzz_very_wide_csv_is_refused_at_once(tmp_path_factory, cmd, width, row
     r = run_cli(argv(p), timeout=10)
     event(f"{cmd} exit {r.rc}")
     check_contract(r, names=[str(p), p.name])
-    assert r.rc == 2 and "1024" in r.err, r.err
+    assert r.rc == 2 and "512" in r.err, r.err
 
 
 # ---------------------------------------------------------------- 7. huge sparse files

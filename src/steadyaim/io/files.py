@@ -33,8 +33,9 @@ __all__ = ["CsvTable", "read_bytes", "read_csv", "read_text", "read_toml", "chec
 #: deep; the parsers recurse once per level, so a hostile file nested thousands deep would
 #: end in a RecursionError instead of a message.
 MAX_NESTING = 64
-#: Most columns in a CSV input's header (the widest real one, a DJI export, has 237).
-MAX_CSV_COLUMNS = 1024
+#: Most columns in a CSV input (the widest real one, a DJI export, has 237; `filter` works
+#: on all its columns at once, O(n³): 1000 columns cost it seconds, 5000 minutes).
+MAX_CSV_COLUMNS = 512
 
 _JSON_TOKENS = re.compile(r'"(?:\\.|[^"\\])*"?|[\[\]{}]')
 _TOML_TOKENS = re.compile(
