@@ -144,18 +144,18 @@ def test_fuzz_zero_padded_logs_are_read_up_to_the_padding(tmp_path_factory, fmt,
         assert r.rc == 0 and any("padding" in w for w in json.loads(r.out)["warnings"]), r.err
 
 
-@fuzz_settings(8)
+@fuzz_settings(6)
 @given(suffix=st.sampled_from([".bin", ".ulg", ".tlog", ".csv"]),
-       cmd=st.sampled_from(["info", "ahrs", "replay"]),
-       size=st.sampled_from([1 << 17, 1 << 30]))
-def test_fuzz_files_of_zeros_are_refused_fast(tmp_path_factory, suffix, cmd, size):
+       size=st.integers(0, 1 << 20).map(lambda k: (1 << 30) - k))
+def test_fuzz_files_of_zeros_are_refused_fast(tmp_path_factory, suffix, size):
     p = tmp_path_factory.mktemp("zeros") / f"zeros{suffix}"
     with open(p, "wb") as f:
         f.truncate(size)
-    argv = [cmd, p, "--json"] + (["--target", "47,8,400"] if cmd == "replay" else [])
-    r = run_cli(argv, timeout=10)
-    check_contract(r, names=[str(p), p.name])
-    assert r.rc == 2, r.err
+    for cmd in ("info", "ahrs", "replay"):
+        argv = [cmd, p, "--json"] + (["--target", "47,8,400"] if cmd == "replay" else [])
+        r = run_cli(argv, timeout=3)  # CPU s: `info` refused it in 1 s, ahrs took minutes
+        check_contract(r, names=[str(p), p.name])
+        assert r.rc == 2, r.err
 
 
 # ---------------------------------------------------------------- 8. damage is no story
@@ -165,11 +165,13 @@ _DF_SPAN = float(_PLAIN["bin"].time[-1] - _PLAIN["bin"].time[0])  # 9.76 s
 
 
 @fuzz_settings(40)
-@given(flips=st.lists(st.tuples(st.integers(0, len(_DF) - 1), st.integers(0, 255)),
-                      min_size=10, max_size=80))
-def test_fuzz_flipped_bytes_never_make_boot_sessions(tmp_path_factory, flips):
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(10, 80))
+def test_fuzz_flipped_bytes_never_make_boot_sessions(tmp_path_factory, seed, n):
+    # n bytes anywhere in the file set to random values (a seeded numpy draw: hypothesis'
+    # own integers crowd near 0, the header, which is refused as a whole)
+    rng = np.random.default_rng(seed)
     data = bytearray(_DF)
-    for i, v in flips:
+    for i, v in zip(rng.integers(0, len(data), n).tolist(), rng.integers(0, 256, n).tolist()):
         data[i] = v
     p = tmp_path_factory.mktemp("flip") / "flipped.bin"
     p.write_bytes(bytes(data))
