@@ -119,6 +119,40 @@ def test_malformed_and_truncated_requests_get_400_and_one_line_each(server, capf
     assert "Traceback" not in out + err
 
 
+def test_a_failing_handler_is_a_500_and_one_line(server, capfd, monkeypatch):
+    # issue 28: an exception inside a handler once closed the connection without an answer
+    import steadyaim.live.http as http
+
+    def boom(body):
+        raise RuntimeError("x" * 5000)
+
+    monkeypatch.setattr(http, "_target_command", boom)
+    body = json.dumps({"token": TOKEN, "kind": "neutral"}).encode()
+    reply = _raw(server, (f"POST /target HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n"
+                          f"Content-Length: {len(body)}\r\n\r\n").encode() + body)
+    assert reply.split()[1] == b"500", reply[:80]
+    assert len(server.lines) == 1 and len(server.lines[0]) < 300, server.lines
+    assert "Traceback" not in "".join(capfd.readouterr())
+
+
+def test_a_client_that_stops_mid_request_gets_a_408(capfd):
+    lines: list[str] = []
+    srv = StatusServer("127.0.0.1", 0, token=TOKEN, idle_timeout=0.5, log=lines.append)
+    try:
+        for part in (b"GET /status.json HT", f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}"
+                     "\r\n".encode()):
+            with socket.create_connection(("127.0.0.1", srv.port), timeout=5.0) as s:
+                s.sendall(part)  # and nothing more, the connection left open
+                reply = s.recv(4096)
+            assert reply.split()[1] == b"408", reply[:80]
+        with socket.create_connection(("127.0.0.1", srv.port), timeout=5.0) as s:
+            assert s.recv(4096) == b""  # a connection that sent nothing: closed, no line
+    finally:
+        srv.close()
+    assert len(lines) == 2 and all("timed out" in ln for ln in lines), lines
+    assert "Traceback" not in "".join(capfd.readouterr())
+
+
 def test_connections_and_event_streams_are_bounded(server, capfd):
     auth = f"Authorization: Bearer {TOKEN}\r\n"
     before = threading.active_count()

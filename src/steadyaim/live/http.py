@@ -259,7 +259,6 @@ class StatusServer:
             def _send(self, code, body: bytes, ctype="application/json", close=False):
                 """The answer; ``close`` (or a POST whose body was not read: its bytes
                 must not be taken for the next request) closes the connection after it."""
-                self._answered = True
                 self.send_response(code)
                 self.send_header("Content-Type", ctype)
                 self.send_header("Content-Length", str(len(body)))
@@ -269,6 +268,10 @@ class StatusServer:
                     self.send_header("Connection", "close")  # sets close_connection
                 self.end_headers()
                 self.wfile.write(body)
+
+            def send_response(self, code, message=None):
+                self._answered = True  # a status line went out: no second one on a failure
+                super().send_response(code, message)
 
             def handle_one_request(self):
                 """http.server's, with every request answered: a request cut by the idle
