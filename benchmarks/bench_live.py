@@ -63,6 +63,26 @@ def _cpu_s(pid: int) -> float:
     return (int(parts[11]) + int(parts[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _autopilot_frames(rate_hz: float = 50.0):
+    """``frames(k)``: the autopilot's (1/1) datagram number ``k`` of a stream at ``rate_hz``:
+    ATTITUDE_QUATERNION, after a HEARTBEAT once a second (serve believes vehicle attitude
+    only from the system of the first autopilot heartbeat on its autopilot link)."""
+    enc = new_encoder(1, 1)
+    every = max(1, round(rate_hz))
+
+    def frames(k: int) -> bytes:
+        att = M.MAVLink_attitude_quaternion_message(int(k * 1000 / rate_hz) & 0xFFFFFFFF,
+                                                    1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                                    [0.0] * 4).pack(enc)
+        if k % every:
+            return att
+        hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                         0, 0, 4, 3).pack(enc)
+        return hb + att
+
+    return frames
+
+
 def _drive(ap_port, dev_sock, seconds, rate_hz, want_msgid=284, heartbeat=True):
     """Send attitude at ``rate_hz`` for ``seconds``; latencies of frames ``want_msgid``."""
     enc = new_encoder(1, 1)
