@@ -195,3 +195,29 @@ def boresight_ned(q):
 def elevation_azimuth_deg(q):
     n, e, d = boresight_ned(q)
     return math.degrees(math.atan2(-d, math.hypot(n, e))), math.degrees(math.atan2(e, n))
+
+
+#: ``SO_TIMESTAMPNS`` / ``SCM_TIMESTAMPNS`` on Linux (the socket module does not name them).
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+def stamp_arrivals(sock: socket.socket) -> None:
+    """Have the kernel time-stamp every datagram ``sock`` receives (read with
+    :func:`recv_stamped`): arrival times that do not depend on when this process runs."""
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+
+
+def recv_stamped(sock: socket.socket, timeout: float):
+    """``(data, address, kernel receive time in s)`` of the next datagram on ``sock`` (set up
+    by :func:`stamp_arrivals`), or None if none arrives within ``timeout`` s."""
+    import select
+    import struct
+
+    if not select.select([sock], [], [], max(timeout, 0.0))[0]:
+        return None
+    data, anc, _, addr = sock.recvmsg(65536, socket.CMSG_SPACE(16))
+    for level, kind, payload in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+            sec, nsec = struct.unpack("qq", payload[:16])
+            return data, addr, sec + nsec * 1e-9
+    raise RuntimeError("no kernel time stamp on the datagram (SO_TIMESTAMPNS not set?)")
