@@ -1,12 +1,12 @@
 """``steadyaim serve`` over a long run: RSS every 10 s and CPU, external device and sim.
 
-``python benchmarks/live_rss.py [MINUTES]`` (default 20, issue 22): two serve processes at
+``python benchmarks/live_rss.py [MINUTES [TAG]]`` (default 20, issue 22): two serve processes at
 the default options (``--rate 50``), one with an external gimbal (``--gimbal
 udpout:...``: this process is the device, sending its HEARTBEAT at 2 Hz), one with
 ``--gimbal sim``; this process is their autopilot (system 1/1: HEARTBEAT at 1 Hz,
 ATTITUDE_QUATERNION at 50 Hz to each). Every 10 s it reads each process' VmRSS
 (``/proc/PID/status``) and user+system CPU time (``/proc/PID/stat``). Writes
-``benchmarks/results/<date>-live-rss.json`` with the machine (as ``run.py``): the RSS
+``benchmarks/results/<date>-live-rss[-TAG].json`` with the machine (as ``run.py``): the RSS
 series, its least-squares slope (KiB per hour, over the run after the first minute, when
 the start-up allocations are done) and the CPU fraction of one core over the run.
 """
@@ -110,7 +110,8 @@ def main(minutes: float) -> int:
     record = {"machine": machine, "load_average_after": _loadavg(),
               "command": " ".join(["python", "benchmarks/live_rss.py", *sys.argv[1:]]),
               "minutes": minutes, "results": {"live-rss": out}}
-    dest = HERE / "results" / f"{machine['date'][:10]}-live-rss.json"
+    tag = f"-{sys.argv[2]}" if len(sys.argv) > 2 else ""
+    dest = HERE / "results" / f"{machine['date'][:10]}-live-rss{tag}.json"
     dest.write_text(json.dumps(record, indent=2) + "\n")
     print(f"wrote {dest.relative_to(HERE.parent)}")
     return 0

@@ -50,6 +50,9 @@ __all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICT
 MAX_CONFLICTS = 64
 
 READ_BUDGET = 4096
+#: Set-point latencies kept for the status' summary (a list of 100 000 of which the last
+#: 10 000 were used grew RSS by ~3 MB over the first 33 min at 50 Hz, benchmarks/live_rss.py).
+LATENCY_SAMPLES = 10_000
 #: Longest time one round spends reading before the components run (s).
 READ_TIME = 0.005
 
@@ -183,7 +186,8 @@ class Service:
         self._rate_att = 0.0
         self._rate_sp = 0.0
         self._sp_last = 0
-        self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
+        # arrival -> set-point sent, s (attitude-triggered): the last LATENCY_SAMPLES only
+        self.latencies: collections.deque = collections.deque(maxlen=LATENCY_SAMPLES)
         self._read_time = time.perf_counter()
         self.http = None
         self._next_publish = 0.0
@@ -272,7 +276,6 @@ class Service:
         if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.last_output_trigger is not None:
             self.latencies.append(time.perf_counter() - self._read_time)
             self.manager.last_output_trigger = None
-            del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
     def _error(self, endpoint, exc) -> None:
@@ -414,7 +417,7 @@ class Service:
             return None
         import numpy as np
 
-        x = np.asarray(self.latencies[-10000:]) * 1e6
+        x = np.fromiter(self.latencies, float, len(self.latencies)) * 1e6
         return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
                 "samples": int(x.size)}
 
