@@ -1,23 +1,42 @@
-"""``steadyaim serve``: attitude -> set-point latency, routed messages/s, CPU.
+"""``steadyaim serve``: attitude -> set-point latency and routed messages/s on the wire, CPU.
 
-Goals (issue 17): with vehicle attitude at 1 kHz, the time from an attitude message's
-arrival to the GIMBAL_DEVICE_SET_ATTITUDE it causes, p99 <= 1 ms; >= 20 000 routed
-messages/s on one core; CPU at the default rate.
+Goals (issue 22): at the default options (``--rate 50``, vehicle attitude at 50 Hz) the
+time from an attitude datagram to the GIMBAL_DEVICE_SET_ATTITUDE it causes p50 <= 0.5 ms,
+p99 <= 1.5 ms on a quiet machine; loss-free routing autopilot -> ground station >= 80 % of
+a bare pymavlink forwarder and >= 50 k msg/s; CPU per 50 Hz set-point stream. Every serve
+process here is fed as a *believed* autopilot (system 1/1: a HEARTBEAT once a second,
+then ATTITUDE_QUATERNION); without the heartbeat serve takes nobody's attitude and its
+set-points come from the timer.
 
-* **latency** — ``steadyaim serve --gimbal udpout:... --rate 1000`` runs in its own process
-  (every attitude sample then causes a set-point); this
-  process sends ATTITUDE_QUATERNION at 1 kHz to its autopilot link and timestamps every
-  GIMBAL_DEVICE_SET_ATTITUDE on the gimbal link (raw UDP, frames recognised by their
-  header). Latency = receipt - send time of the last attitude before it (so it includes
-  two loopback UDP hops). The same measurement on a bare pymavlink forwarder in its own
-  process (``parse_buffer`` + ``write`` of every message: the least any pymavlink-based
-  service can do) is the reference.
-* **routing** — one core, in process: 16 KB chunks of a recorded-like message mix go
+* **latency, on the wire** — serve (``--gimbal udpout:...``, this process the device)
+  in its own process; an ``AF_PACKET`` socket on ``lo`` with a BPF filter for the two UDP
+  ports (:class:`_Sniffer`) receives the loopback copy of every attitude datagram sent to
+  serve and of every datagram serve sends to the device, each with the kernel's time
+  stamp (``SO_TIMESTAMPNS``; the stamp tcpdump shows, taken as the sender's ``sendto``
+  passes through ``lo``). Latency = the set-point's stamp - the stamp of the last attitude
+  before it: no user-space clock of either process is involved. The same on a bare
+  pymavlink forwarder (``recv`` + ``parse_buffer`` + ``sendto`` of every message, the
+  least any pymavlink-based service can do: attitude in -> the same attitude out). Needs
+  CAP_NET_RAW (root here).
+* **routing, on the wire** — a sender process offers one message per datagram from 1/1
+  (HEARTBEAT, SYS_STATUS, RAW_IMU, VFR_HUD, GPS_RAW_INT, SERVO_OUTPUT_RAW,
+  SCALED_PRESSURE) at a paced rate for 2 s to serve's autopilot link (serve at its
+  defaults, ``--gimbal sim``, with one udpin ground-station link whose socket is here);
+  an offered rate is loss-free when every message arrives. The loss-free rate is found by
+  doubling from 10 k msg/s to the first loss, then bisection (:func:`_loss_free_rate`,
+  at most 9 trials); the same for the bare forwarder, same sender, same buffers (2 MB
+  SO_RCVBUF, as serve's links). Where a loss happened is read from the kernel's drop
+  counters of the sockets (``/proc/net/udp``).
+* **routing, in process** — one core: 16 KB chunks of a recorded-like message mix go
   through steadyaim's parser + routing table + UDP send, and through pymavlink's
   ``parse_buffer`` + UDP send of every message (no routing decision), same bytes.
-* **CPU** — user+system time of the serve process over 5 s at the default ``--rate`` with
-  vehicle attitude at 100 Hz, with the external gimbal link and with ``--gimbal sim``
-  (whose servo plant runs at 1 kHz).
+* **CPU** — user+system time of the serve process (``/proc/PID/stat``) over a fixed 20 s
+  at the default ``--rate 50`` with vehicle attitude at 50 Hz, with the external gimbal
+  link and with ``--gimbal sim`` (whose servo plant runs at 1 kHz). RSS over a long run:
+  ``benchmarks/live_rss.py``.
+
+On a machine shared with other jobs read the medians and the ratios against the bare
+forwarder in the same run; a p99 there is the scheduler's, not the quiet-machine figure.
 """
 
 from __future__ import annotations
@@ -47,6 +66,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as M
 g = int(sys.argv[1])
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
+s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)  # as serve's links
 print(s.getsockname()[1], flush=True)  # bound: the port it listens on
 o = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 mav = M.MAVLink(None); mav.robust_parsing = True
@@ -83,43 +103,177 @@ def _autopilot_frames(rate_hz: float = 50.0):
     return frames
 
 
-def _drive(ap_port, dev_sock, seconds, rate_hz, want_msgid=284, heartbeat=True):
-    """Send attitude at ``rate_hz`` for ``seconds``; latencies of frames ``want_msgid``."""
-    enc = new_encoder(1, 1)
-    dev_enc = new_encoder(1, 154)
-    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(dev_enc)
+def _feed(ports, dev, seconds, rate_hz=50.0, k0=0):
+    """Be the autopilot of the serve processes listening on ``ports`` for ``seconds`` s
+    (:func:`_autopilot_frames` at ``rate_hz`` from datagram ``k0`` on) and the external
+    device on ``dev`` (a HEARTBEAT every 0.5 s to whoever sends to it); returns (the next
+    datagram number, how many GIMBAL_DEVICE_SET_ATTITUDE ``dev`` received)."""
+    frames = _autopilot_frames(rate_hz)
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(new_encoder(1, 154))
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dev.setblocking(False)
     dev_addr = None
-    lat = []
+    setpoints = 0
+    k = k0
     t0 = time.perf_counter()
-    k = 0
-    last_send = None
     next_hb = 0.0
-    while True:
-        now = time.perf_counter()
-        if now - t0 >= seconds:
-            break
-        if now >= t0 + k / rate_hz:
-            q = (1.0, 0.0, 0.0, 0.0)
-            m = M.MAVLink_attitude_quaternion_message(int((now - t0) * 1000) & 0xFFFFFFFF, *q,
-                                                      0.0, 0.0, 0.0, [0.0] * 4)
-            tx.sendto(m.pack(enc), ("127.0.0.1", ap_port))
-            last_send = time.perf_counter()
-            k += 1
-        if heartbeat and dev_addr is not None and now > next_hb:
-            dev_sock.sendto(hb, dev_addr)
-            next_hb = now + 0.5
-        r, _, _ = select.select([dev_sock], [], [], max(0.0, t0 + k / rate_hz - now))
-        if r:
-            data, addr = dev_sock.recvfrom(65536)
-            t = time.perf_counter()
-            if dev_addr is None:
-                dev_addr = addr
-            if len(data) > 10 and data[0] == 0xFD and \
-                    int.from_bytes(data[7:10], "little") == want_msgid and last_send:
-                lat.append(t - last_send)
-    tx.close()
-    return lat
+    try:
+        while (now := time.perf_counter()) - t0 < seconds:
+            if now >= t0 + (k - k0) / rate_hz:
+                for p in ports:
+                    tx.sendto(frames(k), ("127.0.0.1", p))
+                k += 1
+            while True:
+                try:
+                    data, addr = dev.recvfrom(65536)
+                except BlockingIOError:
+                    break
+                dev_addr = dev_addr or addr
+                setpoints += 284 in _msgids(data)
+            if dev_addr is not None and now > next_hb:
+                dev.sendto(hb, dev_addr)
+                next_hb = now + 0.5
+            select.select([dev], [], [], max(0.0, t0 + (k - k0) / rate_hz - time.perf_counter()))
+    finally:
+        tx.close()
+    return k, setpoints
+
+
+#: SO_TIMESTAMPNS (= SCM_TIMESTAMPNS) on Linux; the socket module does not name it.
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+def _bpf_udp_to(ports) -> bytes:
+    """A classic BPF program for a packet socket on ``lo``: IPv4 UDP datagrams to one of
+    ``ports`` (at most 2), as received (PACKET_HOST: each loopback packet once, as
+    tcpdump shows it)."""
+    import struct
+
+    p = list(ports) + [ports[-1]] * (2 - len(ports))
+    ins = [(0x20, 0, 0, 0xFFFFF004),  # ld pkttype
+           (0x15, 0, 7, 0),           # == PACKET_HOST, else drop
+           (0x28, 0, 0, 12),          # ldh ethertype
+           (0x15, 0, 5, 0x0800),      # IPv4
+           (0x30, 0, 0, 23),          # ldb protocol
+           (0x15, 0, 3, 17),          # UDP
+           (0x28, 0, 0, 36),          # ldh UDP destination port (20-byte IP header)
+           (0x15, 2, 0, p[0]),
+           (0x15, 1, 0, p[1]),
+           (0x06, 0, 0, 0),           # drop
+           (0x06, 0, 0, 0xFFFF)]      # accept
+    return b"".join(struct.pack("HBBI", *i) for i in ins)
+
+
+class _Sniffer:
+    """The loopback interface's copy of every UDP datagram to ``ports``, with the kernel's
+    time stamp (``SO_TIMESTAMPNS`` on an ``AF_PACKET`` socket, the stamp tcpdump shows):
+    the time each datagram went through ``lo``, i.e. when its sender's ``sendto`` handed
+    it to the kernel, whatever the receiving process was doing then. Needs CAP_NET_RAW
+    (``PermissionError`` otherwise)."""
+
+    def __init__(self, ports):
+        import ctypes
+        import struct
+
+        s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
+        try:
+            prog = _bpf_udp_to(ports)
+            self._buf = ctypes.create_string_buffer(prog)
+            fprog = struct.pack("HL", len(prog) // 8, ctypes.addressof(self._buf))
+            s.setsockopt(socket.SOL_SOCKET, 26, fprog)  # SO_ATTACH_FILTER
+            s.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+            s.bind(("lo", 0))
+            while True:  # what matched before the filter was attached
+                s.setblocking(False)
+                try:
+                    s.recv(65536)
+                except BlockingIOError:
+                    break
+        except BaseException:
+            s.close()
+            raise
+        self.sock = s
+
+    def fileno(self):
+        return self.sock.fileno()
+
+    def read(self):
+        """Every datagram waiting: ``[(kernel time s, UDP destination port, payload)]``."""
+        import struct
+
+        out = []
+        while True:
+            try:
+                data, anc, _, _ = self.sock.recvmsg(65536, socket.CMSG_SPACE(16))
+            except BlockingIOError:
+                return out
+            t = None
+            for level, kind, payload in anc:
+                if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                    sec, ns = struct.unpack("qq", payload[:16])
+                    t = sec + ns * 1e-9
+            ihl = (data[14] & 0x0F) * 4
+            port = int.from_bytes(data[14 + ihl + 2:14 + ihl + 4], "big")
+            out.append((t, port, data[14 + ihl + 8:]))
+
+    def close(self):
+        self.sock.close()
+
+
+def _msgids(payload: bytes):
+    """Message ids of the MAVLink 2 frames in one datagram."""
+    i = 0
+    while i + 10 <= len(payload) and payload[i] == 0xFD:
+        yield int.from_bytes(payload[i + 7:i + 10], "little")
+        i += 12 + payload[i + 1] + (13 if payload[i + 2] & 1 else 0)
+
+
+def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=True):
+    """Attitude in -> ``want_msgid`` out on the wire: this process sends the autopilot's
+    stream (:func:`_autopilot_frames`) at ``rate_hz`` to ``ap_port`` and is the device on
+    ``dev``; a :class:`_Sniffer` stamps both directions. Latency of each ``want_msgid``
+    datagram = its stamp - the stamp of the last attitude datagram before it."""
+    dev_port = dev.getsockname()[1]
+    sn = _Sniffer([ap_port, dev_port])
+    frames = _autopilot_frames(rate_hz)
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(new_encoder(1, 154))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dev.setblocking(False)
+    dev_addr = None
+    packets = []
+    try:
+        t0 = time.perf_counter()
+        k = 0
+        next_hb = 0.0
+        while (now := time.perf_counter()) - t0 < seconds:
+            if now >= t0 + k / rate_hz:
+                tx.sendto(frames(k), ("127.0.0.1", ap_port))
+                k += 1
+            while True:
+                try:
+                    _, addr = dev.recvfrom(65536)
+                except BlockingIOError:
+                    break
+                dev_addr = dev_addr or addr
+            if device_heartbeat and dev_addr is not None and now > next_hb:
+                dev.sendto(hb, dev_addr)
+                next_hb = now + 0.5
+            packets += sn.read()
+            select.select([sn, dev], [], [], max(0.0, t0 + k / rate_hz - time.perf_counter()))
+        time.sleep(0.05)
+        packets += sn.read()
+    finally:
+        tx.close()
+        sn.close()
+    lat = []
+    last_att = None
+    for t, port, payload in packets:
+        if port == ap_port:
+            last_att = t
+        elif port == dev_port and last_att is not None and want_msgid in _msgids(payload):
+            lat.append(t - last_att)
+    return np.array(lat), k
 
 
 def _serve(extra, status=None):
@@ -133,27 +287,6 @@ def _serve(extra, status=None):
     return proc, listening_ports(proc.stderr.fileno(), 1)["autopilot"]
 
 
-def _serve_latency(secs, extra):
-    """(latencies, inside-the-process summary) of one serve run at --rate 1000."""
-    import json
-    import tempfile
-
-    dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    dev.bind(("127.0.0.1", 0))
-    status = os.path.join(tempfile.mkdtemp(), "status.json")
-    # --rate 1000: every attitude sample causes a set-point (more samples for the p99)
-    proc, ap = _serve(["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", "--rate", "1000",
-                       *extra], status)
-    try:
-        _drive(ap, dev, 1.0, 1000.0)  # warm up
-        lat = np.array(_drive(ap, dev, secs, 1000.0))
-    finally:
-        proc.terminate()
-        proc.wait(5)
-        dev.close()
-    return lat, json.load(open(status)).get("setpoint_latency_us")
-
-
 def _can_realtime() -> bool:
     try:
         old = os.sched_getscheduler(0), os.sched_getparam(0)
@@ -165,43 +298,221 @@ def _can_realtime() -> bool:
 
 
 def _latency(quick):
-    secs = 3.0 if quick else 10.0
-    rows = []
-    lat, inside = _serve_latency(secs, [])
-    rt = _can_realtime()
-    lat_rt, inside_rt = _serve_latency(secs, ["--realtime"]) if rt else (np.array([]), None)
-    # pymavlink bare forwarder: every attitude comes back (msgid 31)
+    """Attitude in -> set-point out on the wire (:func:`_wire_latency`), at the default
+    options (``--rate 50``, attitude at 50 Hz: each sample makes a set-point due), also
+    with ``--realtime`` where allowed, and a bare pymavlink forwarder's attitude in ->
+    the same attitude out, in the same run."""
+    secs = 5.0 if quick else 20.0
+    runs = [("serve: attitude -> GIMBAL_DEVICE_SET_ATTITUDE (wire, defaults)", [])]
+    if _can_realtime():
+        runs.append(("serve --realtime: attitude -> set-point (wire)", ["--realtime"]))
+    res = {}
+    for name, extra in runs:
+        dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        dev.bind(("127.0.0.1", 0))
+        proc, ap = _serve(["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", *extra])
+        try:
+            _wire_latency(ap, dev, 1.0, 50.0, 284)  # warm up, the autopilot believed
+            res[name], _ = _wire_latency(ap, dev, secs, 50.0, 284)
+        finally:
+            proc.terminate()
+            proc.wait(5)
+            dev.close()
     dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.bind(("127.0.0.1", 0))
     fw = subprocess.Popen([sys.executable, "-c", _FORWARDER, str(dev.getsockname()[1])],
                           stdout=subprocess.PIPE)
+    ref_name = "pymavlink bare parse+forward (reference, wire)"
     try:
         ap = int(fw.stdout.readline())  # printed once bound
-        _drive(ap, dev, 1.0, 1000.0, want_msgid=31, heartbeat=False)
-        ref = np.array(_drive(ap, dev, secs, 1000.0, want_msgid=31, heartbeat=False))
+        _wire_latency(ap, dev, 1.0, 50.0, 31, device_heartbeat=False)
+        res[ref_name], _ = _wire_latency(ap, dev, secs, 50.0, 31, device_heartbeat=False)
     finally:
         fw.terminate()
         fw.wait(5)
         dev.close()
-    for name, x in (("serve: attitude -> GIMBAL_DEVICE_SET_ATTITUDE", lat),
-                    ("serve --realtime: attitude -> set-point", lat_rt),
-                    ("pymavlink bare parse+forward (reference)", ref)):
+    rows = []
+    ref = res[ref_name]
+    for name, x in res.items():
         if x.size == 0:
-            print(f"  {name}: not measured")
+            print(f"  {name}: nothing measured")
             continue
         med, p99 = float(np.median(x)), float(np.percentile(x, 99))
-        rows.append(row(name + " median", med, per="message", samples=float(x.size)))
-        rows.append(row(name + " p99", p99, per="message"))
-    for label, ins in (("", inside), (" --realtime", inside_rt)):
-        if ins:
-            print(f"  inside the serve{label} process (socket read -> set-point packed): "
-                  f"median {ins['median']:.0f} µs, p99 {ins['p99']:.0f} µs")
-            rows.append({"name": f"serve{label} internal read->set-point",
-                         "median_s": ins["median"] * 1e-6, "p99_s": ins["p99"] * 1e-6})
-    if lat.size and ref.size:
-        print(f"  serve / bare forwarder: median x{np.median(lat) / np.median(ref):.2f}, "
-              f"p99 x{np.percentile(lat, 99) / np.percentile(ref, 99):.2f}")
+        rows.append(row(name + " median", med, per="message", samples=float(x.size),
+                        ratio_vs_bare=med / float(np.median(ref)) if ref.size else None))
+        rows.append(row(name + " p99", p99, per="message",
+                        ratio_vs_bare=p99 / float(np.percentile(ref, 99)) if ref.size else None))
+        late = float(np.mean(x > 5e-3))
+        rows[-1]["fraction_over_5ms"] = late
+    print("  (kernel time stamps of both datagrams on lo; on a loaded machine p99 is the "
+          "scheduler's, not the quiet-machine figure)")
     return rows
+
+
+_SENDER = r"""
+import os, socket, sys, time
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as M
+port, rate, secs = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+mix = [M.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3),
+       M.MAVLink_sys_status_message(0, 0, 0, 500, 12000, 100, 90, 0, 0, 0, 0, 0, 0),
+       M.MAVLink_raw_imu_message(0, 1, 2, 3, 4, 5, 6, 7, 8, 9),
+       M.MAVLink_vfr_hud_message(10.0, 11.0, 90, 50, 500.0, 0.5),
+       M.MAVLink_gps_raw_int_message(0, 3, 473977000, 85456000, 500000, 100, 100, 10, 0, 12),
+       M.MAVLink_servo_output_raw_message(0, 0, *[1500] * 8),
+       M.MAVLink_scaled_pressure_message(0, 1013.0, 0.1, 2000)]
+frames = []
+for k in range(256):  # one message per datagram, sequence numbers counting up
+    frames.append(mix[0 if k == 0 else 1 + k % (len(mix) - 1)].pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+dst = ("127.0.0.1", port)
+n = int(rate * secs)
+sent = 0
+t0 = time.perf_counter()
+while sent < n:
+    due = min(n, int((time.perf_counter() - t0) * rate) + 1)
+    while sent < due:
+        s.sendto(frames[sent & 255], dst)
+        sent += 1
+    time.sleep(0.0005)
+print(sent, time.perf_counter() - t0, flush=True)
+"""
+
+
+def _udp_drops(port: int) -> int:
+    """The kernel's drop counter of the UDP socket bound to 127.0.0.1:``port``."""
+    key = f"0100007F:{port:04X}"
+    with open("/proc/net/udp") as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) > 12 and parts[1] == key:
+                return int(parts[-1])
+    return 0
+
+
+def _offer(in_port, gcs, rate, secs=2.0, hello=None):
+    """Offer ``rate`` msg/s (one message per datagram, from 1/1) to ``in_port`` for
+    ``secs`` s from its own process; count the 1/1 frames ``gcs`` receives (until 0.3 s
+    pass without any after the sender ended). ``(sent, received, achieved rate, kernel
+    drops at in_port, kernel drops at gcs)``."""
+    gcs.setblocking(False)
+    d_in, d_out = _udp_drops(in_port), _udp_drops(gcs.getsockname()[1])
+    snd = subprocess.Popen([sys.executable, "-c", _SENDER, str(in_port), str(rate), str(secs)],
+                           stdout=subprocess.PIPE, text=True)
+    got = 0
+    quiet_since = None
+    next_hello = 0.0
+    try:
+        end = time.monotonic() + secs + 30.0  # bounded whatever happens
+        while time.monotonic() < end:
+            if hello is not None and time.monotonic() >= next_hello:
+                hello()
+                next_hello = time.monotonic() + 0.5
+            r, _, _ = select.select([gcs], [], [], 0.05)
+            n = 0
+            while r:
+                try:
+                    data = gcs.recv(65536)
+                except BlockingIOError:
+                    break
+                n += 1
+                got += data[5] == 1 and data[6] == 1
+            if n:
+                quiet_since = None
+            elif snd.poll() is not None:
+                quiet_since = quiet_since or time.monotonic()
+                if time.monotonic() - quiet_since > 0.3:
+                    break
+        sent, took = snd.stdout.readline().split()
+    finally:
+        if snd.poll() is None:
+            snd.kill()
+        snd.wait(5)
+    sent = int(sent)
+    return (sent, got, sent / float(took), _udp_drops(in_port) - d_in,
+            _udp_drops(gcs.getsockname()[1]) - d_out)
+
+
+def _loss_free_rate(in_port, gcs, hello=None, quick=False, label=""):
+    """The highest offered rate (msg/s) that arrives complete: doubling from 10 k until a
+    loss, then bisection (bounded: at most 5 + 4 trials)."""
+    good, bad = 0.0, None
+    rate = 10_000.0
+    trials = []
+    for _ in range(5):
+        sent, got, achieved, din, dout = _offer(in_port, gcs, rate, hello=hello)
+        trials.append({"offered": rate, "achieved": achieved, "sent": sent, "received": got,
+                       "drops_at_input": din, "drops_at_receiver": dout})
+        print(f"    {label} offered {rate:9,.0f}/s (sender {achieved:9,.0f}/s): "
+              f"received {got}/{sent}, kernel drops at its input {din}, at the receiver {dout}")
+        if got < sent:
+            bad = rate
+            break
+        good = achieved
+        if achieved < 0.9 * rate:
+            break  # the sender is the limit
+        rate *= 2
+    if bad is not None:
+        lo, hi = good, bad
+        for _ in range(2 if quick else 4):
+            mid = 0.5 * (lo + hi)
+            sent, got, achieved, din, dout = _offer(in_port, gcs, mid, hello=hello)
+            trials.append({"offered": mid, "achieved": achieved, "sent": sent,
+                           "received": got, "drops_at_input": din, "drops_at_receiver": dout})
+            print(f"    {label} offered {mid:9,.0f}/s (sender {achieved:9,.0f}/s): "
+                  f"received {got}/{sent}, kernel drops at its input {din}, at the receiver "
+                  f"{dout}")
+            if got < sent:
+                hi = mid
+            else:
+                lo = max(lo, achieved)
+        good = lo
+    return good, trials
+
+
+def _routing_wire(quick):
+    """Loss-free routed messages/s autopilot -> ground station on the wire: serve at the
+    default options with one ``udpin`` ground-station link (its socket here, a HEARTBEAT
+    from 245/190 every 0.5 s so serve sends to it), against the bare pymavlink forwarder
+    (receive, ``parse_buffer``, ``sendto`` each message), each fed by a sender process."""
+    out = {}
+    trials = {}
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 4,
+                                     3).pack(new_encoder(245, 190))
+    try:
+        cmd = [sys.executable, "-m", "steadyaim", "serve", "--autopilot", "udpin:127.0.0.1:0",
+               "--gcs", "udpin:127.0.0.1:0", "--quiet", "--duration", "600"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            ports = listening_ports(proc.stderr.fileno(), 2)
+            name = "serve: routed autopilot -> gcs, loss-free"
+            out[name], trials[name] = _loss_free_rate(
+                ports["autopilot"], gcs, quick=quick, label="serve",
+                hello=lambda: gcs.sendto(hb, ("127.0.0.1", ports["gcs0"])))
+        finally:
+            proc.terminate()
+            proc.wait(5)
+        fw = subprocess.Popen([sys.executable, "-c", _FORWARDER, str(gcs.getsockname()[1])],
+                              stdout=subprocess.PIPE)
+        try:
+            ap = int(fw.stdout.readline())
+            name = "pymavlink bare forwarder, loss-free (reference)"
+            out[name], trials[name] = _loss_free_rate(ap, gcs, quick=quick, label="bare ")
+        finally:
+            fw.terminate()
+            fw.wait(5)
+    finally:
+        gcs.close()
+    (a_name, a), (b_name, b) = out.items()
+    print(f"  loss-free routed messages/s on the wire: {a:,.0f} (serve) vs {b:,.0f} (bare "
+          f"pymavlink forwarder), ratio {a / b:.2f}")
+    return [{"name": a_name, "msgs_per_s": a, "ratio_vs_bare": a / b, "trials": trials[a_name]},
+            {"name": b_name, "msgs_per_s": b, "trials": trials[b_name]}]
 
 
 def _stream(n):
@@ -292,30 +603,36 @@ def _routing(quick):
 
 
 def _cpu(quick):
-    secs = 3.0 if quick else 5.0
+    """CPU of one serve process per 50 Hz set-point stream: user+system time
+    (``/proc/PID/stat``) over a fixed run at the default options, the autopilot's attitude
+    at 50 Hz, with an external device link and with ``--gimbal sim`` (its servo plant at
+    1 kHz)."""
+    secs = 4.0 if quick else 20.0
     rows = []
-    cases = (("serve, external gimbal, --rate 50, attitude 100 Hz", None),
-             ("serve --gimbal sim (plant 1 kHz), attitude 100 Hz", ["--gimbal", "sim"]))
+    cases = (("serve, external gimbal, --rate 50, attitude 50 Hz", None),
+             ("serve --gimbal sim (plant 1 kHz), attitude 50 Hz", ["--gimbal", "sim"]))
     for label, extra in cases:
         dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         dev.bind(("127.0.0.1", 0))
         args = extra or ["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}"]
         proc, ap = _serve(args)
         try:
-            _drive(ap, dev, 1.0, 100.0)
+            k, _ = _feed([ap], dev, 1.0)
             c0 = _cpu_s(proc.pid)
             t0 = time.perf_counter()
-            _drive(ap, dev, secs, 100.0)
-            frac = (_cpu_s(proc.pid) - c0) / (time.perf_counter() - t0)
+            _, sp = _feed([ap], dev, secs, k0=k)
+            wall = time.perf_counter() - t0
+            frac = (_cpu_s(proc.pid) - c0) / wall
         finally:
             proc.terminate()
             proc.wait(5)
             dev.close()
-        print(f"  {label:<52s} CPU {100 * frac:5.1f} % of one core")
-        rows.append({"name": label, "cpu_fraction": frac})
+        print(f"  {label:<52s} CPU {100 * frac:5.1f} % of one core over {wall:.0f} s"
+              + (f" ({sp / wall:.1f} set-points/s at the device)" if extra is None else ""))
+        rows.append({"name": label, "cpu_fraction": frac, "seconds": wall})
     return rows
 
 
 def run(quick: bool) -> list[dict]:
     print("  (machine shared with other jobs: read medians and ratios, not absolutes)")
-    return _latency(quick) + _routing(quick) + _cpu(quick)
+    return _latency(quick) + _routing_wire(quick) + _routing(quick) + _cpu(quick)
