@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-#: ``run.py``'s sections and their helpers (the two stand-alone studies,
+#: ``run.py``'s sections and their helpers, and live_rss.py (the two stand-alone studies,
 #: kalman_before_after.py and replay_filter_placement.py, do their work on import).
-SCRIPTS = sorted(p.stem for p in BENCH.glob("*.py")
-                 if p.stem.startswith("bench_") or p.stem in ("run", "compare", "_timing"))
+SCRIPTS = sorted(p.stem for p in BENCH.glob("*.py") if p.stem.startswith("bench_")
+                 or p.stem in ("run", "compare", "_timing", "live_rss"))
 
 
 @pytest.fixture(autouse=True)
