@@ -306,11 +306,17 @@ def _latency(quick):
     runs = [("serve: attitude -> GIMBAL_DEVICE_SET_ATTITUDE (wire, defaults)", [])]
     if _can_realtime():
         runs.append(("serve --realtime: attitude -> set-point (wire)", ["--realtime"]))
+    import json
+    import tempfile
+
     res = {}
+    inside = {}
     for name, extra in runs:
         dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         dev.bind(("127.0.0.1", 0))
-        proc, ap = _serve(["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", *extra])
+        status = os.path.join(tempfile.mkdtemp(), "status.json")
+        proc, ap = _serve(["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}", *extra],
+                          status)
         try:
             _wire_latency(ap, dev, 1.0, 50.0, 284)  # warm up, the autopilot believed
             res[name], _ = _wire_latency(ap, dev, secs, 50.0, 284)
@@ -318,6 +324,8 @@ def _latency(quick):
             proc.terminate()
             proc.wait(5)
             dev.close()
+        with open(status) as f:  # written once more as serve ends
+            inside[name] = json.load(f).get("setpoint_latency_us")
     dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.bind(("127.0.0.1", 0))
     fw = subprocess.Popen([sys.executable, "-c", _FORWARDER, str(dev.getsockname()[1])],
@@ -344,6 +352,13 @@ def _latency(quick):
                         ratio_vs_bare=p99 / float(np.percentile(ref, 99)) if ref.size else None))
         late = float(np.mean(x > 5e-3))
         rows[-1]["fraction_over_5ms"] = late
+    for name, ins in inside.items():
+        if ins:  # the service's own clock: socket read -> set-point packed, the last 10 000
+            print(f"  inside the process ({name.split(':')[0]}; socket read -> set-point "
+                  f"packed): median {ins['median']:.0f} µs, p99 {ins['p99']:.0f} µs")
+            rows.append({"name": f"{name.split(':')[0]} internal read->set-point",
+                         "median_s": ins["median"] * 1e-6, "p99_s": ins["p99"] * 1e-6,
+                         "samples": ins["samples"]})
     print("  (kernel time stamps of both datagrams on lo; on a loaded machine p99 is the "
           "scheduler's, not the quiet-machine figure)")
     return rows
@@ -534,6 +549,92 @@ def _stream(n):
     return bytes(out)
 
 
+def _routing_datagrams(quick):
+    """CPU per routed message, one message per datagram, in this process: a
+    :class:`~steadyaim.live.Service` at its defaults (autopilot and one ground station on
+    udpin links, ``--gimbal sim``) reads bursts of 500 datagrams from 1/1 with
+    ``Service.step`` until its socket is empty, routing each to the ground station, against
+    ``recv`` + ``parse_buffer`` + ``sendto`` of the same datagrams (the bare forwarder's
+    loop). Rounds interleaved, CPU time (``time.process_time``), medians; this is what bounds
+    the loss-free rate on a quiet machine, where the wire search above is bounded by the
+    CPU serve gets."""
+    from steadyaim.live import Service, ServiceConfig
+
+    svc = Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=["udpin:127.0.0.1:0"],
+                                gimbal="sim"))
+    ap, g = svc.links[0].port, svc.links[1].port
+    enc = new_encoder(1, 1)
+    mix = [M.MAVLink_sys_status_message(0, 0, 0, 500, 12000, 100, 90, 0, 0, 0, 0, 0, 0),
+           M.MAVLink_raw_imu_message(0, 1, 2, 3, 4, 5, 6, 7, 8, 9),
+           M.MAVLink_vfr_hud_message(10.0, 11.0, 90, 50, 500.0, 0.5)]
+    frames = [bytes(mix[k % 3].pack(enc)) for k in range(500)]
+    hb_ap = M.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(enc)
+    hb_gcs = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(new_encoder(245, 190))
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
+    tx, gcs, rx = socks
+    for x in (gcs, rx):
+        x.bind(("127.0.0.1", 0))
+        x.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        x.setblocking(False)
+    bare = M.MAVLink(None)
+    bare.robust_parsing = True
+    dst = gcs.getsockname()
+
+    def serve_round():
+        svc.step(0.0)
+        while select.select(svc.links[0].filenos(), [], [], 0)[0]:
+            svc.step(0.0)
+
+    def bare_round():
+        while True:
+            try:
+                data = rx.recv(65536)
+            except BlockingIOError:
+                return
+            for m in bare.parse_buffer(data) or ():
+                tx.sendto(m.get_msgbuf(), dst)
+
+    cases = {"serve step (read + route + send), per datagram": (serve_round, ("127.0.0.1", ap)),
+             "bare recv + parse_buffer + sendto, per datagram": (bare_round, rx.getsockname())}
+    times = {k: [] for k in cases}
+    got = {k: 0 for k in cases}
+    try:
+        tx.sendto(hb_ap, ("127.0.0.1", ap))
+        gcs.sendto(hb_gcs, ("127.0.0.1", g))
+        for _ in range(3):
+            svc.step(0.01)
+        for _ in range(10 if quick else 40):
+            for name, (fn, target) in cases.items():
+                gcs.sendto(hb_gcs, ("127.0.0.1", g))  # serve sends to the peers it hears
+                for f in frames:
+                    tx.sendto(f, target)
+                t0 = time.process_time()
+                fn()
+                times[name].append((time.process_time() - t0) / len(frames))
+                while True:
+                    try:
+                        data = gcs.recv(65536)
+                    except BlockingIOError:
+                        break
+                    got[name] += data[5] == 1 and data[6] == 1
+        dropped = {ln.name: ln.stats.tx_dropped for ln in svc.links}
+    finally:
+        svc.close()
+        for x in socks:
+            x.close()
+    rows = []
+    n = len(times[next(iter(times))]) * len(frames)
+    print(f"  serve's sends that would have blocked (dropped): {dropped}")
+    med = {k: statistics.median(v) for k, v in times.items()}
+    a, b = med.values()
+    for name, t in med.items():
+        rows.append(row(name, t, per="message", msgs_per_s=1.0 / t, delivered=got[name] / n,
+                        ratio_vs_bare=b / t))
+    print(f"  per datagram, one core: serve {1 / a:,.0f} msg/s vs bare {1 / b:,.0f} msg/s, "
+          f"ratio {b / a:.2f}")
+    return rows
+
+
 def _routing(quick):
     n = 20_000 if quick else 100_000
     data = _stream(n)
@@ -635,4 +736,5 @@ def _cpu(quick):
 
 def run(quick: bool) -> list[dict]:
     print("  (machine shared with other jobs: read medians and ratios, not absolutes)")
-    return _latency(quick) + _routing_wire(quick) + _routing(quick) + _cpu(quick)
+    return (_latency(quick) + _routing_wire(quick) + _routing_datagrams(quick) + _routing(quick)
+            + _cpu(quick))
