@@ -27,6 +27,7 @@ and counted.
 from __future__ import annotations
 
 import errno
+import math
 import os
 import select
 import socket
@@ -232,6 +233,7 @@ class Link:
         self.peer_timeout = float(peer_timeout)
         self._clock = clock
         self._peer_heard: dict = {}  # udpin peer address -> clock() when last heard
+        self._no_expiry_until = -math.inf  # clock(): no udpin peer can expire before this
         self.name = name
         self.kind, self.host, self.port = parse_url(url)
         self.stats = LinkStats()
@@ -388,8 +390,9 @@ class Link:
 
     def _heard(self, addr) -> None:
         """A udpin datagram from ``addr``: (re)start its peer's clock."""
-        self._peer_heard[addr] = self._clock()
+        now = self._peer_heard[addr] = self._clock()
         if addr not in self._peers:
+            self._no_expiry_until = min(self._no_expiry_until, now + self.peer_timeout)
             self._peers.append(addr)
             for old in self._peers[:-MAX_UDP_PEERS]:
                 self._peer_heard.pop(old, None)
@@ -398,7 +401,12 @@ class Link:
     def _expire_peers(self) -> None:
         """Forget the udpin peers silent for longer than :attr:`peer_timeout`."""
         now = self._clock()
+        if now <= self._no_expiry_until:  # (checked on every send: the common case is cheap)
+            return
         keep = [a for a in self._peers if now - self._peer_heard.get(a, now) <= self.peer_timeout]
+        # each peer kept was heard at most peer_timeout ago: none expires before the oldest
+        self._no_expiry_until = min((self._peer_heard.get(a, now) for a in keep),
+                                    default=math.inf) + self.peer_timeout
         if len(keep) != len(self._peers):
             for a in self._peers:
                 if a not in keep:
