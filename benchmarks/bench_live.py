@@ -549,7 +549,7 @@ def _stream(n):
     return bytes(out)
 
 
-def _routing_datagrams(quick):
+def _routing_datagrams(quick, gimbal="sim"):
     """CPU per routed message, one message per datagram, in this process: a
     :class:`~steadyaim.live.Service` at its defaults (autopilot and one ground station on
     udpin links, ``--gimbal sim``) reads bursts of 500 datagrams from 1/1 with
@@ -561,7 +561,7 @@ def _routing_datagrams(quick):
     from steadyaim.live import Service, ServiceConfig
 
     svc = Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=["udpin:127.0.0.1:0"],
-                                gimbal="sim"))
+                                gimbal=gimbal))
     ap, g = svc.links[0].port, svc.links[1].port
     enc = new_encoder(1, 1)
     mix = [M.MAVLink_sys_status_message(0, 0, 0, 500, 12000, 100, 90, 0, 0, 0, 0, 0, 0),
