@@ -134,9 +134,16 @@ class SimGimbalDevice:
         self.steps = 0
 
     # -------------------------------------------------------------- messages
+    #: The message types :meth:`handle` acts on (the service hands it no others).
+    HANDLED_TYPES = frozenset({"HEARTBEAT", "ATTITUDE_QUATERNION",
+                               "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE", "GIMBAL_DEVICE_SET_ATTITUDE",
+                               "COMMAND_LONG"})
+
     def handle(self, msg, now: float) -> list:
         out: list = []
         t = msg.get_type()
+        if t not in self.HANDLED_TYPES:
+            return out
         hdr = msg._header
         if self.sysid is None:
             if t == "HEARTBEAT" and hdr.srcComponent == 1 and \

@@ -813,6 +813,8 @@ MESSAGE_HANDLERS = {
     "COMMAND_LONG": GimbalManager._on_command,
     "COMMAND_INT": GimbalManager._on_command,
 }
+#: The message types :meth:`GimbalManager.handle` acts on (the service hands it no others).
+GimbalManager.HANDLED_TYPES = frozenset(MESSAGE_HANDLERS)
 
 #: The manager's command handlers, by MAV_CMD (each returns the MAV_RESULT, None for no
 #: ACK, or raises :class:`~steadyaim.live.inputs.Refused`).

@@ -102,6 +102,8 @@ class _Internal:
         self.component = component
         self._ids = (sysid, compid, key, clock)
         self.encoder = new_encoder(sysid, compid)  # the header of what it emits (unsigned)
+        #: the message types it acts on (None: all); routing hands it no others
+        self.wants = getattr(component, "HANDLED_TYPES", None)
         self._per_link: dict = {}
 
     def frame_for(self, link, msg) -> bytes:
@@ -223,10 +225,11 @@ class Service:
         if not own and not self._believed(msg, source, now):
             return
         self._record(msg)
+        t = msg.get_type()
         for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
-            elif depth < 4:
+            elif depth < 4 and (d.wants is None or t in d.wants):
                 try:
                     outs = d.component.handle(msg, now)
                 except Exception as e:  # noqa: BLE001 - one bad message must not end the service
