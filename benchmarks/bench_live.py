@@ -233,7 +233,11 @@ def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=T
     """Attitude in -> ``want_msgid`` out on the wire: this process sends the autopilot's
     stream (:func:`_autopilot_frames`) at ``rate_hz`` to ``ap_port`` and is the device on
     ``dev``; a :class:`_Sniffer` stamps both directions. Latency of each ``want_msgid``
-    datagram = its stamp - the stamp of the last attitude datagram before it."""
+    datagram = its stamp - the stamp of the last attitude datagram before it; a second one
+    before the next attitude was not caused by one (serve's timer stands in for a sample
+    late by 1.5 intervals, e.g. when this process is held up on a loaded machine): counted
+    as a stand-in, not a latency. Returns (latencies, {stand_ins, the attitude stream's p99
+    gap})."""
     dev_port = dev.getsockname()[1]
     sn = _Sniffer([ap_port, dev_port])
     frames = _autopilot_frames(rate_hz)
@@ -267,13 +271,23 @@ def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=T
         tx.close()
         sn.close()
     lat = []
+    stand_ins = 0
     last_att = None
+    att_gaps = []
     for t, port, payload in packets:
         if port == ap_port:
+            if last_att is not None:
+                att_gaps.append(t - last_att)
             last_att = t
         elif port == dev_port and last_att is not None and want_msgid in _msgids(payload):
             lat.append(t - last_att)
-    return np.array(lat), k
+            last_att = None  # a second one before the next attitude: the timer's stand-in
+        elif port == dev_port and want_msgid in _msgids(payload):
+            stand_ins += 1
+    gaps = np.array(att_gaps)
+    return np.array(lat), {"stand_ins": stand_ins,
+                           "attitude_gap_p99_s": float(np.percentile(gaps, 99)) if gaps.size
+                           else None}
 
 
 def _serve(extra, status=None):
@@ -301,8 +315,20 @@ def _latency(quick):
     """Attitude in -> set-point out on the wire (:func:`_wire_latency`), at the default
     options (``--rate 50``, attitude at 50 Hz: each sample makes a set-point due), also
     with ``--realtime`` where allowed, and a bare pymavlink forwarder's attitude in ->
-    the same attitude out, in the same run."""
+    the same attitude out, in the same run. The measuring process runs at real-time
+    priority where allowed (SCHED_FIFO 5), so its own waits for a CPU do not hold up the
+    attitude stream; serve and the forwarder run at normal priority unless told."""
     secs = 5.0 if quick else 20.0
+    old_sched = os.sched_getscheduler(0), os.sched_getparam(0)
+    if _can_realtime():  # this process (50 Hz and the sniffer: light) sends on time
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+    try:
+        return _latency_runs(secs)
+    finally:
+        os.sched_setscheduler(0, *old_sched)
+
+
+def _latency_runs(secs):
     runs = [("serve: attitude -> GIMBAL_DEVICE_SET_ATTITUDE (wire, defaults)", [])]
     if _can_realtime():
         runs.append(("serve --realtime: attitude -> set-point (wire)", ["--realtime"]))
@@ -311,6 +337,7 @@ def _latency(quick):
 
     res = {}
     inside = {}
+    extra_info = {}
     for name, extra in runs:
         dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         dev.bind(("127.0.0.1", 0))
@@ -319,7 +346,7 @@ def _latency(quick):
                           status)
         try:
             _wire_latency(ap, dev, 1.0, 50.0, 284)  # warm up, the autopilot believed
-            res[name], _ = _wire_latency(ap, dev, secs, 50.0, 284)
+            res[name], extra_info[name] = _wire_latency(ap, dev, secs, 50.0, 284)
         finally:
             proc.terminate()
             proc.wait(5)
@@ -334,7 +361,8 @@ def _latency(quick):
     try:
         ap = int(fw.stdout.readline())  # printed once bound
         _wire_latency(ap, dev, 1.0, 50.0, 31, device_heartbeat=False)
-        res[ref_name], _ = _wire_latency(ap, dev, secs, 50.0, 31, device_heartbeat=False)
+        res[ref_name], extra_info[ref_name] = _wire_latency(ap, dev, secs, 50.0, 31,
+                                                            device_heartbeat=False)
     finally:
         fw.terminate()
         fw.wait(5)
@@ -350,8 +378,11 @@ def _latency(quick):
                         ratio_vs_bare=med / float(np.median(ref)) if ref.size else None))
         rows.append(row(name + " p99", p99, per="message",
                         ratio_vs_bare=p99 / float(np.percentile(ref, 99)) if ref.size else None))
-        late = float(np.mean(x > 5e-3))
-        rows[-1]["fraction_over_5ms"] = late
+        rows[-1]["fraction_over_5ms"] = float(np.mean(x > 5e-3))
+        rows[-1].update(extra_info.get(name, {}))
+        print(f"    ({name.split(':')[0]}: {extra_info[name]['stand_ins']} set-points from the "
+              f"timer, not counted; the attitude stream's p99 gap "
+              f"{1e3 * (extra_info[name]['attitude_gap_p99_s'] or 0):.1f} ms)")
     for name, ins in inside.items():
         if ins:  # the service's own clock: socket read -> set-point packed, the last 10 000
             print(f"  inside the process ({name.split(':')[0]}; socket read -> set-point "
