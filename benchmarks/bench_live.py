@@ -272,13 +272,13 @@ def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=T
         sn.close()
     lat = []
     stand_ins = 0
-    last_att = None
+    last_att = prev_att = None
     att_gaps = []
     for t, port, payload in packets:
         if port == ap_port:
-            if last_att is not None:
-                att_gaps.append(t - last_att)
-            last_att = t
+            if prev_att is not None:
+                att_gaps.append(t - prev_att)
+            last_att = prev_att = t
         elif port == dev_port and last_att is not None and want_msgid in _msgids(payload):
             lat.append(t - last_att)
             last_att = None  # a second one before the next attitude: the timer's stand-in
