@@ -274,7 +274,8 @@ def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=T
     stand_ins = 0
     last_att = prev_att = None
     att_gaps = []
-    for t, port, payload in packets:
+    # by time stamp: packets sent on different CPUs can reach the packet socket out of order
+    for t, port, payload in sorted(packets, key=lambda p: p[0]):
         if port == ap_port:
             if prev_att is not None:
                 att_gaps.append(t - prev_att)
