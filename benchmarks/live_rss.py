@@ -4,7 +4,7 @@
 the default options (``--rate 50``), one with an external gimbal (``--gimbal
 udpout:...``: this process is the device, sending its HEARTBEAT at 2 Hz), one with
 ``--gimbal sim``; this process is their autopilot (system 1/1: HEARTBEAT at 1 Hz,
-ATTITUDE_QUATERNION at 50 Hz to each). Every 10 s it reads each process' VmRSS
+ATTITUDE_QUATERNION at 50 Hz to each: ``bench_live._feed``). Every 10 s it reads each process' VmRSS
 (``/proc/PID/status``) and user+system CPU time (``/proc/PID/stat``). Writes
 ``benchmarks/results/<date>-live-rss[-TAG].json`` with the machine (as ``run.py``): the RSS
 series, its least-squares slope (KiB per hour, over the run after the first minute, when
@@ -25,11 +25,8 @@ sys.path.insert(0, str(HERE))
 os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np  # noqa: E402
-from bench_live import _autopilot_frames, _cpu_s, _serve  # noqa: E402
+from bench_live import _cpu_s, _feed, _serve  # noqa: E402
 from run import _loadavg, _machine  # noqa: E402
-
-from steadyaim.io.mavlink.codec import mavlink2 as M  # noqa: E402
-from steadyaim.io.mavlink.codec import new_encoder  # noqa: E402
 
 
 def _rss_kib(pid: int) -> int:
@@ -45,18 +42,13 @@ def main(minutes: float) -> int:
     machine = _machine()
     dev = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.bind(("127.0.0.1", 0))
-    dev.setblocking(False)
     cases = {"external": ["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}"],
              "sim": ["--gimbal", "sim"]}
     procs = {}
     try:
         for name, extra in cases.items():
             procs[name] = _serve([*extra, "--duration", str(seconds + 60)])
-        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        hb_dev = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(
-            new_encoder(1, 154))
-        frames = _autopilot_frames()
-        dev_addr = None
+        ports = [port for _, port in procs.values()]
         setpoints = 0  # GIMBAL_DEVICE_SET_ATTITUDE frames the external device received
         series = {name: [] for name in procs}
         t0 = time.perf_counter()
@@ -73,19 +65,8 @@ def main(minutes: float) -> int:
                 next_sample += 10.0
                 if el >= seconds:
                     break
-            for _, port in procs.values():
-                tx.sendto(frames(k), ("127.0.0.1", port))
-            k += 1
-            while True:
-                try:
-                    data, addr = dev.recvfrom(65536)
-                except BlockingIOError:
-                    break
-                dev_addr = dev_addr or addr
-                setpoints += data[:1] == b"\xfd" and data[7:10] == b"\x1c\x01\x00"  # 284
-            if dev_addr is not None and k % 25 == 0:
-                dev.sendto(hb_dev, dev_addr)
-            time.sleep(max(0.0, t0 + k / 50.0 - time.perf_counter()))
+            k, sp = _feed(ports, dev, next_sample - el, k0=k)
+            setpoints += sp
         wall = time.perf_counter() - t0
         out = {"external_device_setpoints_per_s": setpoints / wall}
         print(f"external device: {setpoints / wall:.1f} set-points/s")
