@@ -325,6 +325,9 @@ def _latency(quick):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
     try:
         return _latency_runs(secs)
+    except PermissionError as e:  # the packet socket needs CAP_NET_RAW
+        print(f"  attitude -> set-point on the wire: not measured ({e}; needs CAP_NET_RAW)")
+        return []
     finally:
         os.sched_setscheduler(0, *old_sched)
 
