@@ -52,6 +52,9 @@ __all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICT
 MAX_CONFLICTS = 64
 
 READ_BUDGET = 4096
+#: Set-point latencies kept for the status' summary (a list of 100 000 of which the last
+#: 10 000 were used grew RSS by ~3 MB over the first 33 min at 50 Hz, benchmarks/live_rss.py).
+LATENCY_SAMPLES = 10_000
 #: Longest time one round spends reading before the components run (s).
 READ_TIME = 0.005
 
@@ -101,6 +104,8 @@ class _Internal:
         self.component = component
         self._ids = (sysid, compid, key, clock)
         self.encoder = new_encoder(sysid, compid)  # the header of what it emits (unsigned)
+        #: the message types it acts on (None: all); routing hands it no others
+        self.wants = getattr(component, "HANDLED_TYPES", None)
         self._per_link: dict = {}
 
     def frame_for(self, link, msg) -> bytes:
@@ -193,7 +198,8 @@ class Service:
         self._rate_att = 0.0
         self._rate_sp = 0.0
         self._sp_last = 0
-        self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
+        # arrival -> set-point sent, s (attitude-triggered): the last LATENCY_SAMPLES only
+        self.latencies: collections.deque = collections.deque(maxlen=LATENCY_SAMPLES)
         self._read_time = time.perf_counter()
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
@@ -237,14 +243,15 @@ class Service:
         if not own and not self._believed(msg, source, now):
             return
         self._record(msg)
-        if not own and msg.get_type().startswith("MISSION_"):
+        t = msg.get_type()
+        if not own and t.startswith("MISSION_"):
             # the mission follower sees the mission traffic to anyone (uploads included)
             for o in self._guarded(self._mgr, self.mission.handle, msg, now):
                 self.emit(self._mgr, o, now, depth + 1)
         for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
-            elif depth < 4:
+            elif depth < 4 and (d.wants is None or t in d.wants):
                 try:
                     outs = d.component.handle(msg, now)
                 except Exception as e:  # noqa: BLE001 - one bad message must not end the service
@@ -294,7 +301,6 @@ class Service:
         if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.last_output_trigger is not None:
             self.latencies.append(time.perf_counter() - self._read_time)
             self.manager.last_output_trigger = None
-            del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
     def _guarded(self, endpoint, fn, *args) -> list:
@@ -447,7 +453,7 @@ class Service:
             return None
         import numpy as np
 
-        x = np.asarray(self.latencies[-10000:]) * 1e6
+        x = np.fromiter(self.latencies, float, len(self.latencies)) * 1e6
         return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
                 "samples": int(x.size)}
 
