@@ -319,6 +319,11 @@ def test_fuzz_and_flood_on_links_do_not_stall_the_control_output(rig, tmp_path):
 
 def test_sigint_ends_the_service_cleanly_and_record_gives_a_tlog_info_reads(rig, capsys):
     proc, *_, status, _ap = rig
+    # run alone (or first on an xdist worker) the rig has just started: let the recording
+    # hold a second of the vehicle's 100 Hz attitude first (bounded)
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end and _status(status).get("uptime_s", 0.0) < 1.5:
+        time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(5) == 0
     assert "uptime_s" in _status(status)  # the final status was written
