@@ -44,9 +44,6 @@ IO_UNITS = {"io"}
 IO_EXEMPT = {
     # the numba cache guard: its one job is the stamp file beside the compiled kernels
     "steadyaim._jitcache": "numba cache stamp",
-    # `steadyaim serve`'s recording file and status line: live/ is restructured by the
-    # gimbal-manager issue (issue 21 leaves it alone)
-    "steadyaim.live.service": "left to the gimbal-manager issue",
 }
 #: method names that only files have (Path.open/read_text/write_text..., pyarrow, pandas,
 #: matplotlib); ``open`` and ``print`` as plain names are the builtins

@@ -134,12 +134,13 @@ def test_roi_relative_to_home_without_home_fails_with_a_reason_and_asks_for_it()
 def test_status_line_and_json(tmp_path, capsys):
     import json
 
+    from steadyaim.cli.serve import stderr_console
     from steadyaim.live import Service, ServiceConfig
 
     st = tmp_path / "s.json"
     svc = Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=["udpin:127.0.0.1:0"],
                                 gimbal="sim",
-                                status_json=str(st), status_line=True))
+                                status_json=str(st), status_line=True), console=stderr_console)
     try:
         svc.step(0.0)
         svc._status(1e9)

@@ -55,6 +55,12 @@ def listening_ports(fd: int, count: int, timeout: float = 60.0) -> dict[str, int
     return ports
 
 
+def stderr_console(text: str, final: bool = False) -> None:
+    """:class:`~steadyaim.live.Service`'s console: its messages and status line on stderr."""
+    sys.stderr.write(text)
+    sys.stderr.flush()
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "serve",
@@ -189,7 +195,7 @@ def run(args) -> int:
         except (AttributeError, PermissionError, OSError) as e:
             raise CLIError(f"--realtime: cannot set SCHED_FIFO ({e})") from None
     try:
-        svc = Service(cfg)
+        svc = Service(cfg, console=stderr_console)
     except LinkError as e:  # named by its option: "--gcs udpin:...: cannot bind: ..."
         opt = next((o for o, u in links if u == e.url), "--http" if args.http else "link")
         raise CLIError(f"{opt} {args.http if opt == '--http' else e.url}: {e.reason}"

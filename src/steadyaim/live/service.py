@@ -25,10 +25,8 @@ from __future__ import annotations
 import collections
 import json
 import math
-import os
-import struct
-import sys
 import time
+import traceback
 from dataclasses import dataclass, field
 
 from ..geometry.rotations import attitude_from_quat, euler_from_matrix
@@ -38,6 +36,7 @@ from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
 from ..io.mavlink.link import UDP_PEER_TIMEOUT, LinkError, wait_readable
 from ..io.mavlink.signing import SigningState
+from ..io.mavlink.tlog import TlogRecorder
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
@@ -116,12 +115,22 @@ class _Internal:
         return f"<internal {self.name}>"
 
 
-class Service:
-    """Run the gimbal manager service (see the module docstring)."""
+def _quiet(text: str, final: bool = False) -> None:
+    """The default console: says nothing (``steadyaim serve`` passes stderr's)."""
 
-    def __init__(self, config: ServiceConfig, *, clock=time.time):
+
+class Service:
+    """Run the gimbal manager service (see the module docstring).
+
+    ``console(text, final)`` is where the operator's messages go: whole lines ending in a
+    newline (start-up notes, internal errors, the live page's log) and, with
+    ``status_line``, the status line once a second (``"\\r"`` first, the ``final`` one
+    ending the line); the command line passes one writing to stderr."""
+
+    def __init__(self, config: ServiceConfig, *, clock=time.time, console=_quiet):
         self.cfg = config
         self.clock = clock  # wall time (Unix s) of the signing time stamps
+        self.console = console
         mc = config.manager
         self.router = Router()
         # what close() releases, set first: a failure anywhere below closes what was opened
@@ -208,23 +217,18 @@ class Service:
                 raise
         if config.record is not None:
             try:
-                output_dir(config.record, "record directory", create=True)
-                name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
-                self.record_path = os.path.join(config.record, name)
-                output_file(self.record_path, "record file")
-                self._rec = open(self.record_path, "wb")
+                self._rec = TlogRecorder(config.record)
+                self.record_path = self._rec.path
             except BaseException:
                 self.close()
                 raise
 
-    @staticmethod
-    def _http_log(line: str) -> None:
-        sys.stderr.write(f"steadyaim serve: {line}\n")
+    def _http_log(self, line: str) -> None:
+        self.console(f"steadyaim serve: {line}\n")
 
     # ------------------------------------------------------------------ routing
     def _record(self, msg):
         if self._rec is not None:
-            self._rec.write(struct.pack(">Q", int(time.time() * 1e6)))
             self._rec.write(msg.get_msgbuf())
 
     def dispatch(self, msg, source, now: float, depth: int = 0) -> None:
@@ -297,11 +301,8 @@ class Service:
         key = (endpoint.name, type(exc).__name__, str(exc)[:80])
         if key not in self._errors_seen and len(self._errors_seen) < 20:
             self._errors_seen.add(key)
-            import traceback
-
-            sys.stderr.write(f"\nsteadyaim serve: internal error in {endpoint.name} "
-                             f"(counted, serving on):\n")
-            traceback.print_exception(exc, file=sys.stderr)
+            self.console(f"\nsteadyaim serve: internal error in {endpoint.name} "
+                         f"(counted, serving on):\n" + "".join(traceback.format_exception(exc)))
 
     # ------------------------------------------------------------------ loop
     def step(self, timeout: float) -> None:
@@ -379,9 +380,9 @@ class Service:
         except OSError as e:
             if not self._signing_save_failed:
                 self._signing_save_failed = True
-                sys.stderr.write(f"steadyaim serve: cannot write the signing state "
-                                 f"{st.path}: {e.strerror or e} (the clock alone guards "
-                                 "against replays after a restart)\n")
+                self.console(f"steadyaim serve: cannot write the signing state "
+                             f"{st.path}: {e.strerror or e} (the clock alone guards "
+                             "against replays after a restart)\n")
 
     # ------------------------------------------------------------------ status
     def status(self, now: float | None = None) -> dict:
@@ -507,5 +508,4 @@ class Service:
                     + f" | joint {js[0]:7.2f} {js[1]:6.2f}"
                     + (f" | err {err:.2f}°" if err is not None else " | err  -  "))
             line += f" | sp {st['setpoint_rate_hz']:.0f}/s routed {st['messages_routed']}"
-            sys.stderr.write("\r" + line[:160].ljust(160) + ("\n" if final else ""))
-            sys.stderr.flush()
+            self.console("\r" + line[:160].ljust(160) + ("\n" if final else ""), final)
