@@ -26,6 +26,7 @@ from _live import M
 from hypothesis import given
 from hypothesis import strategies as st
 
+from steadyaim.cli.serve import stderr_console
 from steadyaim.io.mavlink import parse_frames
 from steadyaim.io.mavlink.codec import new_encoder
 from steadyaim.live import Service, ServiceConfig
@@ -40,7 +41,8 @@ _STATUS = re.compile(rb"^HTTP/1\.[01] [1-5]\d\d ")
 @pytest.fixture(scope="module")
 def page():
     srv = StatusServer("127.0.0.1", 0, token=TOKEN, max_connections=8, max_streams=2,
-                       idle_timeout=1.0, log=Service._http_log)  # the service's own logging
+                       idle_timeout=1.0,  # logging as the service's console does
+                       log=lambda line: stderr_console(f"steadyaim serve: {line}\n"))
     srv.publish({"vehicle": {"lat": 47.1}})
 
     def loop():  # the service loop's part: take every valid command
