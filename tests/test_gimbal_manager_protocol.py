@@ -10,6 +10,7 @@ docs/live.md's conformance table names the test of each rule.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import _mavlink_spec as S
@@ -749,3 +750,19 @@ def test_sim_device_answers_requests_for_its_messages(msgid, with_attitude, resu
     assert out[0].result == result
     want = {283: "GIMBAL_DEVICE_INFORMATION", 285: "GIMBAL_DEVICE_ATTITUDE_STATUS"}
     assert [m.get_type() for m in out[1:]] == ([want[msgid]] if result == ACCEPTED else [])
+
+
+def test_the_manager_is_params_plus_state_groups_read_only_from_outside():
+    # frozen params, the vehicle attitude and six state groups; what callers read is a view
+    # (the service changes the manager through methods: set_autopilot, take_output_trigger)
+    mgr = GimbalManager()
+    assert set(vars(mgr)) == {"params", "vehicle", "nav", "dev", "ctl", "sp", "streams",
+                              "count"}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        mgr.params.period = 1.0
+    for name in ("autopilot", "control", "home", "attitude_lost", "errors", "last_joint"):
+        with pytest.raises(AttributeError):
+            setattr(mgr, name, None)
+    mgr.set_autopilot((7, 1))
+    assert mgr.autopilot == (7, 1) and mgr.state.nav.autopilot == (7, 1)
+    assert mgr.take_output_trigger() is None

@@ -95,7 +95,7 @@ def _start(svc, gimbal_link=True):
 
 def _state(svc, now=0.02):
     m = svc.manager
-    m._next["setpoint"] = 0.0
+    m.streams.next["setpoint"] = 0.0
     m.update(now)
     return (m.last_joint, m.position.lat, m.position.lon, m.position.alt, m.home,
             m.pitch_limits, m.vehicle.matrix_at(now).round(12).tolist())

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -61,8 +61,9 @@ from .pointing import (
     wanted_los,
 )
 
-__all__ = ["ManagerConfig", "GimbalManager", "ManagerState", "MESSAGE_HANDLERS",
-           "COMMAND_HANDLERS", "DEFAULT_INTERVALS"]
+__all__ = ["ManagerConfig", "ManagerParams", "GimbalManager", "ManagerState", "NavState",
+           "DeviceState", "ControlState", "SetpointState", "Streams", "Counters",
+           "MESSAGE_HANDLERS", "COMMAND_HANDLERS", "DEFAULT_INTERVALS"]
 
 _NAN = float("nan")
 _D2R = math.pi / 180.0
@@ -155,16 +156,123 @@ class ManagerConfig:
 
 
 @dataclass(frozen=True)
-class ManagerState:
-    """A snapshot of everything a :class:`GimbalManager` evolves (copies): ``values`` by
-    attribute name, ``vehicle`` the :class:`~steadyaim.live.attitude.VehicleAttitude`'s."""
+class ManagerParams:
+    """What a manager is made of and never changes: its config and the coefficients
+    derived from it (the mount's :class:`~steadyaim.Aimer` and ``L3``, the set-point period)."""
 
-    values: dict
+    cfg: ManagerConfig
+    aimer: Aimer
+    L3: np.ndarray  # C_turntable_from_body of the assumed mount
+    period: float  # s between set-points
+
+    @classmethod
+    def of(cls, cfg: ManagerConfig) -> ManagerParams:
+        aimer = Aimer(cfg.mount, sequence=cfg.mount_sequence)
+        return cls(cfg, aimer, aimer.C_turntable_from_body, 1.0 / cfg.rate)
+
+
+# ---------------------------------------------------------------- what a manager evolves
+# (grouped as PX4's gimbal module flows: who and where the vehicle is -> the device ->
+# the control value -> the set-point out; the streams' timers and the counters beside)
+
+
+@dataclass
+class NavState:
+    """The vehicle and the other systems: whose messages are the vehicle's, where it is,
+    its attitude's health."""
+
+    #: Whose attitude, position, home and autopilot state are the vehicle's:
+    #: ``(sysid, compid)``, None for nobody's (the service sets the identity of the first
+    #: autopilot heartbeat on the ``--autopilot`` link, so no other link is ever believed).
+    autopilot: tuple | None
+    attitude_source: str = ""  # ATTITUDE or ATTITUDE_QUATERNION
+    position: Position = field(default_factory=Position)
+    home: tuple | None = None  # lat, lon, alt MSL
+    others: dict = field(default_factory=dict)  # sysid -> Position (DO_SET_ROI_SYSID)
+    attitude_lost: bool = True
+    ever_attitude: bool = False
+    last_quat: float = -math.inf  # arrival of the last ATTITUDE_QUATERNION
+    sample_interval: float = math.inf  # smoothed interval between attitude arrivals (s)
+    autopilot_state_heard: float = -math.inf  # the autopilot's own AUTOPILOT_STATE_FOR_...
+
+
+@dataclass
+class DeviceState:
+    """What the gimbal device said about itself."""
+
+    pitch_limits: tuple  # turntable pitch limits (rad): the config's until the device's
+    joint_limits: object  # :func:`~steadyaim.live.pointing.joint_limits` of pitch_limits
+    yaw_limits: tuple = (-math.pi, math.pi)
+    caps: int = out_.DEFAULT_DEVICE_CAPS
+    info: object = None  # last GIMBAL_DEVICE_INFORMATION
+    status: object = None  # last GIMBAL_DEVICE_ATTITUDE_STATUS
+    status_time: float = -1.0
+    seen: float = -math.inf
+
+
+@dataclass
+class ControlState:
+    """Arbitration and the one control value in force."""
+
+    control: Control = NEUTRAL
+    remembered: dict = field(default_factory=dict)  # last control of each kind (MOUNT_CONFIGURE)
+    controllers: Controllers = field(default_factory=Controllers)
+
+
+@dataclass
+class SetpointState:
+    """The last set-point sent to the device."""
+
+    q: tuple = (1.0, 0.0, 0.0, 0.0)
+    flags: int = 0
+    los: object = None  # wanted line of sight, ENU
+    joint: tuple = (0.0, 0.0)  # (azimuth, elevation) joints, rad
+    trigger: float | None = None  # arrival time of the sample that triggered the last one
+
+
+@dataclass
+class Streams:
+    """The streamed messages' periods and the next due times (``next`` by message id and
+    ``"setpoint"``), the boot clock and the requests' timers."""
+
+    intervals: dict = field(default_factory=lambda: dict(DEFAULT_INTERVALS))
+    next: dict = field(default_factory=lambda: {k: 0.0 for k in DEFAULT_INTERVALS}
+                       | {"setpoint": 0.0, MSG_AUTOPILOT_STATE: 0.0})
+    t0: float | None = None  # local time of boot (time_boot_ms 0)
+    home_requested: float = -1e9
+    info_requested: float = -1e9
+    intervals_asked: int = 0
+    intervals_time: float = -1e9
+
+
+@dataclass
+class Counters:
+    setpoints_sent: int = 0
+    denied: int = 0
+    errors: int = 0
+    statustexts: list = field(default_factory=list)
+
+
+_GROUPS = ("nav", "dev", "ctl", "sp", "streams", "count")
+
+
+@dataclass(frozen=True)
+class ManagerState:
+    """A snapshot of everything a :class:`GimbalManager` evolves (copies of its groups)
+    and of its :class:`~steadyaim.live.attitude.VehicleAttitude` (``vehicle``)."""
+
+    nav: NavState
+    dev: DeviceState
+    ctl: ControlState
+    sp: SetpointState
+    streams: Streams
+    count: Counters
     vehicle: tuple
 
 
-#: What a manager is made of, not what it evolves (not in a ManagerState).
-_FIXED = frozenset({"cfg", "aimer", "L3", "_period", "vehicle"})
+def _view(group: str, name: str, doc: str = ""):
+    """A read-only attribute of the manager: ``group.name`` (the groups are the state)."""
+    return property(lambda self: getattr(getattr(self, group), name), doc=doc)
 
 
 @dataclass(frozen=True)
@@ -195,97 +303,105 @@ class GimbalManager:
     Parameters
     ----------
     config : ManagerConfig
+
+    Its frozen :class:`ManagerParams` are ``params``; what it evolves is the vehicle
+    attitude ``vehicle`` and six groups: ``nav`` (:class:`NavState`), ``dev``
+    (:class:`DeviceState`), ``ctl`` (:class:`ControlState`), ``sp`` (:class:`SetpointState`),
+    ``streams`` (:class:`Streams`) and ``count`` (:class:`Counters`). :attr:`state` snapshots
+    them all. Callers read it through read-only attributes and change it only by messages
+    and the methods :meth:`request_local`, :meth:`set_autopilot`, :meth:`take_output_trigger`
+    and :meth:`note`.
     """
 
     def __init__(self, config: ManagerConfig | None = None):
-        cfg = self.cfg = config or ManagerConfig()
-        self.aimer = Aimer(cfg.mount, sequence=cfg.mount_sequence)
-        self.L3 = self.aimer.C_turntable_from_body
+        self.params = ManagerParams.of(config or ManagerConfig())
+        cfg = self.params.cfg
         self.vehicle = VehicleAttitude(cfg.filter)
-        #: Whose attitude, position, home and autopilot state are the vehicle's:
-        #: ``(sysid, compid)``, None for nobody's. ``(cfg.sysid, 1)`` by default; the service
-        #: sets None and then the identity of the first autopilot heartbeat on the link
-        #: named by ``--autopilot`` (so no other link's messages are ever believed).
-        self.autopilot: tuple | None = (cfg.sysid, 1)
-        self.attitude_source = ""
-        self.position = Position()
-        self.home: tuple | None = None  # lat, lon, alt MSL
-        self.others: dict[int, Position] = {}  # sysid -> position
-        self.control: Control = NEUTRAL
-        self.remembered: dict[str, Control] = {}  # last control of each kind (DO_MOUNT_CONFIGURE)
-        self.controllers = Controllers()
-        self.device_info = None  # last GIMBAL_DEVICE_INFORMATION
-        self.device_status = None  # last GIMBAL_DEVICE_ATTITUDE_STATUS
-        self.device_status_time = -1.0
-        self.device_seen = -math.inf
-        self.pitch_limits = (cfg.pitch_min, cfg.pitch_max)
-        self.yaw_limits = (-math.pi, math.pi)
-        self.device_caps = out_.DEFAULT_DEVICE_CAPS
-        self.intervals = dict(DEFAULT_INTERVALS)
-        self.autopilot_state_heard = -math.inf
-        self.attitude_lost = True
-        self._ever_attitude = False
-        self._last_quat = -math.inf
-        self._period = 1.0 / cfg.rate
-        self._sample_interval = math.inf  # smoothed interval between attitude arrivals
-        self._next = {k: 0.0 for k in self.intervals} | {"setpoint": 0.0, MSG_AUTOPILOT_STATE: 0.0}
-        self._t0: float | None = None
-        self._home_requested = -1e9
-        self._info_requested = -1e9
-        self._intervals_asked = 0
-        self._intervals_time = -1e9
-        self._limits = joint_limits(self.pitch_limits)
-        self.last_q = (1.0, 0.0, 0.0, 0.0)
-        self.last_flags = 0
-        self.last_los = None  # wanted LOS in ENU
-        self.last_joint = (0.0, 0.0)
-        self.setpoints_sent = 0
-        self.denied = 0
-        self.errors = 0
-        self.statustexts: list[str] = []
-        self.last_output_trigger: float | None = None  # arrival time of a triggering sample
+        pl = (cfg.pitch_min, cfg.pitch_max)
+        self.nav = NavState(autopilot=(cfg.sysid, 1))
+        self.dev = DeviceState(pitch_limits=pl, joint_limits=joint_limits(pl))
+        self.ctl = ControlState()
+        self.sp = SetpointState()
+        self.streams = Streams()
+        self.count = Counters()
+
+    @property
+    def cfg(self) -> ManagerConfig:
+        return self.params.cfg
+
+    # what the service, the live page and the status read (the groups hold the state)
+    autopilot = _view("nav", "autopilot", "The vehicle's (sysid, compid); None: nobody's.")
+    attitude_source = _view("nav", "attitude_source")
+    position = _view("nav", "position")
+    home = _view("nav", "home")
+    attitude_lost = _view("nav", "attitude_lost")
+    control = _view("ctl", "control", "The control value in force.")
+    device_status = _view("dev", "status", "The last GIMBAL_DEVICE_ATTITUDE_STATUS.")
+    device_status_time = _view("dev", "status_time")
+    pitch_limits = _view("dev", "pitch_limits")
+    last_los = _view("sp", "los", "The wanted line of sight of the last set-point, ENU.")
+    last_joint = _view("sp", "joint")
+    setpoints_sent = _view("count", "setpoints_sent")
+    denied = _view("count", "denied")
+    errors = _view("count", "errors")
+    statustexts = _view("count", "statustexts")
 
     @property
     def state(self) -> ManagerState:
         """A snapshot of the manager; :meth:`restore` (on this or another manager of the
         same config) continues exactly from it."""
-        return ManagerState({k: copy.deepcopy(v) for k, v in vars(self).items()
-                             if k not in _FIXED}, self.vehicle.state)
+        return ManagerState(*(copy.deepcopy(getattr(self, g)) for g in _GROUPS),
+                            vehicle=self.vehicle.state)
 
     def restore(self, state: ManagerState) -> None:
-        for k, v in state.values.items():
-            setattr(self, k, copy.deepcopy(v))
+        for g in _GROUPS:
+            setattr(self, g, copy.deepcopy(getattr(state, g)))
         self.vehicle.restore(state.vehicle)
+
+    # ------------------------------------------------------------------ the service's
+    def set_autopilot(self, ident: tuple | None) -> None:
+        """Whose messages are the vehicle's from now on (None: nobody's)."""
+        self.nav.autopilot = ident
+
+    def take_output_trigger(self) -> float | None:
+        """The arrival time of the attitude sample that triggered the last set-point, once
+        (None: it was the timer's, or already taken)."""
+        t, self.sp.trigger = self.sp.trigger, None
+        return t
+
+    def note(self, text: str) -> None:
+        """Keep ``text`` among the last 20 status texts (the status shows them)."""
+        self.count.statustexts.append(text)
+        del self.count.statustexts[:-20]
 
     # ------------------------------------------------------------------ helpers
     @property
     def primary(self) -> tuple:
-        return self.controllers.primary
+        return self.ctl.controllers.primary
 
     @property
     def secondary(self) -> tuple:
-        return self.controllers.secondary
+        return self.ctl.controllers.secondary
 
     @property
     def device(self) -> tuple:
         return (self.cfg.sysid, self.cfg.device_compid)
 
     def _boot_ms(self, now: float) -> int:
-        if self._t0 is None:
-            self._t0 = now
-        return int((now - self._t0) * 1000) & 0xFFFFFFFF
+        if self.streams.t0 is None:
+            self.streams.t0 = now
+        return int((now - self.streams.t0) * 1000) & 0xFFFFFFFF
 
     def _text(self, text: str, out, severity=M.MAV_SEVERITY_WARNING):
-        self.statustexts.append(text)
-        del self.statustexts[:-20]
+        self.note(text)
         out.append(out_.statustext(text, severity))
 
     def _from_vehicle(self, msg) -> bool:
-        return self.autopilot is not None and _sender(msg) == self.autopilot
+        return self.nav.autopilot is not None and _sender(msg) == self.nav.autopilot
 
     @property
     def _vehicle_cmd_target(self) -> tuple:
-        return self.autopilot or (self.cfg.sysid, 1)
+        return self.nav.autopilot or (self.cfg.sysid, 1)
 
     def _from_device(self, msg) -> bool:
         return _sender(msg) == self.device
@@ -300,19 +416,19 @@ class GimbalManager:
         return _int_or(v, 0) in (0, self.cfg.device_compid)
 
     def _lost_neutral(self) -> bool:
-        return self.attitude_lost and self._ever_attitude and self.cfg.on_attitude_loss == \
-            "neutral"
+        nav = self.nav
+        return nav.attitude_lost and nav.ever_attitude and self.cfg.on_attitude_loss == "neutral"
 
     @property
     def flags(self) -> int:
         """GIMBAL_MANAGER_FLAGS currently applied."""
-        if self._lost_neutral() and self.control.kind != "retract":
+        if self._lost_neutral() and self.ctl.control.kind != "retract":
             return NEUTRAL.manager_flags
-        return self.control.manager_flags
+        return self.ctl.control.manager_flags
 
     @property
     def mode(self) -> str:
-        c = self.control
+        c = self.ctl.control
         if c.kind == "pointing":
             rate = (not math.isfinite(c.pitch.target) and c.pitch.rate) or \
                 (not math.isfinite(c.yaw.target) and c.yaw.rate)
@@ -320,7 +436,7 @@ class GimbalManager:
         return c.kind
 
     def target_summary(self, now: float) -> dict:
-        c = self.control
+        c = self.ctl.control
         p, y = c.angles(now) if c.kind == "pointing" else (_NAN, _NAN)
         return {"pitch_deg": math.degrees(p), "yaw_deg": math.degrees(y), "lat": c.lat,
                 "lon": c.lon, "alt_msl": c.alt, "sysid": c.sysid}
@@ -330,7 +446,7 @@ class GimbalManager:
         def current(earth: bool):
             C = self.vehicle.matrix_at(now)
             h = heading(C) if C is not None else 0.0
-            los = self.last_los
+            los = self.sp.los
             if los is None:
                 return 0.0, (h if earth else 0.0)
             pitch = math.atan2(los[2], math.hypot(los[0], los[1]))
@@ -339,9 +455,9 @@ class GimbalManager:
         return current
 
     def _set_control(self, c: Control, now: float) -> None:
-        self.control = c
-        self.remembered[c.kind] = c
-        self._next["setpoint"] = now  # the new set-point at once
+        self.ctl.control = c
+        self.ctl.remembered[c.kind] = c
+        self.streams.next["setpoint"] = now  # the new set-point at once
 
     def request_local(self, kind: str, now: float, **v) -> str | None:
         """A control from the manager's own user interface (the live page): ``kind``
@@ -355,12 +471,12 @@ class GimbalManager:
             c = pointing(M.GIMBAL_MANAGER_FLAGS_YAW_LOCK, v["pitch"], v["yaw"], _NAN, _NAN,
                          current=self._current(now), now=now)
         elif kind == "location":
-            c = roi_location(v["lat"], v["lon"], v["alt"], M.MAV_FRAME_GLOBAL, home=self.home,
+            c = roi_location(v["lat"], v["lon"], v["alt"], M.MAV_FRAME_GLOBAL, home=self.nav.home,
                              now=now)
         else:
             c = NEUTRAL
         self._set_control(c, now)
-        self.statustexts.append(f"live page: target {kind}")
+        self.count.statustexts.append(f"live page: target {kind}")
         return None
 
     # ------------------------------------------------------------------ messages
@@ -374,7 +490,7 @@ class GimbalManager:
             h(self, msg, now, out)
         except (ValueError, TypeError, ZeroDivisionError, OverflowError, IndexError) as e:
             # a malformed field (NaN where a number must be, a zero quaternion...)
-            self.errors += 1
+            self.count.errors += 1
             if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT") and self._for_me(msg) and \
                     msg.target_component != 0:
                 out.append(out_.ack(msg.command, FAILED, _sender(msg)))
@@ -383,44 +499,44 @@ class GimbalManager:
 
     def _on_heartbeat(self, msg, now, out):
         s = _sender(msg)
-        if s == self.autopilot and now - self._last_quat > 2.0 and \
-                self._intervals_asked < 3 and now - self._intervals_time > 5.0:
+        if s == self.nav.autopilot and now - self.nav.last_quat > 2.0 and \
+                self.streams.intervals_asked < 3 and now - self.streams.intervals_time > 5.0:
             # ask the autopilot for ATTITUDE_QUATERNION at 100 Hz and positions at 10 Hz
             # (ArduPilot does not stream ATTITUDE_QUATERNION by default)
-            self._intervals_asked += 1
-            self._intervals_time = now
+            self.streams.intervals_asked += 1
+            self.streams.intervals_time = now
             for mid, us in ((31, 10_000), (33, 100_000)):
                 out.append(out_.command_long(s, 511, mid, us))
         if s == self.device:
-            self.device_seen = now
-            if self.device_info is None and now - self._info_requested > 2.0:
-                self._info_requested = now
+            self.dev.seen = now
+            if self.dev.info is None and now - self.streams.info_requested > 2.0:
+                self.streams.info_requested = now
                 out.append(out_.command_long(self.device, 512, MSG_GIMBAL_DEVICE_INFORMATION))
 
     def _on_attitude(self, msg, now, out):
         if not self._from_vehicle(msg):
             return
         quat = msg.get_type() == "ATTITUDE_QUATERNION"
-        if not quat and now - self._last_quat < 1.0:
+        if not quat and now - self.nav.last_quat < 1.0:
             return  # ATTITUDE_QUATERNION is flowing: that one is used
         ang, w, boot_s, C = read_attitude(msg)  # ValueError if not finite
         if quat:
-            self._last_quat = now
+            self.nav.last_quat = now
         v = self.vehicle
         if v.known:
             dt = min(max(now - v.t_arrival, 0.0), 1.0)
-            si = self._sample_interval
-            self._sample_interval = dt if not math.isfinite(si) else 0.9 * si + 0.1 * dt
+            si = self.nav.sample_interval
+            self.nav.sample_interval = dt if not math.isfinite(si) else 0.9 * si + 0.1 * dt
         v.take(ang, w, boot_s, now, C)
-        self.attitude_source = msg.get_type()
-        self._ever_attitude = True
-        if self.attitude_lost:
-            self.attitude_lost = False
+        self.nav.attitude_source = msg.get_type()
+        self.nav.ever_attitude = True
+        if self.nav.attitude_lost:
+            self.nav.attitude_lost = False
             self._text("gimbal: vehicle attitude received", out, M.MAV_SEVERITY_INFO)
         # the sample that makes a set-point due computes it: up to a quarter period early
         # (so an arrival jittering around the schedule never loses to the timer)
-        if now >= self._next["setpoint"] - 0.25 * self._period:
-            self.last_output_trigger = now
+        if now >= self.streams.next["setpoint"] - 0.25 * self.params.period:
+            self.sp.trigger = now
             out.extend(self._output(now))
 
     def _on_global_position(self, msg, now, out):
@@ -431,11 +547,11 @@ class GimbalManager:
         pos = Position(lat, lon, alt, (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01), now)
         if not self._from_vehicle(msg):
             if s[0] != self._vehicle_cmd_target[0]:
-                self.others[s[0]] = pos  # another system (MAV_CMD_DO_SET_ROI_SYSID)
+                self.nav.others[s[0]] = pos  # another system (MAV_CMD_DO_SET_ROI_SYSID)
             return
-        self.position = pos
-        if self.home is None and now - self._home_requested > 2.0:
-            self._home_requested = now
+        self.nav.position = pos
+        if self.nav.home is None and now - self.streams.home_requested > 2.0:
+            self.streams.home_requested = now
             out.append(self._request_home())
 
     def _request_home(self):
@@ -447,31 +563,31 @@ class GimbalManager:
         lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
         if not (abs(lat) <= 90 and abs(lon) <= 180):
             raise ValueError("HOME_POSITION out of range")
-        self.home = (lat, lon, msg.altitude * 1e-3)
+        self.nav.home = (lat, lon, msg.altitude * 1e-3)
 
     def _on_autopilot_state(self, msg, now, out):
         if self._from_vehicle(msg):
-            self.autopilot_state_heard = now  # the autopilot sends its own: ours stops
+            self.nav.autopilot_state_heard = now  # the autopilot sends its own: ours stops
 
     def _on_device_information(self, msg, now, out):
         if not self._from_device(msg):
             return
-        self.device_info = msg
-        self.device_seen = now
-        self.device_caps = int(msg.cap_flags)
+        self.dev.info = msg
+        self.dev.seen = now
+        self.dev.caps = int(msg.cap_flags)
         lo, hi = msg.pitch_min, msg.pitch_max
         if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
-            self.pitch_limits = (lo, hi)
-            self._limits = joint_limits(self.pitch_limits)
+            self.dev.pitch_limits = (lo, hi)
+            self.dev.joint_limits = joint_limits(self.dev.pitch_limits)
         lo, hi = msg.yaw_min, msg.yaw_max
         if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
-            self.yaw_limits = (lo, hi)
+            self.dev.yaw_limits = (lo, hi)
 
     def _on_device_status(self, msg, now, out):
         if not self._from_device(msg):
             return
-        self.device_status = msg
-        self.device_status_time = self.device_seen = now
+        self.dev.status = msg
+        self.dev.status_time = self.dev.seen = now
 
     def _on_set_attitude(self, msg, now, out):
         self._message_control(msg, now, lambda cur: pointing_from_quat(
@@ -489,11 +605,11 @@ class GimbalManager:
         if not (self._for_me(msg) and self._device_ok(msg.gimbal_device_id)):
             return
         try:
-            if not may_command(self.controllers, _sender(msg)):
+            if not may_command(self.ctl.controllers, _sender(msg)):
                 raise Refused(DENIED, "not in control")
             self._set_control(decode(self._current(now)), now)
         except Refused:
-            self.denied += 1
+            self.count.denied += 1
 
     def _on_command(self, msg, now, out):
         if not self._for_me(msg):
@@ -544,7 +660,7 @@ class GimbalManager:
 
     def _relay_to_device(self, req, now, out):
         """Pass a request for the device's own messages on to the device (it answers)."""
-        if now - self.device_seen > 5.0:
+        if now - self.dev.seen > 5.0:
             raise Refused(FAILED, "no gimbal device heard")
         out.append(out_.command_long(self.device, req.command, *req.p))
         return ACCEPTED
@@ -560,22 +676,22 @@ class GimbalManager:
             return None if req.broadcast else UNSUPPORTED
         default = (1.0 / self.cfg.autopilot_state_rate if mid == MSG_AUTOPILOT_STATE
                    else DEFAULT_INTERVALS[mid])
-        self.intervals[mid] = None if us < 0 else (default if us == 0 else us * 1e-6)
-        self._next[mid] = now
+        self.streams.intervals[mid] = None if us < 0 else (default if us == 0 else us * 1e-6)
+        self.streams.next[mid] = now
         return ACCEPTED
 
     def _cmd_configure(self, req, now, out):
         if self._device_param(req, 6) is not None:
             return None
-        self.controllers = configure(self.controllers, req.sender, *req.p[:4])
+        self.ctl.controllers = configure(self.ctl.controllers, req.sender, *req.p[:4])
         out.append(self.status_message(now))  # the new control at once
         return ACCEPTED
 
     def _cmd_pitchyaw(self, req, now, out):
         if self._device_param(req, 6) is not None:
             return None
-        if not may_command(self.controllers, req.sender):
-            self.denied += 1
+        if not may_command(self.ctl.controllers, req.sender):
+            self.count.denied += 1
             return DENIED
         p = req.p
         c = pointing(p[4], p[0] * _D2R, p[1] * _D2R, p[2] * _D2R, p[3] * _D2R,
@@ -585,9 +701,9 @@ class GimbalManager:
 
     def _roi_from(self, req, lat, lon, alt, now):
         if req.frame is None:  # COMMAND_LONG: degrees, MSL
-            return roi_location(lat, lon, alt, M.MAV_FRAME_GLOBAL, home=self.home, now=now,
+            return roi_location(lat, lon, alt, M.MAV_FRAME_GLOBAL, home=self.nav.home, now=now,
                                 source=req.sender)
-        return roi_location(lat * 1e-7, lon * 1e-7, alt, req.frame, home=self.home, now=now,
+        return roi_location(lat * 1e-7, lon * 1e-7, alt, req.frame, home=self.nav.home, now=now,
                             source=req.sender)
 
     def _cmd_roi_location(self, req, now, out):
@@ -609,7 +725,7 @@ class GimbalManager:
         if not 1 <= sysid <= 255:
             raise Refused(FAILED, "ROI_SYSID needs a system id 1..255")
         self._set_control(Control("sysid", sysid=sysid, t0=now, source=req.sender), now)
-        if sysid not in self.others:
+        if sysid not in self.nav.others:
             self._text(f"gimbal: no position from system {sysid} yet", out, M.MAV_SEVERITY_INFO)
         return ACCEPTED
 
@@ -637,7 +753,7 @@ class GimbalManager:
         kind = {v: k for k, v in MOUNT_MODE.items()}.get(mode)
         if kind is None:
             raise Refused(UNSUPPORTED, f"mount mode {req.p[0]:g} not supported")
-        c = self.remembered.get(kind)
+        c = self.ctl.remembered.get(kind)
         if c is None and kind in ("location", "sysid"):
             raise Refused(FAILED, f"no {kind} target set yet")
         if c is None:
@@ -647,24 +763,25 @@ class GimbalManager:
         return ACCEPTED
 
     def _cmd_mount_control(self, req, now, out):
-        self._set_control(mount_control(req.p, home=self.home, now=now, source=req.sender), now)
+        self._set_control(mount_control(req.p, home=self.nav.home, now=now, source=req.sender), now)
         return ACCEPTED
 
     # ------------------------------------------------------------------ output
     def information_message(self, now):
-        lo, hi = max(self.pitch_limits[0], -math.pi / 2), min(self.pitch_limits[1], math.pi / 2)
-        return out_.manager_information(self._boot_ms(now), self.device_caps,
-                                        self.cfg.device_compid, (lo, hi), self.yaw_limits)
+        d = self.dev
+        lo, hi = max(d.pitch_limits[0], -math.pi / 2), min(d.pitch_limits[1], math.pi / 2)
+        return out_.manager_information(self._boot_ms(now), d.caps, self.cfg.device_compid,
+                                        (lo, hi), d.yaw_limits)
 
     def status_message(self, now):
         return out_.manager_status(self._boot_ms(now), self.flags, self.cfg.device_compid,
-                                   self.controllers)
+                                   self.ctl.controllers)
 
     def _reported(self):
         """(C_camera_from_geo, yaw frame, the vehicle's heading then) of the device's last
         GIMBAL_DEVICE_ATTITUDE_STATUS; None while there is none usable."""
-        s = self.device_status
-        C_veh = self.vehicle.matrix_at(self.device_status_time)
+        s = self.dev.status
+        C_veh = self.vehicle.matrix_at(self.dev.status_time)
         frame = None if s is None else yaw_frame(s.flags)
         if frame is None or C_veh is None or not all(math.isfinite(x) for x in s.q) or \
                 sum(x * x for x in s.q) < 1e-6:  # ArduPilot sends q = 0 before any gimbal
@@ -683,78 +800,81 @@ class GimbalManager:
 
     def mount_status_message(self, now):
         p, r, y = self.reported_angles()
-        mode = NEUTRAL.mount_mode if self._lost_neutral() else self.control.mount_mode
+        mode = NEUTRAL.mount_mode if self._lost_neutral() else self.ctl.control.mount_mode
         return out_.mount_status((0, 0), p, r, y, mode)
 
     def _output(self, now) -> list:
         """One GIMBAL_DEVICE_SET_ATTITUDE (and the next output time)."""
-        self._next["setpoint"] = max(self._next["setpoint"] + self._period,
-                                     now + 0.5 * self._period)
-        C = self.vehicle.matrix_at(now, propagate=not self.attitude_lost)
+        nxt, period = self.streams.next, self.params.period
+        nxt["setpoint"] = max(nxt["setpoint"] + period, now + 0.5 * period)
+        C = self.vehicle.matrix_at(now, propagate=not self.nav.attitude_lost)
         if C is None:
             return []
-        lost = self.attitude_lost and self._ever_attitude
-        kind = "neutral" if self._lost_neutral() and self.control.kind != "retract" else \
-            self.control.kind
+        lost = self.nav.attitude_lost and self.nav.ever_attitude
+        kind = "neutral" if self._lost_neutral() and self.ctl.control.kind != "retract" else \
+            self.ctl.control.kind
         if lost and self.cfg.on_attitude_loss == "hold":
-            q, flags = self.last_q, self.last_flags  # the last earth-frame set-point, unchanged
+            q, flags = self.sp.q, self.sp.flags  # the last earth-frame set-point, unchanged
         elif kind in ("neutral", "retract"):
             q = (1.0, 0.0, 0.0, 0.0)  # forward, level, yaw in the vehicle frame
             flags = (M.GIMBAL_DEVICE_FLAGS_RETRACT if kind == "retract" else
                      M.GIMBAL_DEVICE_FLAGS_NEUTRAL) | M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
-            self.last_los = los_vector(heading(C), 0.0, check=False)
+            self.sp.los = los_vector(heading(C), 0.0, check=False)
         else:
-            los = wanted_los(self.control, now, C, self.position, self.others)
+            los = wanted_los(self.ctl.control, now, C, self.nav.position, self.nav.others)
             if los is None:
-                los = self.last_los  # not computable (yet): hold the last line of sight
+                los = self.sp.los  # not computable (yet): hold the last line of sight
             if los is None:
                 return []
-            self.last_los = los
-            az, el = joint_setpoint(self.aimer, self._limits, C, los, self.last_joint)
-            self.last_joint = (az, el)
-            q = device_quaternion(az, el, C, self.L3 if self.cfg.setpoint == "camera" else None)
+            self.sp.los = los
+            az, el = joint_setpoint(self.params.aimer, self.dev.joint_limits, C, los, self.sp.joint)
+            self.sp.joint = (az, el)
+            q = device_quaternion(az, el, C,
+                                  self.params.L3 if self.cfg.setpoint == "camera" else None)
             flags = _SETPOINT_EARTH
-        self.last_q, self.last_flags = q, flags
-        self.setpoints_sent += 1
+        self.sp.q, self.sp.flags = q, flags
+        self.count.setpoints_sent += 1
         return [out_.device_set_attitude(self.device, flags, q)]
 
     def autopilot_state_message(self, now):
         v = self.vehicle
         a = v.raw_angles  # the autopilot's attitude as received, not filtered
         q = quat_from_attitude(attitude_matrix(*(float(x) for x in a), check=False), check=False)
-        pos = self.position
+        pos = self.nav.position
         vel = pos.vel_ned if now - pos.t < 1.0 else (_NAN, _NAN, _NAN)
         return out_.autopilot_state(self.device, v.boot_s * 1e6, tuple(float(x) for x in q),
                                     (now - v.t_sample) * 1e6, vel, -float(v.rates[2]),
-                                    not self.attitude_lost)
+                                    not self.nav.attitude_lost)
 
     def update(self, now: float) -> list:
         """Everything due at ``now``: heartbeat, status, MOUNT_STATUS, set-point, autopilot
         state."""
         out: list = []
         v = self.vehicle
-        if self._t0 is None:
-            self._t0 = now
-        if self._ever_attitude and not self.attitude_lost and \
+        if self.streams.t0 is None:
+            self.streams.t0 = now
+        if self.nav.ever_attitude and not self.nav.attitude_lost and \
                 now - v.t_arrival > self.cfg.attitude_timeout:
-            self.attitude_lost = True
+            self.nav.attitude_lost = True
             what = "holding" if self.cfg.on_attitude_loss == "hold" else "neutral"
             self._text(f"gimbal: no vehicle attitude for {self.cfg.attitude_timeout:g} s, "
                        f"{what}", out)
-        streams = {MSG_HEARTBEAT: lambda t: out_.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER),
-                   MSG_GIMBAL_MANAGER_STATUS: self.status_message,
-                   MSG_MOUNT_STATUS: self.mount_status_message,
-                   MSG_GIMBAL_MANAGER_INFORMATION: self.information_message}
-        for mid, make in streams.items():
-            period = self.intervals.get(mid)
-            if period is not None and now >= self._next[mid]:
-                self._next[mid] = max(self._next[mid] + period, now + 0.5 * period)
+        makers = {MSG_HEARTBEAT: lambda t: out_.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER),
+                  MSG_GIMBAL_MANAGER_STATUS: self.status_message,
+                  MSG_MOUNT_STATUS: self.mount_status_message,
+                  MSG_GIMBAL_MANAGER_INFORMATION: self.information_message}
+        st = self.streams
+        nxt = st.next
+        for mid, make in makers.items():
+            period = st.intervals.get(mid)
+            if period is not None and now >= nxt[mid]:
+                nxt[mid] = max(nxt[mid] + period, now + 0.5 * period)
                 out.append(make(now))
-        aps_period = self.intervals.get(MSG_AUTOPILOT_STATE, 1.0 / self.cfg.autopilot_state_rate)
-        if aps_period is not None and now >= self._next[MSG_AUTOPILOT_STATE] and v.known:
-            self._next[MSG_AUTOPILOT_STATE] = max(self._next[MSG_AUTOPILOT_STATE] + aps_period,
-                                                  now + 0.5 * aps_period)
-            if now - self.autopilot_state_heard > 1.0:  # the autopilot does not send its own
+        aps_period = st.intervals.get(MSG_AUTOPILOT_STATE, 1.0 / self.cfg.autopilot_state_rate)
+        if aps_period is not None and now >= nxt[MSG_AUTOPILOT_STATE] and v.known:
+            nxt[MSG_AUTOPILOT_STATE] = max(nxt[MSG_AUTOPILOT_STATE] + aps_period,
+                                           now + 0.5 * aps_period)
+            if now - self.nav.autopilot_state_heard > 1.0:  # the autopilot does not send its own
                 out.append(self.autopilot_state_message(now))
         if now >= self._timer_out(now):
             out.extend(self._output(now))
@@ -765,19 +885,21 @@ class GimbalManager:
         set-point rate, the samples drive the output and the timer only stands in for a
         missing one (1.5 sample intervals late); while it streams slower, the timer runs
         at the rate, a little late so that a sample arriving on time triggers it."""
+        due, period = self.streams.next["setpoint"], self.params.period
         if now - self.vehicle.t_arrival >= 0.1:
-            return self._next["setpoint"]
-        si = self._sample_interval
-        if si <= 1.05 * self._period:
-            return self._next["setpoint"] + 1.5 * si
-        return self._next["setpoint"] + min(0.5 * self._period, 0.005)
+            return due
+        si = self.nav.sample_interval
+        if si <= 1.05 * period:
+            return due + 1.5 * si
+        return due + min(0.5 * period, 0.005)
 
     def next_deadline(self, now: float = 0.0) -> float:
         """Earliest time :meth:`update` has something to do."""
+        st = self.streams
         ts = [self._timer_out(now)]
-        ts += [self._next[k] for k, p in self.intervals.items() if p is not None]
-        if self.vehicle.known and self.intervals.get(MSG_AUTOPILOT_STATE, 1.0) is not None:
-            ts.append(self._next[MSG_AUTOPILOT_STATE])
+        ts += [st.next[k] for k, p in st.intervals.items() if p is not None]
+        if self.vehicle.known and st.intervals.get(MSG_AUTOPILOT_STATE, 1.0) is not None:
+            ts.append(st.next[MSG_AUTOPILOT_STATE])
         return min(ts)
 
     @property
@@ -789,13 +911,13 @@ class GimbalManager:
     def pointing_error(self) -> float:
         """Angle (rad) between the wanted LOS and the device's reported boresight (NaN)."""
         r = self._reported()
-        if r is None or self.last_los is None:
+        if r is None or self.sp.los is None:
             return _NAN
         b = r[0][1]  # the camera's forward axis y, ENU
         if r[1] == "vehicle":  # yaw relative to the vehicle: rotate by the heading
             c, sn = math.cos(r[2]), math.sin(r[2])
             b = np.array([c * b[0] + sn * b[1], -sn * b[0] + c * b[1], b[2]])
-        return math.acos(float(np.clip(np.dot(b, self.last_los), -1.0, 1.0)))
+        return math.acos(float(np.clip(np.dot(b, self.sp.los), -1.0, 1.0)))
 
 
 #: The manager's message handlers, by message type (explicit: nothing is found by name).

@@ -165,7 +165,7 @@ class Service:
             self.close()
             raise
         self.manager = GimbalManager(mc)
-        self.manager.autopilot = None  # nobody's vehicle state until the autopilot's heartbeat
+        self.manager.set_autopilot(None)  # nobody's vehicle state until the autopilot's heartbeat
         self.vehicle_id: tuple | None = None
         self.conflicts: dict = {}  # (sysid, compid, link name) -> report
         self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
@@ -260,7 +260,7 @@ class Service:
                 msg.get_type() == "HEARTBEAT" and msg.autopilot != M.MAV_AUTOPILOT_INVALID:
             self.vehicle_id = ident
             self.router.pin(ident[0], ident[1], source, now)
-            self.manager.autopilot = ident
+            self.manager.set_autopilot(ident)
             if ident[0] != self.cfg.manager.sysid:
                 self._report(f"autopilot is system {ident[0]}, not {self.cfg.manager.sysid}",
                              now)
@@ -281,17 +281,15 @@ class Service:
 
     def _report(self, text: str, now: float) -> None:
         """A STATUSTEXT from the manager (and in the status' ``statustext``)."""
-        self.manager.statustexts.append(text)
-        del self.manager.statustexts[:-20]
+        self.manager.note(text)
         self.emit(self._mgr, statustext(text), now)
 
     def emit(self, endpoint: _Internal, msg, now: float, depth: int = 0) -> None:
         """Pack ``msg`` as ``endpoint``'s component and route it."""
         pack_next(msg, endpoint.encoder)
         t = msg.get_type()
-        if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.last_output_trigger is not None:
+        if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.take_output_trigger() is not None:
             self.latencies.append(time.perf_counter() - self._read_time)
-            self.manager.last_output_trigger = None
             del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
