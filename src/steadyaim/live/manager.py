@@ -155,7 +155,7 @@ class ManagerConfig:
                 raise ValueError(f"{n} must be within 1..255; got {v}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # (holds an array: compared by identity)
 class ManagerParams:
     """What a manager is made of and never changes: its config and the coefficients
     derived from it (the mount's :class:`~steadyaim.Aimer` and ``L3``, the set-point period)."""
