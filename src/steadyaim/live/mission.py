@@ -312,7 +312,7 @@ class MissionFollower:
         out: list = []
         if self.items is None or not 0 <= seq < len(self.items):
             return out
-        self.mgr.next_waypoint = self._waypoint(seq)
+        self.mgr.set_next_waypoint(self._waypoint(seq))
         if seq == self._block_for:
             return out
         self._block_for = seq
