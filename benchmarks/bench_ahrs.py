@@ -1,15 +1,19 @@
-"""IMU orientation (issue 12): steadyaim.ahrs against VQF, x-io Fusion and the ahrs package.
+"""IMU orientation (issues 12, 26): steadyaim.ahrs against VQF, x-io Fusion and the ahrs package.
 
-Accuracy: the four BROAD trials in tests/data/broad, 9D, every method with the same
-parameters for every trial (defaults; Madgwick/Mahony at BROAD's best common gains),
-scored exactly as BROAD scores (steadyaim.ahrs.broad_rmse), mean over the trials.
+Accuracy: every BROAD trial in ``../shared/data/imu/broad`` (18 trials; else the four in
+tests/data/broad), 9D, every method with the same parameters for every trial (defaults;
+Madgwick/Mahony at BROAD's best common gains), scored exactly as BROAD scores
+(steadyaim.ahrs.broad_rmse), per trial, mean per class of motion and overall. The MEKF's
+data-chosen defaults come from leave-one-trial-out tuning on these same trials
+(benchmarks/ahrs_loo.py, docs/ahrs.md "Honest tuning"): these are in-sample scores.
 Speed: per-sample time of a batch run over one trial and of one-sample update calls,
 median of repeats, in the same run. VQF's batch and offline are C++ behind one call;
 Fusion has no batch call (a Python loop over its C update); the ahrs package is pure
-Python/numpy (timed on the first 5000 samples).
+Python/numpy.
 
-Goals: 9D total and inclination RMSE at or below VQF's (defaults, online); batch
-per sample at or below VQF's C++ batch; one step() <= 2 µs.
+Goals (issue 26): per class, mean total and inclination RMSE at or below VQF's (online vs
+online, offline vs offline); overall total >= 5 % below VQF's; batch per sample at or
+below VQF's C++ batch; step() at or below VQF's update() + getQuat9D().
 """
 
 from __future__ import annotations
@@ -22,7 +26,10 @@ from _timing import median_time, row
 import steadyaim.ahrs as sa
 from steadyaim.io.imu import load_broad
 
-DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "broad"
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT / ".." / "shared" / "data" / "imu" / "broad"
+DATA = SHARED if SHARED.is_dir() else ROOT / "tests" / "data" / "broad"
+SPEED_TRIAL = "07_undisturbed_fast_rotation_B.hdf5"
 H = np.sqrt(0.5)
 
 
@@ -68,6 +75,13 @@ def _ahrs_pkg(t, which, n=None):
     return _nwu_to_enu(f.Q)
 
 
+def trial_class(name: str) -> str:
+    """The class of motion of a BROAD trial, from its name (as benchmarks/ahrs_loo.py)."""
+    from ahrs_loo import trial_class as tc
+
+    return tc(name)
+
+
 def run(quick: bool) -> list[dict]:
     import vqf
 
@@ -91,25 +105,34 @@ def run(quick: bool) -> list[dict]:
         "ahrs package Madgwick (gain 0.12)": lambda t: _ahrs_pkg(t, "madgwick"),
     }
     out = []
-    print("  accuracy: BROAD trials " + ", ".join(t.name[:2] for t in trials)
-          + " (9D, mean RMSE in degrees: total / heading / inclination)")
-    acc = {}
+    print(f"  accuracy: {len(trials)} BROAD trials in {DATA.name}/ (9D, RMSE in degrees: "
+          "total / heading / inclination), mean per class of motion")
+    per = {}
     for name, fn in methods.items():
-        r = np.array([[v for v in sa.broad_rmse(fn(t), t.opt_quat, t.movement).values()]
-                      for t in trials])
-        acc[name] = r.mean(axis=0)
-        per = " ".join(f"{x:5.2f}" for x in r[:, 0])
-        print(f"  {name:<44s} {acc[name][0]:6.3f} {acc[name][1]:6.3f} {acc[name][2]:6.3f}"
-              f"   per trial total: {per}")
-        out.append({"name": f"accuracy {name}", "total_rmse_deg": float(acc[name][0]),
-                    "heading_rmse_deg": float(acc[name][1]),
-                    "inclination_rmse_deg": float(acc[name][2]),
-                    "per_trial_total_deg": r[:, 0].tolist()})
-    ours, theirs = acc["steadyaim mekf (default)"], acc["VQF (defaults, online)"]
-    print(f"  mekf / VQF: total {ours[0] / theirs[0]:.3f}, inclination "
-          f"{ours[2] / theirs[2]:.3f} (goal <= 1)")
+        per[name] = {t.name: sa.broad_rmse(fn(t), t.opt_quat, t.movement) for t in trials}
+    classes = {}
+    for t in trials:
+        classes.setdefault(trial_class(t.name), []).append(t.name)
+    classes["all"] = [t.name for t in trials]
+    keys = ("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg")
+    for c, names in classes.items():
+        print(f"  -- {c} ({len(names)} trials)")
+        for name in methods:
+            m = [float(np.mean([per[name][n][k] for n in names])) for k in keys]
+            print(f"     {name:<50s} {m[0]:6.3f} {m[1]:6.3f} {m[2]:6.3f}")
+            out.append({"name": f"accuracy {name} [{c}]", "class": c, "trials": names,
+                        **dict(zip(keys, m))})
+    for name in methods:
+        out.append({"name": f"accuracy {name} per trial", "per_trial": per[name]})
+    for ours, theirs in (("steadyaim mekf (default)", "VQF (defaults, online)"),
+                         ("steadyaim mekf_offline", "VQF offline")):
+        for c, names in classes.items():
+            a = [np.mean([per[ours][n][k] for n in names]) for k in keys]
+            b = [np.mean([per[theirs][n][k] for n in names]) for k in keys]
+            print(f"  {ours} / {theirs} [{c}]: total {a[0] / b[0]:.3f}, inclination "
+                  f"{a[2] / b[2]:.3f} (goal <= 1; overall total <= 0.95)")
 
-    t = trials[1]
+    t = next((x for x in trials if x.name + ".hdf5" == SPEED_TRIAL), trials[0])
     n = t.n
     rep = 3 if quick else 7
     print(f"  speed: trial {t.name} ({n} samples)")
@@ -225,7 +248,7 @@ def count_instructions(k: int = 20000, names=("step", "unchecked", "madgwick", "
 
 
 def _count_child(name: str, k: int) -> None:
-    t = load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
+    t = load_broad(DATA / SPEED_TRIAL)
     warm = _step_calls(t, 200)
     for fn in warm.values():
         fn()
@@ -239,7 +262,7 @@ if __name__ == "__main__":
     if sys.argv[1:2] == ["--count-child"]:
         _count_child(sys.argv[2], int(sys.argv[3]))
     elif sys.argv[1:2] == ["--steps"]:  # the one-sample calls only (seconds, not minutes)
-        trial = load_broad(DATA / "07_undisturbed_fast_rotation_B.hdf5")
+        trial = load_broad(DATA / SPEED_TRIAL)
         tt = {n: median_time(fn, repeat=9) / 20000
               for n, fn in _step_calls(trial, 20000).items()}
         for n, x in tt.items():

@@ -286,3 +286,112 @@ def test_agrees_with_vqf_on_other_recordings(data_dir):
         _, head, incl = _err_deg(q, qv)
         assert np.median(incl) < 0.5 and incl.max() < 2.0
         assert np.percentile(head, 95) < 2.0
+
+
+def _tumbling(seconds, rest_s=5.0, seed=3):
+    """A sensor that rests for ``rest_s`` and then turns about all three axes (sums of
+    sines, 30-80 °/s), level on average; ideal sensors, truth exact (q(t) integrated
+    from the body rate at 8x the sample rate)."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * RATE)
+    k = 8
+    t = np.arange(n * k) / (RATE * k)
+    w = np.zeros((n * k, 3))
+    ramp = np.clip((t - rest_s) / 2.0, 0.0, 1.0)
+    for i in range(3):
+        for f, a in zip(rng.uniform(0.05, 0.4, 3), np.deg2rad(rng.uniform(20, 50, 3))):
+            w[:, i] += a * np.sin(2 * np.pi * f * (t - rest_s) + rng.uniform(0, 2 * np.pi))
+    w *= ramp[:, None]
+    r = Rotation.from_euler("ZXY", [40, 5, -5], degrees=True)
+    rots = [r]
+    for i in range(1, n * k):
+        r = r * Rotation.from_rotvec(w[i] / (RATE * k))
+        rots.append(r)
+    rot = Rotation.concatenate(rots[::k])
+    gyr = w[::k]
+    gyr = np.vstack([w[0], [w[i - k + 1:i + 1].mean(axis=0) for i in range(k, n * k, k)]])
+    _, acc, mag = _sensors(rot, gyr)
+    return gyr, acc, mag, _wxyz(rot)
+
+
+def test_attached_magnet_heading_stays_bounded_and_offset_is_learned():
+    """A magnet fixed to the sensor (a constant offset in sensor coordinates, larger than
+    the horizontal Earth field) from 15 s on, while the sensor tumbles. Truth is known:
+    the heading error stays bounded while the field is disturbed, the offset estimate
+    converges to the true offset (an oracle independent of the filter's heading), and
+    without rejection the heading follows the magnet far away. Batch == step() here too
+    (the disturbance and offset branches run)."""
+    gyr, acc, mag, q_true = _tumbling(90.0)
+    off = np.array([25.0, -18.0, 12.0])
+    start = int(15 * RATE)
+    dist = mag.copy()
+    dist[start:] += off
+    f = ahrs.AhrsFilter(rate_hz=RATE)
+    r = f.run(gyr, acc, dist)
+    _, head, incl = _err_deg(r.q, q_true)
+    assert head.max() < 2.0 and incl.max() < 0.5, (head.max(), incl.max())
+    from steadyaim.estimation.ahrs import _mekf
+
+    b = f.state.vector[_mekf.S_HIB:_mekf.S_HIB + 3]
+    np.testing.assert_allclose(b, off, atol=0.5)
+    assert r.mag_disturbed[start + int(RATE):start + int(3 * RATE)].mean() > 0.9
+    assert r.mag_used[-int(10 * RATE):].mean() > 0.9  # the corrected field is used again
+    # the gyro alone keeps the heading while the offset is unknown (estimate switched off)
+    r0 = ahrs.run(gyr, acc, dist, rate_hz=RATE, mag_offset_tau=0.0)
+    assert _err_deg(r0.q, q_true)[1].max() < 2.0
+    assert r0.mag_disturbed[start + int(RATE):].mean() > 0.9
+    # no rejection at all: the magnet drags the heading
+    naive = ahrs.run(gyr, acc, dist, rate_hz=RATE, mag_offset_tau=0.0, mag_norm_th=1e3,
+                     mag_dip_th=1e3, mag_heading_th=0.0)
+    assert _err_deg(naive.q, q_true)[1].max() > 10.0
+    g = ahrs.AhrsFilter(rate_hz=RATE)
+    qs = np.array([g.step(gyr[i], acc[i], dist[i]) for i in range(len(gyr))])
+    assert np.array_equal(qs, r.q)
+
+
+@pytest.mark.parametrize("turning", [True, False])
+def test_new_constant_field_is_accepted_after_mag_new_time_while_turning(turning):
+    """The Earth field changes for good at t0 (norm x 1.3, dip 8° steeper: a different,
+    homogeneous field). While the sensor turns faster than ``mag_new_min_gyr`` it is
+    accepted between ``mag_new_time`` and ``mag_new_time`` + 2 s after t0 (VQF's new
+    magnetic field acceptance); at rest it is not a steady new field (the sensor does not
+    turn) and waits for ``mag_max_rejection``."""
+    new_time, seconds, t0 = 15.0, 60.0, 10.0
+    if turning:
+        gyr, acc, mag, q_true = _constant_rate((0, 0, 1.0), np.deg2rad(40.0), seconds)
+        rot = Rotation.from_quat(np.column_stack([q_true[:, 1:], q_true[:, :1]]))
+    else:
+        gyr, acc, mag, q_true = _static(seconds)
+        rot = Rotation.from_quat(np.column_stack([q_true[:, 1:], q_true[:, :1]]))
+    dip = np.arctan2(45.0, 20.0) + np.deg2rad(8.0)
+    m2 = 1.3 * np.linalg.norm(M_ENU) * np.array([0.0, np.cos(dip), -np.sin(dip)])
+    i0 = int(t0 * RATE)
+    mag = mag.copy()
+    mag[i0:] = rot[i0:].inv().apply(np.tile(m2, (len(mag) - i0, 1)))
+    r = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_new_time=new_time)
+    dist = r.mag_disturbed
+    assert dist[i0 + int(RATE):i0 + int((new_time - 0.5) * RATE)].all()
+    if turning:
+        assert not dist[i0 + int((new_time + 2.0) * RATE):].any()
+        assert _err_deg(r.q, q_true)[1][-int(RATE):].max() < 1.0  # same North, same heading
+    else:
+        assert dist[i0 + int(RATE):].all()  # 50 s, less than mag_max_rejection (60 s)
+        assert _err_deg(r.q, q_true)[1].max() < 0.1
+
+
+def test_heading_disagreement_alone_flags_a_disturbance():
+    """A field turned by 25° about the vertical (norm and dip unchanged, so only its
+    disagreement with the gyro-propagated heading shows it) is rejected and the heading
+    holds with the heading test on (``mag_heading_th`` 10°, the smoother's default); with
+    it off (0, the online default) the heading follows the turned field."""
+    gyr, acc, mag, q_true = _static(40.0)
+    rot = Rotation.from_quat(np.column_stack([q_true[:, 1:], q_true[:, :1]]))
+    i0 = int(10 * RATE)
+    turned = Rotation.from_euler("z", 25.0, degrees=True).apply(M_ENU)
+    mag = mag.copy()
+    mag[i0:] = rot[i0:].inv().apply(np.tile(turned, (len(mag) - i0, 1)))
+    r = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_heading_th=np.deg2rad(10.0))
+    assert _err_deg(r.q, q_true)[1].max() < 1.0
+    assert r.mag_disturbed[i0 + int(RATE):].all()
+    off = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_heading_th=0.0)
+    assert _err_deg(off.q, q_true)[1][-int(RATE):].min() > 5.0

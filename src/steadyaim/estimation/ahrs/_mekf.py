@@ -50,7 +50,15 @@ P_HEAD0 = 24  # initial heading std (rad)
 P_BCLIP = 25  # bias clip (rad/s)
 P_MREFTAU = 26  # magnetic reference adaptation time constant (s)
 P_W0 = 27  # initial leaky-velocity std (m/s)
-N_PARAMS = 28
+P_MMINUND = 28  # a field must be consistent this long (s) before it is used again
+P_MNEWGYR = 29  # rotation rate (rad/s) above which a steady new field counts as consistent
+P_MDISTH = 30  # heading disagreement (rad) beyond what the heading variance explains; 0: off
+P_MDISTAU = 31  # low-pass time constant of the heading disagreement (s)
+P_HITAU = 32  # memory of the sensor-fixed field offset estimate (s); 0 = no estimate
+P_HIDT = 33  # time between the two field samples of one offset equation (s)
+P_HIINFO = 34  # information (rad², Σ|I − R|²) needed before the offset is applied
+P_MAGBIAS = 35  # 1.0 if the heading update may correct the gyro bias
+N_PARAMS = 36
 
 # ---- state vector layout -----------------------------------------------------------
 S_Q = 0  # 4
@@ -83,9 +91,19 @@ S_ACCDIST = 116  # 1.0 if the last velocity update was down-weighted
 S_MAGUSED = 117  # 1.0 if the last heading update used the magnetometer
 S_NIS = 118  # last velocity NIS
 S_GOOD = 119  # 1.0 if the last sample had a valid gyro
-S_SCRATCH = 120  # 9: scratch for the one-sample entry point (no meaning between calls)
-S_WORK = 129  # 144: workspace of the update (F, F P, gain, row, dx; no meaning between calls)
-N_STATE = 273
+S_UND_T = 120  # time the field has been consistent (norm, dip and heading)
+S_DIS_LP = 121  # low-passed heading disagreement, magnetometer minus estimate (rad)
+S_REACQ = 122  # 1.0 after adopting a field, until the heading agrees with it again
+S_HIQ = 123  # 4: attitude at the offset anchor
+S_HIM = 127  # 3: raw field at the offset anchor
+S_HIT = 130  # time since the anchor (s); < 0 before the first anchor
+S_HIA = 131  # 9: normal matrix of the offset equations (forgetting)
+S_HIR = 140  # 3: right-hand side of the offset equations
+S_HIB = 143  # 3: the sensor-fixed field offset (hard iron, e.g. an attached magnet)
+S_HIOK = 146  # 1.0 while the offset is determined well enough to apply
+S_SCRATCH = 147  # 9: scratch for the one-sample entry point (no meaning between calls)
+S_WORK = 156  # 144: workspace of the update (F, F P, gain, row, dx; no meaning between calls)
+N_STATE = 300
 
 NX = 8
 
@@ -167,6 +185,7 @@ def _first_heading(s, p, mx, my, mz):
         _apply_rot_left(s, 0.0, 0.0, math.atan2(ex, ey))
         s[S_HEADOK] = 1.0
         _new_mag_ref(s, n, dip)
+        s[S_UND_T] = p[P_MMINUND]  # the first field is the reference: consistent
 
 
 @njit(cache=True)
@@ -201,7 +220,137 @@ def mekf_init(s, p, ax, ay, az):
     s[S_ALP] = ax
     s[S_ALP + 1] = ay
     s[S_ALP + 2] = az
+    s[S_HIT] = -1.0
     s[S_INIT] = 1.0
+
+
+@njit(cache=True, inline="always")
+def _offset_update(s, p, C):
+    """Sensor-fixed field offset ``b`` (hard iron: a magnet attached to the sensor)
+    from the gyro-propagated attitude alone. Between the anchor sample ``a`` and now,
+    ``m − b = Rᵀ (m_a − b)`` with ``Rᵀ = C_nowᵀ C_a``, so ``(I − Rᵀ) b = m − Rᵀ m_a``:
+    linear least squares with exponential forgetting (``P_HITAU``); it needs no Earth
+    field and no heading, only rotation (each equation adds ``|I − R|²`` of
+    information). ``C`` is a 9-element scratch. The offset is applied while the
+    information's weakest direction exceeds ``P_HIINFO`` (``S_HIOK``)."""
+    t = s[S_HIT]
+    mx, my, mz = s[S_MAG], s[S_MAG + 1], s[S_MAG + 2]
+    if t >= p[P_HIDT]:
+        q0, q1, q2, q3 = qmul(s[0], -s[1], -s[2], -s[3],
+                              s[S_HIQ], s[S_HIQ + 1], s[S_HIQ + 2], s[S_HIQ + 3])
+        _rotmat(q0, q1, q2, q3, C)  # C = Rᵀ = C_nowᵀ C_a
+        ax, ay, az = s[S_HIM], s[S_HIM + 1], s[S_HIM + 2]
+        y0 = mx - (C[0] * ax + C[1] * ay + C[2] * az)
+        y1 = my - (C[3] * ax + C[4] * ay + C[5] * az)
+        y2 = mz - (C[6] * ax + C[7] * ay + C[8] * az)
+        lam = math.exp(-t / p[P_HITAU])
+        for i in range(9):
+            C[i] = (1.0 if i % 4 == 0 else 0.0) - C[i]  # M = I − Rᵀ
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += C[3 * k + i] * C[3 * k + j]
+                s[S_HIA + 3 * i + j] = lam * s[S_HIA + 3 * i + j] + acc
+            s[S_HIR + i] = lam * s[S_HIR + i] + C[i] * y0 + C[3 + i] * y1 + C[6 + i] * y2
+        A = s[S_HIA:S_HIA + 9]
+        c00 = A[4] * A[8] - A[5] * A[7]
+        c01 = A[5] * A[6] - A[3] * A[8]
+        c02 = A[3] * A[7] - A[4] * A[6]
+        det = A[0] * c00 + A[1] * c01 + A[2] * c02
+        s[S_HIOK] = 0.0
+        if det > 0.0:
+            c11 = A[0] * A[8] - A[2] * A[6]
+            c12 = A[1] * A[6] - A[0] * A[7]
+            c22 = A[0] * A[4] - A[1] * A[3]
+            # the weakest direction: the largest diagonal element of A⁻¹ (cofactor / det)
+            if max(c00, c11, c22) / det < 1.0 / p[P_HIINFO]:
+                r0, r1, r2 = s[S_HIR], s[S_HIR + 1], s[S_HIR + 2]
+                s[S_HIB] = (c00 * r0 + c01 * r1 + c02 * r2) / det
+                s[S_HIB + 1] = (c01 * r0 + c11 * r1 + c12 * r2) / det
+                s[S_HIB + 2] = (c02 * r0 + c12 * r1 + c22 * r2) / det
+                s[S_HIOK] = 1.0
+    if t < 0.0 or t >= p[P_HIDT]:
+        for i in range(4):
+            s[S_HIQ + i] = s[i]
+        s[S_HIM] = mx
+        s[S_HIM + 1] = my
+        s[S_HIM + 2] = mz
+        s[S_HIT] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _field_dev(s, p, mx, my, mz):
+    """How far the field's norm and dip are from the reference, in units of their
+    thresholds (the larger of the two; below 1 passes the test)."""
+    if s[S_REFOK] < 0.5:
+        return 0.0
+    ex, ey, ez, n, dip = dip_norm(s, mx, my, mz)
+    return max(abs(n - s[S_REFN]) / (p[P_MNORM] * s[S_REFN]),
+               abs(dip - s[S_REFD]) / p[P_MDIP])
+
+
+@njit(cache=True, inline="always")
+def _mag_consistent(s, p, P, T_eff, n, dip, psi):
+    """Disturbance detection for one magnetometer update (VQF's scheme, Laidig & Seel
+    2023, plus a heading test): the field is *consistent* when its norm and dip are
+    within the thresholds of the learned reference AND its heading agrees with the
+    gyro-propagated heading (the low-passed disagreement ``psi`` within ``P_MDISTH``
+    plus 3 σ of the heading); it is used once consistent for ``P_MMINUND``. A steady
+    *different* field (norm and dip steady while the sensor turns faster than
+    ``P_MNEWGYR``, for ``P_MNEW``), or any field after ``P_MMAXREJ`` of rejection,
+    becomes the reference; the heading test then waits until the estimate agrees
+    with the adopted field. Returns True if the magnetometer may correct the heading."""
+    a = min(1.0, T_eff / p[P_MDISTAU])
+    s[S_DIS_LP] += a * (psi - s[S_DIS_LP])
+    dis = abs(s[S_DIS_LP])
+    if s[S_REACQ] > 0.5 and dis < p[P_MDISTH]:
+        s[S_REACQ] = 0.0
+    head_ok = (p[P_MDISTH] <= 0.0 or s[S_HEADOK] < 0.5 or s[S_REACQ] > 0.5
+               or dis < p[P_MDISTH] + 3.0 * math.sqrt(P[2 * NX + 2]))
+    field_ok = (abs(n - s[S_REFN]) < p[P_MNORM] * s[S_REFN]
+                and abs(dip - s[S_REFD]) < p[P_MDIP])
+    ok = False
+    if field_ok and head_ok:
+        s[S_UND_T] += T_eff
+        if s[S_UND_T] >= p[P_MMINUND] - 1e-12:
+            ok = True
+            s[S_DIST_T] = 0.0
+            s[S_CAND_T] = 0.0
+            s[S_CANDN] = n
+            s[S_CANDD] = dip
+            a = min(1.0, T_eff / p[P_MREFTAU])
+            s[S_REFN] += a * (n - s[S_REFN])
+            s[S_REFD] += a * (dip - s[S_REFD])
+    else:
+        s[S_UND_T] = 0.0
+    if ok:
+        return True
+    s[S_DIST_T] += T_eff
+    if (abs(n - s[S_CANDN]) < p[P_MNORM] * s[S_CANDN]
+            and abs(dip - s[S_CANDD]) < p[P_MDIP]):
+        wx = s[S_GLP] - s[S_B]
+        wy = s[S_GLP + 1] - s[S_B + 1]
+        wz = s[S_GLP + 2] - s[S_B + 2]
+        if wx * wx + wy * wy + wz * wz >= p[P_MNEWGYR] * p[P_MNEWGYR]:
+            s[S_CAND_T] += T_eff
+        a = min(1.0, T_eff / p[P_MNEW])
+        s[S_CANDN] += a * (n - s[S_CANDN])
+        s[S_CANDD] += a * (dip - s[S_CANDD])
+    else:
+        s[S_CANDN] = n
+        s[S_CANDD] = dip
+        s[S_CAND_T] = 0.0
+    if s[S_CAND_T] >= p[P_MNEW] or s[S_DIST_T] >= p[P_MMAXREJ]:
+        # a steady new field (or a rejection lasting too long): adopt it
+        s[S_REFN] = n
+        s[S_REFD] = dip
+        s[S_DIST_T] = 0.0
+        s[S_CAND_T] = 0.0
+        s[S_UND_T] = p[P_MMINUND]
+        s[S_REACQ] = 1.0
+        return True
+    return False
 
 
 @njit(cache=True)
@@ -209,6 +358,8 @@ def _update(s, p):
     """Covariance propagation over the accumulated interval, then the measurement updates."""
     T = s[S_CNT] * p[P_DT]
     P = s[S_P:S_P + NX * NX]
+    if s[S_HIT] >= 0.0:
+        s[S_HIT] += T
     # Φ = I + blocks
     F = s[S_WORK:S_WORK + 64].reshape((NX, NX))
     FP = s[S_WORK + 64:S_WORK + 128].reshape((NX, NX))
@@ -296,45 +447,36 @@ def _update(s, p):
     s[S_MAGUSED] = 0.0
     if p[P_USEMAG] > 0.5 and s[S_MAG_NEW] > 0.5:
         s[S_MAG_NEW] = 0.0
-        ex, ey, ez, n, dip = dip_norm(s, s[S_MAG], s[S_MAG + 1], s[S_MAG + 2])
+        mx, my, mz = s[S_MAG], s[S_MAG + 1], s[S_MAG + 2]
+        if p[P_HITAU] > 0.0:
+            _offset_update(s, p, s[S_WORK:S_WORK + 9])  # F is free after the propagation
+            bx, by, bz = s[S_HIB], s[S_HIB + 1], s[S_HIB + 2]
+            if (s[S_HIOK] > 0.5
+                    and bx * bx + by * by + bz * bz > (0.5 * p[P_MNORM] * s[S_REFN]) ** 2
+                    and _field_dev(s, p, mx - bx, my - by, mz - bz)
+                    <= _field_dev(s, p, mx, my, mz)):
+                # an offset that matters (half the norm threshold; a smaller one passes
+                # the tests anyway and is mostly estimation noise) and explains the field
+                # better than none (a magnet removed again makes the raw field the better
+                # one): use the corrected field
+                mx -= s[S_HIB]
+                my -= s[S_HIB + 1]
+                mz -= s[S_HIB + 2]
+        ex, ey, ez, n, dip = dip_norm(s, mx, my, mz)
         h = math.sqrt(ex * ex + ey * ey)
         if n > 0.0 and h > 1e-3 * n:
             if s[S_REFOK] < 0.5:
                 _new_mag_ref(s, n, dip)
-            ok = (abs(n - s[S_REFN]) < p[P_MNORM] * s[S_REFN]
-                  and abs(dip - s[S_REFD]) < p[P_MDIP])
-            if ok:
-                s[S_DIST_T] = 0.0
-                s[S_CAND_T] = 0.0
-                a = min(1.0, T_eff / p[P_MREFTAU])
-                s[S_REFN] += a * (n - s[S_REFN])
-                s[S_REFD] += a * (dip - s[S_REFD])
-            else:
-                s[S_DIST_T] += T_eff
-                if (abs(n - s[S_CANDN]) < p[P_MNORM] * s[S_CANDN]
-                        and abs(dip - s[S_CANDD]) < p[P_MDIP]):
-                    s[S_CAND_T] += T_eff
-                    a = min(1.0, T_eff / p[P_MNEW])
-                    s[S_CANDN] += a * (n - s[S_CANDN])
-                    s[S_CANDD] += a * (dip - s[S_CANDD])
-                else:
-                    s[S_CANDN] = n
-                    s[S_CANDD] = dip
-                    s[S_CAND_T] = 0.0
-                if s[S_CAND_T] >= p[P_MNEW] or s[S_DIST_T] >= p[P_MMAXREJ]:
-                    # a steady new field (or a rejection lasting too long): adopt it
-                    s[S_REFN] = n
-                    s[S_REFD] = dip
-                    s[S_DIST_T] = 0.0
-                    s[S_CAND_T] = 0.0
-                    ok = True
+                s[S_UND_T] = p[P_MMINUND]
+            psi = math.atan2(ex, ey)  # heading disagreement: field heading in the estimate
+            ok = _mag_consistent(s, p, P, T_eff, n, dip, psi)
             s[S_MAGDIST] = 0.0 if ok else 1.0
-            psi = math.atan2(ex, ey)
             if s[S_HEADOK] < 0.5:
                 if ok:
                     # first heading: rotate the estimate about the vertical, no filtering
                     _apply_rot_left(s, 0.0, 0.0, psi)
                     s[S_HEADOK] = 1.0
+                    s[S_DIS_LP] = 0.0
                     psi = 0.0
                     for j in range(NX):
                         if j != 2:
@@ -343,7 +485,8 @@ def _update(s, p):
                     P[2 * NX + 2] = p[P_HEAD0] ** 2
             elif ok:
                 # heading and bias only: the magnetometer never corrects the inclination
-                _scalar_update(s, dx, 2, psi, p[P_RM] / T_eff, 0b00111100)
+                _scalar_update(s, dx, 2, psi, p[P_RM] / T_eff,
+                               0b00111100 if p[P_MAGBIAS] > 0.5 else 0b00000100)
                 s[S_MAGUSED] = 1.0
 
     # ---- inject the error into the nominal state ----

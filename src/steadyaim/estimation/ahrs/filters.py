@@ -72,8 +72,9 @@ class MekfParams:
     bias_clip: float = 2.0 * _DEG
     #: accelerometer white-noise density (m/s²/√Hz), 300 µg/√Hz.
     acc_noise: float = 300e-6 * G0
-    #: leak time constant of the high-passed velocity (s; VQF's tau_acc).
-    vel_tau: float = 3.0
+    #: leak time constant of the high-passed velocity (s; VQF's tau_acc is 3 s; chosen by
+    #: leave-one-out).
+    vel_tau: float = 6.0
     #: std of the high-passed horizontal velocity (m/s) ...
     vel_sigma: float = 0.5
     #: ... and its correlation time (s); with vel_sigma the pseudo-measurement PSD.
@@ -94,6 +95,29 @@ class MekfParams:
     mag_new_time: float = 20.0
     #: reference norm/dip adaptation time constant while undisturbed (s).
     mag_ref_tau: float = 20.0
+    #: a field must be consistent this long (s) before it corrects the heading again
+    #: (VQF's magMinUndisturbedTime; chosen by leave-one-out, docs/ahrs.md).
+    mag_min_undisturbed: float = 0.5
+    #: a steady new field only counts while the sensor turns faster than this (rad/s):
+    #: a field that moves with the sensor (attached magnet) is not steady then (VQF's).
+    mag_new_min_gyr: float = 20.0 * _DEG
+    #: heading disagreement (rad; magnetometer vs the gyro-propagated heading, low-passed)
+    #: beyond 3 σ of the heading above which the field is disturbed; 0 switches the test
+    #: off (chosen by leave-one-out, docs/ahrs.md) ...
+    mag_heading_th: float = 0.0
+    #: ... and the low-pass time constant of that disagreement (s).
+    mag_heading_tau: float = 1.0
+    #: memory (s) of the sensor-fixed field offset estimate (a magnet attached to the
+    #: sensor, hard iron), estimated from the gyro alone; 0 switches it off (chosen by
+    #: leave-one-out).
+    mag_offset_tau: float = 20.0
+    #: time between the two field samples of one offset equation (s).
+    mag_offset_dt: float = 0.5
+    #: information (rad²) in the offset's weakest direction needed to apply it.
+    mag_offset_info: float = 2.0
+    #: the heading update corrects the gyro bias too (1) or the heading only (0, as VQF;
+    #: chosen by leave-one-out).
+    mag_corrects_bias: float = 0.0
     #: rest detection: gyro deviation from its low-pass (rad/s).
     rest_gyr_th: float = 2.0 * _DEG
     #: rest detection: accelerometer deviation from its low-pass (m/s²).
@@ -115,7 +139,7 @@ class MekfParams:
     def __post_init__(self):
         _check_nonnegative(self)
         for name in ("vel_tau", "rest_tau", "update_rate_hz", "mag_ref_tau", "mag_new_time",
-                     "acc_gate"):
+                     "acc_gate", "mag_heading_tau"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"MekfParams.{name} must be > 0")
 
@@ -153,6 +177,14 @@ class MekfParams:
         p[_mekf.P_BCLIP] = self.bias_clip
         p[_mekf.P_MREFTAU] = self.mag_ref_tau
         p[_mekf.P_W0] = self.vel_sigma
+        p[_mekf.P_MMINUND] = self.mag_min_undisturbed
+        p[_mekf.P_MNEWGYR] = self.mag_new_min_gyr
+        p[_mekf.P_MDISTH] = self.mag_heading_th
+        p[_mekf.P_MDISTAU] = self.mag_heading_tau
+        p[_mekf.P_HITAU] = self.mag_offset_tau
+        p[_mekf.P_HIDT] = self.mag_offset_dt
+        p[_mekf.P_HIINFO] = self.mag_offset_info
+        p[_mekf.P_MAGBIAS] = self.mag_corrects_bias
         return p
 
 

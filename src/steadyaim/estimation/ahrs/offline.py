@@ -15,15 +15,27 @@ import numpy as np
 from steadyaim.geometry.rotations import quat_from_rotvec, quat_multiply, rotvec_from_quat
 
 from . import _mekf
-from .filters import AhrsFilter, AhrsResult, check_inputs, mag_usable
+from .filters import AhrsFilter, AhrsResult, MekfParams, check_inputs, mag_usable
 
-__all__ = ["smooth"]
+__all__ = ["smooth", "OFFLINE_DEFAULTS"]
+
+#: Where the smoother's defaults differ from :class:`MekfParams`' (the online filter's):
+#: chosen by leave-one-trial-out for the smoothed result (docs/ahrs.md, "Honest tuning").
+#: With a backward pass to bridge a gap, a strict rejection (the heading test on, no
+#: offset estimate) pays; online, the lenient one.
+OFFLINE_DEFAULTS: dict[str, float] = {"mag_offset_tau": 0.0, "mag_heading_th": 10.0 * np.pi / 180.0}
 
 
 def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> AhrsResult:
-    """Two-filter smoothed MEKF estimate of a whole recording (see module docstring)."""
+    """Two-filter smoothed MEKF estimate of a whole recording (see module docstring).
+    ``params=None`` or a dict start from :data:`OFFLINE_DEFAULTS` over MekfParams'
+    defaults; a MekfParams object is used as given."""
     gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=rate_hz)
     use_mag = mag is not None and mag_usable(mag)  # check_inputs noted an unusable one
+    if params is None:
+        params = MekfParams().replace(**OFFLINE_DEFAULTS)
+    elif isinstance(params, dict):
+        params = {**OFFLINE_DEFAULTS, **params}
     fw = AhrsFilter("mekf", rate_hz=rate_hz, params=params, use_mag=use_mag, **overrides)
     rf = fw._run(gyr, acc, mag if use_mag else None, True, [])
     bw = AhrsFilter("mekf", rate_hz=rate_hz, params=fw.params, use_mag=use_mag)
