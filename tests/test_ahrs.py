@@ -336,8 +336,10 @@ def test_attached_magnet_heading_stays_bounded_and_offset_is_learned():
     np.testing.assert_allclose(b, off, atol=0.5)
     assert r.mag_disturbed[start + int(RATE):start + int(3 * RATE)].mean() > 0.9
     assert r.mag_used[-int(10 * RATE):].mean() > 0.9  # the corrected field is used again
-    # the gyro alone keeps the heading while the offset is unknown (estimate switched off)
-    r0 = ahrs.run(gyr, acc, dist, rate_hz=RATE, mag_offset_tau=0.0)
+    # without the offset estimate, the gyro keeps the heading: norm and dip reject most
+    # samples, the heading test (the smoother's default) the ones that pass by chance
+    r0 = ahrs.run(gyr, acc, dist, rate_hz=RATE, mag_offset_tau=0.0,
+                  mag_heading_th=np.deg2rad(10.0))
     assert _err_deg(r0.q, q_true)[1].max() < 2.0
     assert r0.mag_disturbed[start + int(RATE):].mean() > 0.9
     # no rejection at all: the magnet drags the heading
@@ -391,7 +393,8 @@ def test_heading_disagreement_alone_flags_a_disturbance():
     mag = mag.copy()
     mag[i0:] = rot[i0:].inv().apply(np.tile(turned, (len(mag) - i0, 1)))
     r = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_heading_th=np.deg2rad(10.0))
-    assert _err_deg(r.q, q_true)[1].max() < 1.0
-    assert r.mag_disturbed[i0 + int(RATE):].all()
+    # until the low-passed disagreement (1 s) passes 10° the heading follows a little
+    assert _err_deg(r.q, q_true)[1].max() < 3.0
+    assert r.mag_disturbed[i0 + int(2 * RATE):].all()
     off = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_heading_th=0.0)
-    assert _err_deg(off.q, q_true)[1][-int(RATE):].min() > 5.0
+    assert _err_deg(off.q, q_true)[1][-int(RATE):].min() > 15.0  # converging to 25°

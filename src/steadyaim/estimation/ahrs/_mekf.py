@@ -231,8 +231,10 @@ def _offset_update(s, p, C):
     ``m − b = Rᵀ (m_a − b)`` with ``Rᵀ = C_nowᵀ C_a``, so ``(I − Rᵀ) b = m − Rᵀ m_a``:
     linear least squares with exponential forgetting (``P_HITAU``); it needs no Earth
     field and no heading, only rotation (each equation adds ``|I − R|²`` of
-    information). ``C`` is a 9-element scratch. The offset is applied while the
-    information's weakest direction exceeds ``P_HIINFO`` (``S_HIOK``)."""
+    information). An equation that a determined offset misses by more than the norm
+    threshold means the offset changed: the old equations are forgotten at once. ``C``
+    is a 9-element scratch. The offset is applied while the information's weakest
+    direction exceeds ``P_HIINFO`` (``S_HIOK``)."""
     t = s[S_HIT]
     mx, my, mz = s[S_MAG], s[S_MAG + 1], s[S_MAG + 2]
     if t >= p[P_HIDT]:
@@ -246,6 +248,14 @@ def _offset_update(s, p, C):
         lam = math.exp(-t / p[P_HITAU])
         for i in range(9):
             C[i] = (1.0 if i % 4 == 0 else 0.0) - C[i]  # M = I − Rᵀ
+        # an equation the current offset misses by more than the norm threshold: the
+        # offset changed (a magnet attached or removed); forget the old equations
+        bx, by, bz = s[S_HIB], s[S_HIB + 1], s[S_HIB + 2]
+        e0 = y0 - (C[0] * bx + C[1] * by + C[2] * bz)
+        e1 = y1 - (C[3] * bx + C[4] * by + C[5] * bz)
+        e2 = y2 - (C[6] * bx + C[7] * by + C[8] * bz)
+        if s[S_HIOK] > 0.5 and e0 * e0 + e1 * e1 + e2 * e2 > (p[P_MNORM] * s[S_REFN]) ** 2:
+            lam = 0.0
         for i in range(3):
             for j in range(3):
                 acc = 0.0
