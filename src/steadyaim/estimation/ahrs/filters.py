@@ -96,8 +96,8 @@ class MekfParams:
     #: reference norm/dip adaptation time constant while undisturbed (s).
     mag_ref_tau: float = 20.0
     #: a field must be consistent this long (s) before it corrects the heading again
-    #: (VQF's magMinUndisturbedTime; chosen by leave-one-out, docs/ahrs.md).
-    mag_min_undisturbed: float = 0.5
+    #: (VQF's magMinUndisturbedTime is 0.5 s; chosen by leave-one-out, docs/ahrs.md).
+    mag_min_undisturbed: float = 0.0
     #: a steady new field only counts while the sensor turns faster than this (rad/s):
     #: a field that moves with the sensor (attached magnet) is not steady then (VQF's).
     mag_new_min_gyr: float = 20.0 * _DEG

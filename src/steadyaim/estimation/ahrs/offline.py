@@ -21,9 +21,10 @@ __all__ = ["smooth", "OFFLINE_DEFAULTS"]
 
 #: Where the smoother's defaults differ from :class:`MekfParams`' (the online filter's):
 #: chosen by leave-one-trial-out for the smoothed result (docs/ahrs.md, "Honest tuning").
-#: With a backward pass to bridge a gap, a strict rejection (the heading test on, no
-#: offset estimate) pays; online, the lenient one.
-OFFLINE_DEFAULTS: dict[str, float] = {"mag_offset_tau": 0.0, "mag_heading_th": 10.0 * np.pi / 180.0}
+#: With a backward pass to bridge a gap, a strict rejection (the heading test on, 0.5 s
+#: of consistency before use, no offset estimate) pays; online, the lenient one.
+OFFLINE_DEFAULTS: dict[str, float] = {"mag_offset_tau": 0.0, "mag_heading_th": 10.0 * np.pi / 180.0,
+                                      "mag_min_undisturbed": 0.5}
 
 
 def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> AhrsResult:
