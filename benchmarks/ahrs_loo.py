@@ -39,6 +39,7 @@ from steadyaim.io.imu import load_broad  # noqa: E402
 D = math.pi / 180.0
 #: The data-chosen parameters and their candidate values (the defaults are in the grid).
 GRID = {
+    "mag_corr_time": [1.5, 3.0],
     "mag_corrects_bias": [0.0, 1.0],
     "mag_offset_tau": [0.0, 20.0],
     "mag_heading_th": [0.0, 10.0 * D],

@@ -155,8 +155,8 @@ def _scores(trials, fn):
 
 def test_mekf_against_vqf_on_broad(trials):
     """9D, default parameters for every trial. VQF (defaults, online) is run here as
-    the oracle. Measured (python benchmarks/run.py ahrs): MEKF mean total 1.351°,
-    inclination 0.580°; VQF 1.374° and 0.593°. Bounds: inclination at or below VQF's;
+    the oracle. Measured (issue 26's defaults, on these four trials): MEKF mean total
+    1.333°, inclination 0.574°; VQF 1.374° and 0.593°. Bounds: inclination at or below VQF's;
     total at most 1 % above VQF's (ours is 1.7 % below)."""
     import vqf  # the `test` extra
 
@@ -173,8 +173,8 @@ def test_mekf_against_vqf_on_broad(trials):
 
 
 def test_mekf_offline_and_6d_on_broad(trials):
-    """Regression bounds (measured: offline mean total 1.011°, below VQF offline's
-    1.136°; 6D inclination 0.580°,
+    """Regression bounds (measured before issue 26: offline mean total 1.011°, below VQF
+    offline's 1.136°, now 0.880°; 6D inclination 0.580°, now about 0.574°,
     same as 9D because the magnetometer never touches the inclination). Margin 5 %;
     and the offline total at or below VQF's offline variant, run here."""
     off = _scores(trials, lambda t: ahrs.estimate(t.gyr, t.acc, t.mag, rate_hz=t.rate_hz,
