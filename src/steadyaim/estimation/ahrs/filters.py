@@ -83,8 +83,8 @@ class MekfParams:
     acc_gate: float = 13.8
     #: heading std of the undisturbed indoor/outdoor field (rad) ...
     mag_heading_sigma: float = 3.0 * _DEG
-    #: ... and its correlation time (s).
-    mag_corr_time: float = 3.0
+    #: ... and its correlation time (s; chosen by leave-one-out between 1.5 s and 3 s).
+    mag_corr_time: float = 1.5
     #: field norm deviation (fraction of the reference) beyond which it is disturbed.
     mag_norm_th: float = 0.1
     #: dip-angle deviation (rad) beyond which the field is disturbed.
