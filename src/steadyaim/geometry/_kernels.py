@@ -2,7 +2,10 @@
 
 One scalar kernel, :func:`aim_one`, does the arithmetic; the batch kernels loop
 over it (serial and multi-threaded), so the real-time stepper and the batch
-path compute the same numbers bit for bit. Compiled code is cached on disk
+path compute the same numbers bit for bit; :func:`aim_pair` aims two attitudes along one
+line of sight in one pass from the same inline pieces (:func:`los_trig`,
+:func:`body_los_of`, :func:`turntable_of`), equal to two :func:`aim_batch` calls bit for
+bit. Compiled code is cached on disk
 (``cache=True``) so a CLI start does not recompile. The plain-Python twin of the
 scalar kernels, for one answer without numba, is :mod:`steadyaim.geometry._scalar`.
 """
@@ -28,14 +31,25 @@ def wrap_pi(a):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def body_los(yaw, pitch, roll, az0, el0, code):
-    """``I1 = L1 @ I0`` (eqs. 15-16) applied as three plane rotations.
+def los_trig(az0, el0, code):
+    """The attitude-free trig of the line of sight (eq. 15): ``(cos el0, sin el0, cos az0,
+    sin az0)``; the azimuth pair only for ``"paper"`` (``"zxy"`` turns by ``az0 - yaw``)."""
+    ce0 = math.cos(el0)
+    se0 = math.sin(el0)
+    if code == 0:
+        return ce0, se0, 0.0, 0.0
+    return ce0, se0, math.cos(az0), math.sin(az0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def body_los_of(yaw, pitch, roll, az0, trig, code):
+    """``I1 = L1 @ I0`` (eqs. 15-16) applied as three plane rotations, ``trig`` the
+    :func:`los_trig` of the line of sight (shared by every attitude aimed along it).
 
     ``Lz(yaw) @ I0 = (cos el0 sin(az0 - yaw), cos el0 cos(az0 - yaw), sin el0)``,
     which needs one sin/cos pair fewer than building L1.
     """
-    ce0 = math.cos(el0)
-    se0 = math.sin(el0)
+    ce0, se0, ca0, sa0 = trig
     cb = math.cos(pitch)
     sb = math.sin(pitch)
     cg = math.cos(roll)
@@ -49,8 +63,6 @@ def body_los(yaw, pitch, roll, az0, el0, code):
         x, z = cg * x - sg * z, sg * x + cg * z
         return x, y, z
     # paper: Lz(a) Lx(b) Ly(g) I0
-    ca0 = math.cos(az0)
-    sa0 = math.sin(az0)
     x = ce0 * sa0
     y = ce0 * ca0
     z = se0
@@ -60,6 +72,13 @@ def body_los(yaw, pitch, roll, az0, el0, code):
     sa = math.sin(yaw)
     x, y = ca * x - sa * y, sa * x + ca * y
     return x, y, z
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def body_los(yaw, pitch, roll, az0, el0, code):
+    """``I1 = L1 @ I0`` (eqs. 15-16) of one attitude: :func:`body_los_of` of the line of
+    sight's :func:`los_trig`."""
+    return body_los_of(yaw, pitch, roll, az0, los_trig(az0, el0, code), code)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -75,14 +94,20 @@ def angles_of(x, y, z):
     return az, el, False
 
 
-@njit(cache=True, error_model="numpy")
-def aim_one(yaw, pitch, roll, az0, el0, L3, code):
-    """One sample of the aiming chain: turntable (azimuth, pitch, singular)."""
-    x1, y1, z1 = body_los(yaw, pitch, roll, az0, el0, code)
+@njit(cache=True, inline="always", error_model="numpy")
+def turntable_of(x1, y1, z1, L3):
+    """``I2 = L3 @ I1`` (eq. 18) and its angles (eq. 19): (azimuth, pitch, singular)."""
     x2 = L3[0, 0] * x1 + L3[0, 1] * y1 + L3[0, 2] * z1
     y2 = L3[1, 0] * x1 + L3[1, 1] * y1 + L3[1, 2] * z1
     z2 = L3[2, 0] * x1 + L3[2, 1] * y1 + L3[2, 2] * z1
     return angles_of(x2, y2, z2)
+
+
+@njit(cache=True, error_model="numpy")
+def aim_one(yaw, pitch, roll, az0, el0, L3, code):
+    """One sample of the aiming chain: turntable (azimuth, pitch, singular)."""
+    x1, y1, z1 = body_los(yaw, pitch, roll, az0, el0, code)
+    return turntable_of(x1, y1, z1, L3)
 
 
 @njit(cache=True, error_model="numpy")
@@ -129,6 +154,66 @@ def aim_batch(yaw, pitch, roll, az0, el0, L3, code):
     fn = aim_batch_parallel if n >= PARALLEL_MIN else aim_batch_serial
     n_bad = fn(yaw, pitch, roll, az0, el0, L3, code, out_az, out_el, out_sing)
     return out_az, out_el, out_sing, n_bad
+
+
+# Two attitudes along one line of sight (replay: the raw and the filtered attitude): the
+# same inline pieces as aim_one, the line of sight's trig, the row's mount and the pass
+# over memory shared, so each result equals aim_one's bit for bit.
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _aim_pair_row(i, yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, out_az,
+                  out_el, out_sing, out_az2, out_el2, out_sing2):
+    """Row ``i`` of :func:`aim_pair_serial`; True if an input of the row is not finite."""
+    a, e = az0[i], el0[i]
+    y, p, r = yaw[i], pitch[i], roll[i]
+    y2, p2, r2 = yaw2[i], pitch2[i], roll2[i]
+    M = L3[i]
+    trig = los_trig(a, e, code)
+    x1, y1, z1 = body_los_of(y, p, r, a, trig, code)
+    out_az[i], out_el[i], out_sing[i] = turntable_of(x1, y1, z1, M)
+    x1, y1, z1 = body_los_of(y2, p2, r2, a, trig, code)
+    out_az2[i], out_el2[i], out_sing2[i] = turntable_of(x1, y1, z1, M)
+    return not math.isfinite(y + p + r + a + e + y2 + p2 + r2)
+
+
+@njit(cache=True, error_model="numpy")
+def aim_pair_serial(yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, out_az, out_el,
+                    out_sing, out_az2, out_el2, out_sing2):
+    """:func:`aim_batch_serial` of two attitudes along the same lines of sight in one pass;
+    returns the number of rows with a non-finite input."""
+    bad = 0
+    for i in range(yaw.shape[0]):
+        if _aim_pair_row(i, yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, out_az,
+                         out_el, out_sing, out_az2, out_el2, out_sing2):
+            bad += 1
+    return bad
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def aim_pair_parallel(yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, out_az,
+                      out_el, out_sing, out_az2, out_el2, out_sing2):
+    """:func:`aim_pair_serial` on all cores."""
+    bad = 0
+    for i in prange(yaw.shape[0]):
+        if _aim_pair_row(i, yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, out_az,
+                         out_el, out_sing, out_az2, out_el2, out_sing2):
+            bad += 1
+    return bad
+
+
+def aim_pair(yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code):
+    """:func:`aim_batch` of two attitudes along the same lines of sight (1-D float64 arrays of
+    one length, any stride): ``((azimuth, pitch, singular), (azimuth2, pitch2, singular2),
+    n_bad)``, ``n_bad`` the rows with a non-finite input (of either attitude)."""
+    n = yaw.shape[0]
+    out = [np.empty(n), np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n),
+           np.empty(n, dtype=np.bool_)]
+    if L3.ndim == 2:  # one mount for every sample: a stride-0 view, no copy
+        L3 = np.broadcast_to(L3, (n, 3, 3))
+    fn = aim_pair_parallel if n >= PARALLEL_MIN else aim_pair_serial
+    n_bad = fn(yaw, pitch, roll, yaw2, pitch2, roll2, az0, el0, L3, code, *out)
+    return tuple(out[:3]), tuple(out[3:]), n_bad
 
 
 @njit(cache=True, error_model="numpy")

@@ -41,6 +41,7 @@ __all__ = [
     "turntable_angles",
     "TurntableAngles",
     "aim",
+    "aim_pair",
     "AimResult",
     "Aimer",
     "target_direction_geodetic",
@@ -319,32 +320,118 @@ def aim(
         az, el, sing = one(yaw, pitch, roll, target_azimuth, target_pitch, L3, code)
         return AimResult(az, el, sing)
 
-    arrs = [as_float_array(n, a, finite=False) for n, a in zip(_ARG_NAMES, args)]
+    arrs, flat, shape, L3 = _batch_inputs(_ARG_NAMES, args, L3, degrees)
+    az, el, sing, n_bad = _kernels().aim_batch(*flat, L3, code)
+    if n_bad:
+        _name_non_finite(_ARG_NAMES, arrs)
+    return _result(az, el, sing, shape, degrees)
+
+
+def _batch_inputs(names, args, L3, degrees: bool, *, strided: bool = False):
+    """The array path of :func:`aim` and :func:`aim_pair`: ``(arrays, flat, shape, L3)`` —
+    the arguments as float64 arrays, checked (the pitches of :data:`_PITCHES` within ±90°),
+    broadcast to one ``shape`` (with the mount's) and flat in radians for the kernels, the
+    mount (3, 3) or (N, 3, 3). ``strided``: a 1-D argument of the shape is passed on as it
+    is (the pair kernels take any stride), else made contiguous."""
+    arrs = [as_float_array(n, a, finite=False) for n, a in zip(names, args)]
     mshape = L3.shape[:-2]
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrs), mshape)
     except ValueError:
-        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(_ARG_NAMES, arrs))
+        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(names, arrs))
         raise ValueError(f"shapes do not broadcast: {shapes}, mount {mshape}") from None
-    check_pitch("pitch", arrs[1], degrees=degrees)
-    check_pitch("target_pitch", arrs[4], degrees=degrees)
-    flat = [_flat(a, shape) for a in arrs]
+    for name, a in zip(names, arrs):
+        if name in _PITCHES:
+            check_pitch(name, a, degrees=degrees)
+    flat = [a if strided and a.shape == shape and a.ndim == 1 else _flat(a, shape)
+            for a in arrs]
     if degrees:
-        for k in (0, 2, 3):  # yaw, roll, target azimuth: huge degrees reduced exactly
-            if flat[k].size and np.abs(flat[k]).max() > _BIG_DEG:
+        for k, name in enumerate(names):  # yaw, roll, azimuth: huge degrees reduced exactly
+            if name not in _PITCHES and flat[k].size and np.abs(flat[k]).max() > _BIG_DEG:
                 flat[k] = reduce_degrees(flat[k])
         flat = [np.deg2rad(a) for a in flat]
     if L3.ndim > 2:
         L3 = np.ascontiguousarray(np.broadcast_to(L3, shape + (3, 3))).reshape(-1, 3, 3)
-    y_, p_, r_, a_, e_ = flat
-    az, el, sing, n_bad = _kernels().aim_batch(y_, p_, r_, a_, e_, L3, code)
-    if n_bad:  # the kernel counted non-finite inputs; name the first offending argument
-        for name, a in zip(_ARG_NAMES, arrs):
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arrs, flat, shape, L3
+
+
+def _name_non_finite(names, arrs) -> None:
+    """The kernel counted non-finite inputs: ``ValueError`` naming the first argument with one."""
+    for name, a in zip(names, arrs):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite (no NaN or inf)")
+
+
+def _result(az, el, sing, shape, degrees: bool) -> AimResult:
     if degrees:
         az, el = np.rad2deg(az), np.rad2deg(el)
     return AimResult(az.reshape(shape), el.reshape(shape), sing.reshape(shape))
+
+
+_PAIR_NAMES = ("yaw", "pitch", "roll", "yaw2", "pitch2", "roll2", "target_azimuth",
+               "target_pitch")
+#: The arguments that are pitches (within ±90°; not reduced as degrees).
+_PITCHES = frozenset({"pitch", "pitch2", "target_pitch"})
+
+
+def aim_pair(
+    attitude,
+    attitude2,
+    target_azimuth,
+    target_pitch,
+    *,
+    mount=(0.0, 0.0, 0.0),
+    sequence: str = "zxy",
+    degrees: bool = False,
+    orthonormalize: bool = False,
+) -> tuple[AimResult, AimResult]:
+    """:func:`aim` of two attitudes along the same lines of sight, in one compiled pass.
+
+    What the log replay needs for the raw and the filtered attitude: the line of sight's
+    trig, the mount and the pass over memory are shared, each result equals
+    ``aim(*attitude, target_azimuth, target_pitch, ...)`` bit for bit (the same inline
+    kernel pieces, :func:`steadyaim.geometry._kernels.aim_pair`).
+
+    Parameters
+    ----------
+    attitude, attitude2 : (yaw, pitch, roll), each array_like, broadcastable
+        Two body attitudes (as :func:`aim`'s ``yaw, pitch, roll``; errors name the second
+        one's ``yaw2``, ``pitch2``, ``roll2``). 1-D columns of any stride are not copied.
+    target_azimuth, target_pitch, mount, sequence, degrees, orthonormalize
+        As in :func:`aim`.
+
+    Returns
+    -------
+    (AimResult, AimResult)
+        The turntable angles of ``attitude`` and of ``attitude2``.
+
+    Examples
+    --------
+    >>> import steadyaim as sa
+    >>> from steadyaim.geometry.aiming import aim_pair
+    >>> a, b = aim_pair(([0.0], [0.0], [0.0]), ([90.0], [0.0], [0.0]), [120.0], [10.0],
+    ...                 degrees=True)
+    >>> print(f"{a[0][0]:.6f} {b[0][0]:.6f}")
+    120.000000 30.000000
+    """
+    code = sequence_code(sequence)
+    L3 = _resolve_mount(mount, sequence, degrees, orthonormalize)
+    args = (*_three("attitude", attitude), *_three("attitude2", attitude2), target_azimuth,
+            target_pitch)
+    arrs, flat, shape, L3 = _batch_inputs(_PAIR_NAMES, args, L3, degrees, strided=True)
+    one, two, n_bad = _kernels().aim_pair(*flat, L3, code)
+    if n_bad:
+        _name_non_finite(_PAIR_NAMES, arrs)
+    return _result(*one, shape, degrees), _result(*two, shape, degrees)
+
+
+def _three(name, attitude) -> tuple:
+    """``(yaw, pitch, roll)`` of an attitude argument; ``ValueError`` naming it otherwise."""
+    try:
+        y, p, r = attitude
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (yaw, pitch, roll); got {attitude!r}") from None
+    return y, p, r
 
 
 class Aimer:
