@@ -135,9 +135,12 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     wrap : bool
         Each estimate wrapped into (-π, π] (±180° with ``degrees``). Not with ``unwrap``.
     out : ndarray, optional
-        C-contiguous float64 array of the estimates' shape to write them into (and
+        C- or F-contiguous float64 array of the estimates' shape to write them into (and
         return); it may be ``z`` itself, not another view overlapping ``z``. On an
-        error its content is undefined.
+        error its content is undefined. Column-major ``z`` and ``out`` let a model whose
+        channels are independent (paper, cv without a gate or gyro rates) filter each
+        column in place on its own thread, without copies (from ``CHANNELS_APART_MIN``
+        rows; the same numbers bit for bit).
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
@@ -219,7 +222,7 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     u2 = u * u
     dts = None
     if x0 is None:
-        x0r = kk.first_finite(np.ascontiguousarray(Z), u)
+        x0r = kk.first_finite(Z if Z.flags.f_contiguous else np.ascontiguousarray(Z), u)
         bad = np.flatnonzero(np.isnan(x0r))
         if len(bad):
             check_values(Z[:, bad[0]], "z")
@@ -236,12 +239,14 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     gate = params.get("gate")
     r_def = PAPER_TABLE1["R_deg2"] * _DEG2
     Zin = Z
+    channel = None  # (the model of one channel, its initial (x, diag P) of an angle)
     if model in ("paper", "adaptive"):
         q = var("q", PAPER_TABLE1["Q_deg2"] * _DEG2, allow_zero=True)
         r = var("r", r_def)
         p0 = var("p0", PAPER_TABLE1["P0_deg2"] * _DEG2, allow_zero=True)
         if model == "paper":
             kp = _cached(_paper, k, q, r, gate)
+            channel = (_cached(_paper, 1, q, r, gate), lambda x: ([x], [p0]))
         else:
             kp = _cached(_adaptive, k, q, r, params.get("adapt", "Q"), params.get("window", 10),
                          params.get("alpha", 1e-3), params.get("adapt_max", 1e6), gate)
@@ -275,13 +280,27 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
             Zin = np.concatenate([Z, W], axis=1)
             gyro_r = _posfloat("gyro_r", gyro_r) / u2
         kp = _cached(_cv, dt, accel, r, k, gyro_r, gate)
+        if rates is None:
+            channel = (_cached(_cv, dt, accel, r, 1, None, gate), lambda x: ([x, 0.0],
+                                                                              [p0, p0_rate]))
         xs0 = np.zeros(2 * k)
         xs0[0::2] = x0r
         st = KalmanState._trusted(xs0, np.diag(np.tile([p0, p0_rate], k)))  # checked
         angle_cols = 2 * np.arange(k)
     kf = KalmanFilter(kp, st)
-    Zin = np.ascontiguousarray(Zin)
     est = None if out is None else _out_array(out, (N,) if one_d else (N, k))
+    if (channel is not None and N >= CHANNELS_APART_MIN and k > 1 and not smooth
+            and not diagnostics and not want_std and _apart(kf.layout)):
+        est = _filter_channels(channel, x0r, Zin, u, unwrap, wrap, dts, est)
+        if est is not None:
+            return est, None, None
+    Zin = np.ascontiguousarray(Zin)
+    if est is not None and not est.flags.c_contiguous:  # column-major out: the kernels
+        res = _filter_angles(z, model=model, dt=dt, t=t, x0=x0, degrees=degrees,  # write
+                             smooth=smooth, unwrap=unwrap, diagnostics=diagnostics,  # rows
+                             wrap=wrap, want_std=want_std, **params)
+        est[...] = res[0]
+        return (est, *res[1:])
     info = None
     if smooth:
         check_values(Zin, "z")
@@ -305,12 +324,71 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     return est, std, info
 
 
+#: Rows from which the independent channels of a model are filtered side by side, one
+#: thread each (below it the threads cost more than they save).
+CHANNELS_APART_MIN = 20_000
+
+#: Structures whose blocks never see each other (no joint gate, no joint adaptation).
+_APART_STRUCTURES = frozenset({kk.Structure.SCALAR, kk.Structure.TWO})
+
+
+def _apart(layout) -> bool:
+    """Each channel its own block, seen by that channel alone: the blocks are independent
+    filters, and a one-channel model on each column computes the same numbers bit for bit
+    (the kernels' per-block arithmetic does not depend on the other blocks)."""
+    return (layout.structure in _APART_STRUCTURES and layout.nb == layout.k
+            and np.array_equal(layout.midx[:, 0], np.arange(layout.k)))
+
+
+def _filter_channels(channel, x0r, Z, u, unwrap, wrap, dts, est):
+    """The angles of independent channels, one one-channel filter per column of ``Z`` (N,
+    k), the columns on threads side by side (the kernels release the GIL); into ``est``
+    (N, k) (a new array if None). None if a channel fails: the caller's joint run then
+    raises the error the joint kernel names (the first row and column)."""
+    import threading
+
+    kp1, init = channel
+    N, k = Z.shape
+    if est is None:
+        est = np.empty((N, k), order="F")  # each column contiguous: the kernels write it
+    failed = []
+
+    def one(j):
+        # a column of column-major (N, k) is C-contiguous (N, 1): no copy, and the kernels'
+        # compiled C-order form
+        zj = np.ascontiguousarray(Z[:, j:j + 1])
+        ej = est[:, j:j + 1]
+        oj = ej if ej.flags.c_contiguous else np.empty((N, 1))
+        x, p = init(float(x0r[j]))
+        kf = KalmanFilter(kp1, KalmanState._trusted(np.array(x), np.diag(np.array(p))))
+        try:
+            kf._run_angles(zj, unit=u, cols=_COL0, unwrap=unwrap, dt=dts, wrap=wrap,
+                           want_std=False, out=oj)
+        except Exception:  # noqa: BLE001 - the joint run raises it, named as it names it
+            failed.append(j)
+            return
+        if oj is not ej:
+            ej[...] = oj
+
+    threads = [threading.Thread(target=one, args=(j,)) for j in range(1, k)]
+    for th in threads:
+        th.start()
+    one(0)
+    for th in threads:
+        th.join()
+    return None if failed else est
+
+
+#: The angle state of a one-channel model (paper (x,), cv (angle, rate)): state 0.
+_COL0 = np.zeros(1, dtype=np.int64)
+
+
 def _out_array(out, shape) -> np.ndarray:
     """``out`` as the kernels' (N, k) output; ``ValueError`` naming it unless it is a
-    C-contiguous float64 array of ``shape``."""
-    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.c_contiguous
-            and out.flags.writeable):
-        raise ValueError("out must be a writeable C-contiguous float64 array")
+    C- or F-contiguous float64 array of ``shape``."""
+    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.writeable
+            and (out.flags.c_contiguous or out.flags.f_contiguous)):
+        raise ValueError("out must be a writeable contiguous float64 array")
     if out.shape != shape:
         raise ValueError(f"out must have shape {shape}; got {out.shape}")
     return out.reshape(shape[0], -1) if len(shape) == 1 else out
