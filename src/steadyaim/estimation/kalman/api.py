@@ -325,8 +325,9 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
 
 
 #: Rows from which the independent channels of a model are filtered side by side, one
-#: thread each (below it the threads cost more than they save).
-CHANNELS_APART_MIN = 20_000
+#: thread each (below it, ~0.5 ms of work a channel, waking the threads costs about what
+#: they save; on a busy machine more).
+CHANNELS_APART_MIN = 50_000
 
 #: Structures whose blocks never see each other (no joint gate, no joint adaptation).
 _APART_STRUCTURES = frozenset({kk.Structure.SCALAR, kk.Structure.TWO})
@@ -342,18 +343,17 @@ def _apart(layout) -> bool:
 
 def _filter_channels(channel, x0r, Z, u, unwrap, wrap, dts, est):
     """The angles of independent channels, one one-channel filter per column of ``Z`` (N,
-    k), the columns on threads side by side (the kernels release the GIL); into ``est``
-    (N, k) (a new array if None). None if a channel fails: the caller's joint run then
-    raises the error the joint kernel names (the first row and column)."""
-    import threading
-
+    k), the columns side by side (the first in the calling thread, the others on
+    :func:`_pool`'s threads, the kernels releasing the GIL; a column no thread has started
+    when the caller is done runs in the caller too); into ``est`` (N, k) (a new array if
+    None). None if a channel fails: the caller's joint run then raises the error the
+    joint kernel names (the first row and column)."""
     kp1, init = channel
     N, k = Z.shape
     if est is None:
         est = np.empty((N, k), order="F")  # each column contiguous: the kernels write it
-    failed = []
-
-    def one(j):
+    jobs = []
+    for j in range(k):  # everything in Python here, so the threads only run the kernel
         # a column of column-major (N, k) is C-contiguous (N, 1): no copy, and the kernels'
         # compiled C-order form
         zj = np.ascontiguousarray(Z[:, j:j + 1])
@@ -361,22 +361,40 @@ def _filter_channels(channel, x0r, Z, u, unwrap, wrap, dts, est):
         oj = ej if ej.flags.c_contiguous else np.empty((N, 1))
         x, p = init(float(x0r[j]))
         kf = KalmanFilter(kp1, KalmanState._trusted(np.array(x), np.diag(np.array(p))))
+        jobs.append((kf, zj, ej, oj))
+
+    def one(job):
+        kf, zj, ej, oj = job
         try:
             kf._run_angles(zj, unit=u, cols=_COL0, unwrap=unwrap, dt=dts, wrap=wrap,
                            want_std=False, out=oj)
         except Exception:  # noqa: BLE001 - the joint run raises it, named as it names it
-            failed.append(j)
-            return
+            return False
         if oj is not ej:
             ej[...] = oj
+        return True
 
-    threads = [threading.Thread(target=one, args=(j,)) for j in range(1, k)]
-    for th in threads:
-        th.start()
-    one(0)
-    for th in threads:
-        th.join()
-    return None if failed else est
+    futures = [(_pool().submit(one, job), job) for job in jobs[1:]]
+    ok = one(jobs[0])
+    for f, job in futures:  # a channel no thread has started yet (a busy machine) runs here
+        ok = (one(job) if f.cancel() else f.result()) and ok
+    return est if ok else None
+
+
+_POOL: list = [None, None]  # (pid, executor)
+
+
+def _pool():
+    """The threads that filter channels side by side (made on first use, and again in a
+    forked child, where the parent's threads do not exist)."""
+    import os
+
+    if _POOL[0] != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL[:] = [os.getpid(), ThreadPoolExecutor(max_workers=2,
+                                                    thread_name_prefix="steadyaim-kalman")]
+    return _POOL[1]
 
 
 #: The angle state of a one-channel model (paper (x,), cv (angle, rate)): state 0.
