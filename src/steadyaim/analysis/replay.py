@@ -34,7 +34,7 @@ import numpy as np
 
 from steadyaim._validate import check_geodetic_arrays, finite_number, geodetic_point
 from steadyaim.conventions import DEFAULT_SEQUENCE
-from steadyaim.geometry.aiming import aim, geodetic_los, los_vector
+from steadyaim.geometry.aiming import aim, aim_pair, geodetic_los, los_vector
 from steadyaim.geometry.rotations import angle_between, mount_matrix, wrap_angle
 from steadyaim.io.logs import FlightLog
 from steadyaim.io.logs._series import sample_interval
@@ -92,7 +92,8 @@ def replay_angles(
 
     The work of :func:`replay` after parsing (what the benchmark times). The filtered
     angles aim the **filtered attitude** (:func:`_filter_stage`) along the same, unfiltered,
-    line of sight as the raw angles (eqs. 15-19).
+    line of sight as the raw angles (eqs. 15-19), both in one compiled pass
+    (:func:`~steadyaim.geometry.aiming.aim_pair`).
 
     Parameters
     ----------
@@ -130,30 +131,44 @@ def replay_angles(
     # the valid rows once for both aims: all of them as a slice (no copies), else an index
     rows = slice(None) if valid.all() else np.flatnonzero(valid)
     los = (ta[rows], tp[rows])
-    az, el, sing = _aim_rows(yaw, pitch, roll, los, rows, ta.shape[0], mount, sequence)
+    n = ta.shape[0]
+    raw = (yaw, pitch, roll)
     if filter == "none" or not valid.any():
+        ((az, el, sing),) = _aim_rows((raw,), los, rows, n, mount, sequence)
         return az, el, az.copy(), el.copy(), sing
-    att = _filter_stage(yaw, pitch, roll, filter, dt=dt, t=t, filter_params=filter_params,
-                        sequence=sequence)
-    azf, elf, _ = _aim_rows(att[:, 0], att[:, 1], att[:, 2], los, rows, ta.shape[0], mount,
-                            sequence)
+    try:
+        att = _filter_stage(yaw, pitch, roll, filter, dt=dt, t=t, filter_params=filter_params,
+                            sequence=sequence)
+    except ValueError:
+        _aim_rows((raw,), los, rows, n, mount, sequence)  # the raw attitude's error first
+        raise
+    # both attitudes along the one line of sight in one compiled pass (aim_pair)
+    (az, el, sing), (azf, elf, _) = _aim_rows(
+        (raw, (att[:, 0], att[:, 1], att[:, 2])), los, rows, n, mount, sequence)
     return az, el, azf, elf, sing
 
 
-def _aim_rows(yaw, pitch, roll, los, rows, n, mount, sequence):
-    """(azimuth, pitch, singular) of eqs. 15-19 on ``rows`` of (N,) attitudes along ``los``
-    (the (target azimuth, pitch) of those rows); NaN and False elsewhere."""
+def _aim_rows(attitudes, los, rows, n, mount, sequence):
+    """``[(azimuth, pitch, singular)]`` of eqs. 15-19 for each (yaw, pitch, roll) of
+    ``attitudes`` (one: :func:`aim`; two: :func:`aim_pair`, one pass) on ``rows`` of the
+    (N,) attitudes along ``los`` (the (target azimuth, pitch) of those rows); NaN and False
+    elsewhere."""
+    def run(atts):
+        if len(atts) == 1:
+            return (aim(*atts[0], *los, mount=mount, sequence=sequence),)
+        return aim_pair(*atts, *los, mount=mount, sequence=sequence)
+
     if isinstance(rows, slice):
-        res = aim(yaw, pitch, roll, *los, mount=mount, sequence=sequence)
-        return np.asarray(res[0]), np.asarray(res[1]), np.asarray(res.singular)
-    az = np.full(n, np.nan)
-    el = np.full(n, np.nan)
-    sing = np.zeros(n, dtype=bool)
+        return [(np.asarray(r[0]), np.asarray(r[1]), np.asarray(r.singular))
+                for r in run(attitudes)]
+    out = []
+    for _ in attitudes:
+        out.append((np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, dtype=bool)))
     if rows.size:
-        res = aim(np.asarray(yaw)[rows], np.asarray(pitch)[rows], np.asarray(roll)[rows], *los,
-                  mount=mount, sequence=sequence)
-        az[rows], el[rows], sing[rows] = res[0], res[1], res.singular
-    return az, el, sing
+        res = run([tuple(np.asarray(a)[rows] for a in att) for att in attitudes])
+        for (az, el, sing), r in zip(out, res):
+            az[rows], el[rows], sing[rows] = r[0], r[1], r.singular
+    return out
 
 
 #: filter_angles keywords the filter stage sets itself (not for ``filter_params``).
@@ -172,7 +187,11 @@ def _filter_stage(yaw, pitch, roll, filter: str, *, dt=None, t=None, filter_para
     if own:
         raise ValueError(f"filter_params: {', '.join(sorted(own))} set by replay itself; only "
                          "the model's parameters (q, r, p0, gate, ...) go there")
-    z = np.stack([np.asarray(a, dtype=np.float64) for a in (yaw, pitch, roll)], axis=1)
+    # column-major (N, 3), filtered in place: each angle a contiguous column, so the
+    # independent channels of a model filter side by side and aim_pair reads them as they are
+    z = np.empty((3, np.shape(yaw)[0]))
+    z[0], z[1], z[2] = yaw, pitch, roll
+    z = z.T
     kw = dict(model=filter, sequence=sequence, out=z, **(filter_params or {}))
     if t is not None:
         return filter_attitude(z, t=t, **kw)
