@@ -44,9 +44,12 @@ def test_channels_apart_equal_the_joint_kernel(monkeypatch, kw, branch):
         ref = _joint(monkeypatch, z, **kw)
         got = filter_angles(z, **kw)
         assert np.array_equal(got, ref, equal_nan=True)
-        inplace = z.copy(order="K")
-        assert filter_angles(inplace, out=inplace, **kw) is inplace  # in place, either order
-        assert np.array_equal(inplace, ref, equal_nan=True)
+        if order == "C":  # in place (the columns of C-order out are not contiguous)
+            inplace = z.copy()
+            assert filter_angles(inplace, out=inplace, **kw) is inplace
+            assert np.array_equal(inplace, ref, equal_nan=True)
+        else:  # column-major z: column-major estimates, no copies
+            assert got.flags.f_contiguous
     assert calls  # the threaded path ran
 
 

@@ -135,12 +135,12 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     wrap : bool
         Each estimate wrapped into (-π, π] (±180° with ``degrees``). Not with ``unwrap``.
     out : ndarray, optional
-        C- or F-contiguous float64 array of the estimates' shape to write them into (and
+        C-contiguous float64 array of the estimates' shape to write them into (and
         return); it may be ``z`` itself, not another view overlapping ``z``. On an
-        error its content is undefined. Column-major ``z`` and ``out`` let a model whose
-        channels are independent (paper, cv without a gate or gyro rates) filter each
-        column in place on its own thread, without copies (from ``CHANNELS_APART_MIN``
-        rows; the same numbers bit for bit).
+        error its content is undefined. A model whose channels are independent (paper,
+        cv without a gate or gyro rates) filters each column on its own thread from
+        ``CHANNELS_APART_MIN`` rows (the same numbers bit for bit); without ``out`` its
+        estimates are then column-major, and a column-major ``z`` is read without copies.
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
@@ -295,12 +295,6 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
         if est is not None:
             return est, None, None
     Zin = np.ascontiguousarray(Zin)
-    if est is not None and not est.flags.c_contiguous:  # column-major out: the kernels
-        res = _filter_angles(z, model=model, dt=dt, t=t, x0=x0, degrees=degrees,  # write
-                             smooth=smooth, unwrap=unwrap, diagnostics=diagnostics,  # rows
-                             wrap=wrap, want_std=want_std, **params)
-        est[...] = res[0]
-        return (est, *res[1:])
     info = None
     if smooth:
         check_values(Zin, "z")
@@ -403,10 +397,10 @@ _COL0 = np.zeros(1, dtype=np.int64)
 
 def _out_array(out, shape) -> np.ndarray:
     """``out`` as the kernels' (N, k) output; ``ValueError`` naming it unless it is a
-    C- or F-contiguous float64 array of ``shape``."""
-    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.writeable
-            and (out.flags.c_contiguous or out.flags.f_contiguous)):
-        raise ValueError("out must be a writeable contiguous float64 array")
+    C-contiguous float64 array of ``shape``."""
+    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.c_contiguous
+            and out.flags.writeable):
+        raise ValueError("out must be a writeable C-contiguous float64 array")
     if out.shape != shape:
         raise ValueError(f"out must have shape {shape}; got {out.shape}")
     return out.reshape(shape[0], -1) if len(shape) == 1 else out
