@@ -1,28 +1,25 @@
-"""replay_angles (the filter on the attitude, both attitudes aimed in one pass, the
-channels side by side) gives what its pieces give one by one: aim() of the raw attitude,
-filter_attitude() of the stacked attitude on the joint kernel, aim() of that — on random
-data with NaN attitudes, invalid lines of sight and singular rows."""
+"""replay_angles (the filter on the attitude, both attitudes aimed in one aim_pair pass)
+gives what its pieces give one by one: aim() of the raw attitude, filter_attitude() of the
+stacked attitude, aim() of that — on random data with NaN attitudes, invalid lines of
+sight and singular rows, serial and parallel sizes."""
 
 import numpy as np
 import pytest
 
 from steadyaim.analysis.replay import replay_angles
 from steadyaim.estimation.attitude import filter_attitude
-from steadyaim.estimation.kalman import api
+from steadyaim.geometry._kernels import PARALLEL_MIN
 from steadyaim.geometry.aiming import aim
 
 
-def _reference(monkeypatch, y, p, r, ta, tp, *, mount, filter, sequence, **kw):
+def _reference(y, p, r, ta, tp, *, mount, filter, sequence, **kw):
     valid = np.isfinite(ta) & np.isfinite(tp)
     n = y.shape[0]
     out = [np.full(n, np.nan) for _ in range(4)] + [np.zeros(n, dtype=bool)]
     raw = aim(y[valid], p[valid], r[valid], ta[valid], tp[valid], mount=mount,
               sequence=sequence)
     out[0][valid], out[1][valid], out[4][valid] = raw[0], raw[1], raw.singular
-    with monkeypatch.context() as m:
-        m.setattr(api, "CHANNELS_APART_MIN", 10**12)
-        att = filter_attitude(np.stack([y, p, r], axis=1), model=filter, sequence=sequence,
-                              **kw)
+    att = filter_attitude(np.stack([y, p, r], axis=1), model=filter, sequence=sequence, **kw)
     fil = aim(att[valid, 0], att[valid, 1], att[valid, 2], ta[valid], tp[valid], mount=mount,
               sequence=sequence)
     out[2][valid], out[3][valid] = fil[0], fil[1]
@@ -33,9 +30,9 @@ def _reference(monkeypatch, y, p, r, ta, tp, *, mount, filter, sequence, **kw):
                                         ("adaptive", {})])
 @pytest.mark.parametrize("sequence", ["zxy", "paper"])
 @pytest.mark.parametrize("mount", [(0.0, 0.0, 0.0), (0.01, -0.02, 0.015)])
-def test_replay_angles_equal_their_pieces(monkeypatch, filter, kw, sequence, mount):
+def test_replay_angles_equal_their_pieces(filter, kw, sequence, mount):
     rng = np.random.default_rng(len(filter) + len(sequence))
-    n = api.CHANNELS_APART_MIN + 500  # the threaded channels and the parallel aim
+    n = PARALLEL_MIN + 500  # the parallel kernels
     y = np.angle(np.exp(1j * np.cumsum(rng.normal(0.0, 0.05, n))))
     p = np.clip(np.cumsum(rng.normal(0.0, 0.01, n)), -1.2, 1.2)
     r = rng.uniform(-np.pi, np.pi, n)
@@ -50,8 +47,7 @@ def test_replay_angles_equal_their_pieces(monkeypatch, filter, kw, sequence, mou
     if "t" in kw:
         kw = {"t": np.cumsum(rng.uniform(0.005, 0.02, n))}
     got = replay_angles(y, p, r, ta, tp, mount=mount, filter=filter, sequence=sequence, **kw)
-    ref = _reference(monkeypatch, y, p, r, ta, tp, mount=mount, filter=filter,
-                     sequence=sequence, **kw)
+    ref = _reference(y, p, r, ta, tp, mount=mount, filter=filter, sequence=sequence, **kw)
     for g, e in zip(got, ref):
         np.testing.assert_allclose(g, e, rtol=0, atol=1e-12)
         assert np.array_equal(np.isnan(g), np.isnan(e))

@@ -179,21 +179,16 @@ _STAGE_OWN = frozenset({"model", "dt", "t", "x0", "degrees", "return_std", "smoo
 def _filter_stage(yaw, pitch, roll, filter: str, *, dt=None, t=None, filter_params=None,
                   sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     """The filter stage of :func:`replay_angles` (separate so that the benchmark times it):
-    the (N, 3) attitude filtered by :func:`~steadyaim.estimation.attitude.filter_attitude`,
-    each angle in (-π, π]."""
+    the (N, 3) attitude filtered in place by
+    :func:`~steadyaim.estimation.attitude.filter_attitude`, each angle in (-π, π]."""
     from steadyaim.estimation.attitude import filter_attitude
 
     own = set(filter_params or {}) & _STAGE_OWN
     if own:
         raise ValueError(f"filter_params: {', '.join(sorted(own))} set by replay itself; only "
                          "the model's parameters (q, r, p0, gate, ...) go there")
-    # column-major (N, 3): each angle a contiguous column, so the independent channels of a
-    # model filter side by side without copies (into a column-major estimate) and aim_pair
-    # reads the columns as they are
-    z = np.empty((3, np.shape(yaw)[0]))
-    z[0], z[1], z[2] = yaw, pitch, roll
-    kw = dict(model=filter, sequence=sequence, **(filter_params or {}))
-    z = z.T
+    z = np.stack([np.asarray(a, dtype=np.float64) for a in (yaw, pitch, roll)], axis=1)
+    kw = dict(model=filter, sequence=sequence, out=z, **(filter_params or {}))
     if t is not None:
         return filter_attitude(z, t=t, **kw)
     return filter_attitude(z, dt=dt, **kw)

@@ -771,13 +771,13 @@ def _entries(kind):
     kind = int(kind)
     B, C = SIZES[kind]
 
-    @njit(cache=True, nogil=True)
+    @njit(cache=True)
     def run(cf, ci, sf, si, Z, dts, out):
         """Histories of a batch (``out``: see :func:`_rows`)."""
         return _rows(cf, ci, sf, si, Z, dts, (1.0, 1.0, ci[:0], ci[:0], cf[:0]), out, kind,
                      B, C, False)
 
-    @njit(cache=True, nogil=True)  # nogil: independent channels run on threads (api)
+    @njit(cache=True)
     def run_angles(cf, ci, sf, si, Z, dts, spec, out):
         """The batch of ``filter_angles`` (``spec``, ``out``: see :func:`_rows`)."""
         return _rows(cf, ci, sf, si, Z, dts, spec, out, kind, B, C, True)

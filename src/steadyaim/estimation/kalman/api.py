@@ -137,10 +137,7 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
     out : ndarray, optional
         C-contiguous float64 array of the estimates' shape to write them into (and
         return); it may be ``z`` itself, not another view overlapping ``z``. On an
-        error its content is undefined. A model whose channels are independent (paper,
-        cv without a gate or gyro rates) filters each column on its own thread from
-        ``CHANNELS_APART_MIN`` rows (the same numbers bit for bit); without ``out`` its
-        estimates are then column-major, and a column-major ``z`` is read without copies.
+        error its content is undefined.
     **params
         Model parameters (same unit system as ``z``):
         paper: ``q``, ``r``, ``p0``, ``gate``;
@@ -222,7 +219,7 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     u2 = u * u
     dts = None
     if x0 is None:
-        x0r = kk.first_finite(Z if Z.flags.f_contiguous else np.ascontiguousarray(Z), u)
+        x0r = kk.first_finite(np.ascontiguousarray(Z), u)
         bad = np.flatnonzero(np.isnan(x0r))
         if len(bad):
             check_values(Z[:, bad[0]], "z")
@@ -239,14 +236,12 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     gate = params.get("gate")
     r_def = PAPER_TABLE1["R_deg2"] * _DEG2
     Zin = Z
-    channel = None  # (the model of one channel, its initial (x, diag P) of an angle)
     if model in ("paper", "adaptive"):
         q = var("q", PAPER_TABLE1["Q_deg2"] * _DEG2, allow_zero=True)
         r = var("r", r_def)
         p0 = var("p0", PAPER_TABLE1["P0_deg2"] * _DEG2, allow_zero=True)
         if model == "paper":
             kp = _cached(_paper, k, q, r, gate)
-            channel = (_cached(_paper, 1, q, r, gate), lambda x: ([x], [p0]))
         else:
             kp = _cached(_adaptive, k, q, r, params.get("adapt", "Q"), params.get("window", 10),
                          params.get("alpha", 1e-3), params.get("adapt_max", 1e6), gate)
@@ -280,21 +275,13 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
             Zin = np.concatenate([Z, W], axis=1)
             gyro_r = _posfloat("gyro_r", gyro_r) / u2
         kp = _cached(_cv, dt, accel, r, k, gyro_r, gate)
-        if rates is None:
-            channel = (_cached(_cv, dt, accel, r, 1, None, gate), lambda x: ([x, 0.0],
-                                                                              [p0, p0_rate]))
         xs0 = np.zeros(2 * k)
         xs0[0::2] = x0r
         st = KalmanState._trusted(xs0, np.diag(np.tile([p0, p0_rate], k)))  # checked
         angle_cols = 2 * np.arange(k)
     kf = KalmanFilter(kp, st)
-    est = None if out is None else _out_array(out, (N,) if one_d else (N, k))
-    if (channel is not None and N >= CHANNELS_APART_MIN and k > 1 and not smooth
-            and not diagnostics and not want_std and _apart(kf.layout)):
-        est = _filter_channels(channel, x0r, Zin, u, unwrap, wrap, dts, est)
-        if est is not None:
-            return est, None, None
     Zin = np.ascontiguousarray(Zin)
+    est = None if out is None else _out_array(out, (N,) if one_d else (N, k))
     info = None
     if smooth:
         check_values(Zin, "z")
@@ -316,83 +303,6 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     if one_d:
         est, std = est[:, 0], None if std is None else std[:, 0]
     return est, std, info
-
-
-#: Rows from which the independent channels of a model are filtered side by side, one
-#: thread each (below it, ~0.5 ms of work a channel, waking the threads costs about what
-#: they save; on a busy machine more).
-CHANNELS_APART_MIN = 50_000
-
-#: Structures whose blocks never see each other (no joint gate, no joint adaptation).
-_APART_STRUCTURES = frozenset({kk.Structure.SCALAR, kk.Structure.TWO})
-
-
-def _apart(layout) -> bool:
-    """Each channel its own block, seen by that channel alone: the blocks are independent
-    filters, and a one-channel model on each column computes the same numbers bit for bit
-    (the kernels' per-block arithmetic does not depend on the other blocks)."""
-    return (layout.structure in _APART_STRUCTURES and layout.nb == layout.k
-            and np.array_equal(layout.midx[:, 0], np.arange(layout.k)))
-
-
-def _filter_channels(channel, x0r, Z, u, unwrap, wrap, dts, est):
-    """The angles of independent channels, one one-channel filter per column of ``Z`` (N,
-    k), the columns side by side (the first in the calling thread, the others on
-    :func:`_pool`'s threads, the kernels releasing the GIL; a column no thread has started
-    when the caller is done runs in the caller too); into ``est`` (N, k) (a new array if
-    None). None if a channel fails: the caller's joint run then raises the error the
-    joint kernel names (the first row and column)."""
-    kp1, init = channel
-    N, k = Z.shape
-    if est is None:
-        est = np.empty((N, k), order="F")  # each column contiguous: the kernels write it
-    jobs = []
-    for j in range(k):  # everything in Python here, so the threads only run the kernel
-        # a column of column-major (N, k) is C-contiguous (N, 1): no copy, and the kernels'
-        # compiled C-order form
-        zj = np.ascontiguousarray(Z[:, j:j + 1])
-        ej = est[:, j:j + 1]
-        oj = ej if ej.flags.c_contiguous else np.empty((N, 1))
-        x, p = init(float(x0r[j]))
-        kf = KalmanFilter(kp1, KalmanState._trusted(np.array(x), np.diag(np.array(p))))
-        jobs.append((kf, zj, ej, oj))
-
-    def one(job):
-        kf, zj, ej, oj = job
-        try:
-            kf._run_angles(zj, unit=u, cols=_COL0, unwrap=unwrap, dt=dts, wrap=wrap,
-                           want_std=False, out=oj)
-        except Exception:  # noqa: BLE001 - the joint run raises it, named as it names it
-            return False
-        if oj is not ej:
-            ej[...] = oj
-        return True
-
-    futures = [(_pool().submit(one, job), job) for job in jobs[1:]]
-    ok = one(jobs[0])
-    for f, job in futures:  # a channel no thread has started yet (a busy machine) runs here
-        ok = (one(job) if f.cancel() else f.result()) and ok
-    return est if ok else None
-
-
-_POOL: list = [None, None]  # (pid, executor)
-
-
-def _pool():
-    """The threads that filter channels side by side (made on first use, and again in a
-    forked child, where the parent's threads do not exist)."""
-    import os
-
-    if _POOL[0] != os.getpid():
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL[:] = [os.getpid(), ThreadPoolExecutor(max_workers=2,
-                                                    thread_name_prefix="steadyaim-kalman")]
-    return _POOL[1]
-
-
-#: The angle state of a one-channel model (paper (x,), cv (angle, rate)): state 0.
-_COL0 = np.zeros(1, dtype=np.int64)
 
 
 def _out_array(out, shape) -> np.ndarray:
