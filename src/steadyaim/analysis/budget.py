@@ -112,7 +112,8 @@ def _rms(errs) -> float:
 def error_budget(scenario, *, seeds=(0, 1, 2), duration: float | None = None,
                  pipeline: str = "closed_loop", latency_compensation: bool = True,
                  control_rate_hz: float = 1000.0, progress: Progress | None = None) -> dict:
-    """RMS pointing error and its breakdown (see the module docstring).
+    """RMS pointing error and its breakdown (see the module docstring) of ``scenario``
+    (a :class:`~steadyaim.sim.Scenario` or a preset name, ``"weak"``).
 
     Returns
     -------
@@ -122,10 +123,13 @@ def error_budget(scenario, *, seeds=(0, 1, 2), duration: float | None = None,
         {source: sign(v_c) √|v_c|}, ``interaction_mrad2``, ``error_model``, ``seeds``,
         ``pipeline``, ``duration_s``, ``latency_compensation``.
     """
+    from steadyaim.sim.flight import simulate_flight
+    from steadyaim.sim.scenario import as_scenario
+
+    scenario = as_scenario(scenario)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must not be empty")
-    from steadyaim.sim.flight import simulate_flight
 
     cases = [("all", ())] + [(c, (c,)) for c in CONTRIBUTIONS] + [("none", CONTRIBUTIONS)]
     if pipeline == "open_loop":
@@ -177,7 +181,9 @@ def latency_table(scenario, latencies_ms, *, seeds=(0, 1, 2), duration: float | 
     """
     from steadyaim.analysis.closed_loop import paper_open_loop, sensor_floor, simulate_closed_loop
     from steadyaim.sim.flight import simulate_flight
+    from steadyaim.sim.scenario import as_scenario
 
+    scenario = as_scenario(scenario)
     base = scenario.error_model
     rows = []
     progress = check_progress(progress)

@@ -29,7 +29,7 @@ from steadyaim.sim.sensors import SensorModel, legacy_sensor_model, parse_sensor
 from steadyaim.sim.uav import MAX_STEP_TIMES_RATE, Airframe, Autopilot, fastest_mode
 
 __all__ = ["Scenario", "load_scenario", "preset_scenario", "parse_scenario", "PRESETS",
-           "check_integration_step"]
+           "check_integration_step", "as_scenario"]
 
 #: Longest aiming window, s (``simulation.duration_s`` and ``simulate_flight(duration=)``).
 MAX_DURATION_S = 3600.0
@@ -463,6 +463,24 @@ def preset_scenario(name: str) -> Scenario:
     """
     text = resources.files("steadyaim").joinpath(_preset_file(name)).read_text()
     return parse_scenario(tomllib.loads(text), where=f"scenario {name}.toml")
+
+
+def as_scenario(scenario, name: str = "scenario") -> Scenario:
+    """``scenario`` itself, or the shipped scenario of that preset name (``"weak"``).
+
+    Another string is a ValueError listing the presets; anything else a TypeError (a
+    file path is :func:`load_scenario`'s, never guessed here).
+    """
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str):
+        if scenario not in PRESETS:
+            raise ValueError(f"{name} must be a Scenario or a preset name "
+                             f"({', '.join(map(repr, PRESETS))}); got {scenario!r} (a file: "
+                             "load_scenario(path))")
+        return preset_scenario(scenario)
+    raise TypeError(f"{name} must be a Scenario or a preset name "
+                    f"({', '.join(map(repr, PRESETS))}); got {type(scenario).__name__}")
 
 
 def _preset_file(name: str) -> str:

@@ -60,10 +60,24 @@ def steady_state(params: KalmanParams) -> SteadyState:
 
     if not isinstance(params, KalmanParams):
         raise ValueError(f"params must be a KalmanParams; got {type(params).__name__}")
+    # Posed in scaled coordinates: each measurement of unit variance, each state of unit
+    # process noise (a similarity transform: K and P map back exactly). In SI units the
+    # variances of a model span 1e-12 rad² (an angle measured almost perfectly) to 1e-5
+    # (rad/s)², and scipy's QZ reordering of that pencil fails ("too far from generalized
+    # Schur form") although the solution is well defined (issue 28: budget --pipeline
+    # open_loop with the attitude noise switched off).
+    Phi, H, Qd, R = (np.asarray(a, dtype=np.float64) for a in (params.Phi, params.H, params.Qd,
+                                                              params.R))
+    rd, qd = np.diag(R), np.diag(Qd)
+    s = np.where(rd > 0, 1.0 / np.sqrt(np.where(rd > 0, rd, 1.0)), 1.0)  # measurements
+    d = np.where(qd > 0, np.sqrt(np.where(qd > 0, qd, 1.0)), 1.0)  # states: x = d * x'
     try:
-        Pp = solve_discrete_are(params.Phi.T, params.H.T, params.Qd, params.R)
+        X = solve_discrete_are((Phi * d[None, :] / d[:, None]).T,
+                               (H * d[None, :] * s[:, None]).T,
+                               Qd / np.outer(d, d), R * np.outer(s, s))
     except (np.linalg.LinAlgError, ValueError) as e:
         raise ValueError(f"params: no stabilising Riccati solution ({e})") from None
+    Pp = X * np.outer(d, d)
     Pp = 0.5 * (Pp + Pp.T)
     S = params.H @ Pp @ params.H.T + params.R
     K = np.linalg.solve(S, params.H @ Pp).T
