@@ -182,7 +182,7 @@ def test_mounting_matrix_eq10_recovers_known_mount(rng):
 def test_bad_inputs_raise_naming_the_argument():
     with pytest.raises(ValueError, match="sequence"):
         sa.attitude_matrix(0, 0, 0, sequence="xyz")
-    with pytest.raises(ValueError, match="alpha"):
+    with pytest.raises(ValueError, match="yaw"):
         sa.attitude_matrix(np.nan, 0, 0)
     with pytest.raises(ValueError, match="C_turntable_from_geo"):
         sa.mounting_matrix(np.eye(3), 2 * np.eye(3))

@@ -261,3 +261,133 @@ def check_keys(table: dict, allowed, where: str) -> None:
     if extra:
         raise InputError(f"{where}: unknown key {extra[0]!r} (allowed: "
                          f"{', '.join(sorted(allowed))})")
+
+
+# --------------------------------------------------------------------------- physical bounds
+#
+# What a number may be before the maths runs on it (issue 28, docs/errors.md "Value
+# limits"): each bound is far outside anything real, and far inside what makes the
+# maths overflow, so a value beyond it is a typo or hostile, never data.
+
+#: Largest |altitude| and |offset| (lever arm, own-position error), m: 1e7 m is 1.6 Earth
+#: radii (GNSS orbits are 2e7 m up); within it every ECEF coordinate stays below 2.4e7 m
+#: and a squared distance below 1e15 m², far from overflow.
+MAX_DISTANCE_M = 1.0e7
+#: Shortest camera-to-target range, m, for a direction: double-precision ECEF holds a
+#: point to 1e-9 m but a position given in degrees to 1e-7° (1.1 cm of latitude) does not;
+#: below 1 cm the "direction" is rounding noise of the inputs.
+MIN_RANGE_M = 0.01
+#: Largest |time stamp|, s: 1e10 s is 317 years (Unix time is 1.7e9 s); the cv filter's
+#: process noise grows as dt³, so a time span near 1e103 s overflows a float.
+MAX_TIME_S = 1.0e10
+#: Largest |angular rate| of a gyro sample, rad/s: 1e3 rad/s is 29 times the largest
+#: MEMS range (2000 °/s = 34.9 rad/s); a rate times a step stays a meaningful angle.
+MAX_GYRO_RAD_S = 1.0e3
+#: Sample rates, Hz, of an IMU or attitude stream: 1 mHz to 1 MHz.
+RATE_HZ_RANGE = (1.0e-3, 1.0e6)
+#: Replay speed factor: 1/1000 to 1000 times real time.
+SPEED_RANGE = (1.0e-3, 1.0e3)
+#: MAVLink system ids: 1..255 (0 is the broadcast address, never a sender's id).
+SYSID_RANGE = (1, 255)
+
+
+def bounded_vector(value, name: str, bound: float, unit: str = "m") -> tuple:
+    """A 3-vector of finite floats, each within ±``bound``; InputError naming ``name``."""
+    vals = tuple(finite_number(v, name) for v in value)
+    for v in vals:
+        if abs(v) > bound:
+            raise InputError(f"{name} must be within ±{bound:g} {unit} per axis; got {v:g}")
+    return vals
+
+
+def check_range_m(name: str, value, *, allow_inf: bool = True) -> float:
+    """A distance/range, m: > 0, finite unless ``allow_inf`` (inf: "very far")."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number of metres; got {value!r}") from None
+    if v != v or v <= 0 or (v == _math.inf and not allow_inf):
+        raise InputError(f"{name} must be > 0 m{' (inf allowed)' if allow_inf else ''}; "
+                         f"got {value!r}")
+    return v
+
+
+def check_time_stamps(name: str, t) -> None:
+    """InputError if a finite time stamp lies beyond ±:data:`MAX_TIME_S`."""
+    import numpy as np
+
+    a = np.asarray(t, dtype=np.float64)
+    fin = a[np.isfinite(a)]
+    if fin.size and float(np.abs(fin).max()) > MAX_TIME_S:
+        bad = float(fin[np.abs(fin) > MAX_TIME_S][0])
+        raise InputError(f"{name}: time stamp {bad:g} s is beyond ±{MAX_TIME_S:g} s "
+                         "(317 years; is it in µs or ns?)")
+
+
+def check_abs_bound(name: str, value, bound: float, unit: str) -> None:
+    """InputError if a finite element of ``value`` exceeds ``bound`` in magnitude
+    (NaN, a dropout, passes: the caller's finiteness rule)."""
+    import numpy as np
+
+    a = np.abs(np.asarray(value, dtype=np.float64))
+    with np.errstate(invalid="ignore"):
+        big = a > bound
+    if np.any(big):
+        raise InputError(f"{name} holds {float(a[big].flat[0]):g} {unit}; the limit is "
+                         f"{bound:g} {unit}")
+
+
+def check_covariance(name: str, value, shape: tuple | None = None) -> np.ndarray:
+    """A covariance (..., n, n): finite, symmetric, positive semidefinite (to rounding)."""
+    import numpy as np
+
+    a = as_float_array(name, value)
+    if a.ndim < 2 or a.shape[-1] != a.shape[-2] or (shape is not None and a.shape[-2:] != shape):
+        want = f"(..., {shape[0]}, {shape[1]})" if shape else "(..., n, n)"
+        raise InputError(f"{name} must have shape {want}; got {a.shape}")
+    scale = float(np.abs(a).max(initial=0.0))
+    if np.abs(a - np.swapaxes(a, -1, -2)).max(initial=0.0) > 1e-9 * max(scale, 1e-300):
+        raise InputError(f"{name} is not symmetric")
+    if a.size and float(np.linalg.eigvalsh(a).min()) < -1e-12 * max(scale, 1e-300):
+        raise InputError(f"{name} is not positive semidefinite (a variance below 0)")
+    return a
+
+
+def check_mount_angles(name: str, mount, *, degrees: bool):
+    """Mount (yaw, pitch, roll) array (..., 3): finite, pitch within ±90° (the CLI's
+    ``--mount`` rule); with ``degrees`` yaw and roll reduced exactly. Returns the array."""
+    arr = as_float_array(name, mount)
+    check_pitch(f"{name} pitch", arr[..., 1], degrees=degrees)
+    if degrees:
+        arr = arr.copy()
+        arr[..., 0] = reduce_degrees(arr[..., 0])
+        arr[..., 2] = reduce_degrees(arr[..., 2])
+    return arr
+
+
+def number_list(text, name: str, *, lo: float | None = None, hi: float | None = None,
+                unit: str = "") -> list[float]:
+    """``"a,b,c"`` as finite floats within ``[lo, hi]``; an empty list or item is an error."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if not any(parts):
+        what = f"comma-separated numbers, {unit}" if unit else "comma-separated numbers"
+        raise InputError(f"{name}: empty list (give {what})")
+    out = []
+    for p in parts:
+        if not p:
+            raise InputError(f"{name}: empty item in {text!r}")
+        out.append(finite_number(p, name, lo=lo, hi=hi))
+    return out
+
+
+def name_list(text, name: str) -> list[str]:
+    """``"a,b"`` as names: none empty, none twice."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if not any(parts):
+        raise InputError(f"{name}: empty list of names")
+    if "" in parts:
+        raise InputError(f"{name}: empty name in {text!r}")
+    dup = next((p for i, p in enumerate(parts) if p in parts[:i]), None)
+    if dup is not None:
+        raise InputError(f"{name}: {dup!r} given twice")
+    return parts

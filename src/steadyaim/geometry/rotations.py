@@ -20,7 +20,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from steadyaim._validate import as_float_array, as_vectors, check_rotation_matrix
+from steadyaim._validate import (
+    as_float_array,
+    as_vectors,
+    check_mount_angles,
+    check_rotation_matrix,
+    reduce_degrees,
+)
 from steadyaim.conventions import check_quat_order, sequence_code
 
 if TYPE_CHECKING:  # scipy's import costs ~0.3 s: the functions that use it import it
@@ -62,11 +68,14 @@ _ELEMENTARY = {
 def _elementary(axis: str, name: str, angle, degrees: bool, check: bool) -> np.ndarray:
     rows = _ELEMENTARY[axis]
     if not check and isinstance(angle, float):  # one sample: plain math, one allocation
-        a = math.radians(angle) if degrees else angle
+        if degrees:  # reduced exactly first, like every degree input (reduce_degrees)
+            a = math.radians(reduce_degrees(angle) if abs(angle) > 360.0 else angle)
+        else:
+            a = angle
         return np.array(rows(math.cos(a), math.sin(a), 1.0, 0.0))
     a = as_float_array(name, angle) if check else np.asarray(angle, dtype=np.float64)
     if degrees:
-        a = np.deg2rad(a)
+        a = np.deg2rad(reduce_degrees(a))
     c, s = np.cos(a), np.sin(a)
     m = rows(c, s, np.ones_like(a), np.zeros_like(a))
     return np.stack([np.stack(r, -1) for r in m], -2)
@@ -184,9 +193,9 @@ def attitude_matrix(
     .. [1] IEEE Access paper (module docstring), eqs. 1 and 13-14.
     """
     code = sequence_code(sequence)
-    A = Lz(yaw, degrees=degrees, check=check)
-    B = Lx(pitch, degrees=degrees, check=check)
-    G = Ly(roll, degrees=degrees, check=check)
+    A = _elementary("z", "yaw", yaw, degrees, check)  # errors name yaw, not Lz's alpha
+    B = _elementary("x", "pitch", pitch, degrees, check)
+    G = _elementary("y", "roll", roll, degrees, check)
     return G @ B @ A if code == 0 else A @ B @ G
 
 
@@ -267,7 +276,8 @@ def mount_matrix(mount, *, sequence: str = "zxy", degrees: bool = False) -> np.n
     """The installation-error matrix ``C_turntable_from_body`` (the paper's L3).
 
     ``mount`` (..., 3) is (yaw, pitch, roll) of the turntable relative to the body in
-    ``sequence`` (small misalignment angles), or (..., 3, 3) a rotation matrix.
+    ``sequence`` (small misalignment angles; pitch within ±90°, as for ``--mount``, and
+    degrees reduced exactly), or (..., 3, 3) a rotation matrix.
 
     Examples
     --------
@@ -287,6 +297,7 @@ def mount_matrix(mount, *, sequence: str = "zxy", degrees: bool = False) -> np.n
         return check_rotation_matrix("mount", arr)
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise ValueError(f"mount must be (yaw, pitch, roll) or a 3x3 matrix; got shape {arr.shape}")
+    arr = check_mount_angles("mount", arr, degrees=degrees)
     return attitude_matrix(
         arr[..., 0], arr[..., 1], arr[..., 2], sequence=sequence, degrees=degrees
     )
