@@ -123,7 +123,7 @@ def test_timestamps_equal_the_uniform_grid_with_the_missing_samples_as_dropouts(
     # oracle: the uniform grid, missing samples are dropouts, F and Q by Van Loan at dt
     Zn = np.where(keep[:, None], z_grid, np.nan)
     xs, Ps, _, _ = filterpy_timed(params, KalmanState(x0, P0), Zn, np.full(N, dt), q)
-    est, std = filter_angles(z_grid[keep], model="cv", t=t_grid[keep], dt=dt, unwrap=True,
+    est, std = filter_angles(z_grid[keep], model="cv", t=t_grid[keep], unwrap=True,
                              return_std=True, accel_psd=1.0, p0=R_ANG,
                              p0_rate=math.radians(30) ** 2)
     np.testing.assert_allclose(est, xs[keep][:, 0::2], rtol=0, atol=1e-9)

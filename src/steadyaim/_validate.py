@@ -220,10 +220,14 @@ def check_pitch(name: str, value, *, degrees: bool) -> None:
 
 def geodetic_point(lat, lon, alt, name: str = "position") -> tuple[float, float, float]:
     """``(lat_deg, lon_deg, alt_m)`` checked: latitude within ±90°, longitude within
-    ``[-180, 360)`` (both the ±180 and the 0..360 convention), altitude finite."""
+    ``[-180, 360)`` (both the ±180 and the 0..360 convention), altitude within
+    ±:data:`MAX_DISTANCE_M`."""
     la = finite_number(lat, f"{name} latitude")
     lo = finite_number(lon, f"{name} longitude")
     al = finite_number(alt, f"{name} altitude")
+    if abs(al) > MAX_DISTANCE_M:
+        raise InputError(f"{name} altitude out of range: {al:g} m (must be within "
+                         f"±{MAX_DISTANCE_M:g} m)")
     if abs(la) > 90.0:
         raise InputError(f"{name} latitude out of range: {la:g} (must be within ±90°)")
     if not -180.0 <= lo < 360.0:
@@ -280,9 +284,15 @@ MIN_RANGE_M = 0.01
 #: Largest |time stamp|, s: 1e10 s is 317 years (Unix time is 1.7e9 s); the cv filter's
 #: process noise grows as dt³, so a time span near 1e103 s overflows a float.
 MAX_TIME_S = 1.0e10
-#: Largest |angular rate| of a gyro sample, rad/s: 1e3 rad/s is 29 times the largest
-#: MEMS range (2000 °/s = 34.9 rad/s); a rate times a step stays a meaningful angle.
-MAX_GYRO_RAD_S = 1.0e3
+#: Largest |angular rate| of a gyro sample, rad/s: 1e5 rad/s is 2900 times the largest
+#: MEMS range (2000 °/s = 34.9 rad/s) and 25 times that range mis-scaled as deg/s (4000, which
+#: the AHRS warns about); a rate times a step stays a meaningful angle.
+MAX_GYRO_RAD_S = 1.0e5
+#: Largest |specific force| component, m/s²: 1e4 m/s² is 1000 g (MEMS ranges end at 400 g).
+MAX_ACC_M_S2 = 1.0e4
+#: Largest |magnetometer| component in any unit a reader yields (µT, gauss, nT, counts):
+#: the Earth's field is 5e4 nT; a norm of 1e9 still squares without overflow.
+MAX_MAG = 1.0e9
 #: Sample rates, Hz, of an IMU or attitude stream: 1 mHz to 1 MHz.
 RATE_HZ_RANGE = (1.0e-3, 1.0e6)
 #: Replay speed factor: 1/1000 to 1000 times real time.
@@ -348,7 +358,7 @@ def check_covariance(name: str, value, shape: tuple | None = None) -> np.ndarray
     scale = float(np.abs(a).max(initial=0.0))
     if np.abs(a - np.swapaxes(a, -1, -2)).max(initial=0.0) > 1e-9 * max(scale, 1e-300):
         raise InputError(f"{name} is not symmetric")
-    if a.size and float(np.linalg.eigvalsh(a).min()) < -1e-12 * max(scale, 1e-300):
+    if a.size and float(np.linalg.eigvalsh(a).min()) < -1e-9 * max(scale, 1e-300):
         raise InputError(f"{name} is not positive semidefinite (a variance below 0)")
     return a
 

@@ -18,7 +18,9 @@ import sys
 import warnings
 
 from steadyaim._validate import (
+    MAX_DISTANCE_M,
     InputError,
+    bounded_vector,
     finite_number,
     geodetic_point,
     pitch_degrees,
@@ -101,6 +103,12 @@ def parse_triple(text: str, name: str) -> tuple[float, float, float]:
     """``"a,b,c"`` as three finite floats (lever arms, any vector)."""
     a, b, c = (finite_number(p, name) for p in _split(text, 3, name, "x,y,z"))
     return a, b, c
+
+
+def parse_offset(text: str, name: str) -> tuple[float, float, float]:
+    """``"x,y,z"`` metres, each within ±:data:`~steadyaim._validate.MAX_DISTANCE_M`
+    (a lever arm, an offset: beyond it the geodesy overflows, and nothing is that far)."""
+    return bounded_vector(parse_triple(text, name), name, MAX_DISTANCE_M)  # type: ignore
 
 
 def parse_std_triple(text: str, name: str) -> tuple[float, float, float]:

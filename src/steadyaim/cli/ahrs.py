@@ -12,11 +12,17 @@ yaw counter-clockwise from East, z-y'-x'') and the flags.
 from __future__ import annotations
 
 import csv
+import math
 import sys
 import time
 
+from steadyaim._validate import RATE_HZ_RANGE
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import out_path
+from steadyaim.cli._inputs import number, out_path
+
+#: ``--rate`` may differ from the rate of the file's time stamps by at most this factor
+#: (a typo by orders of magnitude is refused; a clock slightly off is what --rate is for).
+RATE_MISMATCH = 10.0
 
 
 def register(sub) -> None:
@@ -32,8 +38,9 @@ def register(sub) -> None:
                    default="mekf", help="estimator (default mekf)")
     p.add_argument("--no-mag", action="store_true",
                    help="ignore the magnetometer (6D: heading free)")
-    p.add_argument("--rate", type=float, metavar="HZ",
-                   help="sample rate (default: from the file's time stamps)")
+    p.add_argument("--rate", type=number(lo=RATE_HZ_RANGE[0], hi=RATE_HZ_RANGE[1]),
+                   metavar="HZ", help="sample rate (default: from the file's time stamps; "
+                   f"within {RATE_MISMATCH:g}x of them)")
     p.add_argument("--out", metavar="OUT.csv", type=out_path,
                    help="write the orientation per sample")
     p.add_argument("--plot", metavar="OUT.png", help="plot roll/pitch/yaw (and the errors)")
@@ -54,8 +61,11 @@ def run(args) -> int:
     rec, chatter = call_quietly(load_imu, args.input, path=args.input, what="input file")
     print_warnings(chatter)
     rate = rec.rate_hz if args.rate is None else args.rate
-    if args.rate is not None and not (np.isfinite(args.rate) and args.rate > 0):
-        raise CLIError(f"--rate must be a positive number of Hz; got {args.rate}")
+    file_rate = float(rec.rate_hz)
+    if args.rate is not None and math.isfinite(file_rate) and file_rate > 0 and not (
+            1.0 / RATE_MISMATCH <= args.rate / file_rate <= RATE_MISMATCH):
+        raise CLIError(f"--rate {args.rate:g} Hz: the time stamps of {args.input} say "
+                       f"{file_rate:.4g} Hz (more than {RATE_MISMATCH:g}x apart)")
     mag = None if args.no_mag else rec.mag
     dt = np.diff(rec.time)
     notes = []
@@ -86,8 +96,12 @@ def run(args) -> int:
         if rec.movement is not None:
             mask &= rec.movement
         if mask.any():
-            scores = ahrs.broad_rmse(res.q, np.where(np.isfinite(rec.ref_q), rec.ref_q, 1.0),
-                                     mask, heading_free=res.heading_free)
+            try:
+                scores = ahrs.broad_rmse(res.q, np.where(np.isfinite(rec.ref_q), rec.ref_q,
+                                                         1.0), mask,
+                                         heading_free=res.heading_free)
+            except ValueError as e:
+                raise CLIError(f"{args.input}: reference {rec.ref_name}: {e}") from None
             summary["reference"] = rec.ref_name
             summary["scored_samples"] = int(mask.sum())
             summary.update(scores)

@@ -15,8 +15,8 @@ from steadyaim.cli._inputs import (
     parse_attitude,
     parse_direction,
     parse_geodetic,
+    parse_offset,
     parse_std_triple,
-    parse_triple,
 )
 from steadyaim.conventions import SEQUENCES
 
@@ -118,7 +118,7 @@ def run(args) -> int:
             from steadyaim.geometry.rotations import attitude_matrix
 
             kw = dict(
-                lever_arm_body=np.array(parse_triple(args.lever_arm, "--lever-arm")),
+                lever_arm_body=np.array(parse_offset(args.lever_arm, "--lever-arm")),
                 C_body_from_geo=attitude_matrix(
                     yaw, pitch, roll, sequence=args.sequence, degrees=True
                 ),
@@ -126,7 +126,8 @@ def run(args) -> int:
         try:
             td = target_direction_geodetic(lat, lon, alt, tlat, tlon, talt, degrees=True, **kw)
         except ValueError as e:  # e.g. the target at the camera: name both options
-            raise CLIError(f"--target-geodetic / --position: {e}") from None
+            opts = "--target-geodetic / --position" + (" / --lever-arm" if kw else "")
+            raise CLIError(f"{opts}: {e}") from None
         taz, tel = float(td.azimuth), float(td.pitch)
         out.update(target_azimuth_deg=taz, target_pitch_deg=tel, range_m=float(td.range))
     else:

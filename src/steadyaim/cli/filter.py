@@ -14,6 +14,7 @@ import math
 import sys
 import warnings as _warnings
 
+from steadyaim._validate import check_time_stamps, name_list
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_path, print_warnings
 
@@ -88,6 +89,10 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
         # an unnamed column with no cells is the trailing comma of many exporters
         idx = [i for i in range(len(header)) if i != it and not (
             header[i] == "" and not any(r[i] for r in rows))]
+        unnamed = [i for i in idx if header[i] == ""]
+        if unnamed:  # data under no name: which angle is it? never output a "" column
+            raise CLIError(f"{path}: column {unnamed[0] + 1} has an empty header name but "
+                           "holds values; name it (or choose columns with --columns)")
     else:
         missing = [c for c in columns if c not in header]
         if missing:
@@ -120,6 +125,7 @@ def read_angle_csv(path: str, time_column: str = "time", columns: list[str] | No
     t = data[:, 0]
     if not np.all(np.isfinite(t)):
         raise CLIError(f"{path}: the time column {header[it]!r} has empty or NaN cells")
+    check_time_stamps(f"{path}: the time column {header[it]!r}", t)  # the API's bound
     if len(t) > 1 and np.any(np.diff(t) <= 0):
         bad = int(np.flatnonzero(np.diff(t) <= 0)[0])
         raise CLIError(f"{path}: time must increase strictly (line {tab.lines[bad + 1]}: "
@@ -136,7 +142,8 @@ def run(args) -> int:
     from steadyaim.estimation.kalman.api import _filter_angles
     from steadyaim.geometry.rotations import wrap_angle
 
-    cols = [c.strip() for c in args.columns.split(",")] if args.columns else None
+    # "" and "a,a" are errors, not "all columns" or one column twice (issue 28)
+    cols = name_list(args.columns, "--columns") if args.columns is not None else None
     with _warnings.catch_warnings(record=True) as caught:
         _warnings.simplefilter("always")
         tname, names, t, z = read_angle_csv(args.input, args.time_column, cols)
@@ -181,7 +188,8 @@ def run(args) -> int:
         if not np.any(np.isfinite(z[:, c])):
             raise CLIError(f"{args.input}: column {names[c]!r} has no value")
     try:
-        est, std, res = _filter_angles(z, model=args.model, dt=dt, t=t, x0=None, degrees=True,
+        # t alone: the interval before t[0] is the median, dt above (t and dt exclude each other)
+        est, std, res = _filter_angles(z, model=args.model, t=t, x0=None, degrees=True,
                                        smooth=args.smooth, unwrap=False, diagnostics=True,
                                        **params)
     except ValueError as e:  # a noise parameter out of range: name its option

@@ -110,10 +110,15 @@ def add_mavlink_args(p) -> None:
     g.add_argument("--mavlink", metavar="URL",
                    help="play the flight out as a MAVLink vehicle on URL (e.g. "
                    "udpout:127.0.0.1:14550) at its recorded timing, instead of the analysis")
-    g.add_argument("--speed", type=float, default=1.0, metavar="X",
-                   help="with --mavlink: play X times faster (default 1)")
+    from steadyaim._validate import SPEED_RANGE, SYSID_RANGE
+    from steadyaim.cli._inputs import integer, number
+
+    g.add_argument("--speed", type=number(lo=SPEED_RANGE[0], hi=SPEED_RANGE[1]), default=1.0,
+                   metavar="X", help="with --mavlink: play X times faster (default 1; "
+                   f"{SPEED_RANGE[0]:g}..{SPEED_RANGE[1]:g})")
     g.add_argument("--loop", action="store_true", help="with --mavlink: start over at the end")
-    g.add_argument("--sysid", type=int, default=1, help="with --mavlink: system id (default 1)")
+    g.add_argument("--sysid", type=integer(lo=SYSID_RANGE[0], hi=SYSID_RANGE[1]), default=1,
+                   help="with --mavlink: system id, 1..255 (default 1)")
 
 
 def play_mavlink(player, args) -> int:
@@ -158,8 +163,6 @@ def run(args) -> int:
         from ..live.vehicle import player_from_log
 
         log, _ = load_with_progress(args.log, True)
-        if not 1 <= args.sysid <= 255:
-            raise CLIError(f"--sysid must be within 1..255; got {args.sysid}")
         return play_mavlink(player_from_log(log, sysid=args.sysid), args)
     if not args.target:
         raise CLIError("--target is required (unless --mavlink)")

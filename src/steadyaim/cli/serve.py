@@ -168,10 +168,11 @@ def run(args) -> int:
                        filter=args.filter, on_attitude_loss=args.on_attitude_loss,
                        setpoint=args.setpoint)
     sim_mount = None
-    if args.sim_mount:
-        from ._common import floats
+    if args.sim_mount is not None:  # "" too: an empty value is an error
+        from ._inputs import parse_attitude
 
-        sim_mount = tuple(math.radians(v) for v in floats(args.sim_mount, 3, "--sim-mount"))
+        # the rule of --mount: pitch within ±90°, yaw and roll reduced exactly
+        sim_mount = tuple(math.radians(v) for v in parse_attitude(args.sim_mount, "--sim-mount"))
     cfg = ServiceConfig(autopilot=args.autopilot, gcs=list(args.gcs), gimbal=args.gimbal,
                         manager=mc, key=key, require_signing=args.require_signing,
                         status_json=args.status_json, record=args.record,

@@ -16,8 +16,12 @@ from typing import NamedTuple
 import numpy as np
 
 from steadyaim._validate import (
+    MAX_DISTANCE_M,
+    MIN_RANGE_M,
+    InputError,
     as_float_array,
     as_vectors,
+    check_abs_bound,
     check_pitch,
     check_rotation_matrix,
     reduce_degrees,
@@ -562,18 +566,22 @@ def target_direction_geodetic(
         f = 1.0 if degrees else np.pi / 180.0
         if np.any(x < -180.0 * f) or np.any(x >= 360.0 * f):
             raise ValueError(f"{name} out of range: must be within -180..180° or 0..360°")
+    for name, x in (("alt", h), ("target_alt", th)):  # ECEF squares stay far from overflow
+        check_abs_bound(name, x, MAX_DISTANCE_M, "m")
     e, n, u = pymap3d.geodetic2enu(tla, tlo, th, la, lo, h, deg=degrees)
     los = np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(np.float64)
     if lever_arm_body is not None:
         if C_body_from_geo is None:
             raise ValueError("lever_arm_body needs C_body_from_geo to rotate it into ENU")
         arm = as_vectors("lever_arm_body", lever_arm_body)
+        check_abs_bound("lever_arm_body", arm, MAX_DISTANCE_M, "m")
         C = check_rotation_matrix("C_body_from_geo", C_body_from_geo)
         arm_enu = np.einsum("...ji,...j->...i", C, arm)  # C^T @ arm
         los = los - arm_enu
     rng = np.linalg.norm(los, axis=-1)
-    if np.any(rng == 0):
-        raise ValueError("target coincides with the camera position")
+    if np.any(rng < MIN_RANGE_M):  # closer, the direction is rounding noise of the inputs
+        raise InputError(f"target coincides with the camera position (range "
+                         f"{float(rng.min()):.3g} m < {MIN_RANGE_M:g} m: no direction)")
     az = np.arctan2(los[..., 0], los[..., 1])
     el = np.arctan2(los[..., 2], np.hypot(los[..., 0], los[..., 1]))
     if degrees:

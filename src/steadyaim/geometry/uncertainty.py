@@ -20,6 +20,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from steadyaim._validate import (
+    InputError,
+    as_float_array,
+    check_covariance,
+    check_range_m,
+    finite_number,
+)
 from steadyaim.geometry.aiming import los_vector
 from steadyaim.geometry.rotations import attitude_matrix, mount_matrix
 
@@ -153,7 +160,21 @@ def pointing_covariance(attitude, *, target, mount=(0.0, 0.0, 0.0), mount_sequen
     >>> print(f"{u.sigma_az[0]:.6f} {u.sigma_el[0]:.6f} {u.sigma[0]:.6f}")
     0.001000 0.000000 0.001000
     """
-    a = np.atleast_2d(np.asarray(attitude, dtype=float))
+    a = np.atleast_2d(as_float_array("attitude", attitude))
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"attitude must have shape (N, 3) or (3,); got {np.shape(attitude)}")
+    # every error source a variance, latency and servo a 1σ >= 0, the range > 0 (issue 28)
+    attitude_cov, body_cov, mount_cov, position_cov = (
+        None if v is None else check_covariance(name, v, (3, 3))
+        for name, v in (("attitude_cov", attitude_cov), ("body_cov", body_cov),
+                        ("mount_cov", mount_cov), ("position_cov", position_cov)))
+    if attitude_rates is not None:
+        attitude_rates = as_float_array("attitude_rates", attitude_rates, finite=False)
+    latency_std = finite_number(latency_std, "latency_std", lo=0.0)
+    ss = as_float_array("servo_std", servo_std)
+    if np.any(ss < 0):
+        raise InputError(f"servo_std must be >= 0 (a 1σ); got {servo_std!r}")
+    target_range = check_range_m("target_range", target_range)
     n = a.shape[0]
     taz = np.broadcast_to(np.asarray(target[0], dtype=float), (n,))
     tel = np.broadcast_to(np.asarray(target[1], dtype=float), (n,))
@@ -186,7 +207,6 @@ def pointing_covariance(attitude, *, target, mount=(0.0, 0.0, 0.0), mount_sequen
     if position_cov is not None and math.isfinite(target_range):
         G = np.swapaxes(E, -1, -2) / float(target_range)
         cov = cov + G @ np.asarray(position_cov, dtype=float) @ np.swapaxes(G, -1, -2)
-    ss = np.asarray(servo_std, dtype=float)
     if np.any(ss):
         cov = cov + np.diag(np.broadcast_to(ss, (2,)) ** 2)
     return _summarise(cov)

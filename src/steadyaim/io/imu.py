@@ -101,8 +101,12 @@ def load_broad(path) -> BroadTrial:
             missing += [] if "sampling_rate" in f.attrs else ["sampling_rate"]
             if missing:
                 raise ValueError(f"{path}: not a BROAD trial (missing {', '.join(missing)})")
-            data = {k: np.asarray(f[k][()]) for k in fields}
-            rate = float(np.asarray(f.attrs["sampling_rate"]).squeeze())
+            try:  # a damaged dataset fails only here ("filter returned failure during read")
+                data = {k: np.asarray(f[k][()]) for k in fields}
+                rate = float(np.asarray(f.attrs["sampling_rate"]).squeeze())
+            except (OSError, KeyError, TypeError, ValueError) as e:
+                raise ValueError(f"{path}: damaged HDF5 file, cannot read its data ({e})"
+                                 ) from None
     elif suffix == ".mat":
         import scipy.io as spio
 

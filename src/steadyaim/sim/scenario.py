@@ -366,6 +366,8 @@ def parse_scenario(data: dict, *, where: str = "scenario") -> Scenario:
         tau = r.num("ins.attitude_error_tau_s", lo=0.0, allow_inf=True)
         gyro = r.num("ins.gyro_noise_std_dps", lo=0.0, hi=100.0)
     mount = r.vec("mount.angles_deg", lo=-180.0, hi=180.0)
+    if abs(mount[1]) > 90.0:  # the rule of --mount and mount_matrix: pitch within ±90°
+        raise r._err("mount.angles_deg[1]", "(the mount pitch) must be within ±90°", mount[1])
     mseq = r.text("mount.sequence", SEQUENCES)
     taz = r.num("target.azimuth_deg", lo=-360.0, hi=360.0)
     tel = r.num("target.pitch_deg", lo=-90.0, hi=90.0)

@@ -109,6 +109,12 @@ def broad_rmse(q_est, q_ref, movement, *, heading_free: bool = False) -> dict[st
             "q_est and q_ref must have shape (N, 4) and movement (N,); got "
             f"{q_est.shape}, {q_ref.shape}, {movement.shape}"
         )
+    norm = np.linalg.norm(q_ref[movement], axis=1)
+    bad = ~((norm > 0.5) & (norm < 2.0))  # NaN too: a scored sample needs a reference
+    if np.any(bad):
+        i = int(np.flatnonzero(movement)[np.flatnonzero(bad)[0]])
+        raise ValueError(f"q_ref sample {i} has norm {norm[bad][0]:g}, not a unit quaternion "
+                         "(a zero quaternion is no orientation)")
     if heading_free:
         q_est = _remove_heading_offset(q_est, q_ref, movement)
     total, heading, incl = error_angles(error_quaternion(q_est, q_ref))

@@ -19,6 +19,14 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from steadyaim._validate import (
+    MAX_ACC_M_S2,
+    MAX_GYRO_RAD_S,
+    MAX_MAG,
+    RATE_HZ_RANGE,
+    check_abs_bound,
+)
+
 from . import _classic, _mekf, _steps
 from .broad import quat_from_acc_mag
 
@@ -511,6 +519,9 @@ def _check_rate(rate_hz) -> float:
         raise ValueError(f"rate_hz must be a number; got {rate_hz!r}") from None
     if not math.isfinite(r) or r <= 0:
         raise ValueError(f"rate_hz must be a finite positive number (Hz); got {rate_hz!r}")
+    lo, hi = RATE_HZ_RANGE
+    if not lo <= r <= hi:  # 1e308 Hz: dt underflows; 1e-300 Hz: gyro * dt overflows
+        raise ValueError(f"rate_hz must be within {lo:g}..{hi:g} Hz; got {r:g}")
     return r
 
 
@@ -543,6 +554,11 @@ def check_inputs(gyr, acc, mag=None, *, rate_hz: float):
     acc = _vectors("acc", acc, n)
     if mag is not None:
         mag = _vectors("mag", mag, n)
+    # physical bounds before the maths (quaternion integration squares the rates)
+    check_abs_bound("gyr", gyr, MAX_GYRO_RAD_S, "rad/s")
+    check_abs_bound("acc", acc, MAX_ACC_M_S2, "m/s²")
+    if mag is not None:
+        check_abs_bound("mag", mag, MAX_MAG, "(any unit)")
     notes: list[str] = []
     a = np.linalg.norm(acc, axis=1)
     a = a[np.isfinite(a)]

@@ -8,7 +8,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from steadyaim._validate import as_float_array
+from steadyaim._validate import as_float_array, check_time_stamps
 from steadyaim.estimation.kalman import _kernels as kk
 from steadyaim.estimation.kalman.filter import KalmanFilter, branch_reference, check_values
 from steadyaim.estimation.kalman.params import _posfloat
@@ -114,10 +114,11 @@ def filter_angles(z, *, model: str = "paper", dt=None, t=None, x0=None, degrees:
         :func:`cv_params`; ``"adaptive"``: :func:`adaptive_params` (the paper's
         model with innovation-adaptive Q).
     dt : float, optional
-        Sample time, s, of uniformly sampled ``z``; ``"cv"`` needs ``dt`` or ``t``.
+        Sample time, s, of uniformly sampled ``z``; ``"cv"`` needs ``dt`` or ``t``, never
+        both (``ValueError``).
     t : (N,) array, optional
-        Time stamps, s (non-decreasing). The cv model steps by each interval (x0, P0
-        one interval ``dt``, default the median, before ``t[0]``); the paper and
+        Time stamps, s (non-decreasing, within ±1e10 s). The cv model steps by each
+        interval (x0, P0 one interval, the median, before ``t[0]``); the paper and
         adaptive models are per step: ``t`` is checked, each row is one step. See
         docs/kalman.md#time-stamped-input-irregular-sampling.
     x0 : (k,) array, optional
@@ -208,6 +209,11 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     if unknown:
         raise ValueError(f"unknown parameter(s) for model {model!r}: {', '.join(sorted(unknown))}"
                          f" (accepted: {', '.join(sorted(_KEYS[model]))})")
+    if t is not None and dt is not None:  # which one holds? never guess (issue 28)
+        raise ValueError("pass t (time stamps, s) or dt (uniform sample time, s), not both; "
+                         "with t the interval before t[0] is the median of t's intervals")
+    if t is not None:
+        check_time_stamps("t", t)  # |t| <= 1e10 s: cv's Q(dt) grows as dt³ (docs/errors.md)
     Z = as_float_array("z", z, finite=False)
     one_d = Z.ndim == 1
     if one_d:
