@@ -401,3 +401,19 @@ def name_list(text, name: str) -> list[str]:
     if dup is not None:
         raise InputError(f"{name}: {dup!r} given twice")
     return parts
+
+
+def check_progress(progress):
+    """``progress`` if it is a callable, None for None (or False, "no progress"): the
+    protocol of :mod:`steadyaim.analysis._progress`, checked before any work.
+
+    ``True`` (the former "draw a tqdm bar") is a TypeError saying what to pass
+    instead: the analyses do not draw.
+    """
+    if progress is None or progress is False:
+        return None
+    if progress is True or not callable(progress):
+        raise TypeError("progress must be None or a callable progress(done, total); the "
+                        "analyses do not draw bars (the command line does, "
+                        f"steadyaim.cli._common.counting_bar); got {progress!r}")
+    return progress

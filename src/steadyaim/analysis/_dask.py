@@ -55,8 +55,20 @@ def default_workers() -> int:
 def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
     """ValueError naming ``name`` unless ``scheduler`` is none, local, an address or a Client."""
     if isinstance(scheduler, str):
-        if scheduler in SCHEDULERS or _ADDRESS.match(scheduler):
+        if scheduler in SCHEDULERS:
             return
+        if _ADDRESS.match(scheduler):
+            scheme, rest = scheduler.split("://", 1)
+            if scheme in ("inproc", "ucx"):
+                return
+            host_port = rest.split("]")[-1]  # past an IPv6 [address]
+            if ":" not in host_port:
+                return  # no port: Dask's default
+            port = host_port.rpartition(":")[2]
+            if port.isdigit() and 1 <= int(port) <= 65535:  # int() of "p" failed later
+                return
+            raise ValueError(f"{name} {scheduler}: needs a port number 1..65535 "
+                             f"({scheme}://HOST:PORT)")
     elif type(scheduler).__name__ == "Client":
         return
     raise ValueError(f"{name} must be 'none', 'local' or tcp://HOST:PORT; got {scheduler!r}")

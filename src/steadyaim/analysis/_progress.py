@@ -14,22 +14,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from steadyaim._validate import check_progress  # its home: the readers (io) need it too
+
 __all__ = ["Progress", "check_progress"]
 
 #: ``progress(done, total)``: units finished so far out of ``total``.
 Progress = Callable[[int, int], None]
-
-
-def check_progress(progress) -> Progress | None:
-    """``progress`` if it is a callable, None for None (or False, "no progress").
-
-    ``True`` (the former "draw a tqdm bar") is a TypeError saying what to pass
-    instead: the analyses do not draw.
-    """
-    if progress is None or progress is False:
-        return None
-    if progress is True or not callable(progress):
-        raise TypeError("progress must be None or a callable progress(done, total); the "
-                        "analyses do not draw bars (the command line does, "
-                        f"steadyaim.cli._common.counting_bar); got {progress!r}")
-    return progress

@@ -32,7 +32,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from steadyaim._validate import check_geodetic_arrays, finite_number, geodetic_point
+from steadyaim._validate import (
+    check_geodetic_arrays,
+    check_range_m,
+    finite_number,
+    geodetic_point,
+)
 from steadyaim.conventions import DEFAULT_SEQUENCE
 from steadyaim.geometry.aiming import aim, geodetic_los, los_vector
 from steadyaim.geometry.rotations import angle_between, mount_matrix, wrap_angle
@@ -544,6 +549,10 @@ def gimbal_look_points(
     n = len(log)
     # a NaN ground gives no look point and no message: refuse it (issue 11)
     ground_alt_m = finite_number(ground_alt_m, "ground_alt_m")
+    # -1 m would silently give no look point at all; 90° is straight down (issue 28)
+    max_range_m = check_range_m("max_range_m", max_range_m)
+    min_depression_deg = finite_number(min_depression_deg, "min_depression_deg", lo=0.0,
+                                       hi=90.0)
     height = log.alt_m - ground_alt_m
     ok = (
         log.position_valid & np.isfinite(gp) & (gp < -np.deg2rad(min_depression_deg)) & (height > 0)

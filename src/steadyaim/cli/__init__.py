@@ -9,6 +9,7 @@ Errors in the input print one line (``steadyaim: error: ...``) and exit 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import re
@@ -49,6 +50,20 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
         (file or sys.stderr).write(f"steadyaim: warning: {text}\n")
     except (OSError, ValueError):
         pass
+
+
+#: errno of a write that failed after its file was opened (no file name in the error).
+_WRITE_ERRNOS = frozenset(getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EIO")
+                          if hasattr(errno, n))
+#: The options that name an output, as ``args`` attributes.
+_OUTPUT_OPTIONS = ("out", "plot", "record", "status_json", "html")
+
+
+def _outputs_named(args) -> str:
+    """``"cannot write --out X"`` for the output options given (the error has no path)."""
+    given = [f"--{a.replace('_', '-')} {getattr(args, a)}" for a in _OUTPUT_OPTIONS
+             if isinstance(getattr(args, a, None), str) and getattr(args, a)]
+    return "cannot write " + (" / ".join(given) if given else "the output")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -99,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
             code = EXIT_INPUT
             if isinstance(e, MemoryError):
                 line = "error: out of memory (the input is too large for this machine)"
+            elif isinstance(e, OSError) and not e.filename and e.errno in _WRITE_ERRNOS:
+                # a write failed mid-way (a full disk): name what was being written
+                line = f"error: {_outputs_named(args)}: {e.strerror or e}"
             elif isinstance(e, (ValueError, OSError)):  # bad input: files, values, tables, logs
                 line = f"error: {error_line(e)}"  # (CLIError is a ValueError)
             else:  # a bug

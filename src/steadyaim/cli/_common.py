@@ -119,7 +119,7 @@ def counting_bar(enabled: bool, desc: str, unit: str, *, leave: bool = True):
 def with_sensor_options(scenario, args):
     """``scenario`` with ``--sensors PRESET`` and ``--latency MS`` (argparse checked its
     range) applied, when given."""
-    if getattr(args, "sensors", None):
+    if getattr(args, "sensors", None) is not None:  # "" too: an empty value is an error
         from steadyaim.sim.sensors import sensor_preset
 
         try:

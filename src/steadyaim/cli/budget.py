@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
 import sys
 
+from steadyaim._validate import number_list
 from steadyaim.cli._common import CLIError, counting_bar, print_json, with_sensor_options
 from steadyaim.cli._inputs import integer, number, out_path
 
@@ -63,15 +63,9 @@ def run(args) -> int:
     from steadyaim.report.budget import format_budget, format_latency_table, plot_budget
 
     sweep = None
-    if args.latency_sweep:
-        try:
-            sweep = [float(x) for x in args.latency_sweep.split(",")]
-        except ValueError:
-            raise CLIError(f"--latency-sweep needs comma-separated numbers (ms); got "
-                           f"{args.latency_sweep!r}") from None
-        if not all(math.isfinite(x) and 0 <= x <= 1000 for x in sweep):
-            raise CLIError(f"--latency-sweep values must be within 0..1000 ms; got "
-                           f"{args.latency_sweep!r}")
+    if args.latency_sweep is not None:  # "" too: an empty list is an error, not "off"
+        sweep = number_list(args.latency_sweep, "--latency-sweep", lo=0.0, hi=1000.0,
+                            unit="ms")
     if args.plot:  # now, not after minutes of simulation
         from pathlib import Path
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 
+from steadyaim._validate import check_progress
 from steadyaim.io.logs import _series
 from steadyaim.io.logs._series import *  # noqa: F403 - the common series, all public here
 from steadyaim.io.logs._series import FlightLog
@@ -83,6 +84,7 @@ def load_log(path, *, progress=None) -> FlightLog:
     >>> bool(np.allclose(log.pitch, np.radians([float(r["OSD.pitch"]) for r in rows])))
     True
     """
+    progress = check_progress(progress)  # a bad callback is the caller's, not the file's
     p = os.fspath(path)
     if not os.path.exists(p):
         raise FileNotFoundError(f"no such file: {p}")
