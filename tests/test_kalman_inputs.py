@@ -102,12 +102,11 @@ def test_filter_cli_ignores_the_empty_column_of_a_trailing_comma(tmp_path, capsy
     rc, out, err = _cli(capsys, "filter", str(p))
     assert rc == 0, err
     assert out.splitlines()[0] == "time,yaw,yaw_std"
-    # an unnamed column that holds data is still filtered
+    # an unnamed column that holds data is refused: which angle is it? (issue 28)
     q = tmp_path / "unnamed.csv"
     q.write_text("time,yaw,\n0,1,5\n0.1,2,6\n")
     rc, out, err = _cli(capsys, "filter", str(q))
-    assert rc == 0, err
-    assert out.splitlines()[0] == "time,yaw,,yaw_std,_std"
+    assert rc == 2 and out == "" and "empty header name" in err, err
 
 
 def test_filter_cli_cv_predicts_through_missing_samples(tmp_path, capsys):

@@ -60,6 +60,7 @@ def time_steps(t, N: int, dt0: float | None = None, *, check_only: bool = False
             i = int(np.flatnonzero(dd < 0)[0]) + 1
             raise ValueError(f"t must not decrease (row {i}: {T[i]} after {T[i - 1]})")
         raise ValueError("t spans more than a float can hold")
+    check_time_stamps("t", T)  # |t| <= 1e10 s: cv's Q(dt) grows as dt³ (docs/errors.md)
     if check_only:
         return d, dt0
     if dt0 is None:
@@ -212,8 +213,6 @@ def _filter_angles(z, *, model, dt=None, t=None, x0=None, degrees=False, smooth=
     if t is not None and dt is not None:  # which one holds? never guess (issue 28)
         raise ValueError("pass t (time stamps, s) or dt (uniform sample time, s), not both; "
                          "with t the interval before t[0] is the median of t's intervals")
-    if t is not None:
-        check_time_stamps("t", t)  # |t| <= 1e10 s: cv's Q(dt) grows as dt³ (docs/errors.md)
     Z = as_float_array("z", z, finite=False)
     one_d = Z.ndim == 1
     if one_d:
