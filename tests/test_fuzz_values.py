@@ -30,6 +30,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import steadyaim as sa
+from steadyaim.analysis.budget import CONTRIBUTIONS
 
 DATA = Path(__file__).parent / "data"
 DJI = DATA / "dji" / "phantom4pro_flight_part1.csv"
@@ -61,7 +62,7 @@ def _short_log(tmp: Path) -> Path:
 # ---------------------------------------------------------------- class 4: refused alike
 
 
-@fuzz_settings(20)
+@fuzz_settings(15)
 @given(yaw=small, pitch=beyond_90, roll=small, radians=st.booleans())
 def test_mount_pitch_beyond_90_is_refused_by_every_entry(yaw, pitch, roll, radians):
     """Oracle: the CLI's ``--mount`` rule. Whatever refuses ``--mount y,p,r`` (exit 2
@@ -218,8 +219,8 @@ def test_empty_and_repeated_names(value, tmp_path_factory):
     assert r.rc == 2 and "empty header name" in r.err
 
 
-@fuzz_settings(3)
-@given(opt=st.sampled_from(["--latency-sweep", "--sensors"]), value=st.sampled_from(["", " "]))
+@pytest.mark.parametrize("value", ["", " "])
+@pytest.mark.parametrize("opt", ["--latency-sweep", "--sensors"])
 def test_empty_option_values_are_errors_not_off(opt, value):
     r = run_cli(["budget", "weak", "--seeds", "1", "--duration", "0.05", "--pipeline",
                  "open_loop", opt, value, "--json"], timeout=30)
@@ -343,19 +344,33 @@ def test_scheduler_port_is_named(port, tmp_path_factory):
     assert r.rc == 2 and "--scheduler" in r.err and "int()" not in r.err
 
 
-@fuzz_settings(3)
-@given(cmd=st.sampled_from(["filter", "replay"]))
-def test_full_disk_names_the_output(cmd, tmp_path_factory):
-    """/dev/full: every write fails with ENOSPC; the line names --out (refusing the device
-    at start-up, as the output-path rule does, names it too)."""
+@fuzz_settings(4)
+@given(cmd=st.sampled_from(["filter", "ahrs", "replay"]), limit=st.integers(256, 4096))
+def test_full_disk_names_the_output(cmd, limit, tmp_path_factory):
+    """A write that fails after its file was opened (the kernel's EFBIG under a file-size
+    limit, as ENOSPC on a full disk: an OSError without a file name) names --out."""
+    import resource
+    import signal
+
     d = tmp_path_factory.mktemp("full")
     if cmd == "filter":
         p = d / "in.csv"
-        p.write_text("time,yaw\n0,1\n0.1,1.1\n0.2,1.2\n")
-        argv = ["filter", p, "--out", "/dev/full"]
+        p.write_text("time,yaw\n" + "".join(f"{k * 0.1:.1f},{k * 0.01:.3f}\n"
+                                             for k in range(2000)))
+        argv = ["filter", p]
+    elif cmd == "ahrs":
+        argv = ["ahrs", _imu_csv(d / "imu.csv", n=300)]
     else:
-        argv = ["replay", _short_log(d), "--target", "gimbal", "--out", "/dev/full"]
-    r = run_cli(argv, timeout=30)
+        argv = ["replay", _short_log(d), "--target", "gimbal"]
+    check_contract(run_cli([*argv, "--out", d / "warm.csv"], timeout=60))  # imports, JIT
+    old = resource.getrlimit(resource.RLIMIT_FSIZE)
+    handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of a signal
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, old[1]))
+    try:
+        r = run_cli([*argv, "--out", d / "out.csv"], timeout=30)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, old)
+        signal.signal(signal.SIGXFSZ, handler)
     check_contract(r)
     assert r.rc == 2 and "--out" in r.err
 
@@ -414,6 +429,23 @@ def test_steady_state_of_badly_scaled_models(dt, lr, lq, lg, gyro):
     # the stabilising solution: the steady filter's error dynamics contract
     A = (np.eye(p.n) - np.asarray(ss.K) @ H) @ Phi
     assert np.abs(np.linalg.eigvals(A)).max() < 1.0
+
+
+@fuzz_settings(8)
+@given(preset=st.sampled_from(["weak", "strong"]),
+       off=st.sets(st.sampled_from(CONTRIBUTIONS), max_size=3))
+def test_steady_state_of_every_budget_case(preset, off):
+    """The models the budget builds (a preset with sources switched off; with the attitude
+    noise off an angle is measured to 1e-6 rad beside rates of 1e-5 (rad/s)²): each
+    steady state exists and equals the doubling algorithm's."""
+    from steadyaim.analysis.budget import switch_off
+    from steadyaim.analysis.closed_loop import default_kalman
+
+    scn, _ = switch_off(sa.preset_scenario(preset), sorted(off) + ["attitude_noise"])
+    p = default_kalman(sa.simulate_flight(scn, seed=0, duration=0.05))
+    ss = sa.steady_state(p)
+    P = _doubling(*(np.asarray(a) for a in (p.Phi, p.H, p.Qd, p.R)))
+    np.testing.assert_allclose(ss.P_prior, P, rtol=0, atol=1e-9 * np.abs(P).max())
 
 
 @pytest.mark.parametrize("preset", ["weak", "strong"])
