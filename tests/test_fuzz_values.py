@@ -139,14 +139,14 @@ def test_matrices_reduce_degrees_exactly(yaw, pitch, roll):
 
 _BAD_INT = st.one_of(st.sampled_from(["0", "256", "-1", "1000", "65536"]),
                      st.integers(256, 10**6).map(str), st.integers(-10**6, 0).map(str))
-_BAD_SPEED = st.sampled_from(["1e308", "1e300", "1e-300", "0", "-1", "1e4"])
+_BAD_SPEED = st.sampled_from(["1e308", "1e300", "1e-300", "0", "-1", "1e5"])
 _BAD_RATE = st.sampled_from(["1e308", "1e-300", "1e7", "1e-9"])
 
 
 @fuzz_settings(6)
 @given(sysid=_BAD_INT, speed=_BAD_SPEED)
 def test_mavlink_ids_and_speeds(sysid, speed, tmp_path_factory):
-    """``--sysid`` is 1..255 and ``--speed`` within 1e-3..1e3 for every --mavlink
+    """``--sysid`` is 1..255 and ``--speed`` within 1e-3..1e4 for every --mavlink
     command; refused before anything is sent (udpout to the discard port)."""
     log = _short_log(tmp_path_factory.mktemp("mv"))
     url = "udpout:127.0.0.1:9"

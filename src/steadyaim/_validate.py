@@ -295,8 +295,9 @@ MAX_ACC_M_S2 = 1.0e4
 MAX_MAG = 1.0e9
 #: Sample rates, Hz, of an IMU or attitude stream: 1 mHz to 1 MHz.
 RATE_HZ_RANGE = (1.0e-3, 1.0e6)
-#: Replay speed factor: 1/1000 to 1000 times real time.
-SPEED_RANGE = (1.0e-3, 1.0e3)
+#: Replay speed factor: 1/1000 to 10000 times real time (an hour's flight in 0.36 s; beyond,
+#: the player only sleeps less than its own loop takes).
+SPEED_RANGE = (1.0e-3, 1.0e4)
 #: MAVLink system ids: 1..255 (0 is the broadcast address, never a sender's id).
 SYSID_RANGE = (1, 255)
 

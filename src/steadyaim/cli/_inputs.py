@@ -2,7 +2,8 @@
 
 The rules themselves (regular file, bounded size, finite, in range, tables) live in
 :mod:`steadyaim._validate`, shared with the library; this module parses option
-values with them (``parse_attitude``, ``parse_geodetic``, ``check_option``; errors
+values with them (``parse_attitude``, ``parse_geodetic``, ``check_option``, the output
+paths ``out_file`` / ``out_dir``, the links ``check_link_options``; errors
 name the option), captures what third-party code prints so ``--json`` output stays
 pure JSON, and formats the one line the user sees for an error (docs/errors.md).
 """
@@ -85,10 +86,29 @@ def integer(*, lo: int | None = None, hi: int | None = None):
     return _type(conv, "integer")
 
 
-def out_path(text: str) -> str:
-    """``type=`` for an output path: not empty, not only blanks."""
-    if not str(text).strip():
-        raise argparse.ArgumentTypeError("empty path")
+def out_file(text: str) -> str:
+    """``type=`` for an output file (``--out OUT.csv``, ``--plot``, ``--status-json``...):
+    checked at start-up by :func:`steadyaim.io.files.output_file` (a regular file or a new
+    one in an existing, writable folder; never a device, FIFO or directory; not empty)."""
+    from steadyaim.io.files import output_file
+
+    try:
+        output_file(text, "output file")
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return str(text)
+
+
+def out_dir(text: str) -> str:
+    """``type=`` for an output directory (``--out DIR``, ``--record DIR``): checked at
+    start-up by :func:`steadyaim.io.files.output_dir` (a directory, or one that can be made
+    in a writable folder; not empty). The command makes it when it starts writing."""
+    from steadyaim.io.files import output_dir
+
+    try:
+        output_dir(text, "output directory")
+    except InputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
     return str(text)
 
 
@@ -139,6 +159,44 @@ def parse_geodetic(text: str, name: str) -> tuple[float, float, float]:
     """``"lat,lon,alt"``: latitude ±90°, longitude -180..360°, altitude finite (m)."""
     la, lo, al = _split(text, 3, name, "lat,lon,alt")
     return geodetic_point(la, lo, al, name)
+
+
+def check_link_options(links) -> None:
+    """``[(option, url), ...]`` of one command checked at start-up: each URL well formed,
+    a serial device a tty (:func:`~steadyaim.io.mavlink.check_serial_device`), and no two
+    links on one endpoint (two listeners on one port, or a link sending to another of
+    the same command: traffic would go to one of them, or in a circle). InputError naming
+    the option(s)."""
+    import socket
+
+    from steadyaim.io.mavlink import LinkError, check_serial_device, parse_url
+
+    seen: dict = {}
+    for opt, url in links:
+        try:
+            kind, host, port = parse_url(url)
+            if kind == "serial":
+                check_serial_device(host, url)
+        except LinkError as e:
+            raise InputError(f"{opt} {url}: {e.reason}") from None
+        except ValueError as e:
+            raise InputError(f"{opt}: {e}") from None
+        if kind == "serial":
+            key = ("serial", os.path.realpath(host), 0)
+        elif port == 0:
+            continue  # the system picks a free port: never a clash
+        else:
+            try:
+                addr = socket.gethostbyname(host)
+            except OSError:
+                addr = host
+            if addr.startswith("127.") or addr == "0.0.0.0":
+                addr = "local"
+            key = ("udp" if kind.startswith("udp") else "tcp", addr, port)
+        if key in seen:
+            raise InputError(f"{opt} {url} and {seen[key][0]} {seen[key][1]} are one endpoint "
+                           "(give each link its own port or device)")
+        seen[key] = (opt, url)
 
 
 # --------------------------------------------------------------------------- library chatter

@@ -18,7 +18,7 @@ import time
 
 from steadyaim._validate import RATE_HZ_RANGE
 from steadyaim.cli._common import CLIError, print_json
-from steadyaim.cli._inputs import number, out_path
+from steadyaim.cli._inputs import number, out_file
 
 #: ``--rate`` may differ from the rate of the file's time stamps by at most this factor
 #: (a typo by orders of magnitude is refused; a clock slightly off is what --rate is for).
@@ -41,9 +41,10 @@ def register(sub) -> None:
     p.add_argument("--rate", type=number(lo=RATE_HZ_RANGE[0], hi=RATE_HZ_RANGE[1]),
                    metavar="HZ", help="sample rate (default: from the file's time stamps; "
                    f"within {RATE_MISMATCH:g}x of them)")
-    p.add_argument("--out", metavar="OUT.csv", type=out_path,
+    p.add_argument("--out", metavar="OUT.csv", type=out_file,
                    help="write the orientation per sample")
-    p.add_argument("--plot", metavar="OUT.png", help="plot roll/pitch/yaw (and the errors)")
+    p.add_argument("--plot", metavar="OUT.png", type=out_file,
+                   help="plot roll/pitch/yaw (and the errors)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.set_defaults(func=run)
 

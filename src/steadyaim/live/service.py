@@ -32,16 +32,18 @@ import time
 from dataclasses import dataclass, field
 
 from ..geometry.rotations import attitude_from_quat, euler_from_matrix
+from ..io.files import output_dir, output_file, replace_file
 from ..io.mavlink import Link, Router
 from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
-from ..io.mavlink.link import UDP_PEER_TIMEOUT, wait_readable
+from ..io.mavlink.link import UDP_PEER_TIMEOUT, LinkError, wait_readable
 from ..io.mavlink.signing import SigningState
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
 from .inputs import yaw_frame
 from .manager import GimbalManager, ManagerConfig
+from .mission import MissionFollower
 from .outputs import pack_next, statustext
 
 __all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICTS"]
@@ -123,11 +125,19 @@ class Service:
         self.clock = clock  # wall time (Unix s) of the signing time stamps
         mc = config.manager
         self.router = Router()
+        # what close() releases, set first: a failure anywhere below closes what was opened
         self.links: list[Link] = []
+        self.http = None
+        self._rec = None
         req = config.require_signing
         key = config.key
         if req and key is None:
             raise ValueError("--require-signing needs --signing-key")
+        # the output paths, before any link is opened (docs/errors.md, "Output paths")
+        if config.status_json is not None:
+            output_file(config.status_json, "status file")
+        if config.record is not None:
+            output_dir(config.record, "record directory")
         _warm_up(mc)  # compile the numba kernels before any link is open
         try:
             self.signing = SigningState(config.signing_state, clock=clock)
@@ -153,6 +163,7 @@ class Service:
         self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
         self.router.add(self._mgr)
         self.router.pin(mc.sysid, mc.compid, self._mgr)
+        self.mission = MissionFollower(self.manager)  # emits as the manager
         self.internals = [self._mgr]
         if config.gimbal == "sim":
             true_mount = mc.mount if config.sim_mount is None else config.sim_mount
@@ -177,7 +188,6 @@ class Service:
         self.msg_count = 0
         self.errors = 0
         self._errors_seen: set = set()
-        self._rec = None
         self._last_status = 0.0
         self._count_att = 0
         self._rate_att = 0.0
@@ -185,21 +195,29 @@ class Service:
         self._sp_last = 0
         self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
         self._read_time = time.perf_counter()
-        self.http = None
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
         if config.http is not None:
             try:
                 self.http = StatusServer(config.http[0], config.http[1], token=config.http_token,
                                          log=self._http_log)
+            except OSError as e:  # busy or not this machine's: a LinkError as for the links
+                self.close()
+                raise LinkError(f"{config.http[0]}:{config.http[1]}",
+                                f"cannot listen: {e.strerror or e}") from None
             except Exception:
                 self.close()
                 raise
-        if config.record:
-            os.makedirs(config.record, exist_ok=True)
-            name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
-            self.record_path = os.path.join(config.record, name)
-            self._rec = open(self.record_path, "wb")
+        if config.record is not None:
+            try:
+                output_dir(config.record, "record directory", create=True)
+                name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
+                self.record_path = os.path.join(config.record, name)
+                output_file(self.record_path, "record file")
+                self._rec = open(self.record_path, "wb")
+            except BaseException:
+                self.close()
+                raise
 
     @staticmethod
     def _http_log(line: str) -> None:
@@ -219,6 +237,10 @@ class Service:
         if not own and not self._believed(msg, source, now):
             return
         self._record(msg)
+        if not own and msg.get_type().startswith("MISSION_"):
+            # the mission follower sees the mission traffic to anyone (uploads included)
+            for o in self._guarded(self._mgr, self.mission.handle, msg, now):
+                self.emit(self._mgr, o, now, depth + 1)
         for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
@@ -275,6 +297,14 @@ class Service:
             del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
+    def _guarded(self, endpoint, fn, *args) -> list:
+        """``fn(*args)``'s messages; an exception counted as ``endpoint``'s error."""
+        try:
+            return fn(*args)
+        except Exception as e:  # noqa: BLE001 - one bad message must not end the service
+            self._error(endpoint, e)
+            return []
+
     def _error(self, endpoint, exc) -> None:
         """Count an internal error; the first of each kind is reported on stderr."""
         self.errors += 1
@@ -314,6 +344,8 @@ class Service:
                 continue
             for o in outs:
                 self.emit(ep, o, now)
+        for o in self._guarded(self._mgr, self.mission.update, now):
+            self.emit(self._mgr, o, now)
         if now - self._last_status >= 1.0:
             self._status(now)
         if self.http is not None:
@@ -349,7 +381,7 @@ class Service:
         for ln in self.links:
             ln.close()
         self._save_signing()
-        if self._rec is not None:
+        if getattr(self, "_rec", None) is not None:
             self._rec.close()
             self._rec = None
 
@@ -405,6 +437,7 @@ class Service:
             "autopilot_id": list(self.vehicle_id) if self.vehicle_id else None,
             "identity_conflicts": list(self.conflicts.values()),
             "statustext": m.statustexts[-5:],
+            "mission": self.mission.summary(),
             "record": getattr(self, "record_path", None),
         }
 
@@ -472,11 +505,9 @@ class Service:
         st = None
         if self.cfg.status_json:
             st = self.status(now)
-            tmp = self.cfg.status_json + ".tmp"
-            try:
-                with open(tmp, "w") as f:
-                    json.dump(_finite(st), f, allow_nan=False, default=str)
-                os.replace(tmp, self.cfg.status_json)
+            try:  # never replaces anything but a regular file (a device stays a device)
+                replace_file(self.cfg.status_json, json.dumps(_finite(st), allow_nan=False,
+                                                              default=str), "status file")
             except (OSError, ValueError):
                 pass
         if self.cfg.status_line:
