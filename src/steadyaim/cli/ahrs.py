@@ -69,7 +69,7 @@ def run(args) -> int:
                        f"{file_rate:.4g} Hz (more than {RATE_MISMATCH:g}x apart)")
     mag = None if args.no_mag else rec.mag
     dt = np.diff(rec.time)
-    notes = []
+    notes = list(rec.warnings)
     if dt.size and np.std(dt) > 0.2 * np.median(dt):
         notes.append(f"irregular sampling (dt std {np.std(dt) * 1e3:.2f} ms, median "
                      f"{np.median(dt) * 1e3:.2f} ms): the filter assumes {rate:.4g} Hz")

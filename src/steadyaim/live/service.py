@@ -25,10 +25,8 @@ from __future__ import annotations
 import collections
 import json
 import math
-import os
-import struct
-import sys
 import time
+import traceback
 from dataclasses import dataclass, field
 
 from ..geometry.rotations import attitude_from_quat, euler_from_matrix
@@ -38,6 +36,7 @@ from ..io.mavlink.codec import mavlink2 as M
 from ..io.mavlink.codec import new_encoder
 from ..io.mavlink.link import UDP_PEER_TIMEOUT, LinkError, wait_readable
 from ..io.mavlink.signing import SigningState
+from ..io.mavlink.tlog import TlogRecorder
 from .device import SimGimbalDevice
 from .http import PUBLISH_HZ, StatusServer
 from .http import finite as _finite
@@ -52,6 +51,9 @@ __all__ = ["Service", "ServiceConfig", "READ_BUDGET", "READ_TIME", "MAX_CONFLICT
 MAX_CONFLICTS = 64
 
 READ_BUDGET = 4096
+#: Set-point latencies kept for the status' summary (a list of 100 000 of which the last
+#: 10 000 were used grew RSS by ~3 MB over the first 33 min at 50 Hz, benchmarks/live_rss.py).
+LATENCY_SAMPLES = 10_000
 #: Longest time one round spends reading before the components run (s).
 READ_TIME = 0.005
 
@@ -101,6 +103,8 @@ class _Internal:
         self.component = component
         self._ids = (sysid, compid, key, clock)
         self.encoder = new_encoder(sysid, compid)  # the header of what it emits (unsigned)
+        #: the message types it acts on (None: all); routing hands it no others
+        self.wants = getattr(component, "HANDLED_TYPES", None)
         self._per_link: dict = {}
 
     def frame_for(self, link, msg) -> bytes:
@@ -117,12 +121,22 @@ class _Internal:
         return f"<internal {self.name}>"
 
 
-class Service:
-    """Run the gimbal manager service (see the module docstring)."""
+def _quiet(text: str, final: bool = False) -> None:
+    """The default console: says nothing (``steadyaim serve`` passes stderr's)."""
 
-    def __init__(self, config: ServiceConfig, *, clock=time.time):
+
+class Service:
+    """Run the gimbal manager service (see the module docstring).
+
+    ``console(text, final)`` is where the operator's messages go: whole lines ending in a
+    newline (start-up notes, internal errors, the live page's log) and, with
+    ``status_line``, the status line once a second (``"\\r"`` first, the ``final`` one
+    ending the line); the command line passes one writing to stderr."""
+
+    def __init__(self, config: ServiceConfig, *, clock=time.time, console=_quiet):
         self.cfg = config
         self.clock = clock  # wall time (Unix s) of the signing time stamps
+        self.console = console
         mc = config.manager
         self.router = Router()
         # what close() releases, set first: a failure anywhere below closes what was opened
@@ -157,7 +171,7 @@ class Service:
             self.close()
             raise
         self.manager = GimbalManager(mc)
-        self.manager.autopilot = None  # nobody's vehicle state until the autopilot's heartbeat
+        self.manager.set_autopilot(None)  # nobody's vehicle state until the autopilot's heartbeat
         self.vehicle_id: tuple | None = None
         self.conflicts: dict = {}  # (sysid, compid, link name) -> report
         self._mgr = _Internal("manager", self.manager, mc.sysid, mc.compid, key, clock)
@@ -193,7 +207,8 @@ class Service:
         self._rate_att = 0.0
         self._rate_sp = 0.0
         self._sp_last = 0
-        self.latencies: list[float] = []  # arrival -> set-point sent, s (attitude-triggered)
+        # arrival -> set-point sent, s (attitude-triggered): the last LATENCY_SAMPLES only
+        self.latencies: collections.deque = collections.deque(maxlen=LATENCY_SAMPLES)
         self._read_time = time.perf_counter()
         self._next_publish = 0.0
         self._err_history: collections.deque = collections.deque(maxlen=int(60 * PUBLISH_HZ))
@@ -210,23 +225,18 @@ class Service:
                 raise
         if config.record is not None:
             try:
-                output_dir(config.record, "record directory", create=True)
-                name = time.strftime("session-%Y%m%d-%H%M%S.tlog")
-                self.record_path = os.path.join(config.record, name)
-                output_file(self.record_path, "record file")
-                self._rec = open(self.record_path, "wb")
+                self._rec = TlogRecorder(config.record)
+                self.record_path = self._rec.path
             except BaseException:
                 self.close()
                 raise
 
-    @staticmethod
-    def _http_log(line: str) -> None:
-        sys.stderr.write(f"steadyaim serve: {line}\n")
+    def _http_log(self, line: str) -> None:
+        self.console(f"steadyaim serve: {line}\n")
 
     # ------------------------------------------------------------------ routing
     def _record(self, msg):
         if self._rec is not None:
-            self._rec.write(struct.pack(">Q", int(time.time() * 1e6)))
             self._rec.write(msg.get_msgbuf())
 
     def dispatch(self, msg, source, now: float, depth: int = 0) -> None:
@@ -237,14 +247,15 @@ class Service:
         if not own and not self._believed(msg, source, now):
             return
         self._record(msg)
-        if not own and msg.get_type().startswith("MISSION_"):
+        t = msg.get_type()
+        if not own and t.startswith("MISSION_"):
             # the mission follower sees the mission traffic to anyone (uploads included)
             for o in self._guarded(self._mgr, self.mission.handle, msg, now):
                 self.emit(self._mgr, o, now, depth + 1)
         for d in self.router.destinations(msg, source, now):
             if isinstance(d, Link):
                 d.send(source.frame_for(d, msg) if own else msg.get_msgbuf())
-            elif depth < 4:
+            elif depth < 4 and (d.wants is None or t in d.wants):
                 try:
                     outs = d.component.handle(msg, now)
                 except Exception as e:  # noqa: BLE001 - one bad message must not end the service
@@ -262,7 +273,7 @@ class Service:
                 msg.get_type() == "HEARTBEAT" and msg.autopilot != M.MAV_AUTOPILOT_INVALID:
             self.vehicle_id = ident
             self.router.pin(ident[0], ident[1], source, now)
-            self.manager.autopilot = ident
+            self.manager.set_autopilot(ident)
             if ident[0] != self.cfg.manager.sysid:
                 self._report(f"autopilot is system {ident[0]}, not {self.cfg.manager.sysid}",
                              now)
@@ -283,18 +294,15 @@ class Service:
 
     def _report(self, text: str, now: float) -> None:
         """A STATUSTEXT from the manager (and in the status' ``statustext``)."""
-        self.manager.statustexts.append(text)
-        del self.manager.statustexts[:-20]
+        self.manager.note(text)
         self.emit(self._mgr, statustext(text), now)
 
     def emit(self, endpoint: _Internal, msg, now: float, depth: int = 0) -> None:
         """Pack ``msg`` as ``endpoint``'s component and route it."""
         pack_next(msg, endpoint.encoder)
         t = msg.get_type()
-        if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.last_output_trigger is not None:
+        if t == "GIMBAL_DEVICE_SET_ATTITUDE" and self.manager.take_output_trigger() is not None:
             self.latencies.append(time.perf_counter() - self._read_time)
-            self.manager.last_output_trigger = None
-            del self.latencies[:-100000]
         self.dispatch(msg, endpoint, now, depth)
 
     def _guarded(self, endpoint, fn, *args) -> list:
@@ -311,11 +319,8 @@ class Service:
         key = (endpoint.name, type(exc).__name__, str(exc)[:80])
         if key not in self._errors_seen and len(self._errors_seen) < 20:
             self._errors_seen.add(key)
-            import traceback
-
-            sys.stderr.write(f"\nsteadyaim serve: internal error in {endpoint.name} "
-                             f"(counted, serving on):\n")
-            traceback.print_exception(exc, file=sys.stderr)
+            self.console(f"\nsteadyaim serve: internal error in {endpoint.name} "
+                         f"(counted, serving on):\n" + "".join(traceback.format_exception(exc)))
 
     # ------------------------------------------------------------------ loop
     def step(self, timeout: float) -> None:
@@ -395,9 +400,9 @@ class Service:
         except OSError as e:
             if not self._signing_save_failed:
                 self._signing_save_failed = True
-                sys.stderr.write(f"steadyaim serve: cannot write the signing state "
-                                 f"{st.path}: {e.strerror or e} (the clock alone guards "
-                                 "against replays after a restart)\n")
+                self.console(f"steadyaim serve: cannot write the signing state "
+                             f"{st.path}: {e.strerror or e} (the clock alone guards "
+                             "against replays after a restart)\n")
 
     # ------------------------------------------------------------------ status
     def status(self, now: float | None = None) -> dict:
@@ -447,7 +452,7 @@ class Service:
             return None
         import numpy as np
 
-        x = np.asarray(self.latencies[-10000:]) * 1e6
+        x = np.fromiter(self.latencies, float, len(self.latencies)) * 1e6
         return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
                 "samples": int(x.size)}
 
@@ -524,5 +529,4 @@ class Service:
                     + f" | joint {js[0]:7.2f} {js[1]:6.2f}"
                     + (f" | err {err:.2f}°" if err is not None else " | err  -  "))
             line += f" | sp {st['setpoint_rate_hz']:.0f}/s routed {st['messages_routed']}"
-            sys.stderr.write("\r" + line[:160].ljust(160) + ("\n" if final else ""))
-            sys.stderr.flush()
+            self.console("\r" + line[:160].ljust(160) + ("\n" if final else ""), final)

@@ -52,11 +52,23 @@ __all__ = [
     "read_log",
     "captured_output",
     "boot_sessions",
+    "unexplained_drops",
     "place_sessions",
     "gimbal_device_record",
+    "padding_offset",
+    "without_padding",
+    "PADDING_RUN",
     "FUSED_ALT_TOLERANCE_M",
     "ALT_SOURCES",
 ]
+
+#: A run of at least this many zero bytes is padding (a file preallocated, or zero-filled to
+#: a size: a card image, a sparse copy): no log format holds one (every DataFlash record and
+#: MAVLink packet starts with a magic byte, a ULog message with its non-zero size). Readers
+#: stop at the first one (:func:`without_padding`).
+PADDING_RUN = 1 << 16
+#: :func:`padding_offset` reads this much at a time, bytes.
+_PADDING_CHUNK = 1 << 22
 
 #: A fused altitude further than this (median, m) from the GPS altitude is not MSL: rejected.
 FUSED_ALT_TOLERANCE_M = 10.0
@@ -225,6 +237,65 @@ def reader_choice(reader, env: str, fmt: str) -> str:
     return how
 
 
+def padding_offset(path, *, run: int = PADDING_RUN) -> int | None:
+    """Offset of the first run of at least ``run`` zero bytes in the file ``path`` (None:
+    none). Read in chunks up to there: a valid log padded to 1 GiB costs its own size plus
+    one chunk, a sparse file's hole is never read through."""
+    zeros = bytes(run)
+    with open(os.fspath(path), "rb", buffering=0) as f:
+        pos = 0
+        while True:
+            f.seek(pos)
+            chunk = f.read(_PADDING_CHUNK + run - 1)  # overlapping: a run across chunks too
+            i = chunk.find(zeros)
+            if i >= 0:
+                return pos + i
+            if len(chunk) < _PADDING_CHUNK + run - 1:
+                return None
+            pos += _PADDING_CHUNK
+
+
+@contextlib.contextmanager
+def without_padding(path, what: str = "log") -> Iterator[tuple[str, list[str]]]:
+    """``(file to read, warnings)`` for the log ``path``: ``path`` itself, or where a run of
+    padding (:data:`PADDING_RUN` zero bytes) starts at offset X, a temporary copy of its
+    first X bytes (removed afterwards) and the warning that says what was left unread — the
+    one rule every log reader (``info``, ``replay``, ``ahrs``) applies. A file that is
+    padding from its first byte is a :class:`LogFormatError`."""
+    p = os.fspath(path)
+    at = padding_offset(p)
+    if at is None:
+        yield p, []
+        return
+    size = os.path.getsize(p)
+    if at == 0:
+        raise LogFormatError(f"{p}: no {what} data: the file starts with a run of zero bytes "
+                             f"(padding; {size} bytes in all)")
+    warn = (f"padding: the {size - at} byte(s) from offset {at} on start with a run of "
+            f"{PADDING_RUN} or more zero bytes and are not read (a preallocated or zero-filled "
+            "file); the log ends there")
+    suffix = os.path.splitext(p)[1]
+    fd, tmp = tempfile.mkstemp(prefix="steadyaim-log-", suffix=suffix)
+    try:
+        with open(p, "rb") as src, os.fdopen(fd, "wb") as dst:
+            left = at
+            while left > 0:
+                buf = src.read(min(left, _PADDING_CHUNK))
+                if not buf:
+                    break
+                dst.write(buf)
+                left -= len(buf)
+        try:
+            yield tmp, [warn]
+        except ValueError as e:  # LogFormatError too: the messages name the file given
+            if tmp not in str(e):
+                raise
+            raise type(e)(str(e).replace(tmp, p)) from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+
+
 def read_log(
     path,
     what: str,
@@ -245,10 +316,13 @@ def read_log(
     if not os.path.exists(p):
         raise FileNotFoundError(f"no such file: {p}")
     try:
-        with captured_output() as printed:
-            rec = reader(p, progress=progress)
+        with without_padding(p, what) as (src, pad), captured_output() as printed:
+            rec = reader(src, progress=progress)
             if progress:
                 progress(100, 100)
+            if src != p:
+                rec.path = p
+                rec.warnings[:0] = pad
     except LogFormatError:
         raise
     except Exception as e:  # the libraries raise anything on damaged input
@@ -348,13 +422,23 @@ def gimbal_device_record(time, q_wxyz, flags, delta_yaw, *, device: str, source:
 # boot sessions
 
 
-def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
+#: Without a log header to show it (a tlog), a boot clock that falls back restarts only if it
+#: lands within this many seconds of zero: an autopilot's first messages after a reboot.
+NEAR_ZERO_S = 120.0
+
+
+def boot_sessions(boot, *, min_drop_s: float = 2.0, restart=None,
+                  near_zero_s: float = NEAR_ZERO_S) -> np.ndarray:
     """Boot-session index (M,) of each boot-clock stamp ``boot`` (M,) s in file order (NaN:
     no time; such a record joins the session of the latest timed one before it).
 
     A new session starts where the boot clock falls more than ``min_drop_s`` below the
     latest time of the current session **and stays there** (the next stamp is below it
-    too): an autopilot reboot, not a single bad stamp (left to :func:`clean_times`).
+    too) **with evidence of a restart**: ``restart`` (M,) bool, where the reader saw a new
+    log begin just before the stamp (DataFlash: the FMT record that defines FMT, the first
+    record of every log), or without such a mask (None) the clock landing within
+    ``near_zero_s`` of zero. A fall without that evidence is damage, not a reboot: it is
+    left to :func:`clean_times` (and counted by :func:`unexplained_drops`).
     """
     b = np.asarray(boot, dtype=np.float64)
     m = b.shape[0]
@@ -365,12 +449,14 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
         # no stamp falls min_drop_s below every earlier one: one session (the loop below
         # would find none: its running top is this running maximum until a session starts)
         return out
+    ok = (np.ones(m, dtype=bool) if restart is None else np.asarray(restart, dtype=bool)) & (
+        (b <= near_zero_s) if restart is None else True)
     k, top = 0, -np.inf
     for j, i in enumerate(fin.tolist()):
         t = b[i]
         if t < top - min_drop_s:
             nxt = b[fin[j + 1]] if j + 1 < fin.shape[0] else t
-            if nxt < top - min_drop_s:
+            if nxt < top - min_drop_s and ok[i]:
                 k += 1
                 top = t
         elif t > top:
@@ -381,6 +467,20 @@ def boot_sessions(boot, *, min_drop_s: float = 2.0) -> np.ndarray:
         idx = np.maximum(np.searchsorted(fin, np.arange(m), side="right") - 1, 0)
         out = out[fin[idx]]
     return out
+
+
+def unexplained_drops(boot, session, *, min_drop_s: float = 2.0) -> int:
+    """How often the boot clock ``boot`` (M,) s falls more than ``min_drop_s`` below the
+    previous stamp of the same boot ``session`` (M,) and stays there: a clock that jumped
+    (damage: flipped bytes in a time field), not a restart (:func:`boot_sessions`)."""
+    b = np.asarray(boot, dtype=np.float64)
+    s = np.asarray(session)
+    fin = np.isfinite(b)
+    b, s = b[fin], s[fin]
+    if b.shape[0] < 3:
+        return 0
+    fall = (b[1:-1] < b[:-2] - min_drop_s) & (b[2:] < b[:-2] - min_drop_s)
+    return int((fall & (s[1:-1] == s[:-2])).sum())
 
 
 def place_sessions(session, boot, ref=None, *, min_gap_s: float = 1.0) -> list[dict]:

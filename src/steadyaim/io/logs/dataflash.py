@@ -38,6 +38,7 @@ from steadyaim.io.logs._assemble import (
     read_log,
     reader_choice,
     shift_times,
+    unexplained_drops,
 )
 from steadyaim.io.logs._series import FlightLog, LogFormatError
 
@@ -178,8 +179,11 @@ class _Collected:
 
     ``rec``: name -> (n, 2 + k) float64 rows ``seq, boot s (NaN: untimed), payload...``,
     ``seq`` the record's rank among the needed types in file order (1, 2, ...);
-    ``quat``: (family, core) -> rows ``seq, boot, Q1..Q4``; ``seq_boot``: (m, 3) rows
-    ``seq, boot, GPS time`` of every timed record; the Counters in order of first appearance.
+    ``quat``: (family, core) -> rows ``seq, boot, Q1..Q4``; ``seq_boot``: (m, 4) rows
+    ``seq, boot, GPS time, log start`` of every timed record (log start 1: a new log's
+    header lies between the previous timed record and this one, see
+    :attr:`~steadyaim.io.logs.dataflash_fast.DataFlashRecords.log_starts`); the Counters in
+    order of first appearance.
     """
 
     rec: dict
@@ -213,7 +217,7 @@ def _by_value(offsets: np.ndarray, values: np.ndarray) -> list:
 
 def _collect_fast(p: str, progress) -> _Collected:
     """The needed records through :func:`~steadyaim.io.logs.dataflash_fast.read_records`:
-    whole message types as numpy columns, then the rows the pymavlink loop builds."""
+    whole message types as numpy columns, then the rows of :func:`_from_columns`."""
     from steadyaim.io.logs.dataflash_fast import decode, read_records
 
     if progress:
@@ -223,17 +227,19 @@ def _collect_fast(p: str, progress) -> _Collected:
         progress(70, 100)
     warns = _damage_words(r.last_end, r.data_len, r.after_last)
     return _from_columns(r.messages, r.offsets, r.formats, decode, warns,
-                         {"dataflash_form": "binary"}, _fast_printed_words(r))
+                         {"dataflash_form": "binary"}, _fast_printed_words(r),
+                         r.log_starts)
 
 
 def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, meta: dict,
-                  printed: list) -> _Collected:
+                  printed: list, log_starts: np.ndarray) -> _Collected:
     """The rows of :class:`_Collected` from whole message types as columns, the one home of
     what is taken from each type (both readers come here).
 
     ``msgs``: type -> {field: (n,) array}, string fields as ``text(value)`` reads them;
     ``offsets``: type -> (n,) file order of its records (any increasing key: byte offsets,
-    ranks); ``formats``: type -> its FMT (``.name``, ``.columns``)."""
+    ranks); ``formats``: type -> its FMT (``.name``, ``.columns``); ``log_starts``: where
+    log headers lie, on the same key."""
     present = [t for t in _TYPES if t in msgs]
     # seq: each record's rank among the needed types in file order, as the loop counts it
     seq: dict[str, np.ndarray] = {}
@@ -259,9 +265,12 @@ def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, m
             continue
         boot[t] = cols[g[0]].astype(np.float64) * g[1]
         gt = _gps_times(cols, n) if t == "GPS" else np.full(n, np.nan)
-        sb_parts.append(np.column_stack([seq[t], boot[t], gt]))
-    sb = np.concatenate(sb_parts) if sb_parts else np.empty((0, 3))
+        sb_parts.append(np.column_stack([seq[t], boot[t], gt, offsets[t]]))
+    sb = np.concatenate(sb_parts) if sb_parts else np.empty((0, 4))
     sb = sb[np.argsort(sb[:, 0], kind="stable")]
+    # a log header between the previous timed record and this one
+    starts = np.searchsorted(np.sort(log_starts), sb[:, 3])
+    sb[:, 3] = np.diff(starts, prepend=0) > 0
 
     def rows(t: str, sel, names) -> np.ndarray:
         """``seq, boot, fields...`` rows of type ``t`` (a None field: NaN), ``sel`` of them."""
@@ -437,9 +446,11 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         got: dict[str, list] = defaultdict(list)
         seqs: dict[str, list] = defaultdict(list)
         seq = 0
+        log_starts: list[float] = []  # where a log header lies between two records (seq)
+        fmt_types: set = set()  # the types FMT records defined so far
         while True:
             try:
-                msg = m.recv_match(type=_TYPES)
+                msg = m.recv_match(type=_TYPES + ["FMT"])
             except Exception as e:  # a corrupt record in the middle
                 warns.append(f"parse stopped at offset {m.offset}: {type(e).__name__}: {e}")
                 break
@@ -447,6 +458,12 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
                 break
             if text and m.offset > m.data_len and warns and "mid-line" in warns[-1]:
                 break  # the partial last line of a truncated text log
+            if msg.fmt.name == "FMT":  # a log header: FMT of FMT, or a format defined again
+                ft = getattr(msg, "Type", None)
+                if ft == 0x80 or ft in fmt_types:
+                    log_starts.append(seq + 0.5)
+                fmt_types.add(ft)
+                continue
             seq += 1
             if progress and seq % 4096 == 0:
                 progress(30 + round(70 * m.offset / max(m.data_len, 1)), 100)
@@ -458,7 +475,8 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         msgs[typ], formats[typ] = _pymavlink_columns(typ, items, apply_multiplier=not text)
     offsets = {t: np.asarray(v, dtype=np.float64) for t, v in seqs.items()}
     return _from_columns(msgs, offsets, formats, str, warns,
-                         {"dataflash_form": "text" if text else "binary"}, [])
+                         {"dataflash_form": "text" if text else "binary"}, [],
+                         np.asarray(log_starts, dtype=np.float64))
 
 
 #: the types whose string fields are read (through pymavlink's own field getter)
@@ -526,7 +544,13 @@ def _finish(p: str, col: _Collected) -> LogRecords:
             "TimeMS, GPS.T: ArduCopter 3.0-era format): the attitude cannot be time-aligned "
             "with the GPS fixes; not supported"
         )
-    sess_all = boot_sessions(sb[:, 1])
+    sess_all = boot_sessions(sb[:, 1], restart=sb[:, 3] > 0)
+    jumps = unexplained_drops(sb[:, 1], sess_all)
+    if jumps:
+        warns.append(
+            f"damaged time stamps: {jumps} implausible jump(s) of the boot clock (it falls "
+            "back and stays there with no new log header: corrupted time fields, not a "
+            "reboot); the records out of order are dropped, not made a boot session")
     sessions = place_sessions(sess_all, sb[:, 1], sb[:, 2])
     tl_all = shift_times(sb[:, 1], sess_all, sessions)
     if col.untimed:
