@@ -19,6 +19,7 @@ import time
 from steadyaim._validate import RATE_HZ_RANGE
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import number, out_file
+from steadyaim.io.files import open_output
 
 #: ``--rate`` may differ from the rate of the file's time stamps by at most this factor
 #: (a typo by orders of magnitude is refused; a clock slightly off is what --rate is for).
@@ -143,7 +144,7 @@ def _write_csv(path, t, res) -> None:
 
     eul = euler_deg(res.q)
     try:
-        f = open(path, "w", newline="")
+        f = open_output(path, "w", "--out", newline="")
     except OSError as e:
         raise CLIError(f"{path}: cannot write: {e.strerror}") from None
     with f:

@@ -141,7 +141,10 @@ def run(args) -> int:
             "roll_ins_deg,rate_x_true_dps,rate_y_true_dps,rate_z_true_dps,gyro_x_dps,"
             "gyro_y_dps,gyro_z_dps,wind_x_mps,wind_y_mps,wind_z_mps"
         )
-        np.savetxt(d / "flight.csv", cols, delimiter=",", header=header, comments="", fmt="%.7g")
+        from steadyaim.io.files import open_output
+
+        with open_output(d / "flight.csv", "w", "--out") as fh:
+            np.savetxt(fh, cols, delimiter=",", header=header, comments="", fmt="%.7g")
         plot_flight(fl, d / "flight.png")
         out["files"] = [str(d / "flight.csv"), str(d / "flight.png")]
     if args.json:

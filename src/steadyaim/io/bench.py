@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from steadyaim.io.files import read_text
+from steadyaim.io.files import read_text, write_output
 
 __all__ = ["BenchRecording", "load_bench_recording", "write_bench_preset"]
 
@@ -103,4 +103,4 @@ def write_bench_preset(result, path, *, source: str) -> None:
         "# angle'' + 2 zeta omega_n angle' + omega_n^2 angle = gain omega_n^2 (u(t - delay) - u0)\n"
         "# units: gain deg/deg, omega_n rad/s, delay_s s, command_offset_deg deg, dt s\n"
     )
-    Path(path).write_text(header + tomli_w.dumps(doc))
+    write_output(path, header + tomli_w.dumps(doc), "bench file")

@@ -33,8 +33,9 @@ from steadyaim._validate import (
     regular_file,
 )
 
-__all__ = ["CsvTable", "MAX_CSV_COLUMNS", "MAX_NESTING", "check_nesting", "output_dir",
-           "output_file", "read_bytes", "read_csv", "read_text", "read_toml", "replace_file"]
+__all__ = ["CsvTable", "MAX_CSV_COLUMNS", "MAX_NESTING", "check_nesting", "open_output",
+           "output_dir", "output_file", "read_bytes", "read_csv", "read_text", "read_toml",
+           "replace_file", "write_output"]
 
 #: Deepest nesting of arrays and tables (TOML: inline ones and dotted keys too; JSON: arrays
 #: and objects) accepted in a configuration file or a request body. Real ones nest 2 or 3
@@ -367,3 +368,46 @@ def replace_file(path, data, what: str = "output file") -> None:
         except OSError:
             pass
         raise
+
+
+def open_output(path, mode: str = "w", what: str = "output file", **kwargs):
+    """``open(path, mode)`` for writing, as the output-path rule says at write time: the
+    file is opened without truncation and non-blocking, and only if the descriptor is a
+    regular file is it truncated and handed out; a device, FIFO, socket or directory that
+    sits at ``path`` (also one planted at a derived name inside an output directory, after
+    the start-up check of :func:`output_file`/:func:`output_dir`) is never written: an
+    :class:`InputError` naming ``what`` and the path. ``mode``: ``"w"``/``"wb"``;
+    ``kwargs`` go to :func:`os.fdopen` (``newline``, ``encoding``)."""
+    import fcntl
+
+    if mode not in ("w", "wb"):
+        raise ValueError(f"open_output writes ('w' or 'wb'); got mode {mode!r}")
+    p = _Path(path)
+    if p.is_symlink() and not p.exists():  # O_CREAT would make a file where it points
+        raise InputError(f"{what} {p} is a dangling symbolic link: not written")
+    try:
+        fd = _os.open(p, _os.O_WRONLY | _os.O_CREAT | _os.O_NONBLOCK | _os.O_CLOEXEC, 0o666)
+    except OSError as e:  # a FIFO without a reader (ENXIO), a directory (EISDIR), ...
+        st = _out_stat(p, what)
+        kind = _kind(st.st_mode) if st is not None else "not writable"
+        raise InputError(f"{what} {p} is {kind}: not written "
+                         f"({e.strerror or e})") from None
+    try:
+        st = _os.fstat(fd)
+        if not _stat.S_ISREG(st.st_mode):
+            raise InputError(f"{what} {p} is {_kind(st.st_mode)}, not a regular file: "
+                             "not written")
+        _os.ftruncate(fd, 0)
+        fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~_os.O_NONBLOCK)
+        if "b" not in mode:
+            kwargs.setdefault("encoding", "utf-8")
+        return _os.fdopen(fd, mode, **kwargs)
+    except BaseException:
+        _os.close(fd)
+        raise
+
+
+def write_output(path, data, what: str = "output file") -> None:
+    """Write ``data`` (str: UTF-8, or bytes) to ``path`` through :func:`open_output`."""
+    with open_output(path, "wb" if isinstance(data, (bytes, bytearray)) else "w", what) as f:
+        f.write(data)

@@ -33,7 +33,7 @@ from steadyaim._validate import (
 )
 from steadyaim.conventions import SEQUENCES, sequence_code
 from steadyaim.geometry.mount_spec import MountSpec
-from steadyaim.io.files import read_toml
+from steadyaim.io.files import read_toml, write_output
 
 __all__ = ["MountSpec", "load_mount_file", "write_mount_file", "pitch_encoder_zero_deg"]
 
@@ -135,7 +135,7 @@ def write_mount_file(path, spec: MountSpec) -> None:
             m[f"{k}_std_deg"] = math.degrees(s)
     if spec.meta:
         m["meta"] = spec.meta
-    Path(path).write_text(tomli_w.dumps({"mount": m}))
+    write_output(path, tomli_w.dumps({"mount": m}), "mount file")
 
 
 def pitch_encoder_zero_deg(spec: MountSpec) -> float | None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from steadyaim.io.files import write_output
+
 __all__ = ["SweepStore", "read_parquet_rows", "write_parquet"]
 
 
@@ -71,8 +73,8 @@ class SweepStore:
                 if old.get(k) != v:
                     raise ValueError(f"{self.dir} holds a sweep with another {k} "
                                      f"({old.get(k)!r}, this spec: {v!r}); use another --out")
-        meta.write_text(json.dumps({"fingerprint": fingerprint, "axes": axes, "seeds": seeds},
-                                   indent=2))
+        write_output(meta, json.dumps({"fingerprint": fingerprint, "axes": axes,
+                                       "seeds": seeds}, indent=2), "sweep metadata")
         self._n_part = len(list(self.parts.glob("part-*.parquet")))
 
     def finished_rows(self) -> list[dict]:

@@ -15,9 +15,14 @@ def pyplot():
 
 def save_figure(fig, path, dpi: int) -> None:
     """Write ``fig`` to ``path`` at ``dpi`` and close it (also when the write fails)."""
+    from pathlib import Path
+
     import matplotlib.pyplot as plt
 
+    from steadyaim.io.files import open_output
+
     try:
-        fig.savefig(path, dpi=dpi)
+        with open_output(path, "wb", "figure") as fh:
+            fig.savefig(fh, dpi=dpi, format=Path(path).suffix[1:].lower() or None)
     finally:
         plt.close(fig)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from steadyaim.control.identify import IdentificationResult
 from steadyaim.io.bench import BenchRecording
+from steadyaim.report._figures import save_figure
 
 __all__ = ["plot_identification"]
 
@@ -45,6 +46,5 @@ def plot_identification(rec: BenchRecording, result: IdentificationResult, path,
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, 120)
     return fig

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from steadyaim.io.files import open_output
+
 __all__ = ["CSV_COLUMNS", "UNCERTAINTY_COLUMNS", "write_replay_csv", "plot_replay"]
 
 #: CSV columns always written, in this order (the first 19 as in earlier versions); after
@@ -94,7 +96,7 @@ def write_replay_csv(result, path, *, uncertainty=None) -> None:
         cols += [(name, num(a * 1e3, "%.6f")) for name, a in zip(UNCERTAINTY_COLUMNS[:5], (
             u.sigma, u.sigma_az, u.sigma_el, u.major, u.minor))]
         cols.append(("ellipse_orientation_deg", num(d(u.orientation), "%.3f")))
-    with open(path, "w", newline="") as fh:
+    with open_output(path, "w", "CSV file", newline="") as fh:
         fh.write(",".join(name for name, _ in cols) + "\n")
         fh.writelines(",".join(row) + "\n" for row in zip(*(c for _, c in cols)))
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from steadyaim.io.files import write_output
 from steadyaim.report._decimate import DISPLAY_POINTS, minmax_indices
 
 __all__ = ["replay_html", "fleet_index_html", "write_plotly_js"]
@@ -376,7 +377,7 @@ dashed; the shaded spans on the last panel have no usable position.</p>
 <script type="text/javascript">{script}</script>
 </body></html>
 """
-    out.write_text(doc, encoding="utf-8")
+    write_output(out, doc, "HTML page")
     return out
 
 
@@ -427,7 +428,7 @@ def write_plotly_js(path) -> Path:
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(get_plotlyjs(), encoding="utf-8")
+    write_output(out, get_plotlyjs(), "plotly script")
     return out
 
 
@@ -454,12 +455,13 @@ def fleet_index_html(rows: list[dict], path, *, title: str = "steadyaim fleet") 
                 txt = f'<a href="{html.escape(str(r["html"]))}">{txt}</a>'
             cells.append(f"<td>{txt}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
-    out.write_text(
+    write_output(
+        out,
         f"""<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">
 <title>{html.escape(title)}</title><style>{_CSS}</style></head><body>
 <h1>{html.escape(title)}</h1><table class="meta" aria-label="flights">
 <thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table></body></html>
 """,
-        encoding="utf-8",
+        "fleet index",
     )
     return out

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from steadyaim.analysis.reproduce import Reproduction
+from steadyaim.io.files import open_output, write_output
 
 __all__ = ["table2_rows", "format_table2", "format_pointing", "render_report", "write_outputs"]
 
@@ -300,14 +301,15 @@ def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True,
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table2.json").write_text(json.dumps({"table2": rep.table2, "meta": rep.meta}, indent=2))
+    write_output(out / "table2.json",
+                 json.dumps({"table2": rep.table2, "meta": rep.meta}, indent=2))
     rows = table2_rows(rep.table2)
-    with open(out / "table2.csv", "w", newline="") as fh:
+    with open_output(out / "table2.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
         wr.writeheader()
         for r in rows:
             wr.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    (out / "pointing.json").write_text(json.dumps(rep.pointing, indent=2))
+    write_output(out / "pointing.json", json.dumps(rep.pointing, indent=2))
     figs: list[str] = []
     if figures:
         from steadyaim.analysis._dask import TaskFailed, run_tasks
@@ -327,6 +329,6 @@ def write_outputs(rep: Reproduction, out_dir, *, figures: bool = True,
                 raise RuntimeError(f"figure {job[0]} failed: {res.error}")
         # the report lists them in the paper's order, then the flights, then pointing
         figs = [*done[1:], done[0]]
-    (out / "report.md").write_text(render_report(rep, figs))
+    write_output(out / "report.md", render_report(rep, figs))
     files = ["table2.json", "table2.csv", "pointing.json", "report.md", *figs]
     return {"dir": [str(out)], "files": files}

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from steadyaim.analysis.sweep import SweepSpec, canonical
+from steadyaim.io.files import open_output, write_output
 
 __all__ = ["write_summary_csv", "plot_sweep"]
 
@@ -20,10 +21,10 @@ def write_summary_csv(path, summary: list[dict]) -> Path:
     ``_mean``, ``_std``, ``_ci95_lo``, ``_ci95_hi``); empty fields for NaN."""
     path = Path(path)
     if not summary:
-        path.write_text("")
+        write_output(path, "")
         return path
     cols = list(summary[0])
-    with open(path, "w", newline="") as f:
+    with open_output(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for s in summary:

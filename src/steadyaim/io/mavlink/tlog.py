@@ -10,7 +10,7 @@ import os
 import struct
 import time
 
-from ..files import output_dir, output_file
+from ..files import open_output, output_dir, output_file
 
 __all__ = ["TlogRecorder"]
 
@@ -24,7 +24,7 @@ class TlogRecorder:
         self.path = os.path.join(directory, time.strftime("session-%Y%m%d-%H%M%S.tlog"))
         output_file(self.path, "record file")
         self._clock = clock  # wall time (Unix s) of the stamps
-        self._f = open(self.path, "wb")
+        self._f = open_output(self.path, "wb", "record file")
 
     def write(self, frame: bytes) -> None:
         """One packet, stamped with the clock's time now."""
