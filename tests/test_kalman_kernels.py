@@ -235,9 +235,10 @@ def test_filter_angles_equals_the_numpy_filter(name, mode, degrees):
         kw.update(accel_psd=m["q"] * u**2, r=R_PAPER * u**2, p0=R_PAPER * u**2)
         if dts is None:
             kw.update(dt=DT)
-        else:  # time stamps; the first interval is dt (the initial state one dt before)
-            kw.update(t=np.cumsum(dts), dt=dts[0])
-            dts = np.r_[dts[0], np.diff(kw["t"])]
+        else:  # time stamps; the first interval is the median of t's (the initial state
+            # that long before t[0], as filter_angles documents)
+            kw.update(t=np.cumsum(dts))
+            dts = np.r_[np.median(np.diff(kw["t"])), np.diff(kw["t"])]
         if params.k == 2 * k:
             kw.update(rates=Z[:, k:] * u, gyro_r=m["R"][k, k] * u**2)
         model = "cv"

@@ -110,7 +110,9 @@ def broad_rmse(q_est, q_ref, movement, *, heading_free: bool = False) -> dict[st
             f"{q_est.shape}, {q_ref.shape}, {movement.shape}"
         )
     norm = np.linalg.norm(q_ref[movement], axis=1)
-    bad = ~((norm > 0.5) & (norm < 2.0))  # NaN too: a scored sample needs a reference
+    # a zero or non-unit reference is refused; a NaN one (no motion-capture fix) is skipped,
+    # as BROAD's calculateRMSE does
+    bad = np.isfinite(norm) & ~((norm > 0.5) & (norm < 2.0))
     if np.any(bad):
         i = int(np.flatnonzero(movement)[np.flatnonzero(bad)[0]])
         raise ValueError(f"q_ref sample {i} has norm {norm[bad][0]:g}, not a unit quaternion "
