@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from steadyaim.io.files import write_output
+from steadyaim.io.files import replace_file, write_output
 
 __all__ = ["SweepStore", "read_parquet_rows", "write_parquet"]
 
@@ -30,9 +30,10 @@ def write_parquet(path, rows: list[dict], columns, types: dict | None = None) ->
                       for c in columns})
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(path)
+    buf = pa.BufferOutputStream()
+    pq.write_table(table, buf)
+    # atomically, and never over a device, FIFO or directory (the output-path rule)
+    replace_file(path, buf.getvalue().to_pybytes(), "results file")
     return path
 
 
