@@ -408,3 +408,35 @@ def test_public_load_dataflash_takes_the_reader_too():
                 load_dataflash(SMALL, reader="pymavlink"))
     with pytest.raises(ValueError, match="reader"):
         sa.load_dataflash(SMALL, reader="bogus")
+
+
+def test_the_index_walk_returns_what_recv_match_returns(tmp_path):
+    """The pymavlink reader walks DFReader's own index (``_indexed_next``) instead of
+    calling ``recv_match`` per record: the same records (type, offset, fields) in the same
+    order, on the real log and on seeded damaged copies of it."""
+    from pymavlink import DFReader
+
+    from steadyaim.io.logs.dataflash import _TYPES, _indexed_next
+
+    raw = SMALL.read_bytes()
+    rng = np.random.default_rng(7)
+    copies = [raw]
+    for _ in range(6):
+        at, n = int(rng.integers(2_000, len(raw) - 100)), int(rng.integers(1, 600))
+        copies.append(_overwrite(raw, at, rng.integers(0, 256, n, dtype=np.uint8).tobytes()))
+    types = set(_TYPES) | {"FMT"}
+    for k, data in enumerate(copies):
+        p = tmp_path / f"c{k}.bin"
+        p.write_bytes(data)
+        got = []
+        for walk in ("recv_match", "index"):
+            m = DFReader.DFReader_binary(str(p), zero_time_base=False)
+            nxt = _indexed_next(m, types) if walk == "index" else (
+                lambda m=m: m.recv_match(type=list(types)))
+            out = []
+            while (msg := nxt()) is not None:
+                if msg.fmt.name in types:
+                    out.append((msg.fmt.name, m.offset, repr(msg._elements)))  # NaN == NaN
+            m.close()
+            got.append(out)
+        assert len(got[0]) > 1000 and got[0] == got[1], k

@@ -448,14 +448,18 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         seq = 0
         log_starts: list[float] = []  # where a log header lies between two records (seq)
         fmt_types: set = set()  # the types FMT records defined so far
+        wanted = set(_TYPES) | {"FMT"}
+        nxt = _indexed_next(m, wanted) if not text else (lambda: m.recv_match(type=list(wanted)))
         while True:
             try:
-                msg = m.recv_match(type=_TYPES + ["FMT"])
+                msg = nxt()
             except Exception as e:  # a corrupt record in the middle
                 warns.append(f"parse stopped at offset {m.offset}: {type(e).__name__}: {e}")
                 break
             if msg is None:
                 break
+            if msg.fmt.name not in wanted:  # damage: another type parsed at an indexed offset
+                continue
             if text and m.offset > m.data_len and warns and "mid-line" in warns[-1]:
                 break  # the partial last line of a truncated text log
             if msg.fmt.name == "FMT":  # a log header: FMT of FMT, or a format defined again
@@ -477,6 +481,27 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
     return _from_columns(msgs, offsets, formats, str, warns,
                          {"dataflash_form": "text" if text else "binary"}, [],
                          np.asarray(log_starts, dtype=np.float64))
+
+
+def _indexed_next(m, types: set):
+    """The next record of ``types`` of a binary ``DFReader`` ``m`` at each offset its own
+    index (``offsets``/``counts``, built when it opened the log) holds for them, in file
+    order, parsed by its ``_parse_next`` — the records ``recv_match(type=types)`` returns,
+    without its per-call scan over the types' index positions (~17 % of the loader's time on
+    a 3.4 MB log); None at the end."""
+    ids = [m.name_to_id[t] for t in types if t in m.name_to_id]
+    parts = [np.asarray(m.offsets[i][: m.counts[i]], dtype=np.int64) for i in ids]
+    offs = np.sort(np.concatenate(parts)) if parts else np.empty(0, dtype=np.int64)
+    it = iter(offs.tolist())
+
+    def nxt():
+        for off in it:  # every indexed offset, as recv_match visits them (also after damage)
+            m.offset = off
+            m.remaining = m.data_len - off
+            return m._parse_next()
+        return None
+
+    return nxt
 
 
 #: the types whose string fields are read (through pymavlink's own field getter)
