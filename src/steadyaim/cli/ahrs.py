@@ -19,7 +19,6 @@ import time
 from steadyaim._validate import RATE_HZ_RANGE
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import number, out_file
-from steadyaim.io.files import open_output
 
 #: ``--rate`` may differ from the rate of the file's time stamps by at most this factor
 #: (a typo by orders of magnitude is refused; a clock slightly off is what --rate is for).
@@ -140,6 +139,7 @@ def run(args) -> int:
 
 
 def _write_csv(path, t, res) -> None:
+    from steadyaim.io.files import open_output
     from steadyaim.report.ahrs import euler_deg
 
     eul = euler_deg(res.q)

@@ -17,7 +17,6 @@ import warnings as _warnings
 from steadyaim._validate import check_time_stamps, name_list
 from steadyaim.cli._common import CLIError, print_json
 from steadyaim.cli._inputs import out_file, print_warnings
-from steadyaim.io.files import open_output
 
 #: Relative spread of the sample interval above which the per-sample models (paper,
 #: adaptive) warn; the cv model follows the time stamps.
@@ -207,6 +206,8 @@ def run(args) -> int:
     header = [tname, *names, *[f"{n}_std" for n in names]]
     table = np.column_stack([t, est, std])
     if args.out:
+        from steadyaim.io.files import open_output
+
         with open_output(args.out, "w", "--out", newline="") as f:
             _write_csv(f, header, table)
     elif not args.json:
