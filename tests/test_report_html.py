@@ -301,13 +301,14 @@ def test_fleet_page_renders_with_the_shared_script(browser, fleet_site):
     browser.save_screenshot(str(ARTIFACTS / "fleet_report_dji.png"))
 
 
-# ---------------------------------------------------------------- a 1-hour 400 Hz flight
+# ------------------------------------------------------- a long 400 Hz flight (15 minutes)
 
 
 @pytest.fixture(scope="module")
 def long_page(tmp_path_factory):
-    """``replay --html`` of the benchmark's synthetic 1-hour 400 Hz flight, with its log and
-    replay (1,440,000 rows; ~1 min to build on a loaded 2-core machine)."""
+    """``replay --html`` of the benchmark's synthetic 400 Hz flight, cut to 15 minutes
+    (360,000 rows, decimated 180:1, with roll spikes and a GPS dropout; the 1-hour page's
+    size and render time are benchmark figures, benchmarks/bench_reports.py)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -315,7 +316,7 @@ def long_page(tmp_path_factory):
         from bench_reports import long_flight_replay
     finally:
         sys.path.pop(0)
-    log, res = long_flight_replay()
+    log, res = long_flight_replay(900.0)
     return replay_html(log, res, tmp_path_factory.mktemp("long") / "long.html"), log, res
 
 
@@ -323,7 +324,7 @@ def test_a_long_flight_states_its_decimation_and_each_traces_samples(long_page):
     page, log, res = long_page
     text = page.read_text()
     n = len(log.time)
-    assert n == 1_440_000
+    assert n == 360_000
     size = -(-n // 2000)  # ceil(n / (DISPLAY_POINTS // 2))
     assert re.search(rf"showing at most [\d,]+ of {n:,} samples per trace, min/max per "
                      rf"bucket of {size:,}", text)
@@ -337,7 +338,7 @@ def test_a_long_flight_states_its_decimation_and_each_traces_samples(long_page):
 
 
 def test_a_long_flights_page_draws_every_peak(browser, long_page):
-    """The page of the 1-hour flight draws in headless Chromium; each trace holds the points
+    """The page of the long flight draws in headless Chromium; each trace holds the points
     the table says, and its extremes are the raw series' (the one-sample roll spikes)."""
     from selenium.webdriver.common.by import By
 
@@ -369,4 +370,4 @@ def test_a_long_flights_page_draws_every_peak(browser, long_page):
     severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert not severe, severe
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    browser.save_screenshot(str(ARTIFACTS / "replay_report_1h_400hz.png"))
+    browser.save_screenshot(str(ARTIFACTS / "replay_report_15min_400hz.png"))
