@@ -197,6 +197,7 @@ class Service:
         # in-process components first (a set-point leaves before the forwarded copies)
         for ln in self.links:
             self.router.add(ln)
+            ln.decode_only(self._decoded_types())
         self.stop = False
         self.started = time.monotonic()
         self.msg_count = 0
@@ -230,6 +231,18 @@ class Service:
             except BaseException:
                 self.close()
                 raise
+
+    def _decoded_types(self):
+        """The message types anyone here reads the fields of (None: all): the in-process
+        components' ``HANDLED_TYPES``, the mission follower's MISSION_* and the autopilot's
+        HEARTBEAT (:meth:`_believed`); every other frame is routed undecoded (its source and
+        target ids read from the frame, its CRC checked)."""
+        wants = [ep.wants for ep in self.internals]
+        if any(w is None for w in wants):
+            return None
+        names = {cls.msgname for cls in M.mavlink_map.values()}
+        return frozenset().union(*wants, {"HEARTBEAT"},
+                                 {t for t in names if t.startswith("MISSION_")})
 
     def _http_log(self, line: str) -> None:
         self.console(f"steadyaim serve: {line}\n")

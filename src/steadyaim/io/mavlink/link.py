@@ -35,6 +35,7 @@ from __future__ import annotations
 import errno
 import math
 import os
+import re
 import select
 import socket
 import time
@@ -177,6 +178,10 @@ class _Parser(mavlink2.MAVLink):
 
     state: SigningState
     _sig_bad = False
+    #: None: every frame decoded by pymavlink; a set of type names: only those decoded, the
+    #: other good frames :class:`RawFrame` s (:func:`parse_frames`; unkeyed parsers only)
+    decode_only: frozenset | None = None
+    _raw_rest = b""  # the bytes of an incomplete frame (the raw parser's buffer)
 
     def decode(self, msgbuf):
         self._sig_bad = False
@@ -212,12 +217,156 @@ def new_parser(*, key: bytes | None = None, require_signing: bool = False, link_
     return mav
 
 
+#: bit-reversed bytes: MAVLink's X.25 CRC (reflected CCITT, init 0xFFFF) is
+#: ``binascii.crc_hqx`` (the unreflected one, in C) over the bit-reversed bytes, reversed
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def _frame_table() -> dict:
+    """``{msgid: (name, reversed CRC_EXTRA byte, target_system offset, target_component
+    offset)}`` of every message of the dialect (offsets in the payload's wire order, -1:
+    no such field), from pymavlink's message classes."""
+    import struct
+
+    table = {}
+    for msgid, cls in mavlink2.mavlink_map.items():
+        fmt = cls.unpacker.format
+        fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+        tokens = re.findall(r"\d*[a-zA-Z?]", fmt.lstrip("<>=!@"))
+        offs = {name: struct.calcsize("<" + "".join(tokens[:i]))
+                for i, name in enumerate(cls.ordered_fieldnames)}
+        table[msgid] = (cls.msgname, _REV8[cls.crc_extra:cls.crc_extra + 1],
+                        offs.get("target_system", -1), offs.get("target_component", -1))
+    return table
+
+
+_FRAMES: dict = {}
+
+
+class RawFrame:
+    """A good frame routed without decoding it (what the router and the service read of a
+    pymavlink message: type, source ids, target ids, the bytes)."""
+
+    __slots__ = ("_msgbuf", "_type", "msgId", "srcSystem", "srcComponent", "seq",
+                 "target_system", "target_component")
+
+    def __init__(self, msgbuf, name, msgid, seq, src_sys, src_comp, ts, tc):
+        self._msgbuf, self._type, self.msgId, self.seq = msgbuf, name, msgid, seq
+        self.srcSystem, self.srcComponent = src_sys, src_comp
+        self.target_system, self.target_component = ts, tc
+
+    @property
+    def _header(self):
+        return self
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_msgbuf(self) -> bytes:
+        return self._msgbuf
+
+    def get_msgId(self) -> int:
+        return self.msgId
+
+    def get_srcSystem(self) -> int:
+        return self.srcSystem
+
+    def get_srcComponent(self) -> int:
+        return self.srcComponent
+
+    def get_seq(self) -> int:
+        return self.seq
+
+    def __repr__(self):
+        return f"<raw {self._type} from {self.srcSystem}/{self.srcComponent}>"
+
+
+def _parse_raw(parser, data: bytes, stats: LinkStats | None, decode: frozenset) -> list:
+    """:func:`parse_frames` for an unkeyed parser whose caller reads only the types in
+    ``decode``: the same framing as pymavlink's robust parser (a run of bytes that start no
+    frame is one bad frame; a frame is taken whole by the length its header gives, its
+    CRC checked with the message's CRC_EXTRA; invalid incompat flags are bad), each good
+    frame of another known type a :class:`RawFrame`; the types in ``decode`` and unknown
+    ids (forwarded as pymavlink does, without a CRC it could check) go to pymavlink's
+    ``decode``. Never raises for any byte content."""
+    from binascii import crc_hqx
+
+    if not _FRAMES:
+        _FRAMES.update(_frame_table())
+    table = _FRAMES
+    buf = parser._raw_rest + data if parser._raw_rest else data
+    n = len(buf)
+    i = 0
+    out = []
+    bad = 0
+    rev = _REV8
+    while i < n:
+        magic = buf[i]
+        if magic != 0xFD and magic != 0xFE:
+            i += 1
+            while i < n and buf[i] != 0xFD and buf[i] != 0xFE:
+                i += 1
+            bad += 1
+            continue
+        if n - i < 3:
+            break
+        if magic == 0xFD:
+            inc = buf[i + 2]
+            end = i + buf[i + 1] + (25 if inc & 1 else 12)
+            if end > n:
+                break
+            if inc & 0xFE:
+                bad += 1
+                i = end
+                continue
+            hl = 10
+            msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+            crc_end = end - 13 if inc & 1 else end - 2
+        else:
+            end = i + buf[i + 1] + 8
+            if end > n:
+                break
+            hl = 6
+            msgid = buf[i + 5]
+            crc_end = end - 2
+        ent = table.get(msgid)
+        if ent is None or ent[0] in decode:
+            try:
+                m = parser.decode(bytearray(buf[i:end]))
+            except Exception:  # noqa: BLE001 - any decoder failure is a bad frame
+                bad += 1
+            else:
+                out.append(m)
+            i = end
+            continue
+        c = crc_hqx(ent[1], crc_hqx(buf[i + 1:crc_end].translate(rev), 0xFFFF))
+        if c != (rev[buf[crc_end]] << 8 | rev[buf[crc_end + 1]]):
+            bad += 1
+            i = end
+            continue
+        frame = buf[i:end]
+        plen = crc_end - i - hl
+        to, co = ent[2], ent[3]
+        so = i + hl - 6 if hl == 10 else i + 2  # seq, then the source system and component
+        out.append(RawFrame(frame, ent[0], msgid, buf[so], buf[so + 1], buf[so + 2],
+                            buf[i + hl + to] if 0 <= to < plen else 0,
+                            buf[i + hl + co] if 0 <= co < plen else 0))
+        i = end
+    parser._raw_rest = buf[i:] if i < n else b""
+    if bad and stats is not None:
+        stats.bad_frames += bad
+    return out
+
+
 def parse_frames(parser, data: bytes, stats: LinkStats | None = None) -> list:
     """Good messages in ``data`` (appended to the parser's buffer); bad frames are counted.
 
     Never raises for any byte content: a decoder exception resets the parser's
     buffer (the bytes are lost, the stream resynchronises on the next magic byte).
     """
+    decode = getattr(parser, "decode_only", None)
+    if decode is not None:
+        return _parse_raw(parser, bytes(data), stats, decode)
     out = []
     try:
         m = parser.parse_char(data)
@@ -290,6 +439,7 @@ class Link:
         self._key = key
         self._link_id = link_id
         self.signing = signing if signing is not None else SigningState()
+        self._decode_only: frozenset | None = None
         self.parser = self._new_parser()
         self._sock: socket.socket | None = None
         self._fd: int | None = None
@@ -528,8 +678,21 @@ class Link:
         self.parser = self._new_parser()
 
     def _new_parser(self):
-        return new_parser(key=self._key, require_signing=self.require_signing,
-                          link_id=self._link_id, state=self.signing)
+        p = new_parser(key=self._key, require_signing=self.require_signing,
+                       link_id=self._link_id, state=self.signing)
+        if self._key is None:  # (with a key every frame's signature is pymavlink's to check)
+            p.decode_only = self._decode_only
+        return p
+
+    def decode_only(self, types) -> None:
+        """Decode only the message types in ``types`` (names; None: all): the other good
+        frames are read as :class:`RawFrame` s, with their type, ids and bytes, which is all
+        a router needs. Not on a link with a signing key (there pymavlink's parser checks
+        every frame's signature)."""
+        self._decode_only = None if types is None else frozenset(types)
+        for p in [self.parser, *self._tcp_parsers.values()]:
+            if self._key is None:
+                p.decode_only = self._decode_only
 
     @property
     def link_id(self) -> int:
