@@ -94,3 +94,51 @@ def test_corrupted_stream_as_pymavlink(seed):
     ma, mb, sa, sb = _both(bytes(data), cuts, decode)
     _same(ma, mb, decode)
     assert sb.bad_frames == sa.bad_frames
+
+
+def _service(**kw):
+    from steadyaim.live import Service, ServiceConfig
+
+    return Service(ServiceConfig(autopilot="udpin:127.0.0.1:0", gcs=["udpin:127.0.0.1:0"],
+                                 gimbal="sim", **kw))
+
+
+def _frames(msgs, sysid, compid):
+    enc = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    return b"".join(bytes(m.pack(enc)) for m in msgs)
+
+
+def test_a_service_decodes_only_what_its_components_read():
+    svc = _service()
+    try:
+        for ln in svc.links:
+            want = ln.parser.decode_only
+            assert want is not None
+            assert svc.manager.HANDLED_TYPES <= want and svc.device.HANDLED_TYPES <= want
+            assert {"HEARTBEAT", "MISSION_ITEM_INT", "MISSION_COUNT"} <= want
+            assert "RAW_IMU" not in want
+    finally:
+        svc.close()
+    keyed = _service(key=bytes(range(32)))
+    try:  # a keyed link: every frame's signature is checked by pymavlink's parser
+        assert all(ln.parser.decode_only is None for ln in keyed.links)
+    finally:
+        keyed.close()
+
+
+def test_an_undecoded_frame_claiming_the_autopilot_on_a_gcs_link_is_dropped():
+    svc = _service()
+    try:
+        ap, gcs = svc.links
+        hb = M.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3)
+        imu = M.MAVLink_raw_imu_message(0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
+        for m in parse_frames(ap.parser, _frames([hb, imu], 1, 1), ap.stats):
+            svc.dispatch(m, ap, 0.0)
+        assert svc.vehicle_id == (1, 1)
+        spoof = parse_frames(gcs.parser, _frames([imu], 1, 1), gcs.stats)
+        assert [type(m) for m in spoof] == [RawFrame]
+        svc.dispatch(spoof[0], gcs, 0.1)
+        assert gcs.stats.identity_dropped == 1
+        assert svc.conflicts[(1, 1, "gcs0")]["dropped"] == 1
+    finally:
+        svc.close()
