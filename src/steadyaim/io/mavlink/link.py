@@ -25,6 +25,11 @@ URL forms (pymavlink's):
 
 Every failure to open a link is a :class:`LinkError` (a ``ValueError``) carrying the URL.
 
+Frames a caller does not read are not decoded (:meth:`Link.decode_only`, which ``steadyaim
+serve`` sets to the types its components read): each is a :class:`RawFrame` (type, source and
+target ids, the bytes), taken from the stream by pymavlink's framing rules with its CRC
+checked (:func:`parse_frames`); a link with a signing key decodes every frame.
+
 Nothing here blocks: reads take what the socket has (at most a byte budget per call,
 so one flooded link cannot starve the others), writes that would block are dropped
 and counted.
@@ -44,8 +49,8 @@ from dataclasses import dataclass, field
 from .codec import mavlink2
 from .signing import SigningState
 
-__all__ = ["Link", "LinkError", "LinkStats", "check_serial_device", "open_link", "parse_url",
-           "parse_frames", "wait_readable", "CONNECT_TIMEOUT", "MAX_UDP_PEERS",
+__all__ = ["Link", "LinkError", "LinkStats", "RawFrame", "check_serial_device", "open_link",
+           "parse_url", "parse_frames", "wait_readable", "CONNECT_TIMEOUT", "MAX_UDP_PEERS",
            "UDP_PEER_TIMEOUT"]
 
 MAX_UDP_PEERS = 16
@@ -360,6 +365,7 @@ def _parse_raw(parser, data: bytes, stats: LinkStats | None, decode: frozenset) 
 
 def parse_frames(parser, data: bytes, stats: LinkStats | None = None) -> list:
     """Good messages in ``data`` (appended to the parser's buffer); bad frames are counted.
+    A parser with ``decode_only`` set decodes only those types (:func:`_parse_raw`).
 
     Never raises for any byte content: a decoder exception resets the parser's
     buffer (the bytes are lost, the stream resynchronises on the next magic byte).
