@@ -233,6 +233,48 @@ def test_cli_outputs_and_summary_statistics(tmp_path, capsys, saved_figures):
     assert (res["ran"], res["skipped"]) == (0, 12)
 
 
+def test_a_small_local_sweep_runs_serially_and_says_so_in_one_line(tmp_path, capsys):
+    spec = _spec(tmp_path, seeds=2)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "l"), "--scheduler", "local",
+                 "--no-figures", "--json"]) == 0
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["scheduler_used"] == "none" and res["failed"] == 0
+    assert len(cap.err.splitlines()) == 1 and "serially" in cap.err
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "n"), "--scheduler", "none",
+                 "--no-figures", "--json"]) == 0
+    assert "serially" not in capsys.readouterr().err
+    assert _rows(tmp_path / "l" / "results.parquet") == _rows(tmp_path / "n" / "results.parquet")
+
+
+@pytest.mark.parametrize("run_s", [0.01, 0.3, 3.0])
+def test_local_is_chosen_when_it_pays_and_runs_are_batched_into_balanced_tasks(
+        tmp_path, monkeypatch, run_s):
+    """The choice and the task size follow from the estimate: serial when the work is below
+    LOCAL_START_S * W / (W - 1); else tasks of ~TASK_S, at least 4 per worker."""
+    from steadyaim.analysis import _dask
+
+    spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))  # 100 runs, 2.6 s simulated each
+    monkeypatch.setattr(sw, "RUN_S_PER_SIM_S", run_s / 2.6)
+    seen = {}
+    real = _dask.run_tasks
+
+    def fake(fn, items, *, scheduler, batch, **kw):
+        seen.update(scheduler=scheduler, batch=batch)
+        return real(fn, items, scheduler="none", **kw)
+
+    monkeypatch.setattr(_dask, "run_tasks", fake)
+    monkeypatch.setattr(_dask, "default_workers", lambda: 2)
+    res = sw.run_sweep(spec, tmp_path / "o", scheduler="local")
+    est = 100 * run_s
+    assert (seen["scheduler"] == "none") == (est <= 2 * sw.LOCAL_START_S)
+    assert res["scheduler_used"] == seen["scheduler"] and res["runs_per_task"] == seen["batch"]
+    assert (res["note"] is not None) == (seen["scheduler"] == "none")
+    n_tasks = math.ceil(100 / seen["batch"])
+    assert n_tasks >= 4 * 2
+    assert seen["batch"] == 1 or seen["batch"] * run_s <= 1.5 * sw.TASK_S
+
+
 # ---------------------------------------------------------------------------- on Dask
 
 

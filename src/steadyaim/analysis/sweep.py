@@ -57,6 +57,17 @@ RUN_SETTINGS = {
 }
 _TOP = ("base", "duration_s", "seeds", "pipeline", "axes")
 _MAX_RUNS = 1_000_000
+#: Serial seconds of a closed-loop run per simulated second (lead-in + window) on the
+#: 2-core machine of benchmarks/results/2026-12-22-sweep-small.json (0.27 s for 15 + 8 s):
+#: an estimate, used only to choose the task size and whether a local cluster pays.
+RUN_S_PER_SIM_S = 0.012
+#: Wall seconds a ``--scheduler local`` cluster costs before and after its runs (the fork
+#: server's imports and kernel loads, the scheduler and workers, their shutdown), measured
+#: in the same results file. Below ``LOCAL_START_S * W / (W - 1)`` seconds of estimated
+#: serial work, W workers cannot win it back, and the sweep runs serially.
+LOCAL_START_S = 3.5
+#: Wall seconds of work per Dask task the batching aims at (few tasks, still balanced).
+TASK_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -377,7 +388,7 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
         ``runs``, ``ran``, ``skipped``, ``failed``, ``cells``, ``elapsed_s``, ``files``,
         ``errors`` (up to 10 distinct), ``summary`` (:func:`summarize`).
     """
-    from steadyaim.analysis._dask import TaskFailed, check_scheduler, run_tasks
+    from steadyaim.analysis._dask import TaskFailed, check_scheduler, default_workers, run_tasks
     from steadyaim.io.results import SweepStore
 
     check_scheduler(scheduler)
@@ -400,6 +411,21 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
         else:
             todo.append(RunTask(spec.base_data, spec.pipeline, ci, cell, seed))
 
+    est = sum(estimate_run_s(t.base_data, t.cell) for t in todo)
+    n_workers = workers or default_workers()
+    note = None
+    if scheduler == "local" and workers is None and todo and (
+            n_workers < 2 or est <= LOCAL_START_S * n_workers / (n_workers - 1)):
+        note = (f"sweep: {len(todo)} runs of ~{est:.1f} s serial work in all, below what a "
+                f"local cluster of {n_workers} costs to start (~{LOCAL_START_S:g} s): running "
+                "them serially (--scheduler none)")
+        scheduler = "none"
+    # runs batched into tasks of ~TASK_S (the cost per task stays small against short runs)
+    # with at least 4 tasks per worker, so the last ones still spread over the workers
+    batch = 1
+    if todo and est > 0:
+        batch = max(1, min(32, round(TASK_S * len(todo) / est), len(todo) // (4 * n_workers)))
+
     t0 = time.perf_counter()
     new: list[dict] = []
     buf: list[dict] = []
@@ -421,10 +447,9 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
         if len(buf) >= 256 or time.monotonic() - last[0] > 2.0:
             flush()
 
-    try:  # a few runs per task when there are many, one per task for small sweeps
+    try:
         run_tasks(run_one, todo, scheduler=scheduler, workers=workers, on_result=got,
-                  progress=progress, key_prefix="sweep",
-                  batch=max(1, min(8, len(todo) // 100)))
+                  progress=progress, key_prefix="sweep", batch=batch)
     finally:
         flush()
     elapsed = time.perf_counter() - t0
@@ -435,7 +460,17 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
     return {"runs": len(rows), "ran": len(new), "skipped": len(keep), "failed": failed,
             "cells": len(spec.cells()), "elapsed_s": elapsed, "files": files,
             "errors": sorted({r["error"] for r in rows if r.get("error")})[:10],
-            "summary": summary}
+            "scheduler_used": scheduler if isinstance(scheduler, str) else "client",
+            "runs_per_task": batch, "note": note, "summary": summary}
+
+
+def estimate_run_s(base_data: dict, cell: dict) -> float:
+    """Estimated serial seconds of one run: :data:`RUN_S_PER_SIM_S` times its simulated
+    seconds (lead-in + window, the cell's own when it is an axis)."""
+    sim = base_data.get("simulation", {})
+    lead = cell.get("simulation.lead_in_s", sim.get("lead_in_s", 0.0))
+    dur = cell.get("simulation.duration_s", sim.get("duration_s", 0.0))
+    return RUN_S_PER_SIM_S * (float(lead) + float(dur))
 
 
 def summarize(rows: list[dict], names) -> list[dict]:

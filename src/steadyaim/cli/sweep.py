@@ -68,6 +68,8 @@ def run(args) -> int:
     with counting_bar(not args.json and sys.stderr.isatty(), "sweep", "run") as progress:
         res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers,
                         progress=progress)
+    if res["note"]:  # a local cluster would not have paid for itself: ran serially
+        print(res["note"], file=sys.stderr)
     summary = res.pop("summary")
     res["files"].append(str(write_summary_csv(out / "summary.csv", summary)))
     if not args.no_figures:
@@ -80,7 +82,8 @@ def run(args) -> int:
     else:
         print(f"sweep {args.spec}: {res['cells']} cells x {spec.seeds} seeds = {res['runs']} "
               f"runs ({res['ran']} run now, {res['skipped']} already done, {res['failed']} "
-              f"failed) in {res['elapsed_s']:.1f} s on --scheduler {args.scheduler}")
+              f"failed) in {res['elapsed_s']:.1f} s on --scheduler "
+              f"{res['scheduler_used'] if res['note'] else args.scheduler}")
         for e in res["errors"]:
             print(f"  error: {e}", file=sys.stderr)
         for f in res["files"]:
