@@ -292,6 +292,39 @@ def client():
     cluster.close()
 
 
+def _pid_square(x):
+    import time
+
+    time.sleep(0.1)
+    return os.getpid(), x * x
+
+
+@pytest.mark.parametrize("batch", [1, 3])
+def test_head_start_runs_here_while_the_cluster_starts_then_on_it(batch):
+    """run_tasks(head_start=True) on "local": the first items run in this process until the
+    cluster is up, the rest on its workers; every result in item order, each exactly once."""
+    from steadyaim.analysis._dask import run_tasks
+
+    seen = []
+    out = run_tasks(_pid_square, range(60), scheduler="local", workers=2, batch=batch,
+                    warm="closed_loop", head_start=True, on_result=lambda i, r: seen.append(i))
+    assert [r[1] for r in out] == [x * x for x in range(60)]
+    assert sorted(seen) == list(range(60))
+    here = [i for i, (pid, _) in enumerate(out) if pid == os.getpid()]
+    assert here and here == list(range(len(here)))  # a prefix ran here, in order
+    assert len(here) < 60 and len({pid for pid, _ in out}) >= 2  # the rest on the workers
+
+
+def test_run_sweep_on_local_with_its_head_start_equals_serial(tmp_path):
+    spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))
+    ref = sw.run_sweep(spec, tmp_path / "serial", scheduler="none")
+    res = sw.run_sweep(spec, tmp_path / "local", scheduler="local", workers=2)
+    assert res["scheduler_used"] == "local" and res["note"] is None
+    assert (res["runs"], res["failed"]) == (ref["runs"], 0) == (100, 0)
+    assert _rows(tmp_path / "local" / "results.parquet") == _rows(
+        tmp_path / "serial" / "results.parquet")
+
+
 def test_local_cluster_equals_serial_bit_for_bit_and_survives_a_killed_worker(tmp_path, client):
     spec = sw.load_sweep_spec(_spec(tmp_path, seeds=4))
     ref = sw.run_sweep(spec, tmp_path / "serial", scheduler="none")

@@ -77,11 +77,13 @@ def check_scheduler(scheduler, *, name: str = "--scheduler") -> None:
 _BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _warm_fork_server() -> None:
+def _warm_fork_server(warm: str = "all") -> None:
     """Start worker processes from a fork server that has imported steadyaim and loaded its
-    kernels (:mod:`steadyaim.analysis._warm`): a worker then starts in well under a second
-    instead of importing everything itself (spawn, Dask's default). Only when Dask's
-    ``distributed.worker.multiprocessing-method`` is still its default."""
+    kernels (:mod:`steadyaim.analysis._warm`; ``warm``: ``"all"`` or one sweep pipeline's
+    kernels only): a worker then starts in well under a second instead of importing
+    everything itself (spawn, Dask's default). Only when Dask's
+    ``distributed.worker.multiprocessing-method`` is still its default. The first call in
+    a process decides what its fork server holds."""
     import multiprocessing
     import multiprocessing.forkserver
 
@@ -101,8 +103,9 @@ def _warm_fork_server() -> None:
     env = (*_BLAS_ENV, "STEADYAIM_WARM_FORKSERVER")
     old = {k: os.environ.get(k) for k in env}
     try:  # one BLAS / OpenMP thread per worker process, as Dask sets for spawned workers
-        for k in env:
+        for k in _BLAS_ENV:
             os.environ[k] = "1"
+        os.environ["STEADYAIM_WARM_FORKSERVER"] = warm
         multiprocessing.forkserver.ensure_running()
     finally:
         for k, v in old.items():
@@ -125,12 +128,12 @@ LOCAL_CLUSTER_CONFIG = {
 }
 
 
-def _local_cluster(workers: int):
+def _local_cluster(workers: int, warm: str = "all"):
     import dask
     from distributed import LocalCluster  # distributed's config defaults before set() below
 
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
-        _warm_fork_server()
+        _warm_fork_server(warm)
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -146,25 +149,31 @@ def _local_cluster(workers: int):
 
 
 @contextlib.contextmanager
-def scheduler_session(scheduler="local", workers: int | None = None) -> Iterator:
+def scheduler_session(scheduler="local", workers: int | None = None, *,
+                      warm: str = "all") -> Iterator:
     """One cluster for several :func:`run_tasks` calls (a command's simulation, then its
     figures): yields ``"none"`` for ``"none"``, else a :class:`distributed.Client` (a
     LocalCluster started here for ``"local"``, a connection for an address), closed on exit.
-    A Client passed in is yielded as it is and left open."""
+    A Client passed in is yielded as it is and left open. ``warm``: what the local
+    cluster's fork server loads (:func:`_warm_fork_server`)."""
     check_scheduler(scheduler)
     if not isinstance(scheduler, str) or scheduler == "none":
         yield scheduler
         return
-    client, cluster = _connect(scheduler, workers)
+    client, cluster = _connect(scheduler, workers, warm)
     try:
         yield client
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster)
 
 
-def _connect(scheduler: str, workers: int | None):
+def _close(client, cluster) -> None:
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _connect(scheduler: str, workers: int | None, warm: str = "all"):
     """``(client, cluster or None)`` for ``"local"`` or an address."""
     from distributed import Client
 
@@ -172,7 +181,7 @@ def _connect(scheduler: str, workers: int | None):
         n = workers or default_workers()
         if n < 1:
             raise ValueError(f"--workers must be >= 1; got {n}")
-        cluster = _local_cluster(n)
+        cluster = _local_cluster(n, warm)
         return Client(cluster), cluster
     try:
         return Client(scheduler, timeout="10s"), None
@@ -183,7 +192,7 @@ def _connect(scheduler: str, workers: int | None):
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
               on_result: Callable[[int, object], None] | None = None,
               progress: Progress | None = None, key_prefix: str = "steadyaim",
-              batch: int = 1) -> list:
+              batch: int = 1, warm: str = "all", head_start: bool = False) -> list:
     """``[fn(item) for item in items]``, on the given scheduler, results in item order.
 
     Parameters
@@ -204,6 +213,13 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
     batch : int
         Items per Dask task (the client's own cost per task stays small against short
         runs); a failed task is a :class:`TaskFailed` for each of its items.
+    warm : str
+        What the fork server of ``"local"`` loads: ``"all"``, or one sweep pipeline's
+        kernels (:mod:`steadyaim.analysis._warm`).
+    head_start : bool
+        ``"local"`` only: start the cluster in a thread and meanwhile run items here, in
+        order, until it is up (the fork server's imports and warm-up take one core for
+        seconds while the other has nothing to do); the rest go to the cluster.
 
     A task whose worker dies is re-run by the scheduler (Dask's
     ``distributed.scheduler.allowed-failures``, 3) before it comes back as a
@@ -228,23 +244,65 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         return out
     if scheduler == "none":
         for i, it in enumerate(items):
-            try:
-                r = fn(it)
-            except Exception as e:  # noqa: BLE001 - one bad task must not stop the rest
-                r = TaskFailed(describe_error(e))
-            done(i, r)
+            done(i, _call(fn, it))
         return out
+    if head_start and scheduler == "local":
+        (client, cluster), first = _start_local_running_here(fn, items, workers, warm, done)
+    else:
+        client = cluster = None
+        first = 0
     k = max(1, batch)
-    chunks = [range(j, min(j + k, len(items))) for j in range(0, len(items), k)]
+    chunks = [range(j, min(j + k, len(items))) for j in range(first, len(items), k)]
 
     def chunk_done(c, res):
         for i, r in zip(chunks[c], [res] * k if k == 1 or isinstance(res, TaskFailed) else res):
             done(i, r)
 
-    _run_dask(fn if k == 1 else functools.partial(_each, fn),
-              items if k == 1 else [[items[i] for i in c] for c in chunks], scheduler, workers,
-              chunk_done, key_prefix)
+    ctx = (scheduler_session(scheduler, workers, warm=warm) if client is None
+           else contextlib.closing(_Closer(client, cluster)))
+    with ctx as session:
+        _run_dask(fn if k == 1 else functools.partial(_each, fn),
+                  [items[c[0]] for c in chunks] if k == 1
+                  else [[items[i] for i in c] for c in chunks],
+                  client if client is not None else session, chunk_done, key_prefix)
     return out
+
+
+def _call(fn, it):
+    """``fn(it)``, or a :class:`TaskFailed` naming what it raised."""
+    try:
+        return fn(it)
+    except Exception as e:  # noqa: BLE001 - one bad task must not stop the rest
+        return TaskFailed(describe_error(e))
+
+
+@dataclass
+class _Closer:
+    client: object
+    cluster: object
+
+    def close(self) -> None:
+        _close(self.client, self.cluster)
+
+
+def _start_local_running_here(fn, items, workers, warm, done):
+    """``((client, cluster), n)``: a local cluster started in a thread while this thread ran
+    ``items[:n]`` (``done`` called for each)."""
+    import concurrent.futures
+
+    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="steadyaim-cluster")
+    fut = pool.submit(_connect, "local", workers, warm)
+    pool.shutdown(wait=False)
+    n = 0
+    try:
+        while n < len(items) and not fut.done():
+            done(n, _call(fn, items[n]))
+            n += 1
+    except BaseException:  # an interrupt or a callback's error: still close what started
+        with contextlib.suppress(Exception):
+            _close(*fut.result())
+        raise
+    return fut.result(), n
 
 
 def _each(fn, items) -> list:
@@ -252,22 +310,21 @@ def _each(fn, items) -> list:
     return [fn(it) for it in items]
 
 
-def _run_dask(fn, items, scheduler, workers, done, key_prefix) -> None:
+def _run_dask(fn, items, client, done, key_prefix) -> None:
     import uuid
 
     from distributed import as_completed
 
-    with scheduler_session(scheduler, workers) as client:
-        tag = uuid.uuid4().hex[:8]
-        futures = {}
-        for i, it in enumerate(items):
-            f = client.submit(fn, it, key=f"{key_prefix}-{tag}-{i}", pure=False)
-            futures[f] = i
-        for f in as_completed(list(futures)):
-            i = futures.pop(f)
-            try:
-                r = f.result()
-            except Exception as e:  # noqa: BLE001 - KilledWorker, a task's own error, ...
-                r = TaskFailed(describe_error(e))
-            done(i, r)
-            f.release()
+    tag = uuid.uuid4().hex[:8]
+    futures = {}
+    for i, it in enumerate(items):
+        f = client.submit(fn, it, key=f"{key_prefix}-{tag}-{i}", pure=False)
+        futures[f] = i
+    for f in as_completed(list(futures)):
+        i = futures.pop(f)
+        try:
+            r = f.result()
+        except Exception as e:  # noqa: BLE001 - KilledWorker, a task's own error, ...
+            r = TaskFailed(describe_error(e))
+        done(i, r)
+        f.release()

@@ -3,11 +3,26 @@ modules and compiled kernels the tasks use once, so each worker process forks wa
 instead of importing and loading its kernels again. Tiny inputs only: no thread pool
 of a parallel kernel may be running when the server forks. Anywhere else (a doctest
 collection, a plain import) importing it does nothing: the fork server is started
-with ``STEADYAIM_WARM_FORKSERVER=1``."""
+with ``STEADYAIM_WARM_FORKSERVER`` set to what to warm: ``all`` (or ``1``), or one sweep
+pipeline (``closed_loop``, ``open_loop``: a sweep's workers need only its runs' kernels, and
+the fork server's warm-up is on the path to a sweep's first result)."""
 
 from __future__ import annotations
 
 import os
+
+_SWEEP_PIPELINES = ("closed_loop", "open_loop")  # steadyaim.analysis.sweep.PIPELINES
+
+
+def warm_sweep(pipeline: str) -> None:
+    """Load what a sweep's runs of ``pipeline`` use (a tiny run of each of its filters)."""
+    from steadyaim.analysis import sweep
+
+    data = sweep.parse_sweep_spec({"base": "strong", "seeds": 1,
+                                   "axes": {"filter": ["paper"]}}).base_data
+    data["simulation"].update(lead_in_s=0.3, duration_s=0.2)
+    for filt in sweep.FILTERS[pipeline]:
+        sweep.run_one(sweep.RunTask(data, pipeline, 0, {"filter": filt}, 0))
 
 
 def warm() -> None:
@@ -36,8 +51,9 @@ def warm() -> None:
     dff._gather(raw, offs, dff.FMT_LEN - 3)
 
 
-if os.environ.get("STEADYAIM_WARM_FORKSERVER") == "1":
+_WHAT = os.environ.get("STEADYAIM_WARM_FORKSERVER")
+if _WHAT in ("1", "all", *_SWEEP_PIPELINES):
     try:
-        warm()
+        warm() if _WHAT in ("1", "all") else warm_sweep(_WHAT)
     except Exception:  # noqa: BLE001 - a cold worker is slower, never wrong
         pass

@@ -449,7 +449,8 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
 
     try:
         run_tasks(run_one, todo, scheduler=scheduler, workers=workers, on_result=got,
-                  progress=progress, key_prefix="sweep", batch=batch)
+                  progress=progress, key_prefix="sweep", batch=batch, warm=spec.pipeline,
+                  head_start=True)
     finally:
         flush()
     elapsed = time.perf_counter() - t0
