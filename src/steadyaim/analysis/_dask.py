@@ -212,7 +212,8 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         the command line draws it).
     batch : int
         Items per Dask task (the client's own cost per task stays small against short
-        runs); a failed task is a :class:`TaskFailed` for each of its items.
+        runs), the last ``2 * batch`` items one per task; a failed task is a
+        :class:`TaskFailed` for each of its items.
     warm : str
         What the fork server of ``"local"`` loads: ``"all"``, or one sweep pipeline's
         kernels (:mod:`steadyaim.analysis._warm`).
@@ -252,18 +253,21 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         client = cluster = None
         first = 0
     k = max(1, batch)
-    chunks = [range(j, min(j + k, len(items))) for j in range(first, len(items), k)]
+    # the last 2k items one per task: the final tasks end close together on every worker
+    # (a last batch of k left the other workers idle for up to k items' time)
+    tail = max(first, len(items) - 2 * k) if k > 1 else len(items)
+    chunks = [range(j, min(j + k, tail)) for j in range(first, tail, k)]
+    chunks += [range(j, j + 1) for j in range(tail, len(items))]
 
     def chunk_done(c, res):
-        for i, r in zip(chunks[c], [res] * k if k == 1 or isinstance(res, TaskFailed) else res):
+        for i, r in zip(chunks[c], [res] * len(chunks[c]) if isinstance(res, TaskFailed)
+                        else res):
             done(i, r)
 
     ctx = (scheduler_session(scheduler, workers, warm=warm) if client is None
            else contextlib.closing(_Closer(client, cluster)))
     with ctx as session:
-        _run_dask(fn if k == 1 else functools.partial(_each, fn),
-                  [items[c[0]] for c in chunks] if k == 1
-                  else [[items[i] for i in c] for c in chunks],
+        _run_dask(functools.partial(_each, fn), [[items[i] for i in c] for c in chunks],
                   client if client is not None else session, chunk_done, key_prefix)
     return out
 
