@@ -5,6 +5,12 @@
   2 s with ``--quick``) through ``run_sweep``, serially
   in-process and on a fresh LocalCluster (its start and the workers' imports are
   inside the timed region: that is what a user waits for). Goal: >= 1.7x.
+* small sweep: 100 closed-loop runs of 8 s windows (2 x 2 cells x 25 seeds), as a user
+  types it: ``steadyaim sweep SPEC --out DIR --scheduler local|none``, whole fresh
+  processes timed from outside (interpreter start, imports, the cluster's start and
+  shutdown, results.parquet, summary.csv and sweep.png), interleaved, median of 3.
+  Goal (issue 27): local >= 1.7x none on 2 cores. ``python benchmarks/bench_sweep.py
+  small`` runs this row alone into benchmarks/results/<date>-sweep-small.json.
 * fleet: 200 logs (hard links to the shared logs of every format, cycled, in a
   temporary folder made here) through ``run_fleet``: logs/s and MB/s, serial
   and local; and serially once more with the DataFlash logs read by pymavlink
@@ -97,6 +103,49 @@ def _bench_sweep(tmp: Path, runs: int, duration: float, repeat: int) -> list[dic
           f"none {[round(t, 1) for t in times['none']]} s, local "
           f"{[round(t, 1) for t in times['local']]} s")
     return out
+
+
+SMALL_SPEC = """\
+base = "strong"
+duration_s = 8.0
+seeds = 25
+pipeline = "closed_loop"
+[axes]
+filter = ["cv", "none"]
+mount_error_deg = [0.0, 0.5]
+"""
+
+
+def _bench_small_sweep(tmp: Path, repeat: int) -> list[dict]:
+    """The issue's 100 x 8 s sweep, whole ``steadyaim sweep`` processes timed from outside
+    (this tree's code: PYTHONPATH is its src), none and local interleaved."""
+    import statistics
+    import subprocess
+
+    spec = tmp / "small.toml"
+    spec.write_text(SMALL_SPEC)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    times: dict[str, list[float]] = {"none": [], "local": []}
+    loads = []
+    for k in range(repeat):
+        for sched in ("local", "none"):
+            loads.append(os.getloadavg()[0])
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "steadyaim", "sweep", str(spec), "--out",
+                            str(tmp / f"small_{sched}{k}"), "--scheduler", sched],
+                           check=True, stdout=subprocess.DEVNULL, env=env)
+            times[sched].append(time.perf_counter() - t0)
+    t_none, t_local = statistics.median(times["none"]), statistics.median(times["local"])
+    print(f"  small sweep (100 x 8 s) local / none: {t_none / t_local:.2f}x (goal >= 1.7x); "
+          f"none {[round(t, 1) for t in times['none']]} s, local "
+          f"{[round(t, 1) for t in times['local']]} s; 1-min load before each "
+          f"{[round(x, 1) for x in loads]}")
+    cmd = "steadyaim sweep small.toml --out DIR --scheduler {}"
+    return [row("sweep 100 closed-loop runs (8 s window), steadyaim sweep, none", t_none,
+                per="command", n=100, runs=times["none"], command=cmd.format("none")),
+            row("sweep 100 closed-loop runs (8 s window), steadyaim sweep, local", t_local,
+                per="command", n=100, runs=times["local"], ratio_vs_none=t_none / t_local,
+                command=cmd.format("local"), load_1min_before=loads, spec=SMALL_SPEC)]
 
 
 def _bench_cpu(tmp: Path, runs: int, duration: float) -> list[dict]:
@@ -243,6 +292,7 @@ def run(quick: bool = False) -> list[dict]:
         # full: the issue's example SPEC window (duration_s = 20, after the 15 s lead-in);
         # --quick: a 2 s window, a smoke run of the same code (cluster start weighs more)
         out += _bench_sweep(tmp, 200, 2.0 if quick else 20.0, 1 if quick else 2)
+        out += _bench_small_sweep(tmp, 1 if quick else 3)
         out += _bench_cpu(tmp, 200 if quick else 100, 2.0 if quick else 20.0)
         out += _bench_reproduce(tmp, 1 if quick else 2)
         out += _bench_fleet(tmp, 200)
@@ -251,5 +301,28 @@ def run(quick: bool = False) -> list[dict]:
     return out
 
 
+def _small_main() -> None:
+    """``python benchmarks/bench_sweep.py small``: the small-sweep rows alone, written as
+    run.py writes a section (machine, load before and after) to <date>-sweep-small.json."""
+    import json
+
+    import run as runner
+
+    machine = runner._machine()
+    tmp = Path(tempfile.mkdtemp(prefix="steadyaim-bench-sweep-"))
+    try:
+        rows = _bench_small_sweep(tmp, 3)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    record = {"machine": machine, "load_average_after": runner._loadavg(),
+              "command": "python benchmarks/bench_sweep.py small", "results": {"sweep": rows}}
+    out = ROOT / "benchmarks" / "results" / f"{machine['date'][:10]}-sweep-small.json"
+    out.write_text(json.dumps(record, indent=2) + "\n")
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
 if __name__ == "__main__":
-    run()
+    if sys.argv[1:] == ["small"]:
+        _small_main()
+    else:
+        run()
