@@ -233,6 +233,48 @@ def test_cli_outputs_and_summary_statistics(tmp_path, capsys, saved_figures):
     assert (res["ran"], res["skipped"]) == (0, 12)
 
 
+def test_a_small_local_sweep_runs_serially_and_says_so_in_one_line(tmp_path, capsys):
+    spec = _spec(tmp_path, seeds=2)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "l"), "--scheduler", "local",
+                 "--no-figures", "--json"]) == 0
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["scheduler_used"] == "none" and res["failed"] == 0
+    assert len(cap.err.splitlines()) == 1 and "serially" in cap.err
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "n"), "--scheduler", "none",
+                 "--no-figures", "--json"]) == 0
+    assert "serially" not in capsys.readouterr().err
+    assert _rows(tmp_path / "l" / "results.parquet") == _rows(tmp_path / "n" / "results.parquet")
+
+
+@pytest.mark.parametrize("run_s", [0.01, 0.3, 3.0])
+def test_local_is_chosen_when_it_pays_and_runs_are_batched_into_balanced_tasks(
+        tmp_path, monkeypatch, run_s):
+    """The choice and the task size follow from the estimate: serial when the work is below
+    LOCAL_START_S * W / (W - 1); else tasks of ~TASK_S, at least 4 per worker."""
+    from steadyaim.analysis import _dask
+
+    spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))  # 100 runs, 2.6 s simulated each
+    monkeypatch.setattr(sw, "RUN_S_PER_SIM_S", run_s / 2.6)
+    seen = {}
+    real = _dask.run_tasks
+
+    def fake(fn, items, *, scheduler, batch, **kw):
+        seen.update(scheduler=scheduler, batch=batch)
+        return real(fn, items, scheduler="none", **kw)
+
+    monkeypatch.setattr(_dask, "run_tasks", fake)
+    monkeypatch.setattr(_dask, "default_workers", lambda: 2)
+    res = sw.run_sweep(spec, tmp_path / "o", scheduler="local")
+    est = 100 * run_s
+    assert (seen["scheduler"] == "none") == (est <= 2 * sw.LOCAL_START_S)
+    assert res["scheduler_used"] == seen["scheduler"] and res["runs_per_task"] == seen["batch"]
+    assert (res["note"] is not None) == (seen["scheduler"] == "none")
+    n_tasks = math.ceil(100 / seen["batch"])
+    assert n_tasks >= 4 * 2
+    assert seen["batch"] == 1 or seen["batch"] * run_s <= 1.5 * sw.TASK_S
+
+
 # ---------------------------------------------------------------------------- on Dask
 
 
@@ -248,6 +290,39 @@ def client():
     yield c
     c.close()
     cluster.close()
+
+
+def _pid_square(x):
+    import time
+
+    time.sleep(0.1)
+    return os.getpid(), x * x
+
+
+@pytest.mark.parametrize("batch", [1, 3])
+def test_head_start_runs_here_while_the_cluster_starts_then_on_it(batch):
+    """run_tasks(head_start=True) on "local": the first items run in this process until the
+    cluster is up, the rest on its workers; every result in item order, each exactly once."""
+    from steadyaim.analysis._dask import run_tasks
+
+    seen = []
+    out = run_tasks(_pid_square, range(60), scheduler="local", workers=2, batch=batch,
+                    warm="closed_loop", head_start=True, on_result=lambda i, r: seen.append(i))
+    assert [r[1] for r in out] == [x * x for x in range(60)]
+    assert sorted(seen) == list(range(60))
+    here = [i for i, (pid, _) in enumerate(out) if pid == os.getpid()]
+    assert here and here == list(range(len(here)))  # a prefix ran here, in order
+    assert len(here) < 60 and len({pid for pid, _ in out}) >= 2  # the rest on the workers
+
+
+def test_run_sweep_on_local_with_its_head_start_equals_serial(tmp_path):
+    spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))
+    ref = sw.run_sweep(spec, tmp_path / "serial", scheduler="none")
+    res = sw.run_sweep(spec, tmp_path / "local", scheduler="local", workers=2)
+    assert res["scheduler_used"] == "local" and res["note"] is None
+    assert (res["runs"], res["failed"]) == (ref["runs"], 0) == (100, 0)
+    assert _rows(tmp_path / "local" / "results.parquet") == _rows(
+        tmp_path / "serial" / "results.parquet")
 
 
 def test_local_cluster_equals_serial_bit_for_bit_and_survives_a_killed_worker(tmp_path, client):
