@@ -177,6 +177,7 @@ def run(quick: bool) -> list[dict]:
             env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"),
                                                  *filter(None, [env.get("PYTHONPATH")])])
             index = tmp / "site" / "index.html"
+            index.parent.mkdir()  # an output file's folder must exist (docs/errors.md)
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "steadyaim", "fleet", str(logs), "--target",
                             "47.3977,8.5456,420", "--out", str(tmp / "fleet_out"),
