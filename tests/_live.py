@@ -25,6 +25,16 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 from steadyaim.cli.serve import listening_ports  # noqa: E402
 
 
+def read_until(link, pred, limit: float = 5.0) -> list:
+    """Messages a steadyaim ``Link`` read until one with ``pred`` true arrives (``limit`` s
+    at most)."""
+    out: list = []
+    end = time.monotonic() + limit
+    while time.monotonic() < end and not any(pred(m) for m in out):
+        out += link.read()
+    return out
+
+
 def bound_udp_socket() -> socket.socket:
     """A UDP socket bound to a free port of 127.0.0.1 (port 0: the system's choice), kept
     open by the caller for as long as the port is used: no other process can take it."""

@@ -137,8 +137,8 @@ def test_fuzz_output_paths_are_refused_at_start_up(case, data, equals, tmp_path_
 
 # ---------------------------------------------------------------- 2. serial ports that are no ports
 
-#: (argv with URL where the link goes, option)
-SERIAL_ROLES = [
+#: (argv with URL where the link goes, option): every option that opens a MAVLink link
+LINK_ROLES = [
     (["serve", "--autopilot", "URL", "--quiet", "--duration", "0.3"], "--autopilot"),
     (SERVE + ["--gcs", "URL"], "--gcs"),
     (SERVE + ["--gimbal", "URL"], "--gimbal"),
@@ -150,7 +150,7 @@ SERIAL_ROLES = [
 
 
 @fuzz_settings(30)
-@given(role=st.sampled_from(SERIAL_ROLES),
+@given(role=st.sampled_from(LINK_ROLES),
        dev=st.sampled_from(["/dev/null", "/dev/zero", "FIFO", "FILE", "DIR", "MISSING",
                             "LINK_TO_NULL"]),
        baud=st.sampled_from(["", ":57600", ":115200"]), prefix=st.sampled_from(["", "serial:"]))
@@ -184,15 +184,6 @@ def _free_port(kind: int) -> int:
     return port
 
 
-LINK_ROLES = [
-    (["serve", "--autopilot", "URL", "--quiet", "--duration", "0.3"], "--autopilot"),
-    (SERVE + ["--gcs", "URL"], "--gcs"),
-    (SERVE + ["--gimbal", "URL"], "--gimbal"),
-    (["simulate", "weak", "--duration", "0.3", "--speed", "1000", "--mavlink", "URL"],
-     "--mavlink"),
-    (["replay", "LOG", "--speed", "1000", "--mavlink", "URL"], "--mavlink"),
-    (["gimbal", "--link", "URL", "--duration", "0.3"], "--link"),
-]
 
 
 @fuzz_settings(30)

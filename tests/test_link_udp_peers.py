@@ -4,9 +4,7 @@ read loop is bounded by a message it waits for, not by a time window."""
 
 from __future__ import annotations
 
-import time
-
-from _live import M, bound_udp_socket
+from _live import M, bound_udp_socket, read_until
 
 from steadyaim.io.mavlink import Link
 from steadyaim.io.mavlink.codec import new_encoder
@@ -21,15 +19,6 @@ def _hb():
     return M.MAVLink_heartbeat_message(26, 8, 0, 0, 4, 3)
 
 
-def _read_until(link, pred, limit=5.0):
-    """Messages read until one with ``pred`` true arrives (``limit`` s at most)."""
-    out = []
-    end = time.monotonic() + limit
-    while time.monotonic() < end and not any(pred(m) for m in out):
-        out += link.read()
-    return out
-
-
 def test_udpout_drops_datagrams_from_any_other_address():
     gimbal = bound_udp_socket()  # the device the link sends to
     intruder = bound_udp_socket()
@@ -41,7 +30,7 @@ def test_udpout_drops_datagrams_from_any_other_address():
                                                                   0.0, 0.0)
         intruder.sendto(_frame(pitchyaw, 1, 154), here)  # first: claims to be the device
         gimbal.sendto(_frame(_hb(), 1, 154), here)
-        got = _read_until(link, lambda m: m.get_type() == "HEARTBEAT")
+        got = read_until(link, lambda m: m.get_type() == "HEARTBEAT")
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         assert link.stats.foreign_dropped == 1
     finally:
@@ -57,11 +46,11 @@ def test_udpin_peers_expire_after_the_timeout():
     try:
         there = ("127.0.0.1", link.port)
         a.sendto(_frame(_hb(), 245, 190), there)
-        assert _read_until(link, lambda m: m.get_srcSystem() == 245)
+        assert read_until(link, lambda m: m.get_srcSystem() == 245)
         assert link.peers == [a.getsockname()]
         t[0] = 9.0
         b.sendto(_frame(_hb(), 246, 190), there)
-        assert _read_until(link, lambda m: m.get_srcSystem() == 246)
+        assert read_until(link, lambda m: m.get_srcSystem() == 246)
         assert link.peers == [a.getsockname(), b.getsockname()]
         t[0] = 10.5  # a silent for 10.5 s, b for 1.5 s
         link.send(_frame(_hb(), 1, 191))

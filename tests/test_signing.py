@@ -19,7 +19,7 @@ import socket
 import time
 
 import pytest
-from _live import M, bound_udp_socket
+from _live import M, bound_udp_socket, read_until
 
 from steadyaim.io.mavlink import Link, signing_timestamp
 from steadyaim.io.mavlink.codec import new_encoder
@@ -52,14 +52,6 @@ def _strict_receiver(now_unix):
     rx.signing.allow_unsigned_callback = lambda *_: False
     rx.signing.timestamp = signing_timestamp(now_unix)
     return rx
-
-
-def _read_until(link, pred, limit=5.0):
-    out = []
-    end = time.monotonic() + limit
-    while time.monotonic() < end and not any(pred(m) for m in out):
-        out += link.read()
-    return out
 
 
 def test_signing_timestamp_is_10_us_units_since_2015_gmt():
@@ -140,10 +132,10 @@ def test_replayed_capture_is_refused_on_the_same_link():
         frame = _signed(_cmd(), signing_timestamp())
         later = _signed(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), signing_timestamp() + 5)
         tx.sendto(frame, ("127.0.0.1", link.port))
-        assert _read_until(link, lambda m: m.get_type() == "COMMAND_LONG")
+        assert read_until(link, lambda m: m.get_type() == "COMMAND_LONG")
         tx.sendto(frame, ("127.0.0.1", link.port))  # the replay, then a fresh frame
         tx.sendto(later, ("127.0.0.1", link.port))
-        got = _read_until(link, lambda m: m.get_type() == "HEARTBEAT")
+        got = read_until(link, lambda m: m.get_type() == "HEARTBEAT")
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         assert link.stats.badsig_dropped == 1
     finally:
@@ -161,10 +153,10 @@ def test_replayed_capture_is_refused_on_a_new_tcp_connection_and_old_ones_on_a_f
     try:
         with socket.create_connection(("127.0.0.1", link.port), timeout=5) as c1:
             c1.sendall(frame)
-            assert _read_until(link, lambda m: m.get_type() == "COMMAND_LONG")
+            assert read_until(link, lambda m: m.get_type() == "COMMAND_LONG")
         with socket.create_connection(("127.0.0.1", link.port), timeout=5) as c2:
             c2.sendall(frame + old + fresh)
-            got = _read_until(link, lambda m: m.get_type() == "HEARTBEAT")
+            got = read_until(link, lambda m: m.get_type() == "HEARTBEAT")
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         assert link.stats.badsig_dropped == 2
     finally:
