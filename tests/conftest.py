@@ -1,4 +1,3 @@
-import os
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +40,8 @@ def saved_figures(monkeypatch):
     original = Figure.savefig
 
     def savefig(self, fname, *args, **kwargs):
-        # a path, or the file steadyaim.io.files.open_output opened for it (its descriptor)
-        name = getattr(fname, "name", fname)
-        if isinstance(name, int):
-            name = os.readlink(f"/proc/self/fd/{name}")
-        saved[Path(name).name] = self
+        # a path, or the file steadyaim.io.files.open_output opened for it
+        saved[Path(getattr(fname, "name", fname)).name] = self
         return original(self, fname, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", savefig)

@@ -279,16 +279,21 @@ def _writable_dir(d: _Path, what: str, p: _Path) -> None:
         raise InputError(f"{what} {p}: the folder {d} is not writable (permission denied)")
 
 
+def _out_path(path, what: str, give: str) -> _Path:
+    """``path`` (str, bytes or path-like) as a Path; an empty one is an InputError."""
+    if isinstance(path, bytes):
+        path = _os.fsdecode(path)
+    if not str(path).strip():
+        raise InputError(f"{what}: empty path (give {give})")
+    return _Path(path)
+
+
 def output_file(path, what: str = "output file") -> _Path:
     """``path`` checked as a file to write: an existing regular, writable file or a new file
     in an existing, writable folder. A directory, device (``/dev/full``), FIFO or socket, a
     missing folder or an empty path is an :class:`InputError` naming ``what`` and the path
     (before anything is computed; nothing is created)."""
-    if isinstance(path, bytes):
-        path = _os.fsdecode(path)
-    if not str(path).strip():
-        raise InputError(f"{what}: empty path (give a file name)")
-    p = _Path(path)
+    p = _out_path(path, what, "a file name")
     st = _out_stat(p, what)
     if st is not None:
         if not _stat.S_ISREG(st.st_mode):
@@ -311,11 +316,7 @@ def output_dir(path, what: str = "output directory", *, create: bool = False) ->
     one that can be made (its nearest existing ancestor is a writable directory); made now
     with ``create=True``. Anything else (a file, a device, an empty path) is an
     :class:`InputError` naming ``what`` and the path."""
-    if isinstance(path, bytes):
-        path = _os.fsdecode(path)
-    if not str(path).strip():
-        raise InputError(f"{what}: empty path (give a directory, e.g. .)")
-    p = _Path(path)
+    p = _out_path(path, what, "a directory, e.g. .")
     st = _out_stat(p, what)
     if st is not None:
         if not _stat.S_ISDIR(st.st_mode):
@@ -377,7 +378,7 @@ def open_output(path, mode: str = "w", what: str = "output file", **kwargs):
     sits at ``path`` (also one planted at a derived name inside an output directory, after
     the start-up check of :func:`output_file`/:func:`output_dir`) is never written: an
     :class:`InputError` naming ``what`` and the path. ``mode``: ``"w"``/``"wb"``;
-    ``kwargs`` go to :func:`os.fdopen` (``newline``, ``encoding``)."""
+    ``kwargs`` go to :func:`open` (``newline``, ``encoding``)."""
     import fcntl
 
     if mode not in ("w", "wb"):
@@ -401,7 +402,8 @@ def open_output(path, mode: str = "w", what: str = "output file", **kwargs):
         fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~_os.O_NONBLOCK)
         if "b" not in mode:
             kwargs.setdefault("encoding", "utf-8")
-        return _os.fdopen(fd, mode, **kwargs)
+        # the checked descriptor, as a file whose ``name`` is the path (as open() gives)
+        return open(p, mode, opener=lambda *_: fd, **kwargs)
     except BaseException:
         _os.close(fd)
         raise
