@@ -231,12 +231,12 @@ def _collect_fast(p: str, progress) -> _Collected:
                          r.log_starts)
 
 
-def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, meta: dict,
+def _from_columns(msgs: dict, offsets: dict, formats: dict, to_str, warns: list, meta: dict,
                   printed: list, log_starts: np.ndarray) -> _Collected:
     """The rows of :class:`_Collected` from whole message types as columns, the one home of
     what is taken from each type (both readers come here).
 
-    ``msgs``: type -> {field: (n,) array}, string fields as ``text(value)`` reads them;
+    ``msgs``: type -> {field: (n,) array}, string fields as ``to_str(value)`` reads them;
     ``offsets``: type -> (n,) file order of its records (any increasing key: byte offsets,
     ranks); ``formats``: type -> its FMT (``.name``, ``.columns``); ``log_starts``: where
     log headers lie, on the same key."""
@@ -332,7 +332,7 @@ def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, m
     params: dict[str, float] = {}
     if "PARM" in msgs:
         for name, value in zip(msgs["PARM"]["Name"].tolist(), msgs["PARM"]["Value"].tolist()):
-            params[text(name)] = float(value)
+            params[to_str(name)] = float(value)
     # VER and MSG in file order: VER's FWS wins, else the first MSG naming the firmware
     texts = []
     for t, name in (("VER", "FWS"), ("MSG", "Message")):
@@ -341,9 +341,9 @@ def _from_columns(msgs: dict, offsets: dict, formats: dict, text, warns: list, m
             texts += [(o, t, v) for o, v in zip(offsets[t].tolist(), vals)]
     for _, t, v in sorted(texts, key=lambda x: x[0]):
         if t == "VER":
-            meta["firmware"] = text(v) or meta.get("firmware", "")
+            meta["firmware"] = to_str(v) or meta.get("firmware", "")
         elif "firmware" not in meta:
-            txt = text(v)
+            txt = to_str(v)
             if txt.startswith(_FIRMWARES):
                 meta["firmware"] = txt
     return _Collected(
@@ -449,7 +449,8 @@ def _collect_pymavlink(p: str, text: bool, progress) -> _Collected:
         log_starts: list[float] = []  # where a log header lies between two records (seq)
         fmt_types: set = set()  # the types FMT records defined so far
         wanted = set(_TYPES) | {"FMT"}
-        nxt = _indexed_next(m, wanted) if not text else (lambda: m.recv_match(type=list(wanted)))
+        listed = list(wanted)
+        nxt = _indexed_next(m, wanted) if not text else (lambda: m.recv_match(type=listed))
         while True:
             try:
                 msg = nxt()
