@@ -103,17 +103,21 @@ def _autopilot_frames(rate_hz: float = 50.0):
     return frames
 
 
-def _feed(ports, dev, seconds, rate_hz=50.0, k0=0):
+def _feed(ports, dev, seconds, rate_hz=50.0, k0=0, *, sniffer=None, device_heartbeat=True):
     """Be the autopilot of the serve processes listening on ``ports`` for ``seconds`` s
     (:func:`_autopilot_frames` at ``rate_hz`` from datagram ``k0`` on) and the external
-    device on ``dev`` (a HEARTBEAT every 0.5 s to whoever sends to it); returns (the next
-    datagram number, how many GIMBAL_DEVICE_SET_ATTITUDE ``dev`` received)."""
+    device on ``dev`` (with ``device_heartbeat``, a HEARTBEAT every 0.5 s to whoever sends
+    to it); a ``sniffer`` (:class:`_Sniffer`) is read as packets arrive. Returns (the next
+    datagram number, how many GIMBAL_DEVICE_SET_ATTITUDE ``dev`` received, the sniffer's
+    packets)."""
     frames = _autopilot_frames(rate_hz)
     hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(new_encoder(1, 154))
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     dev.setblocking(False)
     dev_addr = None
     setpoints = 0
+    packets: list = []
+    waits = [dev] if sniffer is None else [sniffer, dev]
     k = k0
     t0 = time.perf_counter()
     next_hb = 0.0
@@ -130,13 +134,15 @@ def _feed(ports, dev, seconds, rate_hz=50.0, k0=0):
                     break
                 dev_addr = dev_addr or addr
                 setpoints += 284 in _msgids(data)
-            if dev_addr is not None and now > next_hb:
+            if device_heartbeat and dev_addr is not None and now > next_hb:
                 dev.sendto(hb, dev_addr)
                 next_hb = now + 0.5
-            select.select([dev], [], [], max(0.0, t0 + (k - k0) / rate_hz - time.perf_counter()))
+            if sniffer is not None:
+                packets += sniffer.read()
+            select.select(waits, [], [], max(0.0, t0 + (k - k0) / rate_hz - time.perf_counter()))
     finally:
         tx.close()
-    return k, setpoints
+    return k, setpoints, packets
 
 
 #: SO_TIMESTAMPNS (= SCM_TIMESTAMPNS) on Linux; the socket module does not name it.
@@ -240,35 +246,12 @@ def _wire_latency(ap_port, dev, seconds, rate_hz, want_msgid, device_heartbeat=T
     gap})."""
     dev_port = dev.getsockname()[1]
     sn = _Sniffer([ap_port, dev_port])
-    frames = _autopilot_frames(rate_hz)
-    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GIMBAL, 8, 0, 0, 4, 3).pack(new_encoder(1, 154))
-    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    dev.setblocking(False)
-    dev_addr = None
-    packets = []
     try:
-        t0 = time.perf_counter()
-        k = 0
-        next_hb = 0.0
-        while (now := time.perf_counter()) - t0 < seconds:
-            if now >= t0 + k / rate_hz:
-                tx.sendto(frames(k), ("127.0.0.1", ap_port))
-                k += 1
-            while True:
-                try:
-                    _, addr = dev.recvfrom(65536)
-                except BlockingIOError:
-                    break
-                dev_addr = dev_addr or addr
-            if device_heartbeat and dev_addr is not None and now > next_hb:
-                dev.sendto(hb, dev_addr)
-                next_hb = now + 0.5
-            packets += sn.read()
-            select.select([sn, dev], [], [], max(0.0, t0 + k / rate_hz - time.perf_counter()))
+        _, _, packets = _feed([ap_port], dev, seconds, rate_hz, sniffer=sn,
+                              device_heartbeat=device_heartbeat)
         time.sleep(0.05)
         packets += sn.read()
     finally:
-        tx.close()
         sn.close()
     lat = []
     stand_ins = 0
@@ -753,10 +736,10 @@ def _cpu(quick):
         args = extra or ["--gimbal", f"udpout:127.0.0.1:{dev.getsockname()[1]}"]
         proc, ap = _serve(args)
         try:
-            k, _ = _feed([ap], dev, 1.0)
+            k, _, _ = _feed([ap], dev, 1.0)
             c0 = _cpu_s(proc.pid)
             t0 = time.perf_counter()
-            _, sp = _feed([ap], dev, secs, k0=k)
+            _, sp, _ = _feed([ap], dev, secs, k0=k)
             wall = time.perf_counter() - t0
             frac = (_cpu_s(proc.pid) - c0) / wall
         finally:

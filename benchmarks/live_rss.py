@@ -65,7 +65,7 @@ def main(minutes: float) -> int:
                 next_sample += 10.0
                 if el >= seconds:
                     break
-            k, sp = _feed(ports, dev, next_sample - el, k0=k)
+            k, sp, _ = _feed(ports, dev, next_sample - el, k0=k)
             setpoints += sp
         wall = time.perf_counter() - t0
         out = {"external_device_setpoints_per_s": setpoints / wall}
