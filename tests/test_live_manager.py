@@ -205,13 +205,16 @@ def test_the_mount_file_installation_is_compensated(tmp_path):
     assert 1.0 < err(st) < 5.0
 
 
-def _event_loop(att_hz, rate, seconds=10.0, jitter=0.002, drift=1e-4, seed=0):
+def _event_loop(att_hz, rate, seconds=10.0, jitter=0.002, drift=1e-4, seed=0, stamps=None,
+                timer_at=None):
     """The service's loop on a manual clock: samples arrive (late by 1-3 ms, the vehicle's
-    clock 1e-4 slow), update() runs at next_deadline(); a command at an odd moment sets the
-    schedule's phase. (set-points from samples, from the timer)."""
+    clock 1e-4 slow; or at ``stamps``), update() runs at next_deadline(); a command at an
+    odd moment sets the schedule's phase. (set-points from samples, from the timer; the
+    times of the timer's appended to ``timer_at``)."""
     rng = np.random.default_rng(seed)
     mgr = _manager(rate=rate)
-    stamps = np.arange(0.0, seconds, 1.0 / att_hz) * (1 + drift)
+    if stamps is None:
+        stamps = np.arange(0.0, seconds, 1.0 / att_hz) * (1 + drift)
     arrivals = stamps + 0.001 + rng.uniform(0.0, jitter, stamps.size)
     cmd_at, i, now, by_sample, by_timer = 0.0137, 0, 0.0, 0, 0
     while now < seconds:
@@ -226,7 +229,10 @@ def _event_loop(att_hz, rate, seconds=10.0, jitter=0.002, drift=1e-4, seed=0):
             i += 1
         else:
             now = max(nxt, now + 1e-5)
-            by_timer += len(_setpoints(mgr.update(now)))
+            n = len(_setpoints(mgr.update(now)))
+            by_timer += n
+            if n and timer_at is not None:
+                timer_at.append(now)
     return by_sample, by_timer
 
 
@@ -240,3 +246,20 @@ def test_setpoints_are_computed_on_the_sample_that_makes_them_due():
     # attitude slower than the rate: the timer interpolates between samples, at the rate
     s, t = _event_loop(50, 1000, seconds=2.0)
     assert abs((s + t) / 2.0 - 1000) < 10
+
+
+def test_a_gap_in_the_attitude_stream_does_not_hand_the_setpoints_to_the_timer():
+    # a pause in the stream (one lost sample, or 100 ms: the autopilot's link, the sender
+    # restarting) that resumes at another phase: the gap is one interval among the last
+    # few, not the stream's rate, so the samples keep computing the set-points (the gap
+    # counted in a running mean took the timer for ~20 samples, each ~12 ms late, bench_live)
+    period = 0.02
+    resume, end = 1.0, 2.0
+    for gap in (2 * period, 0.1, 0.5):
+        for phase in np.linspace(0.0, period, 8, endpoint=False):
+            before = np.arange(0.0, resume - gap + 1e-9, period)  # last at resume - gap
+            stamps = np.concatenate([before, np.arange(resume + phase, end, period)])
+            timer_at: list = []
+            _event_loop(50, 50, seconds=end, stamps=stamps, timer_at=timer_at)
+            after = [t for t in timer_at if t > resume + phase + 0.003]  # its first arrived
+            assert after == [], (gap, phase, len(after))

@@ -88,6 +88,11 @@ _DEVICE_MESSAGES = (MSG_GIMBAL_DEVICE_INFORMATION, MSG_GIMBAL_DEVICE_ATTITUDE_ST
 DEFAULT_INTERVALS = {MSG_GIMBAL_MANAGER_STATUS: 0.2, MSG_MOUNT_STATUS: 1.0,
                      MSG_GIMBAL_MANAGER_INFORMATION: None, MSG_HEARTBEAT: 1.0}
 
+#: Attitude arrival intervals whose median is the stream's interval (the timer's
+#: stand-in delay, and whether attitude streams at least at the set-point rate): a pause
+#: or a few lost samples are outliers in it, a change of the stream's rate shows after 4.
+INTERVALS_KEPT = 8
+
 #: The device's set-point flags: every axis of ``q`` is in the earth frame.
 _SETPOINT_EARTH = (M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
                    | M.GIMBAL_DEVICE_FLAGS_YAW_LOCK | M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
@@ -195,7 +200,10 @@ class NavState:
     attitude_lost: bool = True
     ever_attitude: bool = False
     last_quat: float = -math.inf  # arrival of the last ATTITUDE_QUATERNION
-    sample_interval: float = math.inf  # smoothed interval between attitude arrivals (s)
+    #: The last :data:`INTERVALS_KEPT` intervals between attitude arrivals (s), and their
+    #: median: the stream's interval, which a pause or a lost sample does not move.
+    arrival_intervals: tuple = ()
+    sample_interval: float = math.inf
     autopilot_state_heard: float = -math.inf  # the autopilot's own AUTOPILOT_STATE_FOR_...
 
 
@@ -533,10 +541,12 @@ class GimbalManager:
         if quat:
             self.nav.last_quat = now
         v = self.vehicle
-        if v.known:
-            dt = min(max(now - v.t_arrival, 0.0), 1.0)
-            si = self.nav.sample_interval
-            self.nav.sample_interval = dt if not math.isfinite(si) else 0.9 * si + 0.1 * dt
+        if v.known:  # a running mean took a 100 ms pause for ~20 samples (bench_live)
+            nav = self.nav
+            iv = nav.arrival_intervals = (*nav.arrival_intervals[1 - INTERVALS_KEPT:],
+                                          min(max(now - v.t_arrival, 0.0), 1.0))
+            iv = sorted(iv)
+            nav.sample_interval = 0.5 * (iv[(len(iv) - 1) // 2] + iv[len(iv) // 2])
         v.take(ang, w, boot_s, now, C)
         self.nav.attitude_source = msg.get_type()
         self.nav.ever_attitude = True
