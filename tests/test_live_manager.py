@@ -65,6 +65,31 @@ def test_attitude_is_taken_at_its_own_time_stamp_not_at_arrival():
     assert np.percentile(naive[20:], 95) > 1.5  # taken at arrival: off by degrees
 
 
+def test_a_vehicle_clock_slower_than_ours_is_followed():
+    # issue 24: ArduCopter SITL on a loaded machine ran 0.2-0.5 % slower than real time. A
+    # vehicle yawing at 0.2 rad/s (12 deg/s, a circle) whose clock runs 0.5 % slow, samples
+    # at 100 Hz arriving 2..5 ms late: the joint azimuth of an earth-locked camera must be
+    # minus the vehicle's true yaw when the set-point is made, as in its own world (its
+    # clock) at that moment; a sample taken as older than it is gets propagated too far
+    rng = np.random.default_rng(1)
+    w, slow = 0.2, 0.005
+    mgr = _manager(rate=1000.0)
+    mgr.handle(_cmd(-10, 0, NAN, NAN, M.GIMBAL_MANAGER_FLAGS_YAW_LOCK), 0.0)
+    errs = []
+    for k in range(2000):  # 20 s
+        t = k * 0.01  # the vehicle's time stamp
+        late = 0.002 + rng.uniform(0.0, 0.003)
+        arrival = 100.0 + t / (1.0 - slow) + late
+        if _setpoints(mgr.handle(_att(t, w * t, yaw_rate=w), arrival)):
+            true_yaw_now = w * (t + late * (1.0 - slow))
+            errs.append(math.degrees(math.remainder(mgr.last_joint[0] + true_yaw_now,
+                                                    2 * math.pi)))
+    errs = np.abs(np.array(errs[200:]))
+    assert len(errs) > 1500
+    # the least delay (2 ms: 0.023 deg) and at most 0.5 % of the 1 s window (5 ms: 0.057)
+    assert errs.max() < 0.1, errs.max()
+
+
 def test_attitude_loss_neutral_flags_and_recovers():
     mgr = _manager(on_attitude_loss="neutral", rate=50.0)
     mgr.handle(_cmd(-30, 20, NAN, NAN, 0), 0.0)

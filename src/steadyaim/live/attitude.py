@@ -1,8 +1,9 @@
 """The vehicle attitude as the manager and the simulated device both hear it (one home).
 
 * :class:`BootClock` maps a sender's boot-time stamps (``time_boot_ms``) onto the local
-  clock: the smallest offset seen (the least-delayed sample), following a slow drift,
-  restarting when the sender reboots.
+  clock: the smallest offset of the last :data:`OFFSET_WINDOW` s (the least-delayed
+  sample), so it follows a sender's clock that runs slower or faster than ours, restarting
+  when the sender reboots.
 * :class:`VehicleAttitude` keeps the last sample (optionally through the Kalman filter of
   :class:`steadyaim.estimation.attitude.AttitudeFilter`) at its own time stamp and gives
   the attitude at any later time, propagated with the sample's body rates
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections import deque
 
 import numpy as np
 
@@ -24,31 +26,44 @@ from ..estimation.attitude import AttitudeFilter, AttitudeFilterParams
 from ..geometry.latency import predict_one
 from ..geometry.rotations import attitude_from_quat, attitude_matrix, euler_from_matrix
 
-__all__ = ["BootClock", "VehicleAttitude", "read_attitude", "PROPAGATE_MAX"]
+__all__ = ["BootClock", "VehicleAttitude", "read_attitude", "PROPAGATE_MAX", "OFFSET_WINDOW"]
 
 #: Longest propagation of a sample (s); an older sample is used as it is.
 PROPAGATE_MAX = 0.2
+#: The offset is the least of the samples of this many seconds of the sender's clock. A
+#: sender whose clock runs slower than ours by a fraction r is followed to within r times
+#: this: a simulator that does not keep real time (ArduCopter SITL on a loaded machine ran
+#: 0.2-0.5 % slow for tens of seconds) is followed within 2-5 ms, where the former smallest
+#: offset ever seen (drifting up at most 10 us a sample) took that lag for transport delay:
+#: every sample looked about 50 ms older than it was and was propagated that much too far
+#: (0.46 deg of heading at 12.6 deg/s of yaw; docs/live.md, "In wind").
+OFFSET_WINDOW = 1.0
 
 
 class BootClock:
-    """Local time of a sender's boot-time stamps (minimum offset; see the module docstring)."""
+    """Local time of a sender's boot-time stamps (the least offset of a sliding window; see
+    the module docstring)."""
 
-    __slots__ = ("offset", "last_boot")
+    __slots__ = ("offset", "last_boot", "_window")
 
     def __init__(self):
-        self.offset = math.nan  # local time - boot time of the least-delayed sample
+        self.offset = math.nan  # local time - boot time of the least-delayed recent sample
         self.last_boot = -math.inf
+        self._window: deque = deque()  # (boot_s, offset), offsets increasing: its minimum first
 
     def local(self, boot_s: float, now: float) -> float:
         """The local time of a sample stamped ``boot_s`` (s since the sender's boot) that
         arrived at ``now``."""
         off = now - boot_s
-        if not math.isfinite(self.offset) or boot_s + 2.0 < self.last_boot:
-            self.offset = off  # first sample, or the sender rebooted
-        elif off < self.offset:
-            self.offset = off
-        else:
-            self.offset += min(off - self.offset, 1e-5)  # follow a slow clock drift
+        w = self._window
+        if boot_s + 2.0 < self.last_boot:
+            w.clear()  # the sender rebooted
+        while w and w[-1][1] >= off:
+            w.pop()
+        w.append((boot_s, off))
+        while w[0][0] < boot_s - OFFSET_WINDOW:
+            w.popleft()
+        self.offset = w[0][1]
         self.last_boot = boot_s
         return boot_s + self.offset
 
