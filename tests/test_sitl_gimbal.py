@@ -5,9 +5,10 @@ The real firmware from ``../shared/sitl/arducopter-4.6.2`` (skipped where it is 
 on loopback only (``run-copter.sh --loopback-only`` with every serial port an explicit
 ``udpclient:127.0.0.1`` port this test holds), ``--wipe``, a temporary work directory;
 every process is ended. The ground station is this test (pymavlink's parser on a bound
-socket). The oracle of every pointing check is the command sent and the vehicle's own
-position and attitude as ArduPilot reports them, read with scipy and pymap3d, against the
-device's GIMBAL_DEVICE_ATTITUDE_STATUS as ArduPilot forwards it to the ground station.
+socket). The oracle of every pointing check is the command sent and the vehicle's attitude
+as ArduPilot reports it, and for the ROI the line of sight from SITL's true position
+(SIMSTATE, ``_sitl.roi_error``), read with scipy and pymap3d, against the device's
+GIMBAL_DEVICE_ATTITUDE_STATUS as ArduPilot forwards it to the ground station.
 
 Timing: the boot (discovery after 10 s, arming once EKF3 uses GPS) runs at ``--speedup
 3``; the pointing checks at speed-up 1 (``SIM_SPEEDUP``).
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from _live import M, bound_udp_socket, elevation_azimuth_deg, listening_ports
-from _sitl import SITL, SKIP_WITHOUT_SITL, Gcs, angdiff, free_instance, los_angle, stop
+from _sitl import SKIP_WITHOUT_SITL, Gcs, angdiff, roi_error, start_sitl, stop, true_los
 
 pymap3d = pytest.importorskip("pymap3d")
 
@@ -48,13 +49,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
             env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")
                  + os.pathsep + os.environ.get("PYTHONPATH", "")})
         gport = listening_ports(gimbal.stderr.fileno(), 1)["link"]
-        sitl = subprocess.Popen(
-            [str(SITL / "run-copter.sh"), "--loopback-only", "--wipe", "-I",
-             str(free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
-             "--serial0", f"udpclient:127.0.0.1:{gcs.port}",
-             "--serial1", f"udpclient:127.0.0.1:{spare.getsockname()[1]}",
-             "--gimbal-udp", str(gport), "--params", str(parm)],
-            stdout=open(tmp_path / "sitl.out", "w"), stderr=subprocess.STDOUT)
+        sitl = start_sitl(tmp_path / "sitl", gcs.port, [spare], parm, gimbal_udp=gport)
         # 1. discovery: ArduPilot asks for GIMBAL_DEVICE_INFORMATION and prints the answer
         gcs.pump(40, lambda: any(t.startswith("Mount: steadyaim") for t in gcs.texts),
                  "Mount: steadyaim ... (the device information)")
@@ -104,12 +99,10 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
                             0, 0, 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)), -20.0)
         assert r == M.MAV_RESULT_ACCEPTED
 
+        target = (lat, lon, h0 - 20.0 - rel_alt)
+
         def roi():
-            g = gcs.last[("GLOBAL_POSITION_INT", 1)]
-            e, n, u = pymap3d.geodetic2enu(lat, lon, h0 - 20.0 - rel_alt, g.lat * 1e-7,
-                                           g.lon * 1e-7, g.alt * 1e-3)
-            return math.degrees(math.atan2(u, math.hypot(e, n))), math.degrees(
-                math.atan2(e, n))
+            return true_los(gcs, target)
 
         t_roi = follows(lambda: roi()[0], lambda: roi()[1] - heading(), tol=0.5,
                         what="the ROI")
@@ -117,9 +110,7 @@ def test_ardupilot_drives_steadyaim_gimbal(tmp_path):
         end = time.monotonic() + 2.0
         while time.monotonic() < end:
             gcs.pump(0.1)
-            s, (p, y) = reported()
-            p0, y0 = roi()
-            errs.append(los_angle(p, y + heading(), p0, y0))
+            errs.append(roi_error(gcs, reported()[0], target))
         errs.sort()
         roi_median, roi_max = errs[len(errs) // 2], errs[-1]
         assert roi_median < 0.3, errs

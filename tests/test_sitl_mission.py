@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import time
 
 import numpy as np
 import pytest
-from _live import M, bound_udp_socket, elevation_azimuth_deg, serve
-from _sitl import SITL, SKIP_WITHOUT_SITL, Gcs, free_instance, los_angle, stop
+from _live import M, bound_udp_socket, serve
+from _sitl import SKIP_WITHOUT_SITL, Gcs, roi_error, start_sitl, stop, true_los
 
 pymap3d = pytest.importorskip("pymap3d")
 pytestmark = SKIP_WITHOUT_SITL
@@ -46,14 +45,8 @@ def test_mission_roi_flown_in_auto(tmp_path):
             proc, ap_port, (gcs_port,)):
         gcs = Gcs(peer=("127.0.0.1", gcs_port))
         try:
-            sitl = subprocess.Popen(
-                [str(SITL / "run-copter.sh"), "--loopback-only", "--wipe", "-I",
-                 str(free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
-                 "--serial0", f"udpclient:127.0.0.1:{ap_port}",
-                 "--serial1", f"udpclient:127.0.0.1:{spare[0].getsockname()[1]}",
-                 "--serial2", f"udpclient:127.0.0.1:{spare[1].getsockname()[1]}",
-                 "--params", str(parm)],
-                stdout=open(tmp_path / "sitl.out", "w"), stderr=subprocess.STDOUT)
+            sitl = start_sitl(tmp_path / "sitl", ap_port, spare, parm)
+
             def located():
                 g = gcs.last.get(("GLOBAL_POSITION_INT", 1))
                 return g is not None and g.lat != 0 and ("SIMSTATE", 1) in gcs.last
@@ -96,15 +89,16 @@ def test_mission_roi_flown_in_auto(tmp_path):
 
             def tracking():
                 s = gcs.last.get(("GIMBAL_DEVICE_ATTITUDE_STATUS", 154))
-                return s is not None and _error(gcs, s, roi) < 0.5
+                return s is not None and roi_error(gcs, s, roi) < 0.5
             gcs.pump(5, tracking, "serve pointing at the mission's ROI")
             t_track = time.monotonic() - t_roi
             errs, bearing_off = [], []
             end = time.monotonic() + 20
             while time.monotonic() < end:
                 gcs.pump(0.1)
-                errs.append(_error(gcs, gcs.last[("GIMBAL_DEVICE_ATTITUDE_STATUS", 154)],
-                                   roi))
+                s = gcs.last[("GIMBAL_DEVICE_ATTITUDE_STATUS", 154)]
+                assert s.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
+                errs.append(roi_error(gcs, s, roi))
                 bearing_off.append(_heading_off(gcs, roi))
                 if gcs.last[("MISSION_CURRENT", 1)].seq >= 4 and \
                         gcs.last.get(("MISSION_ITEM_REACHED", 1)) is not None and \
@@ -132,22 +126,7 @@ def test_mission_roi_flown_in_auto(tmp_path):
     assert errs.size >= 20 and med < 0.3 and p95 < 1.0, errs
 
 
-def _true_los(gcs, target):
-    """(elevation, azimuth) deg from SITL's true position to ``target`` (lat, lon, MSL)."""
-    ss = gcs.last[("SIMSTATE", 1)]
-    g = gcs.last[("GLOBAL_POSITION_INT", 1)]
-    e, n, u = pymap3d.geodetic2enu(*target, ss.lat * 1e-7, ss.lng * 1e-7, g.alt * 1e-3)
-    return math.degrees(math.atan2(u, math.hypot(e, n))), math.degrees(math.atan2(e, n))
-
-
-def _error(gcs, status, target):
-    """Angle (deg) between the device's reported boresight (earth frame) and the true LOS."""
-    assert status.flags & M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME
-    p, y = elevation_azimuth_deg(status.q)
-    return los_angle(p, y, *_true_los(gcs, target))
-
-
 def _heading_off(gcs, target):
     """The vehicle's heading minus the bearing to ``target`` (deg, -180..180)."""
     h = math.degrees(gcs.last[("ATTITUDE", 1)].yaw)
-    return (h - _true_los(gcs, target)[1] + 180.0) % 360.0 - 180.0
+    return (h - true_los(gcs, target)[1] + 180.0) % 360.0 - 180.0
