@@ -7,8 +7,9 @@ each dict is one result row (``name``, ``median_s``, optional ``per``,
 ``ratio_vs``...). Every run writes its results with the machine it ran on (CPU,
 cores, Python / numpy / numba / scipy versions, load average before and after, date)
 to ``benchmarks/results/<date>-<name>.json`` (``name``: ``full``, or the sections
-run, ``-quick`` for a smoke run) and to ``benchmarks/results/latest.json``; commit
-the dated file of a run whose figures you quote, and point at it.
+run, then ``-TAG`` for ``--tag TAG``, ``-quick`` for a smoke run) and to
+``benchmarks/results/latest.json``; commit the dated file of a run whose figures you
+quote, and point at it.
 """
 
 from __future__ import annotations
@@ -27,13 +28,15 @@ sys.path.insert(0, str(HERE))
 
 #: Sections in the order they run.
 SECTIONS: tuple[str, ...] = ("aim", "replay", "stepper", "kalman", "sim", "logread", "sweep",
-                             "ahrs", "live", "startup", "reports")
+                             "ahrs", "live", "startup", "reports", "sitl")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sections", nargs="*", help=f"subset of {', '.join(SECTIONS)}")
     ap.add_argument("--quick", action="store_true", help="fewer repeats (smoke run)")
+    ap.add_argument("--tag", default="", help="appended to the result file's name "
+                    "(e.g. 'wind': <date>-sitl-wind.json)")
     args = ap.parse_args(argv)
     chosen = args.sections or list(SECTIONS)
     unknown = set(chosen) - set(SECTIONS)
@@ -56,7 +59,8 @@ def main(argv=None) -> int:
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     name = "full" if set(chosen) == set(SECTIONS) else "+".join(chosen)
-    dated = out / f"{machine['date'][:10]}-{name}{'-quick' if args.quick else ''}.json"
+    tag = f"-{args.tag}" if args.tag else ""
+    dated = out / f"{machine['date'][:10]}-{name}{tag}{'-quick' if args.quick else ''}.json"
     for f in (dated, out / "latest.json"):
         f.write_text(json.dumps(record, indent=2) + "\n")
     print(f"\nwrote {dated.relative_to(HERE.parent)}")
