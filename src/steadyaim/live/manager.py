@@ -24,6 +24,7 @@ docs/live.md has the conformance table: every message and command, the rule, the
 
 from __future__ import annotations
 
+import collections
 import copy
 import math
 from dataclasses import dataclass, field, replace
@@ -67,6 +68,13 @@ __all__ = ["ManagerConfig", "ManagerParams", "GimbalManager", "ManagerState", "N
 
 _NAN = float("nan")
 _D2R = math.pi / 180.0
+
+#: MAV_SEVERITY names without their prefix (the live page's STATUSTEXT levels).
+_SEVERITY = {k: e.name.removeprefix("MAV_SEVERITY_") for k, e in M.enums["MAV_SEVERITY"].items()
+             if k < 8}
+
+#: The autopilot's STATUSTEXTs kept (the newest; the live page lists them).
+AUTOPILOT_TEXTS = 20
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 DENIED = M.MAV_RESULT_DENIED
@@ -197,6 +205,10 @@ class NavState:
     last_quat: float = -math.inf  # arrival of the last ATTITUDE_QUATERNION
     sample_interval: float = math.inf  # smoothed interval between attitude arrivals (s)
     autopilot_state_heard: float = -math.inf  # the autopilot's own AUTOPILOT_STATE_FOR_...
+    #: The autopilot's last :data:`AUTOPILOT_TEXTS` STATUSTEXTs: ``[arrival, severity,
+    #: text, id]`` each (a long text's chunks, one ``id``, joined into one).
+    texts: collections.deque = field(
+        default_factory=lambda: collections.deque(maxlen=AUTOPILOT_TEXTS))
 
 
 @dataclass
@@ -579,6 +591,17 @@ class GimbalManager:
         if self._from_vehicle(msg):
             self.nav.autopilot_state_heard = now  # the autopilot sends its own: ours stops
 
+    def _on_statustext(self, msg, now, out):
+        if not self._from_vehicle(msg):
+            return
+        text = str(msg.text).rstrip("\0")
+        ident = int(getattr(msg, "id", 0) or 0)
+        texts = self.nav.texts
+        if ident and texts and texts[-1][3] == ident and getattr(msg, "chunk_seq", 0):
+            texts[-1][2] += text  # the next chunk of a long text (MAVLink 2's id, chunk_seq)
+        else:
+            texts.append([now, int(msg.severity), text, ident])
+
     def _on_device_information(self, msg, now, out):
         if not self._from_device(msg):
             return
@@ -943,16 +966,90 @@ class GimbalManager:
         v = self.vehicle
         return v.t_arrival - v.t_sample if v.known else _NAN
 
-    def pointing_error(self) -> float:
-        """Angle (rad) between the wanted LOS and the device's reported boresight (NaN)."""
+    def boresight(self):
+        """The device's reported boresight (unit, ENU: earth frame) from its last
+        GIMBAL_DEVICE_ATTITUDE_STATUS, the vehicle frame's yaw turned by the heading then;
+        None while there is none usable."""
         r = self._reported()
-        if r is None or self.sp.los is None:
-            return _NAN
+        if r is None:
+            return None
         b = r[0][1]  # the camera's forward axis y, ENU
         if r[1] == "vehicle":  # yaw relative to the vehicle: rotate by the heading
             c, sn = math.cos(r[2]), math.sin(r[2])
             b = np.array([c * b[0] + sn * b[1], -sn * b[0] + c * b[1], b[2]])
-        return math.acos(float(np.clip(np.dot(b, self.sp.los), -1.0, 1.0)))
+        return b
+
+    def _off_boresight(self, los) -> float:
+        """Angle (rad) between ``los`` (ENU unit vector) and :meth:`boresight` (NaN)."""
+        b = self.boresight()
+        if b is None or los is None:
+            return _NAN
+        return math.acos(float(np.clip(np.dot(b, los), -1.0, 1.0)))
+
+    def pointing_error(self) -> float:
+        """Angle (rad) between the wanted LOS and the device's reported boresight (NaN)."""
+        return self._off_boresight(self.sp.los)
+
+    def target_los(self, t: float):
+        """The unit ENU line of sight at ``t`` from the vehicle to the target of the control
+        in force: a location's or another system's position (without the ROI offsets,
+        :func:`~steadyaim.live.pointing.wanted_los` extrapolating both positions), or the
+        commanded direction of angles; None for neutral and retract or while unknown."""
+        c = self.ctl.control
+        C = self.vehicle.matrix_at(t)
+        if C is None or c.kind not in ("pointing", "location", "sysid"):
+            return None
+        if c.pitch_offset or c.yaw_offset:
+            c = replace(c, pitch_offset=0.0, yaw_offset=0.0)
+        return wanted_los(c, t, C, self.nav.position, self.nav.others)
+
+    def target_error(self) -> float:
+        """Angle (rad) between the device's reported boresight and :meth:`target_los` at the
+        time of that report (NaN without a target or a report)."""
+        return self._off_boresight(self.target_los(self.dev.status_time))
+
+    def pilot_view(self, now: float) -> dict:
+        """What the live page draws for the pilot (degrees, metres): the vehicle's attitude as
+        the autopilot sent it, the error of the reported boresight against the target, the top
+        view (ENU from home, else from the vehicle) and the autopilot's last STATUSTEXTs."""
+        import pymap3d
+
+        a = self.vehicle.raw_angles  # yaw (azimuth of the nose), pitch, roll
+        err = self.target_error()
+        v = self.position
+        origin = self.home if self.home else ((v.lat, v.lon, v.alt) if v.known else None)
+
+        def enu(p):
+            if origin is None or p is None or not all(map(math.isfinite, p)):
+                return None
+            return [float(x) for x in pymap3d.geodetic2enu(*p, *origin)]
+
+        b = self.boresight()
+        return {
+            "vehicle_attitude_deg": None if a is None else {
+                "heading": math.degrees(a[0]) % 360.0, "pitch": math.degrees(a[1]),
+                "roll": math.degrees(a[2])},
+            "target_error_deg": math.degrees(err) if math.isfinite(err) else None,
+            "top_view": {
+                "origin": None if origin is None else ("home" if self.home else "vehicle"),
+                "vehicle_enu_m": enu((v.lat, v.lon, v.alt)),
+                "target_enu_m": enu(self.target_point()),
+                "boresight_deg": None if b is None else {
+                    "azimuth": math.degrees(math.atan2(b[0], b[1])) % 360.0,
+                    "elevation": math.degrees(math.asin(max(-1.0, min(1.0, float(b[2])))))}},
+            "autopilot_statustext": [
+                {"age_s": now - t, "severity": sev, "level": _SEVERITY.get(sev, str(sev)),
+                 "text": text} for t, sev, text, _ in self.nav.texts],
+        }
+
+    def target_point(self) -> tuple | None:
+        """(lat, lon deg, alt m MSL) of the control's target point: a location, or the
+        other system's last position; None for the other kinds or while unknown."""
+        c = self.ctl.control
+        if c.kind == "location":
+            return (c.lat, c.lon, c.alt)
+        o = self.nav.others.get(c.sysid) if c.kind == "sysid" else None
+        return None if o is None else (o.lat, o.lon, o.alt)
 
 
 #: The manager's message handlers, by message type (explicit: nothing is found by name).
@@ -963,6 +1060,7 @@ MESSAGE_HANDLERS = {
     "GLOBAL_POSITION_INT": GimbalManager._on_global_position,
     "HOME_POSITION": GimbalManager._on_home,
     "AUTOPILOT_STATE_FOR_GIMBAL_DEVICE": GimbalManager._on_autopilot_state,
+    "STATUSTEXT": GimbalManager._on_statustext,
     "GIMBAL_DEVICE_INFORMATION": GimbalManager._on_device_information,
     "GIMBAL_DEVICE_ATTITUDE_STATUS": GimbalManager._on_device_status,
     "GIMBAL_MANAGER_SET_ATTITUDE": GimbalManager._on_set_attitude,

@@ -489,8 +489,9 @@ class Service:
         st["wanted_los_deg"] = None if los is None else {
             "pitch": math.degrees(math.atan2(los[2], math.hypot(los[0], los[1]))),
             "yaw": math.degrees(math.atan2(los[0], los[1]))}
-        self._err_history.append((st["uptime_s"], st["pointing_error_deg"]))
-        st["error_history"] = list(self._err_history)
+        st.update(m.pilot_view(now))
+        self._err_history.append((st["uptime_s"], st["target_error_deg"]))
+        st["error_history"] = list(self._err_history)  # the error against the target
         st["rejected_page_requests"] = (self.http.rejected_posts + self.http.rejected_requests
                                         if self.http else 0)
         return st
