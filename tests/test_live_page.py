@@ -8,8 +8,6 @@ The page must show angles that change and agree with the JSON endpoint, update a
 from __future__ import annotations
 
 import json
-import os
-import re
 import subprocess
 import sys
 import time
@@ -21,14 +19,9 @@ import pymap3d
 import pytest
 from _browser import ARTIFACTS, headless_chromium
 from _live import serve
+from _live_page import PILOT_SCRIPT, check_pilot_view, get, num, page_url, snapshot_pair
 
 LOG = Path(__file__).parent / "data" / "ardupilot" / "uob_2023-07-06_10-12-18_first1200k.bin"
-
-
-def _get(url, token, timeout=5.0):
-    req = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"})
-    with urllib.request.urlopen(req, timeout=timeout) as r:
-        return r.status, r.read()
 
 
 def _post(url, body: dict, timeout=5.0):
@@ -41,40 +34,24 @@ def _post(url, body: dict, timeout=5.0):
         return e.code, json.loads(e.read())
 
 
-def _page(proc, timeout=20.0) -> tuple[str, str]:
-    """The live page's URL and token, as the service prints them at start-up (stderr)."""
-    os.set_blocking(proc.stderr.fileno(), False)
-    buf = b""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        chunk = proc.stderr.read()
-        if chunk:
-            buf += chunk
-            m = re.search(rb"live page (http://\S+?)/\?token=(\S+)", buf)
-            if m:
-                return m.group(1).decode(), m.group(2).decode()
-        time.sleep(0.05)
-    raise AssertionError(f"no token printed: {buf[-500:]!r}")
-
-
 @pytest.fixture(scope="module")
 def running():
     # port 0: the service binds a free port and prints the page's URL with it
     with serve("--http", "127.0.0.1:0", duration=60.0) as (proc, ap, _gcs):
-        base, token = _page(proc)
+        base, token = page_url(proc)
         veh = subprocess.Popen([sys.executable, "-m", "steadyaim", "replay", str(LOG),
                                 "--mavlink", f"udpout:127.0.0.1:{ap}"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             end = time.monotonic() + 20.0
             while time.monotonic() < end:  # until the vehicle's attitude has arrived
-                st = json.loads(_get(base + "/status.json", token)[1] or b"{}")
+                st = json.loads(get(base + "/status.json", token)[1] or b"{}")
                 if st.get("attitude_lost") is False and st.get("vehicle", {}).get("lat"):
                     break
                 time.sleep(0.2)
             else:
                 raise AssertionError(f"the vehicle never arrived: {st}")
-            yield base, token
+            yield base, token, ap
         finally:
             veh.terminate()
             veh.wait(5)
@@ -88,8 +65,8 @@ def test_http_refuses_a_non_loopback_address_without_http_bind(capsys):
 
 
 def test_status_json_and_events(running):
-    base, token = running
-    code, body = _get(base + "/status.json", token)
+    base, token, _ = running
+    code, body = get(base + "/status.json", token)
     st = json.loads(body)
     assert code == 200 and st["links"]["autopilot"]["rx_msgs"] > 0
     assert st["vehicle"]["lat"] == pytest.approx(st["vehicle"]["lat"])  # finite
@@ -108,7 +85,7 @@ def test_status_json_and_events(running):
 
 
 def test_target_needs_the_token(running):
-    base, token = running
+    base, token, _ = running
     assert _post(base + "/target", {"kind": "angles", "pitch_deg": -30, "yaw_deg": 10})[0] == 403
     assert _post(base + "/target", {"token": "nope", "kind": "neutral"})[0] == 403
     assert _post(base + "/target", {"token": token, "kind": "angles", "pitch_deg": 95,
@@ -118,7 +95,7 @@ def test_target_needs_the_token(running):
     assert code == 200, body
     end = time.monotonic() + 2.0  # the snapshot is republished every 0.1 s
     while time.monotonic() < end:
-        st = json.loads(_get(base + "/status.json", token)[1])
+        st = json.loads(get(base + "/status.json", token)[1])
         if st["mode"].startswith("angles"):
             break
         time.sleep(0.05)
@@ -133,15 +110,11 @@ def browser():
         yield d
 
 
-def _num(text: str) -> float:
-    return float(text.replace("–", "nan"))
-
-
 def test_page_shows_changing_angles_that_match_the_json(running, browser):
     from selenium.webdriver.common.by import By
 
-    base, token = running
-    v = json.loads(_get(base + "/status.json", token)[1])["vehicle"]
+    base, token, _ = running
+    v = json.loads(get(base + "/status.json", token)[1])["vehicle"]
     lat, lon, alt = pymap3d.enu2geodetic(80.0, 60.0, -30.0, v["lat"], v["lon"], v["alt_msl"])
     code, _ = _post(base + "/target", {"token": token, "kind": "location", "lat": float(lat),
                                        "lon": float(lon), "alt_msl": float(alt)})
@@ -158,13 +131,13 @@ def test_page_shows_changing_angles_that_match_the_json(running, browser):
                 "return [document.getElementById('cmd-yaw').textContent,"
                 " document.getElementById('cmd-pitch').textContent,"
                 " document.body.getAttribute('data-uptime')]")
-            st = json.loads(_get(base + "/status.json", token)[1])
+            st = json.loads(get(base + "/status.json", token)[1])
             if abs(st["uptime_s"] - float(page[2])) <= 0.25:
                 break
             time.sleep(0.05)
         else:
             raise AssertionError("the page never caught up with /status.json")
-        shown = (_num(page[0]), _num(page[1]))
+        shown = (num(page[0]), num(page[1]))
         js = st["joint_setpoint_deg"]
         # within one publication (0.1-0.25 s) the angles of this flight move far less than 5°
         assert shown[0] == pytest.approx(js[0], abs=5.0)
@@ -183,3 +156,49 @@ def test_page_shows_changing_angles_that_match_the_json(running, browser):
     assert not severe, severe
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(ARTIFACTS / "serve_live_page.png"))
+
+
+def test_page_shows_the_pilots_view_from_the_json(running, browser):
+    """Attitude, top view, STATUSTEXT (an autopilot's text is text, never HTML) and the
+    error chart show the snapshot's values; the stop button puts the gimbal to neutral."""
+    from pymavlink import mavutil
+    from selenium.webdriver.common.by import By
+
+    base, token, ap = running
+    ap_conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ap}", source_system=1,
+                                         source_component=1, dialect="ardupilotmega")
+    evil = '<img src=x onerror="document.title=1">'
+    try:
+        for sev, text in ((6, "EKF3 IMU0 is using GPS"), (4, "Low battery " + evil),
+                          (2, "PreArm: Mount: not healthy")):
+            ap_conn.mav.statustext_send(sev, text.encode())
+    finally:
+        ap_conn.close()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end:
+        st = json.loads(get(base + "/status.json", token)[1])
+        if len(st["autopilot_statustext"]) >= 3:
+            break
+        time.sleep(0.1)
+    assert [m["text"] for m in st["autopilot_statustext"][-3:]][1].endswith(evil)
+    browser.get(f"{base}/?token={token}")
+    end = time.monotonic() + 15
+    while time.monotonic() < end and int(browser.find_element(By.TAG_NAME, "body")
+                                         .get_attribute("data-updates") or 0) < 3:
+        time.sleep(0.1)
+    page, st = snapshot_pair(browser, base, token, PILOT_SCRIPT)
+    assert st["top_view"]["target_enu_m"] is not None  # the location set above
+    check_pilot_view(page, st)
+    assert page["injected"] == 0 and browser.title.startswith("steadyaim")
+    assert [c[0] for c in page["texts"][:3]] == ["sev-error", "sev-warn", ""]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    browser.save_screenshot(str(ARTIFACTS / "serve_live_page_pilot.png"))
+    browser.find_element(By.ID, "btn-neutral").click()
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and "accepted" not in \
+            browser.find_element(By.ID, "cmd-result").text:
+        time.sleep(0.05)
+    assert browser.find_element(By.ID, "cmd-result").text.startswith("accepted")
+    assert json.loads(get(base + "/status.json", token)[1])["mode"] == "neutral"
+    severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not severe, severe

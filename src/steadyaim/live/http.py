@@ -549,26 +549,69 @@ PAGE = r"""<!DOCTYPE html>
 <link rel="icon" href="data:,">
 <style>
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
-max-width:1240px;padding:8px 14px;color:#111;background:#fff}
-h1{font-size:1.25rem;margin:.3rem 0} h2{font-size:1rem;margin:.6rem 0 .25rem}
-.grid{display:grid;grid-template-columns:1fr 1fr 1fr;gap:10px}
+max-width:1260px;padding:4px 10px;color:#111;background:#fff}
+h1{font-size:1.1rem;margin:.2rem 0;display:inline-block} h2{font-size:.95rem;margin:.4rem 0 .2rem}
+header p{display:inline-block;margin:0 0 0 1em;font-size:.85rem}
+.grid{display:grid;grid-template-columns:1fr 1.1fr 1fr;gap:10px}
 @media (max-width:1000px){.grid{grid-template-columns:1fr}}
-table{border-collapse:collapse;font-size:.85rem;width:100%}
-th,td{border:1px solid #bbb;padding:2px 6px;text-align:left}
+table{border-collapse:collapse;font-size:.8rem;width:100%}
+th,td{border:1px solid #bbb;padding:1px 5px;text-align:left}
 th{background:#f0f0f0}
 td.num{font-family:ui-monospace,monospace;text-align:right}
 .state-up::before{content:"\25CF  ";color:#1a7f37}
 .state-down::before{content:"\25CB  ";color:#b42318}
-#conn{font-weight:600} svg{border:1px solid #bbb;background:#fafafa;width:100%;height:160px}
-form{font-size:.85rem} fieldset{border:1px solid #bbb;margin:0 0 6px 0}
+#conn{font-weight:600} svg{border:1px solid #bbb;background:#fafafa}
+#plot{width:100%;height:170px} #topview{display:block;width:290px;height:290px;margin:0 auto}
+.inst{display:flex;gap:6px;align-items:center} .inst svg{width:110px;height:110px}
+.inst table{flex:1}
+form{font-size:.8rem} fieldset{border:1px solid #bbb;margin:0 0 4px 0;padding:2px 6px}
 label{display:inline-block;min-width:6.5em} input{width:8em}
-#cmd-result{font-size:.85rem;min-height:1.2em}
+#cmd-result{font-size:.8rem;min-height:1.1em;margin:2px 0}
+#btn-neutral{font-size:1rem;font-weight:700;padding:6px 14px;margin:4px 0;color:#fff;
+background:#b42318;border:2px solid #7a1a12;border-radius:4px;cursor:pointer}
+#statustext td{font-size:.75rem} tr.sev-warn td{background:#fff4cc}
+tr.sev-error td{background:#fbd5d0;font-weight:600}
+#statustext td.level{white-space:nowrap}
+.axis{font-size:10px;fill:#333} .grid-line{stroke:#ccc;stroke-width:1}
 </style></head><body>
 <header><h1>steadyaim serve — live status</h1>
 <p>Connection to the service: <span id="conn" role="status" aria-live="polite">connecting…</span>
 — updated <span id="age">–</span></p></header>
 <main class="grid">
-<section aria-labelledby="h-links"><h2 id="h-links">Links</h2>
+<section aria-labelledby="h-veh"><h2 id="h-veh">Vehicle</h2>
+<div class="inst">
+<svg id="adi" role="img" aria-label="attitude indicator: roll and pitch" viewBox="-50 -50 100 100">
+<defs><clipPath id="adi-clip"><circle r="48"/></clipPath></defs>
+<g clip-path="url(#adi-clip)"><g id="adi-horizon">
+<rect x="-150" y="-150" width="300" height="150" fill="#8ec5ea"/>
+<rect x="-150" y="0" width="300" height="150" fill="#b98a56"/>
+<line x1="-150" y1="0" x2="150" y2="0" stroke="#fff" stroke-width="1.5"/>
+<line x1="-12" y1="-20" x2="12" y2="-20" stroke="#fff"/><line x1="-12" y1="20" x2="12" y2="20"
+stroke="#fff"/><text x="14" y="-17" font-size="8" fill="#fff">10</text>
+<text x="14" y="23" font-size="8" fill="#fff">−10</text></g></g>
+<circle r="48" fill="none" stroke="#333" stroke-width="2"/>
+<path d="M-30 0 H-10 L0 8 L10 0 H30" fill="none" stroke="#ffbf00" stroke-width="3"/>
+<circle r="2" fill="#ffbf00"/></svg>
+<svg id="compass" role="img" aria-label="heading: vehicle nose and gimbal azimuth"
+viewBox="-50 -50 100 100"><circle r="46" fill="#fff" stroke="#333" stroke-width="2"/>
+<text x="0" y="-34" text-anchor="middle" font-size="11" font-weight="700">N</text>
+<text x="37" y="4" text-anchor="middle" font-size="10">E</text>
+<text x="0" y="42" text-anchor="middle" font-size="10">S</text>
+<text x="-37" y="4" text-anchor="middle" font-size="10">W</text>
+<g id="compass-los" transform="rotate(0)"><line x1="0" y1="0" x2="0" y2="-40" stroke="#1f4e9c"
+stroke-width="2" stroke-dasharray="4 2"/></g>
+<g id="compass-nose" transform="rotate(0)"><path d="M0 -30 L7 10 L0 4 L-7 10 Z" fill="#111"/></g>
+</svg>
+<table aria-label="vehicle attitude, degrees"><tbody>
+<tr><th scope="row">heading [°]</th><td id="att-heading" class="num">–</td></tr>
+<tr><th scope="row">pitch [°]</th><td id="att-pitch" class="num">–</td></tr>
+<tr><th scope="row">roll [°]</th><td id="att-roll" class="num">–</td></tr>
+</tbody></table></div>
+<div style="font-size:.7rem">black: the nose; blue dashed: the gimbal's azimuth</div>
+<h2 id="h-st">Autopilot messages (STATUSTEXT)</h2>
+<table aria-labelledby="h-st"><thead><tr><th scope="col">age [s]</th><th scope="col">level</th>
+<th scope="col">text</th></tr></thead><tbody id="statustext"></tbody></table>
+<h2 id="h-links">Links</h2>
 <table aria-label="links"><thead><tr><th scope="col">link</th><th scope="col">state</th>
 <th scope="col">received</th><th scope="col">rejected</th></tr></thead>
 <tbody id="links"></tbody></table>
@@ -582,16 +625,46 @@ label{display:inline-block;min-width:6.5em} input{width:8em}
 <tr><th scope="row">denied commands</th><td id="denied" class="num">–</td></tr>
 <tr><th scope="row">rejected page requests</th><td id="rejposts" class="num">–</td></tr>
 </tbody></table></section>
-<section aria-labelledby="h-gimbal"><h2 id="h-gimbal">Gimbal</h2>
+<section aria-labelledby="h-top"><h2 id="h-top">Top view (north up, metres from
+<span id="tv-origin">–</span>)</h2>
+<svg id="topview" role="img" aria-label="top view of vehicle, target and line of sight"
+viewBox="0 0 300 300">
+<line x1="0" y1="150" x2="300" y2="150" class="grid-line"/>
+<line x1="150" y1="0" x2="150" y2="300" class="grid-line"/>
+<g id="tv-home"><circle r="5" fill="none" stroke="#555" stroke-width="1.5"/>
+<text x="7" y="12" class="axis">H</text></g>
+<line id="tv-tgtline" x1="0" y1="0" x2="0" y2="0" stroke="#999" stroke-width="1"
+stroke-dasharray="3 3" visibility="hidden"/>
+<line id="tv-los" x1="0" y1="0" x2="0" y2="0" stroke="#1f4e9c" stroke-width="2"
+visibility="hidden"/>
+<g id="tv-target" visibility="hidden"><path d="M-7 -7 L7 7 M-7 7 L7 -7" stroke="#b42318"
+stroke-width="2.5"/><circle r="9" fill="none" stroke="#b42318"/></g>
+<g id="tv-vehicle" visibility="hidden"><path d="M0 -11 L7 8 L0 4 L-7 8 Z" fill="#111"/></g>
+<g transform="translate(282 24)"><path d="M0 -16 L5 -4 L-5 -4 Z" fill="#111"/>
+<text x="0" y="8" text-anchor="middle" font-size="11" font-weight="700">N</text></g>
+<line id="tv-scale" x1="10" y1="288" x2="60" y2="288" stroke="#111" stroke-width="3"/>
+<text id="tv-scale-label" x="10" y="280" class="axis">–</text></svg>
+<table aria-label="top view positions, metres east, north, up"><thead><tr><th scope="col"></th>
+<th scope="col">east [m]</th><th scope="col">north [m]</th><th scope="col">up [m]</th></tr>
+</thead><tbody>
+<tr><th scope="row">vehicle</th><td id="tv-v-e" class="num">–</td><td id="tv-v-n" class="num">–</td>
+<td id="tv-v-u" class="num">–</td></tr>
+<tr><th scope="row">target</th><td id="tv-t-e" class="num">–</td><td id="tv-t-n" class="num">–</td>
+<td id="tv-t-u" class="num">–</td></tr>
+</tbody></table>
+<h2 id="h-gimbal">Gimbal</h2>
 <table aria-label="gimbal angles, degrees"><thead><tr><th scope="col"></th>
 <th scope="col">pitch [°]</th><th scope="col">yaw [°]</th></tr></thead><tbody>
 <tr><th scope="row">wanted line of sight (earth)</th><td id="los-pitch" class="num">–</td>
 <td id="los-yaw" class="num">–</td></tr>
+<tr><th scope="row">reported boresight (earth)</th><td id="bs-el" class="num">–</td>
+<td id="bs-az" class="num">–</td></tr>
 <tr><th scope="row">reported by device (<span id="rep-frame">–</span>)</th>
 <td id="rep-pitch" class="num">–</td><td id="rep-yaw" class="num">–</td></tr>
 <tr><th scope="row">joint set-point (turntable)</th><td id="cmd-pitch" class="num">–</td>
 <td id="cmd-yaw" class="num">–</td></tr>
-<tr><th scope="row">pointing error [°]</th><td id="err" class="num" colspan="2">–</td></tr>
+<tr><th scope="row">error vs wanted line of sight [°]</th><td id="err" class="num"
+colspan="2">–</td></tr>
 </tbody></table>
 <h2>Positions</h2>
 <table aria-label="positions"><thead><tr><th scope="col"></th><th scope="col">lat [°]</th>
@@ -601,11 +674,20 @@ label{display:inline-block;min-width:6.5em} input{width:8em}
 <tr><th scope="row">target</th><td id="t-lat" class="num">–</td><td id="t-lon" class="num">–</td>
 <td id="t-alt" class="num">–</td></tr>
 </tbody></table></section>
-<section aria-labelledby="h-err"><h2 id="h-err">Pointing error, last minute [°]</h2>
-<svg id="plot" role="img" aria-label="pointing error over the last minute" viewBox="0 0 400 160"
-preserveAspectRatio="none"><polyline id="line" fill="none" stroke="#1f4e9c"
-stroke-width="1.5" points=""/><text id="ymax" x="4" y="12" font-size="11">–</text>
-<text x="4" y="156" font-size="11">0</text><text x="330" y="156" font-size="11">now</text></svg>
+<section aria-labelledby="h-err"><h2 id="h-err">Pointing error against the target, last minute</h2>
+<p style="margin:0;font-size:.85rem">now: <span id="terr" class="num">–</span> °
+<span id="clip-note" style="font-size:.75rem"></span></p>
+<svg id="plot" role="img" aria-label="angle between the boresight and the target over the last
+minute, log scale 0.01 to 10 degrees" viewBox="0 0 400 170">
+<g id="plot-grid"></g>
+<polyline id="line" fill="none" stroke="#1f4e9c" stroke-width="1.5" points=""/>
+<path id="clipped" fill="#b42318" d=""/>
+<text class="axis" x="2" y="10">error [°], log scale</text>
+<text class="axis" x="220" y="166" text-anchor="middle">time [s]</text></svg>
+<h2 id="h-stop">Stop</h2>
+<button id="btn-neutral" type="button" aria-describedby="stop-help">NEUTRAL / STOP</button>
+<div id="stop-help" style="font-size:.75rem">the gimbal to its neutral position (forward,
+level), as the manager's own control (refused while a MAVLink controller is primary)</div>
 <h2 id="h-set">Set the target</h2>
 <form id="f-angles" aria-labelledby="h-set"><fieldset><legend>Angles (earth frame)</legend>
 <label for="in-pitch">pitch [°]</label><input id="in-pitch" type="number" step="0.1" min="-90"
@@ -617,7 +699,7 @@ step="0.1" min="-360" max="360" required><br><button type="submit">point</button
 <label for="in-alt">alt MSL [m]</label><input id="in-alt" type="number" step="any" required><br>
 <button type="submit">point at location</button></fieldset></form>
 <label for="in-token">token</label><input id="in-token" type="password" autocomplete="off"
-aria-describedby="tok-help"><div id="tok-help" style="font-size:.8rem">printed by
+aria-describedby="tok-help"><div id="tok-help" style="font-size:.75rem">printed by
 <code>steadyaim serve</code> at start-up (not needed when the page was opened from the
 printed URL)</div>
 <p id="cmd-result" role="status" aria-live="polite"></p></section>
@@ -625,7 +707,133 @@ printed URL)</div>
 <script>
 (function(){
   function $(id){ return document.getElementById(id); }
-  function f(v, d){ return (v === null || v === undefined) ? '–' : Number(v).toFixed(d); }
+  function ok(v){ return v !== null && v !== undefined && isFinite(v); }
+  function f(v, d){ return ok(v) ? Number(v).toFixed(d) : '–'; }
+  function show(el, on){ el.setAttribute('visibility', on ? 'visible' : 'hidden'); }
+  // the error chart: log scale, fixed (ERR_LO..ERR_HI degrees), the last 60 s
+  var ERR_LO = 0.01, ERR_HI = 10, PX0 = 34, PX1 = 396, PY0 = 18, PY1 = 150;
+  function ey(e){
+    var l = Math.log10(Math.min(Math.max(e, ERR_LO), ERR_HI));
+    return PY1 - (PY1 - PY0) * (l - Math.log10(ERR_LO)) / Math.log10(ERR_HI / ERR_LO);
+  }
+  function tx(age){ return PX1 - (PX1 - PX0) * age / 60; }
+  (function grid(){
+    var g = '';
+    [0.01, 0.1, 1, 10].forEach(function(v){
+      var y = ey(v).toFixed(1);
+      g += '<line class="grid-line" x1="' + PX0 + '" x2="' + PX1 + '" y1="' + y + '" y2="' + y +
+        '"/><text class="axis" x="' + (PX0 - 3) + '" y="' + (Number(y) + 3) +
+        '" text-anchor="end">' + v + '</text>';
+    });
+    [60, 30, 0].forEach(function(a){
+      var x = tx(a).toFixed(1);
+      g += '<line class="grid-line" y1="' + PY0 + '" y2="' + PY1 + '" x1="' + x + '" x2="' + x +
+        '"/><text class="axis" y="' + (PY1 + 11) + '" x="' + x + '" text-anchor="middle">' +
+        (a ? '−' + a : '0') + '</text>';
+    });
+    $('plot-grid').innerHTML = g;
+  })();
+  function nice(x){  // the 1-2-5 step at or above x
+    var p = Math.pow(10, Math.floor(Math.log10(x))), m = x / p;
+    return (m <= 1 ? 1 : m <= 2 ? 2 : m <= 5 ? 5 : 10) * p;
+  }
+  function topview(s){
+    var tv = s.top_view || {}, v = tv.vehicle_enu_m, t = tv.target_enu_m;
+    var b = tv.boresight_deg, a = s.vehicle_attitude_deg;
+    $('tv-origin').textContent = tv.origin || '–';
+    [['v', v], ['t', t]].forEach(function(p){
+      ['e', 'n', 'u'].forEach(function(k, i){
+        $('tv-' + p[0] + '-' + k).textContent = p[1] ? f(p[1][i], 1) : '–';
+      });
+    });
+    var svg = $('topview');
+    if (!v){ ['tv-vehicle', 'tv-target', 'tv-los', 'tv-tgtline'].forEach(function(id){
+      show($(id), false); }); return; }
+    var pts = [[0, 0], v].concat(t ? [t] : []);
+    var e0 = Math.min.apply(null, pts.map(function(p){ return p[0]; }));
+    var e1 = Math.max.apply(null, pts.map(function(p){ return p[0]; }));
+    var n0 = Math.min.apply(null, pts.map(function(p){ return p[1]; }));
+    var n1 = Math.max.apply(null, pts.map(function(p){ return p[1]; }));
+    var half = nice(Math.max(10, 0.6 * Math.max(e1 - e0, n1 - n0)));  // metres, centre to edge
+    var mpp = half / 150, ce = (e0 + e1) / 2, cn = (n0 + n1) / 2;
+    function X(e){ return 150 + (e - ce) / mpp; }
+    function Y(n){ return 150 - (n - cn) / mpp; }
+    svg.setAttribute('data-m-per-unit', String(mpp));
+    svg.setAttribute('data-centre-enu', ce + ',' + cn);
+    $('tv-home').setAttribute('transform', 'translate(' + X(0).toFixed(1) + ' ' +
+      Y(0).toFixed(1) + ')');
+    var vx = X(v[0]), vy = Y(v[1]);
+    $('tv-vehicle').setAttribute('transform', 'translate(' + vx.toFixed(1) + ' ' + vy.toFixed(1) +
+      ') rotate(' + (a ? a.heading : 0).toFixed(1) + ')');
+    show($('tv-vehicle'), true);
+    var tl = $('tv-tgtline');
+    if (t){
+      $('tv-target').setAttribute('transform', 'translate(' + X(t[0]).toFixed(1) + ' ' +
+        Y(t[1]).toFixed(1) + ')');
+      tl.setAttribute('x1', vx.toFixed(1)); tl.setAttribute('y1', vy.toFixed(1));
+      tl.setAttribute('x2', X(t[0]).toFixed(1)); tl.setAttribute('y2', Y(t[1]).toFixed(1));
+    }
+    show($('tv-target'), !!t); show(tl, !!t);
+    var los = $('tv-los');
+    if (b){
+      var r = t ? Math.max(Math.hypot(t[0] - v[0], t[1] - v[1]) / mpp, 40) : 100;
+      var az = b.azimuth * Math.PI / 180;
+      los.setAttribute('x1', vx.toFixed(1)); los.setAttribute('y1', vy.toFixed(1));
+      los.setAttribute('x2', (vx + r * Math.sin(az)).toFixed(1));
+      los.setAttribute('y2', (vy - r * Math.cos(az)).toFixed(1));
+    }
+    show(los, !!b);
+    var bar = nice(half / 2.5);  // the scale bar: a round length near 40 % of the half-width
+    bar = bar / mpp > 120 ? bar / 2 : bar;
+    $('tv-scale').setAttribute('x2', (10 + bar / mpp).toFixed(1));
+    $('tv-scale-label').textContent = bar + ' m';
+  }
+  function instruments(s){
+    var a = s.vehicle_attitude_deg, b = (s.top_view || {}).boresight_deg;
+    $('att-heading').textContent = a ? f(a.heading, 1) : '–';
+    $('att-pitch').textContent = a ? f(a.pitch, 1) : '–';
+    $('att-roll').textContent = a ? f(a.roll, 1) : '–';
+    if (a){
+      var p = Math.max(-45, Math.min(45, a.pitch));
+      $('adi-horizon').setAttribute('transform', 'rotate(' + (-a.roll).toFixed(1) +
+        ') translate(0 ' + (2 * p).toFixed(1) + ')');  // 2 units per degree of pitch
+      $('compass-nose').setAttribute('transform', 'rotate(' + a.heading.toFixed(1) + ')');
+    }
+    if (b) $('compass-los').setAttribute('transform', 'rotate(' + b.azimuth.toFixed(1) + ')');
+    $('bs-az').textContent = b ? f(b.azimuth, 2) : '–';
+    $('bs-el').textContent = b ? f(b.elevation, 2) : '–';
+  }
+  function statustexts(s){
+    var tb = $('statustext'), list = (s.autopilot_statustext || []).slice(-8).reverse();
+    var rows = list.map(function(m){
+      var tr = document.createElement('tr');  // the autopilot's text: textContent, never HTML
+      tr.className = m.severity <= 3 ? 'sev-error' : (m.severity === 4 ? 'sev-warn' : '');
+      [[f(m.age_s, 0), 'num'], [m.level, 'level'], [m.text, '']].forEach(function(c){
+        var td = document.createElement('td'); td.textContent = c[0]; td.className = c[1];
+        tr.appendChild(td);
+      });
+      return tr;
+    });
+    tb.replaceChildren.apply(tb, rows);
+  }
+  function chart(s){
+    var h = s.error_history || [], now = s.uptime_s || 0, pts = [], clip = '', n = 0;
+    h.forEach(function(e){
+      if (!ok(e[1]) || now - e[0] > 60) return;
+      var x = tx(now - e[0]), y = ey(e[1]);
+      pts.push(x.toFixed(1) + ',' + y.toFixed(1));
+      if (e[1] > ERR_HI || e[1] < ERR_LO){  // clipped: a red triangle at the edge
+        n++;
+        var d = e[1] > ERR_HI ? -4 : 4;
+        clip += 'M' + x.toFixed(1) + ' ' + y.toFixed(1) + 'l-2.5 ' + (-d) + 'h5z';
+      }
+    });
+    $('line').setAttribute('points', pts.join(' '));
+    $('clipped').setAttribute('d', clip);
+    $('terr').textContent = f(s.target_error_deg, 3);
+    $('clip-note').textContent = '(log scale ' + ERR_LO + '–' + ERR_HI + ' °' +
+      (n ? '; ' + n + ' samples outside, marked ▲/▼ at the edge' : '') + ')';
+  }
   var last = 0;
   function render(s){
     last = Date.now();
@@ -663,15 +871,7 @@ printed URL)</div>
     var t = s.target || {};
     $('t-lat').textContent = f(t.lat, 6); $('t-lon').textContent = f(t.lon, 6);
     $('t-alt').textContent = f(t.alt_msl, 1);
-    var h = s.error_history || [];
-    var now = s.uptime_s || 0, ymax = 0.1;
-    h.forEach(function(e){ if (e[1] !== null && e[1] > ymax) ymax = e[1]; });
-    $('ymax').textContent = ymax.toFixed(2) + '°';
-    var pts = h.filter(function(e){ return e[1] !== null; }).map(function(e){
-      var x = 400 * (1 - (now - e[0]) / 60), y = 160 - 150 * e[1] / ymax;
-      return x.toFixed(1) + ',' + y.toFixed(1);
-    });
-    $('line').setAttribute('points', pts.join(' '));
+    instruments(s); topview(s); statustexts(s); chart(s);
     document.body.setAttribute('data-uptime', String(s.uptime_s));
     var n = Number(document.body.getAttribute('data-updates') || 0) + 1;
     document.body.setAttribute('data-updates', String(n));
@@ -679,7 +879,8 @@ printed URL)</div>
   function connect(){
     var es = new EventSource('/events');
     es.onopen = function(){ $('conn').textContent = 'connected'; };
-    es.onmessage = function(ev){ try { render(JSON.parse(ev.data)); } catch (e) {} };
+    es.onmessage = function(ev){ try { render(JSON.parse(ev.data)); } catch (e) {
+      console.error('render: ' + e); } };
     es.onerror = function(){ $('conn').textContent = 'disconnected — retrying'; };
   }
   setInterval(function(){
@@ -703,6 +904,7 @@ printed URL)</div>
   $('f-loc').addEventListener('submit', function(ev){ ev.preventDefault();
     post({kind: 'location', lat: Number($('in-lat').value), lon: Number($('in-lon').value),
           alt_msl: Number($('in-alt').value)}); });
+  $('btn-neutral').addEventListener('click', function(){ post({kind: 'neutral'}); });
   connect();
 })();
 </script>
