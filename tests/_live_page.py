@@ -43,16 +43,24 @@ def page_url(proc, timeout=20.0) -> tuple[str, str]:
     raise AssertionError(f"no token printed: {buf[-500:]!r}")
 
 
-def snapshot_pair(browser, base, token, script):
-    """``script``'s result on the page and the /status.json snapshot it was drawn from (the
-    page's ``data-uptime`` is that snapshot's ``uptime_s``)."""
-    for _try in range(100):
-        page = browser.execute_script(script)
+def snapshot_pair(browser, base, token, script, timeout=10.0):
+    """``script``'s result on the page (a dict with the page's ``data-uptime`` as
+    ``uptime``, read in one go between two redraws) and the /status.json snapshot it was
+    drawn from: a snapshot is fetched, then the page read until it draws that one (the page
+    is a little behind the endpoint; a snapshot the page skipped: the next one)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
         st = json.loads(get(base + "/status.json", token)[1])
-        if float(page["uptime"]) == st["uptime_s"]:
-            return page, st
-        time.sleep(0.03)
-    raise AssertionError("the page never showed the endpoint's latest snapshot")
+        until = min(end, time.monotonic() + 1.0)
+        while time.monotonic() < until:
+            page = browser.execute_script(script)
+            shown = float(page["uptime"] or "nan")
+            if shown == st["uptime_s"]:
+                return page, st
+            if shown > st["uptime_s"]:
+                break
+            time.sleep(0.01)
+    raise AssertionError("the page never showed the endpoint's snapshot")
 
 
 PILOT_SCRIPT = """
@@ -72,6 +80,7 @@ return {uptime: document.body.getAttribute('data-uptime'),
   tv_t: ['e', 'n', 'u'].map(k => $('tv-t-' + k).textContent),
   origin: $('tv-origin').textContent, terr: $('terr').textContent,
   chart: $('line').getAttribute('points'), clip: $('clip-note').textContent,
+  hi: $('clipped-hi').getAttribute('d'), lo: $('clipped-lo').getAttribute('d'),
   texts: Array.from(document.querySelectorAll('#statustext tr')).map(
     r => [r.className, Array.from(r.cells).map(c => c.textContent)]),
   injected: document.querySelectorAll('#statustext img').length};
@@ -114,6 +123,10 @@ def check_pilot_view(page, st):
     assert page["scale_label"].endswith(" m")
     # the chart: fixed log scale 0.01..10 deg over 132 units (y 150 at 0.01, 18 at 10)
     assert "log scale 0.01–10" in page["clip"]
+    recent = [e for t, e in st["error_history"] if e is not None and st["uptime_s"] - t <= 60]
+    assert len(page["chart"].split()) == len(recent)
+    assert page["hi"].count("M") == sum(e > 10.0 for e in recent)  # clipped, marked
+    assert page["lo"].count("M") == sum(e < 0.01 for e in recent)
     e = st["target_error_deg"]
     if e is not None:
         assert num(page["terr"]) == pytest.approx(e, abs=0.0006)

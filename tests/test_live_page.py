@@ -126,22 +126,14 @@ def test_page_shows_changing_angles_that_match_the_json(running, browser):
         time.sleep(0.1)
     seen = []
     for _ in range(2):
-        for _try in range(50):  # a pair where the page shows the endpoint's latest snapshot
-            page = browser.execute_script(
-                "return [document.getElementById('cmd-yaw').textContent,"
-                " document.getElementById('cmd-pitch').textContent,"
-                " document.body.getAttribute('data-uptime')]")
-            st = json.loads(get(base + "/status.json", token)[1])
-            if abs(st["uptime_s"] - float(page[2])) <= 0.25:
-                break
-            time.sleep(0.05)
-        else:
-            raise AssertionError("the page never caught up with /status.json")
-        shown = (num(page[0]), num(page[1]))
-        js = st["joint_setpoint_deg"]
-        # within one publication (0.1-0.25 s) the angles of this flight move far less than 5°
-        assert shown[0] == pytest.approx(js[0], abs=5.0)
-        assert shown[1] == pytest.approx(js[1], abs=5.0)
+        page, st = snapshot_pair(browser, base, token, (
+            "return {yaw: document.getElementById('cmd-yaw').textContent,"
+            " pitch: document.getElementById('cmd-pitch').textContent,"
+            " uptime: document.body.getAttribute('data-uptime')}"))
+        shown = (num(page["yaw"]), num(page["pitch"]))
+        js = st["joint_setpoint_deg"]  # the snapshot the page drew: as printed (2 decimals)
+        assert shown[0] == pytest.approx(js[0], abs=0.0051)
+        assert shown[1] == pytest.approx(js[1], abs=0.0051)
         seen.append(shown)
         time.sleep(3.0)
     assert seen[0] != seen[1], "the shown angles did not change"

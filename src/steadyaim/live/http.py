@@ -681,7 +681,7 @@ colspan="2">–</td></tr>
 minute, log scale 0.01 to 10 degrees" viewBox="0 0 400 170">
 <g id="plot-grid"></g>
 <polyline id="line" fill="none" stroke="#1f4e9c" stroke-width="1.5" points=""/>
-<path id="clipped" fill="#b42318" d=""/>
+<path id="clipped-hi" fill="#b42318" d=""/><path id="clipped-lo" fill="#777" d=""/>
 <text class="axis" x="2" y="10">error [°], log scale</text>
 <text class="axis" x="220" y="166" text-anchor="middle">time [s]</text></svg>
 <h2 id="h-stop">Stop</h2>
@@ -708,7 +708,11 @@ printed URL)</div>
 (function(){
   function $(id){ return document.getElementById(id); }
   function ok(v){ return v !== null && v !== undefined && isFinite(v); }
-  function f(v, d){ return ok(v) ? Number(v).toFixed(d) : '–'; }
+  function f(v, d){  // '–' for none; never '-0.0'
+    if (!ok(v)) return '–';
+    var s = Number(v).toFixed(d);
+    return /^-0\.?0*$/.test(s) ? s.slice(1) : s;
+  }
   function show(el, on){ el.setAttribute('visibility', on ? 'visible' : 'hidden'); }
   // the error chart: log scale, fixed (ERR_LO..ERR_HI degrees), the last 60 s
   var ERR_LO = 0.01, ERR_HI = 10, PX0 = 34, PX1 = 396, PY0 = 18, PY1 = 150;
@@ -817,22 +821,22 @@ printed URL)</div>
     tb.replaceChildren.apply(tb, rows);
   }
   function chart(s){
-    var h = s.error_history || [], now = s.uptime_s || 0, pts = [], clip = '', n = 0;
+    var h = s.error_history || [], now = s.uptime_s || 0, pts = [], hi = '', lo = '', nh = 0,
+      nl = 0;
     h.forEach(function(e){
       if (!ok(e[1]) || now - e[0] > 60) return;
-      var x = tx(now - e[0]), y = ey(e[1]);
-      pts.push(x.toFixed(1) + ',' + y.toFixed(1));
-      if (e[1] > ERR_HI || e[1] < ERR_LO){  // clipped: a red triangle at the edge
-        n++;
-        var d = e[1] > ERR_HI ? -4 : 4;
-        clip += 'M' + x.toFixed(1) + ' ' + y.toFixed(1) + 'l-2.5 ' + (-d) + 'h5z';
-      }
+      var x = tx(now - e[0]).toFixed(1), y = ey(e[1]).toFixed(1);
+      pts.push(x + ',' + y);
+      if (e[1] > ERR_HI){ nh++; hi += 'M' + x + ' ' + y + 'l-2.5 4h5z'; }  // clipped: ▲ red
+      else if (e[1] < ERR_LO){ nl++; lo += 'M' + x + ' ' + y + 'l-2.5 -4h5z'; }  // ▼ grey
     });
     $('line').setAttribute('points', pts.join(' '));
-    $('clipped').setAttribute('d', clip);
+    $('clipped-hi').setAttribute('d', hi);
+    $('clipped-lo').setAttribute('d', lo);
     $('terr').textContent = f(s.target_error_deg, 3);
     $('clip-note').textContent = '(log scale ' + ERR_LO + '–' + ERR_HI + ' °' +
-      (n ? '; ' + n + ' samples outside, marked ▲/▼ at the edge' : '') + ')';
+      (nh ? '; ' + nh + ' above, red ▲ at the top' : '') +
+      (nl ? '; ' + nl + ' below, grey ▼ at the bottom' : '') + ')';
   }
   var last = 0;
   function render(s){
