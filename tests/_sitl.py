@@ -7,6 +7,7 @@ recipe); a test module sets ``pytestmark = SKIP_WITHOUT_SITL``.
 
 from __future__ import annotations
 
+import collections
 import math
 import random
 import socket
@@ -38,7 +39,13 @@ class Gcs:
         self.of: dict = {}  # (type, src system, src component) -> newest message
         self.texts: list[str] = []
         self.acks: list = []
+        self.history: dict = {}  # type -> its recent messages, for the types keep() names
         self._next_hb = 0.0
+
+    def keep(self, *types, n=100):
+        """Keep the last ``n`` messages of each of ``types`` in :attr:`history`."""
+        for t in types:
+            self.history.setdefault(t, collections.deque(maxlen=n))
 
     def close(self):
         self.sock.close()
@@ -69,6 +76,8 @@ class Gcs:
                 t = m.get_type()
                 self.last[(t, m.get_srcComponent())] = m
                 self.of[(t, m.get_srcSystem(), m.get_srcComponent())] = m
+                if t in self.history:
+                    self.history[t].append(m)
                 if t == "STATUSTEXT":
                     self.texts.append(m.text)
                 elif t == "COMMAND_ACK":

@@ -8,10 +8,16 @@ flies it in AUTO, and compares the boresight the sim device reports with the lin
 from SITL's own true position (SIMSTATE; altitude from GLOBAL_POSITION_INT) to the ROI,
 computed with pymap3d. Loopback only, ``--wipe``, a temporary work directory, every
 process ended. The boot and takeoff run at speed-up 3, the measured legs at 1.
+
+Mid-flight, serve's live page (``--http``) is opened in headless Chromium (started before
+SITL) and read once: its heading, attitude, STATUSTEXTs and top view must show SITL's data as the
+ground station received it, and its screenshot is saved (``live_page_sitl.png`` in the
+tests' artifacts; docs/figures/live_page_sitl.png is one).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -19,8 +25,10 @@ import time
 
 import numpy as np
 import pytest
+from _browser import ARTIFACTS, headless_chromium
 from _live import M, bound_udp_socket, elevation_azimuth_deg, serve
-from _sitl import SITL, SKIP_WITHOUT_SITL, Gcs, free_instance, los_angle, stop
+from _live_page import PILOT_SCRIPT, check_pilot_view, num, page_url, snapshot_pair
+from _sitl import SITL, SKIP_WITHOUT_SITL, Gcs, angdiff, free_instance, los_angle, stop
 
 pymap3d = pytest.importorskip("pymap3d")
 pytestmark = SKIP_WITHOUT_SITL
@@ -42,10 +50,18 @@ def test_mission_roi_flown_in_auto(tmp_path):
     parm.write_text("SR0_EXTRA1 10\nSR0_POSITION 5\nSR0_EXT_STAT 2\n")
     status = tmp_path / "status.json"
     sitl = None
-    with serve("--gimbal", "sim", "--status-json", str(status), duration=150) as (
-            proc, ap_port, (gcs_port,)):
+    with serve("--gimbal", "sim", "--status-json", str(status), "--http", "127.0.0.1:0",
+               duration=150) as (proc, ap_port, (gcs_port,)), contextlib.ExitStack() as stack:
+        base, token = page_url(proc)
         gcs = Gcs(peer=("127.0.0.1", gcs_port))
+        gcs.keep("ATTITUDE")
         try:
+            t0 = time.monotonic()
+            try:  # before SITL: its start-up does not take the CPU from SITL's boot
+                browser = stack.enter_context(headless_chromium(30.0))
+            except pytest.skip.Exception:  # without Chromium the flight is still measured
+                browser = None
+            t_browser_s = time.monotonic() - t0
             sitl = subprocess.Popen(
                 [str(SITL / "run-copter.sh"), "--loopback-only", "--wipe", "-I",
                  str(free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
@@ -54,6 +70,7 @@ def test_mission_roi_flown_in_auto(tmp_path):
                  "--serial2", f"udpclient:127.0.0.1:{spare[1].getsockname()[1]}",
                  "--params", str(parm)],
                 stdout=open(tmp_path / "sitl.out", "w"), stderr=subprocess.STDOUT)
+
             def located():
                 g = gcs.last.get(("GLOBAL_POSITION_INT", 1))
                 return g is not None and g.lat != 0 and ("SIMSTATE", 1) in gcs.last
@@ -100,9 +117,16 @@ def test_mission_roi_flown_in_auto(tmp_path):
             gcs.pump(5, tracking, "serve pointing at the mission's ROI")
             t_track = time.monotonic() - t_roi
             errs, bearing_off = [], []
+            t_page = time.monotonic() + 6.0 if browser is not None else None
+            t_page_s = math.nan
             end = time.monotonic() + 20
             while time.monotonic() < end:
                 gcs.pump(0.1)
+                if t_page is not None and time.monotonic() >= t_page:
+                    t_page = None
+                    t0 = time.monotonic()
+                    _check_page(browser, base, token, gcs, roi, (lat0, lon0, h0))
+                    t_page_s = time.monotonic() - t0
                 errs.append(_error(gcs, gcs.last[("GIMBAL_DEVICE_ATTITUDE_STATUS", 154)],
                                    roi))
                 bearing_off.append(_heading_off(gcs, roi))
@@ -110,6 +134,8 @@ def test_mission_roi_flown_in_auto(tmp_path):
                         gcs.last.get(("MISSION_ITEM_REACHED", 1)) is not None and \
                         gcs.last[("MISSION_ITEM_REACHED", 1)].seq == 4:
                     break
+            if t_page is not None:  # waypoint 4 came first: the page while it hovers there
+                _check_page(browser, base, token, gcs, roi, (lat0, lon0, h0))
             st = served()
         finally:
             stop(sitl)
@@ -124,12 +150,59 @@ def test_mission_roi_flown_in_auto(tmp_path):
           f"error vs SIMSTATE median {med:.3f} deg, p95 {p95:.3f}, max {errs.max():.3f} "
           f"over {errs.size} samples; vehicle heading minus bearing to the ROI: median "
           f"{np.median(np.abs(bearing_off)):.1f} deg; serve's mission: {mission}; "
-          f"whole test {time.monotonic() - t_start:.1f} s")
+          f"whole test {time.monotonic() - t_start:.1f} s (Chromium's start "
+          f"{t_browser_s:.1f} s, the page's check {t_page_s:.1f} s)")
     assert st.get("mode") == "location" and st.get("errors") == 0
     # item 2 applied, once, by the handler of its COMMAND_INT form
     assert [a[0] for a in applied] == [2] and applied[0][2] == M.MAV_RESULT_ACCEPTED
     assert mission.get("failures") == 0
     assert errs.size >= 20 and med < 0.3 and p95 < 1.0, errs
+
+
+def _check_page(browser, base, token, gcs, roi, home):
+    """The live page mid-flight shows SITL's data: the attitude of its ATTITUDE, its
+    STATUSTEXTs, the vehicle and the ROI where the ground station places them from
+    GLOBAL_POSITION_INT and the uploaded ROI; the page's own geometry against the snapshot
+    it draws (check_pilot_view). A screenshot goes to the artifacts."""
+    browser.get(f"{base}/?token={token}")  # the printed URL: the cookie, then the page
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and int(browser.execute_script(
+            "return document.body.getAttribute('data-updates')") or 0) < 3:
+        gcs.pump(0.05)
+    gcs.pump(0.2)  # what arrived meanwhile: the ground station's latest
+    page, st = snapshot_pair(browser, base, token, PILOT_SCRIPT)
+    check_pilot_view(page, st)
+    # SITL's ATTITUDE (10 Hz here) at the time stamp of the sample the page shows
+    t_ms = st["vehicle_attitude_deg"]["time_boot_ms"]
+    gcs.pump(1.0, lambda: gcs.history["ATTITUDE"][-1].time_boot_ms >= t_ms, "a later ATTITUDE")
+    atts = [a for a in gcs.history["ATTITUDE"] if a.get_srcComponent() == 1]
+    k = next(i for i, a in enumerate(atts) if a.time_boot_ms >= t_ms)
+    assert k > 0, "the page's sample is older than the ground station's history"
+    a0, a1 = atts[k - 1], atts[k]
+    w = (t_ms - a0.time_boot_ms) / max(a1.time_boot_ms - a0.time_boot_ms, 1)
+
+    def at(name):
+        x0, x1 = getattr(a0, name), getattr(a1, name)
+        return math.degrees(x0 + w * math.remainder(x1 - x0, 2 * math.pi))
+    assert angdiff(num(page["heading"]), at("yaw") % 360.0) < 1.0
+    assert num(page["pitch"]) == pytest.approx(at("pitch"), abs=1.0)
+    assert num(page["roll"]) == pytest.approx(at("roll"), abs=1.0)
+    shown = [c[1][2] for c in page["texts"]]
+    gcs.pump(0.3)  # the ground station's copies of the newest, if they are still on the way
+    assert shown and all(t in gcs.texts for t in shown), (shown, gcs.texts[-10:])
+    tv = st["top_view"]
+    g = gcs.last[("GLOBAL_POSITION_INT", 1)]
+    v = pymap3d.geodetic2enu(g.lat * 1e-7, g.lon * 1e-7, g.alt * 1e-3, *home)
+    assert tv["origin"] == "home"
+    # GLOBAL_POSITION_INT at 5 Hz here, the vehicle at <= 5 m/s: <= ~1.5 m apart in time
+    assert tv["vehicle_enu_m"] == pytest.approx(v, abs=2.5)
+    assert tv["target_enu_m"] == pytest.approx((120.0, 0.0, 0.0), abs=0.5)  # as uploaded
+    assert angdiff(tv["boresight_deg"]["azimuth"], _true_los(gcs, roi)[1]) < 1.0
+    assert st["target_error_deg"] < 0.5
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    browser.save_screenshot(str(ARTIFACTS / "live_page_sitl.png"))
+    severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not severe, severe
 
 
 def _true_los(gcs, target):
