@@ -46,6 +46,7 @@ class Rig:
         self.svc = svc
         self.att = (0.0, 0.0, 0.0)  # yaw, pitch, roll rad (MAVLink's ATTITUDE)
         self.quat = None  # or ATTITUDE_QUATERNION angles
+        self.sent_ms: list = []  # the time stamps of the attitude samples sent
         self.t0 = time.monotonic()
         self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR,
                                               M.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4, 3))
@@ -72,6 +73,7 @@ class Rig:
             if now >= nxt:
                 nxt = now + 0.02
                 ms = int((now - self.t0) * 1000)
+                self.sent_ms.append(ms)
                 if self.quat is not None:
                     q = q_ned_from_frd(*self.quat)
                     self.send(M.MAVLink_attitude_quaternion_message(ms, *q, 0.0, 0.0, 0.0,
@@ -127,6 +129,7 @@ def test_the_vehicle_attitude_is_the_one_the_autopilot_sent(rig):
     assert a["heading"] == pytest.approx(200.0, abs=1e-6)  # azimuth 0..360, clockwise
     assert a["pitch"] == pytest.approx(5.0, abs=1e-6)
     assert a["roll"] == pytest.approx(-12.0, abs=1e-6)
+    assert a["time_boot_ms"] in rig.sent_ms[-15:]  # a recent sample's own stamp (50 Hz)
     # an ATTITUDE_QUATERNION made by scipy from aerospace yaw, pitch, roll reads back as them
     rig.quat = (math.radians(33.0), math.radians(-8.0), math.radians(21.0))
     rig.run(0.1)

@@ -1028,7 +1028,7 @@ class GimbalManager:
         return {
             "vehicle_attitude_deg": None if a is None else {
                 "heading": math.degrees(a[0]) % 360.0, "pitch": math.degrees(a[1]),
-                "roll": math.degrees(a[2]), "time_boot_ms": self.vehicle.boot_s * 1e3},
+                "roll": math.degrees(a[2]), "time_boot_ms": round(self.vehicle.boot_s * 1e3, 3)},
             "target_error_deg": math.degrees(err) if math.isfinite(err) else None,
             "top_view": {
                 "origin": None if origin is None else ("home" if self.home else "vehicle"),
