@@ -221,3 +221,18 @@ def test_the_stop_button_needs_the_token_and_puts_the_gimbal_to_neutral(rig):
     # the manager's own path: GIMBAL_MANAGER_STATUS' flags, and the device was told NEUTRAL
     assert rig.svc.manager.flags & M.GIMBAL_MANAGER_FLAGS_NEUTRAL
     assert rig.svc.device.flags_target & M.GIMBAL_DEVICE_FLAGS_NEUTRAL
+
+
+def test_the_page_references_nothing_outside_itself():
+    """Works offline: no script, style, image, font or map tile is fetched from anywhere;
+    every reference is the page's own (a fragment, a data: URI or its own endpoints)."""
+    import re
+
+    from steadyaim.live.http import PAGE
+
+    assert not re.search(r"(?i)https?:|//[a-z0-9]|@import|<script[^>]+src|<img|<iframe", PAGE)
+    refs = re.findall(r'(?:href|src)\s*=\s*"([^"]*)"', PAGE)
+    refs += re.findall(r"url\(([^)]*)\)", PAGE)
+    assert refs and all(r.startswith(("#", "data:")) for r in refs), refs
+    fetched = re.findall(r"(?:fetch|EventSource)\('([^']*)'", PAGE)
+    assert sorted(fetched) == ["/events", "/target"]
