@@ -9,10 +9,12 @@ from SITL's own true position (SIMSTATE; altitude from GLOBAL_POSITION_INT) to t
 computed with pymap3d. Loopback only, ``--wipe``, a temporary work directory, every
 process ended. The boot and takeoff run at speed-up 3, the measured legs at 1.
 
-Mid-flight, serve's live page (``--http``) is opened in headless Chromium (started before
-SITL) and read once: its heading, attitude, STATUSTEXTs and top view must show SITL's data as the
-ground station received it, and its screenshot is saved (``live_page_sitl.png`` in the
-tests' artifacts; docs/figures/live_page_sitl.png is one).
+In flight, serve's live page (``--http``) is read once in headless Chromium (started on a
+thread during the climb), after the measured leg while the vehicle holds at the last
+waypoint with the ROI (Chromium's drawing takes CPU from serve and SITL: not while the
+pointing is measured): its heading, attitude, STATUSTEXTs and top view must show SITL's
+data as the ground station received it; its screenshot is saved (``live_page_sitl.png``
+in the tests' artifacts; docs/figures/live_page_sitl.png is one).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import contextlib
 import json
 import math
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -54,14 +57,8 @@ def test_mission_roi_flown_in_auto(tmp_path):
                duration=150) as (proc, ap_port, (gcs_port,)), contextlib.ExitStack() as stack:
         base, token = page_url(proc)
         gcs = Gcs(peer=("127.0.0.1", gcs_port))
-        gcs.keep("ATTITUDE")
+        gcs.keep("ATTITUDE", "GLOBAL_POSITION_INT")
         try:
-            t0 = time.monotonic()
-            try:  # before SITL: its start-up does not take the CPU from SITL's boot
-                browser = stack.enter_context(headless_chromium(30.0))
-            except pytest.skip.Exception:  # without Chromium the flight is still measured
-                browser = None
-            t_browser_s = time.monotonic() - t0
             sitl = subprocess.Popen(
                 [str(SITL / "run-copter.sh"), "--loopback-only", "--wipe", "-I",
                  str(free_instance()), "--workdir", str(tmp_path / "sitl"), "--speedup", "3",
@@ -101,8 +98,19 @@ def test_mission_roi_flown_in_auto(tmp_path):
             gcs.pump(15, downloaded, "serve's download of the uploaded mission")
             gcs.arm()  # GUIDED, then take off to 20 m
             assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 20.0) == 0
+            # Chromium starts during the climb (the test waits there anyway; at the boot
+            # or the upload, its CPU made ArduPilot's upload time-outs fire), on a thread:
+            # the ground station keeps reading its socket
+            chromium: dict = {}
+            starter = threading.Thread(target=_start_browser, args=(stack, chromium))
+            starter.start()
             gcs.pump(30, lambda: gcs.last[("GLOBAL_POSITION_INT", 1)].relative_alt > 18500,
                      "20 m")
+            while starter.is_alive():
+                gcs.pump(0.1)
+            if "error" in chromium:
+                raise chromium["error"]
+            browser = chromium.get("browser")  # None: no Chromium (the flight still measured)
             assert served().get("mode") == "neutral"  # no ROI before the mission runs it
             gcs.param("SIM_SPEEDUP", 1)  # the pointing is measured at real time
             assert gcs.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
@@ -117,16 +125,9 @@ def test_mission_roi_flown_in_auto(tmp_path):
             gcs.pump(5, tracking, "serve pointing at the mission's ROI")
             t_track = time.monotonic() - t_roi
             errs, bearing_off = [], []
-            t_page = time.monotonic() + 6.0 if browser is not None else None
-            t_page_s = math.nan
             end = time.monotonic() + 20
             while time.monotonic() < end:
                 gcs.pump(0.1)
-                if t_page is not None and time.monotonic() >= t_page:
-                    t_page = None
-                    t0 = time.monotonic()
-                    _check_page(browser, base, token, gcs, roi, (lat0, lon0, h0))
-                    t_page_s = time.monotonic() - t0
                 errs.append(_error(gcs, gcs.last[("GIMBAL_DEVICE_ATTITUDE_STATUS", 154)],
                                    roi))
                 bearing_off.append(_heading_off(gcs, roi))
@@ -134,8 +135,18 @@ def test_mission_roi_flown_in_auto(tmp_path):
                         gcs.last.get(("MISSION_ITEM_REACHED", 1)) is not None and \
                         gcs.last[("MISSION_ITEM_REACHED", 1)].seq == 4:
                     break
-            if t_page is not None:  # waypoint 4 came first: the page while it hovers there
-                _check_page(browser, base, token, gcs, roi, (lat0, lon0, h0))
+            t_page_s = math.nan
+            if browser is not None:  # the page while it flies on, ROI held (after the
+                t0 = time.monotonic()  # measurement: Chromium's drawing takes CPU)
+                page_out: dict = {}
+                reader = threading.Thread(target=_read_page,
+                                          args=(browser, base, token, page_out))
+                reader.start()
+                while reader.is_alive() and time.monotonic() - t0 < 30:
+                    gcs.pump(0.1)
+                assert not reader.is_alive(), "the page was not read in 30 s"
+                _check_page(page_out, gcs, (lat0, lon0, h0))
+                t_page_s = time.monotonic() - t0
             st = served()
         finally:
             stop(sitl)
@@ -150,8 +161,8 @@ def test_mission_roi_flown_in_auto(tmp_path):
           f"error vs SIMSTATE median {med:.3f} deg, p95 {p95:.3f}, max {errs.max():.3f} "
           f"over {errs.size} samples; vehicle heading minus bearing to the ROI: median "
           f"{np.median(np.abs(bearing_off)):.1f} deg; serve's mission: {mission}; "
-          f"whole test {time.monotonic() - t_start:.1f} s (Chromium's start "
-          f"{t_browser_s:.1f} s, the page's check {t_page_s:.1f} s)")
+          f"whole test {time.monotonic() - t_start:.1f} s (of which the page's check "
+          f"{t_page_s:.1f} s)")
     assert st.get("mode") == "location" and st.get("errors") == 0
     # item 2 applied, once, by the handler of its COMMAND_INT form
     assert [a[0] for a in applied] == [2] and applied[0][2] == M.MAV_RESULT_ACCEPTED
@@ -159,27 +170,57 @@ def test_mission_roi_flown_in_auto(tmp_path):
     assert errs.size >= 20 and med < 0.3 and p95 < 1.0, errs
 
 
-def _check_page(browser, base, token, gcs, roi, home):
-    """The live page mid-flight shows SITL's data: the attitude of its ATTITUDE, its
-    STATUSTEXTs, the vehicle and the ROI where the ground station places them from
-    GLOBAL_POSITION_INT and the uploaded ROI; the page's own geometry against the snapshot
-    it draws (check_pilot_view). A screenshot goes to the artifacts."""
-    browser.get(f"{base}/?token={token}")  # the printed URL: the cookie, then the page
-    end = time.monotonic() + 5.0
-    while time.monotonic() < end and int(browser.execute_script(
-            "return document.body.getAttribute('data-updates')") or 0) < 3:
-        gcs.pump(0.05)
-    gcs.pump(0.2)  # what arrived meanwhile: the ground station's latest
-    page, st = snapshot_pair(browser, base, token, PILOT_SCRIPT)
+def _start_browser(stack, out: dict) -> None:
+    """``out["browser"]``: a headless Chromium quit by ``stack`` (None without one, the
+    page then not checked); ``out["error"]`` where it must be there and is not."""
+    try:
+        out["browser"] = stack.enter_context(headless_chromium(30.0))
+    except pytest.skip.Exception:
+        out["browser"] = None
+    except BaseException as e:  # noqa: BLE001 - pytest.fail's, raised again by the test
+        out["error"] = e
+
+
+def _read_page(browser, base, token, out: dict) -> None:
+    """Open the live page (the printed URL: the cookie, then the page), read it with the
+    /status.json snapshot it draws, save its screenshot: ``out["page"], out["st"]`` (or
+    ``out["error"]``). Run on a thread: the ground station keeps reading its socket
+    meanwhile (a pause of a second overflows its receive buffer and loses messages)."""
+    try:
+        browser.get(f"{base}/?token={token}")
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and int(browser.execute_script(
+                "return document.body.getAttribute('data-updates')") or 0) < 3:
+            time.sleep(0.05)
+        out["page"], out["st"] = snapshot_pair(browser, base, token, PILOT_SCRIPT)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(str(ARTIFACTS / "live_page_sitl.png"))
+        out["log"] = browser.get_log("browser")
+    except Exception as e:  # noqa: BLE001 - raised again on the test's thread
+        out["error"] = e
+
+
+def _check_page(out: dict, gcs, home) -> None:
+    """The page read mid-flight showed SITL's data: the attitude of its ATTITUDE and the
+    vehicle of its GLOBAL_POSITION_INT at the time stamp of the attitude sample shown, its
+    STATUSTEXTs, the ROI as uploaded, the boresight's bearing to it; and the page's own
+    geometry the snapshot it drew (check_pilot_view)."""
+    if "error" in out:
+        raise out["error"]
+    page, st = out["page"], out["st"]
     check_pilot_view(page, st)
-    # SITL's ATTITUDE (10 Hz here) at the time stamp of the sample the page shows
+    assert not [e for e in out["log"] if e["level"] == "SEVERE"], out["log"]
     t_ms = st["vehicle_attitude_deg"]["time_boot_ms"]
-    gcs.pump(1.0, lambda: gcs.history["ATTITUDE"][-1].time_boot_ms >= t_ms, "a later ATTITUDE")
-    atts = [a for a in gcs.history["ATTITUDE"] if a.get_srcComponent() == 1]
-    k = next(i for i, a in enumerate(atts) if a.time_boot_ms >= t_ms)
-    assert k > 0, "the page's sample is older than the ground station's history"
-    a0, a1 = atts[k - 1], atts[k]
-    w = (t_ms - a0.time_boot_ms) / max(a1.time_boot_ms - a0.time_boot_ms, 1)
+    gcs.pump(5.0, lambda: all(gcs.history[t][-1].time_boot_ms >= t_ms for t in
+                              ("ATTITUDE", "GLOBAL_POSITION_INT")), "later samples")
+
+    def around(kind):  # the two messages around t_ms and the weight of the second
+        ms = [m for m in gcs.history[kind] if m.get_srcComponent() == 1]
+        k = next(i for i, m in enumerate(ms) if m.time_boot_ms >= t_ms)
+        assert k > 0, f"the page's sample is older than the ground station's {kind}s"
+        m0, m1 = ms[k - 1], ms[k]
+        return m0, m1, (t_ms - m0.time_boot_ms) / max(m1.time_boot_ms - m0.time_boot_ms, 1)
+    a0, a1, w = around("ATTITUDE")  # 10 Hz here
 
     def at(name):
         x0, x1 = getattr(a0, name), getattr(a1, name)
@@ -187,22 +228,21 @@ def _check_page(browser, base, token, gcs, roi, home):
     assert angdiff(num(page["heading"]), at("yaw") % 360.0) < 1.0
     assert num(page["pitch"]) == pytest.approx(at("pitch"), abs=1.0)
     assert num(page["roll"]) == pytest.approx(at("roll"), abs=1.0)
-    shown = [c[1][2] for c in page["texts"]]
-    gcs.pump(0.3)  # the ground station's copies of the newest, if they are still on the way
-    assert shown and all(t in gcs.texts for t in shown), (shown, gcs.texts[-10:])
+    g0, g1, w = around("GLOBAL_POSITION_INT")  # 5 Hz here
+    v = (1 - w) * np.array(pymap3d.geodetic2enu(g0.lat * 1e-7, g0.lon * 1e-7, g0.alt * 1e-3,
+                                                *home)) + \
+        w * np.array(pymap3d.geodetic2enu(g1.lat * 1e-7, g1.lon * 1e-7, g1.alt * 1e-3, *home))
     tv = st["top_view"]
-    g = gcs.last[("GLOBAL_POSITION_INT", 1)]
-    v = pymap3d.geodetic2enu(g.lat * 1e-7, g.lon * 1e-7, g.alt * 1e-3, *home)
     assert tv["origin"] == "home"
-    # GLOBAL_POSITION_INT at 5 Hz here, the vehicle at <= 5 m/s: <= ~1.5 m apart in time
-    assert tv["vehicle_enu_m"] == pytest.approx(v, abs=2.5)
+    # serve's is its last GLOBAL_POSITION_INT (<= 0.2 s before the sample), at <= 5 m/s
+    assert tv["vehicle_enu_m"] == pytest.approx(v, abs=1.5)
     assert tv["target_enu_m"] == pytest.approx((120.0, 0.0, 0.0), abs=0.5)  # as uploaded
-    assert angdiff(tv["boresight_deg"]["azimuth"], _true_los(gcs, roi)[1]) < 1.0
+    bearing = math.degrees(math.atan2(120.0 - v[0], -v[1]))
+    assert angdiff(tv["boresight_deg"]["azimuth"], bearing) < 1.0
     assert st["target_error_deg"] < 0.5
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    browser.save_screenshot(str(ARTIFACTS / "live_page_sitl.png"))
-    severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
-    assert not severe, severe
+    shown = [c[1][2] for c in page["texts"]]
+    # each one SITL sent: the ground station got it too (routed byte for byte)
+    assert shown and all(t in gcs.texts for t in shown), (shown, gcs.texts[-10:])
 
 
 def _true_los(gcs, target):
