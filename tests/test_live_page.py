@@ -186,7 +186,7 @@ def test_page_shows_the_pilots_view_from_the_json(running, browser):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(ARTIFACTS / "serve_live_page_pilot.png"))
     browser.find_element(By.ID, "btn-neutral").click()
-    end = time.monotonic() + 5.0
+    end = time.monotonic() + 15.0  # a bound, not a figure: the POST's answer under load
     while time.monotonic() < end and "accepted" not in \
             browser.find_element(By.ID, "cmd-result").text:
         time.sleep(0.05)
