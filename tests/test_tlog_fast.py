@@ -263,3 +263,23 @@ def test_signed_truncated_and_mixed_frames_read_as_pymavlink(v2, tmp_path):
         except (AttributeError, IndexError):
             continue
         assert_same_messages(ref, q)
+
+
+def test_auto_reads_small_tlogs_with_pymavlink_until_the_kernels_pay(monkeypatch):
+    # in a process without the kernels loaded, 'auto' reads small tlogs with pymavlink
+    # until it has read PY_READ_MAX_BYTES so, then with the fast reader
+    monkeypatch.setattr(tl, "_fast_loaded", lambda: False)
+    monkeypatch.setattr(tl, "_PY_READ", {"bytes": 0})
+    used = []
+    for name in ("_decode", "_decode_fast"):
+        real = getattr(tl, name)
+        monkeypatch.setattr(tl, name, lambda *a, real=real, name=name: (used.append(name),
+                                                                          real(*a))[1])
+    size = SMALL.stat().st_size
+    n_py = -(-tl.PY_READ_MAX_BYTES // size)
+    for _ in range(n_py + 2):
+        tl.load_tlog(SMALL)
+    assert used == ["_decode"] * n_py + ["_decode_fast"] * 2
+    used.clear()
+    tl.load_tlog(SMALL, reader="pymavlink")
+    assert used == ["_decode"]

@@ -21,7 +21,7 @@ import math
 import os
 import struct
 import sys
-from collections import Counter, defaultdict
+from collections import defaultdict
 
 import numpy as np
 
@@ -53,6 +53,18 @@ _TYPES = [
     "HEARTBEAT",
 ]
 _ATT = ("ATTITUDE", "ATTITUDE_QUATERNION")
+#: The fields read of each type (and ``time_boot_ms`` where a type has it: the timeline).
+_USED = {
+    "ATTITUDE": ("roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"),
+    "ATTITUDE_QUATERNION": ("q1", "q2", "q3", "q4"),
+    "GPS_RAW_INT": ("lat", "lon", "alt", "fix_type", "satellites_visible"),
+    "GLOBAL_POSITION_INT": ("lat", "lon", "alt"),
+    "MOUNT_STATUS": ("pointing_a", "pointing_b", "pointing_c", "mount_id"),
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": ("q", "flags", "delta_yaw", "gimbal_device_id"),
+    "SYSTEM_TIME": (),
+    "HEARTBEAT": ("type", "autopilot"),
+}
+_META = ("_sysid", "_compid", "_timestamp", "_seq", "time_boot_ms")
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_TLOG_READER"
@@ -140,26 +152,43 @@ def _fast_loaded() -> bool:
     return mod is not None and bool(mod._read.signatures)
 
 
+#: Bytes of small tlogs ``"auto"`` has read with pymavlink in this process (see
+#: :func:`_fast_worth_it`).
+_PY_READ = {"bytes": 0}
+
+
+def _fast_worth_it(size: int) -> bool:
+    """For ``"auto"`` on a small tlog of ``size`` bytes: read it with the fast reader? Yes
+    once its kernels are loaded, and once this process has read :data:`PY_READ_MAX_BYTES`
+    with pymavlink (a process that reads many small tlogs pays the kernels' load once, as it
+    would for one big tlog); else no, and the bytes are counted."""
+    if _fast_loaded() or _PY_READ["bytes"] >= PY_READ_MAX_BYTES:
+        return True
+    _PY_READ["bytes"] += size
+    return False
+
+
 def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
     """Record reader: the vehicle's needed MAVLink messages of a tlog, on one timeline.
 
     The stages, in order: check the stamp + packet sequence (:func:`_check_packets`),
-    decode the messages (:func:`_decode_fast` or :func:`_decode`, by ``reader``: module
-    doc), keep the vehicle's (:func:`_vehicle_rows`), put every row on one timeline
-    (:func:`_timeline`), then the streams from the rows of each type (:func:`_attitude`,
-    :func:`_gyro`, :func:`_positions`, :func:`_gimbal_devices`, :func:`_mounts`).
+    decode the messages into columns per type (:func:`_decode_fast` or :func:`_decode`, by
+    ``reader``: module doc), keep the vehicle's (:func:`_vehicle`), put every message on one
+    timeline (:func:`_timeline`), then the streams from the columns of each type
+    (:func:`_attitude`, :func:`_gyro`, :func:`_positions`, :func:`_gimbal_devices`,
+    :func:`_mounts`).
     """
     p = os.fspath(path)
     how = reader_choice(reader, READER_ENV, "tlog")
     with open(p, "rb") as f:
         data = f.read()
-    if how == "auto" and len(data) <= PY_READ_MAX_BYTES and not _fast_loaded():
+    if how == "auto" and len(data) <= PY_READ_MAX_BYTES and not _fast_worth_it(len(data)):
         how = "pymavlink"
     walk, warns = _check_packets(p, data, fast=how != "pymavlink")
-    rows = None
+    msgs = None
     if how != "pymavlink":
         try:
-            rows, n = _decode_fast(p, progress)
+            msgs, n = _decode_fast(p, progress)
         except LogFormatError:  # refused: pymavlink reads it (auto), or says why
             if how == "fast":
                 raise
@@ -168,21 +197,19 @@ def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
                 raise
             warns.append(f"the fast tlog reader failed ({type(e).__name__}: {e}); "
                          "read with pymavlink")
-    if rows is None:
-        rows, n = _decode(p, data, walk, progress)
-    rows, sysid, compid = _vehicle_rows(p, rows, warns)
-    time, session, sessions = _timeline(p, rows, compid)
+    if msgs is None:
+        msgs, n = _decode(p, data, walk, progress)
+    msgs, kept, sysid, compid = _vehicle(p, msgs, n, warns)
+    time, session, sessions = _timeline(p, msgs, kept, compid)
     meta: dict = {"system_id": int(sysid), "component_id": int(compid), "messages_read": n,
                   "tlog_packets": walk["packets"]}
-    by: dict[str, list[int]] = defaultdict(list)
-    for i, r in enumerate(rows):
-        by[r[0]].append(i)
-    idx, C, source = _attitude(rows, by)
-    gps_raw, fused = _positions(rows, by, time, compid)
-    hb = [rows[i][5] for i in by.get("HEARTBEAT", []) if rows[i][2] == compid]
-    if hb:
-        meta["mav_type"] = int(hb[0].type)
-        meta["autopilot"] = int(hb[0].autopilot)
+    idx, C, source = _attitude(msgs)
+    gps_raw, fused = _positions(msgs, time, compid)
+    hb = msgs.get("HEARTBEAT")
+    if hb is not None and (hb["_compid"] == compid).any():
+        first = int(np.argmax(hb["_compid"] == compid))
+        meta["mav_type"] = int(hb["type"][first])
+        meta["autopilot"] = int(hb["autopilot"][first])
     ardupilot = meta.get("autopilot") == _MAV_AUTOPILOT_ARDUPILOTMEGA
     return LogRecords(
         path=p,
@@ -194,8 +221,8 @@ def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
         sessions=sessions,
         gps=gps_raw,
         fused=fused,
-        gyro=_gyro(rows, by, time),
-        gimbals=_gimbal_devices(rows, by, time) + _mounts(rows, by, time, ardupilot),
+        gyro=_gyro(msgs, time),
+        gimbals=_gimbal_devices(msgs, time) + _mounts(msgs, time, ardupilot),
         warnings=warns,
         meta=meta,
     )
@@ -233,9 +260,9 @@ def _check_packets(p: str, data: bytes, fast: bool = False) -> tuple[dict, list[
     return walk, warns
 
 
-def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[list[tuple], int]:
-    """The :data:`_TYPES` rows of the file through pymavlink's ``mavmmaplog`` (see
-    :func:`_messages`); the map is closed before this returns."""
+def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[dict, int]:
+    """:func:`_decode_fast`'s columns through pymavlink's ``mavmmaplog`` (the messages of
+    :func:`_messages`, then :func:`_columns`); the map is closed before this returns."""
     from pymavlink import mavutil
 
     try:
@@ -246,78 +273,116 @@ def _decode(p: str, data: bytes, walk: dict, progress) -> tuple[list[tuple], int
             f"{walk['packets']} complete packet(s) in {len(data)} byte(s)"
         ) from None
     try:  # the messages are decoded copies: nothing below needs the file or its map
-        return _messages(m, max(len(data), 1), progress)
+        rows, n = _messages(m, max(len(data), 1), progress)
     finally:
         m.close()
+    return _columns(rows), n
 
 
-@functools.lru_cache(maxsize=32)
-def _record_type(typ: str, names: tuple):
-    from collections import namedtuple
+def _columns(rows: list[tuple]) -> dict:
+    """:func:`_messages`' rows as :func:`_decode_fast`'s columns: per type, the values of
+    its :data:`_USED` fields and ``time_boot_ms`` (those it has) and ``_sysid``,
+    ``_compid``, ``_timestamp``, ``_seq`` (the row's position)."""
+    by: dict[str, list[int]] = defaultdict(list)
+    for i, r in enumerate(rows):
+        by[r[0]].append(i)
+    out = {}
+    for typ, ii in by.items():
+        ms = [rows[i][5] for i in ii]
+        cols = {name: np.array([getattr(m, name) for m in ms])
+                for name in ("time_boot_ms", *_USED[typ]) if hasattr(ms[0], name)}
+        cols["_sysid"] = np.array([rows[i][1] for i in ii], dtype=np.int64)
+        cols["_compid"] = np.array([rows[i][2] for i in ii], dtype=np.int64)
+        cols["_timestamp"] = np.array([rows[i][3] for i in ii], dtype=np.float64)
+        cols["_seq"] = np.array(ii, dtype=np.int64)
+        out[typ] = cols
+    return out
 
-    return namedtuple(typ, names)
 
-
-def _decode_fast(p: str, progress) -> tuple[list[tuple], int]:
-    """The rows of :func:`_decode` (the same messages, values and order) through
-    :func:`steadyaim.io.logs.tlog_fast.read_records`; each ``msg`` is a named tuple of
-    the message's fields."""
+def _decode_fast(p: str, progress) -> tuple[dict, int]:
+    """The messages of :func:`_decode` (the same messages, values and order) through
+    :func:`steadyaim.io.logs.tlog_fast.read_records`: its columns per type (those of
+    :data:`_USED`, ``time_boot_ms`` and the message's ids, stamp and position)."""
     from steadyaim.io.logs.tlog_fast import read_records
 
     r = read_records(p, _TYPES)
     if progress:
         progress(50, 100)
-    rows: list = [None] * len(r.order)
-    for typ, cols in r.messages.items():
-        names = [k for k in cols if not k.startswith("_")]
-        msgs = map(_record_type(typ, tuple(names))._make,
-                   zip(*(cols[k].tolist() for k in names)))
-        boot = (cols["time_boot_ms"] / 1e3).tolist() if "time_boot_ms" in cols else None
-        for j, (i, s, c, t, m) in enumerate(zip(cols["_seq"].tolist(), cols["_sysid"].tolist(),
-                                                cols["_compid"].tolist(),
-                                                cols["_timestamp"].tolist(), msgs)):
-            rows[i] = (typ, s, c, t, boot[j] if boot is not None else math.nan, m)
-    return rows, len(rows)
+    return ({t: {k: v for k, v in cols.items() if k in _META or k in _USED[t]}
+             for t, cols in r.messages.items()}, len(r.order))
 
 
-def _vehicle_rows(p: str, rows: list[tuple], warns: list[str]) -> tuple[list[tuple], int, int]:
-    """The rows of the vehicle (the system that sent most attitude messages) and its
-    system and attitude component ids; attitude rows of its other components (a gimbal
+def _vehicle(p: str, msgs: dict, n: int, warns: list[str]) -> tuple[dict, int, int, int]:
+    """The columns of the vehicle (the system that sent most attitude messages; of equal
+    counts the first to send one), renumbered (``_seq``) over the ``kept`` messages, and its
+    system and attitude component ids; attitude messages of its other components (a gimbal
     controller's own ``ATTITUDE``) are dropped, with a warning."""
-    counts = Counter(r[1] for r in rows if r[0] in _ATT)
-    if not counts:
+    att = [msgs[t] for t in _ATT if t in msgs]
+    if not att:
         raise LogFormatError(f"{p}: telemetry log has no ATTITUDE / ATTITUDE_QUATERNION messages")
-    sysid = counts.most_common(1)[0][0]
-    rows = [r for r in rows if r[1] == sysid]
-    if len(counts) > 1:
-        warns.append(f"several vehicles in the log (system ids {sorted(counts)}); using {sysid}")
-    comps = Counter(r[2] for r in rows if r[0] in _ATT)
-    compid = comps.most_common(1)[0][0]
+    sys_all = np.zeros(n, dtype=np.int64)
+    comp_all = np.zeros(n, dtype=np.int64)
+    is_att = np.zeros(n, dtype=bool)
+    for t, cols in msgs.items():
+        sys_all[cols["_seq"]] = cols["_sysid"]
+        comp_all[cols["_seq"]] = cols["_compid"]
+        is_att[cols["_seq"]] = t in _ATT
+    systems = _most_first(sys_all[is_att])
+    sysid = systems[0][0]
+    keep = sys_all == sysid
+    if len(systems) > 1:
+        warns.append(f"several vehicles in the log (system ids {sorted(s for s, _ in systems)}); "
+                     f"using {sysid}")
+    comps = _most_first(comp_all[is_att & keep])
+    compid = comps[0][0]
     if len(comps) > 1:
-        other = sorted(c for c in comps if c != compid)
+        other = sorted(c for c, _ in comps if c != compid)
         warns.append(
             f"attitude from component {compid} of system {sysid}; "
-            f"{sum(comps[c] for c in other)} ATTITUDE message(s) of component(s) {other} ignored"
+            f"{sum(k for c, k in comps if c != compid)} ATTITUDE message(s) of component(s) "
+            f"{other} ignored"
         )
-        rows = [r for r in rows if r[0] not in _ATT or r[2] == compid]
-    return rows, sysid, compid
+        keep &= ~is_att | (comp_all == compid)
+    if keep.all():
+        return msgs, n, sysid, compid
+    new = np.cumsum(keep) - 1
+    out = {}
+    for t, cols in msgs.items():
+        k = keep[cols["_seq"]]
+        if k.any():
+            out[t] = {name: v[k] for name, v in cols.items()}
+            out[t]["_seq"] = new[cols["_seq"][k]]
+    return out, int(keep.sum()), sysid, compid
 
 
-def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.ndarray, list]:
-    """``(time, session, sessions)`` of every row: the autopilot's boot clock, boot
-    sessions placed by the receive wall clock (module doc)."""
-    wall = np.array([r[3] for r in rows])
-    boot = np.array([r[4] if r[2] == compid else math.nan for r in rows])
+def _most_first(ids: np.ndarray) -> list[tuple[int, int]]:
+    """``[(id, count), ...]`` of ``ids`` by count, most first, equal counts in order of
+    first appearance (``Counter(ids).most_common()``)."""
+    u, first, counts = np.unique(ids, return_index=True, return_counts=True)
+    order = np.lexsort((first, -counts))
+    return [(int(u[i]), int(counts[i])) for i in order]
+
+
+def _timeline(p: str, msgs: dict, n: int, compid: int) -> tuple[np.ndarray, np.ndarray, list]:
+    """``(time, session, sessions)`` of each of the ``n`` messages (by ``_seq``): the
+    autopilot's boot clock, boot sessions placed by the receive wall clock (module doc)."""
+    wall = np.empty(n)
+    boot = np.full(n, math.nan)
+    for cols in msgs.values():
+        wall[cols["_seq"]] = cols["_timestamp"]
+        if "time_boot_ms" in cols:
+            own = cols["_compid"] == compid
+            boot[cols["_seq"][own]] = cols["time_boot_ms"][own] / 1e3
     ap = np.flatnonzero(np.isfinite(boot) & np.isfinite(wall))
     if ap.size == 0:
         raise LogFormatError(f"{p}: no autopilot message with a boot time (time_boot_ms)")
     s_ap = boot_sessions(boot[ap])
     sessions = place_sessions(s_ap, boot[ap], wall[ap])
     tl_ap = shift_times(boot[ap], s_ap, sessions)
-    # every other row: the session of the latest autopilot row before it — or of the next
-    # one, across a reboot, when its wall time is nearer that — and that row's time plus
-    # the wall-clock time between them
-    k_of = np.clip(np.searchsorted(ap, np.arange(len(rows)), side="right") - 1, 0, None)
+    # every other message: the session of the latest autopilot one before it — or of the
+    # next one, across a reboot, when its wall time is nearer that — and that one's time
+    # plus the wall-clock time between them
+    k_of = np.clip(np.searchsorted(ap, np.arange(n), side="right") - 1, 0, None)
     nxt = np.minimum(k_of + 1, ap.size - 1)
     across = (
         ~np.isfinite(boot)
@@ -331,107 +396,114 @@ def _timeline(p: str, rows: list[tuple], compid: int) -> tuple[np.ndarray, np.nd
         shift_times(boot, session, sessions),
         tl_ap[k_of] + (wall - wall[ap[k_of]]),
     )
-    before = np.arange(len(rows)) < ap[0]  # rows before the first autopilot time
+    before = np.arange(n) < ap[0]  # messages before the first autopilot time
     time[before] = tl_ap[0] + (wall[before] - wall[ap[0]])
     return time, session, sessions
 
 
-def _attitude(rows: list[tuple], by: dict) -> tuple[np.ndarray, np.ndarray, str]:
-    """``(row indices, C_body_from_geo, source)``: ``ATTITUDE_QUATERNION`` (non-degenerate
-    quaternions) if the log has it, else ``ATTITUDE``."""
-    if by.get("ATTITUDE_QUATERNION"):
-        idx = np.array(by["ATTITUDE_QUATERNION"])
-        q = np.array([[rows[i][5].q1, rows[i][5].q2, rows[i][5].q3, rows[i][5].q4] for i in idx])
+def _attitude(msgs: dict) -> tuple[np.ndarray, np.ndarray, str]:
+    """``(message indices, C_body_from_geo, source)``: ``ATTITUDE_QUATERNION``
+    (non-degenerate quaternions) if the log has it, else ``ATTITUDE``."""
+    aq = msgs.get("ATTITUDE_QUATERNION")
+    if aq is not None:
+        q = np.column_stack([np.asarray(aq[k], dtype=np.float64) for k in ("q1", "q2", "q3",
+                                                                          "q4")])
         good = np.linalg.norm(q, axis=-1) > 0.5
-        idx, q = idx[good], q[good]
-        C = attitude_from_quat(q, order="wxyz")
-        return idx, C, "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
-    idx = np.array(by["ATTITUDE"])
-    ypr = np.array([[rows[i][5].yaw, rows[i][5].pitch, rows[i][5].roll] for i in idx])
-    C = attitude_matrix(ypr[:, 0], ypr[:, 1], ypr[:, 2], sequence="ned-zyx")
-    return idx, C, "ATTITUDE roll/pitch/yaw (radians, aerospace ZYX)"
+        C = attitude_from_quat(q[good], order="wxyz")
+        return aq["_seq"][good], C, "ATTITUDE_QUATERNION q1..q4 (q_ned_from_frd, wxyz)"
+    a = msgs["ATTITUDE"]
+    C = attitude_matrix(*(np.asarray(a[k], dtype=np.float64) for k in ("yaw", "pitch", "roll")),
+                        sequence="ned-zyx")
+    return a["_seq"], C, "ATTITUDE roll/pitch/yaw (radians, aerospace ZYX)"
 
 
-def _gyro(rows: list[tuple], by: dict, time: np.ndarray) -> dict | None:
+def _gyro(msgs: dict, time: np.ndarray) -> dict | None:
     """``ATTITUDE`` body rates (FRD) turned to x right / y forward / z up."""
-    if not by.get("ATTITUDE"):
+    a = msgs.get("ATTITUDE")
+    if a is None:
         return None
-    ia = np.array(by["ATTITUDE"])
-    w = np.array([[rows[i][5].rollspeed, rows[i][5].pitchspeed, rows[i][5].yawspeed] for i in ia])
+    w = np.column_stack([np.asarray(a[k], dtype=np.float64)
+                         for k in ("rollspeed", "pitchspeed", "yawspeed")])
     return dict(
-        time=time[ia], rates_body=w @ C_RFU_FROM_FRD.T,
+        time=time[a["_seq"]], rates_body=w @ C_RFU_FROM_FRD.T,
         source="ATTITUDE rollspeed/pitchspeed/yawspeed",
     )
 
 
-def _position(msgs: list, time: np.ndarray, source: str) -> dict:
+def _position(cols: dict, sel, time: np.ndarray, source: str) -> dict:
     """``lat``/``lon`` (1e-7 deg) and ``alt`` (mm MSL) of ``GPS_RAW_INT`` or
-    ``GLOBAL_POSITION_INT`` messages, in degrees and metres."""
+    ``GLOBAL_POSITION_INT`` messages (``sel`` of the type's columns), in degrees and
+    metres."""
     return dict(
-        time=time,
-        lat_deg=np.array([x.lat for x in msgs]) * 1e-7,
-        lon_deg=np.array([x.lon for x in msgs]) * 1e-7,
-        alt_m=np.array([x.alt for x in msgs]) * 1e-3,
+        time=time[cols["_seq"][sel]],
+        lat_deg=cols["lat"][sel] * 1e-7,
+        lon_deg=cols["lon"][sel] * 1e-7,
+        alt_m=cols["alt"][sel] * 1e-3,
         source=source,
     )
 
 
-def _positions(rows: list[tuple], by: dict, time: np.ndarray, compid: int):
+def _positions(msgs: dict, time: np.ndarray, compid: int):
     """``(gps, fused)``: the ``GPS_RAW_INT`` fixes with their fix type and satellites, and
     the autopilot's ``GLOBAL_POSITION_INT`` (None where the log has none)."""
     gps_raw = None
-    if by.get("GPS_RAW_INT"):
-        ig = np.array(by["GPS_RAW_INT"])
-        g = [rows[i][5] for i in ig]
-        gps_raw = _position(g, time[ig], "GPS_RAW_INT")
-        gps_raw["fix_type"] = np.array([x.fix_type for x in g], dtype=int)
-        gps_raw["n_sats"] = np.array([x.satellites_visible for x in g], dtype=int)
+    g = msgs.get("GPS_RAW_INT")
+    if g is not None:
+        gps_raw = _position(g, slice(None), time, "GPS_RAW_INT")
+        gps_raw["fix_type"] = g["fix_type"].astype(int)
+        gps_raw["n_sats"] = g["satellites_visible"].astype(int)
     fused = None
-    gp = [i for i in by.get("GLOBAL_POSITION_INT", []) if rows[i][2] == compid]
-    if gp:
-        fused = _position([rows[i][5] for i in gp], time[gp], "GLOBAL_POSITION_INT")
+    gp = msgs.get("GLOBAL_POSITION_INT")
+    if gp is not None and (gp["_compid"] == compid).any():
+        fused = _position(gp, gp["_compid"] == compid, time, "GLOBAL_POSITION_INT")
     return gps_raw, fused
 
 
-def _per_device(rows: list[tuple], by: dict, typ: str, id_field: str) -> list:
-    """The ``typ`` rows per device, ``[((component, device id), row indices), ...]`` in
-    order of the pair; a message without ``id_field`` (an older dialect) is device 0."""
-    dev: dict[tuple, list[int]] = defaultdict(list)
-    for i in by.get(typ, []):
-        dev[(rows[i][2], int(getattr(rows[i][5], id_field, 0) or 0))].append(i)
-    return sorted(dev.items())
+def _per_device(msgs: dict, typ: str, id_field: str) -> list:
+    """The ``typ`` messages per device, ``[((component, device id), positions in the
+    type's columns), ...]`` in order of the pair; a message without ``id_field`` (an older
+    dialect) is device 0."""
+    cols = msgs.get(typ)
+    if cols is None:
+        return []
+    comp = cols["_compid"]
+    dev = cols[id_field] if id_field in cols else np.zeros_like(comp)
+    pairs = sorted({(int(c), int(d)) for c, d in zip(comp.tolist(), dev.tolist())})
+    return [(pair, np.flatnonzero((comp == pair[0]) & (dev == pair[1]))) for pair in pairs]
 
 
-def _gimbal_devices(rows: list[tuple], by: dict, time: np.ndarray) -> list[dict]:
+def _gimbal_devices(msgs: dict, time: np.ndarray) -> list[dict]:
     """One gimbal record per device (source component, ``gimbal_device_id``) of the
-    ``GIMBAL_DEVICE_ATTITUDE_STATUS`` rows."""
+    ``GIMBAL_DEVICE_ATTITUDE_STATUS`` messages."""
     out = []
-    devices = _per_device(rows, by, "GIMBAL_DEVICE_ATTITUDE_STATUS", "gimbal_device_id")
-    for (comp, gid), ii in devices:
-        g = [rows[i][5] for i in ii]
+    cols = msgs.get("GIMBAL_DEVICE_ATTITUDE_STATUS")
+    for (comp, gid), ii in _per_device(msgs, "GIMBAL_DEVICE_ATTITUDE_STATUS",
+                                       "gimbal_device_id"):
         name = f"component {comp}" + (f" gimbal {gid}" if gid else "")
+        dy = (np.asarray(cols["delta_yaw"], dtype=np.float64)[ii] if "delta_yaw" in cols
+              else np.full(ii.size, math.nan))
         out.append(gimbal_device_record(
-            time[ii],
-            np.array([list(x.q) for x in g], dtype=np.float64),
-            [int(x.flags) for x in g],
-            np.array([float(getattr(x, "delta_yaw", math.nan)) for x in g]),
+            time[cols["_seq"][ii]],
+            np.asarray(cols["q"], dtype=np.float64)[ii],
+            cols["flags"][ii].astype(np.int64),
+            dy,
             device=name, source=f"GIMBAL_DEVICE_ATTITUDE_STATUS q ({name})",
         ))
     return out
 
 
-def _mounts(rows: list[tuple], by: dict, time: np.ndarray, ardupilot: bool) -> list[dict]:
+def _mounts(msgs: dict, time: np.ndarray, ardupilot: bool) -> list[dict]:
     """One gimbal record per (source component, ``mount_id``) of the ``MOUNT_STATUS``
-    rows: body frame from an ArduPilot vehicle, else unknown (module doc)."""
+    messages: body frame from an ArduPilot vehicle, else unknown (module doc)."""
     out = []
-    for (comp, mid), ii in _per_device(rows, by, "MOUNT_STATUS", "mount_id"):
-        g = [rows[i][5] for i in ii]
+    cols = msgs.get("MOUNT_STATUS")
+    for (comp, mid), ii in _per_device(msgs, "MOUNT_STATUS", "mount_id"):
         name = f"component {comp} mount {mid}"
         out.append(dict(
-            time=time[ii],
-            pitch=np.deg2rad([x.pointing_a / 100.0 for x in g]),
-            roll=np.deg2rad([x.pointing_b / 100.0 for x in g]),
-            yaw=np.deg2rad([x.pointing_c / 100.0 for x in g]),
+            time=time[cols["_seq"][ii]],
+            pitch=np.deg2rad(cols["pointing_a"][ii] / 100.0),
+            roll=np.deg2rad(cols["pointing_b"][ii] / 100.0),
+            yaw=np.deg2rad(cols["pointing_c"][ii] / 100.0),
             frame="body" if ardupilot else "unknown", device=name,
             source="MOUNT_STATUS pointing_a/b/c (pitch/roll/yaw, cdeg"
             + (", ArduPilot: yaw relative to the vehicle)" if ardupilot else ")"),

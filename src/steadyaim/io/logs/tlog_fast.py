@@ -132,7 +132,8 @@ def _recv_msg(data, buf, st, ft, known, crcx):  # pragma: no cover - compiled
             need = 1
         take = min(need, n - pos)
         if bidx > 0:  # keep the unparsed bytes at the front (pymavlink's buffer, moved)
-            buf[:blen - bidx] = buf[bidx:blen].copy()
+            for j in range(blen - bidx):  # forward: never overwrites a byte still to move
+                buf[j] = buf[bidx + j]
             blen -= bidx
             st[_BIDX] = 0
         buf[blen:blen + take] = data[pos:pos + take]
@@ -321,22 +322,28 @@ def _dialect(name: str):
     return mod, known, crcx, inst
 
 
-@functools.lru_cache(maxsize=64)
 @functools.lru_cache(maxsize=8)
 def _tables(dialect: str, types: tuple):
-    """:func:`_dialect`'s tables, the classes by name, which ids are read (``sel``: 2 =
-    returned, 1 = read by pymavlink, not returned), the wanted types the dialect has and
-    the names by id."""
+    """Everything :func:`read_records` needs of a dialect and a type list, built once per
+    process: :func:`_dialect`'s tables, which ids are read (``sel``: 2 = returned, 1 = read
+    by pymavlink, not returned), per wanted type the dialect has ``(name, id, class, wire
+    dtype)``, and the type names by id (an object array: ``names[ids]``)."""
     mod, known, crcx, inst = _dialect(dialect)
     by_name = {cls.msgname: (k, cls) for k, cls in mod.mavlink_map.items() if k < _NIDS}
     sel = np.zeros(_NIDS, dtype=np.uint8)
     for name in ("HEARTBEAT", "PARAM_VALUE"):  # pymavlink's skip_to_type reads these too
         if name in by_name:
             sel[by_name[name][0]] = 1
-    wanted = [t for t in types if t in by_name]
-    for t in wanted:
-        sel[by_name[t][0]] = 2
-    return known, crcx, inst, by_name, sel, wanted, {k: n for n, (k, _) in by_name.items()}
+    wanted = []
+    for t in types:
+        if t in by_name:
+            k, cls = by_name[t]
+            sel[k] = 2
+            wanted.append((t, k, cls, _dtype(cls)))
+    names = np.empty(_NIDS, dtype=object)
+    for n, (k, _) in by_name.items():
+        names[k] = n
+    return known, crcx, inst, sel, tuple(wanted), names
 
 
 def _dtype(cls) -> np.dtype:
@@ -398,20 +405,17 @@ def read_records(path, types) -> TlogRecords:
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise LogFormatError(f"{p}: empty file")
-    known, crcx, inst, by_name, sel, wanted, id_of = _tables(mavutil.current_dialect,
-                                                             tuple(types))
+    known, crcx, inst, sel, wanted, names = _tables(mavutil.current_dialect, tuple(types))
     ids, src, stamps, starts, lens, store, fail = _read(data, known, crcx, sel, inst)
     if fail >= 0:
         raise LogFormatError(
             f"{p}: telemetry log damaged: the first message of a type at offset {fail} "
             "cannot be read (pymavlink's indexer fails there)")
-    out = TlogRecords(path=p, order=np.array([id_of[i] for i in ids.tolist()], dtype=object))
-    for t in wanted:
-        k, cls = by_name[t]
+    out = TlogRecords(path=p, order=names[ids])
+    for t, k, cls, dt in wanted:
         idx = np.flatnonzero(ids == k)
         if not idx.size:
             continue
-        dt = _dtype(cls)
         rec = _gather(store, starts[idx], lens[idx], dt.itemsize).view(dt).reshape(-1)
         cols: dict = {}
         for name in cls.fieldnames:
