@@ -168,3 +168,41 @@ def test_tlog_attitude_of_another_component_of_the_vehicle_is_not_mixed_in(tmp_p
     np.testing.assert_allclose(log.pitch, 0.05, atol=1e-6)
     np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - 0.1 * np.arange(40)))), 0, atol=1e-6)
     assert any("component(s) [154] ignored" in w for w in log.warnings)
+
+
+def test_median_is_numpys_median():
+    # the loaders' one-partition median: numpy's own value on odd / even / tiny / empty
+    # arrays, with NaN (NaN) and infinities
+    from steadyaim.io.logs._series import median
+
+    rng = np.random.default_rng(4)
+    for n in [0, 1, 2, 3, 4, 5, 10, 11, 1000, 1001]:
+        for k in range(30):
+            x = rng.normal(size=n) * [1.0, 1e-3, 1e6][k % 3]
+            if n and k % 5 == 1:
+                x[rng.integers(n)] = np.nan
+            if n and k % 4 == 2:
+                x[rng.integers(n)] = -np.inf
+            ref = float(np.median(x)) if n else float("nan")
+            got = median(x)
+            assert got == ref or (np.isnan(got) and np.isnan(ref)), (n, k)
+
+
+def test_successive_captures_each_get_their_own_output():
+    # the capture file is kept between captures: each capture sees only what was written
+    # during it, at the fd level and by Python
+    import os
+
+    from steadyaim.io.logs._assemble import captured_output
+
+    with captured_output() as first:
+        os.write(1, b"one\n")
+        print("py one")
+    with captured_output() as second:
+        os.write(2, b"two\n")
+    with captured_output() as outer:
+        os.write(1, b"three\n")
+        with captured_output() as inner:
+            os.write(1, b"four\n")
+    assert first == ["one", "py one"] and second == ["two"]
+    assert inner == ["four"] and outer == ["three", "four"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import io
 import os
 import re
@@ -44,6 +45,7 @@ from steadyaim.io.logs._series import (
     clean_times,
     flag_gps,
     interpolate_positions,
+    median,
 )
 
 __all__ = [
@@ -150,6 +152,26 @@ class LogRecords:
 
 _CAPTURE_LOCK = threading.Lock()
 _CAPTURE: dict = {"depth": 0}
+#: the process's capture file, kept empty between captures (``pid: file``; a forked child
+#: makes its own: the inherited one shares its parent's file offset)
+_CAPTURE_FILE: dict = {}
+
+
+def _capture_file():
+    """This process's capture file (created on first use, a few tens of µs a load saved)."""
+    f = _CAPTURE_FILE.get(os.getpid())
+    if f is None:
+        _CAPTURE_FILE.clear()
+        f = _CAPTURE_FILE[os.getpid()] = tempfile.TemporaryFile(mode="w+b")
+    return f
+
+
+@functools.lru_cache(maxsize=1)
+def _libc():
+    """The C library (its ``fflush``), loaded once."""
+    return ctypes.CDLL(None)
+
+
 #: held while a loader runs captured: threads take turns (see :func:`captured_output`)
 _TURN = threading.RLock()
 
@@ -165,7 +187,7 @@ def _capture_start() -> tuple[int, int]:
             try:
                 sys.stdout.flush()
                 sys.stderr.flush()
-                st["tmp"] = tempfile.TemporaryFile(mode="w+b")
+                st["tmp"] = _capture_file()
                 st["saved"] = [os.dup(1), os.dup(2)]
                 os.dup2(st["tmp"].fileno(), 1)
                 os.dup2(st["tmp"].fileno(), 2)
@@ -185,7 +207,7 @@ def _capture_end(start: tuple[int, int]) -> str:
         st = _CAPTURE
         if st["saved"]:
             with contextlib.suppress(Exception):
-                ctypes.CDLL(None).fflush(None)  # C stdio buffers
+                _libc().fflush(None)  # C stdio buffers
         text = ""
         if st["tmp"] is not None:
             end = os.fstat(st["tmp"].fileno()).st_size
@@ -199,8 +221,9 @@ def _capture_end(start: tuple[int, int]) -> str:
                 os.dup2(st["saved"][1], 2)
                 for fd in st["saved"]:
                     os.close(fd)
-            if st["tmp"] is not None:
-                st["tmp"].close()
+            if st["tmp"] is not None:  # emptied for the next capture
+                os.ftruncate(st["tmp"].fileno(), 0)
+                os.lseek(st["tmp"].fileno(), 0, os.SEEK_SET)
             _CAPTURE.clear()
             _CAPTURE["depth"] = 0
         return text
@@ -505,7 +528,7 @@ def place_sessions(session, boot, ref=None, *, min_gap_s: float = 1.0) -> list[d
         if bk.size == 0:
             continue
         both = sel & np.isfinite(r)
-        off = float(np.median(r[both] - b[both])) if both.any() else None
+        off = median(r[both] - b[both]) if both.any() else None
         if k == 0 or not out:
             shift, how = 0.0, "its own boot clock"
             off0 = off
@@ -558,7 +581,7 @@ def _clean(source, t, label, key, warns, streams) -> np.ndarray:
 
 def _max_gap(t, floor: float = 2.0) -> float:
     """Longest interval interpolated over: five median intervals of ``t``, at least ``floor``."""
-    med = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
+    med = median(t[1:] - t[:-1]) if t.shape[0] > 1 else 1.0
     return max(floor, 5.0 * med)
 
 
@@ -778,15 +801,16 @@ def _fill_from_fused(rec: LogRecords, t, gps, pos: _Positions, warns, streams) -
     accept = True
     if both.any():
         d = falt[both] - pos.alt[both]
+        d_med = median(d)
         fused_info["minus_gps_alt_m"] = {
-            "median": float(np.median(d)),
+            "median": d_med,
             "max_abs": float(np.max(np.abs(d))),
             "rows": int(both.sum()),
         }
-        if abs(float(np.median(d))) > FUSED_ALT_TOLERANCE_M:
+        if abs(d_med) > FUSED_ALT_TOLERANCE_M:
             accept = False
             warns.append(
-                f"fused altitude ({ffix.source}) differs from GPS by {np.median(d):+.1f} m "
+                f"fused altitude ({ffix.source}) differs from GPS by {d_med:+.1f} m "
                 f"(median over {int(both.sum())} rows): not MSL, not used"
             )
     fill = fvalid & ~pos.valid

@@ -228,6 +228,21 @@ class FlightLog:
 # time stamps
 
 
+def median(x) -> float:
+    """``float(np.median(x))`` of a 1-D array, the same value (NaN if it holds a NaN or is
+    empty), from one ``np.partition``: ``np.median``'s own way without its overhead (tens of
+    µs a call, which the loaders' few-thousand-sample streams pay a dozen times a log)."""
+    a = np.asarray(x, dtype=np.float64).reshape(-1)
+    n = a.shape[0]
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    part = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
+    if part[n - 1] != part[n - 1]:  # NaN sorts last
+        return float("nan")
+    return float(part[k] if n % 2 else (part[k - 1] + part[k]) / 2)
+
+
 def sample_interval(t, *, regular_factor: float = 1.5) -> float:
     """Nominal sample interval of strictly increasing stamps ``t`` (s).
 
@@ -242,10 +257,15 @@ def sample_interval(t, *, regular_factor: float = 1.5) -> float:
     if t.shape[0] < 2:
         return float("nan")
     dt = np.diff(t)
-    med = float(np.median(dt))
+    return _regular_mean(dt, median(dt), regular_factor)
+
+
+def _regular_mean(dt: np.ndarray, med: float, regular_factor: float = 1.5) -> float:
+    """:func:`sample_interval` from the intervals ``dt`` and their median ``med``."""
     if not med > 0:
         return float("nan")
-    return float(np.mean(dt[dt <= regular_factor * med]))
+    r = dt[dt <= regular_factor * med]
+    return float(r.sum() / r.shape[0])  # np.mean's sum and division, without its overhead
 
 
 def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
@@ -290,9 +310,9 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     tk = t[keep]
     n_back = int(m - keep.sum() - spikes.sum())
     if tk.shape[0] >= 2:
-        dt = np.diff(tk)
-        med = float(np.median(dt))
-        rate = 1.0 / sample_interval(tk) if med > 0 else float("nan")
+        dt = tk[1:] - tk[:-1]
+        med = median(dt)
+        rate = 1.0 / _regular_mean(dt, med) if med > 0 else float("nan")
         big = np.flatnonzero(dt > gap_factor * med)
         gaps = tuple((float(tk[i]), float(dt[i])) for i in big)
     else:
