@@ -206,3 +206,23 @@ def test_successive_captures_each_get_their_own_output():
             os.write(1, b"four\n")
     assert first == ["one", "py one"] and second == ["two"]
     assert inner == ["four"] and outer == ["three", "four"]
+
+
+def test_a_clean_stream_is_reported_as_the_full_clean_up_reports_it():
+    # clean_times answers a finite strictly increasing stream at once; the full clean-up
+    # (made to run by a NaN stamp appended, which it drops and counts) reports the same
+    from steadyaim.io.logs._series import clean_times
+
+    rng = np.random.default_rng(8)
+    for k in range(40):
+        n = int(rng.integers(2, 400))
+        t = 100.0 + np.cumsum(rng.exponential(0.05, n) + 1e-6)
+        if k % 3 == 0:
+            t[rng.integers(1, n):] += rng.uniform(1.0, 30.0)  # a gap
+        keep, st = clean_times("s", t)
+        keep2, st2 = clean_times("s", np.append(t, np.nan))
+        assert keep.all() and keep2[:-1].all() and not keep2[-1]
+        assert (st.count, st.raw_count, st.n_backwards, st.n_spikes) == (n, n, 0, 0)
+        assert (st2.raw_count, st2.n_backwards) == (n + 1, 1)
+        assert (st.start, st.end, st.rate_hz, st.gaps) == (st2.start, st2.end, st2.rate_hz,
+                                                           st2.gaps)

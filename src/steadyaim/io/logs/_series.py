@@ -295,6 +295,12 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     """
     t = np.asarray(t, dtype=np.float64)
     m = t.shape[0]
+    if m >= 2:
+        d = t[1:] - t[:-1]
+        if d.min() > 0 and np.isfinite(t[0]) and np.isfinite(t[-1]):
+            # the common case: finite and strictly increasing (a NaN would make the min
+            # NaN), nothing to drop — what the steps below find, without them
+            return np.ones(m, dtype=bool), _stats(name, t, d, 0, 0, gap_factor)
     ok = np.isfinite(t)
     spikes = np.zeros(m, dtype=bool)
     if m >= 3:
@@ -308,27 +314,33 @@ def clean_times(name: str, t, *, gap_factor: float = 3.0, spike_s: float = 1.0):
     prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], tc[:-1])))
     keep = cand & (t > prev_max)
     tk = t[keep]
-    n_back = int(m - keep.sum() - spikes.sum())
-    if tk.shape[0] >= 2:
-        dt = tk[1:] - tk[:-1]
+    n_spikes = int(spikes.sum())
+    return keep, _stats(name, tk, tk[1:] - tk[:-1], int(m - keep.sum() - n_spikes), n_spikes,
+                        gap_factor, raw_count=m)
+
+
+def _stats(name: str, tk, dt, n_back: int, n_spikes: int, gap_factor: float,
+           raw_count: int | None = None) -> StreamStats:
+    """:func:`clean_times`' report of the kept stamps ``tk`` (intervals ``dt``)."""
+    n = tk.shape[0]
+    if n >= 2:
         med = median(dt)
         rate = 1.0 / _regular_mean(dt, med) if med > 0 else float("nan")
         big = np.flatnonzero(dt > gap_factor * med)
         gaps = tuple((float(tk[i]), float(dt[i])) for i in big)
     else:
         rate, gaps = float("nan"), ()
-    stats = StreamStats(
+    return StreamStats(
         name=name,
-        count=int(tk.shape[0]),
-        raw_count=int(m),
-        start=float(tk[0]) if tk.shape[0] else float("nan"),
-        end=float(tk[-1]) if tk.shape[0] else float("nan"),
+        count=int(n),
+        raw_count=int(n if raw_count is None else raw_count),
+        start=float(tk[0]) if n else float("nan"),
+        end=float(tk[-1]) if n else float("nan"),
         rate_hz=rate,
         n_backwards=n_back,
-        n_spikes=int(spikes.sum()),
+        n_spikes=n_spikes,
         gaps=gaps,
     )
-    return keep, stats
 
 
 def _time_warning(label: str, s: StreamStats) -> list[str]:
