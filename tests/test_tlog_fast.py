@@ -283,3 +283,15 @@ def test_auto_reads_small_tlogs_with_pymavlink_until_the_kernels_pay(monkeypatch
     used.clear()
     tl.load_tlog(SMALL, reader="pymavlink")
     assert used == ["_decode"]
+
+
+def test_fields_limits_the_columns_returned_not_the_messages():
+    full = read_records(SMALL, tl._TYPES)
+    some = read_records(SMALL, tl._TYPES, fields={"ATTITUDE": ("roll", "no_such_field")})
+    assert list(some.order) == list(full.order)
+    assert set(some.messages["ATTITUDE"]) == {"roll", "_sysid", "_compid", "_timestamp", "_seq"}
+    for t, cols in full.messages.items():
+        for k, v in some.messages[t].items():
+            assert np.array_equal(v, cols[k]), (t, k)
+        if t != "ATTITUDE":
+            assert set(some.messages[t]) == set(cols)

@@ -11,7 +11,8 @@ Two message readers, one result (``reader=``, else ``$STEADYAIM_TLOG_READER``, e
 ``"auto"``): ``"fast"`` (:func:`steadyaim.io.logs.tlog_fast.read_records`, compiled, the
 same messages as pymavlink's), ``"pymavlink"`` (its ``mavmmaplog``, message by message)
 and ``"auto"`` (the fast reader; pymavlink where it refuses or fails, and for a file of at
-most :data:`PY_READ_MAX_BYTES` while the fast reader's kernels are not loaded in the process).
+most :data:`PY_READ_MAX_BYTES` while the fast reader's kernels are not loaded in the process
+and it has not yet read that many bytes of such files: :func:`_fast_worth_it`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ _USED = {
     "SYSTEM_TIME": (),
     "HEARTBEAT": ("type", "autopilot"),
 }
-_META = ("_sysid", "_compid", "_timestamp", "_seq", "time_boot_ms")
+_FIELDS = {t: ("time_boot_ms", *f) for t, f in _USED.items()}
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 #: Environment variable giving the default ``reader`` (e.g. ``pymavlink`` to compare).
 READER_ENV = "STEADYAIM_TLOG_READER"
@@ -290,7 +291,7 @@ def _columns(rows: list[tuple]) -> dict:
     for typ, ii in by.items():
         ms = [rows[i][5] for i in ii]
         cols = {name: np.array([getattr(m, name) for m in ms])
-                for name in ("time_boot_ms", *_USED[typ]) if hasattr(ms[0], name)}
+                for name in _FIELDS[typ] if hasattr(ms[0], name)}
         cols["_sysid"] = np.array([rows[i][1] for i in ii], dtype=np.int64)
         cols["_compid"] = np.array([rows[i][2] for i in ii], dtype=np.int64)
         cols["_timestamp"] = np.array([rows[i][3] for i in ii], dtype=np.float64)
@@ -305,11 +306,10 @@ def _decode_fast(p: str, progress) -> tuple[dict, int]:
     :data:`_USED`, ``time_boot_ms`` and the message's ids, stamp and position)."""
     from steadyaim.io.logs.tlog_fast import read_records
 
-    r = read_records(p, _TYPES)
+    r = read_records(p, _TYPES, fields=_FIELDS)
     if progress:
         progress(50, 100)
-    return ({t: {k: v for k, v in cols.items() if k in _META or k in _USED[t]}
-             for t, cols in r.messages.items()}, len(r.order))
+    return r.messages, len(r.order)
 
 
 def _vehicle(p: str, msgs: dict, n: int, warns: list[str]) -> tuple[dict, int, int, int]:
@@ -358,6 +358,8 @@ def _vehicle(p: str, msgs: dict, n: int, warns: list[str]) -> tuple[dict, int, i
 def _most_first(ids: np.ndarray) -> list[tuple[int, int]]:
     """``[(id, count), ...]`` of ``ids`` by count, most first, equal counts in order of
     first appearance (``Counter(ids).most_common()``)."""
+    if ids.size and (ids == ids[0]).all():  # one vehicle, one component: the usual case
+        return [(int(ids[0]), int(ids.size))]
     u, first, counts = np.unique(ids, return_index=True, return_counts=True)
     order = np.lexsort((first, -counts))
     return [(int(u[i]), int(counts[i])) for i in order]

@@ -388,9 +388,11 @@ class TlogRecords:
     messages: dict = field(default_factory=dict)
 
 
-def read_records(path, types) -> TlogRecords:
+def read_records(path, types, fields=None) -> TlogRecords:
     """Read the messages of ``types`` (MAVLink message names) from a tlog, as pymavlink's
-    ``mavmmaplog`` + ``recv_match(type=types)`` reads them (module doc).
+    ``mavmmaplog`` + ``recv_match(type=types)`` reads them (module doc); ``fields``: per
+    type the field names to return (those the type has; None or a type not in it: every
+    field).
 
     Raises
     ------
@@ -418,7 +420,10 @@ def read_records(path, types) -> TlogRecords:
             continue
         rec = _gather(store, starts[idx], lens[idx], dt.itemsize).view(dt).reshape(-1)
         cols: dict = {}
+        only = fields.get(t) if fields is not None else None
         for name in cls.fieldnames:
+            if only is not None and name not in only:
+                continue
             v = rec[name]
             kind = v.dtype.kind
             cols[name] = (v.astype(np.float64) if kind == "f" else
