@@ -226,3 +226,31 @@ def test_a_clean_stream_is_reported_as_the_full_clean_up_reports_it():
         assert (st2.raw_count, st2.n_backwards) == (n + 1, 1)
         assert (st.start, st.end, st.rate_hz, st.gaps) == (st2.start, st2.end, st2.rate_hz,
                                                            st2.gaps)
+
+
+def test_gimbal_statuses_with_a_zero_quaternion_are_skipped_not_fatal(tmp_path):
+    # ArduPilot sends GIMBAL_DEVICE_ATTITUDE_STATUS with q = 0 until the gimbal's attitude
+    # is known (the shared SITL gcs tlog has 22 such); the load failed on them
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    gq = Rotation.from_euler("ZYX", [0.3, -0.5, 0.0]).as_quat()  # xyzw
+    zero = [k for k in range(20) if k < 3 or k == 11]
+    for k in range(20):
+        tb = 1000 + 100 * k
+        q = Rotation.from_euler("ZYX", [0.1 * k, 0.05, -0.02]).as_quat()
+        g = [0.0] * 4 if k in zero else [gq[3], gq[0], gq[1], gq[2]]
+        msgs = [mav.attitude_quaternion_encode(tb, q[3], q[0], q[1], q[2], 0.0, 0.0, 0.0),
+                mav.gimbal_device_attitude_status_encode(0, 0, tb + 5, 16, g, 0, 0, 0, 0)]
+        for j, msg in enumerate(msgs):
+            out += struct.pack(">Q", 1_700_000_000_000_000 + tb * 1000 + 10 * j) + msg.pack(mav)
+    p = tmp_path / "zero_q.tlog"
+    p.write_bytes(bytes(out))
+    for reader in ("fast", "pymavlink"):
+        from steadyaim.io.logs import load_tlog
+
+        log = load_tlog(p, reader=reader)
+        assert len(log) == 20 and len(log.gimbal.time) == 20 - len(zero)
+        assert np.allclose(log.gimbal.yaw, 0.3) and np.allclose(log.gimbal.pitch, -0.5)
+        assert any(f"{len(zero)} of 20 GIMBAL_DEVICE_ATTITUDE_STATUS" in w for w in log.warnings)

@@ -223,7 +223,7 @@ def read_tlog(path, *, progress=None, reader=None) -> LogRecords:
         gps=gps_raw,
         fused=fused,
         gyro=_gyro(msgs, time),
-        gimbals=_gimbal_devices(msgs, time) + _mounts(msgs, time, ardupilot),
+        gimbals=_gimbal_devices(msgs, time, warns) + _mounts(msgs, time, ardupilot),
         warnings=warns,
         meta=meta,
     )
@@ -474,14 +474,23 @@ def _per_device(msgs: dict, typ: str, id_field: str) -> list:
     return [(pair, np.flatnonzero((comp == pair[0]) & (dev == pair[1]))) for pair in pairs]
 
 
-def _gimbal_devices(msgs: dict, time: np.ndarray) -> list[dict]:
+def _gimbal_devices(msgs: dict, time: np.ndarray, warns: list[str]) -> list[dict]:
     """One gimbal record per device (source component, ``gimbal_device_id``) of the
-    ``GIMBAL_DEVICE_ATTITUDE_STATUS`` messages."""
+    ``GIMBAL_DEVICE_ATTITUDE_STATUS`` messages; those whose quaternion is degenerate (all
+    zero: ArduPilot's before the gimbal's attitude is known) are skipped, with a warning."""
     out = []
     cols = msgs.get("GIMBAL_DEVICE_ATTITUDE_STATUS")
     for (comp, gid), ii in _per_device(msgs, "GIMBAL_DEVICE_ATTITUDE_STATUS",
                                        "gimbal_device_id"):
         name = f"component {comp}" + (f" gimbal {gid}" if gid else "")
+        good = np.linalg.norm(np.asarray(cols["q"], dtype=np.float64)[ii], axis=-1) > 0.5
+        if not good.all():
+            warns.append(f"gimbal {name}: {int((~good).sum())} of {ii.size} "
+                         "GIMBAL_DEVICE_ATTITUDE_STATUS message(s) with a zero or invalid "
+                         "quaternion (attitude not known) skipped")
+            ii = ii[good]
+            if not ii.size:
+                continue
         dy = (np.asarray(cols["delta_yaw"], dtype=np.float64)[ii] if "delta_yaw" in cols
               else np.full(ii.size, math.nan))
         out.append(gimbal_device_record(
