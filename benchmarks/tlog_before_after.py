@@ -7,7 +7,8 @@
 detected, ``reader="auto"``; after 15 warm-up calls per file, so a tree that switches to the
 fast reader once a process has read enough small tlogs has done so) and
 ``load_tlog(p, reader="fast")``, the median of 15 calls each. Per file it prints the median
-over the rounds of each tree in MB/s and after / before, with the load average, and writes
+over the rounds of each tree in MB/s and after / before (and the least loaded round's), with
+the load average, and writes
 both trees' figures to ``benchmarks/results/<date>-NAME.json`` (default
 ``logread-tlog-before-after``). The machine is shared: compare the ratios.
 """
@@ -87,13 +88,18 @@ def main(argv=None) -> int:
             for tree in ("before", "after"):
                 r[f"{key}_{tree}_s"] = statistics.median(x[str(p)][key] for x in runs[tree])
                 r[f"{key}_{tree}_mb_per_s"] = mb / r[f"{key}_{tree}_s"]
+                # the least loaded round's median: nearer what a quiet machine gives
+                r[f"{key}_{tree}_best_round_mb_per_s"] = mb / min(x[str(p)][key]
+                                                                  for x in runs[tree])
             r[f"{key}_after_vs_before"] = r[f"{key}_before_s"] / r[f"{key}_after_s"]
         rows.append(r)
         print(f"  {p.name:28s} {mb * 1e3:6.0f} kB  load_log {r['load_log_before_mb_per_s']:6.1f}"
               f" -> {r['load_log_after_mb_per_s']:6.1f} MB/s ({r['load_log_after_vs_before']:.1f}x)"
               f"   load_tlog(fast) {r['load_tlog_fast_before_mb_per_s']:6.1f} -> "
               f"{r['load_tlog_fast_after_mb_per_s']:6.1f} MB/s "
-              f"({r['load_tlog_fast_after_vs_before']:.1f}x)"
+              f"({r['load_tlog_fast_after_vs_before']:.1f}x); best round load_log "
+              f"{r['load_log_before_best_round_mb_per_s']:.1f} -> "
+              f"{r['load_log_after_best_round_mb_per_s']:.1f} MB/s"
               + (f"  [refused: {r['refused']}]" if r["refused"] else ""))
     commit = subprocess.run(["git", "-C", str(HERE), "rev-parse", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
