@@ -168,3 +168,89 @@ def test_tlog_attitude_of_another_component_of_the_vehicle_is_not_mixed_in(tmp_p
     np.testing.assert_allclose(log.pitch, 0.05, atol=1e-6)
     np.testing.assert_allclose(np.angle(np.exp(1j * (log.yaw - 0.1 * np.arange(40)))), 0, atol=1e-6)
     assert any("component(s) [154] ignored" in w for w in log.warnings)
+
+
+def test_median_is_numpys_median():
+    # the loaders' one-partition median: numpy's own value on odd / even / tiny / empty
+    # arrays, with NaN (NaN) and infinities
+    from steadyaim.io.logs._series import median
+
+    rng = np.random.default_rng(4)
+    for n in [0, 1, 2, 3, 4, 5, 10, 11, 1000, 1001]:
+        for k in range(30):
+            x = rng.normal(size=n) * [1.0, 1e-3, 1e6][k % 3]
+            if n and k % 5 == 1:
+                x[rng.integers(n)] = np.nan
+            if n and k % 4 == 2:
+                x[rng.integers(n)] = -np.inf
+            ref = float(np.median(x)) if n else float("nan")
+            got = median(x)
+            assert got == ref or (np.isnan(got) and np.isnan(ref)), (n, k)
+
+
+def test_successive_captures_each_get_their_own_output():
+    # the capture file is kept between captures: each capture sees only what was written
+    # during it, at the fd level and by Python
+    import os
+
+    from steadyaim.io.logs._assemble import captured_output
+
+    with captured_output() as first:
+        os.write(1, b"one\n")
+        print("py one")
+    with captured_output() as second:
+        os.write(2, b"two\n")
+    with captured_output() as outer:
+        os.write(1, b"three\n")
+        with captured_output() as inner:
+            os.write(1, b"four\n")
+    assert first == ["one", "py one"] and second == ["two"]
+    assert inner == ["four"] and outer == ["three", "four"]
+
+
+def test_a_clean_stream_is_reported_as_the_full_clean_up_reports_it():
+    # clean_times answers a finite strictly increasing stream at once; the full clean-up
+    # (made to run by a NaN stamp appended, which it drops and counts) reports the same
+    from steadyaim.io.logs._series import clean_times
+
+    rng = np.random.default_rng(8)
+    for k in range(40):
+        n = int(rng.integers(2, 400))
+        t = 100.0 + np.cumsum(rng.exponential(0.05, n) + 1e-6)
+        if k % 3 == 0:
+            t[rng.integers(1, n):] += rng.uniform(1.0, 30.0)  # a gap
+        keep, st = clean_times("s", t)
+        keep2, st2 = clean_times("s", np.append(t, np.nan))
+        assert keep.all() and keep2[:-1].all() and not keep2[-1]
+        assert (st.count, st.raw_count, st.n_backwards, st.n_spikes) == (n, n, 0, 0)
+        assert (st2.raw_count, st2.n_backwards) == (n + 1, 1)
+        assert (st.start, st.end, st.rate_hz, st.gaps) == (st2.start, st2.end, st2.rate_hz,
+                                                           st2.gaps)
+
+
+def test_gimbal_statuses_with_a_zero_quaternion_are_skipped_not_fatal(tmp_path):
+    # ArduPilot sends GIMBAL_DEVICE_ATTITUDE_STATUS with q = 0 until the gimbal's attitude
+    # is known (the shared SITL gcs tlog has 22 such); the load failed on them
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    gq = Rotation.from_euler("ZYX", [0.3, -0.5, 0.0]).as_quat()  # xyzw
+    zero = [k for k in range(20) if k < 3 or k == 11]
+    for k in range(20):
+        tb = 1000 + 100 * k
+        q = Rotation.from_euler("ZYX", [0.1 * k, 0.05, -0.02]).as_quat()
+        g = [0.0] * 4 if k in zero else [gq[3], gq[0], gq[1], gq[2]]
+        msgs = [mav.attitude_quaternion_encode(tb, q[3], q[0], q[1], q[2], 0.0, 0.0, 0.0),
+                mav.gimbal_device_attitude_status_encode(0, 0, tb + 5, 16, g, 0, 0, 0, 0)]
+        for j, msg in enumerate(msgs):
+            out += struct.pack(">Q", 1_700_000_000_000_000 + tb * 1000 + 10 * j) + msg.pack(mav)
+    p = tmp_path / "zero_q.tlog"
+    p.write_bytes(bytes(out))
+    for reader in ("fast", "pymavlink"):
+        from steadyaim.io.logs import load_tlog
+
+        log = load_tlog(p, reader=reader)
+        assert len(log) == 20 and len(log.gimbal.time) == 20 - len(zero)
+        assert np.allclose(log.gimbal.yaw, 0.3) and np.allclose(log.gimbal.pitch, -0.5)
+        assert any(f"{len(zero)} of 20 GIMBAL_DEVICE_ATTITUDE_STATUS" in w for w in log.warnings)
