@@ -45,6 +45,7 @@ GRID = {
     "mag_heading_th": [0.0, 10.0 * D],
     "mag_min_undisturbed": [0.0, 0.5],
     "vel_tau": [3.0, 6.0],
+    "mag_offset_noise": [0.005, 0.01],
 }
 #: Classes of motion, by the substring of the trial's name.
 CLASSES = ("slow_rotation", "fast_rotation", "slow_translation", "fast_translation",

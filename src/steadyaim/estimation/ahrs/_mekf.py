@@ -58,7 +58,9 @@ P_HITAU = 32  # memory of the sensor-fixed field offset estimate (s); 0 = no est
 P_HIDT = 33  # time between the two field samples of one offset equation (s)
 P_HIINFO = 34  # information (rad², Σ|I − R|²) needed before the offset is applied
 P_MAGBIAS = 35  # 1.0 if the heading update may correct the gyro bias
-N_PARAMS = 36
+P_HIEPS = 36  # error of one offset equation without rotation error (fraction of |m|); 0: unweighted
+P_HIWALD = 37  # Wald statistic bᵀ Cov(b)⁻¹ b needed to apply the offset; 0 = no test
+N_PARAMS = 38
 
 # ---- state vector layout -----------------------------------------------------------
 S_Q = 0  # 4
@@ -102,8 +104,11 @@ S_HIR = 140  # 3: right-hand side of the offset equations
 S_HIB = 143  # 3: the sensor-fixed field offset (hard iron, e.g. an attached magnet)
 S_HIOK = 146  # 1.0 while the offset is determined well enough to apply
 S_SCRATCH = 147  # 9: scratch for the one-sample entry point (no meaning between calls)
-S_WORK = 156  # 144: workspace of the update (F, F P, gain, row, dx; no meaning between calls)
-N_STATE = 300
+S_HIYY = 156  # sum of the squared right-hand sides of the offset equations (forgetting)
+S_HIN = 157  # number of offset equations (forgetting)
+S_HISIG = 158  # 1.0 while the determined offset is significant (Wald test)
+S_WORK = 159  # 144: workspace of the update (F, F P, gain, row, dx; no meaning between calls)
+N_STATE = 303
 
 NX = 8
 
@@ -237,7 +242,8 @@ def _offset_update(s, p, C):
     direction exceeds ``P_HIINFO`` (``S_HIOK``)."""
     t = s[S_HIT]
     mx, my, mz = s[S_MAG], s[S_MAG + 1], s[S_MAG + 2]
-    if t >= p[P_HIDT]:
+    take = t >= p[P_HIDT]
+    if take:
         q0, q1, q2, q3 = qmul(s[0], -s[1], -s[2], -s[3],
                               s[S_HIQ], s[S_HIQ + 1], s[S_HIQ + 2], s[S_HIQ + 3])
         _rotmat(q0, q1, q2, q3, C)  # C = Rᵀ = C_nowᵀ C_a
@@ -246,6 +252,13 @@ def _offset_update(s, p, C):
         y1 = my - (C[3] * ax + C[4] * ay + C[5] * az)
         y2 = mz - (C[6] * ax + C[7] * ay + C[8] * az)
         lam = math.exp(-t / p[P_HITAU])
+        # weight: the equation's error is the field noise ε|m| plus the propagated rotation's
+        # scale/misalignment error κ φ |m| (φ the rotation between the two samples), so
+        # its variance relative to a rotation-free equation is 1 + (κ φ / ε)²
+        wgt = 1.0
+        if p[P_HIEPS] > 0.0:
+            r = p[P_SCALE] * 2.0 * math.acos(min(1.0, abs(q0))) / p[P_HIEPS]
+            wgt = 1.0 / (1.0 + r * r)
         for i in range(9):
             C[i] = (1.0 if i % 4 == 0 else 0.0) - C[i]  # M = I − Rᵀ
         # an equation the current offset misses by more than the norm threshold: the
@@ -261,14 +274,18 @@ def _offset_update(s, p, C):
                 acc = 0.0
                 for k in range(3):
                     acc += C[3 * k + i] * C[3 * k + j]
-                s[S_HIA + 3 * i + j] = lam * s[S_HIA + 3 * i + j] + acc
-            s[S_HIR + i] = lam * s[S_HIR + i] + C[i] * y0 + C[3 + i] * y1 + C[6 + i] * y2
+                s[S_HIA + 3 * i + j] = lam * s[S_HIA + 3 * i + j] + wgt * acc
+            s[S_HIR + i] = lam * s[S_HIR + i] + wgt * (C[i] * y0 + C[3 + i] * y1
+                                                       + C[6 + i] * y2)
+        s[S_HIYY] = lam * s[S_HIYY] + wgt * (y0 * y0 + y1 * y1 + y2 * y2)
+        s[S_HIN] = lam * s[S_HIN] + wgt
         A = s[S_HIA:S_HIA + 9]
         c00 = A[4] * A[8] - A[5] * A[7]
         c01 = A[5] * A[6] - A[3] * A[8]
         c02 = A[3] * A[7] - A[4] * A[6]
         det = A[0] * c00 + A[1] * c01 + A[2] * c02
         s[S_HIOK] = 0.0
+        s[S_HISIG] = 0.0
         if det > 0.0:
             c11 = A[0] * A[8] - A[2] * A[6]
             c12 = A[1] * A[6] - A[0] * A[7]
@@ -280,7 +297,19 @@ def _offset_update(s, p, C):
                 s[S_HIB + 1] = (c01 * r0 + c11 * r1 + c12 * r2) / det
                 s[S_HIB + 2] = (c02 * r0 + c12 * r1 + c22 * r2) / det
                 s[S_HIOK] = 1.0
-    if t < 0.0 or t >= p[P_HIDT]:
+                s[S_HISIG] = 1.0
+                if p[P_HIWALD] > 0.0:
+                    # significance: Wald statistic bᵀ A b / σ̂² with σ̂² the residual
+                    # variance of the (weighted) equations; a rotation error that the
+                    # weights do not capture (fast rotation: gyro and magnetometer
+                    # timing, scale errors) leaves large residuals and no offset
+                    bx, by, bz = s[S_HIB], s[S_HIB + 1], s[S_HIB + 2]
+                    btr = bx * r0 + by * r1 + bz * r2  # = bᵀ A b at the solution
+                    dof = 3.0 * s[S_HIN] - 3.0
+                    rss = max(s[S_HIYY] - btr, 0.0)
+                    if dof <= 0.0 or btr * dof <= p[P_HIWALD] * rss:
+                        s[S_HISIG] = 0.0
+    if t < 0.0 or take:
         for i in range(4):
             s[S_HIQ + i] = s[i]
         s[S_HIM] = mx
@@ -461,7 +490,7 @@ def _update(s, p):
         if p[P_HITAU] > 0.0:
             _offset_update(s, p, s[S_WORK:S_WORK + 9])  # F is free after the propagation
             bx, by, bz = s[S_HIB], s[S_HIB + 1], s[S_HIB + 2]
-            if (s[S_HIOK] > 0.5
+            if (s[S_HIOK] > 0.5 and s[S_HISIG] > 0.5
                     and bx * bx + by * by + bz * bz > (0.5 * p[P_MNORM] * s[S_REFN]) ** 2
                     and _field_dev(s, p, mx - bx, my - by, mz - bz)
                     <= _field_dev(s, p, mx, my, mz)):
@@ -523,11 +552,19 @@ def mekf_step(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
     """One sample. ``C`` is a 9-element scratch array. NaN gyro = dropout (the last
     valid rate is held, with extra attitude uncertainty); NaN acc = no velocity
     information this sample; NaN mag = no heading information this sample."""
+    if _sample(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
+        _update(s, p)
+
+
+@njit(cache=True, inline="always")
+def _sample(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
+    """The per-sample part of :func:`mekf_step` (strapdown, accumulators, rest detection);
+    True when the covariance and measurement update is due."""
     dt = p[P_DT]
     acc_ok = not ((ax != ax) or (ay != ay) or (az != az))
     if s[S_INIT] < 0.5:
         if not acc_ok:
-            return
+            return False
         mekf_init(s, p, ax, ay, az)
         if p[P_USEMAG] > 0.5 and not ((mx != mx) or (my != my) or (mz != mz)):
             _first_heading(s, p, mx, my, mz)
@@ -540,7 +577,7 @@ def mekf_step(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
         s[S_ALP] = ax
         s[S_ALP + 1] = ay
         s[S_ALP + 2] = az
-        return
+        return False
     gyr_ok = not ((gx != gx) or (gy != gy) or (gz != gz))
     extra = 0.0
     if gyr_ok:
@@ -610,8 +647,7 @@ def mekf_step(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
         s[S_MAG + 2] = mz
         s[S_MAG_NEW] = 1.0
     s[S_CNT] += 1.0
-    if s[S_CNT] >= p[P_M]:
-        _update(s, p)
+    return s[S_CNT] >= p[P_M]
 
 
 @njit(cache=True)
@@ -641,3 +677,65 @@ def mekf_batch(s, p, gyr, acc, mag, out, flags, cov):
             for a in range(3):
                 for b in range(3):
                     cov[i, a, b] = s[S_P + a * NX + b]
+
+
+#: Per-update record of :func:`mekf_batch_record` (one row per covariance update): the
+#: sample index, the nominal state before and after the update (q, b, w), the
+#: accumulated transition blocks (Φ_θb, Φ_wθ), the attitude process variance, the
+#: interval, and the covariance after the update.
+R_I = 0
+R_PRIOR = 1  # 9: q, b, w before the update
+R_POST = 10  # 9: q, b, w after the update
+R_ATB = 19  # 9
+R_AWT = 28  # 6
+R_QTH = 34
+R_T = 35
+R_P = 36  # 64: covariance after the update
+N_REC = 100
+
+
+@njit(cache=True)
+def mekf_batch_record(s, p, gyr, acc, mag, out, flags, cov, rec):
+    """:func:`mekf_batch` (same numbers) that also records every covariance update in
+    ``rec`` (rows of ``N_REC``, layout ``R_*``; at least N // P_M + 1 rows) for a
+    Rauch-Tung-Striebel pass. Returns the number of rows written."""
+    C = np.empty(9)
+    use_mag = mag.shape[0] == gyr.shape[0]
+    keep_cov = cov.shape[0] == gyr.shape[0]
+    k = 0
+    for i in range(gyr.shape[0]):
+        if use_mag:
+            due = _sample(s, p, C, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1],
+                          acc[i, 2], mag[i, 0], mag[i, 1], mag[i, 2])
+        else:
+            due = _sample(s, p, C, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1],
+                          acc[i, 2], math.nan, math.nan, math.nan)
+        if due:
+            r = rec[k]
+            r[R_I] = i
+            for j in range(9):
+                r[R_PRIOR + j] = s[j]
+                r[R_ATB + j] = s[S_ATB + j]
+            for j in range(6):
+                r[R_AWT + j] = s[S_AWT + j]
+            r[R_QTH] = s[S_QTH]
+            r[R_T] = s[S_CNT] * p[P_DT]
+            _update(s, p)
+            for j in range(9):
+                r[R_POST + j] = s[j]
+            for j in range(64):
+                r[R_P + j] = s[S_P + j]
+            k += 1
+        out[i, 0] = s[0]
+        out[i, 1] = s[1]
+        out[i, 2] = s[2]
+        out[i, 3] = s[3]
+        flags[i, 0] = s[S_REST]
+        flags[i, 1] = s[S_MAGDIST]
+        flags[i, 2] = s[S_ACCDIST]
+        flags[i, 3] = s[S_MAGUSED]
+        if keep_cov:
+            for a in range(3):
+                for b in range(3):
+                    cov[i, a, b] = s[S_P + a * NX + b]
+    return k

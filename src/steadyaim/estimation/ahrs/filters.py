@@ -123,6 +123,14 @@ class MekfParams:
     mag_offset_dt: float = 0.5
     #: information (rad²) in the offset's weakest direction needed to apply it.
     mag_offset_info: float = 2.0
+    #: error of one offset equation without rotation (fraction of the field: magnetometer
+    #: noise, field gradients); with gyr_scale_error it weights each equation by
+    #: 1 / (1 + (gyr_scale_error · φ / this)²), φ the rotation between its two samples;
+    #: 0 = unweighted (chosen by leave-one-out between 0.5 % and 1 %).
+    mag_offset_noise: float = 0.005
+    #: the offset is applied only when its Wald statistic bᵀ Cov(b)⁻¹ b, with the covariance
+    #: from the equations' residual scatter, exceeds this: χ²(3 dof) at 99.9 %; 0 = no test.
+    mag_offset_significance: float = 16.27
     #: the heading update corrects the gyro bias too (1) or the heading only (0, as VQF;
     #: chosen by leave-one-out).
     mag_corrects_bias: float = 0.0
@@ -193,6 +201,8 @@ class MekfParams:
         p[_mekf.P_HIDT] = self.mag_offset_dt
         p[_mekf.P_HIINFO] = self.mag_offset_info
         p[_mekf.P_MAGBIAS] = self.mag_corrects_bias
+        p[_mekf.P_HIEPS] = self.mag_offset_noise
+        p[_mekf.P_HIWALD] = self.mag_offset_significance
         return p
 
 
@@ -488,7 +498,11 @@ class AhrsFilter:
         gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=self.rate_hz)
         return self._run(gyr, acc, mag, keep_cov, notes)
 
-    def _run(self, gyr, acc, mag, keep_cov, notes) -> AhrsResult:
+    def _run(self, gyr, acc, mag, keep_cov, notes, rec=None) -> AhrsResult:
+        """Batch run from the current state. ``rec`` (MEKF only): an array of
+        ``_mekf.N_REC`` columns that receives the per-update record for the smoother's
+        Rauch-Tung-Striebel pass (:func:`_mekf.mekf_batch_record`); the number of rows
+        written is left in ``self._n_rec``."""
         use_mag = self.use_mag and mag is not None
         n = gyr.shape[0]
         q = np.empty((n, 4))
@@ -499,8 +513,12 @@ class AhrsFilter:
                 raise ValueError("this filter was made with use_mag="
                                  f"{self.use_mag}; pass mag accordingly")
             cov = np.empty((n if keep_cov else 0, 3, 3))
-            _mekf.mekf_batch(self._s, self._p, gyr, acc, mag if use_mag else np.empty((0, 3)),
-                             q, flags, cov)
+            m = mag if use_mag else np.empty((0, 3))
+            if rec is None:
+                _mekf.mekf_batch(self._s, self._p, gyr, acc, m, q, flags, cov)
+            else:
+                self._n_rec = _mekf.mekf_batch_record(self._s, self._p, gyr, acc, m, q, flags,
+                                                      cov, rec)
             if not keep_cov:
                 cov = None
         else:
