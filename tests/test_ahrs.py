@@ -398,3 +398,59 @@ def test_heading_disagreement_alone_flags_a_disturbance():
     assert r.mag_disturbed[i0 + int(2 * RATE):].all()
     off = ahrs.run(gyr, acc, mag, rate_hz=RATE, mag_heading_th=0.0)
     assert _err_deg(off.q, q_true)[1][-int(RATE):].min() > 15.0  # converging to 25°
+
+
+def _fast_tumbling(seconds, scale=0.01, lag=2, seed=4):
+    """A sensor turning fast about all three axes (sums of sines, up to ~800 °/s) with a
+    gyro scale-factor error ``scale`` and the magnetometer ``lag`` samples late; no
+    magnet. Truth exact as in :func:`_tumbling`."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * RATE)
+    k = 8
+    t = np.arange(n * k) / (RATE * k)
+    w = np.zeros((n * k, 3))
+    for i in range(3):
+        for f, a in zip(rng.uniform(0.5, 2.0, 3), np.deg2rad(rng.uniform(100, 250, 3))):
+            w[:, i] += a * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+    r = Rotation.from_euler("ZXY", [40, 5, -5], degrees=True)
+    rots = [r]
+    for i in range(1, n * k):
+        r = r * Rotation.from_rotvec(w[i] / (RATE * k))
+        rots.append(r)
+    rot = Rotation.concatenate(rots[::k])
+    gyr = np.vstack([w[0], [w[i - k + 1:i + 1].mean(axis=0) for i in range(k, n * k, k)]])
+    _, acc, mag = _sensors(rot, gyr)
+    mag = np.vstack([np.repeat(mag[:1], lag, axis=0), mag[:-lag]])
+    return gyr * (1.0 + scale), acc, mag, _wxyz(rot)
+
+
+def test_no_spurious_magnet_offset_on_fast_rotation():
+    """No magnet, but fast rotation with a 1 % gyro scale error and a late magnetometer:
+    the offset equations disagree with each other, so the defaults (equations weighted by
+    their rotation's scale error, the offset applied only when significant) never apply
+    an offset — the result equals the one without any offset estimate, bit for bit. With
+    unweighted equations and no significance test an offset is applied (the case is not
+    vacuous; BROAD trial 07 is the real-data case, docs/ahrs.md "Fast motion")."""
+    gyr, acc, mag, _ = _fast_tumbling(60.0)
+    none = ahrs.estimate(gyr, acc, mag, rate_hz=RATE, mag_offset_tau=0.0)
+    np.testing.assert_array_equal(ahrs.estimate(gyr, acc, mag, rate_hz=RATE), none)
+    old = ahrs.estimate(gyr, acc, mag, rate_hz=RATE, mag_offset_noise=0.0,
+                        mag_offset_significance=0.0)
+    assert not np.array_equal(old, none)
+
+
+def test_smoother_learns_the_bias_for_the_start_of_the_recording():
+    """An unknown gyro bias (0.3-0.4 °/s) and no rest: the forward filter needs tens of
+    seconds to learn it and its inclination is off meanwhile; the smoother's RTS pass
+    carries the bias learned later back to the start, so its inclination is close to the
+    truth from the first second (truth known; measured 0.03° RMS in the first 20 s against
+    the forward filter's 0.63°, and 0.11° with the previous attitude-only fusion)."""
+    gyr, acc, mag, q_true = _tumbling(60.0, rest_s=0.5)
+    gyr = gyr + np.deg2rad([0.4, -0.3, 0.3])
+    acc = acc + np.random.default_rng(1).normal(0.0, 0.05, acc.shape)
+    n20 = int(20 * RATE)
+    on = _err_deg(ahrs.estimate(gyr, acc, mag, rate_hz=RATE), q_true)[2]
+    off = _err_deg(ahrs.estimate(gyr, acc, mag, rate_hz=RATE, method="mekf_offline"), q_true)[2]
+    assert np.sqrt(np.mean(on[:n20] ** 2)) > 0.3
+    assert np.sqrt(np.mean(off[:n20] ** 2)) < 0.06
+    assert np.sqrt(np.mean(off ** 2)) < 0.04
