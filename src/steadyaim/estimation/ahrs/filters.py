@@ -127,7 +127,7 @@ class MekfParams:
     #: noise, field gradients); with gyr_scale_error it weights each equation by
     #: 1 / (1 + (gyr_scale_error · φ / this)²), φ the rotation between its two samples;
     #: 0 = unweighted (chosen by leave-one-out between 0.5 % and 1 %).
-    mag_offset_noise: float = 0.005
+    mag_offset_noise: float = 0.01
     #: the offset is applied only when its Wald statistic bᵀ Cov(b)⁻¹ b, with the covariance
     #: from the equations' residual scatter, exceeds this: χ²(3 dof) at 99.9 %; 0 = no test.
     mag_offset_significance: float = 16.27

@@ -133,7 +133,9 @@ def _rts_attitude_correction(rec, p, n):
 
 
 def smooth(gyr, acc, mag=None, *, rate_hz: float, params=None, **overrides) -> AhrsResult:
-    """Two-filter smoothed MEKF estimate of a whole recording (see module docstring).
+    """Smoothed MEKF estimate of a whole recording: the two-filter fusion's heading, the
+    RTS pass's inclination (see module docstring); ``attitude_cov`` is the two-filter
+    fusion's.
     ``params=None`` or a dict start from :data:`OFFLINE_DEFAULTS` over MekfParams'
     defaults; a MekfParams object is used as given."""
     gyr, acc, mag, notes = check_inputs(gyr, acc, mag, rate_hz=rate_hz)
