@@ -247,7 +247,7 @@ def test_a_small_local_sweep_runs_serially_and_says_so_in_one_line(tmp_path, cap
     assert _rows(tmp_path / "l" / "results.parquet") == _rows(tmp_path / "n" / "results.parquet")
 
 
-@pytest.mark.parametrize("run_s", [0.01, 0.3, 3.0])
+@pytest.mark.parametrize("run_s", [0.003, 0.3, 3.0])
 def test_local_is_chosen_when_it_pays_and_runs_are_batched_into_balanced_tasks(
         tmp_path, monkeypatch, run_s):
     """The choice and the task size follow from the estimate: serial when the work is below
@@ -300,22 +300,51 @@ def _pid_square(x):
 
 
 @pytest.mark.parametrize("batch", [1, 3])
-def test_head_start_runs_here_while_the_cluster_starts_then_on_it(batch):
-    """run_tasks(head_start=True) on "local": the first items run in this process until the
-    cluster is up, the rest on its workers; every result in item order, each exactly once."""
+def test_forked_runs_here_and_on_a_forked_child(batch):
+    """run_tasks(forked=True) on "local": this process and a child forked from it share the
+    items; every result in item order, each exactly once, both processes used."""
     from steadyaim.analysis._dask import run_tasks
 
     seen = []
     out = run_tasks(_pid_square, range(60), scheduler="local", workers=2, batch=batch,
-                    warm="closed_loop", head_start=True, on_result=lambda i, r: seen.append(i))
+                    forked=True, on_result=lambda i, r: seen.append(i))
     assert [r[1] for r in out] == [x * x for x in range(60)]
     assert sorted(seen) == list(range(60))
-    here = [i for i, (pid, _) in enumerate(out) if pid == os.getpid()]
-    assert here and here == list(range(len(here)))  # a prefix ran here, in order
-    assert len(here) < 60 and len({pid for pid, _ in out}) >= 2  # the rest on the workers
+    pids = {pid for pid, _ in out}
+    assert os.getpid() in pids and len(pids) == 2
 
 
-def test_run_sweep_on_local_with_its_head_start_equals_serial(tmp_path):
+def _kill_child_at(x, *, parent, marker, always):
+    """x * x; but item 0 (the first a child gets) kills the forked process running it: once
+    (``marker`` is written first) or every time."""
+    if x == 0 and os.getpid() != parent and (always or not os.path.exists(marker)):
+        open(marker, "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x * x
+
+
+def test_forked_child_killed_mid_batch_loses_nothing(tmp_path):
+    """A child SIGKILLed mid-batch: a new one is forked and the batch runs again, every
+    result as serial; an item that kills every child it runs on is a TaskFailed after
+    ALLOWED_FAILURES re-runs, the others are results."""
+    import functools
+
+    from steadyaim.analysis import _dask
+
+    once = functools.partial(_kill_child_at, parent=os.getpid(), marker=str(tmp_path / "m"),
+                             always=False)
+    out = _dask.run_tasks(once, range(40), scheduler="local", workers=2, batch=3, forked=True)
+    assert (tmp_path / "m").exists() and out == [x * x for x in range(40)]
+    always = functools.partial(_kill_child_at, parent=os.getpid(),
+                               marker=str(tmp_path / "m2"), always=True)
+    out = _dask.run_tasks(always, range(40), scheduler="local", workers=3, batch=1,
+                          forked=True)
+    assert isinstance(out[0], _dask.TaskFailed) and "KilledWorker" in out[0].error
+    assert f"died {_dask.ALLOWED_FAILURES + 1} times" in out[0].error
+    assert out[1:] == [x * x for x in range(1, 40)]
+
+
+def test_run_sweep_on_local_forked_equals_serial(tmp_path):
     spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))
     ref = sw.run_sweep(spec, tmp_path / "serial", scheduler="none")
     res = sw.run_sweep(spec, tmp_path / "local", scheduler="local", workers=2)

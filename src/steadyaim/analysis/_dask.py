@@ -192,7 +192,7 @@ def _connect(scheduler: str, workers: int | None, warm: str = "all"):
 def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int | None = None,
               on_result: Callable[[int, object], None] | None = None,
               progress: Progress | None = None, key_prefix: str = "steadyaim",
-              batch: int = 1, warm: str = "all", head_start: bool = False) -> list:
+              batch: int = 1, warm: str = "all", forked: bool = False) -> list:
     """``[fn(item) for item in items]``, on the given scheduler, results in item order.
 
     Parameters
@@ -217,14 +217,14 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
     warm : str
         What the fork server of ``"local"`` loads: ``"all"``, or one sweep pipeline's
         kernels (:mod:`steadyaim.analysis._warm`).
-    head_start : bool
-        ``"local"`` only: start the cluster in a thread and meanwhile run items here, in
-        order, until it is up (the fork server's imports and warm-up take one core for
-        seconds while the other has nothing to do); the rest go to the cluster.
+    forked : bool
+        ``"local"`` only, where processes can fork (Linux, macOS): no Dask cluster; this
+        process is one of the ``workers`` and forks the others
+        (:func:`_run_here_and_forked`); ``batch`` is then the largest batch a child gets.
 
     A task whose worker dies is re-run by the scheduler (Dask's
-    ``distributed.scheduler.allowed-failures``, 3) before it comes back as a
-    :class:`TaskFailed`.
+    ``distributed.scheduler.allowed-failures``, 3; the same number of re-runs on a
+    forked child) before it comes back as a :class:`TaskFailed`.
     """
     check_scheduler(scheduler)
     items = list(items)
@@ -247,16 +247,14 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         for i, it in enumerate(items):
             done(i, _call(fn, it))
         return out
-    if head_start and scheduler == "local":
-        (client, cluster), first = _start_local_running_here(fn, items, workers, warm, done)
-    else:
-        client = cluster = None
-        first = 0
+    if forked and scheduler == "local" and _CAN_FORK:
+        _run_here_and_forked(fn, items, workers or default_workers(), done, max(1, batch))
+        return out
     k = max(1, batch)
     # the last 2k items one per task: the final tasks end close together on every worker
     # (a last batch of k left the other workers idle for up to k items' time)
-    tail = max(first, len(items) - 2 * k) if k > 1 else len(items)
-    chunks = [range(j, min(j + k, tail)) for j in range(first, tail, k)]
+    tail = max(0, len(items) - 2 * k) if k > 1 else len(items)
+    chunks = [range(j, min(j + k, tail)) for j in range(0, tail, k)]
     chunks += [range(j, j + 1) for j in range(tail, len(items))]
 
     def chunk_done(c, res):
@@ -264,11 +262,9 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
                         else res):
             done(i, r)
 
-    ctx = (scheduler_session(scheduler, workers, warm=warm) if client is None
-           else contextlib.closing(_Closer(client, cluster)))
-    with ctx as session:
+    with scheduler_session(scheduler, workers, warm=warm) as session:
         _run_dask(functools.partial(_each, fn), [[items[i] for i in c] for c in chunks],
-                  client if client is not None else session, chunk_done, key_prefix)
+                  session, chunk_done, key_prefix)
     return out
 
 
@@ -280,34 +276,141 @@ def _call(fn, it):
         return TaskFailed(describe_error(e))
 
 
-@dataclass
-class _Closer:
-    client: object
-    cluster: object
-
-    def close(self) -> None:
-        _close(self.client, self.cluster)
+#: Where this process can fork warm copies of itself (``forked=True`` of :func:`run_tasks`).
+_CAN_FORK = sys.platform != "win32" and hasattr(os, "fork")
+#: Re-runs of a batch whose child died (a batch that killed more children is a TaskFailed),
+#: as Dask's ``distributed.scheduler.allowed-failures``.
+ALLOWED_FAILURES = 3
 
 
-def _start_local_running_here(fn, items, workers, warm, done):
-    """``((client, cluster), n)``: a local cluster started in a thread while this thread ran
-    ``items[:n]`` (``done`` called for each)."""
-    import concurrent.futures
+def _child(conn, fn) -> None:
+    """A forked child's loop: receive a batch of items, send back ``_call(fn, item)`` of each,
+    until the pipe closes (or a None). Ctrl-C is the parent's to handle. It ends with
+    ``os._exit``: nothing the parent had buffered (its output, its exit handlers) runs twice."""
+    import signal
 
-    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="steadyaim-cluster")
-    fut = pool.submit(_connect, "local", workers, warm)
-    pool.shutdown(wait=False)
-    n = 0
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        while n < len(items) and not fut.done():
-            done(n, _call(fn, items[n]))
-            n += 1
-    except BaseException:  # an interrupt or a callback's error: still close what started
-        with contextlib.suppress(Exception):
-            _close(*fut.result())
-        raise
-    return fut.result(), n
+        while True:
+            try:
+                batch = conn.recv()
+            except (EOFError, OSError):
+                return
+            if batch is None:
+                return
+            conn.send([_call(fn, it) for it in batch])
+    finally:
+        os._exit(0)
 
+
+@dataclass
+class _Kid:
+    proc: object
+    conn: object
+    batches: list  # the index lists sent and not answered yet, oldest (running) first
+
+
+def _run_here_and_forked(fn, items, workers: int, done, max_batch: int) -> None:
+    """``done(i, _call(fn, items[i]))`` for every item, run by this process and
+    ``workers - 1`` children forked from it at the start: no cluster to start or stop and
+    no imports or compiled kernels to load again in a worker (a child is a copy of this
+    process), and this process works instead of waiting. The children get batches through
+    a pipe, guided self-scheduling: ``ceil(left / (2 * workers))`` items, at most
+    ``max_batch``, so the batches shrink as the work does and everything ends together;
+    each child holds a second batch while there are plenty, so it never waits for this
+    process to finish a run of its own. A child that dies (killed, out of memory) is
+    forked again and its batches are run again (by children only), up to
+    :data:`ALLOWED_FAILURES` times for the one it was running; then that batch's items are
+    :class:`TaskFailed`."""
+    import collections
+    import multiprocessing
+    import multiprocessing.connection
+
+    ctx = multiprocessing.get_context("fork")
+    todo = collections.deque(range(len(items)))
+    deaths: collections.Counter = collections.Counter()  # item -> children it killed
+    kids: list[_Kid] = []
+
+    def fork() -> _Kid:
+        mine, theirs = ctx.Pipe()
+        p = ctx.Process(target=_child, args=(theirs, fn), daemon=True,
+                        name="steadyaim-worker")
+        p.start()
+        theirs.close()
+        return _Kid(p, mine, [])
+
+    def feed(k: int) -> None:
+        """Send child ``k`` work up to its depth (a new child first if it has died)."""
+        if kids[k].proc.exitcode is not None and not kids[k].batches:
+            lost(kids[k])
+        kid = kids[k]
+        depth = 2 if len(todo) >= 4 * workers else 1
+        while todo and len(kid.batches) < depth:
+            g = max(1, min(max_batch, -(-len(todo) // (2 * workers))))
+            b = [todo.popleft() for _ in range(min(g, len(todo)))]
+            kid.batches.append(b)
+            try:
+                kid.conn.send([items[i] for i in b])
+            except OSError:  # it died meanwhile: collect() finds it
+                break
+
+    def lost(kid: _Kid) -> None:
+        """``kid`` died: its batches back to the front of the work, but the items of the one
+        it was running that have now killed too many (:class:`TaskFailed`); a new child."""
+        code = kid.proc.exitcode
+        kid.conn.close()
+        for j, b in enumerate(reversed(kid.batches)):
+            if j == len(kid.batches) - 1:  # the oldest: the one it was running
+                deaths.update(b)
+                for i in [i for i in b if deaths[i] > ALLOWED_FAILURES]:
+                    b.remove(i)
+                    done(i, TaskFailed(f"KilledWorker: the worker process running it died "
+                                       f"{deaths[i]} times (last exit code {code})"))
+            todo.extendleft(reversed(b))
+        kids[kids.index(kid)] = fork()
+
+    def collect(timeout) -> None:
+        """Take in every answer that is ready (waiting up to ``timeout`` s for one)."""
+        busy = [k for k in kids if k.batches]
+        ready = multiprocessing.connection.wait(
+            [k.conn for k in busy] + [k.proc.sentinel for k in busy], timeout)
+        for kid in busy:
+            if kid.conn in ready:
+                try:
+                    res = kid.conn.recv()
+                except (EOFError, OSError):
+                    kid.proc.join()
+                    lost(kid)
+                    continue
+                for i, r in zip(kid.batches.pop(0), res):
+                    done(i, r)
+            elif kid.proc.sentinel in ready:
+                kid.proc.join()
+                lost(kid)
+
+    try:
+        kids.extend(fork() for _ in range(max(0, workers - 1)))
+        while todo or any(k.batches for k in kids):
+            for k in range(len(kids)):
+                feed(k)
+            if todo and not deaths[todo[-1]]:  # never one that has killed a process
+                i = todo.pop()  # this process from the back, the children from the front
+                done(i, _call(fn, items[i]))
+                collect(0)
+            else:
+                collect(None)
+    finally:
+        for kid in kids:
+            if kid.batches:  # still running one (an interrupt, an error here): stop it
+                kid.proc.kill()
+            with contextlib.suppress(Exception):
+                kid.conn.send(None)  # else it is waiting for work: it exits
+            kid.conn.close()
+        for kid in kids:
+            kid.proc.join(timeout=10.0)
+            if kid.proc.is_alive():  # pragma: no cover - a child that would not end
+                kid.proc.kill()
+                kid.proc.join()
 
 def _each(fn, items) -> list:
     """``fn`` of each item: one Dask task of several items."""

@@ -32,6 +32,7 @@ else:  # pragma: no cover
 import numpy as np
 
 from steadyaim._validate import MAX_CONFIG_BYTES
+from steadyaim.analysis._dask import _CAN_FORK
 from steadyaim.analysis._progress import Progress, check_progress
 from steadyaim.io.files import read_toml
 from steadyaim.sim.scenario import PRESETS, _preset_file, parse_scenario
@@ -61,12 +62,16 @@ _MAX_RUNS = 1_000_000
 #: 2-core machine of benchmarks/results/2026-12-22-sweep-small.json (0.27 s for 15 + 8 s):
 #: an estimate, used only to choose the task size and whether a local cluster pays.
 RUN_S_PER_SIM_S = 0.012
-#: Wall seconds a ``--scheduler local`` cluster costs before and after its runs (the fork
-#: server's imports and kernel loads, the scheduler and workers, their shutdown), measured
-#: in the same results file. Below ``LOCAL_START_S * W / (W - 1)`` seconds of estimated
-#: serial work, W workers cannot win it back, and the sweep runs serially.
-LOCAL_START_S = 3.5
-#: Wall seconds of work per Dask task the batching aims at (few tasks, still balanced).
+#: Wall seconds ``--scheduler local`` costs before and after its runs. Where this process can
+#: fork (``_dask._CAN_FORK``) it forks its W - 1 workers (``_dask._run_here_and_forked``):
+#: a fork, and each child loads the compiled kernels from numba's cache as this process
+#: does (~0.5 s); elsewhere a LocalCluster starts (its fork server's imports and kernel
+#: loads, the scheduler and workers, their shutdown: ~3.5 s in
+#: benchmarks/results/2026-12-22-sweep-small.json). Below ``LOCAL_START_S * W / (W - 1)``
+#: seconds of estimated serial work, W workers cannot win it back, and the sweep runs serially.
+LOCAL_START_S = 0.5 if _CAN_FORK else 3.5
+#: Wall seconds of work per task (per batch a forked child gets) the batching aims at
+#: (few tasks, still balanced).
 TASK_S = 1.0
 
 
@@ -416,8 +421,8 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
     note = None
     if scheduler == "local" and workers is None and todo and (
             n_workers < 2 or est <= LOCAL_START_S * n_workers / (n_workers - 1)):
-        note = (f"sweep: {len(todo)} runs of ~{est:.1f} s serial work in all, below what a "
-                f"local cluster of {n_workers} costs to start (~{LOCAL_START_S:g} s): running "
+        note = (f"sweep: {len(todo)} runs of ~{est:.1f} s serial work in all, below what "
+                f"{n_workers} local workers cost to start (~{LOCAL_START_S:g} s): running "
                 "them serially (--scheduler none)")
         scheduler = "none"
     # runs batched into tasks of ~TASK_S (the cost per task stays small against short runs)
@@ -450,7 +455,7 @@ def run_sweep(spec: SweepSpec, out, *, scheduler="local", workers: int | None = 
     try:
         run_tasks(run_one, todo, scheduler=scheduler, workers=workers, on_result=got,
                   progress=progress, key_prefix="sweep", batch=batch, warm=spec.pipeline,
-                  head_start=True)
+                  forked=True)
     finally:
         flush()
     elapsed = time.perf_counter() - t0
