@@ -50,20 +50,47 @@ def test_report_is_self_contained(report):
     assert '<html lang="en">' in text
 
 
-def test_the_embedded_bundle_is_the_installed_plotly(report):
-    """The page carries plotly's whole script, gzip-compressed (the browser unpacks it):
-    unpacked here it is byte for byte the installed plotly's, and the whole page is smaller
-    than half the script as text."""
+def test_the_embedded_bundle_is_plotly_basic_of_the_installed_version(report):
+    """The page carries plotly.js's basic bundle, gzip-compressed (the browser unpacks it):
+    unpacked here it is the vendored basic bundle, of the plotly.js version the installed
+    plotly package bundles (whose figure JSON the page holds); every trace is a type that
+    bundle has (scatter); the whole page is smaller than a quarter of the full script."""
     import base64
     import gzip
+    import json
 
     from plotly.offline import get_plotlyjs
+
+    from steadyaim.report import replay_html as rh
 
     text = report.read_text()
     packed = re.search(r'<script type="application/gzip;base64" id="plotly-gz">([^<]+)</script>',
                        text).group(1)
-    assert gzip.decompress(base64.b64decode(packed)).decode() == get_plotlyjs()
-    assert len(text) < len(get_plotlyjs()) // 2
+    js = gzip.decompress(base64.b64decode(packed)).decode()
+    assert js == rh.plotly_js()
+    version = re.search(r"plotly\.js v(\d+\.\d+\.\d+)", get_plotlyjs()[:200]).group(1)
+    assert re.match(rf"/\*\*\s*\* plotly\.js \(basic - minified\) v{re.escape(version)}\n", js)
+    dec = json.JSONDecoder()
+    figs = [dec.raw_decode(text, m.end())[0]
+            for m in re.finditer(r"\['(?:series|track)', ", text)]
+    types = {t.get("type", "scatter") for f in figs for t in f["data"]}
+    assert len(figs) == 2 and types == {"scatter"}
+    assert len(text) < len(get_plotlyjs()) // 4
+
+
+def test_plotly_basic_is_used_only_for_its_own_version(monkeypatch):
+    """Another installed plotly (another plotly.js in its bundle) gets its own full bundle."""
+    import plotly.offline
+
+    from steadyaim.report import replay_html as rh
+
+    fake = "/**\n* plotly.js v9.9.9\n*/\nwindow.Plotly = {};"
+    monkeypatch.setattr(plotly.offline, "get_plotlyjs", lambda: fake)
+    rh.plotly_js.cache_clear()
+    try:
+        assert rh.plotly_js() == fake
+    finally:
+        rh.plotly_js.cache_clear()
 
 
 def test_header_states_the_logs_own_facts(report, dji):
@@ -77,7 +104,9 @@ def test_header_states_the_logs_own_facts(report, dji):
 def test_cli_writes_the_report_and_names_it(tmp_path, capsys):
     out = tmp_path / "r.html"
     rc = main(["replay", str(DJI), "--target", "gimbal", "--html", str(out), "--json"])
-    assert rc == 0 and out.stat().st_size > 1_000_000
+    from steadyaim.report.replay_html import _plotly_gz
+
+    assert rc == 0 and _plotly_gz() in out.read_text()  # the page, with plotly embedded
     assert f'"html": "{out}"' in capsys.readouterr().out
 
 
@@ -260,16 +289,16 @@ def test_fleet_index_links_every_flights_report(fleet_site):
 
 def test_fleet_pages_share_one_local_plotly(fleet_site):
     """The flights' pages load plotly from the one copy beside the index (relative, offline)
-    instead of each embedding the bundle; the copy is the installed plotly's script."""
-    from plotly.offline import get_plotlyjs
+    instead of each embedding the bundle; the copy is the script a standalone page embeds."""
+    from steadyaim.report.replay_html import plotly_js
 
     index = fleet_site
     shared = sorted(index.parent.rglob("*.js"))
     assert shared == [index.parent / "plotly.min.js"]  # exactly one script file, once
-    assert shared[0].read_text(encoding="utf-8") == get_plotlyjs()
+    assert shared[0].read_text(encoding="utf-8") == plotly_js()
     pages = _fleet_pages(index)
     assert len(pages) == 2
-    bundle_probe = get_plotlyjs()[-2000:]  # a piece of the bundle a copy would contain
+    bundle_probe = plotly_js()[-2000:]  # a piece of the bundle a copy would contain
     for page in pages:
         text = page.read_text(encoding="utf-8")
         srcs = re.findall(r"<script[^>]+src=[\"']([^\"']+)", text)

@@ -11,6 +11,7 @@ import functools
 import html
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy as np
 from steadyaim.io.files import write_output
 from steadyaim.report._decimate import DISPLAY_POINTS, minmax_indices
 
-__all__ = ["replay_html", "fleet_index_html", "write_plotly_js"]
+__all__ = ["replay_html", "fleet_index_html", "write_plotly_js", "plotly_js"]
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
@@ -403,17 +404,45 @@ window.steadyaimPlotly = (function(){
 """
 
 
+#: plotly.js's "basic" partial bundle (scatter, bar and pie traces; the pages draw only
+#: scatter lines and markers), minified: 1.2 MB against the full bundle's 4.8 MB, so a
+#: browser parses and compiles a quarter of it. From npm's ``plotly.js-basic-dist-min``,
+#: MIT (``plotly-basic.LICENSE`` beside it); used only while its version is the one the
+#: installed ``plotly`` package bundles (the figures' JSON is written for that one).
+PLOTLY_BASIC = "data/plotly-basic.min.js"
+
+
+def _bundle_version(js: str) -> str | None:
+    """``x.y.z`` of a plotly.js bundle's header (``plotly.js (basic - minified) v4.1.1``)."""
+    m = re.search(r"plotly\.js[^\n]*? v(\d+\.\d+\.\d+)", js[:300])
+    return m.group(1) if m else None
+
+
 @functools.lru_cache(maxsize=1)
-def _plotly_gz() -> str:
-    """The installed plotly's script (:func:`write_plotly_js`), gzip-compressed, base64: the
-    standalone page embeds this, ~2.0 MB instead of the 4.8 MB bundle itself (plotly 7.2;
-    the ``plotly`` package ships only the full bundle, no partial one)."""
-    import base64
-    import gzip
+def plotly_js() -> str:
+    """The plotly.js script the pages run: :data:`PLOTLY_BASIC` when it is the version the
+    installed ``plotly`` package bundles, else that package's full bundle."""
+    from importlib import resources
 
     from plotly.offline import get_plotlyjs
 
-    return base64.b64encode(gzip.compress(get_plotlyjs().encode(), 9, mtime=0)).decode()
+    full = get_plotlyjs()
+    basic = resources.files("steadyaim").joinpath(PLOTLY_BASIC)
+    if basic.is_file():
+        js = basic.read_text(encoding="utf-8")
+        if _bundle_version(js) is not None and _bundle_version(js) == _bundle_version(full):
+            return js
+    return full
+
+
+@functools.lru_cache(maxsize=1)
+def _plotly_gz() -> str:
+    """:func:`plotly_js`, gzip-compressed, base64: the standalone page embeds this (~0.53 MB
+    for the basic bundle; the full one would be ~2.0 MB)."""
+    import base64
+    import gzip
+
+    return base64.b64encode(gzip.compress(plotly_js().encode(), 9, mtime=0)).decode()
 
 
 def _json_for_script(text: str) -> str:
@@ -422,13 +451,11 @@ def _json_for_script(text: str) -> str:
 
 
 def write_plotly_js(path) -> Path:
-    """Write the installed plotly's script (the bundle :func:`replay_html` embeds) to ``path``,
-    for pages that reference it with ``plotly_src`` instead of carrying a copy each."""
-    from plotly.offline import get_plotlyjs
-
+    """Write :func:`plotly_js` (the script :func:`replay_html` embeds) to ``path``, for pages
+    that reference it with ``plotly_src`` instead of carrying a copy each."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_output(out, get_plotlyjs(), "plotly script")
+    write_output(out, plotly_js(), "plotly script")
     return out
 
 
