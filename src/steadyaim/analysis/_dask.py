@@ -2,8 +2,9 @@
 
 :func:`run_tasks` maps a picklable task function over items on ``"none"`` (serially, here),
 ``"local"`` (a :class:`distributed.LocalCluster` on 127.0.0.1, one single-threaded worker
-process per core, forked warm: docs/scaling.md#how-local-starts-its-workers), an address
-``"tcp://HOST:PORT"`` (``tls://``, ``ws://``...) of an existing scheduler, or a
+process per core, forked warm; or, with ``forked=True`` as ``sweep`` asks, no cluster: this
+process and copies of it forked at the start; docs/scaling.md#how-local-starts-its-workers),
+an address ``"tcp://HOST:PORT"`` (``tls://``, ``ws://``...) of an existing scheduler, or a
 :class:`distributed.Client` you hold. Results come back as they finish (``on_result`` in
 the caller's thread), so a crash loses only the runs in flight; a task whose worker dies is
 re-run by the scheduler, and one that still cannot run comes back as a :class:`TaskFailed`.
