@@ -7,8 +7,9 @@
   against the goal 5 MB + 300 kB per log.
 * ``replay_html`` of :func:`long_flight` (3,600 s at 400 Hz: 1,440,000 attitude rows,
   10 Hz GPS with two dropouts, a 50 Hz gimbal, spikes): the page's bytes (goal <= 3 MB,
-  plotly's bundle included) and how long Debian's headless Chromium takes to load it and
-  draw (``chromium --headless --dump-dom``, a fresh browser each time, median of 3; the
+  the plotly bundle it embeds included: ``replay_html.plotly_js``, the basic one) and how
+  long Debian's headless Chromium takes to load it and draw (``chromium --headless
+  --dump-dom``, a fresh browser each time, median of 3; the
   same for an empty page and for the page of a short flight drawn whole are the
   yardsticks: browser start-up, and plotly's own start-up); and, from
   inside, the page's own navigation-to-drawn time (``window.steadyaimDrawnMs``, Selenium),
@@ -196,7 +197,7 @@ def run(quick: bool) -> list[dict]:
         # the replay page of a 1-hour 400 Hz flight
         from plotly.offline import get_plotlyjs
 
-        from steadyaim.report.replay_html import replay_html, write_plotly_js
+        from steadyaim.report.replay_html import plotly_js, replay_html, write_plotly_js
 
         log, res = long_flight_replay()
         t0 = time.perf_counter()
@@ -210,7 +211,8 @@ def run(quick: bool) -> list[dict]:
         out.append(row("replay_html of the 1-hour 400 Hz flight (write the page)", gen,
                        per="page", page_bytes=size, goal_bytes=PAGE_GOAL,
                        within_goal=bool(size <= PAGE_GOAL),
-                       plotly_bundle_bytes=len(get_plotlyjs().encode()),
+                       plotly_bundle_bytes=len(plotly_js().encode()),
+                       full_plotly_bundle_bytes=len(get_plotlyjs().encode()),
                        embedded_packed_bundle_bytes=packed,
                        page_without_bundle_bytes=size - packed))
         short = _short_flight_page(tmp / "short.html")
