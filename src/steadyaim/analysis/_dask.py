@@ -18,6 +18,7 @@ import logging
 import os
 import re
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -219,9 +220,11 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         What the fork server of ``"local"`` loads: ``"all"``, or one sweep pipeline's
         kernels (:mod:`steadyaim.analysis._warm`).
     forked : bool
-        ``"local"`` only, where processes can fork (Linux, macOS): no Dask cluster; this
-        process is one of the ``workers`` and forks the others
-        (:func:`_run_here_and_forked`); ``batch`` is then the largest batch a child gets.
+        ``"local"`` only, where processes can fork (Linux, macOS) and this process runs no
+        other thread (a fork copies only the calling thread, and a lock another one held
+        would stay held in the child): no Dask cluster; this process is one of the
+        ``workers`` and forks the others (:func:`_run_here_and_forked`); ``batch`` is then
+        the largest batch a child gets.
 
     A task whose worker dies is re-run by the scheduler (Dask's
     ``distributed.scheduler.allowed-failures``, 3; the same number of re-runs on a
@@ -248,7 +251,7 @@ def run_tasks(fn: Callable, items: Sequence, *, scheduler="local", workers: int 
         for i, it in enumerate(items):
             done(i, _call(fn, it))
         return out
-    if forked and scheduler == "local" and _CAN_FORK:
+    if forked and scheduler == "local" and _CAN_FORK and threading.active_count() == 1:
         _run_here_and_forked(fn, items, workers or default_workers(), done, max(1, batch))
         return out
     k = max(1, batch)
