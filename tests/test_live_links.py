@@ -83,6 +83,32 @@ def test_bad_urls_are_named(url):
         parse_url(url)
 
 
+@pytest.mark.parametrize("decode_only", [None, ("ATTITUDE",)])
+def test_a_message_id_outside_the_dialect_is_passed_on_whole_as_a_broadcast(decode_only):
+    """A frame whose id pymavlink's ardupilotmega does not define (no CRC extra to check
+    it, no target offsets) is read as pymavlink reads it, ``UNKNOWN_<id>``, keeps its bytes
+    (what the service forwards) and goes to every other endpoint."""
+    msgid = 0x9999
+    assert msgid not in M.mavlink_map  # the oracle: the dialect's own table
+    frame = bytearray(_hb(7))  # a packed HEARTBEAT from 7/1
+    frame[7:10] = msgid.to_bytes(3, "little")
+    srv = Link("udpin:127.0.0.1:0", "srv")
+    cli = Link(f"udpout:127.0.0.1:{srv.port}", "cli")
+    try:
+        srv.decode_only(decode_only)
+        cli.send(bytes(frame))
+        got = _read_until(srv, 1)
+        assert [m.get_type() for m in got] == [f"UNKNOWN_{msgid}"]
+        assert bytes(got[0].get_msgbuf()) == bytes(frame) and srv.stats.bad_frames == 0
+        r = Router()
+        for e in ("ap", "gcs1", "gcs2"):
+            r.add(e)
+        assert sorted(r.destinations(got[0], "ap")) == ["gcs1", "gcs2"]
+    finally:
+        cli.close()
+        srv.close()
+
+
 def test_routing_rules():
     r = Router()
     ap, gcs1, gcs2, mgr = "ap", "gcs1", "gcs2", "mgr"
