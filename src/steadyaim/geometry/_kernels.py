@@ -1,8 +1,11 @@
 """Compiled kernels (numba) for the aiming chain, eqs. 14-19.
 
-One scalar kernel, :func:`aim_one`, does the arithmetic; the batch kernels loop
-over it (serial and multi-threaded), so the real-time stepper and the batch
-path compute the same numbers bit for bit; :func:`aim_pair` aims two attitudes along one
+One row function (``_aim_row``) does the arithmetic, :func:`aim_one` for one sample and
+the batch kernels over rows (serial and multi-threaded), so the real-time stepper and the
+batch path compute the same numbers bit for bit. Its sin/cos and atan2 are
+:func:`sincos` and :func:`atan2` (fdlibm's polynomials, branch-free: the batch loop
+vectorizes; within 2 ulp of libm); a row with an angle beyond :data:`TRIG_MAX` takes
+libm's sin/cos; :func:`aim_pair` aims two attitudes along one
 line of sight in one pass from the same inline pieces (:func:`los_trig`,
 :func:`body_los_of`, :func:`turntable_of`), equal to two :func:`aim_batch` calls bit for
 bit. Compiled code is cached on disk
