@@ -299,19 +299,41 @@ def _pid_square(x):
     return os.getpid(), x * x
 
 
+def _fresh(code: str, timeout: float = 300.0):
+    """The JSON ``code`` prints, run in a new interpreter with this folder on its path: the
+    forked path runs only in a process with no other thread, which a pytest worker (Dask
+    clients, servers of other tests) need not be; ``threading.active_count() == 1`` there is
+    checked first so that the test cannot pass on the cluster fallback."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = str(Path(__file__).parent)
+    pre = (f"import json, os, sys, threading\nsys.path.insert(0, {here!r})\n"
+           "assert threading.active_count() == 1\n")
+    r = subprocess.run([sys.executable, "-c", pre + code], capture_output=True, text=True,
+                       timeout=timeout)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.parametrize("batch", [1, 3])
 def test_forked_runs_here_and_on_a_forked_child(batch):
     """run_tasks(forked=True) on "local": this process and a child forked from it share the
     items; every result in item order, each exactly once, both processes used."""
-    from steadyaim.analysis._dask import run_tasks
-
-    seen = []
-    out = run_tasks(_pid_square, range(60), scheduler="local", workers=2, batch=batch,
-                    forked=True, on_result=lambda i, r: seen.append(i))
+    got = _fresh(f"""
+from test_sweep import _pid_square
+from steadyaim.analysis._dask import run_tasks
+seen = []
+out = run_tasks(_pid_square, range(60), scheduler="local", workers=2, batch={batch},
+                forked=True, on_result=lambda i, r: seen.append(i))
+print(json.dumps({{"pid": os.getpid(), "out": out, "seen": seen}}))
+""")
+    out = got["out"]
     assert [r[1] for r in out] == [x * x for x in range(60)]
-    assert sorted(seen) == list(range(60))
+    assert sorted(got["seen"]) == list(range(60))
     pids = {pid for pid, _ in out}
-    assert os.getpid() in pids and len(pids) == 2
+    assert got["pid"] in pids and len(pids) == 2
 
 
 def _kill_child_at(x, *, parent, marker, always):
@@ -327,27 +349,38 @@ def test_forked_child_killed_mid_batch_loses_nothing(tmp_path):
     """A child SIGKILLed mid-batch: a new one is forked and the batch runs again, every
     result as serial; an item that kills every child it runs on is a TaskFailed after
     ALLOWED_FAILURES re-runs, the others are results."""
-    import functools
-
     from steadyaim.analysis import _dask
 
-    once = functools.partial(_kill_child_at, parent=os.getpid(), marker=str(tmp_path / "m"),
-                             always=False)
-    out = _dask.run_tasks(once, range(40), scheduler="local", workers=2, batch=3, forked=True)
-    assert (tmp_path / "m").exists() and out == [x * x for x in range(40)]
-    always = functools.partial(_kill_child_at, parent=os.getpid(),
-                               marker=str(tmp_path / "m2"), always=True)
-    out = _dask.run_tasks(always, range(40), scheduler="local", workers=3, batch=1,
-                          forked=True)
-    assert isinstance(out[0], _dask.TaskFailed) and "KilledWorker" in out[0].error
-    assert f"died {_dask.ALLOWED_FAILURES + 1} times" in out[0].error
-    assert out[1:] == [x * x for x in range(1, 40)]
+    got = _fresh(f"""
+import functools
+from test_sweep import _kill_child_at
+from steadyaim.analysis import _dask
+once = functools.partial(_kill_child_at, parent=os.getpid(), marker={str(tmp_path / "m")!r},
+                         always=False)
+a = _dask.run_tasks(once, range(40), scheduler="local", workers=2, batch=3, forked=True)
+always = functools.partial(_kill_child_at, parent=os.getpid(), marker={str(tmp_path / "m2")!r},
+                           always=True)
+b = _dask.run_tasks(always, range(40), scheduler="local", workers=3, batch=1, forked=True)
+err = b[0].error if isinstance(b[0], _dask.TaskFailed) else None
+print(json.dumps({{"a": a, "b_err": err, "b_rest": b[1:]}}))
+""")
+    assert (tmp_path / "m").exists() and got["a"] == [x * x for x in range(40)]
+    assert got["b_err"] is not None and "KilledWorker" in got["b_err"]
+    assert f"died {_dask.ALLOWED_FAILURES + 1} times" in got["b_err"]
+    assert got["b_rest"] == [x * x for x in range(1, 40)]
 
 
 def test_run_sweep_on_local_forked_equals_serial(tmp_path):
     spec = sw.load_sweep_spec(_spec(tmp_path, seeds=25))
     ref = sw.run_sweep(spec, tmp_path / "serial", scheduler="none")
-    res = sw.run_sweep(spec, tmp_path / "local", scheduler="local", workers=2)
+    res = _fresh(f"""
+from steadyaim.analysis import sweep as sw
+spec = sw.load_sweep_spec({str(tmp_path / "s.toml")!r})
+res = sw.run_sweep(spec, {str(tmp_path / "local")!r}, scheduler="local", workers=2)
+out = {{k: res[k] for k in ("scheduler_used", "note", "runs", "failed")}}
+print(json.dumps({{**out, "dask": "distributed" in sys.modules}}))
+""")
+    assert not res["dask"]  # the forked path, not the cluster fallback
     assert res["scheduler_used"] == "local" and res["note"] is None
     assert (res["runs"], res["failed"]) == (ref["runs"], 0) == (100, 0)
     assert _rows(tmp_path / "local" / "results.parquet") == _rows(
