@@ -115,10 +115,22 @@ _LOGS = {
 _PLAIN = {k: load_log(p) for k, p in _LOGS.items()}
 
 
+@pytest.fixture(scope="module")
+def compiled_readers():
+    """The compiled readers the padded (large) copies take, compiled outside the tests' CPU
+    bound: with a cold numba cache (a fresh clone) the tlog kernel alone takes ~9 s of CPU."""
+    from steadyaim.io.logs.dataflash import load_dataflash
+    from steadyaim.io.logs.tlog import load_tlog
+
+    load_tlog(_LOGS["tlog"], reader="fast")
+    load_dataflash(_LOGS["bin"], reader="fast")
+
+
 @fuzz_settings(10)
 @given(fmt=st.sampled_from(sorted(_LOGS)), size=st.sampled_from([1 << 20, 1 << 26, 1 << 30]),
        tail=st.sampled_from([b"", b"\xa3\x95junk", b"ULog"]))
-def test_fuzz_zero_padded_logs_are_read_up_to_the_padding(tmp_path_factory, fmt, size, tail):
+def test_fuzz_zero_padded_logs_are_read_up_to_the_padding(compiled_readers, tmp_path_factory, fmt,
+                                                           size, tail):
     p = tmp_path_factory.mktemp("pad") / f"padded.{fmt}"
     raw = _LOGS[fmt].read_bytes()
     with open(p, "wb") as f:
