@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -63,6 +64,16 @@ def _moved(p: Position, t: float) -> tuple:
     return ve * dt, vn * dt, -vd * dt
 
 
+@functools.lru_cache(maxsize=16)
+def _ecef(lat: float, lon: float, alt: float) -> tuple:
+    """pymap3d's ``geodetic2ecef`` of a point, remembered: the target and the vehicle's last
+    position stay the same from one attitude sample to the next (a position arrives at
+    5-10 Hz, attitude at 50+), and the conversion was a sixth of a set-point's cost."""
+    import pymap3d
+
+    return pymap3d.geodetic2ecef(lat, lon, alt)
+
+
 def los_to(lat, lon, alt, vehicle: Position, t: float, target: Position | None = None):
     """Unit line of sight (ENU) from ``vehicle`` to the point, both extrapolated to ``t``
     (at most 1 s) with their velocities when known (the point's: ``target``'s, another
@@ -71,7 +82,10 @@ def los_to(lat, lon, alt, vehicle: Position, t: float, target: Position | None =
 
     if not vehicle.known or not math.isfinite(lat):
         return None
-    e, n, u = pymap3d.geodetic2enu(lat, lon, alt, vehicle.lat, vehicle.lon, vehicle.alt)
+    # pymap3d.geodetic2enu's own steps, its two geodetic2ecef remembered (_ecef)
+    x1, y1, z1 = _ecef(lat, lon, alt)
+    x2, y2, z2 = _ecef(vehicle.lat, vehicle.lon, vehicle.alt)
+    e, n, u = pymap3d.uvw2enu(x1 - x2, y1 - y2, z1 - z2, vehicle.lat, vehicle.lon)
     me, mn, mu = _moved(vehicle, t)
     e, n, u = e - me, n - mn, u - mu
     if target is not None:
