@@ -650,6 +650,24 @@ def _sample(s, p, C, gx, gy, gz, ax, ay, az, mx, my, mz):
     return s[S_CNT] >= p[P_M]
 
 
+@njit(cache=True, inline="always")
+def _write_row(s, i, out, flags, cov, keep_cov):
+    """Row ``i`` of a batch's outputs from the state ``s``: the quaternion, the four flags
+    and (``keep_cov``) the attitude block of the covariance."""
+    out[i, 0] = s[0]
+    out[i, 1] = s[1]
+    out[i, 2] = s[2]
+    out[i, 3] = s[3]
+    flags[i, 0] = s[S_REST]
+    flags[i, 1] = s[S_MAGDIST]
+    flags[i, 2] = s[S_ACCDIST]
+    flags[i, 3] = s[S_MAGUSED]
+    if keep_cov:
+        for a in range(3):
+            for b in range(3):
+                cov[i, a, b] = s[S_P + a * NX + b]
+
+
 @njit(cache=True)
 def mekf_batch(s, p, gyr, acc, mag, out, flags, cov):
     """Run ``N`` samples. ``out`` (N, 4) q; ``flags`` (N, 4): rest, mag disturbed,
@@ -665,18 +683,7 @@ def mekf_batch(s, p, gyr, acc, mag, out, flags, cov):
         else:
             mekf_step(s, p, C, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1],
                       acc[i, 2], math.nan, math.nan, math.nan)
-        out[i, 0] = s[0]
-        out[i, 1] = s[1]
-        out[i, 2] = s[2]
-        out[i, 3] = s[3]
-        flags[i, 0] = s[S_REST]
-        flags[i, 1] = s[S_MAGDIST]
-        flags[i, 2] = s[S_ACCDIST]
-        flags[i, 3] = s[S_MAGUSED]
-        if keep_cov:
-            for a in range(3):
-                for b in range(3):
-                    cov[i, a, b] = s[S_P + a * NX + b]
+        _write_row(s, i, out, flags, cov, keep_cov)
 
 
 #: Per-update record of :func:`mekf_batch_record` (one row per covariance update): the
@@ -726,16 +733,5 @@ def mekf_batch_record(s, p, gyr, acc, mag, out, flags, cov, rec):
             for j in range(64):
                 r[R_P + j] = s[S_P + j]
             k += 1
-        out[i, 0] = s[0]
-        out[i, 1] = s[1]
-        out[i, 2] = s[2]
-        out[i, 3] = s[3]
-        flags[i, 0] = s[S_REST]
-        flags[i, 1] = s[S_MAGDIST]
-        flags[i, 2] = s[S_ACCDIST]
-        flags[i, 3] = s[S_MAGUSED]
-        if keep_cov:
-            for a in range(3):
-                for b in range(3):
-                    cov[i, a, b] = s[S_P + a * NX + b]
+        _write_row(s, i, out, flags, cov, keep_cov)
     return k
