@@ -191,6 +191,12 @@ def test_page_shows_the_pilots_view_from_the_json(running, browser):
             browser.find_element(By.ID, "cmd-result").text:
         time.sleep(0.05)
     assert browser.find_element(By.ID, "cmd-result").text.startswith("accepted")
+    # /status.json is the snapshot the service last published (a few per second): the
+    # accepted command shows in a later one
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and \
+            json.loads(get(base + "/status.json", token)[1])["mode"] != "neutral":
+        time.sleep(0.05)
     assert json.loads(get(base + "/status.json", token)[1])["mode"] == "neutral"
     severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert not severe, severe
