@@ -1,8 +1,7 @@
 """Replay's aim + filter rows of two source trees, interleaved: the A/B of issue 21's replay row.
 
-``python benchmarks/replay_before_after.py BEFORE_SRC [ROUNDS] [--quick] [--tag NAME]``: in
-ROUNDS rounds (default 7; the order of the two trees alternates per round) one child
-process per tree
+``python benchmarks/replay_before_after.py BEFORE_SRC [ROUNDS] [--quick]``: in ROUNDS rounds
+(default 7; the order of the two trees alternates per round) one child process per tree
 (``PYTHONPATH`` its ``src``) times ``bench_replay._chain`` — geodetic LOS, the attitude
 filter, eqs. 15-19 of the raw and the filtered attitude, what ``replay()`` does after
 parsing — with filter none / paper / cv at n = 10^4 and 10^6 (the DJI flight tiled, as
@@ -10,9 +9,8 @@ parsing — with filter none / paper / cv at n = 10^4 and 10^6 (the DJI flight t
 prints the median over all rounds of each tree, the median of the per-round ratios
 after / before with their quartiles, and the load average, and writes both trees' rows in
 the format of ``benchmarks/run.py`` (``median_s`` the median over the rounds; the before
-file's name ends ``-before-<commit>``; ``--tag NAME`` puts ``-NAME`` after ``replay-ab`` so
-that a re-run does not overwrite a committed one). The machine is shared: re-run when the
-load printed at the top is high.
+file's name ends ``-before-<commit>``). The machine is shared: re-run when the load
+printed at the top is high.
 """
 
 from __future__ import annotations
@@ -75,11 +73,6 @@ def main(argv) -> int:
 
     quick = "--quick" in argv
     argv = [a for a in argv if a != "--quick"]
-    tag_name = ""
-    if "--tag" in argv:
-        i = argv.index("--tag")
-        tag_name = "-" + argv[i + 1]
-        del argv[i:i + 2]
     before = str(Path(argv[0]).resolve())
     rounds = int(argv[1]) if len(argv) > 1 else 7
     after = str(HERE.parent / "src")
@@ -112,7 +105,7 @@ def main(argv) -> int:
                                "rounds": rounds, "round_medians_s": [float(x) for x in v],
                                **extra})
     out = HERE / "results"
-    tag = machine["date"][:10] + "-replay-ab" + tag_name + ("-quick" if quick else "")
+    tag = machine["date"][:10] + "-replay-ab" + ("-quick" if quick else "")
     argv_txt = " ".join(["python", "benchmarks/replay_before_after.py", *sys.argv[1:]])
     for side, path in (("after", out / f"{tag}.json"),
                        ("before", out / f"{tag}-before-{_commit(before)[:7]}.json")):

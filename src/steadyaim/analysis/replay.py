@@ -148,11 +148,9 @@ def replay_angles(
     except ValueError:
         _aim_rows((raw,), los, rows, n, mount, sequence)  # the raw attitude's error first
         raise
-    # both attitudes along the one line of sight in one compiled pass (aim_pair), each
-    # column contiguous (the kernel's loop then vectorizes; a strided one does not)
-    att = np.ascontiguousarray(att.T)
+    # both attitudes along the one line of sight in one compiled pass (aim_pair)
     (az, el, sing), (azf, elf, _) = _aim_rows(
-        (raw, (att[0], att[1], att[2])), los, rows, n, mount, sequence)
+        (raw, (att[:, 0], att[:, 1], att[:, 2])), los, rows, n, mount, sequence)
     return az, el, azf, elf, sing
 
 

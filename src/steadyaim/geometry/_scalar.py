@@ -1,8 +1,7 @@
 """The aiming chain (eqs. 15-19) for one sample in plain Python ``math``: no numba.
 
 The scalar twin of :mod:`steadyaim.geometry._kernels` (``body_los``, ``angles_of``,
-``aim_one``), the same operations in the same order (with libm's sin/cos/atan2 where the
-kernels use their own polynomials), so a process that answers one
+``aim_one``), the same operations in the same order, so a process that answers one
 question (``steadyaim aim ...``) neither imports numba nor loads its compiled kernels
 (about half a second of start-up). ``tests/test_aiming.py`` holds the twins equal
 to 1e-12 rad on random inputs, pitch ±90° and yaw ±180° included, and both to scipy.
