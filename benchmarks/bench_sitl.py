@@ -63,6 +63,7 @@ from _sitl import (  # noqa: E402
     true_los,
     true_position,
 )
+from run import _loadavg  # noqa: E402 - the one load-average reading of the benchmarks
 
 WIND = {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 180.0, "SIM_WIND_TURB": 2.0}
 #: scenario -> (goal on the median, goal on p95 or None), deg (issue 24)
@@ -340,13 +341,6 @@ def _follow(tmp, seconds):
             for s in spare:
                 s.close()
     return m
-
-
-def _loadavg():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 if __name__ == "__main__":
