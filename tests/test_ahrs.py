@@ -288,6 +288,21 @@ def test_agrees_with_vqf_on_other_recordings(data_dir):
         assert np.percentile(head, 95) < 2.0
 
 
+def _truth_from_rates(w, k):
+    """(true rotations at the sample rate, the gyro's samples) of body rates ``w`` given at
+    ``k`` times the sample rate: q integrated from the first attitude at the fine rate, the
+    gyro the mean rate over each sample interval (the first sample: the first rate)."""
+    n = len(w) // k
+    r = Rotation.from_euler("ZXY", [40, 5, -5], degrees=True)
+    rots = [r]
+    for i in range(1, n * k):
+        r = r * Rotation.from_rotvec(w[i] / (RATE * k))
+        rots.append(r)
+    rot = Rotation.concatenate(rots[::k])
+    gyr = np.vstack([w[0], [w[i - k + 1:i + 1].mean(axis=0) for i in range(k, n * k, k)]])
+    return rot, gyr
+
+
 def _tumbling(seconds, rest_s=5.0, seed=3):
     """A sensor that rests for ``rest_s`` and then turns about all three axes (sums of
     sines, 30-80 °/s), level on average; ideal sensors, truth exact (q(t) integrated
@@ -302,14 +317,7 @@ def _tumbling(seconds, rest_s=5.0, seed=3):
         for f, a in zip(rng.uniform(0.05, 0.4, 3), np.deg2rad(rng.uniform(20, 50, 3))):
             w[:, i] += a * np.sin(2 * np.pi * f * (t - rest_s) + rng.uniform(0, 2 * np.pi))
     w *= ramp[:, None]
-    r = Rotation.from_euler("ZXY", [40, 5, -5], degrees=True)
-    rots = [r]
-    for i in range(1, n * k):
-        r = r * Rotation.from_rotvec(w[i] / (RATE * k))
-        rots.append(r)
-    rot = Rotation.concatenate(rots[::k])
-    gyr = w[::k]
-    gyr = np.vstack([w[0], [w[i - k + 1:i + 1].mean(axis=0) for i in range(k, n * k, k)]])
+    rot, gyr = _truth_from_rates(w, k)
     _, acc, mag = _sensors(rot, gyr)
     return gyr, acc, mag, _wxyz(rot)
 
@@ -412,13 +420,7 @@ def _fast_tumbling(seconds, scale=0.01, lag=2, seed=4):
     for i in range(3):
         for f, a in zip(rng.uniform(0.5, 2.0, 3), np.deg2rad(rng.uniform(100, 250, 3))):
             w[:, i] += a * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
-    r = Rotation.from_euler("ZXY", [40, 5, -5], degrees=True)
-    rots = [r]
-    for i in range(1, n * k):
-        r = r * Rotation.from_rotvec(w[i] / (RATE * k))
-        rots.append(r)
-    rot = Rotation.concatenate(rots[::k])
-    gyr = np.vstack([w[0], [w[i - k + 1:i + 1].mean(axis=0) for i in range(k, n * k, k)]])
+    rot, gyr = _truth_from_rates(w, k)
     _, acc, mag = _sensors(rot, gyr)
     mag = np.vstack([np.repeat(mag[:1], lag, axis=0), mag[:-lag]])
     return gyr * (1.0 + scale), acc, mag, _wxyz(rot)
